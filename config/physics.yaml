@@ -1,0 +1,14 @@
+# Physics settings of every world. Chosen by measurement (bench/physics.py, docs/performance.md):
+schema: snake_atomic/physics@1
+time_step: 0.004166666666666667   # s (1/240, PyBullet's default): stable contacts for 0.025 m capsules
+solver_iterations: 30             # 50 (default) and 30 give the same sidewinding distance within 1 %; 30 is faster
+control_rate: 60.0                # Hz; one joint-target update every 4 physics steps
+gravity: -9.81
+settle_time: 1.0                  # s the snake settles from its spawn clearance before the episode starts
+# Sleeping breaks save/restore determinism (bullet3 #3993): always off.
+disable_sleeping: true
+deterministic_overlapping_pairs: true
+# A world whose bodies move faster than this or leave this box has blown up (reported and reset).
+blowup:
+  max_speed: 20.0                 # m/s
+  max_abs_position: 50.0          # m

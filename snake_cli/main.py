@@ -1,0 +1,68 @@
+"""Entry point of the `snake` command (and of the per-node console scripts)."""
+from __future__ import annotations
+
+import importlib
+import sys
+
+from .common import CommandError, Parser, USAGE_ERROR
+
+# Each module registers its subcommands; a module that is not there yet (or whose optional dependency is
+# missing) simply does not appear in `snake --help`.
+COMMAND_MODULES = ["snake_cli.sim_commands"]
+OPTIONAL_MODULES = ["snake_cli.search_commands", "snake_cli.learn_commands", "snake_cli.node_commands",
+                    "snake_cli.bag_commands", "snake_cli.traverse_commands"]
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog="snake", description="snake_atomic: snake robot locomotion by atomic actions (ROS 2 Jazzy)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
+    for name in COMMAND_MODULES + OPTIONAL_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except CommandError as exc:
+        sys.stderr.write(f"snake {args.command}: error: {exc}\n")
+        return USAGE_ERROR
+    except KeyboardInterrupt:
+        sys.stderr.write(f"snake {args.command}: interrupted\n")
+        return 130
+
+
+def _node(name: str) -> int:
+    return main([name, *sys.argv[1:]])
+
+
+def sim_node() -> int:
+    return _node("sim_node")
+
+
+def executor_node() -> int:
+    return _node("executor_node")
+
+
+def planner_node() -> int:
+    return _node("planner_node")
+
+
+def recorder_node() -> int:
+    return _node("recorder_node")
+
+
+def replay_node() -> int:
+    return _node("replay_node")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

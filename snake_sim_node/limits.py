@@ -1,0 +1,34 @@
+"""Joint limits and the paper's infeasible configurations (pitch and yaw of a pair both near a limit)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .robot import RobotModel
+
+
+def infeasible_pairs(angles: np.ndarray, robot: RobotModel) -> np.ndarray:
+    """Boolean per joint pair: both |pitch| and |yaw| beyond infeasible_fraction of the limit."""
+    pairs = np.asarray(angles, dtype=float).reshape(-1, 2)
+    threshold = robot.infeasible_fraction * robot.joint_limit
+    return np.all(np.abs(pairs) > threshold, axis=1)
+
+
+def make_feasible(angles: np.ndarray, robot: RobotModel) -> np.ndarray:
+    """Clamp to the joint limits, then, in every infeasible pair, bring the joint with the smaller
+    magnitude back to the infeasibility threshold; non-finite values become 0. Returns a new array."""
+    q = np.nan_to_num(np.asarray(angles, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
+    q = np.clip(q, -robot.joint_limit, robot.joint_limit).reshape(-1, 2).copy()
+    threshold = robot.infeasible_fraction * robot.joint_limit
+    bad = np.all(np.abs(q) > threshold, axis=1)
+    if bad.any():
+        rows = np.nonzero(bad)[0]
+        smaller = np.argmin(np.abs(q[rows]), axis=1)
+        q[rows, smaller] = np.sign(q[rows, smaller]) * threshold
+    return q.reshape(-1)
+
+
+def within_limits(angles: np.ndarray, robot: RobotModel, tolerance: float = 1e-9) -> bool:
+    """True when every angle is finite, inside the limits and no pair is infeasible."""
+    q = np.asarray(angles, dtype=float)
+    return bool(np.all(np.isfinite(q)) and np.all(np.abs(q) <= robot.joint_limit + tolerance)
+                and not infeasible_pairs(q, robot).any())

@@ -1,0 +1,59 @@
+"""The `snake` command as a user types it: output, --json, and one-line errors with exit code 2."""
+import json
+
+import pytest
+
+from conftest import run_snake
+
+
+def test_help_lists_the_commands():
+    out = run_snake("--help")
+    assert out.returncode == 0
+    for command in ("actions", "simulate"):
+        assert command in out.stdout
+
+
+def test_actions_json_lists_all_35():
+    out = run_snake("actions", "--json")
+    assert out.returncode == 0, out.stderr
+    payload = json.loads(out.stdout)
+    assert [a["id"] for a in payload["actions"]] == list(range(35))
+    assert payload["actions"][0]["name"] == "relax"
+
+
+def test_actions_table():
+    out = run_snake("actions")
+    assert out.returncode == 0 and len(out.stdout.strip().splitlines()) == 35
+
+
+def test_simulate_json_reports_metrics_and_positions():
+    out = run_snake("simulate", "--terrain", "rubble", "--seed", "4", "--actions", "15,16,17,18,15,16,17,18", "--json")
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)           # stdout is exactly one JSON object (PyBullet's banners kept off it)
+    assert set(result) >= {"y_min", "c_pairwise", "reward", "body_positions", "sim_time_s", "wall_time_s"}
+    assert len(result["body_positions"]) == 10 and len(result["steps"]) == 8
+    assert result["sim_time_s"] == pytest.approx(4.0)
+    assert result["y_min"] > 0.0
+
+
+def test_simulate_text_output():
+    out = run_snake("simulate", "--actions", "0,1")
+    assert out.returncode == 0 and "y_min" in out.stdout and "body_9" in out.stdout
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["simulate", "--actions", "3,99"], "unknown action id"),
+    (["simulate", "--actions", "3,x"], "comma-separated integers"),
+    (["simulate", "--actions", "-1"], "unknown action id"),
+    (["simulate", "--terrain", "moon", "--actions", "1"], "unknown terrain"),
+    (["simulate", "--seed", "-4", "--actions", "1"], "non-negative integer"),
+    (["simulate", "--seed", "99999999999", "--actions", "1"], "seed must be"),
+    (["simulate"], "--actions"),
+    (["nonsense"], "invalid choice"),
+])
+def test_bad_arguments_are_a_one_line_error_with_exit_code_2(args, fragment):
+    out = run_snake(*args)
+    assert out.returncode == 2
+    lines = [l for l in out.stderr.strip().splitlines() if not l.startswith("pybullet build time")]
+    assert len(lines) == 1 and fragment in lines[0], out.stderr
+    assert out.stdout == ""

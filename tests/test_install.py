@@ -1,0 +1,36 @@
+"""The install serves ROS 2 users: the ament index lists snake_atomic and `ros2 run`'s executables exist."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+NODES = ["sim_node", "executor_node", "planner_node", "recorder_node", "replay_node"]
+PREFIX = Path(sys.prefix)
+
+
+def test_ament_index_lists_the_package():
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(PREFIX))
+    code = ("from ament_index_python.packages import get_packages_with_prefixes, get_package_share_directory;"
+            "print('snake_atomic' in get_packages_with_prefixes(), get_package_share_directory('snake_atomic'))")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    found, share = out.stdout.split()
+    assert found == "True"
+    assert (Path(share) / "package.xml").exists() and (Path(share) / "config" / "robot.yaml").exists()
+
+
+@pytest.mark.parametrize("node", NODES)
+def test_ros2_run_executables_exist(node):
+    exe = PREFIX / "lib" / "snake_atomic" / node
+    assert exe.is_file() and os.access(exe, os.X_OK), exe
+
+
+def test_installed_package_finds_its_config_outside_the_source_tree(tmp_path):
+    """From another folder the installed copy (not the checkout) must find config/ under share/."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run([str(PREFIX / "bin" / "snake"), "actions", "--json"], cwd=tmp_path, env=env,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert '"relax"' in out.stdout
