@@ -1,0 +1,53 @@
+"""Benchmarks write their numbers into docs/performance.md between markers, one section per benchmark,
+so every number there comes from a run of the code that produced it, with the machine it ran on."""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import subprocess
+from datetime import datetime, timezone
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+PERFORMANCE = REPO / "docs" / "performance.md"
+RESULTS = REPO / "bench" / "results"
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True,
+                                text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = "unknown"
+    return (f"{os.cpu_count()} cores, {cpu}, Python {platform.python_version()}, "
+            f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, commit {commit}")
+
+
+def write_section(name: str, markdown: str, results: dict | None = None) -> None:
+    """Replace (or append) the `name` section of docs/performance.md; keep the raw numbers as JSON too."""
+    PERFORMANCE.parent.mkdir(parents=True, exist_ok=True)
+    text = PERFORMANCE.read_text() if PERFORMANCE.exists() else "# Performance\n\nEvery number below was written by the benchmark named in its section.\n"
+    begin, end = f"<!-- bench:{name} -->", f"<!-- /bench:{name} -->"
+    block = f"{begin}\n{markdown.rstrip()}\n\n_Measured on: {machine()}._\n{end}"
+    pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
+    text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
+    PERFORMANCE.write_text(text)
+    if results is not None:
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        (RESULTS / f"{name}.json").write_text(json.dumps(results, indent=2, allow_nan=False) + "\n")
+
+
+def table(rows: list[list[object]], header: list[str]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
