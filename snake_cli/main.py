@@ -8,7 +8,7 @@ from .common import CommandError, Parser, USAGE_ERROR
 
 # Each module registers its subcommands; a module that is not there yet (or whose optional dependency is
 # missing) simply does not appear in `snake --help`.
-COMMAND_MODULES = ["snake_cli.sim_commands"]
+COMMAND_MODULES = ["snake_cli.sim_commands", "snake_cli.docs_commands"]
 OPTIONAL_MODULES = ["snake_cli.search_commands", "snake_cli.learn_commands", "snake_cli.node_commands",
                     "snake_cli.bag_commands", "snake_cli.traverse_commands"]
 

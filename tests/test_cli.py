@@ -57,3 +57,8 @@ def test_bad_arguments_are_a_one_line_error_with_exit_code_2(args, fragment):
     lines = [l for l in out.stderr.strip().splitlines() if not l.startswith("pybullet build time")]
     assert len(lines) == 1 and fragment in lines[0], out.stderr
     assert out.stdout == ""
+
+
+def test_generated_docs_match_the_config():
+    out = run_snake("docs", "--check")
+    assert out.returncode == 0, out.stderr
