@@ -1,0 +1,1 @@
+"""Planning for the snake: search, learning (features, SVMs) and the planner node."""

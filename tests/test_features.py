@@ -1,0 +1,119 @@
+"""The 94 features against hand-computed cases, and on the real simulator."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from snake_planner_node.features import (FEATURE_COUNT, FEATURE_NAMES, canonical_quat, features_from_poses,
+                                         quat_multiply, state_features)
+from snake_sim_node.robot import RobotModel
+from snake_sim_node.terrain import Rock, Terrain
+
+ROBOT = RobotModel.load()
+R = ROBOT.body_radius
+L = ROBOT.body_length
+FLAT = Terrain("flat", 0, ())
+
+
+def straight(z: float = R) -> tuple[np.ndarray, np.ndarray]:
+    """The straight snake along x, head at +x, resting on the ground, identity orientation."""
+    pos = np.zeros((10, 3))
+    pos[:, 0] = (4.5 - np.arange(10)) * L
+    pos[:, 2] = z
+    quats = np.tile([0.0, 0.0, 0.0, 1.0], (10, 1))
+    return pos, quats
+
+
+def yaw_quat(angle: float) -> np.ndarray:
+    return np.array([0.0, 0.0, np.sin(angle / 2), np.cos(angle / 2)])
+
+
+def test_names_and_layout():
+    assert len(FEATURE_NAMES) == FEATURE_COUNT == 94 and len(set(FEATURE_NAMES)) == 94
+    assert FEATURE_NAMES[0] == "body_0_x_tail" and FEATURE_NAMES[69] == "body_9_qw_tail"
+    assert FEATURE_NAMES[70:74] == ["tail_qx_world", "tail_qy_world", "tail_qz_world", "tail_qw_world"]
+    assert FEATURE_NAMES[74] == "body_0_clearance" and FEATURE_NAMES[93] == "body_9_clearance_ahead"
+
+
+def test_straight_snake_on_flat_ground():
+    pos, quats = straight()
+    f = features_from_poses(pos, quats, FLAT, ROBOT)
+    assert f.dtype == np.float64 and f.shape == (94,)
+    config = f[:70].reshape(10, 7)
+    # body i sits (9 - i) body lengths ahead of the tail along the tail's x axis
+    np.testing.assert_allclose(config[:, 0], (9 - np.arange(10)) * L, atol=1e-12)
+    np.testing.assert_allclose(config[:, 1:3], 0.0, atol=1e-12)
+    np.testing.assert_allclose(config[:, 3:], np.tile([0, 0, 0, 1.0], (10, 1)), atol=1e-12)
+    np.testing.assert_allclose(f[70:74], [0, 0, 0, 1.0])
+    np.testing.assert_allclose(f[74:94], 0.0, atol=1e-12)   # resting on the surface, flat ahead
+
+
+def test_rotated_snake_keeps_its_shape_features():
+    pos, quats = straight()
+    # a bent snake: body 0 turned 30 degrees about z
+    quats[0] = yaw_quat(np.radians(30))
+    base = features_from_poses(pos, quats, FLAT, ROBOT)
+    angle = np.radians(90)
+    rot = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    pos_r = pos @ rot.T + np.array([0.3, -0.2, 0.0])
+    quats_r = quat_multiply(yaw_quat(angle)[None, :], quats)
+    f = features_from_poses(pos_r, -quats_r, FLAT, ROBOT)    # and the opposite quaternion sign
+    np.testing.assert_allclose(f[:70], base[:70], atol=1e-12)
+    np.testing.assert_allclose(f[70:74], [0, 0, np.sin(angle / 2), np.cos(angle / 2)], atol=1e-12)
+    np.testing.assert_allclose(f[74:], base[74:], atol=1e-12)
+    # body 0's quaternion relative to the tail: 30 degrees about z
+    np.testing.assert_allclose(f[3:7], yaw_quat(np.radians(30)), atol=1e-12)
+
+
+def test_tail_pitched_up_frame():
+    pos, quats = straight()
+    # tail pitched: rotated +90 degrees about y, so its x axis points down (-z) in the world
+    quats[9] = [0.0, np.sin(np.pi / 4), 0.0, np.cos(np.pi / 4)]
+    f = features_from_poses(pos, quats, FLAT, ROBOT)
+    # body 0 lies 0.9 m along world +x = the tail's +z axis
+    np.testing.assert_allclose(f[0:3], [0.0, 0.0, 0.9], atol=1e-12)
+
+
+def test_snake_beside_a_step():
+    # a 0.03 m step whose near edge is at y = 0.04: one body width (0.05 m) ahead of y = 0 lies on it
+    step = Terrain("step", 0, (Rock(x=0.0, y=1.04, size_x=3.0, size_y=2.0, height=0.03),))
+    pos, quats = straight()
+    pos[0, 2] = R + 0.03      # the head lifted onto the step's height, still beside it
+    f = features_from_poses(pos, quats, step, ROBOT)
+    np.testing.assert_allclose(f[74:84], [0.03] + [0.0] * 9, atol=1e-12)
+    np.testing.assert_allclose(f[84:94], [0.0] + [-0.03] * 9, atol=1e-12)
+    # a body standing on the step reads 0 under it
+    pos2 = pos.copy()
+    pos2[:, 1] = 0.5
+    pos2[:, 2] = R + 0.03
+    f2 = features_from_poses(pos2, quats, step, ROBOT)
+    np.testing.assert_allclose(f2[74:94], 0.0, atol=1e-12)
+
+
+def test_canonical_quaternion_sign():
+    q = np.array([[0.1, 0.2, 0.3, -0.9], [0.5, 0.5, 0.5, 0.5], [0.0, -1.0, 0.0, 0.0]])
+    c = canonical_quat(q)
+    assert np.all(c[:2, 3] >= 0)
+    np.testing.assert_allclose(c[2], [0.0, 1.0, 0.0, 0.0])
+    np.testing.assert_allclose(canonical_quat(-q), c)
+
+
+def test_bad_poses_are_refused():
+    pos, quats = straight()
+    with pytest.raises(ValueError, match="expected positions"):
+        features_from_poses(pos[:9], quats, FLAT, ROBOT)
+    pos[3, 1] = np.nan
+    with pytest.raises(ValueError, match="not finite"):
+        features_from_poses(pos, quats, FLAT, ROBOT)
+
+
+def test_state_features_on_the_simulator(flat_world):
+    f = state_features(flat_world)
+    assert f.shape == (94,) and np.all(np.isfinite(f))
+    np.testing.assert_allclose(f[74:94], 0.0, atol=0.005)     # settled on flat ground
+    np.testing.assert_allclose(f[0:70:7], (9 - np.arange(10)) * L, atol=0.01)  # straight along x
+    flat_world.run_action(3)   # head turn toward +y changes the head's relative yaw
+    g = state_features(flat_world)
+    assert np.linalg.norm(g[3:7] - f[3:7]) > 0.05
+    flat_world.reset()
+    np.testing.assert_allclose(state_features(flat_world), f, atol=1e-9)
