@@ -52,7 +52,8 @@ setup(
         "matplotlib>=3.8,<4",             # stills and plots
     ],
     extras_require={
-        "test": ["pytest>=8,<10", "pytest-timeout>=2.2,<3"],
+        "test": ["pytest>=8,<10", "pytest-timeout>=2.2,<3",
+                 "colcon-common-extensions>=0.3,<1"],   # the colcon workspace build is tested too
         "ray": ["ray[default]>=2.9,<3"],
     },
     entry_points={

@@ -34,3 +34,24 @@ def test_installed_package_finds_its_config_outside_the_source_tree(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert '"relax"' in out.stdout
+
+
+def test_colcon_workspace_build(tmp_path, repo):
+    """A colcon workspace with this package builds and installs the ament index entry and node executables."""
+    colcon = PREFIX / "bin" / "colcon"
+    assert colcon.exists(), "colcon is part of the test extra"
+    src = tmp_path / "src" / "snake_atomic"
+    files = subprocess.run(["git", "ls-files"], cwd=repo, capture_output=True, text=True, check=True).stdout.split()
+    for name in files:
+        target = src / name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes((repo / name).read_bytes())
+        target.chmod((repo / name).stat().st_mode)
+    out = subprocess.run([str(colcon), "build", "--packages-select", "snake_atomic"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    install = tmp_path / "install" / "snake_atomic"
+    assert (install / "share" / "ament_index" / "resource_index" / "packages" / "snake_atomic").exists()
+    assert (install / "share" / "snake_atomic" / "config" / "atomic_actions.yaml").exists()
+    for node in NODES:
+        assert os.access(install / "lib" / "snake_atomic" / node, os.X_OK), node
