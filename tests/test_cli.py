@@ -41,6 +41,7 @@ def test_simulate_text_output():
     assert out.returncode == 0 and "y_min" in out.stdout and "body_9" in out.stdout
 
 
+@pytest.mark.reliability("CLI arguments", "one-line error on stderr, exit code 2, nothing on stdout")
 @pytest.mark.parametrize("args, fragment", [
     (["simulate", "--actions", "3,99"], "unknown action id"),
     (["simulate", "--actions", "3,x"], "comma-separated integers"),

@@ -101,6 +101,7 @@ def test_rebuilt_clone_keeps_episode_start_and_metrics(rubble_world):
         assert np.array_equal(clone.start_positions, rubble_world.start_positions)
 
 
+@pytest.mark.reliability("payload: snapshot", "SnapshotError with the reason; no world left behind")
 @pytest.mark.parametrize("mutate, message", [
     (lambda s: s.__setitem__("schema", "snake_atomic/snapshot@9"), "not a snake_atomic/snapshot@1"),
     (lambda s: s["state"].__setitem__("bullet", "%%%not base64"), "malformed snapshot"),

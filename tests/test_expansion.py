@@ -29,6 +29,7 @@ def test_thirty_five_actions_with_stable_ids_and_one_relax():
         ACTIONS.by_name(name)
 
 
+@pytest.mark.reliability("core: action ids", "unknown / wrong-type id refused with the valid range")
 @pytest.mark.parametrize("bad", [-1, 35, 1.0, True, "3"])
 def test_unknown_action_id_is_refused(bad):
     with pytest.raises(ValueError, match="unknown atomic action id"):
@@ -129,6 +130,7 @@ def test_four_sidewinding_quarters_chain_into_one_continuous_cycle():
     assert not np.allclose(ends[0], ends[2])
 
 
+@pytest.mark.reliability("core: joint targets", "NaN / infeasible / beyond-limit targets made safe")
 def test_make_feasible_projects_pairs_out_of_the_infeasible_corner():
     q = np.zeros(18)
     q[0], q[1] = 1.5, -1.45          # both near the limit: infeasible
@@ -140,6 +142,7 @@ def test_make_feasible_projects_pairs_out_of_the_infeasible_corner():
     assert np.all(np.isfinite(make_feasible(np.full(18, np.nan), ROBOT)))
 
 
+@pytest.mark.reliability("config: atomic_actions.yaml", "bad ids, joints, rates: ConfigError naming the entry")
 def test_action_file_errors_are_specific():
     data = load_yaml(config_file("atomic_actions.yaml"))
     data["actions"][3]["id"] = 7

@@ -99,6 +99,7 @@ def test_rubble_field_world_runs_and_stays_healthy():
         assert world.metrics().y_min > 0
 
 
+@pytest.mark.reliability("fault: physics blow-up", "PhysicsBlowup raised, reset recovers")
 def test_blowup_is_detected(flat_world):
     flat_world.client.resetBaseVelocity(flat_world.snake, linearVelocity=[0, 0, 500])
     with pytest.raises(PhysicsBlowup, match="m/s"):

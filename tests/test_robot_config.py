@@ -45,6 +45,7 @@ def _robot_dict():
     return load_yaml(config_file("robot.yaml"))
 
 
+@pytest.mark.reliability("config: robot.yaml", "ConfigError naming the key; nothing built")
 @pytest.mark.parametrize("mutate, message", [
     (lambda d: d["bodies"].__setitem__("count", 1), "at least 2 bodies"),
     (lambda d: d["joints"].__setitem__("pairs", 0), "need 9 joint pairs"),
@@ -61,6 +62,7 @@ def test_bad_robot_config_is_refused_with_a_specific_error(mutate, message):
         RobotModel.from_dict(data)
 
 
+@pytest.mark.reliability("config: robot.yaml", "a file of another schema is refused")
 def test_wrong_schema_file_is_refused(tmp_path):
     path = tmp_path / "robot.yaml"
     path.write_text("schema: snake_atomic/terrains@1\n")

@@ -64,6 +64,7 @@ def test_step_height_profile():
     assert step.height(0.0, 0.3) == pytest.approx(0.03)
 
 
+@pytest.mark.reliability("config: terrain", "unknown terrain or bad seed: ConfigError")
 @pytest.mark.parametrize("name, seed, message", [("moon", 0, "unknown terrain"), ("rubble", -1, "seed"),
                                                  ("rubble", 2**40, "seed"), ("rubble", 1.5, "seed")])
 def test_bad_terrain_or_seed(name, seed, message):
