@@ -20,7 +20,7 @@ setup(
     long_description_content_type="text/markdown",
     license="Apache-2.0",
     python_requires=">=3.10",
-    packages=["snake_sim_node", "snake_planner_node", "snake_msgs_json", "snake_cli"],
+    packages=["snake_sim_node", "snake_planner_node", "snake_msgs_json", "snake_cli", "snake_bag"],
     package_data={"snake_msgs_json": ["schemas/*.json"]},
     data_files=[
         # The ament index marker and package manifest: `ros2 run` and ament_index find the package.
