@@ -1,0 +1,36 @@
+# Learning to search (paper section IV): training data, per-action SVMs, and the held-out analyses.
+# Training and held-out field seeds are disjoint (checked when loaded): every model shipped in models/ is
+# trained only on training_seeds, and `snake evaluate` refuses fields a model was trained on.
+schema: snake_atomic/learning@1
+terrain: rubble
+# Rubble field seeds. `snake collect --fields N` uses the first N training seeds (or --seed S: S, S+1, ...).
+training_seeds: {start: 1000, count: 200}
+held_out_seeds: {start: 9000, count: 100}
+collect:
+  # mode tiered: the search's tiered greedy search (depth, tier), every expansion recorded (paper IV-C).
+  # mode rollout: a cheaper, more diverse design: one path per field of `depth` steps; every node on it
+  # is fully expanded (all 35 actions simulated and recorded) and the path follows the best unpruned
+  # action, or with probability `epsilon` a random unpruned one.
+  mode: tiered
+  depth: 6
+  tier: 3
+  epsilon: 0.3           # rollout mode only
+  prune: true            # pruned nodes are recorded (label: no improvement) but never expanded
+train:
+  kind: classify         # classify: sign of the reward improvement; regress: the reward change
+  samples_per_action: 1000   # the paper's "1000 samples per action"; 0 = the full set
+  normalise: true        # per action, zero mean / unit variance
+  C: 1.0
+  fp_penalty: 1.0        # class weight of the negatives (cost of a false positive)
+  fn_penalty: 1.0        # class weight of the positives (cost of a false negative)
+  improvement_margin: 0.0   # an action improves when reward_after - node_reward > margin
+  max_iter: 20000
+  seed: 0                # sampling of the 1000 rows per action
+evaluate:
+  # ROC: sweep of C and of the false-negative penalty (the false-positive one stays 1)
+  roc_C: [0.01, 0.1, 1.0]
+  roc_fn_penalty: [0.25, 0.5, 1.0, 2.0, 4.0, 8.0]
+  search_fields: 10
+  search_depth: 6
+  search_tier: 3
+  beam: 5

@@ -1,0 +1,222 @@
+"""`snake collect`, `snake train`, `snake evaluate`: training data, per-action SVM models, held-out analyses."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from .common import CommandError, emit_json, id_list, non_negative_int, positive_int, progress
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
+    return value
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("collect", help="training data: searches on random rubble fields, every expansion recorded")
+    p.add_argument("--fields", type=positive_int, required=True, help="number of rubble fields")
+    p.add_argument("--depth", type=positive_int, default=None, help="search depth (tiered) or path length (rollout)")
+    p.add_argument("--tier", type=positive_int, default=None, help="tier depth d_tier (tiered mode)")
+    p.add_argument("--mode", choices=["tiered", "rollout"], default=None,
+                   help="tiered: the tiered search with every expansion recorded; rollout: fully expanded nodes along one path per field")
+    p.add_argument("--epsilon", type=_fraction, default=None, help="rollout mode: chance of a random unpruned step")
+    p.add_argument("--seed", type=non_negative_int, default=None,
+                   help="first field seed (default: the first training seed of config/learning.yaml)")
+    p.add_argument("--held-out", action="store_true", help="draw the fields from the held-out seeds (evaluation data)")
+    p.add_argument("--no-prune", action="store_true", help="expand pruned nodes too")
+    p.add_argument("--workers", type=non_negative_int, default=0, help="worker processes (0: one per core)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: a local one)")
+    p.add_argument("--out", required=True, help="data folder (an interrupted run resumes there)")
+    p.add_argument("--config", default=None, help="learning.yaml to use (default: config/learning.yaml)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(run=run_collect)
+
+    p = sub.add_parser("train", help="fit the 35 per-action SVMs on a data folder; write a model file")
+    p.add_argument("--data", action="append", required=True, help="data folder from `snake collect` (repeatable)")
+    p.add_argument("--out", required=True, help="model file, e.g. models/NAME.npz")
+    p.add_argument("--kind", choices=["classify", "regress"], default=None)
+    p.add_argument("--samples-per-action", type=non_negative_int, default=None, help="rows per action (0: the full set)")
+    p.add_argument("--full", action="store_true", help="train on the full set (same as --samples-per-action 0)")
+    p.add_argument("--C", dest="C", type=_positive_float, default=None, help="SVM regularisation C")
+    p.add_argument("--fp-penalty", type=_positive_float, default=None, help="weight of a false positive")
+    p.add_argument("--fn-penalty", type=_positive_float, default=None, help="weight of a false negative")
+    p.add_argument("--no-normalise", action="store_true", help="skip the per-action zero-mean / unit-variance scaling")
+    p.add_argument("--config", default=None)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=run_train)
+
+    p = sub.add_parser("evaluate", help="the paper's analyses of a model on held-out fields")
+    p.add_argument("--model", required=True, help="model file from `snake train`")
+    p.add_argument("--fields", type=positive_int, default=None, help="held-out fields for the search comparison")
+    p.add_argument("--field-seeds", type=id_list, default=None, help="explicit held-out field seeds for the search comparison")
+    p.add_argument("--data", default=None, help="held-out data folder (default: OUT/heldout_data, collected if missing)")
+    p.add_argument("--data-fields", type=positive_int, default=None, help="held-out fields for the classifier data")
+    p.add_argument("--train-data", action="append", default=None,
+                   help="training data folder(s) for the Table I / ROC variants (default: the model's own)")
+    p.add_argument("--depth", type=positive_int, default=None, help="depth of the search comparison")
+    p.add_argument("--tier", type=positive_int, default=None)
+    p.add_argument("--beam", type=positive_int, default=None)
+    p.add_argument("--skip", action="append", default=[], choices=["table", "roc", "rank", "search"],
+                   help="leave an analysis out (repeatable)")
+    p.add_argument("--workers", type=non_negative_int, default=0)
+    p.add_argument("--out", required=True, help="folder for the JSON and PNG results")
+    p.add_argument("--config", default=None)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run=run_evaluate)
+
+
+def _config(path: str | None) -> dict[str, Any]:
+    from snake_sim_node.config import ConfigError
+    from snake_planner_node.collect import load_learning_config
+
+    try:
+        return load_learning_config(path)
+    except ConfigError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def _workers(n: int) -> int:
+    import os
+    return n if n > 0 else max(1, os.cpu_count() or 1)
+
+
+def run_collect(args: argparse.Namespace) -> int:
+    from snake_planner_node.collect import CollectSettings, collect, field_seeds
+    from snake_planner_node.dataset import DataError
+
+    config = _config(args.config)
+    c = config["collect"]
+    try:
+        settings = CollectSettings(mode=args.mode or c.get("mode", "tiered"), terrain=str(config.get("terrain", "rubble")),
+                                   depth=args.depth or int(c.get("depth", 6)), tier=args.tier or int(c.get("tier", 3)),
+                                   epsilon=float(c.get("epsilon", 0.3)) if args.epsilon is None else args.epsilon,
+                                   prune=bool(c.get("prune", True)) and not args.no_prune)
+        seeds = field_seeds(config, "held_out" if args.held_out else "training", args.fields, args.seed)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    workers = _workers(args.workers)
+    command = ["snake", *sys.argv[1:]] if Path(sys.argv[0]).name in ("snake", "main.py") else ["snake", "collect", "..."]
+    start = time.monotonic()
+    bar = lambda it, total: progress(it, total, f"collect ({settings.mode})", not args.json)  # noqa: E731
+    try:
+        provenance = collect(args.out, settings, seeds, workers=workers, backend=args.backend,
+                             ray_address=args.ray_address, command=command, progress=bar)
+    except DataError as exc:
+        raise CommandError(str(exc)) from None
+    result = {"schema": "snake_atomic/collect_result@1", "out": str(args.out), "settings": settings.to_dict(),
+              "field_seeds": seeds, "fields_done": provenance["fields_done"], "rows": provenance["rows"],
+              "evaluations": int(sum(f.get("evaluations") or 0 for f in provenance["fields"].values())),
+              "workers": workers, "wall_time_s": round(time.monotonic() - start, 3)}
+    if args.json:
+        emit_json(result)
+    else:
+        print(f"{result['rows']} rows from {len(result['fields_done'])} fields in {args.out} "
+              f"({result['evaluations']} action simulations, {result['wall_time_s']:.1f} s this run)")
+    return 0
+
+
+def train_settings(config: dict[str, Any], args: argparse.Namespace) -> Any:
+    from snake_planner_node.models import TrainSettings
+
+    values = dict(config["train"])
+    overrides = {"kind": args.kind, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
+                 "fp_penalty": args.fp_penalty, "fn_penalty": args.fn_penalty}
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    if args.no_normalise:
+        values["normalise"] = False
+    try:
+        return TrainSettings.from_dict(values)
+    except (TypeError, ValueError) as exc:
+        raise CommandError(f"train settings: {exc}") from None
+
+
+def load_data(folders: list[str]) -> Any:
+    """One Dataset from one or more data folders (provenance: the list of them)."""
+    import numpy as np
+    from snake_planner_node.dataset import Dataset, DataError, concatenate, load_dataset
+
+    try:
+        parts = [load_dataset(f) for f in folders]
+    except DataError as exc:
+        raise CommandError(str(exc)) from None
+    seeds = [s for p in parts for s in p.field_seeds]
+    if len(seeds) != len(set(seeds)):
+        raise CommandError("the data folders share field seeds (the same field twice)")
+    provenance = {"folders": [str(Path(f).resolve()) for f in folders], "parts": [p.provenance for p in parts]}
+    data = Dataset(concatenate(p.columns for p in parts), provenance)
+    if len(data) == 0 or not np.isfinite(data.columns["reward_after"]).all():
+        raise CommandError("the training data is empty or holds non-finite rewards")
+    return data
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from snake_planner_node.models import fit_dataset
+
+    config = _config(args.config)
+    settings = train_settings(config, args)
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise CommandError(f"--out must be an .npz file, got {args.out!r}")
+    data = load_data(args.data)
+    start = time.monotonic()
+    record = {"step": "data", "folders": data.provenance["folders"], "field_seeds": data.field_seeds,
+              "rows": len(data), "collect_settings": [p.get("settings") for p in data.provenance["parts"]],
+              "code_version": [p.get("code_version") for p in data.provenance["parts"]],
+              "collect_wall_time_s": round(sum(float(p.get("wall_time_s", 0.0)) for p in data.provenance["parts"]), 3)}
+    models = fit_dataset(data, settings, provenance=[record])
+    elapsed = time.monotonic() - start
+    import json
+    train_record = json.loads(models.provenance[-1])
+    train_record["wall_time_s"] = round(elapsed, 3)
+    from snake_planner_node.dataset import code_version
+    train_record["code_version"] = code_version()
+    train_record["created"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    models.provenance[-1] = json.dumps(train_record, sort_keys=True)
+    models.save(out)
+    rows = train_record["rows"]
+    result = {"schema": "snake_atomic/train_result@1", "out": str(out), "kind": settings.kind,
+              "settings": settings.to_dict(), "rows": len(data), "field_seeds": data.field_seeds,
+              "rows_per_action_min": min(rows.values()), "rows_per_action_max": max(rows.values()),
+              "not_converged": [a for a, ok in train_record["converged"].items() if not ok],
+              "wall_time_s": round(elapsed, 3)}
+    if args.json:
+        emit_json(result)
+    else:
+        print(f"{out}: {len(models.action_ids)} per-action {settings.kind} SVMs from {len(data)} rows "
+              f"({result['rows_per_action_min']}..{result['rows_per_action_max']} per action) in {elapsed:.1f} s")
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    from snake_planner_node.evaluate import EvaluationError, evaluate
+
+    config = _config(args.config)
+    try:
+        summary = evaluate(args, config, progress_enabled=not args.json)
+    except EvaluationError as exc:
+        raise CommandError(str(exc)) from None
+    if args.json:
+        emit_json(summary)
+    else:
+        for line in summary.get("lines", []):
+            print(line)
+    return 0

@@ -1,0 +1,192 @@
+"""Training data: a columnar data set in a folder, one npz shard per field, plus its provenance.
+
+Layout of a data folder DIR:
+  DIR/provenance.json           what was run: settings, field seeds, code version, per-field results
+  DIR/field_<seed>.npz          the rows of one field, columns as plain arrays (no pickles)
+
+One row is one (expanded node, action evaluated from it). A shard is written atomically (temporary file,
+then rename) once its field is done, so an interrupted collection resumes by skipping the fields whose
+shard exists; the provenance is rewritten after every field.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from .features import FEATURE_COUNT
+
+DATA_SCHEMA = "snake_atomic/training_data@1"
+PROVENANCE = "provenance.json"
+
+# name -> (dtype, trailing shape)
+COLUMNS: dict[str, tuple[str, tuple[int, ...]]] = {
+    "features": ("float64", (FEATURE_COUNT,)),
+    "previous_action": ("int16", ()),      # -1 at the episode start (no previous action)
+    "action": ("int16", ()),
+    "node_reward": ("float64", ()),        # reward of the expanded node
+    "reward_after": ("float64", ()),       # reward after the action
+    "y_min_after": ("float64", ()),
+    "c_pairwise_after": ("float64", ()),
+    "pruned": ("bool", ()),                # the action's result was pruned (never expanded)
+    "node": ("int64", ()),                 # index of the expanded node within its field
+    "depth": ("int16", ()),                # depth of the expanded node below the episode start
+    "field_seed": ("int64", ()),
+}
+REQUIRED = ("features", "previous_action", "action", "node_reward", "reward_after", "y_min_after",
+            "c_pairwise_after", "pruned")
+
+
+class DataError(ValueError):
+    """A data folder or shard is missing, malformed, or was collected with other settings."""
+
+
+def code_version() -> str:
+    """The git commit of the source tree (with -dirty), or the package version when not in a checkout."""
+    here = Path(__file__).resolve().parent.parent
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=12"], cwd=here,
+                             capture_output=True, text=True, timeout=10)
+        if out.returncode == 0 and out.stdout.strip():
+            return "git:" + out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    try:
+        from importlib.metadata import version
+        return "snake_atomic " + version("snake_atomic")
+    except Exception:  # noqa: BLE001 - any metadata failure means "unknown"
+        return "unknown"
+
+
+def make_columns(rows: int) -> dict[str, np.ndarray]:
+    """Empty columns for `rows` rows."""
+    return {name: np.zeros((rows, *shape), dtype=dtype) for name, (dtype, shape) in COLUMNS.items()}
+
+
+def check_columns(columns: dict[str, np.ndarray], where: str = "samples") -> dict[str, np.ndarray]:
+    """Cast and check columns (required ones present, right trailing shape, equal lengths, finite features)."""
+    missing = [c for c in REQUIRED if c not in columns]
+    if missing:
+        raise DataError(f"{where}: missing columns {', '.join(missing)}")
+    n = len(np.asarray(columns["action"]))
+    out: dict[str, np.ndarray] = {}
+    for name, (dtype, shape) in COLUMNS.items():
+        if name not in columns:
+            default = -1 if name in ("node", "field_seed") else 0
+            out[name] = np.full((n, *shape), default, dtype=dtype)
+            continue
+        array = np.asarray(columns[name])
+        if array.shape != (n, *shape):
+            raise DataError(f"{where}: column {name} has shape {array.shape}, expected {(n, *shape)}")
+        out[name] = array.astype(dtype, copy=False)
+    if not np.all(np.isfinite(out["features"])):
+        raise DataError(f"{where}: non-finite features")
+    return out
+
+
+def save_shard(path: Path, columns: dict[str, np.ndarray]) -> None:
+    """Write one shard atomically."""
+    columns = check_columns(columns, str(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp.npz", dir=path.parent)
+    os.close(fd)
+    try:
+        np.savez_compressed(tmp, schema=np.array(DATA_SCHEMA), **columns)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def load_shard(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            schema = str(data["schema"]) if "schema" in data.files else None
+            if schema != DATA_SCHEMA:
+                raise DataError(f"{path}: schema {schema!r}, expected {DATA_SCHEMA!r}")
+            columns = {name: data[name] for name in data.files if name != "schema"}
+    except DataError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zip/npz errors come in many types; all mean "bad file"
+        raise DataError(f"{path}: not a readable data shard ({type(exc).__name__}: {exc})") from None
+    return check_columns(columns, str(path))
+
+
+def shard_path(folder: Path, seed: int) -> Path:
+    return Path(folder) / f"field_{seed}.npz"
+
+
+def write_json(path: Path, payload: dict[str, Any]) -> None:
+    """Atomic JSON write (no NaN)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+def read_provenance(folder: Path) -> dict[str, Any] | None:
+    path = Path(folder) / PROVENANCE
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or data.get("schema") != DATA_SCHEMA:
+        raise DataError(f"{path}: not a {DATA_SCHEMA} provenance file")
+    return data
+
+
+@dataclass
+class Dataset:
+    """All rows of a data folder, columns concatenated over fields, with the provenance."""
+
+    columns: dict[str, np.ndarray]
+    provenance: dict[str, Any]
+
+    def __len__(self) -> int:
+        return len(self.columns["action"])
+
+    @property
+    def field_seeds(self) -> list[int]:
+        return sorted(int(s) for s in np.unique(self.columns["field_seed"]))
+
+    def improvement(self) -> np.ndarray:
+        """reward_after - node_reward per row."""
+        return self.columns["reward_after"] - self.columns["node_reward"]
+
+    def subset(self, mask: np.ndarray) -> "Dataset":
+        return Dataset({k: v[mask] for k, v in self.columns.items()}, self.provenance)
+
+
+def concatenate(parts: Iterable[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    parts = list(parts)
+    if not parts:
+        return make_columns(0)
+    return {name: np.concatenate([p[name] for p in parts]) for name in COLUMNS}
+
+
+def load_dataset(folder: str | Path) -> Dataset:
+    """Read a data folder (provenance + every shard it lists as done)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: no such data folder")
+    provenance = read_provenance(folder)
+    if provenance is None:
+        raise DataError(f"{folder}: no {PROVENANCE} (not a data folder from `snake collect`)")
+    done = [int(s) for s in provenance.get("fields_done", [])]
+    if not done:
+        raise DataError(f"{folder}: no field has been collected yet")
+    parts = []
+    for seed in done:
+        path = shard_path(folder, seed)
+        if not path.exists():
+            raise DataError(f"{folder}: provenance lists field {seed} but {path.name} is missing")
+        parts.append(load_shard(path))
+    return Dataset(concatenate(parts), provenance)
