@@ -1,1 +1,1 @@
-"""Planning for the snake: search, learning (features, SVMs) and the planner node."""
+"""The planner side of snake_atomic: search over simulator clones, rankers, learning, and the planner node."""

@@ -1,0 +1,29 @@
+# Search settings of `snake plan` and the planner node, as data (snake_planner_node/search/).
+schema: snake_atomic/planner@1
+search:
+  search: tiered        # exhaustive | greedy | tiered | beam | gait
+  depth: 6              # actions in the plan (d)
+  tier: 3               # d_tier of tiered and beam search; d must be a multiple of it
+  beam: 5               # n_reduced of beam search: actions the ranker lets through at each expanded node
+  ranker: all           # all | random | oracle | svm
+  ranker_seed: 0        # seed of the random ranker
+  model: null           # SVM model file (ranker svm)
+  workers: 0            # worker processes; 0 = one per core
+  backend: local        # local (process pool) | ray
+  ray_address: null     # null: start a local Ray instance in-process
+  prune: true           # the pruning heuristics of the paper (section III-C); false gives the full trees
+  leaf_batch: 5         # depth-1 subtrees per work unit (greedy tiers): fewer, larger messages
+ray:
+  object_store_memory: 100000000   # bytes; the search moves only small messages
+  start_timeout_s: 60.0            # bound on starting / connecting to Ray and its actors
+  connect_probe_timeout_s: 3.0     # TCP probe of --ray-address before Ray is asked to connect
+# The open-loop baseline a user would pick instead: CMU's gait-equation sidewinding,
+# angle_n(t) = offset + A sin(wS n - direction * wT t + delta), pitch on even modules, yaw on odd ones,
+# with the published parameters (A 0.6 / 0.6, wS 0.5, wT 5, delta pi/4), streamed as joint targets.
+gait_baseline:
+  pitch: {amplitude: 0.6, offset: 0.0}
+  yaw: {amplitude: 0.6, offset: 0.0}
+  spatial_frequency: 0.5
+  temporal_frequency: 5.0
+  phase_offset: 0.7853981633974483
+  direction: -1         # the sign of the travelling wave that moves the snake toward +y (measured)

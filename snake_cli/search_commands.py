@@ -1,0 +1,116 @@
+"""`snake plan`: offline search over simulator clones (snake_planner_node.search)."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from .common import CommandError, emit_json, id_list, non_negative_int, positive_int
+
+SEARCH_CHOICES = ("exhaustive", "greedy", "tiered", "beam", "gait")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plan", help="search a sequence of atomic actions (exhaustive, greedy, tiered, beam) or run the gait baseline",
+                       description="Search over simulator clones. Defaults come from config/planner.yaml.")
+    p.add_argument("--search", choices=SEARCH_CHOICES, default=None, help="algorithm (default from planner.yaml)")
+    p.add_argument("--depth", type=positive_int, default=None, help="actions in the plan, d")
+    p.add_argument("--tier", type=positive_int, default=None, help="d_tier of tiered / beam search (d must be a multiple)")
+    p.add_argument("--beam", type=positive_int, default=None, help="n_reduced of beam search (1..number of actions)")
+    p.add_argument("--ranker", default=None, help="all | random | oracle | svm")
+    p.add_argument("--model", default=None, help="SVM model file (ranker svm)")
+    p.add_argument("--ranker-seed", type=non_negative_int, default=None, help="seed of the random ranker")
+    p.add_argument("--candidates", type=id_list, default=None, help="restrict the actions searched, e.g. 0,15,16")
+    p.add_argument("--terrain", default="flat", help="terrain name from config/terrains.yaml (default: flat)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="terrain seed (default: 0)")
+    p.add_argument("--config-dir", default=None, help="a folder with robot/terrains/atomic_actions/physics/reward YAML")
+    p.add_argument("--planner-config", default=None, help="a planner.yaml to use instead of the package's")
+    p.add_argument("--workers", type=non_negative_int, default=None, help="worker processes (0 = one per core)")
+    p.add_argument("--backend", choices=("local", "ray"), default=None, help="local process pool or Ray")
+    p.add_argument("--ray-address", default=None, help="HOST:PORT of a Ray cluster (default: a local instance)")
+    p.add_argument("--no-prune", action="store_true", help="no pruning: evaluations are the paper's tree sizes")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--out", default=None, help="also write the JSON result to this file (atomically)")
+    p.set_defaults(run=run_plan)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Temp file in the same folder, then rename: a reader never sees half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    from snake_sim_node.config import ConfigError
+    from snake_sim_node.spec import WorldSpec
+    from snake_planner_node.rankers import RankerError, make_ranker
+    from snake_planner_node.search import Planner, SearchError, SearchSettings
+
+    out = Path(args.out) if args.out else None
+    if out is not None and out.is_dir():
+        raise CommandError(f"--out {out} is a folder")
+    try:
+        spec = WorldSpec.load(args.terrain, args.seed, args.config_dir)
+        settings = SearchSettings.from_config(
+            args.planner_config, search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
+            ranker=args.ranker, model=args.model, ranker_seed=args.ranker_seed, workers=args.workers,
+            backend=args.backend, ray_address=args.ray_address, prune=False if args.no_prune else None,
+            candidates=args.candidates)
+        resolved = settings.resolved(len(spec.actions))
+        if resolved.search != "gait":
+            make_ranker(resolved.ranker, resolved.model, resolved.ranker_seed)   # a bad model fails before any worker starts
+    except (ConfigError, SearchError, RankerError, TypeError) as exc:
+        raise CommandError(str(exc)) from None
+
+    bar: Any = None
+    if not args.json and sys.stderr.isatty():
+        from tqdm import tqdm
+        bar = tqdm(total=1000, desc=resolved.search, file=sys.stderr, leave=False, dynamic_ncols=True)
+
+    def show(fraction: float, tier: int, evaluations: int) -> None:
+        if bar is not None:
+            bar.n = int(fraction * 1000)
+            bar.set_postfix(tier=tier + 1, evaluations=evaluations, refresh=False)
+            bar.refresh()
+
+    try:
+        if resolved.search == "gait":
+            from snake_planner_node.search.gait import run_gait
+            result = run_gait(spec, resolved, show)
+        else:
+            with Planner.for_settings(resolved) as planner:
+                result = planner.plan(spec, resolved, show)
+    except SearchError as exc:
+        raise CommandError(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    payload = {**result.to_dict(), "terrain": args.terrain, "seed": args.seed}
+    if out is not None:
+        _write_atomic(out, json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    if args.json:
+        emit_json(payload)
+        return 0
+    print(f"{resolved.search} search, depth {resolved.depth}, terrain {args.terrain} (seed {args.seed}), "
+          f"{result.workers} worker(s) on {resolved.backend}")
+    print(f"actions {','.join(map(str, result.actions)) or '(gait baseline)'}")
+    if result.steps:
+        last = result.steps[-1]
+        print(f"y_min {last['y_min']:+.4f} m   c_pairwise {last['c_pairwise']:.3f} rad   reward {last['reward']:+.5f}")
+    pruned = ", ".join(f"{k} {v}" for k, v in result.pruned.items() if v) or "none"
+    print(f"evaluations {result.evaluations} (pruned: {pruned}), sim time {result.sim_time_s:.1f} s, "
+          f"wall time {result.wall_time_s:.2f} s")
+    if result.stopped:
+        print(f"stopped early: {result.stopped}")
+    return 0

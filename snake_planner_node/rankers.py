@@ -1,0 +1,110 @@
+"""Rankers: order the candidate actions of a search node, best first (beam search keeps the top K).
+
+A ranker is a small picklable object sent to every search worker. Rankings are a pure function of the
+world's state (and the ranker's parameters), never of call order, so that a search gives the same answer
+on any number of workers. Ties are broken by action id, lower first."""
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol, Sequence, runtime_checkable
+
+import numpy as np
+
+if TYPE_CHECKING:  # the world is only passed in; rankers never build one
+    from snake_sim_node.world import World
+
+RANKER_NAMES = ("all", "random", "oracle", "svm")
+
+
+class RankerError(ValueError):
+    """An unknown ranker, or a ranker that cannot be built (missing model file)."""
+
+
+@runtime_checkable
+class Ranker(Protocol):
+    """Candidate ids best first (ties by id). `evaluations`, if present, counts the ranker's own simulations."""
+
+    name: str
+
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+        ...
+
+
+class AllRanker:
+    """No ranker: every candidate, in id order."""
+
+    name = "all"
+
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+        return sorted(int(c) for c in candidates)
+
+
+class RandomRanker:
+    """A seeded random order; the permutation is drawn from (seed, state, previous action), so it does not
+    depend on which worker asks or in which order."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0):
+        self.seed = int(seed)
+
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+        digest = hashlib.sha256()
+        digest.update(self.seed.to_bytes(8, "little", signed=True))
+        digest.update((-1 if previous_action is None else int(previous_action)).to_bytes(8, "little", signed=True))
+        digest.update(np.ascontiguousarray(world.joint_angles(), dtype=np.float64).tobytes())
+        digest.update(np.ascontiguousarray(world.body_positions(), dtype=np.float64).tobytes())
+        rng = np.random.default_rng(int.from_bytes(digest.digest()[:8], "little"))
+        ordered = sorted(int(c) for c in candidates)
+        return [ordered[i] for i in rng.permutation(len(ordered))]
+
+
+class OracleRanker:
+    """For analysis: simulate each candidate from the current state (save/restore) and rank by the true
+    reward after it. Its simulations are counted in `evaluations` (reported as ranker_evaluations)."""
+
+    name = "oracle"
+
+    def __init__(self) -> None:
+        self.evaluations = 0
+
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+        saved = world.save()
+        try:
+            scored = []
+            for c in sorted(int(c) for c in candidates):
+                world.restore(saved)
+                scored.append((-world.run_action(c).reward, c))
+                self.evaluations += 1
+            world.restore(saved)
+        finally:
+            saved.release()
+        return [c for _, c in sorted(scored)]
+
+
+def make_ranker(name: str, model_path: str | Path | None = None, seed: int = 0) -> Ranker:
+    """A ranker by name: all, random (seeded), oracle, svm (needs a model file; imported lazily)."""
+    if name == "all":
+        return AllRanker()
+    if name == "random":
+        return RandomRanker(seed)
+    if name == "oracle":
+        return OracleRanker()
+    if name == "svm":
+        if model_path is None:
+            raise RankerError("ranker 'svm' needs a model file (--model PATH)")
+        path = Path(model_path)
+        if not path.is_file():
+            raise RankerError(f"SVM model file {str(path)!r} does not exist")
+        try:
+            from .svm_ranker import SvmRanker
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__package__}.svm_ranker":
+                raise
+            raise RankerError("the svm ranker is not available (snake_planner_node/svm_ranker.py is missing)") from None
+        try:
+            return SvmRanker.from_file(path)
+        except (OSError, ValueError, KeyError) as exc:
+            raise RankerError(f"cannot load SVM model {str(path)!r}: {exc}") from None
+    raise RankerError(f"unknown ranker {name!r}: choose one of {', '.join(RANKER_NAMES)}")
