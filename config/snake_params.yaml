@@ -1,0 +1,33 @@
+# Parameters of every snake_atomic node, in the ros__parameters format (`--ros-args --params-file`).
+# `snake <node>` and `snake launch` read this file unless --params FILE is given; `--ros-args -p k:=v`
+# overrides single values. Every parameter is declared with a descriptor (range, read-only) in its node.
+/snake/sim_node:
+  ros__parameters:
+    terrain: flat            # a name of config/terrains.yaml
+    seed: 0                  # terrain seed
+    config_dir: ""           # "" = the package's config/ folder
+    real_time_factor: 1.0    # 1.0 paced to real time, 2.0 twice as fast, 0.0 as fast as possible
+    joint_state_rate: 60.0   # Hz of sim time (the control rate: the executor streams one point per state)
+    body_pose_rate: 60.0     # Hz of sim time
+    marker_rate: 10.0        # Hz of sim time, snake body markers (the terrain is published once, latched)
+/snake/executor_node:
+  ros__parameters:
+    use_sim_time: true       # follow the simulator's /clock
+    config_dir: ""
+    mode: stream             # stream: one JointTrajectory point per control tick; trajectory: one whole action
+    queue_size: 32           # ids waiting; more are dropped (action_status "dropped")
+    joint_state_timeout: 1.0 # s of wall time without joint_states: stop, hold, say so
+/snake/planner_node:
+  ros__parameters:
+    use_sim_time: true
+    algorithm: beam          # greedy | tiered | beam | exhaustive | gait (snake_planner_node.search)
+    depth: 6                 # actions per plan
+    tier: 3                  # tier depth of tiered search (and replanning period in receding-horizon mode)
+    beam: 5                  # actions kept per node by the ranker (beam search)
+    ranker: svm              # svm | all
+    model: ""                # "" = the shipped models/default.npz
+    workers: 1               # search worker processes (clones of the simulator)
+    backend: process         # process | ray | serial
+    receding_horizon: false  # replan from a fresh snapshot after every tier
+    snapshot_timeout: 10.0   # s to wait for sim/snapshot
+    action_timeout: 30.0     # s of wall time to wait for an action's `done`

@@ -1,0 +1,150 @@
+"""`snake sim_node | executor_node | planner_node` (the ROS 2 nodes, same code as `ros2 run snake_atomic
+<node>`) and `snake launch` (the whole graph as separate processes with one parameter file)."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from .common import CommandError
+
+NODES = {
+    "sim_node": ("snake_sim_node.sim_node", "the simulator: physics, /clock, joint states, body poses, markers, sim/snapshot"),
+    "executor_node": ("snake_sim_node.executor_node", "the action executor: atomic_action ids -> joint_commands, action_status"),
+    "planner_node": ("snake_planner_node.planner_node", "the planner: snapshot, search, plan, execute (planner/plan, planner/cancel)"),
+}
+# `snake launch` stops the graph in this order (the recorder last, so it records the end).
+LAUNCH_ORDER = ["sim_node", "executor_node", "planner_node"]
+
+
+def default_params() -> str:
+    from snake_sim_node.config import data_path
+
+    return str(data_path("config", "snake_params.yaml"))
+
+
+def ros_argv(node: str, params: str | None, ros_args: list[str]) -> list[str]:
+    """rclpy's argv: the parameter file first, so that the user's --ros-args override it."""
+    params = params or default_params()
+    if not Path(params).is_file():
+        raise CommandError(f"no such parameter file: {params}")
+    rest = [a for a in ros_args if a != "--ros-args"]
+    return [node, "--ros-args", "--params-file", params, *rest]
+
+
+def _add_ros_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", metavar="FILE", default=None,
+                   help="ROS 2 parameter file (ros__parameters format; default: the package's config/snake_params.yaml)")
+    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
+                   help="everything after it goes to ROS (e.g. --ros-args -p real_time_factor:=0.0 -r __ns:=/snake2)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    for name, (module, help_text) in NODES.items():
+        p = sub.add_parser(name, help=help_text, description=f"{help_text}. The same node as `ros2 run snake_atomic {name}`.")
+        _add_ros_options(p)
+        p.set_defaults(run=lambda args, module=module, name=name: _run_node(module, name, args))
+
+    p = sub.add_parser("launch", help="start the whole graph (sim, executor, planner, recorder) as processes; Ctrl-C stops all",
+                       description="Start sim_node, executor_node, planner_node (and recorder_node unless --no-record) as "
+                                   "separate processes with one parameter file; Ctrl-C stops them all cleanly.")
+    _add_ros_options(p)
+    p.add_argument("--bag", metavar="DIR", default=None, help="bag folder of the recorder (default: a new folder under runs/)")
+    p.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    p.add_argument("--nodes", default=",".join(LAUNCH_ORDER),
+                   help=f"comma-separated nodes to start (default: {','.join(LAUNCH_ORDER)})")
+    p.add_argument("--stop-timeout", type=float, default=10.0, help="seconds to wait after Ctrl-C before killing (default 10)")
+    p.set_defaults(run=run_launch)
+
+
+def _run_node(module: str, name: str, args: argparse.Namespace) -> int:
+    argv = ros_argv(name, args.params, args.ros_args)
+    return int(importlib.import_module(module).main(argv) or 0)
+
+
+# --- snake launch ---------------------------------------------------------------------------------------
+def recorder_available() -> bool:
+    """True when `snake recorder_node` exists (the bag module is installed)."""
+    from .main import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    return "recorder_node" in sub.choices
+
+
+def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
+    """(name, argv) of every process `snake launch` starts, in start order."""
+    params = args.params or default_params()
+    if not Path(params).is_file():
+        raise CommandError(f"no such parameter file: {params}")
+    wanted = [n.strip() for n in args.nodes.split(",") if n.strip()]
+    unknown = [n for n in wanted if n not in NODES]
+    if unknown:
+        raise CommandError(f"unknown node(s) {unknown}: choose from {', '.join(NODES)}")
+    base = [sys.executable, "-m", "snake_cli.main"]
+    extra = ["--ros-args", *args.ros_args] if args.ros_args else []
+    commands = []
+    if not args.no_record:
+        if not recorder_available():
+            raise CommandError("the recorder (snake recorder_node) is not installed; use --no-record")
+        bag = args.bag or str(Path("runs") / datetime.now(timezone.utc).strftime("launch_%Y%m%d_%H%M%S"))
+        commands.append(("recorder_node", base + ["recorder_node", "--bag", bag, "--params", params, *extra]))
+    commands += [(n, base + [n, "--params", params, *extra]) for n in wanted]
+    return commands
+
+
+def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float) -> dict[str, int]:
+    """SIGINT each process by pid (planner first, recorder last), wait, then SIGKILL; their exit codes."""
+    for _, proc in reversed(procs):
+        if proc.poll() is None:
+            try:
+                os.kill(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + timeout
+    codes = {}
+    for name, proc in procs:
+        try:
+            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            sys.stderr.write(f"snake launch: {name} (pid {proc.pid}) did not stop in {timeout:g} s: killing it\n")
+            proc.kill()
+            proc.wait(timeout=5)
+        codes[name] = proc.returncode
+    return codes
+
+
+def run_launch(args: argparse.Namespace) -> int:
+    commands = launch_commands(args)
+    procs: list[tuple[str, subprocess.Popen]] = []
+    interrupted = False
+
+    def on_signal(signum: int, frame: object) -> None:
+        nonlocal interrupted
+        interrupted = True
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        for name, argv in commands:
+            # Own process group: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
+            procs.append((name, subprocess.Popen(argv, start_new_session=True)))
+            sys.stderr.write(f"snake launch: started {name} (pid {procs[-1][1].pid})\n")
+        failed = None
+        while not interrupted and failed is None:
+            time.sleep(0.1)
+            failed = next((n for n, p in procs if p.poll() is not None), None)
+        if failed:
+            code = dict(procs)[failed].returncode
+            sys.stderr.write(f"snake launch: {failed} exited with code {code}: stopping the graph\n")
+    finally:
+        codes = stop_processes(procs, args.stop_timeout)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT)}
+    sys.stderr.write("snake launch: stopped " + ", ".join(f"{n} ({c})" for n, c in codes.items()) + "\n")
+    return 0 if interrupted and not bad else 1

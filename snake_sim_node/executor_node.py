@@ -1,0 +1,129 @@
+"""executor_node: atomic-action ids in (`atomic_action`), joint commands out (`joint_commands`), with every
+id's fate on `action_status`. A thin shell over snake_sim_node.executor.ActionExecutor; it knows nothing of
+PyBullet: pointed at a robot's command topic (remap joint_commands) it is the robot's driver-side half.
+
+Its time is the clock of the joint states it receives (sim time under use_sim_time); a wall-clock watchdog
+stops and holds when they stop arriving."""
+from __future__ import annotations
+
+import time
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import Int32, String
+from std_srvs.srv import Trigger
+
+import snake_msgs_json
+
+from . import ros_interface as ri
+from .actions import ActionSet
+from .config import ConfigError
+from .executor import MODES, ActionExecutor, Command
+from .physics import PhysicsSettings
+from .robot import RobotModel
+
+
+class ExecutorNode(Node):
+    """The action executor as a ROS 2 node."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("executor_node", namespace=ri.NAMESPACE, **kwargs)
+        self.declare_parameter("config_dir", "", ParameterDescriptor(
+            description="folder with robot/atomic_actions/physics YAML ('' = the package's)", read_only=True))
+        self.declare_parameter("mode", "stream", ParameterDescriptor(
+            description=f"one of {MODES}: one point per control tick, or one whole trajectory per action", read_only=True))
+        self.declare_parameter("queue_size", 32, ParameterDescriptor(
+            description="ids that may wait; more are dropped", read_only=True,
+            integer_range=[IntegerRange(from_value=1, to_value=10000)]))
+        self.declare_parameter("joint_state_timeout", 1.0, ParameterDescriptor(
+            description="wall seconds without joint_states before stopping and holding", read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=3600.0)]))
+        p = self.get_parameter
+        config_dir = p("config_dir").value or None
+        mode = p("mode").value
+        if mode not in MODES:
+            raise ConfigError(f"parameter mode must be one of {MODES}, got {mode!r}")
+        path = (lambda name: f"{config_dir}/{name}") if config_dir else (lambda name: None)
+        robot = RobotModel.load(path("robot.yaml"))
+        self.core = ActionExecutor(robot, ActionSet.load(path("atomic_actions.yaml"), robot.pair_count),
+                                   PhysicsSettings.load(path("physics.yaml")).control_rate,
+                                   queue_size=p("queue_size").value, mode=mode)
+        self.names = robot.joint_names
+        self.timeout = float(p("joint_state_timeout").value)
+        self.angles = None
+        self.last_state_wall: float | None = None
+
+        self.command_pub = self.create_publisher(ri.JointTrajectory, "joint_commands", ri.QOS["joint_commands"])
+        self.status_pub = self.create_publisher(String, "action_status", ri.QOS["action_status"])
+        self.create_subscription(Int32, "atomic_action", self.on_action, ri.QOS["atomic_action"])
+        self.create_subscription(ri.JointState, "joint_states", self.on_state, ri.QOS["joint_states"])
+        self.create_service(Trigger, "executor/stop", self.on_stop)
+        # Wall clock on purpose: when the simulator dies, its /clock stops too.
+        self.create_timer(min(0.1, self.timeout / 2), self.watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"{mode} mode, queue of {self.core.queue_size}, {len(self.core.actions)} actions")
+
+    def stamp(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def publish_events(self, events: list[dict]) -> None:
+        for event in events:
+            self.status_pub.publish(String(data=snake_msgs_json.encode(event, "action_status")))
+            if event["event"] in ("rejected", "dropped", "halted"):
+                self.get_logger().warning(f"{event['event']} {event['id']}: {event['reason']}")
+
+    def send(self, command: Command | None) -> None:
+        if command is not None:
+            self.command_pub.publish(ri.joint_trajectory(self.names, command.positions, command.times, command.start))
+
+    # --- callbacks ----------------------------------------------------------------------------------
+    def on_action(self, msg: Int32) -> None:
+        self.publish_events(self.core.submit(int(msg.data), self.stamp()))
+
+    def on_state(self, msg: ri.JointState) -> None:
+        angles = ri.joint_state_positions(msg, self.names)
+        if angles is None:
+            self.get_logger().warning("joint_states ignored: a joint is missing or not finite", throttle_duration_sec=5.0)
+            return
+        self.angles = angles
+        self.last_state_wall = time.monotonic()
+        command, events = self.core.on_state(angles, ri.from_time(msg.header.stamp))
+        self.publish_events(events)
+        self.send(command)
+
+    def on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        events = self.core.stop(self.stamp(), "stopped on executor/stop")
+        self.send(self.core.hold(self.angles))
+        self.publish_events(events)
+        response.success, response.message = True, f"stopped: {len(events)} action(s) dropped, holding position"
+        return response
+
+    def watchdog(self) -> None:
+        if self.last_state_wall is None or self.core.halted:
+            return
+        silence = time.monotonic() - self.last_state_wall
+        if silence > self.timeout:
+            events = self.core.lost_states(self.stamp(), silence)
+            self.send(self.core.hold(self.angles))
+            self.publish_events(events)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = ExecutorNode()
+    except ConfigError as exc:
+        import sys
+        sys.stderr.write(f"executor_node: error: {exc}\n")
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

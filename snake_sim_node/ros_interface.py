@@ -1,0 +1,177 @@
+"""What the nodes share about ROS: topic names, the QoS of every topic (chosen on purpose, one place), and
+message <-> numpy conversions. Imported by nodes only; the core never imports rclpy.
+
+| topic | type | QoS | why |
+|---|---|---|---|
+| `/clock` | rosgraph_msgs/Clock | best effort, keep last 1 | what rclpy's time source subscribes with; only the newest time matters |
+| `joint_states` | sensor_msgs/JointState | reliable, keep last 10, volatile | the ROS convention; the executor expands from them |
+| `body_poses` | geometry_msgs/PoseArray | reliable, keep last 10 | same stream as joint states, recorded |
+| `markers` (bodies) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | a late viewer sees the snake at once |
+| `markers` (terrain) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | published once: latched |
+| `robot_description` | std_msgs/String | reliable, keep last 1, transient local | the ROS convention (robot_state_publisher) |
+| `joint_commands` | trajectory_msgs/JointTrajectory | reliable, keep last 10 | no set-point may be lost silently |
+| `atomic_action` | std_msgs/Int32 | reliable, keep last 100 | a burst of ids is queued by the executor, not lost in DDS |
+| `action_status` | std_msgs/String | reliable, keep last 100 | every event counts (the planner waits for `done`) |
+| `plan` | std_msgs/String | reliable, keep last 1, transient local | a late subscriber gets the current plan |
+| `planner_status` | std_msgs/String | reliable, keep last 10 | progress |
+| `/diagnostics` | diagnostic_msgs/DiagnosticArray | reliable, keep last 10 | physics blow-ups and resets |
+"""
+from __future__ import annotations
+
+import array
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Pose, PoseArray
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+NAMESPACE = "snake"
+FRAME = "world"
+
+
+def _qos(depth: int, latched: bool = False, reliable: bool = True) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+QOS = {
+    "/clock": _qos(1, reliable=False),
+    "joint_states": _qos(10),
+    "body_poses": _qos(10),
+    "markers": _qos(1, latched=True),
+    "robot_description": _qos(1, latched=True),
+    "joint_commands": _qos(10),
+    "atomic_action": _qos(100),
+    "action_status": _qos(100),
+    "plan": _qos(1, latched=True),
+    "planner_status": _qos(10),
+    "/diagnostics": _qos(10),
+}
+
+
+# --- time -----------------------------------------------------------------------------------------------
+def to_time(seconds: float) -> Time:
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_time(stamp: Time | Duration) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def to_duration(seconds: float) -> Duration:
+    ns = int(round(seconds * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+# --- joint states and commands --------------------------------------------------------------------------
+def joint_state(names: list[str], positions: np.ndarray, velocities: np.ndarray, stamp: float) -> JointState:
+    msg = JointState()
+    msg.header.stamp = to_time(stamp)
+    msg.name = names
+    msg.position = array.array("d", np.asarray(positions, dtype=float).tobytes())
+    msg.velocity = array.array("d", np.asarray(velocities, dtype=float).tobytes())
+    return msg
+
+
+def joint_state_positions(msg: JointState, names: list[str]) -> np.ndarray | None:
+    """The positions of `names` from a JointState (any order), or None when one is missing or non-finite."""
+    index = {n: i for i, n in enumerate(msg.name)}
+    if len(msg.position) != len(msg.name) or any(n not in index for n in names):
+        return None
+    q = np.array([msg.position[index[n]] for n in names], dtype=float)
+    return q if np.all(np.isfinite(q)) else None
+
+
+def joint_trajectory(names: list[str], positions: np.ndarray, times: np.ndarray, start: float | None) -> JointTrajectory:
+    """A JointTrajectory; start None leaves the stamp zero (JTC: start now)."""
+    msg = JointTrajectory()
+    if start is not None:
+        msg.header.stamp = to_time(start)
+    msg.joint_names = names
+    points = []
+    for row, t in zip(np.asarray(positions, dtype=float), times):
+        point = JointTrajectoryPoint()
+        point.positions = array.array("d", row.tobytes())
+        point.time_from_start = to_duration(float(t))
+        points.append(point)
+    msg.points = points
+    return msg
+
+
+def trajectory_fields(msg: JointTrajectory) -> tuple[list[str], list[float], list[list[float]], list[list[float]], float | None]:
+    """(joint names, times, positions, velocities, start stamp or None for zero) of a JointTrajectory."""
+    stamp = msg.header.stamp
+    start = None if stamp.sec == 0 and stamp.nanosec == 0 else from_time(stamp)
+    return (list(msg.joint_names), [from_time(p.time_from_start) for p in msg.points],
+            [list(p.positions) for p in msg.points], [list(p.velocities) for p in msg.points], start)
+
+
+# --- poses and markers ----------------------------------------------------------------------------------
+def pose_array(positions: np.ndarray, quats: np.ndarray, stamp: float) -> PoseArray:
+    msg = PoseArray()
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = FRAME
+    poses = []
+    for p, q in zip(positions.tolist(), quats.tolist()):
+        pose = Pose()
+        pose.position.x, pose.position.y, pose.position.z = p
+        pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+        poses.append(pose)
+    msg.poses = poses
+    return msg
+
+
+def pose_array_positions(msg: PoseArray) -> np.ndarray:
+    return np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=float)
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of x, y, z, w quaternions (row-wise)."""
+    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
+    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+# A body's capsule lies along its local x; a Marker cylinder along its z: rotate +90 deg about y.
+_X_TO_Z = np.array([0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)])
+
+
+def _marker(ns: int | str, mid: int, kind: int, stamp: float, position, orientation, scale, rgba) -> Marker:
+    m = Marker()
+    m.header.stamp = to_time(stamp)
+    m.header.frame_id = FRAME
+    m.ns, m.id, m.type, m.action = str(ns), mid, kind, Marker.ADD
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in position)
+    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = (float(v) for v in orientation)
+    m.scale.x, m.scale.y, m.scale.z = (float(v) for v in scale)
+    m.color.r, m.color.g, m.color.b, m.color.a = rgba
+    m.frame_locked = False
+    return m
+
+
+def body_markers(positions: np.ndarray, quats: np.ndarray, length: float, radius: float, stamp: float) -> MarkerArray:
+    """One cylinder per body (the head red), namespace 'bodies'."""
+    orientations = quat_multiply(quats, _X_TO_Z)
+    markers = [_marker("bodies", i, Marker.CYLINDER, stamp, p, q, (2 * radius, 2 * radius, length),
+                       (0.9, 0.2, 0.1, 1.0) if i == 0 else (0.2, 0.6, 0.2, 1.0))
+               for i, (p, q) in enumerate(zip(positions, orientations))]
+    return MarkerArray(markers=markers)
+
+
+def terrain_markers(terrain, stamp: float) -> MarkerArray:
+    """The ground and every rock as boxes, namespace 'terrain' (published once, latched)."""
+    markers = [_marker("terrain", 0, Marker.CUBE, stamp, (0.0, 1.0, -0.005), (0, 0, 0, 1), (4.0, 6.0, 0.01),
+                       (0.55, 0.5, 0.45, 1.0))]
+    for i, rock in enumerate(terrain.rocks, start=1):
+        half = rock.yaw / 2
+        markers.append(_marker("terrain", i, Marker.CUBE, stamp, (rock.x, rock.y, rock.height / 2),
+                               (0.0, 0.0, math.sin(half), math.cos(half)), (rock.size_x, rock.size_y, rock.height),
+                               (0.45, 0.42, 0.4, 1.0)))
+    return MarkerArray(markers=markers)

@@ -1,0 +1,219 @@
+"""sim_node: the PyBullet world (snake_sim_node.world) stepped at the control rate, paced to real time or
+free-running; owns /clock; publishes joint states, body poses, markers and the robot description; follows
+joint_commands like ros2_control's joint_trajectory_controller; serves the simulator-clone snapshot.
+
+Topics, services and QoS: snake_sim_node/ros_interface.py and docs/ros_graph.md."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from . import ros_interface as ri
+from .clone import snapshot
+from .config import ConfigError
+from .limits import make_feasible
+from .spec import WorldSpec
+from .trajectory import TrajectoryError, TrajectoryFollower, validate
+from .world import PhysicsBlowup, World
+
+
+def _float_param(description: str, low: float, high: float, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description, read_only=read_only,
+                               floating_point_range=[FloatingPointRange(from_value=low, to_value=high)])
+
+
+class SimNode(Node):
+    """The simulator as a ROS 2 node."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("sim_node", namespace=ri.NAMESPACE, **kwargs)
+        self.declare_parameter("terrain", "flat", ParameterDescriptor(
+            description="terrain name from config/terrains.yaml", read_only=True))
+        self.declare_parameter("seed", 0, ParameterDescriptor(
+            description="terrain seed", read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1)]))
+        self.declare_parameter("config_dir", "", ParameterDescriptor(
+            description="folder with robot/terrains/atomic_actions/physics/reward YAML ('' = the package's)", read_only=True))
+        self.declare_parameter("real_time_factor", 1.0, _float_param(
+            "sim seconds per wall second: 1.0 paced to real time, 0 = as fast as possible", 0.0, 1000.0, read_only=True))
+        self.declare_parameter("joint_state_rate", 60.0, _float_param("joint_states rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
+        self.declare_parameter("body_pose_rate", 60.0, _float_param("body_poses rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
+        self.declare_parameter("marker_rate", 10.0, _float_param("snake body markers rate, Hz of sim time (0 = none)", 0.0, 10000.0, True))
+        p = self.get_parameter
+        terrain, seed = p("terrain").value, p("seed").value
+        self.spec = WorldSpec.load(terrain, seed, p("config_dir").value or None)   # ConfigError: reported by main()
+        self.world = World(self.spec)
+        self.robot = self.spec.robot
+        self.names = self.robot.joint_names
+        self.control_rate = self.spec.physics.control_rate
+        self.dt = 1.0 / self.control_rate
+        self.rtf = float(p("real_time_factor").value)
+
+        def every(rate: float) -> int:   # publish every n ticks (0 = never)
+            return 0 if rate <= 0 else max(1, int(round(self.control_rate / rate)))
+        self.js_every, self.pose_every = every(p("joint_state_rate").value), every(p("body_pose_rate").value)
+        self.marker_every = every(p("marker_rate").value)
+        self.follower = TrajectoryFollower(self.robot.joint_count)
+        self.clock_base = 0.0        # /clock never goes back: episode time plus the time of earlier episodes
+        self.ticks = 0
+        self.resetting = False
+        self.blowups = 0
+
+        self.clock_pub = self.create_publisher(Clock, "/clock", ri.QOS["/clock"])
+        self.js_pub = self.create_publisher(ri.JointState, "joint_states", ri.QOS["joint_states"])
+        self.pose_pub = self.create_publisher(ri.PoseArray, "body_poses", ri.QOS["body_poses"])
+        self.marker_pub = self.create_publisher(ri.MarkerArray, "markers", ri.QOS["markers"])
+        self.terrain_pub = self.create_publisher(ri.MarkerArray, "markers", ri.QOS["markers"])
+        self.description_pub = self.create_publisher(String, "robot_description", ri.QOS["robot_description"])
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", ri.QOS["/diagnostics"])
+        self.create_subscription(JointTrajectory, "joint_commands", self.on_command, ri.QOS["joint_commands"])
+        self.create_service(Trigger, "sim/snapshot", self.on_snapshot)
+        self.create_service(Trigger, "sim/reset", self.on_reset)
+
+        self.description_pub.publish(String(data=self.robot.to_urdf()))
+        self.terrain_pub.publish(ri.terrain_markers(self.spec.terrain, 0.0))
+        self.publish_state(force=True)
+        self.get_logger().info(f"terrain {terrain} (seed {seed}), {self.control_rate:g} Hz control, "
+                               f"real_time_factor {self.rtf:g}")
+
+    # --- time ---------------------------------------------------------------------------------------
+    @property
+    def now(self) -> float:
+        """Clock time (s) of the current state."""
+        return self.clock_base + self.world.sim_time
+
+    # --- callbacks ----------------------------------------------------------------------------------
+    def on_command(self, msg: JointTrajectory) -> None:
+        names, times, positions, velocities, start = ri.trajectory_fields(msg)
+        try:
+            trajectory = validate(names, times, positions, velocities, self.robot, start)
+        except TrajectoryError as exc:
+            self.get_logger().warning(f"joint_commands rejected, keeping the previous command: {exc}")
+            return
+        self.follower.replace(trajectory, self.world.targets, self.now)
+
+    def on_snapshot(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.resetting:
+            response.success, response.message = False, "the simulator is resetting; ask again"
+            return response
+        try:
+            response.message = json.dumps(snapshot(self.world), allow_nan=False)
+            response.success = True
+        except (ValueError, OSError) as exc:   # a non-finite state cannot be a snapshot
+            response.success, response.message = False, f"snapshot failed: {exc}"
+        return response
+
+    def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.reset("requested on sim/reset")
+        response.success, response.message = True, f"reset to the episode start at clock {self.now:.3f} s"
+        return response
+
+    def reset(self, why: str) -> None:
+        self.resetting = True
+        try:
+            self.clock_base += self.world.sim_time
+            self.follower.cancel()
+            self.world.reset()
+            self.publish_state(force=True)
+        finally:
+            self.resetting = False
+        self.get_logger().info(f"reset ({why})")
+
+    # --- stepping -----------------------------------------------------------------------------------
+    def tick(self) -> None:
+        """One control tick: the command for the tick's end time, the physics, health, then publish."""
+        end = self.now + self.dt
+        targets = make_feasible(self.follower.targets(self.world.targets, end), self.robot)   # the final guard
+        self.world.tick(targets)
+        self.ticks += 1
+        try:
+            self.world.check_health()
+        except PhysicsBlowup as exc:
+            self.on_blowup(str(exc))
+            return
+        self.publish_state()
+
+    def on_blowup(self, reason: str) -> None:
+        self.blowups += 1
+        self.get_logger().error(f"physics blow-up ({reason}): resetting the world")
+        diag = DiagnosticArray()
+        diag.header.stamp = ri.to_time(self.now)
+        diag.status = [DiagnosticStatus(level=DiagnosticStatus.ERROR, name="snake/sim_node", message=f"physics blow-up: {reason}; world reset",
+                                        hardware_id="pybullet", values=[KeyValue(key="blowups", value=str(self.blowups))])]
+        self.diag_pub.publish(diag)
+        self.reset("physics blow-up")
+
+    def publish_state(self, force: bool = False) -> None:
+        stamp = self.now
+        self.clock_pub.publish(Clock(clock=ri.to_time(stamp)))
+        n = self.ticks
+        if force or (self.js_every and n % self.js_every == 0):
+            q, v = self.world.joint_angles(), self.world.joint_velocities()
+            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):   # never publish NaN
+                self.on_blowup("non-finite joint state")
+                return
+            self.js_pub.publish(ri.joint_state(self.names, q, v, stamp))
+        want_pose = force or (self.pose_every and n % self.pose_every == 0)
+        want_markers = force or (self.marker_every and n % self.marker_every == 0)
+        if want_pose or want_markers:
+            positions, quats = self.world.body_poses()   # finite: check_health passed
+            if want_pose:
+                self.pose_pub.publish(ri.pose_array(positions, quats, stamp))
+            if want_markers:
+                self.marker_pub.publish(ri.body_markers(positions, quats, self.robot.body_length,
+                                                        self.robot.body_radius, stamp))
+
+    def run(self, executor: SingleThreadedExecutor) -> None:
+        """Step forever: paced (wait for the next tick's wall time while serving callbacks) or free-running
+        (serve pending callbacks without waiting between ticks)."""
+        period = self.dt / self.rtf if self.rtf > 0 else 0.0
+        next_tick = time.monotonic()
+        while rclpy.ok():
+            if period == 0.0:
+                executor.spin_once(timeout_sec=0.0)
+                self.tick()
+                continue
+            wait = next_tick - time.monotonic()
+            if wait > 0:
+                executor.spin_once(timeout_sec=wait)
+                continue
+            self.tick()
+            next_tick += period
+            if time.monotonic() - next_tick > 0.25:   # fell far behind (machine busy): do not burst to catch up
+                next_tick = time.monotonic()
+
+    def destroy_node(self) -> None:
+        self.world.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = SimNode()
+    except ConfigError as exc:
+        sys.stderr.write(f"sim_node: error: {exc}\n")
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown(timeout_sec=0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,96 @@
+"""A test-side ROS 2 participant: an rclpy node in its own context on the test's DDS domain, spun in a
+background thread, that records what it hears and calls services with a timeout."""
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+from collections import defaultdict
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+
+class Probe:
+    """Subscribe, publish and call services on a graph started by a test (env from the ros_env fixture)."""
+
+    def __init__(self, env: dict[str, str], name: str = "probe"):
+        # Discovery settings are read from the environment when the participant is created.
+        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION"):
+            os.environ[key] = env[key]
+        os.environ.pop("ROS_LOCALHOST_ONLY", None)
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]))
+        self.node = Node(name, namespace="snake", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.messages: dict[str, list[tuple[float, Any]]] = defaultdict(list)
+        self.lock = threading.Lock()
+        self._publishers: dict[str, Any] = {}
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:   # shutdown races at teardown
+                if not self.context.ok():
+                    return
+                raise
+
+    def subscribe(self, topic: str, msg_type: type, qos) -> None:
+        def record(msg: Any) -> None:
+            with self.lock:
+                self.messages[topic].append((time.monotonic(), msg))
+        self.node.create_subscription(msg_type, topic, record, qos)
+
+    def received(self, topic: str) -> list[Any]:
+        with self.lock:
+            return [m for _, m in self.messages[topic]]
+
+    def timed(self, topic: str) -> list[tuple[float, Any]]:
+        with self.lock:
+            return list(self.messages[topic])
+
+    def statuses(self) -> list[dict[str, Any]]:
+        return [json.loads(m.data) for m in self.received("action_status")]
+
+    def publish(self, topic: str, msg: Any, qos) -> None:
+        if topic not in self._publishers:
+            self._publishers[topic] = self.node.create_publisher(type(msg), topic, qos)
+        self._publishers[topic].publish(msg)
+
+    def wait_for_subscriber(self, topic: str, timeout: float = 20.0) -> None:
+        deadline = time.monotonic() + timeout
+        while self._publishers[topic].get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise AssertionError(f"no subscriber on {topic} after {timeout} s")
+            time.sleep(0.05)
+
+    def call(self, service: str, srv_type: type, timeout: float = 20.0, request: Any = None) -> Any:
+        client = self.node.create_client(srv_type, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise AssertionError(f"service {service} not available after {timeout} s")
+            future = client.call_async(request or srv_type.Request())
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"service {service} did not answer in {timeout} s")
+                time.sleep(0.01)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def close(self) -> None:
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self.context)
+            self._thread.join(timeout=5)
