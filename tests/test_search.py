@@ -1,0 +1,294 @@
+"""Search algorithms on a cheap fake world that counts every simulation: tree sizes of the paper's
+formulas, save/restore from the parent (no node simulated twice), ranker-reduced beams, pruning, ties,
+sample recording, cancellation and bad settings. The real simulator is in test_search_real.py."""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import threading
+
+import numpy as np
+import pytest
+
+from snake_sim_node.reward import Metrics
+from snake_planner_node.rankers import AllRanker, OracleRanker, RandomRanker, RankerError, make_ranker
+from snake_planner_node.search import Planner, SearchError, SearchSettings, tree_size
+
+
+def fake_reward(path: tuple[int, ...]) -> float:
+    """A deterministic, irregular reward of a whole action sequence."""
+    digest = hashlib.sha256(repr(path).encode()).digest()
+    return int.from_bytes(digest[:4], "little") / 2**32 - 0.5
+
+
+class _Saved:
+    def __init__(self, world: "FakeWorld", path: tuple[int, ...]):
+        self.world, self.path, self.released = world, path, False
+        world.live_saves += 1
+
+    def release(self) -> None:
+        if not self.released:
+            self.released = True
+            self.world.live_saves -= 1
+
+
+class FakeWorld:
+    """Just enough of World: the state is the action path; run_action records what was simulated."""
+
+    def __init__(self, log: list, reward=fake_reward, prune=None):
+        self.path: tuple[int, ...] = ()
+        self.log, self.reward_fn, self.prune_fn = log, reward, prune
+        self.sim_time, self.live_saves = 0.0, 0
+
+    def run_action(self, action: int) -> Metrics:
+        self.path += (int(action),)
+        self.sim_time += 0.5
+        self.log.append(self.path)
+        return self.metrics()
+
+    def metrics(self) -> Metrics:
+        r = self.reward_fn(self.path)
+        return Metrics(y_min=r, c_pairwise=float(len(self.path)), reward=r, mean_y=0.0)
+
+    def save(self) -> _Saved:
+        return _Saved(self, self.path)
+
+    def restore(self, saved: _Saved) -> None:
+        assert not saved.released, "restored a released state"
+        self.path = saved.path
+
+    def prune_reason(self, root_mean_y: float) -> str | None:
+        return self.prune_fn(self.path) if self.prune_fn else None
+
+    def check_health(self) -> None:
+        pass
+
+    def joint_angles(self) -> np.ndarray:
+        return np.array([float(sum(self.path)), float(len(self.path))])
+
+    def body_positions(self) -> np.ndarray:
+        return np.zeros((2, 3)) + len(self.path)
+
+    def close(self) -> None:
+        pass
+
+
+class FakeRoot:
+    """A world factory (a search root) with `n_actions`; keeps the log of every simulated path."""
+
+    def __init__(self, n_actions: int, **world_kwargs):
+        self.n_actions = n_actions
+        self.log: list[tuple[int, ...]] = []
+        self.world_kwargs = world_kwargs
+        self.worlds: list[FakeWorld] = []
+
+    def __call__(self) -> FakeWorld:
+        self.worlds.append(FakeWorld(self.log, **self.world_kwargs))
+        return self.worlds[-1]
+
+
+def run(root: FakeRoot, **overrides):
+    settings = SearchSettings(backend="inline", **overrides)
+    with Planner("inline") as planner:
+        return planner.plan(root, settings)
+
+
+def all_paths(n: int, depth: int) -> list[tuple[int, ...]]:
+    return [p for d in range(1, depth + 1) for p in itertools.product(range(n), repeat=d)]
+
+
+def test_exhaustive_simulates_every_node_exactly_once_from_its_parent():
+    root = FakeRoot(4)
+    result = run(root, search="exhaustive", depth=3, prune=False)
+    assert result.evaluations == 4 + 4**2 + 4**3 == tree_size(4, 3, 3)
+    assert sorted(root.log) == sorted(all_paths(4, 3))       # each node once: nothing replayed from the root
+    assert result.replay_evaluations == 0
+    best = max((p for p in all_paths(4, 3) if len(p) == 3), key=lambda p: (fake_reward(p), [-a for a in p]))
+    assert result.actions == list(best)
+    assert [s["reward"] for s in result.steps] == [fake_reward(best[:i]) for i in (1, 2, 3)]
+    assert result.sim_time_s == pytest.approx(0.5 * result.evaluations)
+    assert root.worlds[0].live_saves == 1                     # only the worker's root state stays saved
+
+
+def test_greedy_is_n_times_d_and_takes_the_best_action_each_step():
+    root = FakeRoot(5)
+    result = run(root, search="greedy", depth=4, prune=False)
+    assert result.evaluations == 5 * 4 == tree_size(5, 4, 1)
+    prefix: tuple[int, ...] = ()
+    for _ in range(4):
+        prefix += (max(range(5), key=lambda a: (fake_reward(prefix + (a,)), -a)),)
+    assert result.actions == list(prefix)
+    assert result.replay_evaluations == 3                     # one new action per tier, in the one worker
+
+
+def test_tiered_is_tiers_times_the_subtree_and_continues_from_the_best():
+    root = FakeRoot(4)
+    result = run(root, search="tiered", depth=6, tier=2, prune=False)
+    assert result.evaluations == 3 * (4 + 16) == tree_size(4, 6, 2)
+    prefix: tuple[int, ...] = ()
+    for _ in range(3):
+        leaves = [prefix + p for p in itertools.product(range(4), repeat=2)]
+        prefix = max(leaves, key=lambda p: (fake_reward(p), [-a for a in p]))
+    assert result.actions == list(prefix)
+
+
+class ModRanker:
+    """A test ranker whose order depends on the state: (action + 3 * sum(path)) mod n, then id."""
+
+    name = "mod"
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def rank(self, world, previous_action, candidates):
+        s = int(world.joint_angles()[0])
+        return sorted(candidates, key=lambda a: ((a + 3 * s) % self.n, a))
+
+
+def test_beam_expands_exactly_the_rankers_top_k(monkeypatch):
+    n, k = 6, 2
+    ranker = ModRanker(n)
+    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: ranker)
+    root = FakeRoot(n)
+    result = run(root, search="beam", depth=4, tier=2, beam=k, prune=False)
+    assert result.evaluations == 2 * (k + k * k) == tree_size(n, 4, 2, k)
+    assert len(set(root.log)) == result.evaluations                 # each node once ...
+    assert len(root.log) == result.evaluations + result.replay_evaluations == 14   # ... plus moving to tier 2's root
+    top = lambda path: set(sorted(range(n), key=lambda a: ((a + 3 * sum(path)) % n, a))[:k])
+    for path in root.log:
+        assert path[-1] in top(path[:-1]), f"{path} is not in the ranker's top {k} at its parent"
+
+
+def test_ties_are_broken_by_the_lower_action_id():
+    root = FakeRoot(5, reward=lambda p: float(p[-1] % 2) if p else 0.0)   # every odd last action ties
+    result = run(root, search="exhaustive", depth=2, prune=False)
+    assert result.actions == [0, 1]
+
+
+def test_pruned_nodes_are_counted_by_reason_and_not_expanded():
+    rules = lambda p: "backtrack" if p[-1] == 0 else "coiled" if p[-2:] == (1, 1) else "infeasible" if p == (2, 3) else None
+    root = FakeRoot(4, prune=rules)
+    result = run(root, search="exhaustive", depth=3)
+    expected: dict[str, int] = {}
+    simulated = []
+
+    def walk(path):
+        simulated.append(path)
+        reason = rules(path)
+        if reason:
+            expected[reason] = expected.get(reason, 0) + 1
+        elif len(path) < 3:
+            for a in range(4):
+                walk(path + (a,))
+    for a in range(4):
+        walk((a,))
+    assert sorted(root.log) == sorted(simulated)
+    assert result.evaluations == len(simulated) < tree_size(4, 3, 3)
+    assert {k: v for k, v in result.pruned.items() if v} == expected
+    assert all(rules(result.actions[:i]) is None for i in range(1, 4))   # a pruned node is never chosen
+
+    full = run(FakeRoot(4, prune=rules), search="exhaustive", depth=3, prune=False)
+    assert full.evaluations == tree_size(4, 3, 3) and sum(full.pruned.values()) == 0
+
+
+def test_a_tier_with_every_branch_pruned_stops_the_search():
+    result = run(FakeRoot(3, prune=lambda p: "backtrack" if len(p) >= 2 else None), search="tiered", depth=4, tier=2)
+    assert result.stopped and result.actions and len(result.actions) == 1
+    result = run(FakeRoot(3, prune=lambda p: "backtrack"), search="greedy", depth=3)
+    assert result.actions == [] and result.evaluations == 3 and "pruned" in result.stopped
+
+
+def test_record_samples_gives_one_row_per_evaluated_action_of_an_expanded_node():
+    root = FakeRoot(3, prune=lambda p: "coiled" if p == (1, 2) else None)
+    featurizer = lambda world: np.array([len(world.path), sum(world.path), 7.0])
+    settings = SearchSettings(backend="inline", search="tiered", depth=4, tier=2, record_samples=True)
+    with Planner("inline") as planner:
+        result = planner.plan(root, settings, featurizer=featurizer)
+    s = result.samples
+    assert s["features"].shape == (result.evaluations, 3) and s["features"].dtype == np.float64
+    assert len(s["action"]) == result.evaluations == 2 * (3 + 9)
+    first = np.arange(len(s["action"])) < 12                       # the first tier's rows come first
+    top = first & (s["depth"] == 1)
+    assert list(s["action"][top]) == [0, 1, 2] and np.all(s["previous_action"][top] == -1)
+    assert np.all(s["features"][top] == [0.0, 0.0, 7.0]) and np.all(s["node_reward"][top] == fake_reward(()))
+    assert np.allclose(s["reward_after"][top], [fake_reward((a,)) for a in range(3)])
+    assert list(s["pruned"]).count("coiled") == result.pruned["coiled"] >= 1
+    below = first & (s["depth"] == 2) & (s["previous_action"] == 1)   # the children of node (1,)
+    assert list(s["action"][below]) == [0, 1, 2] and np.all(s["features"][below] == [1.0, 1.0, 7.0])
+    assert list(s["pruned"][below]) == ["", "", "coiled"]
+    second = ~first & (s["depth"] == 1)                             # the second tier starts after the first's best
+    a, b = result.actions[:2]
+    assert np.all(s["previous_action"][second] == b) and np.all(s["features"][second] == [2.0, a + b, 7.0])
+
+
+def test_cancel_stops_between_work_units_and_reports_it():
+    cancel = threading.Event()
+    calls = []
+
+    def progress(fraction, tier, evaluations):
+        calls.append(fraction)
+        cancel.set()
+    with Planner("inline") as planner:
+        result = planner.plan(FakeRoot(4), SearchSettings(backend="inline", search="greedy", depth=5, prune=False),
+                              progress=progress, cancel=cancel)
+    assert result.cancelled and result.evaluations < 20 and len(calls) == 1
+
+
+def test_progress_reaches_one_and_counts_evaluations():
+    seen = []
+    with Planner("inline") as planner:
+        result = planner.plan(FakeRoot(3), SearchSettings(backend="inline", search="tiered", depth=4, tier=2, prune=False),
+                              progress=lambda f, t, e: seen.append((f, t, e)))
+    assert seen[-1][0] == pytest.approx(1.0) and seen[-1][2] == result.evaluations == 24
+    assert [f for f, _, _ in seen] == sorted(f for f, _, _ in seen)
+
+
+@pytest.mark.reliability("search", "bad search settings: one clear SearchError, nothing runs")
+@pytest.mark.parametrize("overrides, message", [
+    (dict(search="tiered", depth=5, tier=2), "not a multiple of tier"),
+    (dict(search="beam", depth=2, tier=1, beam=36), "larger than the number of actions"),
+    (dict(search="beam", depth=2, tier=1, beam=0), "beam must be an integer >= 1"),
+    (dict(search="greedy", depth=0), "depth must be an integer >= 1"),
+    (dict(search="greedy", depth=2, ranker="nope"), "unknown ranker"),
+    (dict(search="walk", depth=2), "unknown search"),
+    (dict(search="greedy", depth=2, candidates=(1, 1)), "distinct ids"),
+    (dict(search="greedy", depth=2, candidates=(40,)), "distinct ids"),
+])
+def test_bad_settings_are_one_clear_error(overrides, message):
+    with pytest.raises(SearchError, match=message):
+        SearchSettings(**overrides).resolved(35)
+
+
+def test_config_defaults_and_effective_tier_and_beam():
+    s = SearchSettings.from_config()
+    assert s.search in ("exhaustive", "greedy", "tiered", "beam") and s.depth >= 1
+    assert SearchSettings(search="exhaustive", depth=3).resolved(35).tier == 3
+    g = SearchSettings(search="greedy", depth=4, tier=3, beam=2).resolved(35)
+    assert (g.tier, g.beam, g.tiers) == (1, 35, 4)
+    b = SearchSettings(search="beam", depth=6, tier=3, beam=5).resolved(35)
+    assert (b.tier, b.beam, b.tiers) == (3, 5, 2)
+
+
+@pytest.mark.reliability("search", "unknown ranker or missing SVM model file: a clear RankerError")
+def test_rankers_by_name_and_their_errors(tmp_path):
+    assert isinstance(make_ranker("all"), AllRanker)
+    assert isinstance(make_ranker("random", seed=3), RandomRanker)
+    assert isinstance(make_ranker("oracle"), OracleRanker)
+    with pytest.raises(RankerError, match="unknown ranker"):
+        make_ranker("best")
+    with pytest.raises(RankerError, match="needs a model file"):
+        make_ranker("svm")
+    with pytest.raises(RankerError, match="does not exist"):
+        make_ranker("svm", model_path=tmp_path / "missing.npz")
+
+
+def test_random_ranker_is_a_function_of_seed_and_state():
+    world_a, world_b = FakeWorld([]), FakeWorld([])
+    world_a.path = world_b.path = (1, 2)
+    r = RandomRanker(5)
+    order = r.rank(world_a, 2, range(10))
+    assert sorted(order) == list(range(10))
+    assert RandomRanker(5).rank(world_b, 2, list(range(10))[::-1]) == order   # not call order, not input order
+    assert RandomRanker(6).rank(world_a, 2, range(10)) != order
+    world_b.path = (2, 2)
+    assert RandomRanker(5).rank(world_b, 2, range(10)) != order
