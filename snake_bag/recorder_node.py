@@ -1,0 +1,114 @@
+"""recorder_node: records every topic of the graph (or a selection) into a rosbag2/MCAP bag, without
+deserialising (raw subscriptions), discovering topics that appear later. log_time and publish_time of each
+message are its receive time on the system clock (ns since the epoch), as rosbag2 does; the simulated time
+is in the bag as the recorded /clock topic."""
+from __future__ import annotations
+
+import sys
+import time
+from datetime import datetime, timezone
+from functools import partial
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from . import BagError
+from . import qos as qos_io
+from .ros_types import message_class, parameter_values, profile_to_dict
+from .select import TopicFilter
+from .settings import node_defaults
+from .writer import BagWriter
+
+NAME = "recorder_node"
+_ARRAYS = {"topics": "record only these topics (plus regex matches); empty = all"}
+
+
+def default_bag_folder() -> Path:
+    return Path("runs") / f"bag_{datetime.now(timezone.utc):%Y%m%d_%H%M%S}"
+
+
+class RecorderNode(Node):
+    """Subscribes raw to each selected topic as it appears and appends the bytes to a BagWriter."""
+
+    def __init__(self, parameter_overrides: list[Parameter] | None = None):
+        super().__init__(NAME, parameter_overrides=parameter_overrides or [])
+        for key, value in node_defaults(NAME).items():
+            self.declare_parameter(key, value, ParameterDescriptor(description=f"see config/bag.yaml ({key})", read_only=True))
+        for key, text in _ARRAYS.items():
+            self.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
+        p = self._params()
+        self.filter = TopicFilter(topics=p["topics"], regex=p["regex"], exclude=p["exclude"],
+                                  exclude_regex=p["exclude_regex"], include_hidden=p["include_hidden"])
+        folder = Path(p["bag"]) if p["bag"] else default_bag_folder()
+        self.depth = int(p["subscription_depth"])
+        self.writer = BagWriter(folder, chunk_size=int(p["chunk_size"]), flush_interval=float(p["flush_interval"]),
+                                max_file_size=int(p["max_bag_size"]), max_file_duration=float(p["max_bag_duration"]),
+                                custom_data={"recorder": "snake_atomic recorder_node",
+                                             "log_time": "receive time, system clock (ns since epoch)"})
+        self.bag = folder
+        self.subscriptions_by_topic: dict[str, object] = {}
+        self.skipped: set[str] = set()
+        self.get_logger().info(f"recording to {folder}")
+        self.discover()
+        self.create_timer(float(p["discovery_period"]), self.discover)
+        self.create_timer(min(0.1, float(p["flush_interval"]) / 2), self.writer.poll)
+
+    def _params(self) -> dict:
+        return parameter_values(self, list(node_defaults(NAME)) + list(_ARRAYS))
+
+    def discover(self) -> None:
+        """Subscribe to selected topics that have publishers and are not recorded yet."""
+        for name, types in self.get_topic_names_and_types():
+            if name in self.subscriptions_by_topic or name in self.skipped or not self.filter(name):
+                continue
+            infos = self.get_publishers_info_by_topic(name)
+            if not infos:
+                continue          # a subscriber-only topic: nothing to record (yet)
+            type_name = types[0]
+            try:
+                cls = message_class(type_name)
+                offered = [profile_to_dict(i.qos_profile) for i in infos]
+                type_hash = str(infos[0].topic_type_hash)
+                self.writer.add_topic(name, type_name, offered, type_hash)
+            except BagError as exc:
+                self.get_logger().warning(f"not recording {name}: {exc}")
+                self.skipped.add(name)
+                continue
+            # Subscribe so that every offer matches: reliable / transient local only if all publishers offer it
+            # (a late recorder still gets the latched messages).
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
+                             reliability=ReliabilityPolicy.RELIABLE if qos_io.is_reliable(offered) else ReliabilityPolicy.BEST_EFFORT,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if qos_io.is_latched(offered) else DurabilityPolicy.VOLATILE)
+            self.subscriptions_by_topic[name] = self.create_subscription(cls, name, partial(self._on_message, name), qos, raw=True)
+            self.get_logger().info(f"recording {name} [{type_name}] ({qos_io.summary(offered)})")
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        self.writer.write(topic, data, time.time_ns())
+
+    def close(self) -> None:
+        """Finish the bag (summary, indexes, final metadata.yaml)."""
+        self.writer.close()
+        # After Ctrl-C the context is shut down and /rosout is gone: report on stderr.
+        sys.stderr.write(f"recorder_node: bag {self.bag}: {self.writer.message_count} messages on "
+                         f"{len(self.writer.topics)} topics\n")
+
+
+def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode(parameter_overrides)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

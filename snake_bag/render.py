@@ -1,0 +1,268 @@
+"""Pictures of a recorded run, headless (matplotlib Agg): an animation (GIF, or MP4 with imageio-ffmpeg)
+and a strip of stills like the paper's Fig. 2, each a top view (x-y) above a side view (y-z) of the 10
+body centres (/snake/body_poses) over the terrain (the latched cube markers on /snake/markers); and a plot
+of lateral distance y_min, reward and c_pairwise over time (/snake/joint_states, snake_sim_node.reward)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import BagError
+from .reader import BagReader
+
+POSES_TOPIC = "/snake/body_poses"
+MARKERS_TOPIC = "/snake/markers"
+JOINTS_TOPIC = "/snake/joint_states"
+CUBE = 1          # visualization_msgs/Marker CUBE
+DELETEALL = 3
+BODY_RADIUS = 0.025
+
+
+@dataclass
+class Box:
+    """A terrain rock as the markers describe it: centre, size, yaw about z."""
+
+    x: float
+    y: float
+    z: float
+    sx: float
+    sy: float
+    sz: float
+    yaw: float
+
+    def corners(self) -> np.ndarray:
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        local = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [self.sx / 2, self.sy / 2]
+        return local @ np.array([[c, s], [-s, c]]) + [self.x, self.y]
+
+
+@dataclass
+class Run:
+    """What the pictures need from a bag."""
+
+    times: np.ndarray                     # (n,) s since the first pose
+    positions: np.ndarray                 # (n, bodies, 3)
+    boxes: list[Box] = field(default_factory=list)
+    joint_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    joint_angles: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+
+def _stamp(header: Any, fallback_ns: int) -> int:
+    ns = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+    return ns if ns > 0 else fallback_ns
+
+
+def _yaw(q: Any) -> float:
+    return float(np.arctan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z)))
+
+
+def load_run(path: Path) -> Run:
+    """Body poses, terrain boxes and joint angles of a bag (times from the message stamps, i.e. sim time)."""
+    with BagReader(path) as reader:
+        if POSES_TOPIC not in reader.topics or not reader.topics[POSES_TOPIC].count:
+            raise BagError(f"{path}: no {POSES_TOPIC} messages to render")
+        stamps, frames = [], []
+        for msg, pa in reader.decoded([POSES_TOPIC]):
+            if not pa.poses:
+                continue
+            stamps.append(_stamp(pa.header, msg.log_time))
+            frames.append([[p.position.x, p.position.y, p.position.z] for p in pa.poses])
+        if not frames or len({len(f) for f in frames}) != 1:
+            raise BagError(f"{path}: {POSES_TOPIC} messages are empty or change their number of bodies")
+        boxes: dict[tuple[str, int], Box] = {}
+        if MARKERS_TOPIC in reader.topics:
+            for _msg, array in reader.decoded([MARKERS_TOPIC]):
+                for m in array.markers:
+                    if m.action == DELETEALL:
+                        boxes = {k: b for k, b in boxes.items() if k[0] != m.ns}
+                    elif m.type == CUBE and "terrain" in m.ns:
+                        p, s = m.pose.position, m.scale
+                        boxes[(m.ns, m.id)] = Box(p.x, p.y, p.z, s.x, s.y, s.z, _yaw(m.pose.orientation))
+        jt, ja = [], []
+        if JOINTS_TOPIC in reader.topics:
+            for msg, js in reader.decoded([JOINTS_TOPIC]):
+                if len(js.position):
+                    jt.append(_stamp(js.header, msg.log_time))
+                    ja.append(list(js.position))
+    order = np.argsort(stamps, kind="stable")
+    t0 = stamps[order[0]]
+    run = Run(times=(np.asarray(stamps)[order] - t0) / 1e9, positions=np.asarray(frames, dtype=float)[order],
+              boxes=list(boxes.values()))
+    if ja and len({len(a) for a in ja}) == 1:
+        run.joint_times = (np.asarray(jt) - t0) / 1e9
+        run.joint_angles = np.asarray(ja, dtype=float)
+    return run
+
+
+def frame_indices(times: np.ndarray, fps: float) -> np.ndarray:
+    """Pose indices sampled every 1/fps s of (sim) time."""
+    if times[-1] <= 0:
+        return np.array([0])
+    wanted = np.arange(0.0, times[-1] + 1e-9, 1.0 / fps)
+    return np.unique(np.clip(np.searchsorted(times, wanted), 0, len(times) - 1))
+
+
+class _Scene:
+    """One figure (top view above side view) whose snake is moved frame by frame."""
+
+    def __init__(self, run: Run, panels: int = 1, width: float = 6.0):
+        import matplotlib
+        matplotlib.use("Agg")
+        from matplotlib.figure import Figure
+        from matplotlib.patches import Polygon, Rectangle
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+        self.run = run
+        pos = run.positions
+        pad = 0.15
+        lo, hi = pos.reshape(-1, 3).min(0) - pad, pos.reshape(-1, 3).max(0) + pad
+        zmax = max(hi[2], max((b.z + b.sz / 2 for b in run.boxes), default=0.0)) + 0.05
+        self.fig = Figure(figsize=(width * panels, width * 1.05), dpi=80)
+        FigureCanvasAgg(self.fig)
+        grid = self.fig.add_gridspec(2, panels, height_ratios=[3, 1])
+        self.lines = []
+        self.titles = []
+        for k in range(panels):
+            top = self.fig.add_subplot(grid[0, k])
+            side = self.fig.add_subplot(grid[1, k])
+            for b in run.boxes:
+                top.add_patch(Polygon(b.corners(), closed=True, color="0.6", alpha=0.6))
+                # the side view looks along the snake (-x): lateral y to the right, height z up
+                ys = b.corners()[:, 1]
+                side.add_patch(Rectangle((ys.min(), b.z - b.sz / 2), ys.max() - ys.min(), b.sz, color="0.6", alpha=0.5))
+            top.set_xlim(lo[0], hi[0]); top.set_ylim(lo[1], hi[1]); top.set_aspect("equal")
+            top.set_xlabel("x (m)"); top.set_ylabel("y (m), goal direction")
+            side.set_xlim(lo[1], hi[1]); side.set_ylim(min(0.0, lo[2]), zmax)
+            side.set_xlabel("y (m)"); side.set_ylabel("z (m)")
+            side.axhline(0.0, color="0.3", lw=0.8)
+            (tl,) = top.plot([], [], "-o", color="tab:green", ms=5, lw=2)
+            (th,) = top.plot([], [], "o", color="tab:red", ms=7)
+            (sl,) = side.plot([], [], "o", color="tab:green", ms=4)
+            self.lines.append((tl, th, sl))
+            self.titles.append(top.set_title(""))
+        self.fig.tight_layout()
+
+    def show(self, panel: int, index: int) -> None:
+        p = self.run.positions[index]
+        tl, th, sl = self.lines[panel]
+        tl.set_data(p[:, 0], p[:, 1])
+        th.set_data([p[0, 0]], [p[0, 1]])       # body_0 is the head
+        sl.set_data(p[:, 1], p[:, 2])
+        self.titles[panel].set_text(f"t = {self.run.times[index]:.1f} s")
+
+    def image(self) -> np.ndarray:
+        self.fig.canvas.draw()
+        return np.asarray(self.fig.canvas.buffer_rgba())[:, :, :3].copy()
+
+
+def render_animation(run: Run, out: Path, fps: float = 10.0) -> int:
+    """Write a GIF or MP4 of the run; returns the number of frames."""
+    import imageio.v2 as imageio
+
+    scene = _Scene(run)
+    indices = frame_indices(run.times, fps)
+    if out.suffix.lower() == ".mp4":
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise BagError("writing .mp4 needs the optional package imageio-ffmpeg (pip install imageio-ffmpeg); "
+                           "or render to .gif") from None
+        with imageio.get_writer(out, fps=fps, macro_block_size=1) as writer:
+            for i in indices:
+                scene.show(0, i)
+                writer.append_data(scene.image())
+    else:
+        frames = []
+        for i in indices:
+            scene.show(0, i)
+            frames.append(scene.image())
+        imageio.mimsave(out, frames, duration=1000.0 / fps, loop=0)
+    return len(indices)
+
+
+def render_strip(run: Run, out: Path, stills: int = 6) -> int:
+    """A row of stills evenly spaced in time (the paper's Fig. 2 style) into one PNG."""
+    import imageio.v2 as imageio
+
+    if stills < 1:
+        raise BagError("the number of stills must be at least 1")
+    picks = np.unique(np.searchsorted(run.times, np.linspace(0, run.times[-1], stills)).clip(0, len(run.times) - 1))
+    scene = _Scene(run, panels=len(picks), width=3.5)
+    for k, i in enumerate(picks):
+        scene.show(k, i)
+    imageio.imwrite(out, scene.image())
+    return len(picks)
+
+
+def run_metrics(run: Run, c_des: float | None = None) -> dict[str, np.ndarray]:
+    """y_min (per pose), c_pairwise and reward (per joint state, with y_min at that time) over time."""
+    from snake_sim_node import reward as rw
+
+    if c_des is None:
+        c_des = rw.RewardSettings.load().c_des
+    start = run.positions[0]
+    ymin = np.minimum.accumulate([rw.y_min(p, start) for p in run.positions])   # smallest since the start
+    out = {"t": run.times, "y_min": ymin}
+    if run.joint_angles.size:
+        cost = np.array([rw.c_pairwise(a) for a in run.joint_angles])
+        y_at = np.interp(run.joint_times, run.times, ymin)
+        out.update(t_joints=run.joint_times, c_pairwise=cost,
+                   reward=np.array([rw.reward(y, c, c_des) for y, c in zip(y_at, cost)]))
+    return out
+
+
+def render_plot(run: Run, out: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    m = run_metrics(run)
+    fig = Figure(figsize=(8, 7), dpi=90)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 1, sharex=True)
+    axes[0].plot(m["t"], m["y_min"], color="tab:green"); axes[0].set_ylabel("y_min (m)")
+    axes[0].set_title("lateral distance, reward and c_pairwise")
+    if "c_pairwise" in m:
+        axes[1].plot(m["t_joints"], m["reward"], color="tab:blue")
+        axes[2].plot(m["t_joints"], m["c_pairwise"], color="tab:orange")
+    else:
+        for ax in axes[1:]:
+            ax.text(0.5, 0.5, f"no {JOINTS_TOPIC} in the bag", ha="center", va="center", transform=ax.transAxes)
+    axes[1].set_ylabel("reward R")
+    axes[2].set_ylabel("c_pairwise (rad)"); axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out)
+
+
+def render_command(bag: Path, output: str | None, plot: str | None, fps: float = 10.0, stills: int = 6) -> list[str]:
+    """`snake render`: the animation or strip named by `output` and/or the plot; returns the files written."""
+    run = load_run(bag)
+    written: list[str] = []
+    folder = bag if bag.is_dir() else bag.parent
+    if output is None and plot is None:
+        output = str(folder / "run.gif")
+    if output is not None:
+        out = Path(output)
+        suffix = out.suffix.lower()
+        if suffix not in (".gif", ".mp4", ".png"):
+            raise BagError(f"{out}: output must end in .gif, .mp4 (animation) or .png (still strip)")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if suffix == ".png":
+            render_strip(run, out, stills)
+        else:
+            render_animation(run, out, fps)
+        written.append(str(out))
+    if plot is not None:
+        out = Path(plot) if plot else folder / "plot.png"
+        if out.suffix.lower() != ".png":
+            raise BagError(f"{out}: the plot is written as .png")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        render_plot(run, out)
+        written.append(str(out))
+    return written

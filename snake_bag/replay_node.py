@@ -1,0 +1,110 @@
+"""replay_node: republishes a bag's serialized messages with their recorded timing (scaled by `rate`), on
+publishers with the recorded QoS (latched topics transient local). A recorded /clock is played like any
+topic, so nodes with use_sim_time follow the bag; `clock` > 0 publishes /clock from the bag time instead
+when the bag has none."""
+from __future__ import annotations
+
+import threading
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+
+from . import BagError
+from .player import Player, PlayStats
+from .reader import BagReader
+from .ros_types import message_class, parameter_values, replay_profile
+from .select import TopicFilter
+from .settings import node_defaults
+
+NAME = "replay_node"
+_ARRAYS = {"topics": "play only these topics; empty = all", "exclude": "topics not to play"}
+_EXTRA = {"clock": (0.0, "Hz: publish /clock from the bag time (only if the bag has no /clock); 0 = off")}
+
+
+class ReplayNode(Node):
+    """Creates one publisher per played topic, then plays the bag in a worker thread."""
+
+    def __init__(self, parameter_overrides: list[Parameter] | None = None):
+        super().__init__(NAME, parameter_overrides=parameter_overrides or [])
+        for key, value in node_defaults(NAME).items():
+            self.declare_parameter(key, value, ParameterDescriptor(description=f"see config/bag.yaml ({key})", read_only=True))
+        for key, text in _ARRAYS.items():
+            self.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
+        for key, (value, text) in _EXTRA.items():
+            self.declare_parameter(key, value, ParameterDescriptor(description=text, read_only=True))
+        p = parameter_values(self, list(node_defaults(NAME)) + list(_ARRAYS) + list(_EXTRA))
+        if not p["bag"]:
+            raise BagError("no bag given (parameter bag)")
+        self.reader = BagReader(p["bag"])
+        chosen = TopicFilter(topics=p["topics"], exclude=p["exclude"], include_hidden=True)
+        topics = [t for t in self.reader.topics if chosen(t) and self.reader.topics[t].count]
+        unknown = [t for t in p["topics"] if t and t not in self.reader.topics]
+        if unknown:
+            raise BagError(f"topic(s) not in the bag: {', '.join(unknown)}")
+        clock_hz = float(p["clock"]) if "/clock" not in topics else 0.0
+        self.player = Player(self.reader, topics, rate=float(p["rate"]), start_offset=float(p["start_offset"]),
+                             loop=bool(p["loop"]), clock_hz=clock_hz)
+        self.publishers_by_topic = {}
+        for t in topics:
+            info = self.reader.topics[t]
+            self.publishers_by_topic[t] = self.create_publisher(message_class(info.type), t,
+                                                                replay_profile(info.qos, int(p["default_depth"])))
+        self.clock_publisher = self.create_publisher(Clock, "/clock", QoSProfile(depth=1)) if clock_hz else None
+        self.delay = float(p["delay"])
+        self.stop = threading.Event()
+        self.stats = PlayStats()
+        self.done = threading.Event()
+        self.get_logger().info(f"playing {len(topics)} topics, {sum(self.reader.topics[t].count for t in topics)} "
+                               f"messages from {p['bag']} at rate {p['rate']}")
+        self.worker = threading.Thread(target=self._play, daemon=True)
+        self.worker.start()
+
+    def _publish(self, topic: str, data: bytes) -> None:
+        self.publishers_by_topic[topic].publish(data)
+
+    def _clock(self, bag_ns: int) -> None:
+        self.clock_publisher.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000, nanosec=bag_ns % 1_000_000_000)))
+
+    def _play(self) -> None:
+        try:
+            if not self.stop.wait(self.delay):   # let subscribers discover the new publishers first
+                self.stats = self.player.run(self._publish, self.stop, self._clock)
+        finally:
+            self.done.set()
+
+    def report(self) -> dict:
+        s = self.stats.summary()
+        self.get_logger().info(f"played {s['sent']} messages; send error median {s['median_ms']:.3f} ms, "
+                               f"p95 {s['p95_ms']:.3f} ms")
+        return s
+
+    def close(self) -> None:
+        self.stop.set()
+        self.worker.join(timeout=5)
+        self.reader.close()
+
+
+def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> dict:
+    """Play the bag until its end (or Ctrl-C); returns the playback summary."""
+    rclpy.init(args=args)
+    node = None
+    summary: dict = {}
+    try:
+        node = ReplayNode(parameter_overrides)
+        while rclpy.ok() and not node.done.is_set():
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            summary = node.report()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return summary

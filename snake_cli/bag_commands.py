@@ -1,0 +1,209 @@
+"""`snake recorder_node`, `record`, `replay_node`, `replay`, `render`, `bag info|recover`: logs of runs."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .common import CommandError, emit_json
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("recorder_node", help="the recorder node (ROS arguments after --ros-args)")
+    p.add_argument("ros_args", nargs=argparse.REMAINDER, help="--ros-args -p bag:=DIR ...")
+    p.set_defaults(run=run_recorder_node)
+
+    p = sub.add_parser("record", help="record the graph's topics into a rosbag2/MCAP bag until Ctrl-C")
+    p.add_argument("topics", nargs="*", help="topics to record (default: all, discovered as they appear)")
+    p.add_argument("-o", "--output", default="", help="bag folder to create (default: runs/bag_<date-time>)")
+    p.add_argument("--regex", default="", help="also record topics matching this regular expression")
+    p.add_argument("--exclude", action="append", default=None, help="a topic not to record (repeatable)")
+    p.add_argument("--exclude-regex", default="", help="do not record topics matching this regular expression")
+    p.add_argument("--include-hidden", action="store_true", help="also record hidden topics")
+    p.add_argument("--max-bag-size", type=_non_negative_int, default=None, help="split the .mcap file after this many bytes")
+    p.add_argument("--max-bag-duration", type=_non_negative_float, default=None, help="split the .mcap file after this many seconds")
+    p.set_defaults(run=run_record)
+
+    p = sub.add_parser("replay_node", help="the player node (ROS arguments after --ros-args)")
+    p.add_argument("ros_args", nargs=argparse.REMAINDER, help="--ros-args -p bag:=DIR ...")
+    p.set_defaults(run=run_replay_node)
+
+    p = sub.add_parser("replay", help="play a bag back with its recorded timing and QoS")
+    p.add_argument("bag", help="bag folder (or .mcap file)")
+    p.add_argument("--rate", type=_positive_float, default=None, help="playback speed factor (default 1)")
+    p.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
+    p.add_argument("--topics", nargs="+", default=None, help="play only these topics")
+    p.add_argument("--exclude", nargs="+", default=None, help="do not play these topics")
+    p.add_argument("--start-offset", type=_non_negative_float, default=None, help="start this many seconds into the bag")
+    p.add_argument("--delay", type=_non_negative_float, default=None, help="seconds to wait for subscribers before playing")
+    p.add_argument("--clock", type=_non_negative_float, default=None,
+                   help="publish /clock at this rate (Hz) from the bag time when the bag has no /clock")
+    p.add_argument("--json", action="store_true", help="print the playback summary as JSON")
+    p.set_defaults(run=run_replay)
+
+    p = sub.add_parser("render", help="pictures of a recorded run: animation, still strip, plots")
+    p.add_argument("bag", help="bag folder (or .mcap file)")
+    p.add_argument("-o", "--output", default=None, help="run.gif, run.mp4 (animation) or frames.png (still strip)")
+    p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
+                   help="plot lateral distance, reward and c_pairwise over time (default file: <bag>/plot.png)")
+    p.add_argument("--fps", type=_positive_float, default=10.0, help="animation frames per second of sim time (default 10)")
+    p.add_argument("--stills", type=int, default=6, help="number of stills in a strip (default 6)")
+    p.add_argument("--json", action="store_true", help="print what was written as JSON")
+    p.set_defaults(run=run_render)
+
+    p = sub.add_parser("bag", help="bag tools: info, recover")
+    bag_sub = p.add_subparsers(dest="bag_command", required=True, metavar="COMMAND", parser_class=type(p))
+    q = bag_sub.add_parser("info", help="topics, types, counts, duration, QoS and size of a bag")
+    q.add_argument("bag")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(run=run_info)
+    q = bag_sub.add_parser("recover", help="repair a bag whose recorder was killed (rebuild summary and metadata)")
+    q.add_argument("bag")
+    q.add_argument("--no-backup", action="store_true", help="do not keep the damaged file as <file>.damaged")
+    q.add_argument("--json", action="store_true")
+    q.set_defaults(run=run_recover)
+
+
+def _ros_args(extra: list[str]) -> list[str]:
+    return ["snake", *extra]
+
+
+def run_recorder_node(args: argparse.Namespace) -> int:
+    from snake_bag import BagError
+    from snake_bag.recorder_node import main
+    try:
+        return main(_ros_args(args.ros_args))
+    except BagError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def run_record(args: argparse.Namespace) -> int:
+    from rclpy.parameter import Parameter
+    from snake_bag import BagError
+    from snake_bag.recorder_node import main
+
+    overrides = [Parameter("bag", value=args.output), Parameter("regex", value=args.regex),
+                 Parameter("exclude_regex", value=args.exclude_regex),
+                 Parameter("include_hidden", value=args.include_hidden)]
+    if args.topics:
+        overrides.append(Parameter("topics", value=list(args.topics)))
+    if args.exclude is not None:
+        overrides.append(Parameter("exclude", value=list(args.exclude)))
+    if args.max_bag_size is not None:
+        overrides.append(Parameter("max_bag_size", value=args.max_bag_size))
+    if args.max_bag_duration is not None:
+        overrides.append(Parameter("max_bag_duration", value=args.max_bag_duration))
+    try:
+        return main(["snake"], overrides)
+    except BagError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def run_replay_node(args: argparse.Namespace) -> int:
+    from snake_bag import BagError
+    from snake_bag.replay_node import main
+    try:
+        main(_ros_args(args.ros_args))
+    except BagError as exc:
+        raise CommandError(str(exc)) from None
+    return 0
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    from rclpy.parameter import Parameter
+    from snake_bag import BagError
+    from snake_bag.replay_node import main
+
+    overrides = [Parameter("bag", value=args.bag), Parameter("loop", value=args.loop)]
+    for key, value in (("rate", args.rate), ("start_offset", args.start_offset), ("delay", args.delay),
+                       ("clock", args.clock)):
+        if value is not None:
+            overrides.append(Parameter(key, value=float(value)))
+    if args.topics:
+        overrides.append(Parameter("topics", value=list(args.topics)))
+    if args.exclude:
+        overrides.append(Parameter("exclude", value=list(args.exclude)))
+    try:
+        summary = main(["snake"], overrides)
+    except BagError as exc:
+        raise CommandError(str(exc)) from None
+    if args.json:
+        emit_json({"schema": "snake_atomic/replay@1", **summary})
+    return 0
+
+
+def run_info(args: argparse.Namespace) -> int:
+    from snake_bag import BagError
+    from snake_bag.info import bag_info, format_info
+    try:
+        info = bag_info(args.bag)
+    except BagError as exc:
+        raise CommandError(str(exc)) from None
+    if args.json:
+        emit_json(info)
+    else:
+        print(format_info(info))
+    return 0
+
+
+def run_recover(args: argparse.Namespace) -> int:
+    from snake_bag import BagError
+    from snake_bag.recover import recover
+    try:
+        report = recover(args.bag, keep_backup=not args.no_backup)
+    except BagError as exc:
+        raise CommandError(str(exc)) from None
+    if args.json:
+        emit_json(report.to_dict())
+        return 0
+    for f in report.files:
+        state = "intact" if f.intact else f"recovered (scan stopped: {f.error or 'end of file'})"
+        backup = f"; damaged original kept as {f.backup}" if f.backup else ""
+        print(f"{f.path}: {f.messages} messages, {state}{backup}")
+    print(f"{report.folder}: metadata.yaml rebuilt, {report.messages} messages")
+    return 0
+
+
+def run_render(args: argparse.Namespace) -> int:
+    from snake_bag import BagError
+    from snake_bag.render import render_command
+    try:
+        written = render_command(Path(args.bag), args.output, args.plot, fps=args.fps, stills=args.stills)
+    except BagError as exc:
+        raise CommandError(str(exc)) from None
+    if args.json:
+        emit_json({"schema": "snake_atomic/render@1", "written": written})
+    else:
+        for path in written:
+            print(path)
+    return 0
