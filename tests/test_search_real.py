@@ -1,0 +1,173 @@
+"""Search on the real simulator: the paper's tree size, determinism across worker counts and backends
+(local pool vs Ray), pruning checked against the rules evaluated independently, re-simulation of the
+chosen plan, the gait baseline, and `snake plan` from the command line."""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from snake_sim_node.clone import snapshot, world_from_snapshot
+from snake_sim_node.spec import WorldSpec
+from snake_sim_node.world import World
+from snake_planner_node.search import Planner, SearchSettings, plan, tree_size
+
+from conftest import run_snake
+
+SMALL = (0, 3, 14, 15, 16, 17)   # relax, a head turn, sidewinding segments: a small but varied set
+
+
+def summary(result) -> dict:
+    """Everything that must not depend on workers or backend (wall times aside)."""
+    d = result.to_dict()
+    keep = ("actions", "steps", "evaluations", "ranker_evaluations", "pruned", "sim_time_s", "tiers_done", "stopped")
+    return {k: d[k] for k in keep}
+
+
+def test_exhaustive_depth_2_over_all_35_actions_is_the_papers_tree():
+    settings = SearchSettings(search="exhaustive", depth=2, prune=False, backend="local", workers=2)
+    result = plan(WorldSpec.load("rubble", 1), settings)
+    assert result.evaluations == 35 + 35**2 == tree_size(35, 2, 2) == 1260
+    assert sum(result.pruned.values()) == 0 and len(result.actions) == 2
+    assert result.sim_time_s == pytest.approx(1260 * 0.5)
+
+
+def test_same_answer_on_1_and_2_workers_and_in_process():
+    spec = WorldSpec.load("rubble", 2)
+    settings = SearchSettings(search="tiered", depth=4, tier=2, candidates=SMALL, backend="local", record_samples=True)
+    results = {}
+    for name, planner in (("inline", Planner("inline")), ("1", Planner("local", 1)), ("2", Planner("local", 2))):
+        with planner:
+            results[name] = planner.plan(spec, settings)
+    assert summary(results["1"]) == summary(results["2"]) == summary(results["inline"])
+    assert results["2"].workers == 2 and results["2"].evaluations > 0
+    for column in results["1"].samples:
+        assert np.array_equal(results["1"].samples[column], results["2"].samples[column]), column
+    assert results["2"].samples["features"].shape == (results["2"].evaluations, 94)
+
+
+def test_chosen_plan_resimulated_from_the_root_gives_the_reported_metrics():
+    spec = WorldSpec.load("rubble", 3)
+    result = plan(spec, SearchSettings(search="beam", depth=4, tier=2, beam=3, ranker="random", ranker_seed=1,
+                                       candidates=SMALL, backend="local", workers=2, prune=False))
+    assert result.evaluations == 2 * (3 + 9) and len(result.actions) == 4
+    with World(spec) as world:
+        replay = [world.run_action(a) for a in result.actions]
+    assert [s["reward"] for s in result.steps] == [m.reward for m in replay]       # bit-identical
+    assert [s["y_min"] for s in result.steps] == [m.y_min for m in replay]
+    assert [s["c_pairwise"] for s in result.steps] == [m.c_pairwise for m in replay]
+
+
+def test_oracle_beam_keeps_the_best_single_action_and_counts_its_own_simulations():
+    spec = WorldSpec.load("flat", 0)
+    greedy = plan(spec, SearchSettings(search="greedy", depth=1, candidates=SMALL, backend="inline"))
+    oracle = plan(spec, SearchSettings(search="beam", depth=1, tier=1, beam=1, ranker="oracle", candidates=SMALL,
+                                       backend="inline"))
+    assert oracle.actions == greedy.actions and oracle.steps == greedy.steps
+    assert oracle.evaluations == 1 and oracle.ranker_evaluations == len(SMALL)
+
+
+def coiled_root() -> dict:
+    """A snapshot of a curled-up snake, with a coil distance that makes the curl count as coiled."""
+    spec = WorldSpec.load("flat", 0)
+    spec = dataclasses.replace(spec, reward=dataclasses.replace(spec.reward, coil_distance=0.08))
+    with World(spec) as world:
+        q = np.zeros(spec.robot.joint_count)
+        q[1::2] = 1.4
+        for _ in range(120):
+            world.tick(q)
+        world.begin_episode()
+        return snapshot(world)
+
+
+def test_pruning_matches_the_rules_evaluated_independently():
+    root = coiled_root()
+    result = plan(root, SearchSettings(search="greedy", depth=1, backend="local", workers=2))
+    expected = {"backtrack": 0, "coiled": 0, "infeasible": 0, "blowup": 0}
+    with world_from_snapshot(root) as world:
+        base = world.save()
+        root_mean_y = world.metrics().mean_y
+        for action in range(35):
+            world.restore(base)
+            world.run_action(action)
+            reason = world.prune_reason(root_mean_y)
+            if reason:
+                expected[reason] += 1
+    assert result.pruned == expected
+    assert expected["coiled"] > 0 and expected["backtrack"] > 0 and result.evaluations == 35
+    unpruned = plan(root, SearchSettings(search="greedy", depth=1, backend="inline", prune=False))
+    assert sum(unpruned.pruned.values()) == 0
+
+
+def test_ray_backend_gives_the_same_answer_as_the_local_pool():
+    pytest.importorskip("ray")
+    spec = WorldSpec.load("rubble", 4)
+    settings = SearchSettings(search="tiered", depth=4, tier=2, candidates=SMALL[:5], workers=2)
+    with Planner("local", 2) as planner:
+        local = planner.plan(spec, settings)
+    with Planner("ray", 2) as planner:
+        first = planner.plan(spec, settings)
+        again = planner.plan(spec, dataclasses.replace(settings, search="greedy"))   # the pool is reusable
+    assert summary(first) == summary(local)
+    assert again.evaluations == 4 * 5 and first.workers == 2
+
+
+def test_planner_is_reusable_and_close_stops_its_workers():
+    planner = Planner("local", 2)
+    procs = list(planner.backend._procs)
+    try:
+        a = planner.plan(WorldSpec.load("flat", 0), SearchSettings(search="greedy", depth=2, candidates=SMALL))
+        b = planner.plan(WorldSpec.load("rubble", 5), SearchSettings(search="greedy", depth=2, candidates=SMALL))
+        assert a.evaluations == b.evaluations == 12 and all(p.is_alive() for p in procs)
+    finally:
+        planner.close()
+    assert not any(p.is_alive() for p in procs)
+
+
+def test_gait_baseline_moves_toward_plus_y_for_the_simulated_time_of_d_actions():
+    result = plan(WorldSpec.load("flat", 0), SearchSettings.from_config(search="gait", depth=6))
+    assert result.sim_time_s == pytest.approx(6 * 0.5)
+    assert len(result.steps) == 6 and result.evaluations == 0
+    assert result.y_min > 0.2                                  # every body moved at least 20 cm toward +y
+    assert result.to_dict()["gait"]["temporal_frequency"] == 5.0
+
+
+def test_snake_plan_json_and_out_file(tmp_path):
+    out = tmp_path / "plan.json"
+    proc = run_snake("plan", "--search", "greedy", "--depth", "2", "--candidates", "0,14,15", "--workers", "2",
+                     "--terrain", "rubble", "--seed", "1", "--json", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    payload = json.loads(proc.stdout)
+    assert payload == json.loads(out.read_text())
+    assert payload["schema"] == "snake_atomic/search_result@1" and payload["evaluations"] == 6
+    assert len(payload["actions"]) == 2 and len(payload["reward"]) == len(payload["y_min"]) == 2
+    assert set(payload["pruned"]) >= {"backtrack", "coiled", "infeasible"}
+    assert payload["settings"]["search"] == "greedy" and payload["terrain"] == "rubble"
+
+
+def test_snake_plan_no_prune_gives_the_formula():
+    proc = run_snake("plan", "--search", "tiered", "--depth", "2", "--tier", "1", "--candidates", "0,3,14,15",
+                     "--no-prune", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["evaluations"] == tree_size(4, 2, 1) == 8
+
+
+@pytest.mark.reliability("search", "bad `snake plan` settings: one-line error, exit 2, no --out file")
+@pytest.mark.parametrize("args, message", [
+    (["--search", "tiered", "--depth", "5", "--tier", "2"], "not a multiple of tier"),
+    (["--search", "beam", "--depth", "2", "--tier", "1", "--beam", "36"], "larger than the number of actions"),
+    (["--search", "beam", "--depth", "2", "--tier", "1", "--ranker", "bogus"], "unknown ranker"),
+    (["--search", "beam", "--depth", "1", "--tier", "1", "--ranker", "svm", "--model", "/nonexistent/m.npz"], "does not exist"),
+    (["--search", "greedy", "--depth", "0"], "expected a positive integer"),
+    (["--backend", "ray", "--ray-address", "127.0.0.1:9"], "cannot reach Ray"),
+    (["--terrain", "nowhere"], "nowhere"),
+])
+def test_snake_plan_bad_settings(tmp_path, args, message):
+    out = tmp_path / "plan.json"
+    proc = run_snake("plan", *args, "--out", str(out), timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len([l for l in lines if "error" in l]) == 1 and message in proc.stderr, proc.stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == []
