@@ -178,15 +178,17 @@ class BagReader:
 
     def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
                  end_ns: int | None = None) -> Iterator[BagMessage]:
-        """Messages of the given topics (all if None) in log-time order, across split files."""
+        """Messages of the given topics (all if None) with start_ns <= log time < end_ns, in log-time order,
+        across split files."""
         wanted = list(topics) if topics is not None else None
         iters = [self._iter_file(r, wanted, start_ns, end_ns) for r in self._readers]
         yield from heapq.merge(*iters, key=lambda m: m.log_time) if len(iters) > 1 else (iters[0] if iters else ())
 
     @staticmethod
     def _iter_file(reader, topics, start_ns, end_ns) -> Iterator[BagMessage]:
-        for _schema, channel, message in reader.iter_messages(topics=topics, start_time=start_ns, end_time=end_ns,
-                                                              log_time_order=True):
+        for _schema, channel, message in reader.iter_messages(topics=topics, start_time=start_ns, log_time_order=True):
+            if end_ns is not None and message.log_time >= end_ns:   # end is exclusive
+                return
             yield BagMessage(channel.topic, message.data, message.log_time, message.publish_time, message.sequence)
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, Any]]:

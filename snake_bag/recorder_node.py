@@ -4,6 +4,7 @@ message are its receive time on the system clock (ns since the epoch), as rosbag
 is in the bag as the recorded /clock topic."""
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from datetime import datetime, timezone
@@ -98,8 +99,13 @@ class RecorderNode(Node):
                          f"{len(self.writer.topics)} topics\n")
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt   # SIGTERM (a service manager, `timeout`) finishes the bag like Ctrl-C
+
+
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
     rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, _terminate)
     node = None
     try:
         node = RecorderNode(parameter_overrides)

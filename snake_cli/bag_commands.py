@@ -39,8 +39,8 @@ def _non_negative_int(text: str) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("recorder_node", help="the recorder node (ROS arguments after --ros-args)")
-    p.add_argument("ros_args", nargs=argparse.REMAINDER, help="--ros-args -p bag:=DIR ...")
+    p = sub.add_parser("recorder_node", help="the recorder node (same as `ros2 run snake_atomic recorder_node`)")
+    _add_ros_args(p, "bag:=DIR -p topics:=[/a,/b]")
     p.set_defaults(run=run_recorder_node)
 
     p = sub.add_parser("record", help="record the graph's topics into a rosbag2/MCAP bag until Ctrl-C")
@@ -54,8 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-bag-duration", type=_non_negative_float, default=None, help="split the .mcap file after this many seconds")
     p.set_defaults(run=run_record)
 
-    p = sub.add_parser("replay_node", help="the player node (ROS arguments after --ros-args)")
-    p.add_argument("ros_args", nargs=argparse.REMAINDER, help="--ros-args -p bag:=DIR ...")
+    p = sub.add_parser("replay_node", help="the player node (same as `ros2 run snake_atomic replay_node`)")
+    _add_ros_args(p, "bag:=DIR -p rate:=2.0")
     p.set_defaults(run=run_replay_node)
 
     p = sub.add_parser("replay", help="play a bag back with its recorded timing and QoS")
@@ -94,8 +94,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.set_defaults(run=run_recover)
 
 
-def _ros_args(extra: list[str]) -> list[str]:
-    return ["snake", *extra]
+def _add_ros_args(p: argparse.ArgumentParser, example: str) -> None:
+    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None,
+                   help=f"everything after it goes to ROS, e.g. --ros-args -p {example} (defaults: config/bag.yaml)")
+
+
+def _ros_args(extra: list[str] | None) -> list[str]:
+    return ["snake"] + (["--ros-args", *extra] if extra else [])
 
 
 def run_recorder_node(args: argparse.Namespace) -> int:

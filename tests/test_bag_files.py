@@ -1,0 +1,313 @@
+"""snake_bag without a ROS graph: bags written by BagWriter are read by two independent readers (rosbags,
+mcap + mcap_ros2) with every message, QoS and schema; damaged and foreign files give clear errors; a cut
+bag is recovered; the player keeps the schedule; render makes a GIF of a real simulated run."""
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_snake
+
+from snake_bag import BagError
+from snake_bag import qos as qos_io
+from snake_bag.reader import BagReader
+from snake_bag.recover import recover
+from snake_bag.writer import BagWriter
+
+rclpy_serialization = pytest.importorskip("rclpy.serialization")
+serialize = rclpy_serialization.serialize_message
+
+
+def _messages(n: int):
+    from geometry_msgs.msg import Pose, PoseArray
+    from std_msgs.msg import String
+
+    out = []
+    for i in range(n):
+        pa = PoseArray()
+        pa.header.frame_id = "world"
+        pa.poses = [Pose() for _ in range(10)]
+        for k, p in enumerate(pa.poses):
+            p.position.x, p.position.y = 0.1 * k, 0.01 * i
+        out.append(("/snake/body_poses", serialize(pa)))
+        out.append(("/chatter", serialize(String(data=f"message {i}"))))
+    return out
+
+
+LATCHED = [qos_io.profile(depth=1, durability="transient_local")]
+BEST_EFFORT = [qos_io.profile(reliability="best_effort", depth=5)]
+
+
+def write_bag(folder: Path, n: int = 200, **kwargs) -> list[tuple[str, bytes, int]]:
+    """A bag of n PoseArrays (best effort) and n Strings, plus one latched String; returns what was written."""
+    written = []
+    t0 = 1_700_000_000_000_000_000
+    with BagWriter(folder, **kwargs) as w:
+        w.add_topic("/snake/body_poses", "geometry_msgs/msg/PoseArray", BEST_EFFORT, "RIHS01_" + "a" * 64)
+        w.add_topic("/chatter", "std_msgs/msg/String", [qos_io.profile()])
+        w.add_topic("/latched", "std_msgs/msg/String", LATCHED)
+        from std_msgs.msg import String
+        data = serialize(String(data="latched"))
+        w.write("/latched", data, t0)
+        written.append(("/latched", data, t0))
+        for i, (topic, data) in enumerate(_messages(n)):
+            t = t0 + (i + 1) * 5_000_000
+            w.write(topic, data, t)
+            written.append((topic, data, t))
+    return written
+
+
+def test_bag_read_back_by_rosbags_and_mcap_with_qos_and_schemas(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.interfaces import QosDurability, QosReliability
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    bag = tmp_path / "run"
+    written = write_bag(bag, chunk_size=4096, max_file_size=6000)
+    files = sorted(bag.glob("*.mcap"))
+    assert len(files) >= 2, "the size limit splits the bag into several .mcap files"
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        conns = {c.topic: c for c in reader.connections}
+        assert {t: c.msgtype for t, c in conns.items()} == {
+            "/snake/body_poses": "geometry_msgs/msg/PoseArray", "/chatter": "std_msgs/msg/String",
+            "/latched": "std_msgs/msg/String"}
+        latched = conns["/latched"].ext.offered_qos_profiles[0]
+        assert latched.durability == QosDurability.TRANSIENT_LOCAL and latched.depth == 1
+        assert conns["/snake/body_poses"].ext.offered_qos_profiles[0].reliability == QosReliability.BEST_EFFORT
+        assert conns["/snake/body_poses"].digest == "RIHS01_" + "a" * 64
+        got = [(c.topic, bytes(raw), t) for c, t, raw in reader.messages()]
+        decoded = store.deserialize_cdr(got[-2][1], "geometry_msgs/msg/PoseArray")
+    assert got == written
+    assert decoded.header.frame_id == "world" and len(decoded.poses) == 10
+
+    # The mcap library with the ros2 decoder, from the schemas in the files alone.
+    seen = []
+    for f in files:
+        with f.open("rb") as handle:
+            reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+            assert reader.get_header().profile == "ros2"
+            for schema, channel, message, obj in reader.iter_decoded_messages(log_time_order=True):
+                assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+                assert "offered_qos_profiles" in channel.metadata
+                seen.append((channel.topic, message.log_time, obj))
+    assert [(t, lt) for t, lt, _ in seen] == [(t, lt) for t, _, lt in written]
+    last_pose = [o for t, _, o in seen if t == "/snake/body_poses"][-1]
+    assert last_pose.poses[3].position.x == pytest.approx(0.3) and last_pose.poses[0].position.y == pytest.approx(1.99)
+    assert [o.data for t, _, o in seen if t == "/chatter"][:2] == ["message 0", "message 1"]
+    assert qos_io.parse(make_reader(files[0].open("rb")).get_summary().channels[1].metadata["offered_qos_profiles"])
+
+
+def test_schema_is_the_full_ros2msg_definition(tmp_path):
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    write_bag(tmp_path / "b", n=2)
+    with BagReader(tmp_path / "b") as reader:
+        text = reader.schemas["geometry_msgs/msg/PoseArray"]
+    assert "\n" + "=" * 80 + "\nMSG: geometry_msgs/Pose\n" in text
+    assert "MSG: std_msgs/Header" in text and "MSG: builtin_interfaces/Time" in text
+    parsed = get_types_from_msg(text.split("=" * 80)[0], "geometry_msgs/msg/PoseArray")
+    store = get_typestore(Stores.ROS2_JAZZY)
+    assert [f[0] for f in parsed["geometry_msgs/msg/PoseArray"][1]] == \
+        [f[0] for f in store.fielddefs["geometry_msgs/msg/PoseArray"][1]]
+
+
+def _truncate(path: Path, keep: float) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])
+
+
+def test_cut_bag_is_refused_then_recovered_for_both_readers(tmp_path):
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "cut"
+    written = write_bag(bag, n=300, chunk_size=4096)
+    mcap = next(bag.glob("*.mcap"))
+    _truncate(mcap, 0.6)
+    with pytest.raises(BagError, match="recover"):
+        BagReader(bag)
+    with pytest.raises(Exception):
+        with Reader(bag) as r:
+            list(r.messages())
+    result = run_snake("bag", "recover", str(bag), "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    kept = report["messages"]
+    assert 0.4 * len(written) < kept < len(written)
+    assert (bag / (mcap.name + ".damaged")).exists()
+    with Reader(bag) as r:
+        got = [(c.topic, bytes(raw), t) for c, t, raw in r.messages()]
+        assert sum(c.msgcount for c in r.connections) == kept
+        assert next(c for c in r.connections if c.topic == "/latched").ext.offered_qos_profiles[0].depth == 1
+    assert got == written[:kept], "recovery keeps exactly the readable prefix"
+    with mcap.open("rb") as handle:
+        assert sum(1 for _ in make_reader(handle).iter_messages()) == kept
+    info = json.loads(run_snake("bag", "info", str(bag), "--json").stdout)
+    assert info["message_count"] == kept
+
+
+@pytest.mark.parametrize("case", ["missing", "empty_folder", "not_mcap", "wrong_profile", "truncated_header"])
+def test_bad_bags_give_clear_errors(tmp_path, case):
+    from mcap.writer import Writer
+
+    path = tmp_path / "bag"
+    expected = {"missing": "no such bag", "empty_folder": "not a bag", "not_mcap": "not an MCAP file",
+                "wrong_profile": "expected 'ros2'", "truncated_header": "damaged or unfinished"}[case]
+    if case != "missing":
+        path.mkdir()
+    if case == "not_mcap":
+        (path / "bag_0.mcap").write_text("hello, not a bag\n")
+    elif case == "wrong_profile":
+        with (path / "bag_0.mcap").open("wb") as f:
+            w = Writer(f)
+            w.start(profile="ros1", library="test")
+            w.finish()
+    elif case == "truncated_header":
+        write_bag(tmp_path / "good", n=5)
+        (path / "bag_0.mcap").write_bytes(next((tmp_path / "good").glob("*.mcap")).read_bytes()[:30])
+    with pytest.raises(BagError, match=expected):
+        BagReader(path)
+    result = run_snake("bag", "info", str(path))
+    assert result.returncode == 2 and result.stdout == ""
+    assert expected in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    if case == "wrong_profile":
+        result = run_snake("bag", "recover", str(path))
+        assert result.returncode == 2 and "expected 'ros2'" in result.stderr
+
+
+def test_writer_refuses_bad_input_and_keeps_metadata_current(tmp_path):
+    bag = tmp_path / "w"
+    w = BagWriter(bag, flush_interval=0.05)
+    with pytest.raises(BagError, match="absolute"):
+        w.add_topic("chatter", "std_msgs/msg/String")
+    with pytest.raises(BagError, match="no .msg definition"):
+        w.add_topic("/x", "no_such_msgs/msg/Thing")
+    with pytest.raises(BagError, match="not added"):
+        w.write("/nope", b"\x00\x01\x00\x00", 1)
+    w.add_topic("/chatter", "std_msgs/msg/String")
+    from std_msgs.msg import String
+    for i in range(5):
+        w.write("/chatter", serialize(String(data=str(i))), 1_000 + i)
+    time.sleep(0.1)
+    assert w.poll(), "the open chunk is flushed once it is flush_interval old"
+    meta = (bag / "metadata.yaml").read_text()
+    assert "message_count: 5" in meta and "/chatter" in meta
+    w.close()
+    with pytest.raises(BagError, match="exists already"):
+        BagWriter(bag)
+
+
+def test_player_keeps_relative_timing_and_rate(tmp_path):
+    from snake_bag.player import Player
+
+    write_bag(tmp_path / "p", n=40)          # 81 messages 5 ms apart
+    with BagReader(tmp_path / "p") as reader:
+        topics = list(reader.topics)
+        for rate in (1.0, 2.0):
+            sent: list[tuple[str, int]] = []
+            player = Player(reader, topics, rate=rate)
+            stats = player.run(lambda t, d: sent.append((t, time.perf_counter_ns())), threading.Event())
+            assert [t for t, _ in sent] == [m.topic for m in reader.messages()]
+            spacing = np.diff([s for _, s in sent]) / 1e6
+            assert np.median(np.abs(spacing - 5.0 / rate)) < 1.0
+            assert stats.sent == 81
+        with pytest.raises(BagError, match="rate"):
+            Player(reader, topics, rate=0.0)
+        with pytest.raises(BagError, match="beyond"):
+            Player(reader, topics, start_offset=100.0)
+        # A start offset still gives latched topics their last earlier message first.
+        sent = []
+        Player(reader, topics, start_offset=0.1).run(lambda t, d: sent.append(t), threading.Event())
+        assert sent[0] == "/latched" and len(sent) == 1 + sum(1 for m in reader.messages() if m.log_time >= reader.start_ns + 100_000_000)
+
+
+def simulated_bag(folder: Path, actions: list[int]) -> None:
+    """A bag of a real PyBullet run on rubble: body poses and joint states each control tick, terrain markers."""
+    from geometry_msgs.msg import Pose, PoseArray
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from snake_sim_node.expansion import expand
+    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.world import World
+
+    spec = WorldSpec.load("rubble", 1)
+    with BagWriter(folder) as w, World(spec) as world:
+        w.add_topic("/snake/body_poses", "geometry_msgs/msg/PoseArray", [qos_io.profile()])
+        w.add_topic("/snake/joint_states", "sensor_msgs/msg/JointState", [qos_io.profile()])
+        w.add_topic("/snake/markers", "visualization_msgs/msg/MarkerArray", LATCHED)
+        markers = MarkerArray()
+        for i, rock in enumerate(spec.terrain.rocks):
+            m = Marker(ns="terrain", id=i, type=Marker.CUBE)
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = rock.x, rock.y, rock.height / 2
+            m.pose.orientation.z, m.pose.orientation.w = np.sin(rock.yaw / 2), np.cos(rock.yaw / 2)
+            m.scale.x, m.scale.y, m.scale.z = rock.size_x, rock.size_y, rock.height
+            markers.markers.append(m)
+        w.write("/snake/markers", serialize(markers), 1)
+        rate = spec.physics.control_rate
+        for a in actions:
+            for targets in expand(world.joint_angles(), spec.actions[a], spec.robot, spec.actions, rate):
+                world.tick(targets)
+                ns = int(round(world.sim_time * 1e9))
+                positions, quats = world.body_poses()
+                pa = PoseArray()
+                pa.header.frame_id = "world"
+                pa.header.stamp.sec, pa.header.stamp.nanosec = ns // 10**9, ns % 10**9
+                for p, q in zip(positions.tolist(), quats.tolist()):
+                    pose = Pose()
+                    pose.position.x, pose.position.y, pose.position.z = p
+                    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+                    pa.poses.append(pose)
+                js = JointState(name=list(spec.robot.joint_names), position=world.joint_angles().tolist())
+                js.header.stamp = pa.header.stamp
+                w.write("/snake/body_poses", serialize(pa), 10 + ns)
+                w.write("/snake/joint_states", serialize(js), 10 + ns)
+
+
+def test_render_gif_strip_and_plot_of_a_simulated_run(tmp_path):
+    import imageio.v3 as iio
+
+    bag = tmp_path / "sim"
+    simulated_bag(bag, [15, 16, 17, 18])
+    result = run_snake("render", str(bag), "-o", str(tmp_path / "run.gif"), "--plot", str(tmp_path / "plot.png"),
+                       "--json", timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["written"] == [str(tmp_path / "run.gif"), str(tmp_path / "plot.png")]
+    frames = iio.imread(tmp_path / "run.gif", index=None)
+    assert frames.shape[0] >= 5
+    diffs = [np.mean(np.abs(frames[i].astype(int) - frames[i + 1].astype(int))) for i in range(len(frames) - 1)]
+    assert np.mean(np.array(diffs) > 0) > 0.8, "the snake moves: consecutive frames differ"
+    assert np.mean(np.abs(frames[0].astype(int) - frames[-1].astype(int))) > np.min(diffs)
+    # terrain drawn: grey rock pixels in the first frame
+    grey = np.all(np.abs(frames[0][..., :3].astype(int) - 190) < 25, axis=-1)
+    assert grey.mean() > 0.001
+    strip = run_snake("render", str(bag), "-o", str(tmp_path / "frames.png"), "--stills", "4", timeout=300)
+    assert strip.returncode == 0, strip.stderr
+    img = iio.imread(tmp_path / "frames.png")
+    assert img.shape[1] > 2.5 * img.shape[0], "a horizontal strip of stills"
+    assert iio.imread(tmp_path / "plot.png").shape[0] > 100
+    bad = run_snake("render", str(bag), "-o", str(tmp_path / "run.avi"))
+    assert bad.returncode == 2 and ".gif, .mp4" in bad.stderr
+
+
+def test_render_metrics_match_the_reward_functions(tmp_path):
+    from snake_bag.render import load_run, run_metrics
+    from snake_sim_node import reward as rw
+
+    bag = tmp_path / "sim"
+    simulated_bag(bag, [15])
+    run = load_run(bag)
+    m = run_metrics(run, c_des=3.0)
+    assert m["y_min"][-1] == pytest.approx(min(rw.y_min(p, run.positions[0]) for p in run.positions))
+    assert np.all(np.diff(m["y_min"]) <= 1e-12), "y_min is the smallest displacement since the start"
+    assert m["c_pairwise"][-1] == pytest.approx(rw.c_pairwise(run.joint_angles[-1]))
+    from snake_sim_node.spec import WorldSpec
+    assert len(run.boxes) == len(WorldSpec.load("rubble", 1).terrain.rocks) > 0
