@@ -14,20 +14,24 @@
   ros__parameters:
     use_sim_time: true       # follow the simulator's /clock
     config_dir: ""
-    mode: stream             # stream: one JointTrajectory point per control tick; trajectory: one whole action
+    mode: trajectory         # trajectory: one whole action per JointTrajectory (exact at any real_time_factor);
+                             # stream: one point per control tick (a robot driver; needs a paced simulator)
     queue_size: 32           # ids waiting; more are dropped (action_status "dropped")
     joint_state_timeout: 1.0 # s of wall time without joint_states: stop, hold, say so
 /snake/planner_node:
   ros__parameters:
     use_sim_time: true
-    algorithm: beam          # greedy | tiered | beam | exhaustive | gait (snake_planner_node.search)
+    algorithm: beam          # exhaustive | greedy | tiered | beam | gait (snake_planner_node.search)
     depth: 6                 # actions per plan
     tier: 3                  # tier depth of tiered search (and replanning period in receding-horizon mode)
     beam: 5                  # actions kept per node by the ranker (beam search)
-    ranker: svm              # svm | all
+    ranker: svm              # all | random | oracle | svm (svm: the model below)
     model: ""                # "" = the shipped models/default.npz
-    workers: 1               # search worker processes (clones of the simulator)
-    backend: process         # process | ray | serial
+    workers: 0               # search worker processes, each with a clone of the simulator (0 = one per core)
+    candidates: [-1]         # candidate action ids ([-1] = all 35)
+    prune: true              # the paper's pruning heuristics
+    backend: local           # local (process pool) | ray | inline (in the planner process)
     receding_horizon: false  # replan from a fresh snapshot after every tier
+    lookahead: true          # queue the next id when the previous starts: back to back, as the search simulated
     snapshot_timeout: 10.0   # s to wait for sim/snapshot
     action_timeout: 30.0     # s of wall time to wait for an action's `done`

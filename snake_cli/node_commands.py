@@ -93,7 +93,8 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         if not recorder_available():
             raise CommandError("the recorder (snake recorder_node) is not installed; use --no-record")
         bag = args.bag or str(Path("runs") / datetime.now(timezone.utc).strftime("launch_%Y%m%d_%H%M%S"))
-        commands.append(("recorder_node", base + ["recorder_node", "--bag", bag, "--params", params, *extra]))
+        # The recorder takes ROS arguments only; its own section may be added to the same parameter file.
+        commands.append(("recorder_node", base + ["recorder_node", "--ros-args", "--params-file", params, "-p", f"bag:={bag}"]))
     commands += [(n, base + [n, "--params", params, *extra]) for n in wanted]
     return commands
 

@@ -114,11 +114,9 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     try:
         node = ExecutorNode()
-    except ConfigError as exc:
-        import sys
-        sys.stderr.write(f"executor_node: error: {exc}\n")
+    except ri.STARTUP_ERRORS as exc:
         rclpy.try_shutdown()
-        return 2
+        return ri.startup_error("executor_node", exc)
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -24,10 +24,13 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseArray
+from rclpy.exceptions import ParameterException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
+
+from .config import ConfigError
 
 NAMESPACE = "snake"
 FRAME = "world"
@@ -52,6 +55,16 @@ QOS = {
     "planner_status": _qos(10),
     "/diagnostics": _qos(10),
 }
+
+
+# A node that cannot start (bad parameter type or value, bad config) says why in one line and exits 2.
+STARTUP_ERRORS = (ConfigError, ParameterException, ValueError)
+
+
+def startup_error(name: str, exc: Exception) -> int:
+    import sys
+    sys.stderr.write(f"{name}: error: {exc}\n")
+    return 2
 
 
 # --- time -----------------------------------------------------------------------------------------------

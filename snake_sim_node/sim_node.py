@@ -22,7 +22,6 @@ from trajectory_msgs.msg import JointTrajectory
 
 from . import ros_interface as ri
 from .clone import snapshot
-from .config import ConfigError
 from .limits import make_feasible
 from .spec import WorldSpec
 from .trajectory import TrajectoryError, TrajectoryFollower, validate
@@ -202,10 +201,9 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     try:
         node = SimNode()
-    except ConfigError as exc:
-        sys.stderr.write(f"sim_node: error: {exc}\n")
+    except ri.STARTUP_ERRORS as exc:
         rclpy.try_shutdown()
-        return 2
+        return ri.startup_error("sim_node", exc)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

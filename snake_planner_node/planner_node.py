@@ -1,0 +1,354 @@
+"""planner_node: on `planner/plan`, fetch the simulator clone (`sim/snapshot`), search from it in a
+background thread (snake_planner_node.search.Planner), publish the plan (`plan`, transient local), then
+execute it through the executor one id at a time, each after the previous one is `done`. The executed
+metrics are computed with the core's reward functions from the joint state and body poses the simulator
+published at the very stamp of each `done`; the plan carries predicted vs executed reward.
+
+Receding-horizon mode: search one tier, execute it, take a fresh snapshot, search again, so the robot's
+real outcome, not the clone's prediction, seeds every tier. `planner/cancel` stops searching and sending
+within a second (and stops the executor)."""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import Int32, String
+from std_srvs.srv import Trigger
+
+import snake_msgs_json
+from snake_sim_node import ros_interface as ri
+from snake_sim_node.actions import ActionSet
+from snake_sim_node.clone import SnapshotError, spec_from_dict
+from snake_sim_node.config import ConfigError, data_path
+from snake_sim_node.reward import measure
+
+from .search import SEARCHES, Planner, SearchError, SearchSettings
+
+PLAN_SCHEMA, STATUS_SCHEMA = "snake_atomic/plan@1", "snake_atomic/planner_status@1"
+STAMP_EPS = 1e-6
+
+
+class PlanFailed(Exception):
+    """The plan cannot go on (no simulator, bad settings, an action rejected...): one clear reason."""
+
+
+class PlannerNode(Node):
+    """The planner as a ROS 2 node (searches and executes in a background thread)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("planner_node", namespace=ri.NAMESPACE, **kwargs)
+
+        def d(text: str, read_only: bool = False, lo: int | None = None, hi: int | None = None,
+              flo: float | None = None, fhi: float | None = None) -> ParameterDescriptor:
+            desc = ParameterDescriptor(description=text, read_only=read_only)
+            if lo is not None:
+                desc.integer_range = [IntegerRange(from_value=lo, to_value=hi)]
+            if flo is not None:
+                desc.floating_point_range = [FloatingPointRange(from_value=flo, to_value=fhi)]
+            return desc
+        self.declare_parameter("algorithm", "beam", d(f"search: {' | '.join(SEARCHES)}"))
+        self.declare_parameter("depth", 6, d("actions per plan", lo=1, hi=1000))
+        self.declare_parameter("tier", 3, d("tier depth (tiered, beam); replanning period in receding-horizon mode", lo=1, hi=10))
+        self.declare_parameter("beam", 5, d("actions the ranker keeps per expanded node (beam)", lo=1, hi=1000))
+        self.declare_parameter("ranker", "svm", d("all | random | oracle | svm"))
+        self.declare_parameter("model", "", d("SVM model file ('' = the shipped models/default.npz)"))
+        self.declare_parameter("candidates", [-1], d("candidate action ids ([-1] = all)"))
+        self.declare_parameter("prune", True, d("the paper's pruning heuristics"))
+        self.declare_parameter("workers", 0, d("search worker processes (0 = one per core)", True, 0, 256))
+        self.declare_parameter("backend", "local", d("local (process pool) | ray | inline (in this process)", True))
+        self.declare_parameter("receding_horizon", False, d("replan from a fresh snapshot after every tier"))
+        self.declare_parameter("lookahead", True, d("send the next id when the previous one starts (back to back, as "
+                                                    "the search simulated), not after it is done"))
+        self.declare_parameter("snapshot_timeout", 10.0, d("s to wait for sim/snapshot", flo=0.1, fhi=600.0))
+        self.declare_parameter("action_timeout", 30.0, d("wall s to wait for an action's done", flo=0.1, fhi=3600.0))
+
+        self.plan_pub = self.create_publisher(String, "plan", ri.QOS["plan"])
+        self.status_pub = self.create_publisher(String, "planner_status", ri.QOS["planner_status"])
+        self.action_pub = self.create_publisher(Int32, "atomic_action", ri.QOS["atomic_action"])
+        self.create_subscription(String, "action_status", self.on_status, ri.QOS["action_status"])
+        self.create_subscription(ri.JointState, "joint_states", self.on_joint_state, ri.QOS["joint_states"])
+        self.create_subscription(ri.PoseArray, "body_poses", self.on_poses, ri.QOS["body_poses"])
+        self.snapshot_client = self.create_client(Trigger, "sim/snapshot")
+        self.stop_client = self.create_client(Trigger, "executor/stop")
+        self.create_service(Trigger, "planner/plan", self.on_plan)
+        self.create_service(Trigger, "planner/cancel", self.on_cancel)
+
+        self.lock = threading.Condition()
+        self.events: deque[tuple[int, dict[str, Any]]] = deque(maxlen=1000)   # (count, event)
+        self.event_count = 0
+        self.n_actions = len(ActionSet.load())
+        self.joint_states: deque[tuple[float, np.ndarray]] = deque(maxlen=600)   # ~10 s at 60 Hz
+        self.poses: deque[tuple[float, np.ndarray]] = deque(maxlen=600)
+        self.cancel = threading.Event()
+        self.worker: threading.Thread | None = None
+        self.planner: Planner | None = None
+        self.plan_id = 0
+        self.joint_names: list[str] | None = None
+        self._last_progress = 0.0
+        self.publish_status("idle")
+
+    # --- inputs -------------------------------------------------------------------------------------
+    def on_status(self, msg: String) -> None:
+        try:
+            event = snake_msgs_json.decode(msg.data, "action_status")
+        except snake_msgs_json.PayloadError as exc:
+            self.get_logger().warning(f"action_status ignored: {exc}", throttle_duration_sec=5.0)
+            return
+        with self.lock:
+            self.event_count += 1
+            self.events.append((self.event_count, event))
+            self.lock.notify_all()
+
+    def on_joint_state(self, msg: ri.JointState) -> None:
+        if self.joint_names is None:
+            return
+        q = ri.joint_state_positions(msg, self.joint_names)
+        if q is not None:
+            with self.lock:
+                self.joint_states.append((ri.from_time(msg.header.stamp), q))
+                self.lock.notify_all()
+
+    def on_poses(self, msg: ri.PoseArray) -> None:
+        positions = ri.pose_array_positions(msg)
+        if len(positions) and np.all(np.isfinite(positions)):
+            with self.lock:
+                self.poses.append((ri.from_time(msg.header.stamp), positions))
+                self.lock.notify_all()
+
+    def on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.worker is not None and self.worker.is_alive():
+            response.success, response.message = False, f"already planning (plan {self.plan_id}); call planner/cancel first"
+            return response
+        try:
+            settings, receding = self.settings()
+        except (SearchError, ConfigError, ValueError) as exc:
+            response.success, response.message = False, f"bad planner parameters: {exc}"
+            return response
+        self.plan_id += 1
+        self.cancel.clear()
+        self.worker = threading.Thread(target=self.run_plan, args=(self.plan_id, settings, receding), daemon=True)
+        self.worker.start()
+        response.success, response.message = True, f"plan {self.plan_id} started ({settings.search}, depth {settings.depth})"
+        return response
+
+    def on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        running = self.worker is not None and self.worker.is_alive()
+        self.cancel.set()
+        with self.lock:
+            self.lock.notify_all()
+        if running and self.stop_client.service_is_ready():
+            self.stop_client.call_async(Trigger.Request())   # the executor drops what it was given
+        response.success = True
+        response.message = f"plan {self.plan_id} cancelled" if running else "nothing to cancel"
+        return response
+
+    # --- settings -----------------------------------------------------------------------------------
+    def settings(self) -> tuple[SearchSettings, bool]:
+        p = lambda name: self.get_parameter(name).value   # noqa: E731
+        model = p("model") or None
+        if p("ranker") == "svm" and model is None:
+            model = str(data_path("models", "default.npz"))   # ConfigError when not shipped
+        candidates = [int(c) for c in p("candidates")]
+        settings = SearchSettings.from_config(
+            search=p("algorithm"), depth=int(p("depth")), tier=int(p("tier")), beam=int(p("beam")),
+            ranker=p("ranker"), model=model, workers=int(p("workers")), backend=p("backend"),
+            prune=bool(p("prune")), candidates=None if candidates == [-1] else candidates)
+        settings.resolved(self.n_actions)   # a bad setting is the plan request's answer, not a failed thread
+        return settings, bool(p("receding_horizon"))
+
+    # --- outputs ------------------------------------------------------------------------------------
+    def publish_status(self, state: str, reason: str = "", **extra: Any) -> None:
+        payload = {"schema": STATUS_SCHEMA, "state": state, "plan_id": self.plan_id, "reason": reason,
+                   "stamp": self.get_clock().now().nanoseconds * 1e-9, **extra}
+        self.status_pub.publish(String(data=snake_msgs_json.encode(payload, "planner_status")))
+
+    def publish_plan(self, plan: dict[str, Any]) -> None:
+        executed, predicted = plan["executed"], plan["predicted"]
+        if executed:
+            p, e = predicted[len(executed) - 1]["reward"], executed[-1]["reward"]
+            plan["final"] = {"predicted_reward": p, "executed_reward": e,
+                             "relative_error": abs(e - p) / max(abs(p), 1e-9)}
+        self.plan_pub.publish(String(data=snake_msgs_json.encode(plan, "plan")))
+
+    # --- the background job -------------------------------------------------------------------------
+    def snapshot(self, timeout: float) -> dict[str, Any]:
+        if not self.snapshot_client.wait_for_service(timeout_sec=min(timeout, 5.0)):
+            raise PlanFailed("the simulator-clone service sim/snapshot is not available (is sim_node running?)")
+        future = self.snapshot_client.call_async(Trigger.Request())
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if self.cancel.is_set():
+                raise PlanFailed("cancelled")
+            if time.monotonic() > deadline:
+                raise PlanFailed(f"sim/snapshot did not answer in {timeout:g} s")
+            time.sleep(0.01)
+        answer = future.result()
+        if not answer.success:
+            raise PlanFailed(f"sim/snapshot refused: {answer.message}")
+        try:
+            return snake_msgs_json.decode(answer.message, "snapshot")
+        except snake_msgs_json.PayloadError as exc:
+            raise PlanFailed(f"bad snapshot: {exc}") from None
+
+    def search(self, root: dict[str, Any], settings: SearchSettings, tier_offset: int) -> Any:
+        if self.planner is None:
+            self.planner = Planner.for_settings(settings)
+
+        def progress(fraction: float, tier: int, evaluations: int) -> None:
+            now = time.monotonic()
+            if now - self._last_progress > 0.1:
+                self._last_progress = now
+                self.publish_status("searching", progress={"fraction": fraction, "tier": tier + tier_offset,
+                                                           "evaluations": evaluations})
+        self.publish_status("searching", progress={"fraction": 0.0, "tier": tier_offset, "evaluations": 0})
+        try:
+            result = self.planner.plan(root, settings, progress=progress, cancel=self.cancel)
+        except (SearchError, SnapshotError, ValueError) as exc:
+            raise PlanFailed(f"search failed: {exc}") from None
+        if result.cancelled or self.cancel.is_set():
+            raise PlanFailed("cancelled")
+        return result
+
+    def wait_event(self, action_id: int, kind: str, since: int, deadline: float) -> tuple[int, dict[str, Any]]:
+        """The first `kind` event of `action_id` after event number `since` (a rejection, drop or halt fails)."""
+        with self.lock:
+            while True:
+                for n, event in self.events:
+                    if n <= since or (event["id"] != action_id and event["event"] != "halted"):
+                        continue
+                    if event["event"] == kind:
+                        return n, event
+                    if event["event"] in ("rejected", "dropped", "halted"):
+                        raise PlanFailed(f"action {action_id} {event['event']} by the executor: {event['reason']}")
+                if self.cancel.is_set():
+                    raise PlanFailed("cancelled")
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise PlanFailed(f"action {action_id} not {kind} after the action timeout (is executor_node running?)")
+                self.lock.wait(timeout=min(remaining, 0.1))
+
+    def execute(self, actions: list[int], timeout: float, lookahead: bool, on_done: Any) -> None:
+        """Send the ids one at a time; with lookahead the next id is sent as soon as the previous one has
+        started, so that it waits in the executor's queue and starts on the very tick the previous one
+        ends, as the search simulated it (without it, each id is sent after the previous `done`)."""
+        with self.lock:
+            cursor = self.event_count
+        sent = 0
+        for k, action_id in enumerate(actions):
+            if sent == k:
+                self.action_pub.publish(Int32(data=int(action_id)))
+                sent += 1
+            deadline = time.monotonic() + timeout
+            started, _ = self.wait_event(action_id, "started", cursor, deadline)
+            if lookahead and sent < len(actions):
+                self.action_pub.publish(Int32(data=int(actions[sent])))
+                sent += 1
+            cursor, done = self.wait_event(action_id, "done", started, deadline)
+            with self.lock:
+                metrics = self._measured_at(done["stamp"], deadline)
+            on_done(metrics)
+
+    def _measured_at(self, stamp: float, deadline: float) -> dict[str, float]:
+        """Joint angles and body positions stamped `stamp` (waits for them; called with the lock held)."""
+        while True:
+            q = next((v for t, v in reversed(self.joint_states) if abs(t - stamp) < STAMP_EPS), None)
+            x = next((v for t, v in reversed(self.poses) if abs(t - stamp) < STAMP_EPS), None)
+            if q is not None and x is not None:
+                return measure(x, self.start_positions, q, self.reward_settings).to_dict()
+            if time.monotonic() > deadline:
+                raise PlanFailed(f"no joint_states / body_poses stamped {stamp:.3f} s to measure the executed result")
+            self.lock.wait(timeout=0.05)
+
+    def run_plan(self, plan_id: int, settings: SearchSettings, receding: bool) -> None:
+        p = self.get_parameter
+        snap_timeout, action_timeout = float(p("snapshot_timeout").value), float(p("action_timeout").value)
+        lookahead = bool(p("lookahead").value)
+        plan: dict[str, Any] = {"schema": PLAN_SCHEMA, "plan_id": plan_id, "state": "planned", "reason": "",
+                                "actions": [], "names": [], "predicted": [], "executed": [], "evaluations": 0,
+                                "pruned": {}, "search_wall_time_s": 0.0, "replans": 0,
+                                "settings": {**settings.to_dict(), "receding_horizon": receding}}
+        try:
+            total = settings.depth
+            round_settings = settings
+            if receding:   # one tier per search (greedy: one action)
+                round_settings = replace(settings, depth=settings.resolved(self.n_actions).tier)
+            while len(plan["executed"]) < total:
+                self.publish_status("snapshot")
+                root = self.snapshot(snap_timeout)
+                spec = spec_from_dict(root["spec"])
+                self.joint_names = spec.robot.joint_names
+                self.start_positions = np.asarray(root["state"]["start_positions"], dtype=float)
+                self.reward_settings = spec.reward
+                remaining = total - len(plan["executed"])
+                this = replace(round_settings, depth=min(round_settings.depth, remaining))
+                result = self.search(root, this, tier_offset=len(plan["executed"]))
+                if plan["actions"]:
+                    plan["replans"] += 1
+                plan["actions"] += result.actions
+                plan["names"] += [spec.actions[a].name for a in result.actions]
+                plan["predicted"] += [{k: float(v) for k, v in s.items()} for s in result.steps]
+                plan["evaluations"] += result.evaluations
+                for reason, count in result.pruned.items():
+                    plan["pruned"][reason] = plan["pruned"].get(reason, 0) + count
+                plan["search_wall_time_s"] += result.wall_time_s
+                plan["state"] = "executing"
+                self.publish_plan(plan)
+                if not result.actions:
+                    raise PlanFailed(f"the search found no action ({result.stopped or 'every branch pruned'})")
+                def on_done(metrics: dict[str, float]) -> None:
+                    plan["executed"].append(metrics)
+                    self.publish_plan(plan)
+                    self.publish_status("executing", step=len(plan["executed"]), total=total)
+                self.publish_status("executing", step=len(plan["executed"]), total=total)
+                self.execute(result.actions, action_timeout, lookahead, on_done)
+                if not receding and len(plan["executed"]) < total:
+                    break   # the search stopped early (pruned): that is the whole plan
+            plan["state"] = "done"
+            plan["reason"] = "" if len(plan["executed"]) == total else "the search ended early (deeper branches pruned)"
+            self.publish_plan(plan)
+            self.publish_status("done", reason=plan["reason"], step=len(plan["executed"]), total=total,
+                                final=plan.get("final"))
+        except PlanFailed as exc:
+            cancelled = str(exc) == "cancelled"
+            plan["state"], plan["reason"] = ("cancelled", "cancelled on planner/cancel") if cancelled else ("failed", str(exc))
+            self.publish_plan(plan)
+            self.publish_status(plan["state"], reason=plan["reason"], step=len(plan["executed"]), total=settings.depth)
+            (self.get_logger().info if cancelled else self.get_logger().error)(f"plan {plan_id} {plan['state']}: {plan['reason']}")
+        except Exception as exc:   # the node must survive whatever the search does; say what happened
+            plan["state"], plan["reason"] = "failed", f"{type(exc).__name__}: {exc}"
+            self.publish_plan(plan)
+            self.publish_status("failed", reason=plan["reason"])
+            self.get_logger().error(f"plan {plan_id} failed: {plan['reason']}")
+
+    def destroy_node(self) -> None:
+        self.cancel.set()
+        if self.worker is not None:
+            self.worker.join(timeout=5.0)
+        if self.planner is not None:
+            self.planner.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = PlannerNode()
+    except ri.STARTUP_ERRORS as exc:
+        rclpy.try_shutdown()
+        return ri.startup_error("planner_node", exc)
+    try:
+        rclpy.spin(node)   # the plan thread's service calls are answered here
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
