@@ -27,10 +27,16 @@ train:
   max_iter: 20000
   seed: 0                # sampling of the 1000 rows per action
 evaluate:
+  # held-out classifier data: rollouts (mode rollout) on the first data_fields held-out seeds
+  data_fields: 10
+  data_depth: 30
   # ROC: sweep of C and of the false-negative penalty (the false-positive one stays 1)
   roc_C: [0.01, 0.1, 1.0]
   roc_fn_penalty: [0.25, 0.5, 1.0, 2.0, 4.0, 8.0]
+  # search comparison on the last search_fields held-out seeds. Unranked tiered d = 6, d_tier = 3 is
+  # 2 x (35 + 35^2 + 35^3) = 88,270 simulations per field, 35 times d = 4, d_tier = 2 (2,520): the default
+  # comparison is d = 4, d_tier = 2 so that 10 fields fit on 2 cores; --depth/--tier choose others.
   search_fields: 10
-  search_depth: 6
-  search_tier: 3
+  search_depth: 4
+  search_tier: 2
   beam: 5

@@ -70,6 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--field-seeds", type=id_list, default=None, help="explicit held-out field seeds for the search comparison")
     p.add_argument("--data", default=None, help="held-out data folder (default: OUT/heldout_data, collected if missing)")
     p.add_argument("--data-fields", type=positive_int, default=None, help="held-out fields for the classifier data")
+    p.add_argument("--data-depth", type=positive_int, default=None, help="path length of the held-out classifier data")
     p.add_argument("--train-data", action="append", default=None,
                    help="training data folder(s) for the Table I / ROC variants (default: the model's own)")
     p.add_argument("--depth", type=positive_int, default=None, help="depth of the search comparison")

@@ -94,7 +94,7 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
                         blowups += 1
                         m, reason = m0, "blowup"     # recorded as a pruned non-improvement
                     outcomes.append((a, m, reason))
-                    rows.append((f, previous, a, m0.reward, m.reward, m.y_min, m.c_pairwise, reason is not None, d, d))
+                    rows.append((f, previous, a, m0.reward, m.reward, m.y_min, m.c_pairwise, reason is not None, d, d + 1))
                 alive = [(a, m) for a, m, reason in outcomes if reason is None]
                 if not alive:
                     stop = f"every action pruned at depth {d}"
@@ -134,33 +134,43 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
 
 def tiered_field(field_seed: int, settings: CollectSettings, workers: int = 1, backend: str = "inline",
                  ray_address: str | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """A tiered search on the field with record_samples: its rows, in the search's own order."""
-    try:
-        from .search import run_search
-        from .search.settings import SearchSettings
-    except ImportError as exc:
-        raise DataError(f"collect mode 'tiered' needs the search library (snake_planner_node.search): {exc}") from None
+    """A tiered search on the field with record_samples: its rows, in the search's own (deterministic) order."""
     from snake_sim_node.spec import WorldSpec
+
+    from .search import SearchSettings, plan
 
     start = time.monotonic()
     spec = WorldSpec.load(settings.terrain, int(field_seed))
     search = SearchSettings.from_config(search="tiered", depth=settings.depth, tier=settings.tier, prune=settings.prune,
                                         workers=workers, backend=backend, ray_address=ray_address,
                                         record_samples=True)
-    result = run_search(spec, search)
-    samples = result.samples if hasattr(result, "samples") else result["samples"]
-    columns = {k: np.asarray(v) for k, v in samples.items()}
-    prev = columns.get("previous_action")
-    if prev is not None:
-        columns["previous_action"] = np.where(np.asarray(prev) is None, -1, prev)
-    columns.setdefault("field_seed", np.full(len(columns["action"]), field_seed))
-    columns = check_columns(columns, f"tiered search samples of field {field_seed}")
+    result = plan(spec, search)
+    s = result.samples or {}
+    n = len(s.get("action", []))
+    columns = make_columns(n)
+    for name in ("previous_action", "action", "node_reward", "reward_after", "y_min_after", "c_pairwise_after", "depth"):
+        columns[name][:] = s[name]
+    if n:
+        columns["features"][:] = s["features"]
+    columns["pruned"][:] = np.asarray(s.get("pruned", []), dtype=str) != ""      # the search gives the reason
+    columns["node"][:] = node_ids(columns["features"], columns["previous_action"])
     columns["field_seed"][:] = field_seed
-    summary = result.to_dict() if hasattr(result, "to_dict") else dict(result)
-    info = {"rows": int(len(columns["action"])), "evaluations": summary.get("evaluations"),
-            "pruned": summary.get("pruned"), "path": summary.get("actions"),
+    info = {"rows": n, "nodes": int(columns["node"].max() + 1) if n else 0, "evaluations": result.evaluations,
+            "replay_evaluations": result.replay_evaluations, "pruned": dict(result.pruned), "path": list(result.actions),
+            "final_y_min": result.y_min, "stop": result.stopped or "depth reached",
             "wall_time_s": round(time.monotonic() - start, 3)}
-    return columns, info
+    return check_columns(columns, f"tiered search samples of field {field_seed}"), info
+
+
+def node_ids(features: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """Index of the expanded node of each row: rows with the same state and previous action share a node."""
+    if len(features) == 0:
+        return np.zeros(0, dtype=np.int64)
+    keys = np.hstack([np.asarray(features, dtype=float), np.asarray(previous, dtype=float)[:, None]])
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    # number the nodes in order of first appearance
+    order = np.argsort(np.argsort(first))
+    return order[np.ravel(inverse)].astype(np.int64)
 
 
 def _collect_one(task: tuple[int, CollectSettings]) -> tuple[int, dict[str, np.ndarray], dict[str, Any]]:

@@ -36,7 +36,7 @@ COLUMNS: dict[str, tuple[str, tuple[int, ...]]] = {
     "c_pairwise_after": ("float64", ()),
     "pruned": ("bool", ()),                # the action's result was pruned (never expanded)
     "node": ("int64", ()),                 # index of the expanded node within its field
-    "depth": ("int16", ()),                # depth of the expanded node below the episode start
+    "depth": ("int16", ()),                # depth of the action's result below the search root (tiered: the tier root)
     "field_seed": ("int64", ()),
 }
 REQUIRED = ("features", "previous_action", "action", "node_reward", "reward_after", "y_min_after",

@@ -161,6 +161,11 @@ class ActionModels:
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"{path}: no such model file")
+        with path.open("rb") as handle:
+            magic = handle.read(4)
+        if magic != b"PK\x03\x04":   # np.load would take anything else for a pickle
+            kind = "a pickle" if magic[:1] == b"\x80" else "not a zip archive"
+            raise ModelError(f"{path}: not a readable model file ({kind}; a model is an .npz of plain arrays)")
         try:
             with np.load(path, allow_pickle=False) as data:
                 if not hasattr(data, "files"):

@@ -1,0 +1,343 @@
+"""The paper's analyses of a model, on held-out fields (fields whose seeds the model never saw):
+
+- Table I: TPR / FPR of (1000 samples per action, not normalised), (1000, normalised), (full set,
+  normalised), each trained on the model's training data and tested on held-out data.
+- ROC (Fig. 3): (FPR, TPR) points from sweeping C and the false-negative penalty.
+- Rank analysis (Fig. 4): the distribution of the model's rank of the truly best action at each held-out
+  node, and the share of nodes where it is in the top 1, 5, 10.
+- Search quality: beam search with the SVM ranker vs the unranked tiered search at the same depth
+  (lateral distance y_min ratio, simulation-count ratio), a random-ranker beam, and the sidewinding gait.
+
+Results go to OUT/evaluation.json, OUT/roc.png, OUT/rank.png and OUT/results.md (a summary table).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from .collect import CollectSettings, collect, field_seeds
+from .dataset import DataError, Dataset, code_version, concatenate, load_dataset, write_json
+from .models import ActionModels, ModelError, TrainSettings, fit_dataset, labels
+from .svm_ranker import SvmRanker
+
+EVAL_SCHEMA = "snake_atomic/evaluation@1"
+
+
+class EvaluationError(ValueError):
+    """Bad evaluation input: a bad model, fields the model was trained on, missing data."""
+
+
+def rates(predicted: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """True and false positive rates (and the counts behind them)."""
+    predicted, truth = np.asarray(predicted, bool), np.asarray(truth, bool)
+    tp, fn = int(np.sum(predicted & truth)), int(np.sum(~predicted & truth))
+    fp, tn = int(np.sum(predicted & ~truth)), int(np.sum(~predicted & ~truth))
+    return {"tpr": tp / max(tp + fn, 1), "fpr": fp / max(fp + tn, 1), "tp": tp, "fn": fn, "fp": fp, "tn": tn,
+            "accuracy": (tp + tn) / max(tp + tn + fp + fn, 1)}
+
+
+def truth_of(data: Dataset, margin: float = 0.0) -> np.ndarray:
+    return labels(data.improvement(), data.columns["pruned"], margin)
+
+
+def classify_rates(models: ActionModels, data: Dataset, margin: float = 0.0) -> dict[str, float]:
+    predicted = models.decision_function(data.columns["features"], data.columns["action"]) > 0
+    return rates(predicted, truth_of(data, margin))
+
+
+def node_groups(data: Dataset) -> list[np.ndarray]:
+    """Row indices of each expanded node (same field, same node index)."""
+    keys = data.columns["field_seed"].astype(np.int64) * 1_000_000 + data.columns["node"].astype(np.int64)
+    order = np.argsort(keys, kind="stable")
+    _, starts = np.unique(keys[order], return_index=True)
+    return np.split(order, starts[1:])
+
+
+def rank_analysis(models: ActionModels, data: Dataset, prior: np.ndarray | None = None) -> dict[str, Any]:
+    """At each node with all actions evaluated and one unpruned: the model's rank (1 = first) of the truly
+    best unpruned action (highest reward after; ties: lower id), and the same for an action-prior ranker."""
+    ranker = SvmRanker(models)
+    ids = sorted(int(a) for a in models.action_ids)
+    ranks, prior_ranks = [], []
+    skipped = 0
+    for rows in node_groups(data):
+        acts = data.columns["action"][rows]
+        if sorted(acts.tolist()) != ids:
+            skipped += 1
+            continue
+        alive = ~data.columns["pruned"][rows]
+        if not alive.any():
+            skipped += 1
+            continue
+        reward = np.where(alive, data.columns["reward_after"][rows], -np.inf)
+        best = int(min(zip(-reward, acts))[1])
+        order = ranker.order(data.columns["features"][rows[0]], ids)
+        ranks.append(order.index(best) + 1)
+        if prior is not None:
+            prior_order = sorted(ids, key=lambda a: (-prior[a], a))
+            prior_ranks.append(prior_order.index(best) + 1)
+    ranks_a = np.array(ranks)
+
+    def shares(r: np.ndarray) -> dict[str, float]:
+        return {f"top_{k}": float(np.mean(r <= k)) if len(r) else 0.0 for k in (1, 5, 10)}
+
+    out: dict[str, Any] = {"nodes": len(ranks), "skipped_nodes": skipped, **shares(ranks_a),
+                           "median_rank": float(np.median(ranks_a)) if len(ranks_a) else None,
+                           "histogram": np.bincount(ranks_a, minlength=len(ids) + 1)[1:].tolist(),
+                           "random_ranker": {f"top_{k}": k / len(ids) for k in (1, 5, 10)}}
+    if prior is not None:
+        out["prior_ranker"] = shares(np.array(prior_ranks))
+    return out
+
+
+def action_prior(data: Dataset, n: int, margin: float = 0.0) -> np.ndarray:
+    """Share of improving rows per action in the training data: a state-blind ranker to compare with."""
+    truth = truth_of(data, margin)
+    counts = np.bincount(data.columns["action"], minlength=n).astype(float)
+    hits = np.bincount(data.columns["action"], weights=truth.astype(float), minlength=n)
+    return hits / np.maximum(counts, 1)
+
+
+def _training_folders(models: ActionModels, override: Sequence[str] | None) -> list[str]:
+    if override:
+        return list(override)
+    for record in models.provenance_records():
+        if record.get("step") == "data":
+            return list(record["folders"])
+    raise EvaluationError("the model's provenance names no training data; pass --train-data")
+
+
+def _training_seeds(models: ActionModels) -> set[int]:
+    seeds: set[int] = set()
+    for record in models.provenance_records():
+        seeds |= set(int(s) for s in record.get("field_seeds", []))
+    return seeds
+
+
+def _load(folders: Sequence[str]) -> Dataset:
+    parts = [load_dataset(f) for f in folders]
+    return Dataset(concatenate(p.columns for p in parts), {"folders": [str(f) for f in folders]})
+
+
+def plot_roc(points: list[dict[str, Any]], table: dict[str, dict[str, float]], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    for C in sorted({p["C"] for p in points}):
+        ps = sorted((p for p in points if p["C"] == C), key=lambda p: p["fpr"])
+        ax.plot([p["fpr"] for p in ps], [p["tpr"] for p in ps], "o-", ms=4, label=f"C = {C:g}")
+    for name, r in table.items():
+        ax.plot(r["fpr"], r["tpr"], "k^" if "not normalised" in name else "ks", ms=6)
+        ax.annotate(name, (r["fpr"], r["tpr"]), fontsize=6, xytext=(4, -8), textcoords="offset points")
+    ax.axvline(0.10, color="grey", lw=0.8, ls=":")
+    ax.axhline(0.85, color="grey", lw=0.8, ls=":")
+    ax.set_xlim(0, 1), ax.set_ylim(0, 1)
+    ax.set_xlabel("false positive rate (held-out)"), ax.set_ylabel("true positive rate (held-out)")
+    ax.set_title("Per-action linear SVMs: ROC from C and FN-penalty sweeps", fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_ranks(rank: dict[str, Any], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    hist = np.array(rank["histogram"], dtype=float)
+    share = hist / max(hist.sum(), 1)
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.bar(np.arange(1, len(hist) + 1), share, color="tab:blue", label="SVM rank of the best action")
+    ax.axhline(1 / len(hist), color="grey", ls=":", lw=1, label="random ranker")
+    ax2 = ax.twinx()
+    ax2.plot(np.arange(1, len(hist) + 1), np.cumsum(share), "r-", lw=1.2, label="cumulative")
+    ax2.set_ylim(0, 1.02)
+    ax2.set_ylabel("cumulative share")
+    ax.set_xlabel("rank of the truly best action (1 = first)")
+    ax.set_ylabel("share of held-out nodes")
+    ax.set_title(f"{rank['nodes']} held-out nodes: top 1 {rank['top_1']:.0%}, top 5 {rank['top_5']:.0%}, "
+                 f"top 10 {rank['top_10']:.0%}", fontsize=9)
+    lines = ax.get_legend_handles_labels()
+    lines2 = ax2.get_legend_handles_labels()
+    ax.legend(lines[0] + lines2[0], lines[1] + lines2[1], fontsize=7, loc="center right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def search_quality(model_path: Path, seeds: Sequence[int], depth: int, tier: int, beam: int, workers: int,
+                   terrain: str, progress: Callable[[Any, int], Any]) -> dict[str, Any]:
+    """Per field: tiered (no ranker), beam with the SVM ranker, beam with a random ranker, and the gait."""
+    from snake_sim_node.spec import WorldSpec
+
+    from .search import Planner, SearchSettings
+
+    runs = {"tiered": dict(search="tiered"), "beam_svm": dict(search="beam", ranker="svm", model=str(model_path)),
+            "beam_random": dict(search="beam", ranker="random"), "gait": dict(search="gait")}
+    fields = []
+    with Planner("local", workers) as planner:
+        for seed in progress(iter(seeds), len(seeds)):
+            spec = WorldSpec.load(terrain, int(seed))
+            row: dict[str, Any] = {"seed": int(seed)}
+            for name, extra in runs.items():
+                settings = SearchSettings.from_config(depth=depth, tier=tier, beam=beam, workers=workers,
+                                                      backend="local", **extra)
+                if name == "gait":
+                    from .search import plan
+                    result = plan(spec, settings)
+                else:
+                    result = planner.plan(spec, settings)
+                row[name] = {"y_min": result.y_min, "reward": result.reward, "evaluations": result.evaluations,
+                             "actions": list(result.actions), "wall_time_s": round(result.wall_time_s, 3),
+                             "stopped": result.stopped}
+            fields.append(row)
+    def total(name: str, key: str) -> float:
+        return float(sum(f[name][key] for f in fields))
+
+    summary = {
+        "fields": fields, "depth": depth, "tier": tier, "beam": beam, "workers": workers,
+        "mean_y_min": {name: total(name, "y_min") / len(fields) for name in runs},
+        "total_evaluations": {name: total(name, "evaluations") for name in runs if name != "gait"},
+        "lateral_distance_ratio_beam_svm_vs_tiered": total("beam_svm", "y_min") / total("tiered", "y_min") if total("tiered", "y_min") else None,
+        "lateral_distance_ratio_beam_random_vs_tiered": total("beam_random", "y_min") / total("tiered", "y_min") if total("tiered", "y_min") else None,
+        "lateral_distance_ratio_beam_svm_vs_gait": total("beam_svm", "y_min") / total("gait", "y_min") if total("gait", "y_min") else None,
+        "simulation_ratio_tiered_vs_beam_svm": total("tiered", "evaluations") / max(total("beam_svm", "evaluations"), 1),
+        "fields_beam_svm_at_least_90pct_of_tiered": int(sum(f["beam_svm"]["y_min"] >= 0.9 * f["tiered"]["y_min"] for f in fields)),
+    }
+    return summary
+
+
+def evaluate(args: Any, config: dict[str, Any], progress_enabled: bool = True) -> dict[str, Any]:
+    """Run the analyses `args` asks for (see snake_cli.learn_commands); returns the summary written to OUT."""
+    from snake_cli.common import progress as bar
+
+    out = Path(args.out)
+    try:
+        models = ActionModels.load(args.model)
+    except ModelError as exc:
+        raise EvaluationError(str(exc)) from None
+    trained_on = _training_seeds(models)
+    ev = config["evaluate"]
+    terrain = str(config.get("terrain", "rubble"))
+    skip = set(args.skip or [])
+    started = time.monotonic()
+    command = ["snake", *sys.argv[1:]]
+    summary: dict[str, Any] = {"schema": EVAL_SCHEMA, "model": str(args.model), "command": command,
+                               "code_version": code_version(), "model_training_seeds": sorted(trained_on)}
+
+    def check_held_out(seeds: Sequence[int], what: str) -> None:
+        overlap = sorted(set(int(s) for s in seeds) & trained_on)
+        if overlap:
+            raise EvaluationError(f"{what}: fields {overlap[:5]} are in the model's training data; evaluate on held-out fields")
+
+    lines: list[str] = []   # OUT is created only once the inputs passed their checks
+    if not {"table", "roc", "rank"} <= skip:
+        data_dir = Path(args.data) if args.data else out / "heldout_data"
+        if not args.data:
+            count = args.data_fields or int(ev.get("data_fields", 10))
+            c = config["collect"]
+            settings = CollectSettings(mode="rollout", terrain=terrain, depth=args.data_depth or int(ev.get("data_depth", 30)),
+                                       epsilon=float(c.get("epsilon", 0.3)), prune=bool(c.get("prune", True)))
+            seeds = field_seeds(config, "held_out", count)
+            check_held_out(seeds, "held-out data")
+            collect(data_dir, settings, seeds, workers=args.workers or _cores(), command=command,
+                    progress=lambda it, total: bar(it, total, "held-out data", progress_enabled))
+        try:
+            held = load_dataset(data_dir)
+        except DataError as exc:
+            raise EvaluationError(str(exc)) from None
+        check_held_out(held.field_seeds, f"held-out data {data_dir}")
+        summary["held_out_data"] = {"folder": str(data_dir), "field_seeds": held.field_seeds, "rows": len(held),
+                                    "positive_share": float(truth_of(held).mean()),
+                                    "settings": held.provenance.get("settings")}
+        train_settings = TrainSettings.from_dict(dict(config["train"]))
+        margin = train_settings.improvement_margin
+        summary["model_rates_held_out"] = classify_rates(models, held, margin) if models.kind == "classify" else None
+        need_training = not {"table", "roc"} <= skip
+        training = None
+        if need_training:
+            try:
+                training = _load(_training_folders(models, args.train_data))
+            except DataError as exc:
+                raise EvaluationError(f"training data: {exc}") from None
+            overlap = set(training.field_seeds) & set(held.field_seeds)
+            if overlap:
+                raise EvaluationError(f"training and held-out data share fields {sorted(overlap)[:5]}")
+        if "table" not in skip:
+            variants = {"1000 / not normalised": dict(samples_per_action=1000, normalise=False),
+                        "1000 / normalised": dict(samples_per_action=1000, normalise=True),
+                        "full / normalised": dict(samples_per_action=0, normalise=True)}
+            table = {}
+            for name, change in variants.items():
+                s = TrainSettings.from_dict({**train_settings.to_dict(), "kind": "classify", **change})
+                t0 = time.monotonic()
+                m = fit_dataset(training, s)
+                fit_time = time.monotonic() - t0
+                table[name] = {**classify_rates(m, held, margin), "train": classify_rates(m, training, margin),
+                               "fit_time_s": round(fit_time, 3), "settings": s.to_dict()}
+            summary["table_1"] = table
+            lines.append("Table I (held-out): " + "; ".join(f"{k}: TPR {v['tpr']:.3f} FPR {v['fpr']:.3f}" for k, v in table.items()))
+        if "roc" not in skip:
+            points = []
+            for C in ev.get("roc_C", [0.1, 1.0]):
+                for fn in ev.get("roc_fn_penalty", [1.0]):
+                    s = TrainSettings.from_dict({**train_settings.to_dict(), "kind": "classify", "C": float(C),
+                                                 "fn_penalty": float(fn), "fp_penalty": 1.0})
+                    r = classify_rates(fit_dataset(training, s), held, margin)
+                    points.append({"C": float(C), "fn_penalty": float(fn), "fp_penalty": 1.0, **r})
+            summary["roc"] = points
+            ok = [p for p in points if p["fpr"] <= 0.10]
+            summary["roc_best_tpr_at_fpr_0.10"] = max((p["tpr"] for p in ok), default=None)
+            out.mkdir(parents=True, exist_ok=True)
+            plot_roc(points, summary.get("table_1", {}), out / "roc.png")
+            lines.append(f"ROC: {len(points)} points; best TPR at FPR <= 0.10: {summary['roc_best_tpr_at_fpr_0.10']}")
+        if "rank" not in skip:
+            prior = action_prior(training, int(models.action_ids.max()) + 1, margin) if training is not None else None
+            rank = rank_analysis(models, held, prior)
+            summary["rank"] = rank
+            out.mkdir(parents=True, exist_ok=True)
+            plot_ranks(rank, out / "rank.png")
+            lines.append(f"Rank of the best action ({rank['nodes']} held-out nodes): top 1 {rank['top_1']:.3f}, "
+                         f"top 5 {rank['top_5']:.3f}, top 10 {rank['top_10']:.3f}")
+    if "search" not in skip:
+        if args.field_seeds:
+            seeds = list(args.field_seeds)
+            held_range = config["held_out_seeds"]
+            lo, hi = int(held_range["start"]), int(held_range["start"]) + int(held_range["count"])
+            outside = [s for s in seeds if not lo <= s < hi]
+            if outside:
+                raise EvaluationError(f"--field-seeds {outside} are not held-out seeds ({lo}..{hi - 1}, config/learning.yaml)")
+        else:
+            # the search fields come after the classifier data's, so that both stay held out and distinct
+            count = args.fields or int(ev.get("search_fields", 10))
+            first = int(config["held_out_seeds"]["start"]) + int(config["held_out_seeds"]["count"]) - count
+            seeds = field_seeds(config, "held_out", count, first)
+        check_held_out(seeds, "search fields")
+        depth = args.depth or int(ev.get("search_depth", 6))
+        tier = args.tier or int(ev.get("search_tier", 3))
+        beam = args.beam or int(ev.get("beam", 5))
+        if depth % tier:
+            raise EvaluationError(f"depth {depth} is not a multiple of tier {tier}")
+        sq = search_quality(Path(args.model), seeds, depth, tier, beam, args.workers or _cores(), terrain,
+                            lambda it, total: bar(it, total, "search comparison", progress_enabled))
+        summary["search"] = sq
+        lines.append(f"Search on {len(seeds)} held-out fields (d {depth}, tier {tier}, beam {beam}): y_min beam/tiered "
+                     f"{sq['lateral_distance_ratio_beam_svm_vs_tiered']}, simulations tiered/beam "
+                     f"{sq['simulation_ratio_tiered_vs_beam_svm']:.1f}")
+    summary["wall_time_s"] = round(time.monotonic() - started, 3)
+    summary["lines"] = lines
+    write_json(out / "evaluation.json", summary)
+    return summary
+
+
+def _cores() -> int:
+    import os
+    return max(1, os.cpu_count() or 1)

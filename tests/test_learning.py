@@ -1,0 +1,400 @@
+"""Training data files, per-action SVM models and the SVM ranker; collection on the real simulator."""
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import run_snake
+from snake_planner_node.collect import CollectSettings, collect, load_learning_config, rollout_field
+from snake_planner_node.dataset import (DataError, check_columns, load_dataset, load_shard, make_columns,
+                                        save_shard)
+from snake_planner_node.features import FEATURE_COUNT, FEATURE_NAMES, state_features
+from snake_planner_node.models import ActionModels, ModelError, TrainSettings, fit, fit_dataset
+from snake_planner_node.svm_ranker import SvmRanker
+
+N_ACTIONS = 35
+
+
+def synthetic_columns(rows: int, seed: int = 0) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    c = make_columns(rows)
+    c["features"][:] = rng.normal(size=(rows, FEATURE_COUNT))
+    c["action"][:] = rng.integers(0, N_ACTIONS, rows)
+    c["previous_action"][:] = rng.integers(-1, N_ACTIONS, rows)
+    c["node_reward"][:] = rng.normal(size=rows)
+    c["reward_after"][:] = rng.normal(size=rows)
+    c["pruned"][:] = rng.random(rows) < 0.1
+    c["node"][:] = np.arange(rows) // 7
+    c["field_seed"][:] = 42
+    return c
+
+
+# --- data files ---------------------------------------------------------------------------------------
+
+def test_shard_round_trip_and_bad_shards(tmp_path):
+    columns = synthetic_columns(50)
+    path = tmp_path / "field_42.npz"
+    save_shard(path, columns)
+    back = load_shard(path)
+    for name, array in columns.items():
+        np.testing.assert_array_equal(back[name], array)
+        assert back[name].dtype == array.dtype
+    # an independent reader sees plain arrays
+    with np.load(path, allow_pickle=False) as data:
+        assert data["features"].shape == (50, FEATURE_COUNT) and str(data["schema"]) == "snake_atomic/training_data@1"
+    truncated = tmp_path / "field_43.npz"
+    truncated.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(DataError, match="not a readable data shard"):
+        load_shard(truncated)
+    bad = dict(columns, features=columns["features"][:, :90])
+    with pytest.raises(DataError, match="column features has shape"):
+        check_columns(bad)
+    with pytest.raises(DataError, match="missing columns reward_after"):
+        check_columns({k: v for k, v in columns.items() if k != "reward_after"})
+    nan = {k: v.copy() for k, v in columns.items()}
+    nan["features"][3, 5] = np.nan
+    with pytest.raises(DataError, match="non-finite"):
+        save_shard(tmp_path / "field_44.npz", nan)
+    assert not (tmp_path / "field_44.npz").exists()
+
+
+def test_collect_resumes_after_interruption(tmp_path):
+    """Interrupted after the first field, a rerun collects only the rest; the data equals one uninterrupted run."""
+    settings = CollectSettings(mode="rollout", depth=1, epsilon=0.5)
+    seeds = [1000, 1001]
+    seen: list[int] = []
+
+    def interrupt(seed: int, info: dict) -> None:
+        seen.append(seed)
+        raise KeyboardInterrupt
+
+    folder = tmp_path / "data"
+    with pytest.raises(KeyboardInterrupt):
+        collect(folder, settings, seeds, workers=1, on_field=interrupt)
+    provenance = json.loads((folder / "provenance.json").read_text())
+    assert provenance["fields_done"] == [1000] and provenance["field_seeds"] == seeds
+    assert (folder / "field_1000.npz").exists() and not (folder / "field_1001.npz").exists()
+    first_shard = (folder / "field_1000.npz").read_bytes()
+
+    seen.clear()
+    collect(folder, settings, seeds, workers=1, on_field=lambda seed, info: seen.append(seed))
+    assert seen == [1001]                                        # field 1000 was not run again
+    assert (folder / "field_1000.npz").read_bytes() == first_shard
+    data = load_dataset(folder)
+    assert len(data) == 2 * N_ACTIONS and data.field_seeds == seeds
+    assert sorted(data.columns["action"][data.columns["field_seed"] == 1001].tolist()) == list(range(N_ACTIONS))
+    assert np.all(data.columns["previous_action"] == -1)         # depth 1: every node is a start node
+    # the same rows as one uninterrupted collection (deterministic per field)
+    columns, info = rollout_field(1001, settings)
+    np.testing.assert_array_equal(data.columns["reward_after"][data.columns["field_seed"] == 1001], columns["reward_after"])
+    assert info["evaluations"] == N_ACTIONS + 1
+    # a different setting in the same folder is refused; nothing is written
+    with pytest.raises(DataError, match="other settings"):
+        collect(folder, CollectSettings(mode="rollout", depth=2), seeds, workers=1)
+    assert json.loads((folder / "provenance.json").read_text())["fields_done"] == seeds
+
+
+def test_tiered_collection_records_every_expansion(tmp_path):
+    """Mode tiered: the search's own samples, one row per simulated action, pruned rows flagged."""
+    settings = CollectSettings(mode="tiered", depth=2, tier=1)
+    provenance = collect(tmp_path / "tiered", settings, [1002], workers=1)
+    info = provenance["fields"]["1002"]
+    data = load_dataset(tmp_path / "tiered")
+    assert len(data) == info["evaluations"] == 2 * N_ACTIONS       # greedy tiers: every node fully expanded
+    assert int(data.columns["pruned"].sum()) == sum(info["pruned"].values())
+    assert sorted(set(data.columns["node"].tolist())) == [0, 1]
+    second = data.columns["node"] == 1
+    assert np.all(data.columns["previous_action"][second] == info["path"][0])
+    assert provenance["settings"] == {"mode": "tiered", "terrain": "rubble", "depth": 2, "tier": 1, "prune": True, "seed": 0}
+
+
+def test_rollout_rows_describe_the_outcomes():
+    """Each row's outcome is what the simulator gives for that action from that node's state."""
+    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.world import World
+
+    settings = CollectSettings(mode="rollout", depth=2, epsilon=0.0)
+    columns, info = rollout_field(1003, settings)
+    assert len(columns["action"]) == 2 * N_ACTIONS
+    second = columns["node"] == 1
+    chosen = info["path"][0]
+    assert np.all(columns["previous_action"][second] == chosen)
+    # epsilon 0: the path takes the best unpruned action (ties by id)
+    first = ~second
+    alive = first & ~columns["pruned"]
+    best = np.flatnonzero(alive)[np.argmax(columns["reward_after"][alive])]
+    assert chosen == columns["action"][best]
+    with World(WorldSpec.load("rubble", 1003)) as world:
+        np.testing.assert_allclose(columns["features"][0], state_features(world), atol=1e-9)
+        m = world.run_action(chosen)
+        np.testing.assert_allclose(columns["features"][second][0], state_features(world), atol=1e-9)
+        assert columns["reward_after"][best] == pytest.approx(m.reward, abs=1e-9)
+        assert np.all(columns["node_reward"][second] == pytest.approx(m.reward, abs=1e-9))
+
+
+# --- models -------------------------------------------------------------------------------------------
+
+def separable(n_states: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """States X (n, 94) and the true improvement (n, 35) of every action from each: an exact linear function
+    of 3 of the features per action (the rest are distractors of different spreads)."""
+    rng = np.random.default_rng(seed)
+    weights = np.random.default_rng(99)
+    W = np.zeros((N_ACTIONS, FEATURE_COUNT))
+    for a in range(N_ACTIONS):
+        W[a, weights.choice(FEATURE_COUNT, 3, replace=False)] = weights.normal(size=3)
+    b = np.random.default_rng(98).normal(size=N_ACTIONS)
+    scale = np.random.default_rng(97).uniform(0.5, 2.0, FEATURE_COUNT)
+    X = rng.normal(size=(n_states, FEATURE_COUNT)) * scale + 0.5
+    return X, X @ W.T + b
+
+
+def as_rows(X: np.ndarray, truth: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One row per (state, action), like collected data; rows within `margin` of 0 left out (separable)."""
+    rows_X = np.repeat(X, N_ACTIONS, axis=0)
+    actions = np.tile(np.arange(N_ACTIONS), len(X))
+    value = truth.ravel()
+    keep = np.abs(value) > margin
+    return rows_X[keep], actions[keep], value[keep]
+
+
+@pytest.fixture(scope="module")
+def trained() -> tuple[ActionModels, ActionModels, np.ndarray, np.ndarray]:
+    X, truth = separable(300, seed=1)
+    rows, actions, value = as_rows(X, truth, 0.3)
+    clf = fit(rows, actions, value > 0, TrainSettings(kind="classify", samples_per_action=0, C=100.0))
+    reg = fit(*as_rows(X, truth, -1.0), TrainSettings(kind="regress", samples_per_action=0, C=100.0))
+    return clf, reg, X, truth
+
+
+def test_separable_data_gives_a_perfect_ranker(trained):
+    clf, reg, X, truth = trained
+    rows, actions, value = as_rows(X, truth, 0.3)
+    assert np.array_equal(clf.predict(rows, actions), value > 0)      # every training row classified right
+    for models in (clf, reg):
+        ranker = SvmRanker(models)
+        for x, t in zip(X, truth):
+            position = {a: i for i, a in enumerate(ranker.order(x, range(N_ACTIONS)))}
+            positives = np.flatnonzero(t > 0.3)
+            negatives = np.flatnonzero(t < -0.3)
+            # every improving action is ranked above every worsening one
+            assert max(position[a] for a in positives) < min(position[a] for a in negatives)
+    # the regression generalises: on new states the truly best action is ranked first
+    X_new, truth_new = separable(50, seed=7)
+    ranker = SvmRanker(reg)
+    chosen = np.array([ranker.order(x, range(N_ACTIONS))[0] for x in X_new])
+    best = truth_new.max(axis=1)
+    assert np.all(truth_new[np.arange(50), chosen] > best - 0.01), best - truth_new[np.arange(50), chosen]
+
+
+def test_sampling_normalisation_and_penalties():
+    X, actions, value = as_rows(*separable(200, seed=2), margin=0.0)
+    m = fit(X, actions, value > 0, TrainSettings(samples_per_action=50))
+    record = m.provenance_records()[-1]
+    assert set(record["rows"].values()) == {50}
+    assert m.mean.shape == (N_ACTIONS, FEATURE_COUNT) and np.all(m.scale > 0)
+    assert np.abs(m.mean).max() > 0.1                       # normalised: per-action means stored
+    raw = fit(X, actions, value > 0, TrainSettings(samples_per_action=50, normalise=False))
+    assert np.all(raw.mean == 0) and np.all(raw.scale == 1) and not raw.normalised
+    # a heavier false-negative penalty predicts more positives
+    noisy = (value + np.random.default_rng(3).normal(scale=20, size=len(value))) > 0
+    low = fit(X, actions, noisy, TrainSettings(samples_per_action=0, fn_penalty=0.2))
+    high = fit(X, actions, noisy, TrainSettings(samples_per_action=0, fn_penalty=5.0))
+    assert high.predict(X, actions).mean() > low.predict(X, actions).mean() + 0.2
+    with pytest.raises(ValueError, match="C must be a positive"):
+        TrainSettings(C=0.0)
+    with pytest.raises(ValueError, match="kind must be"):
+        TrainSettings(kind="forest")
+
+
+def test_model_round_trip(tmp_path, trained):
+    clf = trained[0]
+    path = tmp_path / "m.npz"
+    clf.save(path)
+    back = ActionModels.load(path)
+    for name in ("weights", "bias", "mean", "scale", "action_ids"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(clf, name))
+    assert back.kind == "classify" and back.provenance == clf.provenance
+    X = np.random.default_rng(5).normal(size=(10, FEATURE_COUNT))
+    np.testing.assert_allclose(back.scores(X), clf.scores(X))
+    # an independent reader: plain arrays, no pickles
+    with np.load(path, allow_pickle=False) as data:
+        assert data["weights"].shape == (N_ACTIONS, FEATURE_COUNT) and data["bias"].shape == (N_ACTIONS,)
+        assert list(data["feature_names"]) == FEATURE_NAMES and int(data["version"]) == 1
+        assert all(isinstance(json.loads(p), dict) for p in data["provenance"])
+    assert SvmRanker.from_file(path).order(X[0], [3, 1, 2]) == SvmRanker(clf).order(X[0], [3, 1, 2])
+
+
+def _rewrite(src: Path, dst: Path, **changes) -> Path:
+    with np.load(src, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays.update(changes)
+    for k in [k for k, v in changes.items() if v is None]:
+        arrays.pop(k)
+    np.savez(dst, **arrays)
+    return dst
+
+
+def test_bad_model_files_are_refused(tmp_path, trained):
+    good = tmp_path / "good.npz"
+    trained[0].save(good)
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good.read_bytes()[:1000])
+    cases = {
+        "no such model file": tmp_path / "missing.npz",
+        "not a readable model file": truncated,
+        "pickled objects": _rewrite(good, tmp_path / "pickle.npz", provenance=np.array([{"run": "code"}], dtype=object)),
+        "weights has shape": _rewrite(good, tmp_path / "shape.npz", weights=np.zeros((35, 90))),
+        "newer than this code": _rewrite(good, tmp_path / "future.npz", version=np.array(2)),
+        "feature order differs": _rewrite(good, tmp_path / "names.npz", feature_names=np.array(FEATURE_NAMES[::-1])),
+        "missing weights": _rewrite(good, tmp_path / "nokey.npz", weights=None),
+        "non-finite": _rewrite(good, tmp_path / "nan.npz", bias=np.full(35, np.nan)),
+        "schema": _rewrite(good, tmp_path / "schema.npz", schema=np.array("someone/else")),
+    }
+    text = tmp_path / "text.npz"
+    text.write_text("weights = 1\n")
+    cases["not a readable model file "] = text
+    for message, path in cases.items():
+        with pytest.raises(ModelError, match=message.strip()):
+            ActionModels.load(path)
+    # a real pickle file under a model name
+    import pickle
+    pkl = tmp_path / "pickle.pkl.npz"
+    pkl.write_bytes(pickle.dumps({"weights": np.zeros((35, 94))}))
+    with pytest.raises(ModelError):
+        ActionModels.load(pkl)
+    assert zipfile.is_zipfile(good)
+
+
+def test_svm_ranker_on_the_simulator(tmp_path, trained, flat_world):
+    """rank(world) ranks by the world's features; ties and unknown actions go by id; picklable arrays only."""
+    import pickle
+    ranker = SvmRanker(trained[1])
+    f = state_features(flat_world)
+    assert ranker.rank(flat_world, None, range(N_ACTIONS)) == ranker.order(f, range(N_ACTIONS))
+    assert sorted(ranker.rank(flat_world, 3, [5, 9, 2])) == [2, 5, 9]
+    copy = pickle.loads(pickle.dumps(ranker))
+    assert copy.rank(flat_world, None, range(N_ACTIONS)) == ranker.rank(flat_world, None, range(N_ACTIONS))
+    assert all(isinstance(v, (np.ndarray, str)) for v in vars(ranker).values())
+    # a model of a few actions only: the others come last, by id
+    few = ActionModels(kind="classify", weights=np.zeros((2, FEATURE_COUNT)), bias=np.array([0.5, 1.0]),
+                       mean=np.zeros((2, FEATURE_COUNT)), scale=np.ones((2, FEATURE_COUNT)), action_ids=np.array([7, 4]))
+    assert SvmRanker(few).order(f, [0, 4, 7, 9]) == [4, 7, 0, 9]
+    equal = ActionModels(kind="classify", weights=np.zeros((3, FEATURE_COUNT)), bias=np.zeros(3),
+                         mean=np.zeros((3, FEATURE_COUNT)), scale=np.ones((3, FEATURE_COUNT)), action_ids=np.array([2, 0, 1]))
+    assert SvmRanker(equal).order(f, [2, 1, 0]) == [0, 1, 2]
+
+
+def test_learning_config_seeds_are_disjoint():
+    config = load_learning_config()
+    train = range(config["training_seeds"]["start"], config["training_seeds"]["start"] + config["training_seeds"]["count"])
+    held = range(config["held_out_seeds"]["start"], config["held_out_seeds"]["start"] + config["held_out_seeds"]["count"])
+    assert not set(train) & set(held)
+
+
+# --- the commands -------------------------------------------------------------------------------------
+
+def test_collect_and_train_commands(tmp_path):
+    data = tmp_path / "data"
+    r = run_snake("collect", "--mode", "rollout", "--fields", "2", "--depth", "1", "--workers", "2", "--out", str(data), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["rows"] == 2 * N_ACTIONS and out["fields_done"] == [1000, 1001]
+    model = tmp_path / "m.npz"
+    r = run_snake("train", "--data", str(data), "--out", str(model), "--samples-per-action", "1000", "--json")
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout)
+    assert result["rows_per_action_min"] == result["rows_per_action_max"] == 2
+    loaded = ActionModels.load(model)
+    records = loaded.provenance_records()
+    assert records[0]["field_seeds"] == [1000, 1001] and records[0]["collect_settings"][0]["mode"] == "rollout"
+    assert records[-1]["step"] == "train" and records[-1]["settings"]["samples_per_action"] == 1000
+
+
+@pytest.mark.parametrize("args, message", [
+    (["collect", "--fields", "0", "--out", "x"], "expected a positive integer"),
+    (["collect", "--fields", "1", "--depth", "5", "--tier", "3", "--out", "{tmp}/x"], "not a multiple of tier"),
+    (["collect", "--fields", "3", "--seed", "1199", "--out", "{tmp}/x"], "outside the training range"),
+    (["collect", "--fields", "1", "--mode", "rollout", "--epsilon", "2", "--out", "x"], "expected a number in [0, 1]"),
+    (["train", "--data", "{tmp}/nothing", "--out", "{tmp}/m.npz"], "no such data folder"),
+    (["train", "--data", "{tmp}", "--out", "{tmp}/m.npz"], "no provenance.json"),
+    (["train", "--data", "{tmp}", "--out", "{tmp}/m.txt"], "must be an .npz file"),
+    (["train", "--data", "{tmp}", "--out", "{tmp}/m.npz", "--C", "-1"], "expected a positive number"),
+    (["evaluate", "--model", "{tmp}/missing.npz", "--out", "{tmp}/eval"], "no such model file"),
+])
+def test_command_errors(tmp_path, args, message):
+    r = run_snake(*[a.format(tmp=tmp_path) for a in args])
+    assert r.returncode == 2, (r.stdout, r.stderr)
+    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert r.stdout == ""
+    assert not (tmp_path / "x").exists() and not (tmp_path / "m.npz").exists()
+
+
+# --- the SVM ranker inside the beam search ------------------------------------------------------------
+
+def test_beam_search_with_the_svm_ranker_expands_exactly_its_top_k(tmp_path, trained):
+    """On the real simulator: at every expanded node the beam search simulates exactly the ranker's top K."""
+    from snake_planner_node.dataset import make_columns  # noqa: F401 - same module as the data files
+    from snake_planner_node.collect import node_ids
+    from snake_planner_node.search import SearchSettings, plan
+    from snake_sim_node.spec import WorldSpec
+
+    path = tmp_path / "m.npz"
+    trained[1].save(path)
+    ranker = SvmRanker.from_file(path)
+    k = 3
+    settings = SearchSettings.from_config(search="beam", depth=2, tier=2, beam=k, ranker="svm", model=str(path),
+                                          backend="inline", workers=1, record_samples=True, prune=False)
+    result = plan(WorldSpec.load("rubble", 9050), settings)
+    s = result.samples
+    assert result.evaluations == k + k * k
+    nodes = node_ids(s["features"], s["previous_action"])
+    assert len(set(nodes.tolist())) == 1 + k
+    for node in set(nodes.tolist()):
+        rows = np.flatnonzero(nodes == node)
+        expected = ranker.order(s["features"][rows[0]], range(N_ACTIONS))[:k]
+        assert sorted(s["action"][rows].tolist()) == sorted(expected)
+    # the root's top K are its children, and the plan starts with one of them
+    root = np.flatnonzero(s["previous_action"] == -1)
+    assert result.actions[0] in s["action"][root].tolist()
+
+
+def test_evaluate_command_on_held_out_fields(tmp_path):
+    """The whole analysis at toy size: Table I, ROC, rank analysis, search comparison; JSON and PNGs."""
+    data = tmp_path / "train"
+    assert run_snake("collect", "--mode", "rollout", "--fields", "2", "--depth", "2", "--workers", "2",
+                     "--out", str(data)).returncode == 0
+    model = tmp_path / "m.npz"
+    assert run_snake("train", "--data", str(data), "--out", str(model)).returncode == 0
+    out = tmp_path / "eval"
+    r = run_snake("evaluate", "--model", str(model), "--data-fields", "1", "--data-depth", "2", "--fields", "1",
+                  "--depth", "1", "--tier", "1", "--workers", "2", "--out", str(out), "--json", timeout=300)
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    saved = json.loads((out / "evaluation.json").read_text())
+    assert saved["table_1"] == summary["table_1"]
+    assert set(summary["table_1"]) == {"1000 / not normalised", "1000 / normalised", "full / normalised"}
+    for row in summary["table_1"].values():
+        assert 0 <= row["tpr"] <= 1 and 0 <= row["fpr"] <= 1
+        assert row["tp"] + row["fn"] + row["fp"] + row["tn"] == summary["held_out_data"]["rows"] == 2 * N_ACTIONS
+    assert summary["held_out_data"]["field_seeds"] == [9000]
+    rank = summary["rank"]
+    assert sum(rank["histogram"]) == rank["nodes"] == 2
+    assert rank["top_1"] <= rank["top_5"] <= rank["top_10"]
+    search = summary["search"]
+    assert search["fields"][0]["seed"] == 9099
+    assert search["total_evaluations"]["tiered"] == N_ACTIONS and search["total_evaluations"]["beam_svm"] == 5
+    assert search["simulation_ratio_tiered_vs_beam_svm"] == pytest.approx(7.0)
+    for png in ("roc.png", "rank.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # fields the model was trained on are refused, nothing is run
+    r = run_snake("evaluate", "--model", str(model), "--data", str(data), "--skip", "search", "--out", str(tmp_path / "e2"))
+    assert r.returncode == 2 and "in the model's training data" in r.stderr
+    assert not (tmp_path / "e2").exists()
+    r = run_snake("evaluate", "--model", str(model), "--skip", "table", "--skip", "roc", "--skip", "rank",
+                  "--field-seeds", "1000", "--out", str(tmp_path / "e3"))
+    assert r.returncode == 2 and "not held-out seeds" in r.stderr
+    assert not (tmp_path / "e3").exists()
