@@ -171,3 +171,47 @@ def test_snake_plan_bad_settings(tmp_path, args, message):
     lines = proc.stderr.strip().splitlines()
     assert len([l for l in lines if "error" in l]) == 1 and message in proc.stderr, proc.stderr
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_cancel_stops_a_running_pool_search_promptly():
+    import threading
+    import time
+    cancel = threading.Event()
+    with Planner("local", 2) as planner:
+        start = time.monotonic()
+        result = planner.plan(WorldSpec.load("flat", 0), SearchSettings(search="exhaustive", depth=2, prune=False),
+                              progress=lambda *_: cancel.set(), cancel=cancel)
+        elapsed = time.monotonic() - start
+        assert result.cancelled and result.evaluations == 0 and result.actions == []
+        assert elapsed < 20                                        # far less than the 1,260-simulation tree
+        after = planner.plan(WorldSpec.load("flat", 0), SearchSettings(search="greedy", depth=1, candidates=SMALL))
+        assert after.evaluations == len(SMALL) and not after.cancelled   # the pool is clean for the next search
+
+
+@pytest.mark.reliability("search", "a worker process dies mid-search: SearchError, and the next search replaces it")
+def test_a_worker_dying_mid_search_is_a_clear_error_and_is_replaced():
+    import os
+    import signal
+    import threading
+    from snake_planner_node.search import SearchError
+    spec = WorldSpec.load("flat", 0)
+    with Planner("local", 2) as planner:
+        victim = planner.backend._procs[0]
+        started = threading.Event()
+        outcome: list = []
+
+        def search() -> None:
+            try:
+                planner.plan(spec, SearchSettings(search="exhaustive", depth=2, prune=False),
+                             progress=lambda *_: started.set())
+                outcome.append("finished")
+            except SearchError as exc:
+                outcome.append(exc)
+        thread = threading.Thread(target=search)
+        thread.start()
+        assert started.wait(60), "the search did not start"
+        os.kill(victim.pid, signal.SIGKILL)
+        thread.join(60)
+        assert not thread.is_alive() and isinstance(outcome[0], SearchError) and "died" in str(outcome[0])
+        result = planner.plan(spec, SearchSettings(search="greedy", depth=1, candidates=SMALL))
+        assert result.evaluations == len(SMALL) and planner.backend._procs[0].pid != victim.pid

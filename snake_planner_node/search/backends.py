@@ -122,13 +122,27 @@ class LocalPool(Backend):
         self._conns: list[Any] = []
         self._timeout = start_timeout
         for _ in range(self.workers):
-            parent, child = self._ctx.Pipe()
-            proc = self._ctx.Process(target=_worker_main, args=(child, self._cancel), daemon=True,
-                                     name="snake-search-worker")
-            proc.start()
-            child.close()
-            self._procs.append(proc)
-            self._conns.append(parent)
+            self._procs.append(None)
+            self._conns.append(None)
+            self._spawn(len(self._procs) - 1)
+
+    def _spawn(self, i: int) -> None:
+        """Start (or replace) worker i."""
+        parent, child = self._ctx.Pipe()
+        proc = self._ctx.Process(target=_worker_main, args=(child, self._cancel), daemon=True,
+                                 name="snake-search-worker")
+        proc.start()
+        child.close()
+        if self._conns[i] is not None:
+            self._conns[i].close()
+        self._procs[i], self._conns[i] = proc, parent
+
+    @staticmethod
+    def _send(conn: Any, message: tuple) -> None:
+        try:
+            conn.send(message)
+        except (OSError, BrokenPipeError):
+            raise SearchError("a search worker process died") from None
 
     def _recv(self, conn: Any) -> tuple:
         try:
@@ -142,8 +156,12 @@ class LocalPool(Backend):
     def setup(self, job: Job) -> None:
         if not self._procs:
             raise SearchError("the local pool is closed")
+        for i, proc in enumerate(self._procs):
+            if not proc.is_alive():      # a worker that died in an earlier search is replaced
+                proc.join(timeout=1)
+                self._spawn(i)
         for conn in self._conns:
-            conn.send(("setup", job))
+            self._send(conn, ("setup", job))
         for conn in self._conns:
             if not conn.poll(self._timeout):
                 raise SearchError(f"a search worker did not start within {self._timeout:.0f} s")
@@ -161,14 +179,14 @@ class LocalPool(Backend):
                 while idle and pending and not cancelled:
                     conn = idle.pop(0)
                     i = pending.pop()
-                    conn.send(("task", i, tasks[i]))
+                    self._send(conn, ("task", i, tasks[i]))
                     busy[conn] = i
                 if not busy:
                     break
                 for conn in wait(list(busy), timeout=0.1):
-                    index, result = self._recv(conn)
                     del busy[conn]
                     idle.append(conn)
+                    index, result = self._recv(conn)
                     if result.cancelled:
                         cancelled = True
                         continue
@@ -178,6 +196,16 @@ class LocalPool(Backend):
                 if cancel is not None and cancel.is_set() and not cancelled:
                     cancelled = True
                     self._cancel.set()      # running work units stop at their next node
+        except BaseException:
+            # Collect what the other workers are still computing, so no stale answer reaches the next search.
+            self._cancel.set()
+            for conn in busy:
+                try:
+                    if conn.poll(30):
+                        conn.recv()
+                except (EOFError, OSError):
+                    pass
+            raise
         finally:
             self._cancel.clear()
         if cancelled:
