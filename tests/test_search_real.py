@@ -14,6 +14,8 @@ from snake_sim_node.spec import WorldSpec
 from snake_sim_node.world import World
 from snake_planner_node.search import Planner, SearchSettings, plan, tree_size
 
+from snake_msgs_json import validate
+
 from conftest import run_snake
 
 SMALL = (0, 3, 14, 15, 16, 17)   # relax, a head turn, sidewinding segments: a small but varied set
@@ -132,6 +134,7 @@ def test_gait_baseline_moves_toward_plus_y_for_the_simulated_time_of_d_actions()
     assert len(result.steps) == 6 and result.evaluations == 0
     assert result.y_min > 0.2                                  # every body moved at least 20 cm toward +y
     assert result.to_dict()["gait"]["temporal_frequency"] == 5.0
+    validate(result.to_dict(), "search_result")
 
 
 def test_snake_plan_json_and_out_file(tmp_path):
@@ -141,6 +144,7 @@ def test_snake_plan_json_and_out_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     payload = json.loads(proc.stdout)
     assert payload == json.loads(out.read_text())
+    validate(payload, "search_result")
     assert payload["schema"] == "snake_atomic/search_result@1" and payload["evaluations"] == 6
     assert len(payload["actions"]) == 2 and len(payload["reward"]) == len(payload["y_min"]) == 2
     assert set(payload["pruned"]) >= {"backtrack", "coiled", "infeasible"}
