@@ -204,7 +204,8 @@ def run_metrics(run: Run, c_des: float | None = None) -> dict[str, np.ndarray]:
     if c_des is None:
         c_des = rw.RewardSettings.load().c_des
     start = run.positions[0]
-    ymin = np.minimum.accumulate([rw.y_min(p, start) for p in run.positions])   # smallest since the start
+    # the smallest lateral displacement over the bodies, from their first recorded positions (as World.metrics)
+    ymin = np.array([rw.y_min(p, start) for p in run.positions])
     out = {"t": run.times, "y_min": ymin}
     if run.joint_angles.size:
         cost = np.array([rw.c_pairwise(a) for a in run.joint_angles])

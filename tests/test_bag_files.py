@@ -306,8 +306,8 @@ def test_render_metrics_match_the_reward_functions(tmp_path):
     simulated_bag(bag, [15])
     run = load_run(bag)
     m = run_metrics(run, c_des=3.0)
-    assert m["y_min"][-1] == pytest.approx(min(rw.y_min(p, run.positions[0]) for p in run.positions))
-    assert np.all(np.diff(m["y_min"]) <= 1e-12), "y_min is the smallest displacement since the start"
+    assert m["y_min"] == pytest.approx([rw.y_min(p, run.positions[0]) for p in run.positions])
+    assert m["y_min"][0] == 0.0 and np.any(m["y_min"] != 0.0)
     assert m["c_pairwise"][-1] == pytest.approx(rw.c_pairwise(run.joint_angles[-1]))
     from snake_sim_node.spec import WorldSpec
     assert len(run.boxes) == len(WorldSpec.load("rubble", 1).terrain.rocks) > 0

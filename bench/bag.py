@@ -1,0 +1,231 @@
+"""Recording overhead and replay timing of snake_bag, measured side by side in one run (section "bag" of
+docs/performance.md).
+
+1. Recording overhead: the sim node free-running (real_time_factor 0) on rubble; a probe subscribed to
+   /clock measures simulated seconds per wall second over windows alternating without and with the
+   recorder (recording every topic), so both conditions see the same machine load. Goal: <= 5 % slower.
+2. Replay timing: bags recorded from the sim node (paced to real time, and free-running) are played by
+   `snake replay`; the player's own send-time error against its schedule, and the spacing of
+   /snake/joint_states as a subscriber receives it against the recorded spacing. Goal: <= 1 ms median.
+
+    .venv/bin/python bench/bag.py [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from bench._report import table, write_section  # noqa: E402
+
+CONTROL_TOPICS = ["/rosout", "/parameter_events"]
+
+
+def ros_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(random.Random(os.getpid() + time.time_ns()).randint(101, 200)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", RMW_IMPLEMENTATION="rmw_fastrtps_cpp", PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env
+
+
+def snake(*args: str, log: Path) -> subprocess.Popen:
+    handle = log.open("w")
+    return subprocess.Popen([sys.executable, "-m", "snake_cli.main", *args], cwd=REPO, stdout=handle,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+    return proc.returncode
+
+
+def wait_for_text(log: Path, text: str, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if log.exists() and text in log.read_text(errors="replace"):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+class Probe:
+    """An in-process subscriber: the latest (wall, sim) of /clock, and raw /snake/joint_states receive times."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+
+        rclpy.init()
+        self.node = rclpy.create_node("bench_bag_probe")
+        self.clock = (0.0, 0.0)
+        self.joint_states: list[tuple[int, str]] | None = None
+        self.node.create_subscription(Clock, "/clock", self._on_clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.node.create_subscription(JointState, "/snake/joint_states", self._on_js, 10, raw=True)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_clock(self, msg) -> None:
+        self.clock = (time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9)
+
+    def _on_js(self, data: bytes) -> None:
+        if self.joint_states is not None:
+            self.joint_states.append((time.monotonic_ns(), data.hex()))
+
+    def sim_rate(self, seconds: float) -> float:
+        """Simulated seconds per wall second over the next `seconds`."""
+        w0, s0 = self.clock
+        time.sleep(seconds)
+        w1, s1 = self.clock
+        return (s1 - s0) / (w1 - w0) if w1 > w0 else float("nan")
+
+    def close(self) -> None:
+        import rclpy
+        self.executor.shutdown(timeout_sec=1)
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict, list[Path]]:
+    from snake_sim_node.spec import WorldSpec
+    control_rate = WorldSpec.load("rubble", 1).physics.control_rate
+    sim_log = work / "sim.log"
+    sim = snake("sim_node", "--ros-args", "-p", "terrain:=rubble", "-p", "seed:=1", "-p", "real_time_factor:=0.0", log=sim_log)
+    bags, without, with_rec, counts = [], [], [], []
+    try:
+        deadline = time.monotonic() + 60
+        while probe.clock[1] <= 0 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        if probe.clock[1] <= 0:
+            raise SystemExit(f"the sim node did not publish /clock: {sim_log.read_text()[-2000:]}")
+        time.sleep(2.0)                                   # past start-up transients
+        for k in range(rounds):
+            without.append(probe.sim_rate(window))
+            bag = work / f"free_{k}"
+            log = work / f"rec_{k}.log"
+            rec = snake("record", "-o", str(bag), *sum((["--exclude", t] for t in CONTROL_TOPICS), []), log=log)
+            wait_for_text(log, "recording /snake/joint_states", 30)
+            wait_for_text(log, "recording /clock", 10)
+            time.sleep(1.0)
+            with_rec.append(probe.sim_rate(window))
+            stop(rec)
+            bags.append(bag)
+            from snake_bag.reader import BagReader
+            with BagReader(bag) as reader:
+                counts.append(reader.message_count / max(reader.duration_ns / 1e9, 1e-9))
+            time.sleep(1.0)
+    finally:
+        stop(sim)
+    a, b = np.array(without), np.array(with_rec)
+    return {"control_rate_hz": control_rate, "window_s": window, "rounds": rounds,
+            "sim_rate_without": a.tolist(), "sim_rate_with": b.tolist(),
+            "ticks_per_s_without": float(np.median(a) * control_rate), "ticks_per_s_with": float(np.median(b) * control_rate),
+            "overhead_percent": float(100 * (1 - np.median(b) / np.median(a))),
+            "recorded_msgs_per_s": counts}, bags
+
+
+def record_paced(probe: Probe, work: Path, seconds: float) -> Path:
+    sim = snake("sim_node", "--ros-args", "-p", "terrain:=rubble", "-p", "seed:=1", "-p", "real_time_factor:=1.0", log=work / "sim_paced.log")
+    bag = work / "paced"
+    try:
+        log = work / "rec_paced.log"
+        rec = snake("record", "-o", str(bag), *sum((["--exclude", t] for t in CONTROL_TOPICS), []), log=log)
+        wait_for_text(log, "recording /snake/joint_states", 60)
+        time.sleep(seconds)
+        stop(rec)
+    finally:
+        stop(sim)
+    return bag
+
+
+def replay_timing(probe: Probe, bag: Path, work: Path) -> dict:
+    from snake_bag.reader import BagReader
+
+    with BagReader(bag) as reader:
+        recorded = [(m.log_time, m.data.hex()) for m in reader.messages(["/snake/joint_states"])]
+        rate = reader.message_count / max(reader.duration_ns / 1e9, 1e-9)
+        total = reader.message_count
+    pad = lambda h: h + "00" * (-(len(h) // 2) % 4)     # DDS pads CDR payloads to 4 bytes
+    probe.joint_states = []
+    log = work / f"replay_{bag.name}.log"
+    proc = subprocess.run([sys.executable, "-m", "snake_cli.main", "replay", str(bag), "--json", "--delay", "1.5"],
+                          cwd=REPO, capture_output=True, text=True, timeout=600)
+    log.write_text(proc.stderr)
+    if proc.returncode != 0:
+        raise SystemExit(f"replay failed: {proc.stderr[-2000:]}")
+    time.sleep(1.0)
+    player = json.loads(proc.stdout.strip().splitlines()[-1])
+    got = {pad(h): t for t, h in probe.joint_states}
+    probe.joint_states = None
+    pairs = [(lt, got[pad(h)]) for lt, h in recorded if pad(h) in got]
+    rec_gap = np.diff([p[0] for p in pairs]) / 1e6
+    got_gap = np.diff([p[1] for p in pairs]) / 1e6
+    err = np.abs(got_gap - rec_gap)
+    return {"bag": bag.name, "messages": total, "msgs_per_s": rate, "joint_states": len(recorded),
+            "received": len(pairs), "send_error_median_ms": player["median_ms"], "send_error_p95_ms": player["p95_ms"],
+            "send_error_max_ms": player["max_ms"],
+            "spacing_error_median_ms": float(np.median(err)) if err.size else float("nan"),
+            "spacing_error_p95_ms": float(np.percentile(err, 95)) if err.size else float("nan")}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short windows, fewer rounds (a smoke run)")
+    args = parser.parse_args()
+    os.environ.update(ros_env())
+    rounds, window, paced_s = (2, 3.0, 4.0) if args.quick else (4, 8.0, 15.0)
+    probe = Probe()
+    with tempfile.TemporaryDirectory(prefix="bench_bag_") as tmp:
+        work = Path(tmp)
+        over, bags = overhead(probe, work, rounds, window)
+        paced = record_paced(probe, work, paced_s)
+        replays = [replay_timing(probe, paced, work), replay_timing(probe, bags[-1], work)]
+    probe.close()
+    results = {"quick": args.quick, "overhead": over, "replay": replays}
+    md = ["## Bag: recording overhead and replay timing (`bench/bag.py" + (" --quick" if args.quick else "") + "`)", "",
+          f"Recording overhead on the free-running sim node (rubble, seed 1), {rounds} alternating windows of "
+          f"{window:g} s without / with `snake record` (all topics):", "",
+          table([["without recorder", f"{over['ticks_per_s_without']:.0f}", ", ".join(f"{x:.2f}" for x in over["sim_rate_without"])],
+                 ["with recorder", f"{over['ticks_per_s_with']:.0f}", ", ".join(f"{x:.2f}" for x in over["sim_rate_with"])]],
+                ["condition", "control ticks/s (median)", "sim s per wall s, per window"]), "",
+          f"**Recording overhead: {over['overhead_percent']:.1f} %** of the sim node's free-running throughput "
+          f"(goal <= 5 %); the recorder wrote {np.median(over['recorded_msgs_per_s']):.0f} messages/s.", "",
+          "Replay timing (`snake replay`, rate 1): the player's send time against its schedule, and the spacing of "
+          "/snake/joint_states at a subscriber against the recorded spacing:", "",
+          table([[r["bag"], r["messages"], f"{r['msgs_per_s']:.0f}", f"{r['send_error_median_ms']:.3f}", f"{r['send_error_p95_ms']:.3f}",
+                  f"{r['spacing_error_median_ms']:.3f}", f"{r['spacing_error_p95_ms']:.3f}", f"{r['received']}/{r['joint_states']}"]
+                 for r in replays],
+                ["bag", "messages", "msgs/s", "send error median (ms)", "send p95 (ms)", "spacing error median (ms)",
+                 "spacing p95 (ms)", "joint_states received"]), "",
+          "Goal: <= 1 ms median. The machine is shared by several engineers' jobs: numbers are noisy."]
+    write_section("bag", "\n".join(md), results)
+    print(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
