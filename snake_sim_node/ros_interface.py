@@ -7,7 +7,7 @@ message <-> numpy conversions. Imported by nodes only; the core never imports rc
 | `joint_states` | sensor_msgs/JointState | reliable, keep last 10, volatile | the ROS convention; the executor expands from them |
 | `body_poses` | geometry_msgs/PoseArray | reliable, keep last 10 | same stream as joint states, recorded |
 | `markers` (bodies) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | a late viewer sees the snake at once |
-| `markers` (terrain) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | published once: latched |
+| `markers` (terrain) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | published once: latched (subscribe transient local, depth >= 2: `MARKERS_SUBSCRIBER_QOS`) |
 | `robot_description` | std_msgs/String | reliable, keep last 1, transient local | the ROS convention (robot_state_publisher) |
 | `joint_commands` | trajectory_msgs/JointTrajectory | reliable, keep last 10 | no set-point may be lost silently |
 | `atomic_action` | std_msgs/Int32 | reliable, keep last 100 | a burst of ids is queued by the executor, not lost in DDS |
@@ -55,6 +55,9 @@ QOS = {
     "planner_status": _qos(10),
     "/diagnostics": _qos(10),
 }
+# Subscribers of `markers`: transient local to get the latched terrain, and deep enough that the two latched
+# samples (terrain, last bodies) and the live bodies do not overwrite each other before they are taken.
+MARKERS_SUBSCRIBER_QOS = _qos(10, latched=True)
 
 
 # A node that cannot start (bad parameter type or value, bad config) says why in one line and exits 2.

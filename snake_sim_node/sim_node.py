@@ -121,7 +121,8 @@ class SimNode(Node):
     def reset(self, why: str) -> None:
         self.resetting = True
         try:
-            self.clock_base += self.world.sim_time
+            # One tick later than the last state: a stamp names one state, and the clock never goes back.
+            self.clock_base += self.world.sim_time + self.dt
             self.follower.cancel()
             self.world.reset()
             self.publish_state(force=True)

@@ -55,3 +55,11 @@ def test_colcon_workspace_build(tmp_path, repo):
     assert (install / "share" / "snake_atomic" / "config" / "atomic_actions.yaml").exists()
     for node in NODES:
         assert os.access(install / "lib" / "snake_atomic" / node, os.X_OK), node
+
+
+def test_ros2_run_launcher_starts_the_node_command():
+    """`ros2 run snake_atomic sim_node` runs <prefix>/lib/snake_atomic/sim_node: it must reach `snake sim_node`."""
+    out = subprocess.run([str(PREFIX / "lib" / "snake_atomic" / "sim_node"), "--help"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert "usage: snake sim_node" in out.stdout and "--ros-args" in out.stdout

@@ -1,0 +1,267 @@
+"""The ROS 2 graph across real processes over real DDS (a fresh domain, localhost-only discovery per test):
+sim_node, executor_node, planner_node and `snake launch`, observed by a probe node in the test process."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from conftest import REPO, Processes, wait_for  # noqa: E402
+from ros_probe import Probe  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import Int32, String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from snake_sim_node import ros_interface as ri  # noqa: E402
+from snake_sim_node.clone import world_from_snapshot  # noqa: E402
+from snake_sim_node.expansion import expand  # noqa: E402
+
+pytestmark = pytest.mark.timeout(180)
+START = 60.0   # s: bound on a node process coming up on a busy 2-core machine
+
+
+@pytest.fixture
+def probe(ros_env):
+    p = Probe(ros_env)
+    yield p
+    p.close()
+
+
+def snapshot(probe: Probe) -> dict:
+    answer = probe.call("sim/snapshot", Trigger, timeout=START)
+    assert answer.success, answer.message
+    return json.loads(answer.message)
+
+
+def events(probe: Probe, kind: str) -> list[dict]:
+    return [s for s in probe.statuses() if s["event"] == kind]
+
+
+def stop_ok(proc: subprocess.Popen) -> str:
+    """Ctrl-C the process; it must exit 0. Returns its stderr."""
+    code = Processes.stop(proc)
+    err = proc.stderr.read()
+    assert code == 0, err[-2000:]
+    return err
+
+
+@pytest.mark.parametrize("mode", ["trajectory", "stream"])
+def test_an_action_moves_the_joints_as_the_expansion_says_and_ends_done(processes, probe, mode):
+    sim = processes.snake("sim_node")   # paced to real time (the stream mode needs it)
+    executor = processes.snake("executor_node", "--ros-args", "-p", f"mode:={mode}")
+    probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
+    probe.subscribe("action_status", String, ri.QOS["action_status"])
+    before = snapshot(probe)
+    probe.publish("atomic_action", Int32(data=-1), ri.QOS["atomic_action"])
+    probe.wait_for_subscriber("atomic_action", START)
+    for action_id in (3, -1, 35, 1000):
+        probe.publish("atomic_action", Int32(data=action_id), ri.QOS["atomic_action"])
+    done = wait_for(lambda: events(probe, "done"), 30, message="done")[0]
+    rejected = events(probe, "rejected")
+    assert {e["id"] for e in rejected} == {-1, 35, 1000}   # the first -1 may go before discovery matched
+    assert all("ids are 0..34" in e["reason"] for e in rejected)
+    started = events(probe, "started")[0]
+    assert started["id"] == done["id"] == 3 and done["name"] == "head_turn_left"
+    assert done["stamp"] == pytest.approx(started["stamp"] + 0.5, abs=1e-6)   # 30 ticks of sim time
+
+    # The expansion from the joint state it started from is what the simulator was commanded ...
+    by_stamp = {round(ri.from_time(m.header.stamp), 6): m for m in probe.received("joint_states")}
+    q_start = ri.joint_state_positions(by_stamp[round(started["stamp"], 6)], before["observed"]["joint_names"])
+    world = world_from_snapshot(before)
+    rows = expand(q_start, world.spec.actions[3], world.robot, world.spec.actions, 60.0)
+    after = snapshot(probe)
+    assert np.allclose(after["state"]["targets"], rows[-1], atol=1e-9)
+    # ... and the joints moved there: joint_1_yaw by -0.5 rad, as a clone running the action says.
+    q_done = ri.joint_state_positions(by_stamp[round(done["stamp"], 6)], world.robot.joint_names)
+    world.hold(started["stamp"] - before["state"]["sim_time"])
+    world.run_action(3)
+    yaw = world.robot.joint_names.index("joint_1_yaw")
+    assert q_done[yaw] - q_start[yaw] == pytest.approx(-0.5, abs=0.05)
+    assert np.allclose(q_done, world.joint_angles(), atol=0.02)
+    world.close()
+
+    # The simulator dies: the executor stops, holds and says so.
+    stop_ok(sim)
+    halted = wait_for(lambda: events(probe, "halted"), 10, message="halted")[0]
+    assert "joint_states" in halted["reason"]
+    stop_ok(executor)
+
+
+def test_states_flow_at_the_configured_rate_and_latched_topics_reach_a_late_subscriber(processes, probe):
+    sim = processes.snake("sim_node", "--ros-args", "-p", "body_pose_rate:=30.0", "-p", "terrain:=rubble", "-p", "seed:=3")
+    probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
+    probe.subscribe("body_poses", ri.PoseArray, ri.QOS["body_poses"])
+    probe.subscribe("/clock", Clock, ri.QOS["/clock"])
+    wait_for(lambda: len(probe.received("body_poses")) > 5, START, message="body poses")
+    t0, n_js, n_bp = time.monotonic(), len(probe.received("joint_states")), len(probe.received("body_poses"))
+    time.sleep(3.0)
+    wall = time.monotonic() - t0
+    js, bp = probe.received("joint_states"), probe.received("body_poses")
+    assert (len(js) - n_js) / wall == pytest.approx(60.0, rel=0.2)   # paced: 60 Hz of sim time = wall time
+    assert (len(bp) - n_bp) / wall == pytest.approx(30.0, rel=0.2)
+    stamps = np.array([ri.from_time(m.header.stamp) for m in js])
+    assert np.allclose(np.diff(stamps), 1 / 60, atol=1e-6)          # every tick, none lost (reliable)
+    assert np.allclose(np.diff([ri.from_time(m.header.stamp) for m in bp]), 1 / 30, atol=1e-6)
+    m = js[-1]
+    assert len(m.name) == len(m.position) == len(m.velocity) == 18 and np.all(np.isfinite(m.position))
+    assert bp[-1].header.frame_id == "world" and len(bp[-1].poses) == 10
+    assert probe.received("/clock")
+
+    # A subscriber that joins now still gets the URDF and the terrain (transient local).
+    probe.subscribe("robot_description", String, ri.QOS["robot_description"])
+    probe.subscribe("markers", ri.MarkerArray, ri.MARKERS_SUBSCRIBER_QOS)
+    urdf = wait_for(lambda: probe.received("robot_description"), 10, message="robot_description")[0].data
+    assert "<robot" in urdf and "joint_9_yaw" in urdf
+    terrain = wait_for(lambda: [a for a in probe.received("markers") if a.markers and a.markers[0].ns == "terrain"],
+                       10, message="terrain markers")[0]
+    assert len(terrain.markers) == 1 + len(snapshot(probe)["spec"]["terrain"]["rocks"]) > 1
+    wait_for(lambda: [a for a in probe.received("markers") if a.markers and a.markers[0].ns == "bodies"], 10,
+             message="body markers")
+    stop_ok(sim)
+
+
+def test_malformed_trajectories_are_rejected_and_the_sim_keeps_its_command(processes, probe):
+    sim = processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.0")
+    probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
+    wait_for(lambda: probe.received("joint_states"), START, message="joint states")
+    names = ["joint_1_pitch", "joint_2_pitch"]
+    good = ri.joint_trajectory(names, np.array([[0.2, -0.1]]), np.zeros(1), None)
+    probe.publish("joint_commands", good, ri.QOS["joint_commands"])
+    probe.wait_for_subscriber("joint_commands")
+    probe.publish("joint_commands", good, ri.QOS["joint_commands"])
+    wait_for(lambda: snapshot(probe)["state"]["targets"][0] == pytest.approx(0.2), 10, message="set-point applied")
+    bad = []
+    wrong = ri.joint_trajectory(["joint_1_pitch", "tail_wag"], np.array([[0.1, 0.1]]), np.zeros(1), None)
+    bad.append(wrong)
+    bad.append(ri.joint_trajectory(names, np.array([[np.nan, 0.1]]), np.zeros(1), None))
+    unequal = ri.joint_trajectory(names, np.array([[0.1, 0.1]]), np.zeros(1), None)
+    unequal.points[0].positions = [0.1]
+    bad.append(unequal)
+    bad.append(ri.joint_trajectory(names, np.array([[3.0, 0.1]]), np.zeros(1), None))
+    bad.append(ri.joint_trajectory(names, np.array([[0.1, 0.1], [0.0, 0.0]]), np.array([0.2, 0.1]), None))
+    for msg in bad:
+        probe.publish("joint_commands", msg, ri.QOS["joint_commands"])
+    time.sleep(1.0)
+    state = snapshot(probe)
+    assert state["state"]["targets"][0] == pytest.approx(0.2) and state["state"]["targets"][2] == pytest.approx(-0.1)
+    n = len(probe.received("joint_states"))
+    wait_for(lambda: len(probe.received("joint_states")) > n + 10, 10, message="sim still running")
+    # sim/reset: back to the episode start; /clock and the stamps keep running forward.
+    clock_before = ri.from_time(probe.received("joint_states")[-1].header.stamp)
+    assert probe.call("sim/reset", Trigger).success
+    state = snapshot(probe)
+    assert state["state"]["sim_time"] < 1.0 and not any(state["state"]["targets"])
+    n = len(probe.received("joint_states"))
+    wait_for(lambda: len(probe.received("joint_states")) > n + 5, 10, message="states after the reset")
+    stamps = [ri.from_time(m.header.stamp) for m in probe.received("joint_states")]
+    assert stamps[-1] > clock_before and np.all(np.diff(stamps) > 0)
+    err = stop_ok(sim)
+    for reason in ("unknown joint name", "non-finite", "1 positions for 2 joints", "beyond the joint limit", "strictly increasing"):
+        assert reason in err, reason
+
+
+def planner_args(*extra: str) -> list[str]:
+    return ["planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=local", "-p", "workers:=1",
+            "-p", "snapshot_timeout:=5.0", *extra]
+
+
+def plan_payloads(probe: Probe) -> list[dict]:
+    return [json.loads(m.data) for m in probe.received("plan")]
+
+
+def final_plan(probe: Probe, timeout: float) -> dict:
+    return wait_for(lambda: next((p for p in reversed(plan_payloads(probe)) if p["state"] in ("done", "failed", "cancelled")), None),
+                    timeout, message="the plan's end")
+
+
+def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(processes, probe):
+    processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=2.0")
+    processes.snake("executor_node")
+    planner = processes.snake(*planner_args("-p", "algorithm:=greedy", "-p", "depth:=4",
+                                            "-p", "candidates:=[3,4,15,16,17,18]"))
+    probe.subscribe("plan", String, ri.QOS["plan"])
+    probe.subscribe("planner_status", String, ri.QOS["planner_status"])
+    first = probe.call("planner/plan", Trigger, timeout=START)
+    assert first.success, first.message
+    again = probe.call("planner/plan", Trigger)
+    assert not again.success and "already planning" in again.message
+    plan = final_plan(probe, 120)
+    assert plan["state"] == "done", plan["reason"]
+    assert len(plan["actions"]) == len(plan["executed"]) == 4 and set(plan["actions"]) <= {3, 4, 15, 16, 17, 18}
+    predicted, executed = plan["predicted"][-1], plan["executed"][-1]
+    assert executed["y_min"] > 0.1                                   # it moved toward +y
+    # The clone is exact (test_nodes_core, bench/graph.py); what differs is the time the robot stood still
+    # while the search ran, which the search could not know: a few centimetres after 4 sidewinding steps.
+    assert executed["y_min"] == pytest.approx(predicted["y_min"], abs=0.05)
+    assert plan["final"]["relative_error"] < 0.3
+    assert plan["final"]["executed_reward"] == executed["reward"] and plan["final"]["predicted_reward"] == predicted["reward"]
+    states = {json.loads(m.data)["state"] for m in probe.received("planner_status")}
+    assert {"snapshot", "searching", "executing", "done"} <= states
+    stop_ok(planner)
+
+
+def test_cancel_stops_the_search_within_a_second_and_errors_are_clear(processes, probe):
+    probe.subscribe("plan", String, ri.QOS["plan"])
+    probe.subscribe("planner_status", String, ri.QOS["planner_status"])
+    planner = processes.snake(*planner_args("-p", "algorithm:=exhaustive", "-p", "depth:=3", "-p", "snapshot_timeout:=1.0"))
+    # No simulator: a clear failure, and the node stays up.
+    assert probe.call("planner/plan", Trigger, timeout=START).success
+    failed = final_plan(probe, 30)
+    assert failed["state"] == "failed" and "sim/snapshot" in failed["reason"]
+    wait_for(lambda: "nothing to cancel" in probe.call("planner/cancel", Trigger).message, 5, message="planner idle")
+
+    processes.snake("sim_node")
+    snapshot(probe)
+    n = len(plan_payloads(probe))
+    assert probe.call("planner/plan", Trigger).success          # exhaustive depth 3: 44,135 simulations
+    wait_for(lambda: any(json.loads(m.data)["state"] == "searching" and json.loads(m.data)["plan_id"] == 2
+                         for m in probe.received("planner_status")), 60, message="searching")
+    t0 = time.monotonic()
+    assert probe.call("planner/cancel", Trigger).success
+    cancelled = wait_for(lambda: next((p for p in plan_payloads(probe)[n:] if p["state"] == "cancelled"), None), 5,
+                         message="cancelled")
+    elapsed = time.monotonic() - t0
+    assert elapsed < 1.0 and cancelled["executed"] == [], elapsed
+    stop_ok(planner)
+
+
+def test_snake_launch_starts_the_graph_and_ctrl_c_stops_every_node_with_exit_code_0(ros_env, probe, tmp_path):
+    params = tmp_path / "params.yaml"
+    params.write_text((REPO / "config" / "snake_params.yaml").read_text().replace("ranker: svm", "ranker: all"))
+    launch = subprocess.Popen([sys.executable, "-m", "snake_cli.main", "launch", "--params", str(params),
+                               "--bag", str(tmp_path / "bag")], cwd=REPO, env=ros_env, stderr=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
+        wait_for(lambda: probe.received("joint_states"), START, message="joint states from the launched sim")
+        for service in ("executor/stop", "planner/cancel"):
+            assert probe.call(service, Trigger, timeout=START).success
+        time.sleep(1.0)   # let the recorder discover the topics
+        os.kill(launch.pid, signal.SIGINT)
+        assert launch.wait(timeout=30) == 0
+        err = launch.stderr.read()
+        launch.stderr.close()
+        for node in ("sim_node", "executor_node", "planner_node"):
+            assert f"{node} (0)" in err, err[-3000:]
+        if "recorder_node" in err:
+            assert "recorder_node (0)" in err and (tmp_path / "bag" / "metadata.yaml").exists()
+    finally:
+        Processes.stop(launch)
+        # The nodes run in their own sessions: if the launcher itself failed, stop them by their pids.
+        text = launch.stderr.read() if not launch.stderr.closed else ""
+        for pid in re.findall(r"started \w+ \(pid (\d+)\)", text):
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        for stream in (launch.stdout, launch.stderr):
+            stream.close()
