@@ -8,6 +8,7 @@ recorder_node:
     exclude_regex: ""
     include_hidden: false            # topics with a component starting with '_'
     discovery_period: 0.5            # s between looks at the graph for new topics
+    drain_period: 0.01               # s between takes of the waiting messages (timestamps come from DDS)
     flush_interval: 0.5              # s: the open chunk goes to disk at least this often (crash loss bound)
     chunk_size: 1048576              # bytes of messages per zstd chunk (flushed earlier by flush_interval)
     max_bag_size: 0                  # bytes per .mcap file before a split; 0 = never

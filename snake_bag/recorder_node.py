@@ -1,14 +1,17 @@
 """recorder_node: records every topic of the graph (or a selection) into a rosbag2/MCAP bag, without
-deserialising (raw subscriptions), discovering topics that appear later. log_time and publish_time of each
-message are its receive time on the system clock (ns since the epoch), as rosbag2 does; the simulated time
-is in the bag as the recorded /clock topic."""
+deserialising (raw subscriptions), discovering topics that appear later.
+
+Timestamps, as rosbag2 does: log_time is the DDS reception time and publish_time the publisher's source
+timestamp, both on the system clock (ns since the epoch); the simulated time is in the bag as the recorded
+/clock topic. The raw subscriptions live on a helper node that is never spun: a timer drains them in
+batches (rclpy's take), which costs far less CPU per message than one executor callback each and keeps
+the recorder's load on the simulator small."""
 from __future__ import annotations
 
 import signal
 import sys
 import time
 from datetime import datetime, timezone
-from functools import partial
 from pathlib import Path
 
 import rclpy
@@ -50,14 +53,18 @@ class RecorderNode(Node):
         self.writer = BagWriter(folder, chunk_size=int(p["chunk_size"]), flush_interval=float(p["flush_interval"]),
                                 max_file_size=int(p["max_bag_size"]), max_file_duration=float(p["max_bag_duration"]),
                                 custom_data={"recorder": "snake_atomic recorder_node",
-                                             "log_time": "receive time, system clock (ns since epoch)"})
+                                             "log_time": "DDS reception time, system clock (ns since epoch)",
+                                             "publish_time": "publisher source timestamp, system clock"})
         self.bag = folder
+        # Subscriptions on a node that no executor spins: drained by self.drain (see the module docstring).
+        self.io = rclpy.create_node(f"{NAME}_io", context=self.context)
         self.subscriptions_by_topic: dict[str, object] = {}
         self.skipped: set[str] = set()
         self.get_logger().info(f"recording to {folder}")
         self.discover()
         self.create_timer(float(p["discovery_period"]), self.discover)
         self.create_timer(min(0.1, float(p["flush_interval"]) / 2), self.writer.poll)
+        self.create_timer(float(p["drain_period"]), self.drain)
 
     def _params(self) -> dict:
         return parameter_values(self, list(node_defaults(NAME)) + list(_ARRAYS))
@@ -85,18 +92,40 @@ class RecorderNode(Node):
             qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
                              reliability=ReliabilityPolicy.RELIABLE if qos_io.is_reliable(offered) else ReliabilityPolicy.BEST_EFFORT,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if qos_io.is_latched(offered) else DurabilityPolicy.VOLATILE)
-            self.subscriptions_by_topic[name] = self.create_subscription(cls, name, partial(self._on_message, name), qos, raw=True)
+            self.subscriptions_by_topic[name] = self.io.create_subscription(cls, name, _never_called, qos, raw=True)
             self.get_logger().info(f"recording {name} [{type_name}] ({qos_io.summary(offered)})")
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        self.writer.write(topic, data, time.time_ns())
+    def drain(self) -> int:
+        """Take every message waiting on the subscriptions and write them in reception order."""
+        batch = []
+        for topic, sub in self.subscriptions_by_topic.items():
+            with sub.handle:
+                while True:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    data, info = taken
+                    received = info.get("received_timestamp") or time.time_ns()
+                    batch.append((received, topic, data, info.get("source_timestamp") or received))
+        batch.sort(key=lambda m: m[0])
+        for received, topic, data, sent in batch:
+            self.writer.write(topic, data, received, sent)
+        return len(batch)
 
     def close(self) -> None:
         """Finish the bag (summary, indexes, final metadata.yaml)."""
+        try:
+            self.drain()
+        except Exception:   # noqa: BLE001 - after shutdown the subscriptions may be gone; keep what we have
+            pass
         self.writer.close()
         # After Ctrl-C the context is shut down and /rosout is gone: report on stderr.
         sys.stderr.write(f"recorder_node: bag {self.bag}: {self.writer.message_count} messages on "
                          f"{len(self.writer.topics)} topics\n")
+
+
+def _never_called(_data: bytes) -> None:
+    """The io node is never spun; its subscriptions are drained by RecorderNode.drain."""
 
 
 def _terminate(signum: int, frame: object) -> None:
@@ -115,6 +144,7 @@ def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | N
     finally:
         if node is not None:
             node.close()
+            node.io.destroy_node()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
