@@ -12,7 +12,7 @@ search:
   backend: local        # local (process pool) | ray
   ray_address: null     # null: start a local Ray instance in-process
   prune: true           # the pruning heuristics of the paper (section III-C); false gives the full trees
-  leaf_batch: 5         # depth-1 subtrees per work unit (greedy tiers): fewer, larger messages
+  leaf_batch: 2         # depth-1 subtrees per work unit (greedy tiers): 35 actions make 18 balanced units
 ray:
   object_store_memory: 100000000   # bytes; the search moves only small messages
   start_timeout_s: 60.0            # bound on starting / connecting to Ray and its actors

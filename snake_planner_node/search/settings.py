@@ -38,7 +38,7 @@ class SearchSettings:
     backend: str = "local"
     ray_address: str | None = None
     prune: bool = True
-    leaf_batch: int = 5
+    leaf_batch: int = 2
     record_samples: bool = False
     candidates: tuple[int, ...] | None = None   # None: every action of the world's action set
     extra: dict[str, Any] = field(default_factory=dict, compare=False)   # ray / gait sections of the config
