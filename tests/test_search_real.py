@@ -219,3 +219,20 @@ def test_a_worker_dying_mid_search_is_a_clear_error_and_is_replaced():
         assert not thread.is_alive() and isinstance(outcome[0], SearchError) and "died" in str(outcome[0])
         result = planner.plan(spec, SearchSettings(search="greedy", depth=1, candidates=SMALL))
         assert result.evaluations == len(SMALL) and planner.backend._procs[0].pid != victim.pid
+
+
+def test_beam_with_an_svm_model_file_expands_the_models_top_k(tmp_path):
+    from snake_planner_node.models import ActionModels
+    from snake_planner_node.svm_ranker import SvmRanker
+    rng = np.random.default_rng(7)
+    model = tmp_path / "svm.npz"
+    ActionModels(kind="classify", weights=rng.normal(size=(35, 94)), bias=rng.normal(size=35),
+                 mean=np.zeros((35, 94)), scale=np.ones((35, 94)), action_ids=np.arange(35)).save(model)
+    spec = WorldSpec.load("rubble", 6)
+    result = plan(spec, SearchSettings(search="beam", depth=2, tier=2, beam=3, ranker="svm", model=str(model),
+                                       candidates=SMALL, prune=False, record_samples=True, workers=2))
+    assert result.evaluations == 3 + 9
+    with World(spec) as world:
+        top = SvmRanker.from_file(model).rank(world, None, SMALL)[:3]
+    first_level = result.samples["action"][result.samples["depth"] == 1]
+    assert sorted(first_level) == sorted(top) and result.actions[0] in top
