@@ -59,6 +59,12 @@ def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:
     return proc.returncode
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def wait_for_text(log: Path, text: str, timeout: float) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -115,7 +121,7 @@ def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict
     control_rate = WorldSpec.load("rubble", 1).physics.control_rate
     sim_log = work / "sim.log"
     sim = snake("sim_node", "--ros-args", "-p", "terrain:=rubble", "-p", "seed:=1", "-p", "real_time_factor:=0.0", log=sim_log)
-    bags, without, with_rec, counts = [], [], [], []
+    bags, without, with_rec, counts, rec_cpu, sim_cpu_without, sim_cpu_with = [], [], [], [], [], [], []
     try:
         deadline = time.monotonic() + 60
         while probe.clock[1] <= 0 and time.monotonic() < deadline:
@@ -123,17 +129,29 @@ def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict
         if probe.clock[1] <= 0:
             raise SystemExit(f"the sim node did not publish /clock: {sim_log.read_text()[-2000:]}")
         time.sleep(2.0)                                   # past start-up transients
+        def measured(into: list, cpu_into: list, rec_pid: int | None = None) -> None:
+            c0, r0, t0 = cpu_seconds(sim.pid), cpu_seconds(rec_pid) if rec_pid else 0.0, time.monotonic()
+            into.append(probe.sim_rate(window))
+            dt = time.monotonic() - t0
+            cpu_into.append(100 * (cpu_seconds(sim.pid) - c0) / dt)
+            if rec_pid:
+                rec_cpu.append(100 * (cpu_seconds(rec_pid) - r0) / dt)
+
         for k in range(rounds):
-            without.append(probe.sim_rate(window))
+            if k % 2 == 0:        # alternate the order, so a drift of the machine's load does not favour one side
+                measured(without, sim_cpu_without)
             bag = work / f"free_{k}"
             log = work / f"rec_{k}.log"
             rec = snake("record", "-o", str(bag), *sum((["--exclude", t] for t in CONTROL_TOPICS), []), log=log)
             wait_for_text(log, "recording /snake/joint_states", 30)
             wait_for_text(log, "recording /clock", 10)
             time.sleep(1.0)
-            with_rec.append(probe.sim_rate(window))
+            measured(with_rec, sim_cpu_with, rec.pid)
             stop(rec)
             bags.append(bag)
+            if k % 2 == 1:
+                time.sleep(1.0)
+                measured(without, sim_cpu_without)
             from snake_bag.reader import BagReader
             with BagReader(bag) as reader:
                 counts.append(reader.message_count / max(reader.duration_ns / 1e9, 1e-9))
@@ -145,7 +163,8 @@ def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict
             "sim_rate_without": a.tolist(), "sim_rate_with": b.tolist(),
             "ticks_per_s_without": float(np.median(a) * control_rate), "ticks_per_s_with": float(np.median(b) * control_rate),
             "overhead_percent": float(100 * (1 - np.median(b) / np.median(a))),
-            "recorded_msgs_per_s": counts}, bags
+            "recorded_msgs_per_s": counts, "recorder_cpu_percent": rec_cpu,
+            "sim_cpu_percent_without": sim_cpu_without, "sim_cpu_percent_with": sim_cpu_with}, bags
 
 
 def record_paced(probe: Probe, work: Path, seconds: float) -> Path:
@@ -213,7 +232,11 @@ def main() -> int:
                  ["with recorder", f"{over['ticks_per_s_with']:.0f}", ", ".join(f"{x:.2f}" for x in over["sim_rate_with"])]],
                 ["condition", "control ticks/s (median)", "sim s per wall s, per window"]), "",
           f"**Recording overhead: {over['overhead_percent']:.1f} %** of the sim node's free-running throughput "
-          f"(goal <= 5 %); the recorder wrote {np.median(over['recorded_msgs_per_s']):.0f} messages/s.", "",
+          f"(goal <= 5 %); the recorder wrote {np.median(over['recorded_msgs_per_s']):.0f} messages/s using "
+          f"{np.median(over['recorder_cpu_percent']):.1f} % of one core (median over windows); the sim node used "
+          f"{np.median(over['sim_cpu_percent_without']):.0f} % / {np.median(over['sim_cpu_percent_with']):.0f} % of a core "
+          f"without / with the recorder. On 2 cores shared with other jobs, the throughput ratio mostly measures "
+          f"CPU contention: the recorder's own CPU share is the load-independent cost.", "",
           "Replay timing (`snake replay`, rate 1): the player's send time against its schedule, and the spacing of "
           "/snake/joint_states at a subscriber against the recorded spacing:", "",
           table([[r["bag"], r["messages"], f"{r['msgs_per_s']:.0f}", f"{r['send_error_median_ms']:.3f}", f"{r['send_error_p95_ms']:.3f}",
