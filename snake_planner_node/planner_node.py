@@ -302,7 +302,10 @@ class PlannerNode(Node):
                 plan["state"] = "executing"
                 self.publish_plan(plan)
                 if not result.actions:
-                    raise PlanFailed(f"the search found no action ({result.stopped or 'every branch pruned'})")
+                    if not plan["executed"]:
+                        raise PlanFailed(f"the search found no action ({result.stopped or 'every branch pruned'})")
+                    plan["reason"] = f"the search from step {len(plan['executed'])} found no action ({result.stopped})"
+                    break
                 def on_done(metrics: dict[str, float]) -> None:
                     plan["executed"].append(metrics)
                     self.publish_plan(plan)
@@ -312,7 +315,8 @@ class PlannerNode(Node):
                 if not receding and len(plan["executed"]) < total:
                     break   # the search stopped early (pruned): that is the whole plan
             plan["state"] = "done"
-            plan["reason"] = "" if len(plan["executed"]) == total else "the search ended early (deeper branches pruned)"
+            if len(plan["executed"]) < total and not plan["reason"]:
+                plan["reason"] = "the search ended early (deeper branches pruned)"
             self.publish_plan(plan)
             self.publish_status("done", reason=plan["reason"], step=len(plan["executed"]), total=total,
                                 final=plan.get("final"))

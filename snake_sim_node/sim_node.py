@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 
 import numpy as np
@@ -68,6 +69,7 @@ class SimNode(Node):
         self.ticks = 0
         self.resetting = False
         self.blowups = 0
+        self.lock = threading.Lock()   # the world: ticks on the main thread, callbacks on the spinner
 
         self.clock_pub = self.create_publisher(Clock, "/clock", ri.QOS["/clock"])
         self.js_pub = self.create_publisher(ri.JointState, "joint_states", ri.QOS["joint_states"])
@@ -100,21 +102,25 @@ class SimNode(Node):
         except TrajectoryError as exc:
             self.get_logger().warning(f"joint_commands rejected, keeping the previous command: {exc}")
             return
-        self.follower.replace(trajectory, self.world.targets, self.now)
+        with self.lock:
+            self.follower.replace(trajectory, self.world.targets, self.now)
 
     def on_snapshot(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self.resetting:
             response.success, response.message = False, "the simulator is resetting; ask again"
             return response
         try:
-            response.message = json.dumps(snapshot(self.world), allow_nan=False)
+            with self.lock:
+                state = snapshot(self.world)
+            response.message = json.dumps(state, allow_nan=False)
             response.success = True
         except (ValueError, OSError) as exc:   # a non-finite state cannot be a snapshot
             response.success, response.message = False, f"snapshot failed: {exc}"
         return response
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self.reset("requested on sim/reset")
+        with self.lock:
+            self.reset("requested on sim/reset")
         response.success, response.message = True, f"reset to the episode start at clock {self.now:.3f} s"
         return response
 
@@ -175,23 +181,37 @@ class SimNode(Node):
                                                         self.robot.body_radius, stamp))
 
     def run(self, executor: SingleThreadedExecutor) -> None:
-        """Step forever: paced (wait for the next tick's wall time while serving callbacks) or free-running
-        (serve pending callbacks without waiting between ticks)."""
+        """Step until shutdown: paced (sleep to each tick's wall time) or free-running (no waiting). Callbacks
+        are served by a second thread blocked in rcl's wait (no cost while idle), under the world lock:
+        a spin_once(timeout 0) between ticks cost as much as the physics (bench/graph.py)."""
+        stop = threading.Event()
+
+        def spin() -> None:
+            while not stop.is_set() and rclpy.ok():
+                try:
+                    executor.spin_once(timeout_sec=0.05)
+                except (ExternalShutdownException, RuntimeError):
+                    if not rclpy.ok():   # shut down while waiting
+                        return
+                    raise
+        spinner = threading.Thread(target=spin, name="sim_node_callbacks", daemon=True)
+        spinner.start()
         period = self.dt / self.rtf if self.rtf > 0 else 0.0
         next_tick = time.monotonic()
-        while rclpy.ok():
-            if period == 0.0:
-                executor.spin_once(timeout_sec=0.0)
-                self.tick()
-                continue
-            wait = next_tick - time.monotonic()
-            if wait > 0:
-                executor.spin_once(timeout_sec=wait)
-                continue
-            self.tick()
-            next_tick += period
-            if time.monotonic() - next_tick > 0.25:   # fell far behind (machine busy): do not burst to catch up
-                next_tick = time.monotonic()
+        try:
+            while rclpy.ok():
+                if period:
+                    wait = next_tick - time.monotonic()
+                    if wait > 0:
+                        time.sleep(wait)
+                    next_tick += period
+                    if time.monotonic() - next_tick > 0.25:   # fell far behind (machine busy): do not burst
+                        next_tick = time.monotonic()
+                with self.lock:
+                    self.tick()
+        finally:
+            stop.set()
+            spinner.join(timeout=2.0)
 
     def destroy_node(self) -> None:
         self.world.close()

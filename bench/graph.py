@@ -1,0 +1,225 @@
+"""Benchmark of the ROS 2 graph (section "graph" of docs/performance.md), real processes over real DDS:
+
+1. sim_node free-running (real_time_factor 0) with everything published and subscribed: its real-time
+   factor, side by side with the bare core (World.tick in a loop, nothing published) in the same run;
+2. sim_node paced (real_time_factor 1): joint_states rate and inter-arrival jitter seen by a subscriber;
+3. predicted vs executed reward of a planned sequence run through executor_node on sim_node
+   (open loop, and receding horizon), the clone's fidelity as the planner reports it.
+
+    .venv/bin/python bench/graph.py [--quick]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(REPO), str(REPO / "tests"), str(REPO / "bench")]
+
+from _report import table, write_section  # noqa: E402
+from conftest import fresh_ros_env  # noqa: E402  (isolated DDS domain, localhost-only discovery)
+
+
+class Graph:
+    """Node processes of one benchmark step, stopped by pid."""
+
+    def __init__(self, env: dict[str, str]):
+        self.env, self.procs = env, []
+
+    def snake(self, *args: str) -> subprocess.Popen:
+        proc = subprocess.Popen([sys.executable, "-m", "snake_cli.main", *args], cwd=REPO, env=self.env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        self.procs.append(proc)
+        return proc
+
+    def close(self) -> None:
+        for proc in reversed(self.procs):
+            if proc.poll() is None:
+                os.kill(proc.pid, signal.SIGINT)
+                try:
+                    proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+
+
+def wait(predicate, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise SystemExit(f"bench/graph.py: timed out waiting for {what}")
+
+
+def core_rtf(terrain: str, seed: int, seconds: float) -> float:
+    """Real-time factor of the bare core: World.tick with nothing published."""
+    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.world import World
+
+    with World(WorldSpec.load(terrain, seed)) as world:
+        q, n, t0 = np.zeros(world.robot.joint_count), 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            world.tick(q)
+            n += 1
+        return n / world.spec.physics.control_rate / (time.perf_counter() - t0)
+
+
+def free_running(terrain: str, seed: int, seconds: float) -> dict:
+    from rosgraph_msgs.msg import Clock
+    from ros_probe import Probe
+    from snake_sim_node import ros_interface as ri
+
+    env = fresh_ros_env()
+    graph, probe = Graph(env), Probe(env, "bench_probe")
+    try:
+        graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.0", "-p", f"terrain:={terrain}", "-p", f"seed:={seed}")
+        for topic, kind, qos in (("joint_states", ri.JointState, ri.QOS["joint_states"]),
+                                 ("body_poses", ri.PoseArray, ri.QOS["body_poses"]),
+                                 ("markers", ri.MarkerArray, ri.MARKERS_SUBSCRIBER_QOS),
+                                 ("/clock", Clock, ri.QOS["/clock"])):
+            probe.subscribe(topic, kind, qos)
+        wait(lambda: len(probe.received("joint_states")) > 100, 60, "joint states")
+        time.sleep(1.0)
+        a = probe.timed("joint_states")[-1]
+        time.sleep(seconds)
+        b = probe.timed("joint_states")[-1]
+        sim = ri.from_time(b[1].header.stamp) - ri.from_time(a[1].header.stamp)
+        rtf = sim / (b[0] - a[0])
+        received = len([1 for t, _ in probe.timed("joint_states") if a[0] < t <= b[0]])
+        return {"rtf": rtf, "joint_states_received_per_s": received / (b[0] - a[0]),
+                "expected_per_s": 60.0 * rtf}
+    finally:
+        probe.close()
+        graph.close()
+
+
+def paced(seconds: float) -> dict:
+    from ros_probe import Probe
+    from snake_sim_node import ros_interface as ri
+
+    env = fresh_ros_env()
+    graph, probe = Graph(env), Probe(env, "bench_probe")
+    try:
+        graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=1.0")
+        probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
+        wait(lambda: len(probe.received("joint_states")) > 30, 60, "joint states")
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        time.sleep(seconds)
+        arrivals = np.array([t for t, _ in probe.timed("joint_states") if t >= t0])
+        stamps = np.array([ri.from_time(m.header.stamp) for t, m in probe.timed("joint_states") if t >= t0])
+        gaps = np.diff(arrivals)
+        return {"rate_hz": (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]),
+                "sim_per_wall": (stamps[-1] - stamps[0]) / (arrivals[-1] - arrivals[0]),
+                "jitter_std_ms": float(np.std(gaps) * 1e3), "jitter_p99_ms": float(np.percentile(np.abs(gaps - 1 / 60), 99) * 1e3),
+                "max_gap_ms": float(gaps.max() * 1e3), "messages": int(len(arrivals))}
+    finally:
+        probe.close()
+        graph.close()
+
+
+def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, timeout: float) -> dict:
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+    from ros_probe import Probe
+    from snake_sim_node import ros_interface as ri
+
+    env = fresh_ros_env()
+    graph, probe = Graph(env), Probe(env, "bench_probe")
+    try:
+        graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=1.0")
+        graph.snake("executor_node", "--ros-args", "-p", "mode:=trajectory")
+        graph.snake("planner_node", "--ros-args", "-p", "algorithm:=greedy", "-p", f"depth:={depth}", "-p", "ranker:=all",
+                    "-p", f"candidates:=[{','.join(map(str, candidates))}]", "-p", "backend:=local",
+                    "-p", f"workers:={workers}", "-p", f"receding_horizon:={'true' if receding else 'false'}")
+        probe.subscribe("plan", String, ri.QOS["plan"])
+        t0 = time.monotonic()
+        answer = probe.call("planner/plan", Trigger, timeout=60)
+        assert answer.success, answer.message
+
+        def end():
+            for m in reversed(probe.received("plan")):
+                p = json.loads(m.data)
+                if p["state"] in ("done", "failed", "cancelled"):
+                    return p
+        plan = wait(end, timeout, "the plan")
+        wall = time.monotonic() - t0
+        if plan["state"] != "done":
+            raise SystemExit(f"bench/graph.py: plan {plan['state']}: {plan['reason']}")
+        pred = np.array([s["reward"] for s in plan["predicted"]])
+        exe = np.array([s["reward"] for s in plan["executed"]])
+        dy = np.abs(np.array([s["y_min"] for s in plan["predicted"]]) - np.array([s["y_min"] for s in plan["executed"]]))
+        return {"depth": len(exe), "receding_horizon": receding, "predicted_reward": float(pred[-1]),
+                "executed_reward": float(exe[-1]), "relative_error": plan["final"]["relative_error"],
+                "max_abs_y_min_error_m": float(dy.max()), "final_y_min_m": plan["executed"][-1]["y_min"],
+                "replans": plan["replans"], "wall_s": wall, "search_wall_s": plan["search_wall_time_s"]}
+    finally:
+        probe.close()
+        graph.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="short runs, a 12-action plan over 6 candidates")
+    args = parser.parse_args()
+    q = args.quick
+    seconds = 4.0 if q else 15.0
+    depth, candidates = (12, [3, 4, 15, 16, 17, 18]) if q else (60, [0, 3, 4, 15, 16, 17, 18])
+    results: dict = {"quick": q}
+    for terrain, seed in (("flat", 0), ("rubble", 1)):
+        core = core_rtf(terrain, seed, seconds)
+        node = free_running(terrain, seed, seconds)
+        results[f"free_running_{terrain}"] = {"core_rtf": core, **node, "node_over_core": node["rtf"] / core}
+        print(terrain, results[f"free_running_{terrain}"], flush=True)
+    results["paced"] = paced(seconds * 2)
+    print(results["paced"], flush=True)
+    for receding in (False, True):
+        key = "receding_horizon" if receding else "open_loop"
+        results[key] = fidelity(depth, candidates, receding, workers=1, timeout=1800)
+        print(key, results[key], flush=True)
+
+    fr = [[t, f"{r['core_rtf']:.1f}x", f"{r['rtf']:.1f}x", f"{r['node_over_core']:.2f}",
+           f"{r['joint_states_received_per_s']:.0f} / {r['expected_per_s']:.0f}"]
+          for t in ("flat", "rubble") for r in [results[f"free_running_{t}"]]]
+    p = results["paced"]
+    fid = [[k.replace("_", " "), r["depth"], f"{r['predicted_reward']:.5f}", f"{r['executed_reward']:.5f}",
+            f"{100 * r['relative_error']:.1f} %", f"{100 * r['max_abs_y_min_error_m']:.1f} cm", f"{r['final_y_min_m']:.3f} m",
+            r["replans"], f"{r['wall_s']:.0f} s"] for k in ("open_loop", "receding_horizon") for r in [results[k]]]
+    md = "\n\n".join([
+        f"## graph{' (quick mode)' if q else ''}\n\n`bench/graph.py{' --quick' if q else ''}`: nodes as separate processes over "
+        "Fast DDS (localhost), observed by a subscriber process. Shared 2-core machine: timings are noisy.",
+        "**sim_node free-running** (`real_time_factor:=0.0`; joint_states and body_poses every tick, body markers at "
+        "10 Hz, /clock every tick, all subscribed) vs the bare core (`World.tick` in a loop, nothing published), "
+        f"{seconds:g} s each, side by side:\n\n" + table(fr, ["terrain", "core RTF", "node RTF", "node / core",
+                                                               "joint_states received / published per s"]),
+        f"Goal: node RTF >= 20x. The physics alone (the core's settings, config/physics.yaml) sets the ceiling.",
+        f"**sim_node paced** (`real_time_factor:=1.0`, {seconds * 2:g} s): joint_states at {p['rate_hz']:.2f} Hz "
+        f"(sim/wall {p['sim_per_wall']:.3f}), inter-arrival jitter std {p['jitter_std_ms']:.2f} ms, "
+        f"99th percentile |gap - 16.67 ms| {p['jitter_p99_ms']:.2f} ms, longest gap {p['max_gap_ms']:.1f} ms "
+        f"({p['messages']} messages).",
+        f"**Predicted vs executed** (planner_node greedy, depth {depth}, candidates {candidates}, ranker all, "
+        "1 worker; executor trajectory mode; sim paced): the planner's predicted reward (the clone's) and the one "
+        "measured on the simulator at each `done` stamp:\n\n" + table(fid, ["mode", "actions", "predicted R",
+                                                                            "executed R", "relative error",
+                                                                            "max abs y_min error", "executed y_min",
+                                                                            "replans", "wall"]),
+        "Goal: within 5 %. The clone itself is exact (tests/test_nodes_core.py: following an expansion as a "
+        "trajectory is `run_action` bit for bit); the difference is the time the snake stood while the search "
+        "ran, which open-loop planning cannot know and receding-horizon planning re-measures every tier.",
+    ])
+    write_section("graph", md, results)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
