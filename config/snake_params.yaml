@@ -33,5 +33,6 @@
     backend: local           # local (process pool) | ray | inline (in the planner process)
     receding_horizon: false  # replan from a fresh snapshot after every tier
     lookahead: true          # queue the next id when the previous starts: back to back, as the search simulated
+    pause_sim: true          # freeze the sim (sim/pause) from the snapshot until the first action starts
     snapshot_timeout: 10.0   # s to wait for sim/snapshot
     action_timeout: 30.0     # s of wall time to wait for an action's `done`

@@ -21,7 +21,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Int32, String
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 
 import snake_msgs_json
 from snake_sim_node import ros_interface as ri
@@ -67,6 +67,9 @@ class PlannerNode(Node):
         self.declare_parameter("receding_horizon", False, d("replan from a fresh snapshot after every tier"))
         self.declare_parameter("lookahead", True, d("send the next id when the previous one starts (back to back, as "
                                                     "the search simulated), not after it is done"))
+        self.declare_parameter("pause_sim", True, d("pause the simulator (sim/pause) from the snapshot until the plan's "
+                                                    "first action starts, so that it starts from the searched state "
+                                                    "(a robot without sim/pause simply keeps standing)"))
         self.declare_parameter("snapshot_timeout", 10.0, d("s to wait for sim/snapshot", flo=0.1, fhi=600.0))
         self.declare_parameter("action_timeout", 30.0, d("wall s to wait for an action's done", flo=0.1, fhi=3600.0))
 
@@ -78,6 +81,8 @@ class PlannerNode(Node):
         self.create_subscription(ri.PoseArray, "body_poses", self.on_poses, ri.QOS["body_poses"])
         self.snapshot_client = self.create_client(Trigger, "sim/snapshot")
         self.stop_client = self.create_client(Trigger, "executor/stop")
+        self.pause_client = self.create_client(SetBool, "sim/pause")
+        self.sim_paused = False
         self.create_service(Trigger, "planner/plan", self.on_plan)
         self.create_service(Trigger, "planner/cancel", self.on_cancel)
 
@@ -198,6 +203,22 @@ class PlannerNode(Node):
         except snake_msgs_json.PayloadError as exc:
             raise PlanFailed(f"bad snapshot: {exc}") from None
 
+    def pause_sim(self, paused: bool, timeout: float) -> None:
+        """Pause / resume the simulator when it offers sim/pause (a real robot does not: then nothing)."""
+        if paused == self.sim_paused:
+            return
+        if not self.pause_client.wait_for_service(timeout_sec=min(timeout, 2.0)):
+            self.get_logger().warning("sim/pause is not available: the robot keeps standing while the planner searches",
+                                      once=True)
+            return
+        future = self.pause_client.call_async(SetBool.Request(data=paused))
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise PlanFailed(f"sim/pause did not answer in {timeout:g} s")
+            time.sleep(0.005)
+        self.sim_paused = paused
+
     def search(self, root: dict[str, Any], settings: SearchSettings, tier_offset: int) -> Any:
         if self.planner is None:
             self.planner = Planner.for_settings(settings)
@@ -235,7 +256,7 @@ class PlannerNode(Node):
                     raise PlanFailed(f"action {action_id} not {kind} after the action timeout (is executor_node running?)")
                 self.lock.wait(timeout=min(remaining, 0.1))
 
-    def execute(self, actions: list[int], timeout: float, lookahead: bool, on_done: Any) -> None:
+    def execute(self, actions: list[int], timeout: float, lookahead: bool, on_done: Any, on_started: Any = None) -> None:
         """Send the ids one at a time; with lookahead the next id is sent as soon as the previous one has
         started, so that it waits in the executor's queue and starts on the very tick the previous one
         ends, as the search simulated it (without it, each id is sent after the previous `done`)."""
@@ -248,6 +269,8 @@ class PlannerNode(Node):
                 sent += 1
             deadline = time.monotonic() + timeout
             started, _ = self.wait_event(action_id, "started", cursor, deadline)
+            if k == 0 and on_started is not None:
+                on_started()
             if lookahead and sent < len(actions):
                 self.action_pub.publish(Int32(data=int(actions[sent])))
                 sent += 1
@@ -270,7 +293,7 @@ class PlannerNode(Node):
     def run_plan(self, plan_id: int, settings: SearchSettings, receding: bool) -> None:
         p = self.get_parameter
         snap_timeout, action_timeout = float(p("snapshot_timeout").value), float(p("action_timeout").value)
-        lookahead = bool(p("lookahead").value)
+        lookahead, pause = bool(p("lookahead").value), bool(p("pause_sim").value)
         plan: dict[str, Any] = {"schema": PLAN_SCHEMA, "plan_id": plan_id, "state": "planned", "reason": "",
                                 "actions": [], "names": [], "predicted": [], "executed": [], "evaluations": 0,
                                 "pruned": {}, "search_wall_time_s": 0.0, "replans": 0,
@@ -282,6 +305,8 @@ class PlannerNode(Node):
                 round_settings = replace(settings, depth=settings.resolved(self.n_actions).tier)
             while len(plan["executed"]) < total:
                 self.publish_status("snapshot")
+                if pause:
+                    self.pause_sim(True, snap_timeout)
                 root = self.snapshot(snap_timeout)
                 spec = spec_from_dict(root["spec"])
                 self.joint_names = spec.robot.joint_names
@@ -311,7 +336,9 @@ class PlannerNode(Node):
                     self.publish_plan(plan)
                     self.publish_status("executing", step=len(plan["executed"]), total=total)
                 self.publish_status("executing", step=len(plan["executed"]), total=total)
-                self.execute(result.actions, action_timeout, lookahead, on_done)
+                # The first action starts on the frozen state the search started from; then the sim runs on.
+                self.execute(result.actions, action_timeout, lookahead, on_done,
+                             on_started=lambda: self.pause_sim(False, snap_timeout))
                 if not receding and len(plan["executed"]) < total:
                     break   # the search stopped early (pruned): that is the whole plan
             plan["state"] = "done"
@@ -331,6 +358,12 @@ class PlannerNode(Node):
             self.publish_plan(plan)
             self.publish_status("failed", reason=plan["reason"])
             self.get_logger().error(f"plan {plan_id} failed: {plan['reason']}")
+        finally:
+            if self.sim_paused:   # never leave the simulator frozen
+                try:
+                    self.pause_sim(False, snap_timeout)
+                except PlanFailed as exc:
+                    self.get_logger().error(f"could not resume the simulator: {exc}")
 
     def destroy_node(self) -> None:
         self.cancel.set()

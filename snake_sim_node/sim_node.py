@@ -18,7 +18,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from . import ros_interface as ri
@@ -81,6 +81,8 @@ class SimNode(Node):
         self.create_subscription(JointTrajectory, "joint_commands", self.on_command, ri.QOS["joint_commands"])
         self.create_service(Trigger, "sim/snapshot", self.on_snapshot)
         self.create_service(Trigger, "sim/reset", self.on_reset)
+        self.create_service(SetBool, "sim/pause", self.on_pause)
+        self.paused = False
 
         self.description_pub.publish(String(data=self.robot.to_urdf()))
         self.terrain_pub.publish(ri.terrain_markers(self.spec.terrain, 0.0))
@@ -122,6 +124,15 @@ class SimNode(Node):
         with self.lock:
             self.reset("requested on sim/reset")
         response.success, response.message = True, f"reset to the episode start at clock {self.now:.3f} s"
+        return response
+
+    def on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        """Stop (true) or resume (false) stepping: a planner searching from a snapshot keeps the world as it
+        was. While paused the frozen state is re-published (same stamp) so that listeners know it is alive."""
+        with self.lock:
+            self.paused = bool(request.data)
+        response.success = True
+        response.message = f"{'paused' if self.paused else 'running'} at clock {self.now:.3f} s"
         return response
 
     def reset(self, why: str) -> None:
@@ -208,7 +219,14 @@ class SimNode(Node):
                     if time.monotonic() - next_tick > 0.25:   # fell far behind (machine busy): do not burst
                         next_tick = time.monotonic()
                 with self.lock:
-                    self.tick()
+                    paused = self.paused
+                    if not paused:
+                        self.tick()
+                if paused:   # heartbeat of the frozen state (same stamp), ~10 Hz of wall time
+                    time.sleep(0.1)
+                    with self.lock:
+                        self.publish_state(force=True)
+                    next_tick = time.monotonic()
         finally:
             stop.set()
             spinner.join(timeout=2.0)
