@@ -191,7 +191,7 @@ def replay_timing(probe: Probe, bag: Path, work: Path) -> dict:
     pad = lambda h: h + "00" * (-(len(h) // 2) % 4)     # DDS pads CDR payloads to 4 bytes
     probe.joint_states = []
     log = work / f"replay_{bag.name}.log"
-    proc = subprocess.run([sys.executable, "-m", "snake_cli.main", "replay", str(bag), "--json", "--delay", "1.5"],
+    proc = subprocess.run([sys.executable, "-m", "snake_cli.main", "replay", str(bag), "--json", "--delay", "3"],
                           cwd=REPO, capture_output=True, text=True, timeout=600)
     log.write_text(proc.stderr)
     if proc.returncode != 0:

@@ -21,4 +21,5 @@ replay_node:
     loop: false
     start_offset: 0.0                # s into the bag to start from
     delay: 0.5                       # s between creating the publishers and the first message (discovery)
+    wait_for_subscribers: false      # start as soon as every non-latched topic has a subscriber (at most `delay` s)
     default_depth: 10                # keep-last depth of the player's publishers (DDS does not tell the recorded one)

@@ -106,10 +106,11 @@ class RecorderNode(Node):
                         break
                     data, info = taken
                     received = info.get("received_timestamp") or time.time_ns()
-                    batch.append((received, topic, data, info.get("source_timestamp") or received))
+                    batch.append((received, topic, data, info.get("source_timestamp") or received,
+                                  info.get("publication_sequence_number")))
         batch.sort(key=lambda m: m[0])
-        for received, topic, data, sent in batch:
-            self.writer.write(topic, data, received, sent)
+        for received, topic, data, sent, sequence in batch:
+            self.writer.write(topic, data, received, sent, sequence)
         return len(batch)
 
     def close(self) -> None:

@@ -5,6 +5,7 @@ when the bag has none."""
 from __future__ import annotations
 
 import threading
+import time
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -50,13 +51,15 @@ class ReplayNode(Node):
         clock_hz = float(p["clock"]) if "/clock" not in topics else 0.0
         self.player = Player(self.reader, topics, rate=float(p["rate"]), start_offset=float(p["start_offset"]),
                              loop=bool(p["loop"]), clock_hz=clock_hz)
-        self.publishers_by_topic = {}
+        self.publishers_by_topic: dict[str, list] = {}
         for t in topics:
             info = self.reader.topics[t]
-            self.publishers_by_topic[t] = self.create_publisher(message_class(info.type), t,
-                                                                replay_profile(info.qos, int(p["default_depth"])))
+            qos = replay_profile(info.qos, int(p["default_depth"]))
+            self.publishers_by_topic[t] = [self.create_publisher(message_class(info.type), t, qos)
+                                           for _ in range(self.player.streams.get(t, 1))]
         self.clock_publisher = self.create_publisher(Clock, "/clock", QoSProfile(depth=1)) if clock_hz else None
         self.delay = float(p["delay"])
+        self.wait_for_subscribers = bool(p["wait_for_subscribers"])
         self.stop = threading.Event()
         self.stats = PlayStats()
         self.done = threading.Event()
@@ -65,15 +68,29 @@ class ReplayNode(Node):
         self.worker = threading.Thread(target=self._play, daemon=True)
         self.worker.start()
 
-    def _publish(self, topic: str, data: bytes) -> None:
-        self.publishers_by_topic[topic].publish(data)
+    def _publish(self, topic: str, data: bytes, stream: int = 0) -> None:
+        self.publishers_by_topic[topic][stream].publish(data)
 
     def _clock(self, bag_ns: int) -> None:
         self.clock_publisher.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000, nanosec=bag_ns % 1_000_000_000)))
 
+    def _wait_for_subscribers(self) -> None:
+        """Up to `delay` s until every non-latched topic has a matched subscriber (latched ones serve late joiners)."""
+        deadline = time.monotonic() + self.delay
+        waiting = [pubs for t, pubs in self.publishers_by_topic.items() if t not in self.player.latched]
+        while time.monotonic() < deadline and not self.stop.is_set():
+            if all(p.get_subscription_count() > 0 for pubs in waiting for p in pubs):
+                self.stop.wait(0.2)     # the other side's matching completes too
+                return
+            self.stop.wait(0.02)
+
     def _play(self) -> None:
         try:
-            if not self.stop.wait(self.delay):   # let subscribers discover the new publishers first
+            if self.wait_for_subscribers:
+                self._wait_for_subscribers()
+            elif not self.stop.wait(self.delay):   # let subscribers discover the new publishers first
+                pass
+            if not self.stop.is_set():
                 self.stats = self.player.run(self._publish, self.stop, self._clock)
         finally:
             self.done.set()

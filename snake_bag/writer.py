@@ -167,8 +167,10 @@ class BagWriter:
         self.update_metadata()
         return topic
 
-    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
-        """Append one serialized message (log time = receive time, ns since the epoch)."""
+    def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None,
+              sequence: int | None = None) -> None:
+        """Append one serialized message (log time = receive time, ns since the epoch; sequence = the
+        publisher's sample number when known, which lets a player tell several publishers apart)."""
         f = self._file
         if f is None:
             raise BagError("bag writer is closed")
@@ -181,7 +183,7 @@ class BagWriter:
             f = self._file
         f.writer.add_message(channel_id=f.channels[topic], log_time=log_time_ns, data=bytes(data),
                              publish_time=log_time_ns if publish_time_ns is None else publish_time_ns,
-                             sequence=self.topics[topic].count)
+                             sequence=self.topics[topic].count if sequence is None else int(sequence) & 0xFFFFFFFF)
         f.start_ns = log_time_ns if f.start_ns is None else min(f.start_ns, log_time_ns)
         f.end_ns = max(f.end_ns, log_time_ns)
         f.count += 1

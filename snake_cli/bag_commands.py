@@ -66,6 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--exclude", nargs="+", default=None, help="do not play these topics")
     p.add_argument("--start-offset", type=_non_negative_float, default=None, help="start this many seconds into the bag")
     p.add_argument("--delay", type=_non_negative_float, default=None, help="seconds to wait for subscribers before playing")
+    p.add_argument("--wait-for-subscribers", action="store_true",
+                   help="start as soon as every (non-latched) topic has a subscriber, waiting at most --delay s")
     p.add_argument("--clock", type=_non_negative_float, default=None,
                    help="publish /clock at this rate (Hz) from the bag time when the bag has no /clock")
     p.add_argument("--json", action="store_true", help="print the playback summary as JSON")
@@ -149,7 +151,8 @@ def run_replay(args: argparse.Namespace) -> int:
     from snake_bag import BagError
     from snake_bag.replay_node import main
 
-    overrides = [Parameter("bag", value=args.bag), Parameter("loop", value=args.loop)]
+    overrides = [Parameter("bag", value=args.bag), Parameter("loop", value=args.loop),
+                 Parameter("wait_for_subscribers", value=args.wait_for_subscribers)]
     for key, value in (("rate", args.rate), ("start_offset", args.start_offset), ("delay", args.delay),
                        ("clock", args.clock)):
         if value is not None:

@@ -311,3 +311,14 @@ def test_render_metrics_match_the_reward_functions(tmp_path):
     assert m["c_pairwise"][-1] == pytest.approx(rw.c_pairwise(run.joint_angles[-1]))
     from snake_sim_node.spec import WorldSpec
     assert len(run.boxes) == len(WorldSpec.load("rubble", 1).terrain.rocks) > 0
+
+
+def test_streams_of_several_latched_publishers_are_told_apart():
+    from snake_bag.player import assign_streams
+
+    # terrain publisher: sample 1 only; bodies publisher joined at sample 7 and counts on (one drop at 10)
+    assert assign_streams([1, 7, 8, 9, 11, 12], 2) == [0, 1, 1, 1, 1, 1]
+    assert assign_streams([7, 1, 8, 2, 9], 2) == [0, 1, 0, 1, 0]
+    assert assign_streams([1, 2, 3], 1) == [0, 0, 0]
+    # both started together: sizes tell the big terrain message from the small body messages
+    assert assign_streams([1, 1, 2, 3], 2, [900, 120, 121, 119]) == [0, 1, 1, 1]

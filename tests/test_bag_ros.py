@@ -78,6 +78,7 @@ from rclpy.qos import QoSProfile, DurabilityPolicy, ReliabilityPolicy
 from std_msgs.msg import String
 from sensor_msgs.msg import JointState
 from geometry_msgs.msg import PoseArray
+from visualization_msgs.msg import MarkerArray
 out, idle, first_timeout = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
 topics = sys.argv[4].split(",")
 rclpy.init()
@@ -85,7 +86,8 @@ node = rclpy.create_node("bag_test_subscriber")
 got = []
 kinds = {"/chatter": (String, 10), "/late": (String, 10), "/snake/joint_states": (JointState, 10),
          "/snake/body_poses": (PoseArray, QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)),
-         "/latched": (String, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))}
+         "/latched": (String, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+         "/snake/markers": (MarkerArray, QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))}
 def subscribe(t):
     cls, qos = kinds[t]
     node.create_subscription(cls, t, lambda data, t=t: got.append((t, time.monotonic_ns(), data.hex())), qos, raw=True)
@@ -262,7 +264,7 @@ def test_replay_is_indistinguishable_to_a_subscriber(scripts, processes):
                            "/chatter", "/latched", "10")
     _read_line(sub, "ready", 60)
     _read_line(late, "ready", 60)
-    player = processes.snake("replay", str(bag), "--delay", "1.5", "--json")
+    player = processes.snake("replay", str(bag), "--delay", "20", "--wait-for-subscribers", "--json")
     assert player.wait(timeout=60) == 0, player.stderr.read()
     summary = json.loads(player.stdout.read().strip().splitlines()[-1])
     assert summary["sent"] == len(recorded) + 1
@@ -338,3 +340,19 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
     import imageio.v3 as iio
     frames = iio.imread(gif, index=None)
     assert len(frames) > 3 and np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0
+    # Replay: a viewer joining late (depth 10, transient local) gets both latched marker streams of the
+    # sim node, the terrain published once and the latest bodies, as it would from the live sim node.
+    (scripts / "subscriber.py").write_text(SUBSCRIBER)
+    late = processes.start(sys.executable, str(scripts / "subscriber.py"), str(scripts / "markers.json"), "1.0", "60",
+                           "/snake/body_poses", "/snake/markers", "30")
+    _read_line(late, "ready", 60)
+    player = processes.snake("replay", str(bag), "--delay", "20", "--wait-for-subscribers",
+                             "--topics", "/snake/body_poses", "/snake/markers")
+    assert player.wait(timeout=90) == 0, player.stderr.read()
+    late.wait(timeout=60)
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    got = json.loads((scripts / "markers.json").read_text())["messages"]
+    spaces = [{m.ns for m in store.deserialize_cdr(bytes.fromhex(d), "visualization_msgs/msg/MarkerArray").markers}
+              for t, _, d in got if t == "/snake/markers"]
+    assert {"terrain"} in spaces[:2] and {"bodies"} in spaces[:2], spaces[:3]
