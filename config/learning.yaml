@@ -17,16 +17,20 @@ collect:
   epsilon: 0.3           # rollout mode only
   prune: true            # pruned nodes are recorded (label: no improvement) but never expanded
 train:
-  kind: classify         # classify: sign of the reward improvement; regress: the reward change
+  # classify: the sign of the reward improvement; regress: the reward change. The shipped ranker is a
+  # regressor: on validation fields (training seeds 1018..1023, models fit on 1000..1017) it put the truly
+  # best action first at 33 % of nodes vs 21 % for the classifier (docs/results.md).
+  kind: regress
   samples_per_action: 1000   # the paper's "1000 samples per action"; 0 = the full set
   normalise: true        # per action, zero mean / unit variance
-  C: 1.0
+  C: 0.01               # regressor: C 0.01 / 0.1 / 1 / 10 gave top-10 shares 0.82 / 0.79 / 0.81 / 0.81 on validation
   fp_penalty: 1.0        # class weight of the negatives (cost of a false positive)
   fn_penalty: 1.0        # class weight of the positives (cost of a false negative)
   improvement_margin: 0.0   # an action improves when reward_after - node_reward > margin
   max_iter: 20000
   seed: 0                # sampling of the 1000 rows per action
 evaluate:
+  table_C: 1.0           # C of the Table I classifiers
   # held-out classifier data: rollouts (mode rollout) on the first data_fields held-out seeds
   data_fields: 10
   data_depth: 30

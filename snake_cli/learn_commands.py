@@ -56,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--kind", choices=["classify", "regress"], default=None)
     p.add_argument("--samples-per-action", type=non_negative_int, default=None, help="rows per action (0: the full set)")
     p.add_argument("--full", action="store_true", help="train on the full set (same as --samples-per-action 0)")
+    p.add_argument("--field-seeds", type=id_list, default=None, help="use only these fields of the data (e.g. for a validation split)")
     p.add_argument("--C", dest="C", type=_positive_float, default=None, help="SVM regularisation C")
     p.add_argument("--fp-penalty", type=_positive_float, default=None, help="weight of a false positive")
     p.add_argument("--fn-penalty", type=_positive_float, default=None, help="weight of a false negative")
@@ -70,6 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--field-seeds", type=id_list, default=None, help="explicit held-out field seeds for the search comparison")
     p.add_argument("--data", default=None, help="held-out data folder (default: OUT/heldout_data, collected if missing)")
     p.add_argument("--data-fields", type=positive_int, default=None, help="held-out fields for the classifier data")
+    p.add_argument("--data-seeds", type=id_list, default=None, help="use only these fields of --data (e.g. a validation split)")
     p.add_argument("--data-depth", type=positive_int, default=None, help="path length of the held-out classifier data")
     p.add_argument("--train-data", action="append", default=None,
                    help="training data folder(s) for the Table I / ROC variants (default: the model's own)")
@@ -178,6 +180,12 @@ def run_train(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         raise CommandError(f"--out must be an .npz file, got {args.out!r}")
     data = load_data(args.data)
+    if args.field_seeds:
+        import numpy as np
+        missing = sorted(set(args.field_seeds) - set(data.field_seeds))
+        if missing:
+            raise CommandError(f"--field-seeds {missing} are not in the data")
+        data = data.subset(np.isin(data.columns["field_seed"], args.field_seeds))
     start = time.monotonic()
     record = {"step": "data", "folders": data.provenance["folders"], "field_seeds": data.field_seeds,
               "rows": len(data), "collect_settings": [p.get("settings") for p in data.provenance["parts"]],

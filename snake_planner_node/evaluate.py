@@ -254,6 +254,11 @@ def evaluate(args: Any, config: dict[str, Any], progress_enabled: bool = True) -
             held = load_dataset(data_dir)
         except DataError as exc:
             raise EvaluationError(str(exc)) from None
+        if getattr(args, "data_seeds", None):
+            missing = sorted(set(args.data_seeds) - set(held.field_seeds))
+            if missing:
+                raise EvaluationError(f"--data-seeds {missing} are not in {data_dir}")
+            held = held.subset(np.isin(held.columns["field_seed"], args.data_seeds))
         check_held_out(held.field_seeds, f"held-out data {data_dir}")
         summary["held_out_data"] = {"folder": str(data_dir), "field_seeds": held.field_seeds, "rows": len(held),
                                     "positive_share": float(truth_of(held).mean()),
@@ -268,6 +273,9 @@ def evaluate(args: Any, config: dict[str, Any], progress_enabled: bool = True) -
                 training = _load(_training_folders(models, args.train_data))
             except DataError as exc:
                 raise EvaluationError(f"training data: {exc}") from None
+            if trained_on and not args.train_data:
+                # the model may have used part of its folders (snake train --field-seeds): the same part
+                training = training.subset(np.isin(training.columns["field_seed"], sorted(trained_on)))
             overlap = set(training.field_seeds) & set(held.field_seeds)
             if overlap:
                 raise EvaluationError(f"training and held-out data share fields {sorted(overlap)[:5]}")
@@ -277,7 +285,8 @@ def evaluate(args: Any, config: dict[str, Any], progress_enabled: bool = True) -
                         "full / normalised": dict(samples_per_action=0, normalise=True)}
             table = {}
             for name, change in variants.items():
-                s = TrainSettings.from_dict({**train_settings.to_dict(), "kind": "classify", **change})
+                s = TrainSettings.from_dict({**train_settings.to_dict(), "kind": "classify",
+                                             "C": float(ev.get("table_C", train_settings.C)), **change})
                 t0 = time.monotonic()
                 m = fit_dataset(training, s)
                 fit_time = time.monotonic() - t0

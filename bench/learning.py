@@ -1,0 +1,91 @@
+"""The learning loop's speed goals, measured in one run (section "learning" of docs/performance.md):
+
+- pipeline: `snake collect` (rollout mode) + `snake train` at 1000 samples per action, wall time
+  (goal <= 15 min); full mode collects 35 fields x 30 nodes = 1050 nodes, i.e. >= 1000 rows per action.
+- beam60: the paper's headline search, beam 5 with the SVM ranker, d = 60, d_tier = 3, on a held-out field
+  (goal <= 60 s), beside the simulation count of the unranked tiered search of the same depth
+  (from the formula) and the gait baseline's lateral distance for the same simulated time.
+
+    .venv/bin/python bench/learning.py [--quick] [--model models/default.npz]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench._report import table, write_section  # noqa: E402
+from snake_cli.main import main as snake  # noqa: E402
+
+
+def pipeline(fields: int, depth: int, workers: int) -> dict:
+    """collect + train at 1000 samples per action, through the real commands, timed."""
+    with tempfile.TemporaryDirectory(prefix="snake_bench_learning_") as tmp:
+        data, model = Path(tmp) / "data", Path(tmp) / "m.npz"
+        start = time.perf_counter()
+        code = snake(["collect", "--mode", "rollout", "--fields", str(fields), "--depth", str(depth),
+                      "--workers", str(workers), "--out", str(data), "--json"])
+        collect_s = time.perf_counter() - start
+        assert code == 0, "snake collect failed"
+        start = time.perf_counter()
+        code = snake(["train", "--data", str(data), "--out", str(model), "--samples-per-action", "1000", "--json"])
+        train_s = time.perf_counter() - start
+        assert code == 0, "snake train failed"
+        provenance = json.loads((data / "provenance.json").read_text())
+        from snake_planner_node.models import ActionModels
+        rows = json.loads(ActionModels.load(model).provenance[-1])["rows"]
+    return {"fields": fields, "depth": depth, "workers": workers, "rows": provenance["rows"],
+            "evaluations": sum(f["evaluations"] for f in provenance["fields"].values()),
+            "rows_per_action_min": min(rows.values()), "collect_s": round(collect_s, 2), "train_s": round(train_s, 2),
+            "total_s": round(collect_s + train_s, 2)}
+
+
+def beam60(model: str, depth: int, seed: int, workers: int) -> dict:
+    from snake_planner_node.search import SearchSettings, plan, tree_size
+    from snake_sim_node.spec import WorldSpec
+
+    spec = WorldSpec.load("rubble", seed)
+    beam = plan(spec, SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=5, ranker="svm", model=model,
+                                                 workers=workers, backend="local"))
+    gait = plan(spec, SearchSettings.from_config(search="gait", depth=depth))
+    return {"depth": depth, "seed": seed, "workers": workers, "wall_time_s": round(beam.wall_time_s, 2),
+            "evaluations": beam.evaluations, "tree_size_beam": tree_size(35, depth, 3, 5),
+            "tree_size_tiered": tree_size(35, depth, 3), "y_min": beam.y_min, "gait_y_min": gait.y_min,
+            "stopped": beam.stopped}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small sizes (a smoke run, minutes not tens)")
+    parser.add_argument("--model", default="models/default.npz")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    fields, depth = (2, 3) if args.quick else (35, 30)
+    d = 12 if args.quick else 60
+    p = pipeline(fields, depth, args.workers)
+    b = beam60(args.model, d, 9050, args.workers)
+    results = {"quick": args.quick, "pipeline": p, "beam": b}
+    md = ["## Learning (bench/learning.py" + (" --quick" if args.quick else "") + ")", "",
+          table([[f"collect {p['fields']} fields x {p['depth']} nodes + train (1000/action)", p["rows_per_action_min"],
+                  p["evaluations"], f"{p['collect_s']:.1f} + {p['train_s']:.1f} = {p['total_s']:.1f}",
+                  f"{p['total_s'] / 900:.2f}"],
+                 [f"beam 5, SVM ranker, d {b['depth']}, d_tier 3 (field {b['seed']})", "-", b["evaluations"],
+                  f"{b['wall_time_s']:.1f}", f"{b['wall_time_s'] / 60:.2f}"]],
+                ["run", "rows/action (min)", "action simulations", "wall time (s)", "÷ goal (15 min / 60 s)"]),
+          "",
+          f"Beam 5 at d = {b['depth']}: {b['evaluations']} simulations (tree bound {b['tree_size_beam']}) vs "
+          f"{b['tree_size_tiered']} for the unranked tiered search of the same depth "
+          f"({b['tree_size_tiered'] / max(b['evaluations'], 1):.0f}x); lateral distance y_min {b['y_min']:.3f} m "
+          f"vs {b['gait_y_min']:.3f} m for the sidewinding gait over the same simulated time.",
+          "", f"{args.workers} workers on a machine shared with other jobs: wall times are noisy."]
+    write_section("learning", "\n".join(md), results)
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
