@@ -98,7 +98,16 @@ class PlannerNode(Node):
         self.plan_id = 0
         self.joint_names: list[str] | None = None
         self._last_progress = 0.0
+        # Start the search pool now (worker processes take seconds to import the simulator), not on the first plan.
+        self._pool_ready = threading.Thread(target=self._start_pool, daemon=True)
+        self._pool_ready.start()
         self.publish_status("idle")
+
+    def _start_pool(self) -> None:
+        try:
+            self.planner = Planner.for_settings(self.settings()[0])
+        except Exception as exc:   # reported again, with the reason, by the first plan request
+            self.get_logger().warning(f"search pool not started yet: {exc}")
 
     # --- inputs -------------------------------------------------------------------------------------
     def on_status(self, msg: String) -> None:
@@ -129,6 +138,8 @@ class PlannerNode(Node):
                 self.lock.notify_all()
 
     def on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.worker is not None and self.cancel.is_set():
+            self.worker.join(timeout=2.0)   # a cancelled plan is winding down (resuming the sim)
         if self.worker is not None and self.worker.is_alive():
             response.success, response.message = False, f"already planning (plan {self.plan_id}); call planner/cancel first"
             return response
@@ -220,6 +231,7 @@ class PlannerNode(Node):
         self.sim_paused = paused
 
     def search(self, root: dict[str, Any], settings: SearchSettings, tier_offset: int) -> Any:
+        self._pool_ready.join()
         if self.planner is None:
             self.planner = Planner.for_settings(settings)
 
@@ -367,6 +379,7 @@ class PlannerNode(Node):
 
     def destroy_node(self) -> None:
         self.cancel.set()
+        self._pool_ready.join(timeout=30.0)
         if self.worker is not None:
             self.worker.join(timeout=5.0)
         if self.planner is not None:

@@ -225,6 +225,7 @@ def test_cancel_stops_the_search_within_a_second_and_errors_are_clear(processes,
     assert probe.call("planner/plan", Trigger).success          # exhaustive depth 3: 44,135 simulations
     wait_for(lambda: any(json.loads(m.data)["state"] == "searching" and json.loads(m.data)["plan_id"] == 2
                          for m in probe.received("planner_status")), 60, message="searching")
+    time.sleep(1.0)   # well into the tree
     t0 = time.monotonic()
     assert probe.call("planner/cancel", Trigger).success
     cancelled = wait_for(lambda: next((p for p in plan_payloads(probe)[n:] if p["state"] == "cancelled"), None), 5,
