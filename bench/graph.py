@@ -128,7 +128,7 @@ def paced(seconds: float) -> dict:
         graph.close()
 
 
-def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, timeout: float) -> dict:
+def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, timeout: float, pause: bool = True) -> dict:
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
     from ros_probe import Probe
@@ -141,7 +141,8 @@ def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, ti
         graph.snake("executor_node", "--ros-args", "-p", "mode:=trajectory")
         graph.snake("planner_node", "--ros-args", "-p", "algorithm:=greedy", "-p", f"depth:={depth}", "-p", "ranker:=all",
                     "-p", f"candidates:=[{','.join(map(str, candidates))}]", "-p", "backend:=local",
-                    "-p", f"workers:={workers}", "-p", f"receding_horizon:={'true' if receding else 'false'}")
+                    "-p", f"workers:={workers}", "-p", f"receding_horizon:={'true' if receding else 'false'}",
+                    "-p", f"pause_sim:={'true' if pause else 'false'}")
         probe.subscribe("plan", String, ri.QOS["plan"])
         t0 = time.monotonic()
         answer = probe.call("planner/plan", Trigger, timeout=60)
@@ -159,7 +160,7 @@ def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, ti
         pred = np.array([s["reward"] for s in plan["predicted"]])
         exe = np.array([s["reward"] for s in plan["executed"]])
         dy = np.abs(np.array([s["y_min"] for s in plan["predicted"]]) - np.array([s["y_min"] for s in plan["executed"]]))
-        return {"depth": len(exe), "receding_horizon": receding, "predicted_reward": float(pred[-1]),
+        return {"depth": len(exe), "receding_horizon": receding, "pause_sim": pause, "predicted_reward": float(pred[-1]),
                 "executed_reward": float(exe[-1]), "relative_error": plan["final"]["relative_error"],
                 "max_abs_y_min_error_m": float(dy.max()), "final_y_min_m": plan["executed"][-1]["y_min"],
                 "replans": plan["replans"], "wall_s": wall, "search_wall_s": plan["search_wall_time_s"]}
@@ -183,9 +184,9 @@ def main() -> None:
         print(terrain, results[f"free_running_{terrain}"], flush=True)
     results["paced"] = paced(seconds * 2)
     print(results["paced"], flush=True)
-    for receding in (False, True):
-        key = "receding_horizon" if receding else "open_loop"
-        results[key] = fidelity(depth, candidates, receding, workers=1, timeout=1800)
+    runs = {"open_loop": (False, True), "receding_horizon": (True, True), "open_loop_no_pause": (False, False)}
+    for key, (receding, pause) in runs.items():
+        results[key] = fidelity(depth, candidates, receding, workers=1, timeout=1800, pause=pause)
         print(key, results[key], flush=True)
 
     fr = [[t, f"{r['core_rtf']:.1f}x", f"{r['rtf']:.1f}x", f"{r['node_over_core']:.2f}",
@@ -194,7 +195,7 @@ def main() -> None:
     p = results["paced"]
     fid = [[k.replace("_", " "), r["depth"], f"{r['predicted_reward']:.5f}", f"{r['executed_reward']:.5f}",
             f"{100 * r['relative_error']:.1f} %", f"{100 * r['max_abs_y_min_error_m']:.1f} cm", f"{r['final_y_min_m']:.3f} m",
-            r["replans"], f"{r['wall_s']:.0f} s"] for k in ("open_loop", "receding_horizon") for r in [results[k]]]
+            r["replans"], f"{r['wall_s']:.0f} s"] for k in runs for r in [results[k]]]
     md = "\n\n".join([
         f"## graph{' (quick mode)' if q else ''}\n\n`bench/graph.py{' --quick' if q else ''}`: nodes as separate processes over "
         "Fast DDS (localhost), observed by a subscriber process. Shared 2-core machine: timings are noisy.",
@@ -213,9 +214,11 @@ def main() -> None:
                                                                             "executed R", "relative error",
                                                                             "max abs y_min error", "executed y_min",
                                                                             "replans", "wall"]),
-        "Goal: within 5 %. The clone itself is exact (tests/test_nodes_core.py: following an expansion as a "
-        "trajectory is `run_action` bit for bit); the difference is the time the snake stood while the search "
-        "ran, which open-loop planning cannot know and receding-horizon planning re-measures every tier.",
+        "Goal: within 5 %. The planner pauses the simulator (`sim/pause`) from the snapshot until the first action "
+        "starts and queues each next id as the previous one starts (`lookahead`), so the executor runs the searched "
+        "sequence back to back from the searched state; following an expansion as a trajectory is the core's "
+        "`run_action` bit for bit (tests/test_nodes_core.py). `open loop no pause` (`pause_sim:=false`, what a "
+        "robot without `sim/pause` gets) shows the cost of the snake standing while the search ran.",
     ])
     write_section("graph", md, results)
     print(md)

@@ -199,10 +199,10 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     assert len(plan["actions"]) == len(plan["executed"]) == 4 and set(plan["actions"]) <= {3, 4, 15, 16, 17, 18}
     predicted, executed = plan["predicted"][-1], plan["executed"][-1]
     assert executed["y_min"] > 0.1                                   # it moved toward +y
-    # The clone is exact (test_nodes_core, bench/graph.py); what differs is the time the robot stood still
-    # while the search ran, which the search could not know: a few centimetres after 4 sidewinding steps.
-    assert executed["y_min"] == pytest.approx(predicted["y_min"], abs=0.05)
-    assert plan["final"]["relative_error"] < 0.3
+    # The sim is paused from the snapshot to the first action and the actions run back to back: the
+    # executed run is the searched one (exact unless a command reached the sim a tick late on a busy machine).
+    assert executed["y_min"] == pytest.approx(predicted["y_min"], abs=0.01)
+    assert plan["final"]["relative_error"] < 0.05
     assert plan["final"]["executed_reward"] == executed["reward"] and plan["final"]["predicted_reward"] == predicted["reward"]
     states = {json.loads(m.data)["state"] for m in probe.received("planner_status")}
     assert {"snapshot", "searching", "executing", "done"} <= states
