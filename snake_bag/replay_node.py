@@ -63,6 +63,7 @@ class ReplayNode(Node):
         self.stop = threading.Event()
         self.stats = PlayStats()
         self.done = threading.Event()
+        self.error = ""
         self.get_logger().info(f"playing {len(topics)} topics, {sum(self.reader.topics[t].count for t in topics)} "
                                f"messages from {p['bag']} at rate {p['rate']}")
         self.worker = threading.Thread(target=self._play, daemon=True)
@@ -71,7 +72,7 @@ class ReplayNode(Node):
     def _publish(self, topic: str, data: bytes, stream: int = 0) -> None:
         self.publishers_by_topic[topic][stream].publish(data)
 
-    def _clock(self, bag_ns: int) -> None:
+    def _publish_clock(self, bag_ns: int) -> None:
         self.clock_publisher.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000, nanosec=bag_ns % 1_000_000_000)))
 
     def _wait_for_subscribers(self) -> None:
@@ -91,7 +92,9 @@ class ReplayNode(Node):
             elif not self.stop.wait(self.delay):   # let subscribers discover the new publishers first
                 pass
             if not self.stop.is_set():
-                self.stats = self.player.run(self._publish, self.stop, self._clock)
+                self.stats = self.player.run(self._publish, self.stop, self._publish_clock)
+        except Exception as exc:   # noqa: BLE001 - reported by main() as a failed playback, not lost in a thread
+            self.error = f"playback failed: {type(exc).__name__}: {exc}"
         finally:
             self.done.set()
 
@@ -122,6 +125,9 @@ def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | N
         if node is not None:
             node.close()
             summary = node.report()
+            error = node.error
             node.destroy_node()
         rclpy.try_shutdown()
+    if node is not None and error:
+        raise BagError(error)
     return summary

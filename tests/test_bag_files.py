@@ -152,6 +152,9 @@ def test_cut_bag_is_refused_then_recovered_for_both_readers(tmp_path):
         assert sum(1 for _ in make_reader(handle).iter_messages()) == kept
     info = json.loads(run_snake("bag", "info", str(bag), "--json").stdout)
     assert info["message_count"] == kept
+    from snake_msgs_json import validate
+    validate(info, "bag_info")
+    validate(report, "bag_recover")
 
 
 @pytest.mark.parametrize("case", ["missing", "empty_folder", "not_mcap", "wrong_profile", "truncated_header"])
@@ -203,6 +206,22 @@ def test_writer_refuses_bad_input_and_keeps_metadata_current(tmp_path):
     w.close()
     with pytest.raises(BagError, match="exists already"):
         BagWriter(bag)
+
+
+def test_split_by_duration_is_one_bag_for_both_readers(tmp_path):
+    from rosbags.rosbag2 import Reader
+    from std_msgs.msg import String
+
+    bag = tmp_path / "split"
+    with BagWriter(bag, max_file_duration=1.0) as w:
+        w.add_topic("/chatter", "std_msgs/msg/String")
+        for i in range(35):                          # 3.4 s of messages, 0.1 s apart
+            w.write("/chatter", serialize(String(data=str(i))), 10**18 + i * 100_000_000)
+    assert [p.name for p in sorted(bag.glob("*.mcap"))] == ["split_0.mcap", "split_1.mcap", "split_2.mcap", "split_3.mcap"]
+    with Reader(bag) as r:
+        assert [int(bytes(raw)[8:-1]) for _, _, raw in r.messages()] == list(range(35))
+    with BagReader(bag) as reader:
+        assert reader.message_count == 35 and reader.duration_ns == 3_400_000_000
 
 
 def test_player_keeps_relative_timing_and_rate(tmp_path):

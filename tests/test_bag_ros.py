@@ -79,6 +79,7 @@ from std_msgs.msg import String
 from sensor_msgs.msg import JointState
 from geometry_msgs.msg import PoseArray
 from visualization_msgs.msg import MarkerArray
+from rosgraph_msgs.msg import Clock
 out, idle, first_timeout = sys.argv[1], float(sys.argv[2]), float(sys.argv[3])
 topics = sys.argv[4].split(",")
 rclpy.init()
@@ -87,6 +88,7 @@ got = []
 kinds = {"/chatter": (String, 10), "/late": (String, 10), "/snake/joint_states": (JointState, 10),
          "/snake/body_poses": (PoseArray, QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)),
          "/latched": (String, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+         "/clock": (Clock, QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)),
          "/snake/markers": (MarkerArray, QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))}
 def subscribe(t):
     cls, qos = kinds[t]
@@ -296,6 +298,28 @@ def test_replay_is_indistinguishable_to_a_subscriber(scripts, processes):
     first_chatter = min(ts for t, ts, _ in late_got["messages"] if t == "/chatter")
     assert late_latched[0][0] > first_chatter + 0.1e9, "it arrived long after it was published"
     assert late_got["graph"]["/latched"][2] == 1, "the player offers the latched topic transient local"
+
+
+def test_replay_publishes_clock_from_the_bag_time(scripts, processes):
+    from rosbags.typesys import Stores, get_typestore
+
+    bag = scripts / "bag"
+    _bag_for_replay(bag)
+    with BagReader(bag) as reader:
+        start, end = reader.start_ns, reader.end_ns
+    sub = processes.start(sys.executable, str(scripts / "subscriber.py"), str(scripts / "clock.json"), "1.0", "60",
+                          "/clock,/chatter")
+    _read_line(sub, "ready", 60)
+    player = processes.snake("replay", str(bag), "--clock", "50", "--delay", "20", "--wait-for-subscribers")
+    assert player.wait(timeout=90) == 0, player.stderr.read()
+    sub.wait(timeout=60)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    got = json.loads((scripts / "clock.json").read_text())
+    clocks = [store.deserialize_cdr(bytes.fromhex(d), "rosgraph_msgs/msg/Clock").clock for t, _, d in got["messages"] if t == "/clock"]
+    ns = np.array([c.sec * 10**9 + c.nanosec for c in clocks])
+    assert len(ns) >= 0.8 * (end - start) / 1e9 * 50
+    assert np.all(np.diff(ns) > 0) and start <= ns[0] and ns[-1] <= end
+    assert np.median(np.diff(ns)) == pytest.approx(20_000_000, rel=0.01), "ticks every 1/50 s of bag time"
 
 
 def test_replay_rejects_bad_arguments(scripts):
