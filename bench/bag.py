@@ -33,6 +33,44 @@ from bench._report import table, write_section  # noqa: E402
 
 CONTROL_TOPICS = ["/rosout", "/parameter_events"]
 
+# The same subscriptions as the recorder (every topic, raw, the recorder's QoS rule, drained every 10 ms)
+# without writing anything: what any subscriber to every topic costs the simulator (DDS delivery).
+NULL_SUBSCRIBER = r"""
+import sys, time, rclpy
+sys.path.insert(0, sys.argv[1])
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from snake_bag import qos as qos_io
+from snake_bag.ros_types import message_class, profile_to_dict
+rclpy.init()
+node = rclpy.create_node("bench_null_subscriber")
+io = rclpy.create_node("bench_null_subscriber_io")
+subs = {}
+def discover():
+    for name, types in node.get_topic_names_and_types():
+        if name in subs or name in ("/rosout", "/parameter_events"):
+            continue
+        infos = node.get_publishers_info_by_topic(name)
+        if not infos:
+            continue
+        offered = [profile_to_dict(i.qos_profile) for i in infos]
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE if qos_io.is_reliable(offered) else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if qos_io.is_latched(offered) else DurabilityPolicy.VOLATILE)
+        subs[name] = io.create_subscription(message_class(types[0]), name, lambda d: None, qos, raw=True)
+        print("subscribed", name, flush=True)
+def drain():
+    for sub in subs.values():
+        with sub.handle:
+            while sub.handle.take_message(sub.msg_type, True) is not None:
+                pass
+node.create_timer(0.5, discover)
+node.create_timer(0.01, drain)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    pass
+"""
+
 
 def ros_env() -> dict[str, str]:
     env = dict(os.environ)
@@ -122,6 +160,7 @@ def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict
     sim_log = work / "sim.log"
     sim = snake("sim_node", "--ros-args", "-p", "terrain:=rubble", "-p", "seed:=1", "-p", "real_time_factor:=0.0", log=sim_log)
     bags, without, with_rec, counts, rec_cpu, sim_cpu_without, sim_cpu_with = [], [], [], [], [], [], []
+    with_null, sim_cpu_null, null_cpu = [], [], []
     try:
         deadline = time.monotonic() + 60
         while probe.clock[1] <= 0 and time.monotonic() < deadline:
@@ -129,28 +168,42 @@ def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict
         if probe.clock[1] <= 0:
             raise SystemExit(f"the sim node did not publish /clock: {sim_log.read_text()[-2000:]}")
         time.sleep(2.0)                                   # past start-up transients
-        def measured(into: list, cpu_into: list, rec_pid: int | None = None) -> None:
+        def measured(into: list, cpu_into: list, rec_pid: int | None = None, rec_into: list | None = None) -> None:
             c0, r0, t0 = cpu_seconds(sim.pid), cpu_seconds(rec_pid) if rec_pid else 0.0, time.monotonic()
             into.append(probe.sim_rate(window))
             dt = time.monotonic() - t0
             cpu_into.append(100 * (cpu_seconds(sim.pid) - c0) / dt)
             if rec_pid:
-                rec_cpu.append(100 * (cpu_seconds(rec_pid) - r0) / dt)
+                rec_into.append(100 * (cpu_seconds(rec_pid) - r0) / dt)
+
+        def null_subscriber() -> None:
+            log = work / "null.log"
+            handle = log.open("w")
+            proc = subprocess.Popen([sys.executable, "-c", NULL_SUBSCRIBER, str(REPO)], cwd=REPO, stdout=handle,
+                                    stderr=subprocess.STDOUT, text=True, start_new_session=True)
+            wait_for_text(log, "subscribed /snake/joint_states", 30)
+            wait_for_text(log, "subscribed /clock", 10)
+            time.sleep(1.0)
+            measured(with_null, sim_cpu_null, proc.pid, null_cpu)
+            stop(proc)
+            time.sleep(1.0)
 
         for k in range(rounds):
             if k % 2 == 0:        # alternate the order, so a drift of the machine's load does not favour one side
                 measured(without, sim_cpu_without)
+                null_subscriber()
             bag = work / f"free_{k}"
             log = work / f"rec_{k}.log"
             rec = snake("record", "-o", str(bag), *sum((["--exclude", t] for t in CONTROL_TOPICS), []), log=log)
             wait_for_text(log, "recording /snake/joint_states", 30)
             wait_for_text(log, "recording /clock", 10)
             time.sleep(1.0)
-            measured(with_rec, sim_cpu_with, rec.pid)
+            measured(with_rec, sim_cpu_with, rec.pid, rec_cpu)
             stop(rec)
             bags.append(bag)
             if k % 2 == 1:
                 time.sleep(1.0)
+                null_subscriber()
                 measured(without, sim_cpu_without)
             from snake_bag.reader import BagReader
             with BagReader(bag) as reader:
@@ -158,11 +211,20 @@ def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict
             time.sleep(1.0)
     finally:
         stop(sim)
-    a, b = np.array(without), np.array(with_rec)
+    a, b, c = np.array(without), np.array(with_rec), np.array(with_null)
+    # CPU time the sim node spends per control tick: what it costs the simulator's own process, whatever
+    # share of a core the (shared) machine gives it.
+    per_tick = lambda rates, cpu: float(np.median(np.array(cpu) / 100 / (np.array(rates) * control_rate)) * 1e6)
     return {"control_rate_hz": control_rate, "window_s": window, "rounds": rounds,
             "sim_rate_without": a.tolist(), "sim_rate_with": b.tolist(),
             "ticks_per_s_without": float(np.median(a) * control_rate), "ticks_per_s_with": float(np.median(b) * control_rate),
             "overhead_percent": float(100 * (1 - np.median(b) / np.median(a))),
+            "sim_rate_null_subscriber": c.tolist(), "ticks_per_s_null_subscriber": float(np.median(c) * control_rate),
+            "null_subscriber_overhead_percent": float(100 * (1 - np.median(c) / np.median(a))),
+            "recorder_vs_null_subscriber_percent": float(100 * (1 - np.median(b) / np.median(c))),
+            "null_subscriber_cpu_percent": null_cpu, "sim_cpu_percent_null": sim_cpu_null,
+            "sim_cpu_us_per_tick_without": per_tick(a, sim_cpu_without), "sim_cpu_us_per_tick_null": per_tick(c, sim_cpu_null),
+            "sim_cpu_us_per_tick_with": per_tick(b, sim_cpu_with),
             "recorded_msgs_per_s": counts, "recorder_cpu_percent": rec_cpu,
             "sim_cpu_percent_without": sim_cpu_without, "sim_cpu_percent_with": sim_cpu_with}, bags
 
@@ -228,9 +290,22 @@ def main() -> int:
     md = ["## Bag: recording overhead and replay timing (`bench/bag.py" + (" --quick" if args.quick else "") + "`)", "",
           f"Recording overhead on the free-running sim node (rubble, seed 1), {rounds} alternating windows of "
           f"{window:g} s without / with `snake record` (all topics):", "",
-          table([["without recorder", f"{over['ticks_per_s_without']:.0f}", ", ".join(f"{x:.2f}" for x in over["sim_rate_without"])],
-                 ["with recorder", f"{over['ticks_per_s_with']:.0f}", ", ".join(f"{x:.2f}" for x in over["sim_rate_with"])]],
-                ["condition", "control ticks/s (median)", "sim s per wall s, per window"]), "",
+          table([["no subscriber to most topics", f"{over['ticks_per_s_without']:.0f}", ", ".join(f"{x:.2f}" for x in over["sim_rate_without"]),
+                  f"{over['sim_cpu_us_per_tick_without']:.0f}", "-"],
+                 ["a subscriber to every topic, discarding", f"{over['ticks_per_s_null_subscriber']:.0f}",
+                  ", ".join(f"{x:.2f}" for x in over["sim_rate_null_subscriber"]), f"{over['sim_cpu_us_per_tick_null']:.0f}",
+                  f"{np.median(over['null_subscriber_cpu_percent']):.1f}"],
+                 ["the recorder (`snake record`)", f"{over['ticks_per_s_with']:.0f}", ", ".join(f"{x:.2f}" for x in over["sim_rate_with"]),
+                  f"{over['sim_cpu_us_per_tick_with']:.0f}", f"{np.median(over['recorder_cpu_percent']):.1f}"]],
+                ["condition", "control ticks/s (median)", "sim s per wall s, per window", "sim node CPU per tick (µs)",
+                 "subscriber's CPU, % of a core"]), "",
+          f"Sim node CPU per tick with the recorder vs without: "
+          f"{100 * (over['sim_cpu_us_per_tick_with'] / over['sim_cpu_us_per_tick_without'] - 1):+.1f} % "
+          f"(vs a discarding subscriber: {100 * (over['sim_cpu_us_per_tick_with'] / over['sim_cpu_us_per_tick_null'] - 1):+.1f} %); "
+          f"with a free core for the recorder, this is the throughput cost.", "",
+          f"A subscriber to every topic that writes nothing costs the sim node {over['null_subscriber_overhead_percent']:.1f} % "
+          f"(DDS delivery in the publishing process); the recorder costs {over['recorder_vs_null_subscriber_percent']:.1f} % "
+          f"on top of that.", "",
           f"**Recording overhead: {over['overhead_percent']:.1f} %** of the sim node's free-running throughput "
           f"(goal <= 5 %); the recorder wrote {np.median(over['recorded_msgs_per_s']):.0f} messages/s using "
           f"{np.median(over['recorder_cpu_percent']):.1f} % of one core (median over windows); the sim node used "
