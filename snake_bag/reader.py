@@ -195,14 +195,16 @@ class BagReader:
         """(message, decoded object) pairs, decoded from the bag's own schemas (mcap_ros2)."""
         from mcap_ros2.decoder import DecoderFactory
 
+        from mcap.records import Schema
+
         factory = DecoderFactory()
         decoders: dict[str, Any] = {}
+        type_ids = {name: i + 1 for i, name in enumerate(sorted(self.schemas))}   # the factory caches by schema id
         for msg in self.messages(topics):
             decode = decoders.get(msg.topic)
             if decode is None:
                 info = self.topics[msg.topic]
-                from mcap.records import Schema
-                decode = factory.decoder_for("cdr", Schema(id=1, name=info.type, encoding="ros2msg",
+                decode = factory.decoder_for("cdr", Schema(id=type_ids[info.type], name=info.type, encoding="ros2msg",
                                                            data=self.schemas[info.type].encode("utf-8")))
                 decoders[msg.topic] = decode
             yield msg, decode(msg.data)

@@ -113,6 +113,9 @@ def test_schema_is_the_full_ros2msg_definition(tmp_path):
         text = reader.schemas["geometry_msgs/msg/PoseArray"]
     assert "\n" + "=" * 80 + "\nMSG: geometry_msgs/Pose\n" in text
     assert "MSG: std_msgs/Header" in text and "MSG: builtin_interfaces/Time" in text
+    with BagReader(tmp_path / "b") as reader:   # several types decoded in one pass, each with its own schema
+        kinds = {(m.topic, type(obj).__name__) for m, obj in reader.decoded()}
+    assert kinds == {("/snake/body_poses", "PoseArray"), ("/chatter", "String"), ("/latched", "String")}
     parsed = get_types_from_msg(text.split("=" * 80)[0], "geometry_msgs/msg/PoseArray")
     store = get_typestore(Stores.ROS2_JAZZY)
     assert [f[0] for f in parsed["geometry_msgs/msg/PoseArray"][1]] == \

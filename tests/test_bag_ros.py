@@ -358,6 +358,10 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
     by_rosbags, by_mcap, _ = _decode_all(bag)
     assert len(by_rosbags["/snake/body_poses"]) == len(by_mcap["/snake/body_poses"]) == counts["/snake/body_poses"]
     assert "<robot" in by_mcap["/snake/robot_description"][0].data
+    # Foxglove / RViz show the snake and the terrain from the bag alone: everything in frame `world`.
+    assert {m.header.frame_id for arr in by_mcap["/snake/markers"] for m in arr.markers} == {"world"}
+    assert {"terrain", "bodies"} <= {m.ns for arr in by_mcap["/snake/markers"] for m in arr.markers}
+    assert {p.header.frame_id for p in by_mcap["/snake/body_poses"]} == {"world"}
     gif = scripts / "run.gif"
     result = run_snake("render", str(bag), "-o", str(gif), timeout=300)
     assert result.returncode == 0, result.stderr
