@@ -273,21 +273,11 @@ def replay_timing(probe: Probe, bag: Path, work: Path) -> dict:
             "spacing_error_p95_ms": float(np.percentile(err, 95)) if err.size else float("nan")}
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short windows, fewer rounds (a smoke run)")
-    args = parser.parse_args()
-    os.environ.update(ros_env())
-    rounds, window, paced_s = (2, 3.0, 4.0) if args.quick else (4, 8.0, 15.0)
-    probe = Probe()
-    with tempfile.TemporaryDirectory(prefix="bench_bag_") as tmp:
-        work = Path(tmp)
-        over, bags = overhead(probe, work, rounds, window)
-        paced = record_paced(probe, work, paced_s)
-        replays = [replay_timing(probe, paced, work), replay_timing(probe, bags[-1], work)]
-    probe.close()
-    results = {"quick": args.quick, "overhead": over, "replay": replays}
-    md = ["## Bag: recording overhead and replay timing (`bench/bag.py" + (" --quick" if args.quick else "") + "`)", "",
+def report(results: dict) -> str:
+    """The markdown of the "bag" section, from the raw results."""
+    over, replays, quick = results["overhead"], results["replay"], results["quick"]
+    rounds, window = over["rounds"], over["window_s"]
+    md = ["## Bag: recording overhead and replay timing (`bench/bag.py" + (" --quick" if quick else "") + "`)", "",
           f"Recording overhead on the free-running sim node (rubble, seed 1), {rounds} alternating windows of "
           f"{window:g} s without / with `snake record` (all topics):", "",
           table([["no subscriber to most topics", f"{over['ticks_per_s_without']:.0f}", ", ".join(f"{x:.2f}" for x in over["sim_rate_without"]),
@@ -303,10 +293,10 @@ def main() -> int:
           f"{100 * (over['sim_cpu_us_per_tick_with'] / over['sim_cpu_us_per_tick_without'] - 1):+.1f} % "
           f"(vs a discarding subscriber: {100 * (over['sim_cpu_us_per_tick_with'] / over['sim_cpu_us_per_tick_null'] - 1):+.1f} %); "
           f"with a free core for the recorder, this is the throughput cost.", "",
-          f"A subscriber to every topic that writes nothing costs the sim node {over['null_subscriber_overhead_percent']:.1f} % "
-          f"(DDS delivery in the publishing process); the recorder costs {over['recorder_vs_null_subscriber_percent']:.1f} % "
-          f"on top of that.", "",
-          f"**Recording overhead: {over['overhead_percent']:.1f} %** of the sim node's free-running throughput "
+          f"Throughput ratios (noisy: the windows of one condition differ by up to 2x on this shared machine): a "
+          f"discarding subscriber to every topic {over['null_subscriber_overhead_percent']:+.1f} %, the recorder vs the "
+          f"discarding subscriber {over['recorder_vs_null_subscriber_percent']:+.1f} % (positive = slower).", "",
+          f"**Recording overhead: {over['overhead_percent']:+.1f} %** of the sim node's free-running throughput "
           f"(goal <= 5 %); the recorder wrote {np.median(over['recorded_msgs_per_s']):.0f} messages/s using "
           f"{np.median(over['recorder_cpu_percent']):.1f} % of one core (median over windows); the sim node used "
           f"{np.median(over['sim_cpu_percent_without']):.0f} % / {np.median(over['sim_cpu_percent_with']):.0f} % of a core "
@@ -320,7 +310,29 @@ def main() -> int:
                 ["bag", "messages", "msgs/s", "send error median (ms)", "send p95 (ms)", "spacing error median (ms)",
                  "spacing p95 (ms)", "joint_states received"]), "",
           "Goal: <= 1 ms median. The machine is shared by several engineers' jobs: numbers are noisy."]
-    write_section("bag", "\n".join(md), results)
+    return "\n".join(md)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short windows, fewer rounds (a smoke run)")
+    parser.add_argument("--report-only", action="store_true", help="rewrite the section from bench/results/bag.json")
+    args = parser.parse_args()
+    if args.report_only:
+        results = json.loads((REPO / "bench" / "results" / "bag.json").read_text())
+        write_section("bag", report(results), results)
+        return 0
+    os.environ.update(ros_env())
+    rounds, window, paced_s = (2, 3.0, 4.0) if args.quick else (4, 8.0, 15.0)
+    probe = Probe()
+    with tempfile.TemporaryDirectory(prefix="bench_bag_") as tmp:
+        work = Path(tmp)
+        over, bags = overhead(probe, work, rounds, window)
+        paced = record_paced(probe, work, paced_s)
+        replays = [replay_timing(probe, paced, work), replay_timing(probe, bags[-1], work)]
+    probe.close()
+    results = {"quick": args.quick, "overhead": over, "replay": replays}
+    write_section("bag", report(results), results)
     print(json.dumps(results, indent=2))
     return 0
 

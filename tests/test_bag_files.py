@@ -344,3 +344,15 @@ def test_streams_of_several_latched_publishers_are_told_apart():
     assert assign_streams([1, 2, 3], 1) == [0, 0, 0]
     # both started together: sizes tell the big terrain message from the small body messages
     assert assign_streams([1, 1, 2, 3], 2, [900, 120, 121, 119]) == [0, 1, 1, 1]
+
+
+def test_record_bad_arguments_change_nothing(tmp_path):
+    existing = tmp_path / "existing"
+    write_bag(existing, n=2)
+    before = sorted(p.name for p in existing.iterdir())
+    for args, text in (([ "-o", str(existing)], "exists already"), (["chatter", "-o", str(tmp_path / "a")], "must be absolute"),
+                       (["--regex", "(", "-o", str(tmp_path / "b")], "not a valid regular expression")):
+        result = run_snake("record", *args, timeout=60)
+        assert result.returncode == 2 and text in result.stderr, result.stderr
+    assert sorted(p.name for p in existing.iterdir()) == before
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
