@@ -99,8 +99,10 @@ def free_running(terrain: str, seed: int, seconds: float) -> dict:
         return {"rtf": rtf, "joint_states_received_per_s": received / (b[0] - a[0]),
                 "expected_per_s": 60.0 * rtf}
     finally:
-        probe.close()
-        graph.close()
+        try:
+            probe.close()
+        finally:
+            graph.close()
 
 
 def paced(seconds: float) -> dict:
@@ -124,8 +126,10 @@ def paced(seconds: float) -> dict:
                 "jitter_std_ms": float(np.std(gaps) * 1e3), "jitter_p99_ms": float(np.percentile(np.abs(gaps - 1 / 60), 99) * 1e3),
                 "max_gap_ms": float(gaps.max() * 1e3), "messages": int(len(arrivals))}
     finally:
-        probe.close()
-        graph.close()
+        try:
+            probe.close()
+        finally:
+            graph.close()
 
 
 def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, timeout: float, pause: bool = True) -> dict:
@@ -165,8 +169,10 @@ def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, ti
                 "max_abs_y_min_error_m": float(dy.max()), "final_y_min_m": plan["executed"][-1]["y_min"],
                 "replans": plan["replans"], "wall_s": wall, "search_wall_s": plan["search_wall_time_s"]}
     finally:
-        probe.close()
-        graph.close()
+        try:
+            probe.close()
+        finally:
+            graph.close()
 
 
 def main() -> None:
@@ -175,7 +181,8 @@ def main() -> None:
     args = parser.parse_args()
     q = args.quick
     seconds = 4.0 if q else 15.0
-    depth, candidates = (12, [3, 4, 15, 16, 17, 18]) if q else (60, [0, 3, 4, 15, 16, 17, 18])
+    # Head turns and sidewinding quarters (greedy with relax among the candidates stands still at R = 0).
+    depth, candidates = (12 if q else 60), [3, 4, 15, 16, 17, 18]
     results: dict = {"quick": q}
     for terrain, seed in (("flat", 0), ("rubble", 1)):
         core = core_rtf(terrain, seed, seconds)

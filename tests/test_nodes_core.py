@@ -158,3 +158,26 @@ def test_lost_states_halt_once_and_resume(robot, actions):
     _, events = ex.on_state(np.zeros(robot.joint_count), 2.0)
     assert [e["event"] for e in events] == ["resumed"]
     assert json.loads(snake_msgs_json.encode(events[0], "action_status"))["id"] is None
+
+
+# --- node start-up with bad parameters: one line, exit 2, before anything runs ---------------------------
+@pytest.mark.parametrize("node, args, match", [
+    ("sim_node", ["-p", "terrain:=atlantis"], "atlantis"),
+    ("sim_node", ["-p", "real_time_factor:=-1.0"], "real_time_factor"),
+    ("executor_node", ["-p", "mode:=teleport"], "mode must be one of"),
+    ("executor_node", ["-p", "queue_size:=0"], "queue_size"),
+])
+def test_a_node_with_a_bad_parameter_says_why_and_exits_2(node, args, match):
+    from conftest import fresh_ros_env, run_snake
+
+    out = run_snake(node, "--ros-args", *args, timeout=60, env=fresh_ros_env())
+    assert out.returncode == 2, out.stderr
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"{node}: error:") and match in last
+
+
+def test_snake_launch_refuses_a_missing_parameter_file(tmp_path):
+    from conftest import run_snake
+
+    out = run_snake("launch", "--params", str(tmp_path / "nope.yaml"), "--no-record", timeout=60)
+    assert out.returncode == 2 and "no such parameter file" in out.stderr
