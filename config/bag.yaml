@@ -22,4 +22,5 @@ replay_node:
     start_offset: 0.0                # s into the bag to start from
     delay: 0.5                       # s between creating the publishers and the first message (discovery)
     wait_for_subscribers: false      # start as soon as every non-latched topic has a subscriber (at most `delay` s)
+    clock: 0.0                       # Hz: publish /clock from the bag time when the bag has no /clock; 0 = off
     default_depth: 10                # keep-last depth of the player's publishers (DDS does not tell the recorded one)

@@ -15,7 +15,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -23,9 +22,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from . import BagError
 from . import qos as qos_io
-from .ros_types import message_class, parameter_values, profile_to_dict
+from .ros_types import declare_parameters, message_class, profile_to_dict
 from .select import TopicFilter
-from .settings import node_defaults
 from .writer import BagWriter
 
 NAME = "recorder_node"
@@ -41,11 +39,7 @@ class RecorderNode(Node):
 
     def __init__(self, parameter_overrides: list[Parameter] | None = None):
         super().__init__(NAME, parameter_overrides=parameter_overrides or [])
-        for key, value in node_defaults(NAME).items():
-            self.declare_parameter(key, value, ParameterDescriptor(description=f"see config/bag.yaml ({key})", read_only=True))
-        for key, text in _ARRAYS.items():
-            self.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
-        p = self._params()
+        p = declare_parameters(self, NAME, _ARRAYS)
         self.filter = TopicFilter(topics=p["topics"], regex=p["regex"], exclude=p["exclude"],
                                   exclude_regex=p["exclude_regex"], include_hidden=p["include_hidden"])
         folder = Path(p["bag"]) if p["bag"] else default_bag_folder()
@@ -65,9 +59,6 @@ class RecorderNode(Node):
         self.create_timer(float(p["discovery_period"]), self.discover)
         self.create_timer(min(0.1, float(p["flush_interval"]) / 2), self.writer.poll)
         self.create_timer(float(p["drain_period"]), self.drain)
-
-    def _params(self) -> dict:
-        return parameter_values(self, list(node_defaults(NAME)) + list(_ARRAYS))
 
     def discover(self) -> None:
         """Subscribe to selected topics that have publishers and are not recorded yet."""

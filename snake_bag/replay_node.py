@@ -9,7 +9,6 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -19,13 +18,11 @@ from rosgraph_msgs.msg import Clock
 from . import BagError
 from .player import Player, PlayStats
 from .reader import BagReader
-from .ros_types import message_class, parameter_values, replay_profile
+from .ros_types import declare_parameters, message_class, replay_profile
 from .select import TopicFilter
-from .settings import node_defaults
 
 NAME = "replay_node"
 _ARRAYS = {"topics": "play only these topics; empty = all", "exclude": "topics not to play"}
-_EXTRA = {"clock": (0.0, "Hz: publish /clock from the bag time (only if the bag has no /clock); 0 = off")}
 
 
 class ReplayNode(Node):
@@ -33,13 +30,7 @@ class ReplayNode(Node):
 
     def __init__(self, parameter_overrides: list[Parameter] | None = None):
         super().__init__(NAME, parameter_overrides=parameter_overrides or [])
-        for key, value in node_defaults(NAME).items():
-            self.declare_parameter(key, value, ParameterDescriptor(description=f"see config/bag.yaml ({key})", read_only=True))
-        for key, text in _ARRAYS.items():
-            self.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
-        for key, (value, text) in _EXTRA.items():
-            self.declare_parameter(key, value, ParameterDescriptor(description=text, read_only=True))
-        p = parameter_values(self, list(node_defaults(NAME)) + list(_ARRAYS) + list(_EXTRA))
+        p = declare_parameters(self, NAME, _ARRAYS)
         if not p["bag"]:
             raise BagError("no bag given (parameter bag)")
         self.reader = BagReader(p["bag"])

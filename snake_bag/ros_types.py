@@ -72,3 +72,19 @@ def parameter_values(node, keys: list[str]) -> dict[str, Any]:
             value = None
         out[key] = [] if value is None else value
     return out
+
+
+def declare_parameters(node, name: str, arrays: dict[str, str]) -> dict[str, Any]:
+    """Declare a node's parameters (read-only): those of config/bag.yaml with their defaults, plus string
+    arrays that default to empty (`arrays`: name -> description); return all their values."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.parameter import Parameter
+
+    from .settings import node_defaults
+
+    defaults = node_defaults(name)
+    for key, value in defaults.items():
+        node.declare_parameter(key, value, ParameterDescriptor(description=f"see config/bag.yaml ({key})", read_only=True))
+    for key, text in arrays.items():
+        node.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
+    return parameter_values(node, list(defaults) + list(arrays))

@@ -2,40 +2,29 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from .common import CommandError, emit_json
+from .common import CommandError, emit_json, non_negative_int
+
+
+def _float_arg(text: str, zero_ok: bool) -> float:
+    """A finite float > 0 (or >= 0 when zero_ok), as an argparse type."""
+    what = "a number >= 0" if zero_ok else "a positive number"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if not (value >= 0 if zero_ok else value > 0) or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
+    return value
 
 
 def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return value
+    return _float_arg(text, zero_ok=False)
 
 
 def _non_negative_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
+    return _float_arg(text, zero_ok=True)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -50,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--exclude", action="append", default=None, help="a topic not to record (repeatable)")
     p.add_argument("--exclude-regex", default="", help="do not record topics matching this regular expression")
     p.add_argument("--include-hidden", action="store_true", help="also record hidden topics")
-    p.add_argument("--max-bag-size", type=_non_negative_int, default=None, help="split the .mcap file after this many bytes")
+    p.add_argument("--max-bag-size", type=non_negative_int, default=None, help="split the .mcap file after this many bytes")
     p.add_argument("--max-bag-duration", type=_non_negative_float, default=None, help="split the .mcap file after this many seconds")
     p.set_defaults(run=run_record)
 
