@@ -12,6 +12,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -205,12 +206,15 @@ class World:
         self.command(targets)
         self.step(self.spec.physics.substeps)
 
-    def run_action(self, action_id: int) -> Metrics:
-        """Expand an atomic action from the current joint angles and execute it; returns the metrics after."""
+    def run_action(self, action_id: int, on_tick: Callable[["World"], None] | None = None) -> Metrics:
+        """Expand an atomic action from the current joint angles and execute it; returns the metrics after.
+        `on_tick(world)`, if given, runs after every control tick (e.g. to record poses)."""
         action = self.spec.actions.get(action_id)
         stream = expand(self.joint_angles(), action, self.robot, self.spec.actions, self.spec.physics.control_rate)
         for row in stream:
             self.tick(row)
+            if on_tick is not None:
+                on_tick(self)
         return self.metrics()
 
     def run_sequence(self, action_ids: list[int]) -> list[Metrics]:

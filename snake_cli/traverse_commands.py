@@ -1,0 +1,338 @@
+"""`snake traverse`: the main job. A rubble field crossed by the SVM-guided beam search in receding-horizon
+mode, through the real ROS 2 graph (sim, executor, planner, recorder as processes) or in process
+(`--no-ros`), leaving a run folder: the bag, run.gif, the Fig.-2-style strip, the plots and summary.json."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import threading
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .common import CommandError, emit_json, non_negative_int, positive_int
+
+SPINNER_TIMEOUT = 0.1
+MAX_FRAMES = 150
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("traverse", help="the main job: cross a rubble field with the SVM-guided planner, through the ROS 2 graph",
+                       description=__doc__)
+    p.add_argument("--terrain", default="rubble", help="terrain of config/terrains.yaml (default: rubble)")
+    p.add_argument("--seed", type=non_negative_int, default=None, help="terrain seed (default: a new one, printed)")
+    p.add_argument("--search", default="beam", choices=["exhaustive", "greedy", "tiered", "beam"], help="search (default: beam)")
+    p.add_argument("--depth", type=positive_int, default=60, help="actions in all (default: 60, the paper's)")
+    p.add_argument("--tier", type=positive_int, default=3, help="tier depth: replanning period (default: 3)")
+    p.add_argument("--beam", type=positive_int, default=5, help="n_reduced: actions kept per node (default: 5)")
+    p.add_argument("--ranker", default="svm", choices=["svm", "all", "random", "oracle"], help="ranker (default: svm)")
+    p.add_argument("--model", default=None, help="SVM model file (default: the shipped models/default.npz)")
+    p.add_argument("--workers", type=non_negative_int, default=0, help="search workers (default: 0 = one per core)")
+    p.add_argument("--backend", default="local", choices=["local", "ray"], help="search backend (default: local)")
+    p.add_argument("--ray-address", default=None, help="Ray cluster address (with --backend ray)")
+    p.add_argument("--open-loop", action="store_true", help="plan the whole depth once instead of replanning every tier")
+    p.add_argument("--real-time-factor", type=float, default=1.0,
+                   help="simulator pace: 1.0 real time (default), 2.0 twice as fast, 0 as fast as possible")
+    p.add_argument("--out", default=None, help="run folder (default: runs/traverse_<terrain>_<seed>_<time>)")
+    p.add_argument("--no-ros", action="store_true", help="plan and execute in process, without the ROS 2 graph")
+    p.add_argument("--headless", action="store_true", help="render without a display (always true here: matplotlib Agg)")
+    p.add_argument("--no-render", action="store_true", help="skip the GIF, strip and plot")
+    p.add_argument("--timeout", type=float, default=1800.0, help="give up after this many seconds (default: 1800)")
+    p.add_argument("--json", action="store_true", help="print summary.json on stdout")
+    p.set_defaults(run=run_traverse)
+
+
+def _settings(args: argparse.Namespace):
+    from snake_planner_node.search import SearchError, SearchSettings
+    from snake_sim_node.config import ConfigError, data_path
+
+    model = args.model
+    if args.ranker == "svm":
+        try:
+            model = model or str(data_path("models", "default.npz"))
+        except ConfigError as exc:
+            raise CommandError(f"no SVM model: {exc}") from None
+        if not Path(model).is_file():
+            raise CommandError(f"no such model file: {model}")
+    settings = SearchSettings.from_config(search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
+                                          ranker=args.ranker, model=model, workers=args.workers,
+                                          backend=args.backend, ray_address=args.ray_address)
+    try:
+        settings.resolved(35)
+    except SearchError as exc:
+        raise CommandError(str(exc)) from None
+    return settings
+
+
+def run_traverse(args: argparse.Namespace) -> int:
+    from snake_sim_node.config import ConfigError
+    from snake_sim_node.spec import WorldSpec
+
+    if args.seed is None:
+        args.seed = int.from_bytes(os.urandom(3), "big")
+    try:
+        spec = WorldSpec.load(args.terrain, args.seed)
+    except ConfigError as exc:
+        raise CommandError(str(exc)) from None
+    settings = _settings(args)
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d_%H%M%S")
+    out = Path(args.out or Path("runs") / f"traverse_{args.terrain}_{args.seed}_{stamp}")
+    if out.exists() and any(out.iterdir()):
+        raise CommandError(f"run folder {out} exists and is not empty")
+    out.mkdir(parents=True, exist_ok=True)
+    sys.stderr.write(f"snake traverse: {args.terrain} seed {args.seed}, {settings.search} depth {settings.depth} "
+                     f"tier {settings.tier} beam {settings.beam} ranker {settings.ranker}"
+                     f"{' (open loop)' if args.open_loop else ', receding horizon'}; run folder {out}\n")
+    start = time.monotonic()
+    line = ProgressLine(settings.depth, settings.tier, start)
+    if args.no_ros:
+        plan, start_mean_y, bag, run = _in_process(spec, settings, not args.open_loop, line)
+    else:
+        plan, start_mean_y, bag = _through_graph(args, settings, out, line)
+        run = None
+    line.close()
+    files = [] if args.no_render else _render(out, bag, run, spec)
+    from snake_planner_node.traverse import summarize
+
+    summary = summarize(plan, args.terrain, args.seed, start_mean_y, time.monotonic() - start,
+                        str(bag) if bag else None, files, "in-process" if args.no_ros else "ros2-graph")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    (out / "plan.json").write_text(json.dumps(plan, indent=2, allow_nan=False) + "\n")
+    if args.json:
+        emit_json(summary)
+    else:
+        print_summary(summary, out)
+    return 0 if summary["state"] == "done" else 1
+
+
+def print_summary(s: dict[str, Any], out: Path) -> None:
+    fidelity = s["fidelity"]["final_relative_error"]
+    print(f"{s['terrain']} seed {s['seed']}: {s['state']}{' (' + s['reason'] + ')' if s['reason'] else ''}; "
+          f"{s['actions_executed']} of {s['settings'].get('depth')} actions executed ({s['mode']})")
+    print(f"lateral distance {s['lateral_distance_m']:+.3f} m, y_min {s['y_min']:+.3f} m, reward {s['reward']:+.4f}, "
+          f"c_pairwise {s['c_pairwise']:.2f} rad")
+    print(f"{s['evaluations']:,} simulations evaluated, {s['replans']} replans; planning {s['planning_time_s']:.1f} s, "
+          f"wall {s['wall_time_s']:.1f} s")
+    if fidelity is not None:
+        print(f"predicted vs executed reward {s['predicted_reward']:+.4f} / {s['executed_reward']:+.4f} "
+              f"(relative error {100 * fidelity:.1f} %)")
+    print(f"run folder {out}: " + ", ".join(Path(f).name for f in ["summary.json", *s["files"]] + ([s["bag"]] if s["bag"] else [])))
+
+
+class ProgressLine:
+    """One live line on stderr: tier, actions done, lateral distance, reward, ETA."""
+
+    def __init__(self, total: int, tier: int, start: float):
+        self.total, self.tier, self.start = total, tier, start
+        self.tty = sys.stderr.isatty()
+        self.last = ""
+
+    def update(self, plan: dict[str, Any], state: str = "executing") -> None:
+        done = len(plan.get("executed", []))
+        last = plan["executed"][-1] if done else {"y_min": 0.0, "reward": 0.0}
+        elapsed = time.monotonic() - self.start
+        eta = f"{elapsed / done * (self.total - done):.0f} s" if done else "?"
+        text = (f"[{state}] tier {min(done // self.tier + 1, -(-self.total // self.tier))}/{-(-self.total // self.tier)}  "
+                f"actions {done}/{self.total}  y_min {last['y_min']:+.3f} m  reward {last['reward']:+.4f}  "
+                f"elapsed {elapsed:.0f} s  ETA {eta}")
+        if text == self.last:
+            return
+        self.last = text
+        sys.stderr.write(("\r" + text + "\033[K") if self.tty else text + "\n")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.tty and self.last:
+            sys.stderr.write("\n")
+
+
+# --- in process -----------------------------------------------------------------------------------------
+def _in_process(spec, settings, receding: bool, line: ProgressLine):
+    from snake_planner_node.search import Planner
+    from snake_planner_node.traverse import traverse_in_process
+
+    cancel = threading.Event()
+    with Planner.for_settings(settings) as planner:
+        try:
+            plan, recording = traverse_in_process(spec, settings, planner, receding, progress=line.update, cancel=cancel)
+        except KeyboardInterrupt:
+            raise CommandError("interrupted") from None
+    import numpy as np
+    start_mean_y = float(np.mean(recording.positions[0][:, 1]))
+    return plan, start_mean_y, None, recording
+
+
+# --- through the ROS 2 graph ----------------------------------------------------------------------------
+def _params_file(args: argparse.Namespace, settings, out: Path) -> Path:
+    """This run's parameter file (kept in the run folder): the package's, with the run's settings."""
+    from .node_commands import default_params
+
+    params = yaml.safe_load(Path(default_params()).read_text())
+    sim = params["/snake/sim_node"]["ros__parameters"]
+    sim.update(terrain=args.terrain, seed=args.seed, real_time_factor=float(args.real_time_factor))
+    planner = params["/snake/planner_node"]["ros__parameters"]
+    planner.update(algorithm=settings.search, depth=settings.depth, tier=settings.tier, beam=settings.beam,
+                   ranker=settings.ranker, model=settings.model or "", workers=settings.workers,
+                   backend=settings.backend, receding_horizon=not args.open_loop)
+    path = out / "params.yaml"
+    path.write_text(yaml.safe_dump(params, sort_keys=False))
+    return path
+
+
+def _through_graph(args: argparse.Namespace, settings, out: Path, line: ProgressLine):
+    import subprocess
+
+    from .node_commands import launch_commands, stop_processes
+
+    params = _params_file(args, settings, out)
+    bag = out / "bag"
+    launch = argparse.Namespace(params=str(params), ros_args=[], bag=str(bag), no_record=False,
+                                nodes="sim_node,executor_node,planner_node")
+    procs: list[tuple[str, subprocess.Popen]] = []
+    logs = []
+    plan: dict[str, Any] = {"state": "failed", "reason": "the graph did not start", "executed": [], "actions": []}
+    start_mean_y = 0.0
+    try:
+        for name, argv in launch_commands(launch):
+            log = open(out / f"{name}.log", "w")
+            logs.append(log)
+            procs.append((name, subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)))
+        plan, start_mean_y = _drive(procs, args.timeout, line)
+    finally:
+        codes = stop_processes(procs, 15.0)
+        for log in logs:
+            log.close()
+    sys.stderr.write("snake traverse: graph stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")\n")
+    _ensure_readable(bag)
+    return plan, start_mean_y, bag
+
+
+def _ensure_readable(bag: Path) -> None:
+    """A recorder that did not close its bag (killed) leaves it to `snake bag recover`: do that here."""
+    from snake_bag import BagError
+    from snake_bag.reader import BagReader
+
+    try:
+        with BagReader(bag):
+            return
+    except BagError:
+        from snake_bag.recover import recover
+        recover(bag)
+
+
+def _drive(procs, timeout: float, line: ProgressLine) -> tuple[dict[str, Any], float]:
+    """Trigger planner/plan, follow planner_status and plan until the plan ends; Ctrl-C cancels it."""
+    import numpy as np
+    import rclpy
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    import snake_msgs_json
+    from snake_sim_node import ros_interface as ri
+
+    rclpy.init(args=None)
+    node = Node("traverse", namespace=ri.NAMESPACE)
+    latest: dict[str, Any] = {"plan": None, "status": None}
+    node.create_subscription(String, "plan", lambda m: latest.__setitem__("plan", snake_msgs_json.decode(m.data, "plan")),
+                             ri.QOS["plan"])
+    node.create_subscription(String, "planner_status",
+                             lambda m: latest.__setitem__("status", snake_msgs_json.decode(m.data, "planner_status")),
+                             ri.QOS["planner_status"])
+    plan_client = node.create_client(Trigger, "planner/plan")
+    cancel_client = node.create_client(Trigger, "planner/cancel")
+    snapshot_client = node.create_client(Trigger, "sim/snapshot")
+    deadline = time.monotonic() + timeout
+
+    def alive() -> None:
+        for name, proc in procs:
+            if proc.poll() is not None:
+                raise CommandError(f"{name} exited with code {proc.returncode} (see its log in the run folder)")
+
+    def call(client, what: str, wait: float = 120.0):
+        end = time.monotonic() + wait
+        while not client.wait_for_service(timeout_sec=0.5):
+            alive()
+            if time.monotonic() > end:
+                raise CommandError(f"{what} did not appear within {wait:.0f} s")
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
+            alive()
+            if time.monotonic() > end:
+                raise CommandError(f"{what} did not answer within {wait:.0f} s")
+        return future.result()
+
+    try:
+        snap = call(snapshot_client, "the simulator-clone service sim/snapshot")
+        if not snap.success:
+            raise CommandError(f"sim/snapshot failed: {snap.message}")
+        start_mean_y = float(np.mean(np.asarray(json.loads(snap.message)["state"]["start_positions"])[:, 1]))
+        answer = call(plan_client, "the planner service planner/plan")
+        if not answer.success:
+            raise CommandError(f"planner/plan refused: {answer.message}")
+        plan_id = None
+        try:
+            while True:
+                rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
+                alive()
+                status, plan = latest["status"], latest["plan"]
+                if status and plan_id is None and status["state"] != "idle":
+                    plan_id = status["plan_id"]
+                if plan and plan.get("plan_id") == plan_id:
+                    line.update(plan, status["state"] if status else "")
+                if status and status.get("plan_id") == plan_id and status["state"] in ("done", "failed", "cancelled"):
+                    end = time.monotonic() + 5.0    # the last plan message may trail the status
+                    while time.monotonic() < end and not (latest["plan"] and latest["plan"].get("state") == status["state"]):
+                        rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
+                    return latest["plan"] or {"state": status["state"], "reason": status.get("reason", ""),
+                                              "executed": [], "actions": []}, start_mean_y
+                if time.monotonic() > deadline:
+                    raise CommandError(f"the traversal did not finish within {timeout:.0f} s")
+        except KeyboardInterrupt:
+            sys.stderr.write("\nsnake traverse: interrupted: cancelling the plan and stopping the graph\n")
+            try:
+                call(cancel_client, "planner/cancel", wait=3.0)
+                end = time.monotonic() + 3.0
+                while time.monotonic() < end and not (latest["plan"] and latest["plan"].get("state") == "cancelled"):
+                    rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
+            except (CommandError, KeyboardInterrupt):
+                pass
+            plan = dict(latest["plan"] or {"executed": [], "actions": []})
+            plan["state"], plan["reason"] = "cancelled", "interrupted (Ctrl-C)"
+            return plan, start_mean_y
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+# --- pictures -------------------------------------------------------------------------------------------
+def _render(out: Path, bag: Path | None, recording, spec) -> list[str]:
+    """run.gif, frames.png (Fig. 2 style strip) and plot.png, from the bag or the in-process recording."""
+    import numpy as np
+
+    from snake_bag import BagError
+    from snake_bag.render import Box, Run, load_run, render_animation, render_plot, render_strip
+
+    try:
+        if bag is not None:
+            run = load_run(bag)
+        else:
+            times = np.asarray(recording.times) - recording.times[0]
+            run = Run(times=times, positions=np.asarray(recording.positions),
+                      boxes=[Box(r.x, r.y, r.height / 2, r.size_x, r.size_y, r.height, r.yaw) for r in spec.terrain.rocks],
+                      joint_times=times, joint_angles=np.asarray(recording.joint_angles))
+    except BagError as exc:
+        sys.stderr.write(f"snake traverse: no pictures: {exc}\n")
+        return []
+    # At most MAX_FRAMES frames in the GIF, whatever the run's length, at a rate a viewer can follow.
+    fps = float(min(10.0, MAX_FRAMES / max(run.times[-1], 1e-9)))
+    render_animation(run, out / "run.gif", fps=max(fps, 0.1))
+    render_strip(run, out / "frames.png")
+    render_plot(run, out / "plot.png")
+    return [str(out / name) for name in ("run.gif", "frames.png", "plot.png")]

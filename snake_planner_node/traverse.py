@@ -1,0 +1,134 @@
+"""Crossing a field in closed loop, in process (no ROS graph): search one tier from a snapshot of the
+robot's world, execute it on the robot's world, take a fresh snapshot, search again (receding horizon).
+Produces the same plan record as planner_node (snake_msgs_json schema `plan`) and a recording of the run
+for the pictures, and the run summary shared with the ROS 2 traversal (`summarize`)."""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable
+
+import numpy as np
+
+from snake_sim_node.clone import snapshot
+from snake_sim_node.spec import WorldSpec
+from snake_sim_node.world import World
+
+from .search import Planner, SearchSettings
+
+PLAN_SCHEMA = "snake_atomic/plan@1"
+SUMMARY_SCHEMA = "snake_atomic/traverse_summary@1"
+Progress = Callable[[dict[str, Any]], None]
+
+
+@dataclass
+class Recording:
+    """Body positions and joint angles over (simulated) time, sampled every few control ticks."""
+
+    times: list[float] = field(default_factory=list)
+    positions: list[np.ndarray] = field(default_factory=list)
+    joint_angles: list[np.ndarray] = field(default_factory=list)
+
+    def sample(self, world: World) -> None:
+        self.times.append(world.sim_time)
+        self.positions.append(world.body_positions())
+        self.joint_angles.append(world.joint_angles())
+
+
+def final_fidelity(plan: dict[str, Any]) -> None:
+    """plan['final']: predicted vs executed reward after the last executed action (as planner_node does)."""
+    executed, predicted = plan["executed"], plan["predicted"]
+    if executed:
+        p, e = predicted[len(executed) - 1]["reward"], executed[-1]["reward"]
+        plan["final"] = {"predicted_reward": p, "executed_reward": e,
+                         "relative_error": abs(e - p) / max(abs(p), 1e-9)}
+
+
+def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Planner, receding: bool = True,
+                        progress: Progress | None = None, cancel: threading.Event | None = None,
+                        record_every: int = 6) -> tuple[dict[str, Any], Recording]:
+    """Plan and execute `settings.depth` actions on a world of `spec`; returns (plan record, recording)."""
+    plan: dict[str, Any] = {"schema": PLAN_SCHEMA, "plan_id": 1, "state": "planned", "reason": "", "actions": [],
+                            "names": [], "predicted": [], "executed": [], "evaluations": 0, "pruned": {},
+                            "search_wall_time_s": 0.0, "replans": 0,
+                            "settings": {**settings.to_dict(), "receding_horizon": receding}}
+    recording = Recording()
+    ticks = 0
+
+    def on_tick(world: World) -> None:
+        nonlocal ticks
+        ticks += 1
+        if ticks % record_every == 0:
+            recording.sample(world)
+
+    with World(spec) as robot:
+        recording.sample(robot)
+        resolved = settings.resolved(len(spec.actions))
+        per_round = resolved.tier if receding and resolved.search in ("tiered", "beam", "exhaustive") else resolved.depth
+        if receding and resolved.search == "greedy":
+            per_round = 1
+        while len(plan["executed"]) < settings.depth:
+            if cancel is not None and cancel.is_set():
+                plan["state"], plan["reason"] = "cancelled", "cancelled"
+                break
+            remaining = settings.depth - len(plan["executed"])
+            this = replace(settings, depth=min(per_round, remaining))
+            result = planner.plan(snapshot(robot), this, cancel=cancel)
+            if plan["actions"]:
+                plan["replans"] += 1
+            plan["actions"] += result.actions
+            plan["names"] += [spec.actions[a].name for a in result.actions]
+            plan["predicted"] += result.steps
+            plan["evaluations"] += result.evaluations
+            for reason, count in result.pruned.items():
+                plan["pruned"][reason] = plan["pruned"].get(reason, 0) + count
+            plan["search_wall_time_s"] += result.wall_time_s
+            if result.cancelled:
+                plan["state"], plan["reason"] = "cancelled", "cancelled"
+                break
+            if not result.actions:
+                plan["reason"] = f"the search from step {len(plan['executed'])} found no action ({result.stopped})"
+                break
+            plan["state"] = "executing"
+            for action_id in result.actions:
+                plan["executed"].append(robot.run_action(action_id, on_tick).to_dict())
+                final_fidelity(plan)
+                if progress is not None:
+                    progress(plan)
+            if not receding:
+                break
+        if plan["state"] not in ("cancelled",):
+            plan["state"] = "done"
+        recording.sample(robot)
+    return plan, recording
+
+
+def summarize(plan: dict[str, Any], terrain: str, seed: int, start_mean_y: float, wall_time_s: float,
+              bag: str | None, files: list[str], mode: str) -> dict[str, Any]:
+    """summary.json of a traversal (ROS 2 graph or in process) from its plan record."""
+    executed = plan.get("executed", [])
+    last = executed[-1] if executed else {"y_min": 0.0, "reward": 0.0, "c_pairwise": 0.0, "mean_y": 0.0}
+    predicted = plan.get("predicted", [])[: len(executed)]
+    errors = [abs(e["reward"] - p["reward"]) / max(abs(p["reward"]), 1e-9) for p, e in zip(predicted, executed)]
+    return {
+        "schema": SUMMARY_SCHEMA,
+        "mode": mode, "terrain": terrain, "seed": seed, "state": plan.get("state", "unknown"),
+        "reason": plan.get("reason", ""),
+        "settings": plan.get("settings", {}),
+        "actions_planned": len(plan.get("actions", [])), "actions_executed": len(executed),
+        "actions": plan.get("actions", [])[: len(executed)],
+        "names": plan.get("names", [])[: len(executed)],
+        # the snake's mean lateral displacement; y_min is the paper's smallest displacement of any body
+        "lateral_distance_m": (last.get("mean_y", start_mean_y) - start_mean_y) if executed else 0.0,
+        "y_min": last["y_min"], "reward": last["reward"], "c_pairwise": last["c_pairwise"],
+        "evaluations": plan.get("evaluations", 0), "pruned": plan.get("pruned", {}),
+        "replans": plan.get("replans", 0),
+        "planning_time_s": plan.get("search_wall_time_s", 0.0), "wall_time_s": wall_time_s,
+        "predicted_reward": predicted[-1]["reward"] if predicted else None,
+        "executed_reward": last["reward"] if executed else None,
+        "fidelity": {"final_relative_error": errors[-1] if errors else None,
+                     "max_relative_error": max(errors) if errors else None},
+        "bag": bag, "files": files,
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }

@@ -1,0 +1,77 @@
+"""`snake traverse`, the main job, end to end on a small field with a short depth: through the real ROS 2
+graph (separate processes, real DDS, the recorder's bag) and in process (--no-ros)."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_snake
+
+
+def _check_run_folder(out, summary):
+    for name in ("summary.json", "plan.json", "run.gif", "frames.png", "plot.png"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    import imageio.v2 as imageio
+    frames = imageio.mimread(out / "run.gif")
+    assert len(frames) >= 2
+    assert any(not np.array_equal(frames[0], f) for f in frames[1:])     # the snake moves in the animation
+    plan = json.loads((out / "plan.json").read_text())
+    assert summary["actions"] == plan["actions"][: summary["actions_executed"]]
+    assert summary["evaluations"] == plan["evaluations"] > 0
+
+
+def test_traverse_through_the_graph_leaves_a_consistent_run_folder(tmp_path, ros_env):
+    out = tmp_path / "run"
+    result = run_snake("traverse", "--terrain", "rubble", "--seed", "11", "--depth", "6", "--tier", "3",
+                       "--beam", "3", "--ranker", "random", "--workers", "1", "--out", str(out), "--json",
+                       timeout=600, env=ros_env)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads(result.stdout)
+    assert summary == json.loads((out / "summary.json").read_text())
+    assert summary["mode"] == "ros2-graph" and summary["state"] == "done"
+    assert summary["actions_executed"] == 6 and summary["replans"] == 1     # receding horizon: one replan per tier
+    _check_run_folder(out, summary)
+    # the bag is a rosbag2 folder an independent reader opens, and it agrees with the summary
+    from rosbags.highlevel import AnyReader
+    with AnyReader([out / "bag"]) as reader:
+        topics = {c.topic for c in reader.connections}
+        assert {"/snake/body_poses", "/snake/joint_states", "/snake/atomic_action", "/snake/action_status",
+                "/snake/plan", "/clock"} <= topics
+        sent = [reader.deserialize(raw, c.msgtype).data
+                for c, _, raw in reader.messages([c for c in reader.connections if c.topic == "/snake/atomic_action"])]
+        statuses = [json.loads(reader.deserialize(raw, c.msgtype).data)
+                    for c, _, raw in reader.messages([c for c in reader.connections if c.topic == "/snake/action_status"])]
+    assert sent == summary["actions"]
+    assert [s["id"] for s in statuses if s["event"] == "done"] == summary["actions"]
+    # the executed run follows the clone's prediction (exact clone, sim paused while planning; the streams
+    # through DDS can shift an action's start by a control tick under load: a few millimetres)
+    plan = json.loads((out / "plan.json").read_text())
+    for predicted, executed in zip(plan["predicted"], plan["executed"]):
+        assert abs(predicted["y_min"] - executed["y_min"]) < 0.005
+
+
+def test_traverse_in_process(tmp_path):
+    out = tmp_path / "run"
+    result = run_snake("traverse", "--no-ros", "--terrain", "rubble", "--seed", "11", "--depth", "6",
+                       "--beam", "3", "--ranker", "random", "--workers", "1", "--out", str(out), "--json", timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads(result.stdout)
+    assert summary["mode"] == "in-process" and summary["state"] == "done" and summary["bag"] is None
+    assert summary["actions_executed"] == 6
+    assert summary["fidelity"]["max_relative_error"] < 1e-9      # same process, same clone: exact
+    _check_run_folder(out, summary)
+
+
+@pytest.mark.reliability("CLI arguments", "one-line error, exit code 2, no run folder written")
+@pytest.mark.parametrize("args, fragment", [
+    (["--depth", "7", "--tier", "3"], "multiple"),
+    (["--beam", "99"], "beam"),
+    (["--terrain", "moon"], "unknown terrain"),
+    (["--model", "/nonexistent.npz"], "no such model file"),
+])
+def test_traverse_bad_settings(tmp_path, args, fragment):
+    out = tmp_path / "run"
+    result = run_snake("traverse", "--seed", "1", "--out", str(out), *args)
+    assert result.returncode == 2
+    assert fragment in result.stderr
+    assert not out.exists()
