@@ -356,3 +356,29 @@ def test_record_bad_arguments_change_nothing(tmp_path):
         assert result.returncode == 2 and text in result.stderr, result.stderr
     assert sorted(p.name for p in existing.iterdir()) == before
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_player_loops_until_stopped(tmp_path):
+    from snake_bag.player import Player
+
+    write_bag(tmp_path / "l", n=10)           # 21 messages over 0.1 s
+    with BagReader(tmp_path / "l") as reader:
+        stop = threading.Event()
+        sent: list[str] = []
+        timer = threading.Timer(0.35, stop.set)
+        timer.start()
+        stats = Player(reader, list(reader.topics), loop=True).run(lambda t, d: sent.append(t), stop)
+        timer.cancel()
+    assert stats.stopped and stats.loops >= 2 and len(sent) >= 2 * 21
+    assert sent[:21] == sent[21:42], "every pass plays the same sequence"
+
+
+def test_topic_filter_selects_like_ros2_bag_record():
+    from snake_bag.select import TopicFilter
+
+    everything = TopicFilter(exclude=["/rosout"])
+    assert everything("/snake/joint_states") and not everything("/rosout") and not everything("/_hidden/x")
+    chosen = TopicFilter(topics=["/a"], regex=r"/snake/.*", exclude_regex=r".*/markers")
+    assert [t for t in ("/a", "/b", "/snake/body_poses", "/snake/markers") if chosen(t)] == ["/a", "/snake/body_poses"]
+    with pytest.raises(BagError, match="absolute"):
+        TopicFilter(exclude=["rosout"])
