@@ -1,4 +1,4 @@
-# The two commands of the README:  `make demo` (set-up + the main job)  and  `make test` (set-up + tests).
+# The two commands of the README:  `make demo` (set-up + the main job, `snake traverse`)  and  `make test` (set-up + tests).
 # Each makes its own virtual environment in .venv from this package's own files; nothing else is needed.
 PYTHON ?= python3
 VENV   := .venv
@@ -15,7 +15,7 @@ $(STAMP): $(SOURCES)
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/snake demo
+	$(VENV)/bin/snake traverse
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -20,7 +20,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config-dir", default=None, help="a folder with robot/terrains/atomic_actions/physics/reward YAML")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=run_simulate)
-    register_demo(sub)
 
 
 def run_actions(args: argparse.Namespace) -> int:
@@ -81,23 +80,4 @@ def run_simulate(args: argparse.Namespace) -> int:
     print("final body positions (x, y, z) m:")
     for i, (x, y, z) in enumerate(result["body_positions"]):
         print(f"  body_{i}: {x:+.3f} {y:+.3f} {z:+.3f}")
-    return 0
-
-
-def register_demo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="the README's first command: cross a rubble field and print the result")
-    p.add_argument("--seed", type=non_negative_int, default=1, help="rubble field seed (default: 1)")
-    p.set_defaults(run=run_demo)
-
-
-# A fixed sequence until the planner exists: three sidewinding cycles toward +y, then relax.
-DEMO_SEQUENCE = [15, 16, 17, 18] * 6 + [0]
-
-
-def run_demo(args: argparse.Namespace) -> int:
-    print(f"snake_atomic demo: rubble field seed {args.seed}, a fixed sequence of {len(DEMO_SEQUENCE)} atomic actions")
-    result = simulate("rubble", args.seed, DEMO_SEQUENCE)
-    print(f"lateral distance y_min {result['y_min']:+.3f} m, c_pairwise {result['c_pairwise']:.3f} rad, "
-          f"reward {result['reward']:+.4f}")
-    print(f"simulated {result['sim_time_s']:.1f} s in {result['wall_time_s']:.2f} s of wall time")
     return 0
