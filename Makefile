@@ -6,6 +6,9 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 SOURCES := setup.py setup.cfg package.xml $(shell find snake_sim_node snake_planner_node snake_msgs_json snake_cli config resource launch models -type f -not -name '*.pyc' 2>/dev/null)
 
+# The demo's ROS 2 graph stays on this machine unless the caller says otherwise.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
 .PHONY: demo test bench docs clean
 
 $(STAMP): $(SOURCES)
