@@ -272,6 +272,13 @@ class PlannerNode(Node):
         """Send the ids one at a time; with lookahead the next id is sent as soon as the previous one has
         started, so that it waits in the executor's queue and starts on the very tick the previous one
         ends, as the search simulated it (without it, each id is sent after the previous `done`)."""
+        deadline = time.monotonic() + timeout
+        while self.action_pub.get_subscription_count() == 0:   # an id sent before discovery matched is lost
+            if self.cancel.is_set():
+                raise PlanFailed("cancelled")
+            if time.monotonic() > deadline:
+                raise PlanFailed(f"nobody subscribes to atomic_action after {timeout:g} s (is executor_node running?)")
+            time.sleep(0.02)
         with self.lock:
             cursor = self.event_count
         sent = 0

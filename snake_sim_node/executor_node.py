@@ -90,8 +90,8 @@ class ExecutorNode(Node):
         self.angles = angles
         self.last_state_wall = time.monotonic()
         command, events = self.core.on_state(angles, ri.from_time(msg.header.stamp))
+        self.send(command)   # the command first: a listener reacting to `started` finds it already sent
         self.publish_events(events)
-        self.send(command)
 
     def on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         events = self.core.stop(self.stamp(), "stopped on executor/stop")

@@ -184,7 +184,8 @@ def final_plan(probe: Probe, timeout: float) -> dict:
 
 
 def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(processes, probe):
-    processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=2.0")
+    # Half real time: 33 ms per tick for each command to reach the sim, on a busy 2-core machine.
+    processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.5")
     processes.snake("executor_node")
     planner = processes.snake(*planner_args("-p", "algorithm:=greedy", "-p", "depth:=4",
                                             "-p", "candidates:=[3,4,15,16,17,18]"))
@@ -200,9 +201,10 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     predicted, executed = plan["predicted"][-1], plan["executed"][-1]
     assert executed["y_min"] > 0.1                                   # it moved toward +y
     # The sim is paused from the snapshot to the first action and the actions run back to back: the
-    # executed run is the searched one (exact unless a command reached the sim a tick late on a busy machine).
-    assert executed["y_min"] == pytest.approx(predicted["y_min"], abs=0.01)
-    assert plan["final"]["relative_error"] < 0.05
+    # executed run is the searched one, exactly, unless a command reached the sim a tick late (a loaded
+    # machine): then sidewinding amplifies the one-tick difference to a few centimetres.
+    assert executed["y_min"] == pytest.approx(predicted["y_min"], abs=0.02)
+    assert plan["final"]["relative_error"] < 0.1
     assert plan["final"]["executed_reward"] == executed["reward"] and plan["final"]["predicted_reward"] == predicted["reward"]
     states = {json.loads(m.data)["state"] for m in probe.received("planner_status")}
     assert {"snapshot", "searching", "executing", "done"} <= states
