@@ -208,6 +208,22 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     assert plan["final"]["executed_reward"] == executed["reward"] and plan["final"]["predicted_reward"] == predicted["reward"]
     states = {json.loads(m.data)["state"] for m in probe.received("planner_status")}
     assert {"snapshot", "searching", "executing", "done"} <= states
+
+    # Receding horizon, set at run time: one search per action from a fresh snapshot, from where it got.
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    request = SetParameters.Request(parameters=[
+        Parameter(name="receding_horizon", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True)),
+        Parameter(name="depth", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2))])
+    answer = probe.call("planner_node/set_parameters", SetParameters, request=request)
+    assert all(r.successful for r in answer.results)
+    n = len(plan_payloads(probe))
+    assert probe.call("planner/plan", Trigger).success
+    second = wait_for(lambda: next((p for p in plan_payloads(probe)[n:] if p["state"] in ("done", "failed")), None), 60,
+                      message="the receding-horizon plan")
+    assert second["state"] == "done" and second["replans"] == 1 and len(second["executed"]) == 2
+    assert second["executed"][0]["y_min"] > executed["y_min"] - 0.05   # it started where the first plan ended
+    assert second["final"]["relative_error"] < 0.1
     stop_ok(planner)
 
 
@@ -268,3 +284,30 @@ def test_snake_launch_starts_the_graph_and_ctrl_c_stops_every_node_with_exit_cod
                 pass
         for stream in (launch.stdout, launch.stderr):
             stream.close()
+
+
+def test_a_physics_blow_up_is_reported_reset_and_the_sim_goes_on(processes, probe, tmp_path):
+    """A world whose bodies move faster than the configured bound has blown up: here the bound is set
+    so low that a head turn trips it, on the real simulator."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    for f in (REPO / "config").glob("*.yaml"):
+        (tmp_path / f.name).write_text(f.read_text())
+    physics = tmp_path / "physics.yaml"
+    physics.write_text(physics.read_text().replace("max_speed: 20.0", "max_speed: 0.05"))
+    sim = processes.snake("sim_node", "--ros-args", "-p", f"config_dir:={tmp_path}")
+    probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
+    probe.subscribe("/diagnostics", DiagnosticArray, ri.QOS["/diagnostics"])
+    wait_for(lambda: probe.received("joint_states"), START, message="joint states")
+    turn = ri.joint_trajectory(["joint_1_yaw", "joint_2_yaw"], np.array([[-1.0, -1.0]]), np.zeros(1), None)
+    probe.publish("joint_commands", turn, ri.QOS["joint_commands"])
+    probe.wait_for_subscriber("joint_commands")
+    probe.publish("joint_commands", turn, ri.QOS["joint_commands"])
+    diag = wait_for(lambda: probe.received("/diagnostics"), 20, message="a blow-up diagnostic")[0].status[0]
+    assert diag.level == diag.ERROR and "blow-up" in diag.message
+    n = len(probe.received("joint_states"))
+    wait_for(lambda: len(probe.received("joint_states")) > n + 20, 10, message="states after the reset")
+    assert all(np.all(np.isfinite(m.position)) for m in probe.received("joint_states"))
+    state = snapshot(probe)
+    assert not any(state["state"]["targets"])          # back at the episode start, the command dropped
+    assert "physics blow-up" in stop_ok(sim)
