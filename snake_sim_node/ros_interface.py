@@ -129,18 +129,20 @@ def trajectory_fields(msg: JointTrajectory) -> tuple[list[str], list[float], lis
 
 
 # --- poses and markers ----------------------------------------------------------------------------------
-def pose_array(positions: np.ndarray, quats: np.ndarray, stamp: float) -> PoseArray:
-    msg = PoseArray()
+def pose_array(positions: np.ndarray, quats: np.ndarray, stamp: float, reuse: PoseArray | None = None) -> PoseArray:
+    """A PoseArray in frame `world`; `reuse` (a previous result of the same size) is updated in place,
+    which saves building 10 Pose objects per tick (rclpy message constructors are slow)."""
+    msg = reuse if reuse is not None and len(reuse.poses) == len(positions) else PoseArray(poses=[Pose() for _ in positions])
     msg.header.stamp = to_time(stamp)
     msg.header.frame_id = FRAME
-    poses = []
-    for p, q in zip(positions.tolist(), quats.tolist()):
-        pose = Pose()
-        pose.position.x, pose.position.y, pose.position.z = p
-        pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
-        poses.append(pose)
-    msg.poses = poses
+    for pose, p, q in zip(msg.poses, positions.tolist(), quats.tolist()):
+        _set_pose(pose, p, q)
     return msg
+
+
+def _set_pose(pose: Pose, p, q) -> None:
+    pose.position.x, pose.position.y, pose.position.z = p
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
 
 
 def pose_array_positions(msg: PoseArray) -> np.ndarray:
@@ -172,9 +174,16 @@ def _marker(ns: int | str, mid: int, kind: int, stamp: float, position, orientat
     return m
 
 
-def body_markers(positions: np.ndarray, quats: np.ndarray, length: float, radius: float, stamp: float) -> MarkerArray:
-    """One cylinder per body (the head red), namespace 'bodies'."""
+def body_markers(positions: np.ndarray, quats: np.ndarray, length: float, radius: float, stamp: float,
+                 reuse: MarkerArray | None = None) -> MarkerArray:
+    """One cylinder per body (the head red), namespace 'bodies'; `reuse` is updated in place (poses, stamps)."""
     orientations = quat_multiply(quats, _X_TO_Z)
+    if reuse is not None and len(reuse.markers) == len(positions):
+        t = to_time(stamp)
+        for m, p, q in zip(reuse.markers, positions.tolist(), orientations.tolist()):
+            m.header.stamp = t
+            _set_pose(m.pose, p, q)
+        return reuse
     markers = [_marker("bodies", i, Marker.CYLINDER, stamp, p, q, (2 * radius, 2 * radius, length),
                        (0.9, 0.2, 0.1, 1.0) if i == 0 else (0.2, 0.6, 0.2, 1.0))
                for i, (p, q) in enumerate(zip(positions, orientations))]

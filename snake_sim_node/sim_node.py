@@ -69,6 +69,8 @@ class SimNode(Node):
         self.ticks = 0
         self.resetting = False
         self.blowups = 0
+        self._poses_msg: ri.PoseArray | None = None     # re-used messages (constructors are slow)
+        self._markers_msg: ri.MarkerArray | None = None
         self.lock = threading.Lock()   # the world: ticks on the main thread, callbacks on the spinner
 
         self.clock_pub = self.create_publisher(Clock, "/clock", ri.QOS["/clock"])
@@ -186,10 +188,12 @@ class SimNode(Node):
         if want_pose or want_markers:
             positions, quats = self.world.body_poses()   # finite: check_health passed
             if want_pose:
-                self.pose_pub.publish(ri.pose_array(positions, quats, stamp))
+                self._poses_msg = ri.pose_array(positions, quats, stamp, self._poses_msg)
+                self.pose_pub.publish(self._poses_msg)
             if want_markers:
-                self.marker_pub.publish(ri.body_markers(positions, quats, self.robot.body_length,
-                                                        self.robot.body_radius, stamp))
+                self._markers_msg = ri.body_markers(positions, quats, self.robot.body_length,
+                                                    self.robot.body_radius, stamp, self._markers_msg)
+                self.marker_pub.publish(self._markers_msg)
 
     def run(self, executor: SingleThreadedExecutor) -> None:
         """Step until shutdown: paced (sleep to each tick's wall time) or free-running (no waiting). Callbacks
