@@ -348,7 +348,7 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
     time.sleep(6.0)
     for proc in (pub, ex, sim):
         processes.stop(proc)
-    assert processes.stop(rec) == 0
+    assert processes.stop(rec) == 0, rec.stderr.read()
     with BagReader(bag) as reader:
         counts = {t: i.count for t, i in reader.topics.items()}
         for topic in ("/clock", "/snake/joint_states", "/snake/body_poses", "/snake/markers", "/snake/robot_description"):
