@@ -80,6 +80,8 @@ def load_run(path: Path) -> Run:
                         boxes = {k: b for k, b in boxes.items() if k[0] != m.ns}
                     elif m.type == CUBE and "terrain" in m.ns:
                         p, s = m.pose.position, m.scale
+                        if p.z + s.z / 2 <= 1e-6:
+                            continue    # the ground slab (top at z = 0): the views draw the ground themselves
                         boxes[(m.ns, m.id)] = Box(p.x, p.y, p.z, s.x, s.y, s.z, _yaw(m.pose.orientation))
         jt, ja = [], []
         if JOINTS_TOPIC in reader.topics:
@@ -119,6 +121,7 @@ class _Scene:
         pos = run.positions
         pad = 0.15
         lo, hi = pos.reshape(-1, 3).min(0) - pad, pos.reshape(-1, 3).max(0) + pad
+        hi[1] = max(hi[1], lo[1] + 0.6)     # show the field laterally ahead of the snake, not only its path
         zmax = max(hi[2], max((b.z + b.sz / 2 for b in run.boxes), default=0.0)) + 0.05
         self.fig = Figure(figsize=(width * panels, width * 1.05), dpi=80)
         FigureCanvasAgg(self.fig)
