@@ -64,8 +64,10 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="small sizes (a smoke run, minutes not tens)")
     parser.add_argument("--model", default="models/default.npz")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--fields", type=int, default=None, help="pipeline fields (default 35; quick 2)")
     args = parser.parse_args()
     fields, depth = (2, 3) if args.quick else (35, 30)
+    fields = args.fields or fields
     d = 12 if args.quick else 60
     p = pipeline(fields, depth, args.workers)
     b = beam60(args.model, d, 9050, args.workers)
