@@ -2,6 +2,13 @@
 
 It follows the search's Ranker protocol, `rank(world, previous_action, candidates) -> list[int]` (best
 first, ties by id), and holds only numpy arrays, so it pickles cheaply to worker processes.
+
+One rule is not learned: in `rank`, an action whose expansion from the current joint angles moves no
+joint by more than NO_OP_TOLERANCE (relax or a follow-the-leader shift of a straight snake) goes behind
+every other candidate. A linear model of the signed features cannot see that "relax" does nothing to a
+straight snake (it is usually good, and bend magnitude is not linear in the features); without this rule
+the beam search at the straight start state expands five no-ops, the state never changes, and a d = 60
+plan is 60 relaxes (measured on held-out field 9050 with models/default.npz; docs/results.md).
 """
 from __future__ import annotations
 
@@ -12,6 +19,8 @@ import numpy as np
 
 from .features import state_features
 from .models import ActionModels
+
+NO_OP_TOLERANCE = 1e-3   # rad: an expansion that moves no joint target further than this is a no-op
 
 
 class SvmRanker:
@@ -48,8 +57,24 @@ class SvmRanker:
         return [c for _, c in sorted(keyed)]
 
     def rank(self, world: Any, previous_action: int | None, candidates: Sequence[int]) -> list[int]:
-        """Ranker protocol: the candidates ordered best first from the world's state features."""
-        return self.order(state_features(world), candidates)
+        """Ranker protocol: the candidates best first by score at the world's features, no-ops last."""
+        order = self.order(state_features(world), candidates)
+        noop = no_op_actions(world, order)
+        return [c for c in order if c not in noop] + [c for c in order if c in noop]
 
     def __repr__(self) -> str:
         return f"SvmRanker(kind={self.kind!r}, actions={int(self.known.sum())})"
+
+
+def no_op_actions(world: Any, candidates: Sequence[int]) -> set[int]:
+    """The candidates whose expansion from the world's joint angles moves no joint target (pure, no simulation)."""
+    from snake_sim_node.expansion import expand
+
+    spec = world.spec
+    angles = world.joint_angles()
+    out = set()
+    for c in candidates:
+        targets = expand(angles, spec.actions.get(int(c)), spec.robot, spec.actions, spec.physics.control_rate)
+        if float(np.max(np.abs(targets - angles))) < NO_OP_TOLERANCE:
+            out.add(int(c))
+    return out

@@ -273,8 +273,11 @@ def test_svm_ranker_on_the_simulator(tmp_path, trained, flat_world):
     """rank(world) ranks by the world's features; ties and unknown actions go by id; picklable arrays only."""
     import pickle
     ranker = SvmRanker(trained[1])
+    from snake_planner_node.svm_ranker import no_op_actions
     f = state_features(flat_world)
-    assert ranker.rank(flat_world, None, range(N_ACTIONS)) == ranker.order(f, range(N_ACTIONS))
+    by_score = ranker.order(f, range(N_ACTIONS))
+    noop = no_op_actions(flat_world, range(N_ACTIONS))
+    assert ranker.rank(flat_world, None, range(N_ACTIONS)) == [a for a in by_score if a not in noop] + [a for a in by_score if a in noop]
     assert sorted(ranker.rank(flat_world, 3, [5, 9, 2])) == [2, 5, 9]
     copy = pickle.loads(pickle.dumps(ranker))
     assert copy.rank(flat_world, None, range(N_ACTIONS)) == ranker.rank(flat_world, None, range(N_ACTIONS))
@@ -337,29 +340,44 @@ def test_command_errors(tmp_path, args, message):
 
 def test_beam_search_with_the_svm_ranker_expands_exactly_its_top_k(tmp_path, trained):
     """On the real simulator: at every expanded node the beam search simulates exactly the ranker's top K."""
-    from snake_planner_node.dataset import make_columns  # noqa: F401 - same module as the data files
-    from snake_planner_node.collect import node_ids
     from snake_planner_node.search import SearchSettings, plan
     from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.world import World
 
     path = tmp_path / "m.npz"
     trained[1].save(path)
     ranker = SvmRanker.from_file(path)
     k = 3
+    spec = WorldSpec.load("rubble", 9050)
     settings = SearchSettings.from_config(search="beam", depth=2, tier=2, beam=k, ranker="svm", model=str(path),
                                           backend="inline", workers=1, record_samples=True, prune=False)
-    result = plan(WorldSpec.load("rubble", 9050), settings)
+    result = plan(spec, settings)
     s = result.samples
     assert result.evaluations == k + k * k
-    nodes = node_ids(s["features"], s["previous_action"])
-    assert len(set(nodes.tolist())) == 1 + k
-    for node in set(nodes.tolist()):
-        rows = np.flatnonzero(nodes == node)
-        expected = ranker.order(s["features"][rows[0]], range(N_ACTIONS))[:k]
-        assert sorted(s["action"][rows].tolist()) == sorted(expected)
-    # the root's top K are its children, and the plan starts with one of them
-    root = np.flatnonzero(s["previous_action"] == -1)
-    assert result.actions[0] in s["action"][root].tolist()
+    with World(spec) as world:
+        root = world.save()
+        top = ranker.rank(world, None, range(N_ACTIONS))[:k]
+        first = s["previous_action"] == -1
+        assert sorted(s["action"][first].tolist()) == sorted(top)
+        for a in top:                     # each child is expanded with its own top K
+            world.restore(root)
+            world.run_action(a)
+            rows = s["previous_action"] == a
+            assert sorted(s["action"][rows].tolist()) == sorted(ranker.rank(world, a, range(N_ACTIONS))[:k])
+            np.testing.assert_allclose(s["features"][rows][0], state_features(world), atol=1e-9)
+    assert result.actions[0] in top
+
+
+def test_no_op_actions_go_last(flat_world, trained):
+    """Relax and follow-the-leader shifts of a straight snake move nothing: ranked behind every other action."""
+    from snake_planner_node.svm_ranker import no_op_actions
+
+    noop = no_op_actions(flat_world, range(N_ACTIONS))
+    assert {0, 5, 6, 7, 8, 9, 33, 34} == noop
+    order = SvmRanker(trained[1]).rank(flat_world, None, range(N_ACTIONS))
+    assert set(order[-len(noop):]) == noop
+    flat_world.run_action(3)             # a turned head: relax now moves joints
+    assert 0 not in no_op_actions(flat_world, [0])
 
 
 def test_evaluate_command_on_held_out_fields(tmp_path):
