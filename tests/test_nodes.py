@@ -156,14 +156,19 @@ def test_malformed_trajectories_are_rejected_and_the_sim_keeps_its_command(proce
     n = len(probe.received("joint_states"))
     wait_for(lambda: len(probe.received("joint_states")) > n + 10, 10, message="sim still running")
     # sim/reset: back to the episode start; /clock and the stamps keep running forward.
+    # sim/pause freezes it (free-running, it would be seconds further by the time a snapshot answers).
+    from std_srvs.srv import SetBool
+    assert probe.call("sim/pause", SetBool, request=SetBool.Request(data=True)).success
     clock_before = ri.from_time(probe.received("joint_states")[-1].header.stamp)
     assert probe.call("sim/reset", Trigger).success
     state = snapshot(probe)
-    assert state["state"]["sim_time"] < 1.0 and not any(state["state"]["targets"])
+    assert state["state"]["sim_time"] == 0.0 and not any(state["state"]["targets"])
+    assert probe.call("sim/pause", SetBool, request=SetBool.Request(data=False)).success
     n = len(probe.received("joint_states"))
     wait_for(lambda: len(probe.received("joint_states")) > n + 5, 10, message="states after the reset")
     stamps = [ri.from_time(m.header.stamp) for m in probe.received("joint_states")]
-    assert stamps[-1] > clock_before and np.all(np.diff(stamps) > 0)
+    # (while paused, the frozen state is re-published with its own stamp: equal, never earlier)
+    assert stamps[-1] > clock_before and np.all(np.diff(stamps) >= 0)
     err = stop_ok(sim)
     for reason in ("unknown joint name", "non-finite", "1 positions for 2 joints", "beyond the joint limit", "strictly increasing"):
         assert reason in err, reason
