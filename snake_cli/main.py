@@ -6,24 +6,17 @@ import sys
 
 from .common import CommandError, Parser, USAGE_ERROR
 
-# Each module registers its subcommands; a module that is not there yet (or whose optional dependency is
-# missing) simply does not appear in `snake --help`.
-COMMAND_MODULES = ["snake_cli.sim_commands", "snake_cli.docs_commands"]
-OPTIONAL_MODULES = ["snake_cli.search_commands", "snake_cli.learn_commands", "snake_cli.node_commands",
-                    "snake_cli.bag_commands", "snake_cli.traverse_commands"]
+# Each module registers its subcommands (`register(sub)`), in the order `snake --help` lists them.
+COMMAND_MODULES = ["snake_cli.sim_commands", "snake_cli.search_commands", "snake_cli.learn_commands",
+                   "snake_cli.node_commands", "snake_cli.bag_commands", "snake_cli.traverse_commands",
+                   "snake_cli.docs_commands"]
 
 
 def build_parser() -> Parser:
     parser = Parser(prog="snake", description="snake_atomic: snake robot locomotion by atomic actions (ROS 2 Jazzy)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
-    for name in COMMAND_MODULES + OPTIONAL_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name == name:
-                continue
-            raise
-        module.register(sub)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
     return parser
 
 
