@@ -31,7 +31,26 @@ def actions_markdown() -> str:
     return "\n".join(lines) + "\n"
 
 
-GENERATED = {"docs/actions.md": actions_markdown}
+def actions_table() -> str:
+    """The table part of actions_markdown (for the README)."""
+    text = actions_markdown()
+    return text[text.index("| id |"):]
+
+
+def replace_block(text: str, name: str, block: str) -> str:
+    """Replace what stands between <!-- name:begin --> and <!-- name:end --> in text."""
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    if begin not in text or end not in text:
+        raise CommandError(f"markers {begin} ... {end} not found")
+    head, rest = text.split(begin, 1)
+    return head + begin + "\n" + block.rstrip() + "\n" + end + rest.split(end, 1)[1]
+
+
+def readme_markdown() -> str:
+    return replace_block((REPO / "README.md").read_text(), "actions", actions_table())
+
+
+GENERATED = {"docs/actions.md": actions_markdown, "README.md": readme_markdown}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
