@@ -6,7 +6,6 @@ Topics, services and QoS: snake_sim_node/ros_interface.py and docs/ros_graph.md.
 from __future__ import annotations
 
 import json
-import sys
 import threading
 import time
 
