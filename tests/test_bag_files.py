@@ -127,6 +127,7 @@ def _truncate(path: Path, keep: float) -> None:
     path.write_bytes(data[: int(len(data) * keep)])
 
 
+@pytest.mark.reliability("bags", "a cut bag is refused, then recovered")
 def test_cut_bag_is_refused_then_recovered_for_both_readers(tmp_path):
     from mcap.reader import make_reader
     from rosbags.rosbag2 import Reader
@@ -160,6 +161,7 @@ def test_cut_bag_is_refused_then_recovered_for_both_readers(tmp_path):
     validate(report, "bag_recover")
 
 
+@pytest.mark.reliability("bags", "missing / empty / not MCAP / wrong profile / truncated: clear error")
 @pytest.mark.parametrize("case", ["missing", "empty_folder", "not_mcap", "wrong_profile", "truncated_header"])
 def test_bad_bags_give_clear_errors(tmp_path, case):
     from mcap.writer import Writer
@@ -189,6 +191,7 @@ def test_bad_bags_give_clear_errors(tmp_path, case):
         assert result.returncode == 2 and "expected 'ros2'" in result.stderr
 
 
+@pytest.mark.reliability("bags", "bad writer input refused; metadata kept current")
 def test_writer_refuses_bad_input_and_keeps_metadata_current(tmp_path):
     bag = tmp_path / "w"
     w = BagWriter(bag, flush_interval=0.05)
@@ -346,6 +349,7 @@ def test_streams_of_several_latched_publishers_are_told_apart():
     assert assign_streams([1, 1, 2, 3], 2, [900, 120, 121, 119]) == [0, 1, 1, 1]
 
 
+@pytest.mark.reliability("CLI arguments", "bad `snake bag record` arguments change nothing")
 def test_record_bad_arguments_change_nothing(tmp_path):
     existing = tmp_path / "existing"
     write_bag(existing, n=2)

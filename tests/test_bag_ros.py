@@ -197,6 +197,7 @@ def test_live_graph_recorded_and_read_back_by_both_readers(scripts, processes):
     assert {t["name"]: t["count"] for t in info["topics"]}["/chatter"] == len(sent["/chatter"])
 
 
+@pytest.mark.reliability("fault: kill -9 recorder", "bag recoverable by `snake bag recover`, <= 1 s lost, both readers")
 def test_recorder_killed_with_sigkill_is_recovered_losing_at_most_a_second(scripts, processes):
     bag = scripts / "killed"
     rec = processes.snake("recorder_node", "--ros-args", "-p", f"bag:={bag}", "-p", "flush_interval:=0.5")
@@ -322,6 +323,7 @@ def test_replay_publishes_clock_from_the_bag_time(scripts, processes):
     assert np.median(np.diff(ns)) == pytest.approx(20_000_000, rel=0.01), "ticks every 1/50 s of bag time"
 
 
+@pytest.mark.reliability("CLI arguments", "bad replay arguments: clear error")
 def test_replay_rejects_bad_arguments(scripts):
     bag = scripts / "bag"
     _bag_for_replay(bag)

@@ -35,6 +35,7 @@ def synthetic_columns(rows: int, seed: int = 0) -> dict[str, np.ndarray]:
 
 # --- data files ---------------------------------------------------------------------------------------
 
+@pytest.mark.reliability("data files", "bad data shards refused with the reason")
 def test_shard_round_trip_and_bad_shards(tmp_path):
     columns = synthetic_columns(50)
     path = tmp_path / "field_42.npz"
@@ -238,6 +239,7 @@ def _rewrite(src: Path, dst: Path, **changes) -> Path:
     return dst
 
 
+@pytest.mark.reliability("model files", "missing / truncated / pickle / wrong shape / future version / NaN: ModelError")
 def test_bad_model_files_are_refused(tmp_path, trained):
     good = tmp_path / "good.npz"
     trained[0].save(good)
@@ -328,6 +330,7 @@ def test_collect_and_train_commands(tmp_path):
     (["train", "--data", "{tmp}", "--out", "{tmp}/m.npz", "--C", "-1"], "expected a positive number"),
     (["evaluate", "--model", "{tmp}/missing.npz", "--out", "{tmp}/eval"], "no such model file"),
 ])
+@pytest.mark.reliability("CLI arguments", "bad learning command arguments: clear error")
 def test_command_errors(tmp_path, args, message):
     r = run_snake(*[a.format(tmp=tmp_path) for a in args])
     assert r.returncode == 2, (r.stdout, r.stderr)

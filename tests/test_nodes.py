@@ -131,6 +131,7 @@ def test_states_flow_at_the_configured_rate_and_latched_topics_reach_a_late_subs
     stop_ok(sim)
 
 
+@pytest.mark.reliability("topic: joint_commands", "malformed trajectories over DDS: logged, dropped, previous command kept")
 def test_malformed_trajectories_are_rejected_and_the_sim_keeps_its_command(processes, probe):
     sim = processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.0")
     probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
@@ -234,6 +235,7 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     stop_ok(planner)
 
 
+@pytest.mark.reliability("services: planner", "cancel within 1 s; plan while planning refused; clear errors")
 def test_cancel_stops_the_search_within_a_second_and_errors_are_clear(processes, probe):
     probe.subscribe("plan", String, ri.QOS["plan"])
     probe.subscribe("planner_status", String, ri.QOS["planner_status"])
@@ -293,6 +295,7 @@ def test_snake_launch_starts_the_graph_and_ctrl_c_stops_every_node_with_exit_cod
             stream.close()
 
 
+@pytest.mark.reliability("fault: physics blow-up", "forced blow-up: error log, /diagnostics ERROR, reset, no NaN published")
 def test_a_physics_blow_up_is_reported_reset_and_the_sim_goes_on(processes, probe, tmp_path):
     """A world whose bodies move faster than the configured bound has blown up: here the bound is set
     so low that a head turn trips it, on the real simulator."""

@@ -40,11 +40,13 @@ def executor(robot, actions, **kw):
     (["joint_1_pitch"], [0.2, 0.1], [[0.1], [0.2]], [[], []], "strictly increasing"),
     (["joint_1_pitch"], [0.0, 0.1], [[0.1], [0.2]], [[], []], "first point"),
 ])
+@pytest.mark.reliability("topic: joint_commands", "mismatched lengths, unknown/duplicate joints, NaN/inf, non-increasing times, beyond limits: TrajectoryError with the reason")
 def test_malformed_trajectories_are_rejected_with_the_reason(robot, names, times, positions, velocities, match):
     with pytest.raises(TrajectoryError, match=match):
         validate(names, times, positions, velocities, robot)
 
 
+@pytest.mark.reliability("topic: joint_commands", "an infeasible whole configuration: rejected")
 def test_an_infeasible_whole_configuration_is_rejected(robot):
     q = np.zeros(robot.joint_count)
     q[0] = q[1] = 0.99 * robot.joint_limit   # pitch and yaw of pair 1 both near the limit
@@ -88,6 +90,7 @@ def test_following_an_expansion_as_a_trajectory_is_the_core_run_action_bit_for_b
 
 
 # --- executor core ------------------------------------------------------------------------------------
+@pytest.mark.reliability("topic: atomic_action", "out-of-range ids rejected with the valid range, queue untouched")
 def test_invalid_ids_are_rejected_with_a_reason(robot, actions):
     ex = executor(robot, actions)
     for bad in (-1, 35, 1000):
@@ -97,6 +100,7 @@ def test_invalid_ids_are_rejected_with_a_reason(robot, actions):
     assert not ex.queue
 
 
+@pytest.mark.reliability("load: executor queue", "a full queue answers dropped; stop empties it")
 def test_queue_overflow_drops_and_stop_empties_the_queue(robot, actions):
     ex = executor(robot, actions, queue_size=2)
     events = [e for a in (1, 2, 3) for e in ex.submit(a, 0.0)]
@@ -133,6 +137,7 @@ def test_stream_follows_the_clock_and_ends_done_after_the_last_tick(robot, actio
     assert [e["event"] for e in events] == ["done"]
 
 
+@pytest.mark.reliability("topic: joint_states", "any measured state (beyond limits): every command within limits")
 def test_nothing_sent_exceeds_a_limit_whatever_the_measured_state(robot, actions):
     """A measured state beyond the limits (a robot pushed by hand, a bad sensor) still gives feasible commands."""
     rng = np.random.default_rng(0)
@@ -147,6 +152,7 @@ def test_nothing_sent_exceeds_a_limit_whatever_the_measured_state(robot, actions
     assert within_limits(ex.hold(np.full(robot.joint_count, 9.0)).positions[0], robot)
 
 
+@pytest.mark.reliability("fault: sim vanishes (core)", "halted once, hold, resumed when states return")
 def test_lost_states_halt_once_and_resume(robot, actions):
     ex = executor(robot, actions)
     ex.submit(1, 0.0)
@@ -167,6 +173,7 @@ def test_lost_states_halt_once_and_resume(robot, actions):
     ("executor_node", ["-p", "mode:=teleport"], "mode must be one of"),
     ("executor_node", ["-p", "queue_size:=0"], "queue_size"),
 ])
+@pytest.mark.reliability("parameters at start-up", "unknown terrain / out of range / bad mode: one line, exit 2")
 def test_a_node_with_a_bad_parameter_says_why_and_exits_2(node, args, match):
     from conftest import fresh_ros_env, run_snake
 
@@ -176,6 +183,7 @@ def test_a_node_with_a_bad_parameter_says_why_and_exits_2(node, args, match):
     assert last.startswith(f"{node}: error:") and match in last
 
 
+@pytest.mark.reliability("CLI arguments", "missing parameter file: exit 2, nothing started")
 def test_snake_launch_refuses_a_missing_parameter_file(tmp_path):
     from conftest import run_snake
 
