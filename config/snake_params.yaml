@@ -10,6 +10,7 @@
     joint_state_rate: 60.0   # Hz of sim time (the control rate: the executor streams one point per state)
     body_pose_rate: 60.0     # Hz of sim time
     marker_rate: 10.0        # Hz of sim time, snake body markers (the terrain is published once, latched)
+    pause_lease: 5.0         # s of wall time a sim/pause(true) lasts unless renewed (a dead planner cannot freeze it)
 /snake/executor_node:
   ros__parameters:
     use_sim_time: true       # follow the simulator's /clock

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Int32, String
@@ -83,6 +84,9 @@ class PlannerNode(Node):
         self.stop_client = self.create_client(Trigger, "executor/stop")
         self.pause_client = self.create_client(SetBool, "sim/pause")
         self.sim_paused = False
+        self.pause_lock = threading.Lock()
+        # sim/pause is a lease (sim_node's pause_lease, 5 s): renew it every second while we hold it.
+        self.create_timer(1.0, self.renew_pause, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_service(Trigger, "planner/plan", self.on_plan)
         self.create_service(Trigger, "planner/cancel", self.on_cancel)
 
@@ -222,13 +226,22 @@ class PlannerNode(Node):
             self.get_logger().warning("sim/pause is not available: the robot keeps standing while the planner searches",
                                       once=True)
             return
-        future = self.pause_client.call_async(SetBool.Request(data=paused))
+        with self.pause_lock:   # a renewal is never sent after the resume
+            if not paused:
+                self.sim_paused = False
+            future = self.pause_client.call_async(SetBool.Request(data=paused))
         deadline = time.monotonic() + timeout
         while not future.done():
             if time.monotonic() > deadline:
                 raise PlanFailed(f"sim/pause did not answer in {timeout:g} s")
             time.sleep(0.005)
         self.sim_paused = paused
+
+    def renew_pause(self) -> None:
+        """Keep the simulator's pause lease while paused (a dead planner's pause expires by itself)."""
+        with self.pause_lock:
+            if self.sim_paused and self.pause_client.service_is_ready():
+                self.pause_client.call_async(SetBool.Request(data=True))
 
     def search(self, root: dict[str, Any], settings: SearchSettings, tier_offset: int) -> Any:
         self._pool_ready.join()

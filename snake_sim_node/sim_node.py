@@ -49,6 +49,8 @@ class SimNode(Node):
         self.declare_parameter("joint_state_rate", 60.0, _float_param("joint_states rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
         self.declare_parameter("body_pose_rate", 60.0, _float_param("body_poses rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
         self.declare_parameter("marker_rate", 10.0, _float_param("snake body markers rate, Hz of sim time (0 = none)", 0.0, 10000.0, True))
+        self.declare_parameter("pause_lease", 5.0, _float_param(
+            "wall s a sim/pause(true) lasts unless renewed: a pausing client that dies cannot freeze the sim", 0.1, 3600.0, True))
         p = self.get_parameter
         terrain, seed = p("terrain").value, p("seed").value
         self.spec = WorldSpec.load(terrain, seed, p("config_dir").value or None)   # ConfigError: reported by main()
@@ -58,6 +60,8 @@ class SimNode(Node):
         self.control_rate = self.spec.physics.control_rate
         self.dt = 1.0 / self.control_rate
         self.rtf = float(p("real_time_factor").value)
+        self.pause_lease = float(p("pause_lease").value)
+        self.pause_until = 0.0       # monotonic time the current pause expires
 
         def every(rate: float) -> int:   # publish every n ticks (0 = never)
             return 0 if rate <= 0 else max(1, int(round(self.control_rate / rate)))
@@ -129,11 +133,14 @@ class SimNode(Node):
 
     def on_pause(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         """Stop (true) or resume (false) stepping: a planner searching from a snapshot keeps the world as it
-        was. While paused the frozen state is re-published (same stamp) so that listeners know it is alive."""
+        was. While paused the frozen state is re-published (same stamp) so that listeners know it is alive.
+        A pause is a lease of `pause_lease` s, renewed by calling pause(true) again: if its client dies, it ends."""
         with self.lock:
             self.paused = bool(request.data)
+            self.pause_until = time.monotonic() + self.pause_lease
         response.success = True
-        response.message = f"{'paused' if self.paused else 'running'} at clock {self.now:.3f} s"
+        response.message = (f"paused at clock {self.now:.3f} s for {self.pause_lease:g} s unless renewed" if self.paused
+                            else f"running at clock {self.now:.3f} s")
         return response
 
     def reset(self, why: str) -> None:
@@ -222,6 +229,10 @@ class SimNode(Node):
                     if time.monotonic() - next_tick > 0.25:   # fell far behind (machine busy): do not burst
                         next_tick = time.monotonic()
                 with self.lock:
+                    if self.paused and time.monotonic() > self.pause_until:
+                        self.paused = False
+                        self.get_logger().warning(f"sim/pause lease expired (not renewed within {self.pause_lease:g} s; "
+                                                  "did the pausing client die?): running again")
                     paused = self.paused
                     if not paused:
                         self.tick()
