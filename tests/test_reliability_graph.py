@@ -1,0 +1,402 @@
+"""Reliability of the ROS 2 graph (issue 8): kill -9 of each node during a plan, a pause whose client died,
+10,000 ids/s at the executor, 100 plans in a row, and two graphs on two domains. Real processes, real DDS,
+each test on its own domain with localhost-only discovery; every wait bounded, every process stopped by pid.
+
+Figures (printed with -s, and written to docs/reliability_figures.md by hand from a full run): the flood's
+length is SNAKE_FLOOD_SECONDS (CI: 3 s; the issue's 10 s for the figures), the plans SNAKE_PLANS (CI: 30)."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from conftest import Processes, fresh_ros_env, wait_for  # noqa: E402
+from ros_probe import Probe  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import Int32, String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from snake_sim_node import ros_interface as ri  # noqa: E402
+
+pytestmark = pytest.mark.timeout(240)
+START = 60.0   # s: bound on a node process coming up on a busy 2-core machine
+FIGURES: dict[str, object] = {}
+
+
+@pytest.fixture
+def probe(ros_env):
+    p = Probe(ros_env)
+    yield p
+    p.close()
+
+
+# --- helpers --------------------------------------------------------------------------------------------
+def planner(processes: Processes, *extra: str):
+    """A planner searching in its own process (inline): small, fast plans over two candidates."""
+    return processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
+                           "-p", "algorithm:=greedy", "-p", "candidates:=[3,4]", "-p", "snapshot_timeout:=2.0", *extra)
+
+
+def watch(probe: Probe) -> None:
+    for topic, kind in (("/clock", Clock), ("joint_states", ri.JointState), ("body_poses", ri.PoseArray),
+                        ("action_status", String), ("plan", String), ("planner_status", String)):
+        probe.subscribe(topic, kind, ri.QOS[topic])
+
+
+def clock(probe: Probe) -> float:
+    msgs = probe.received("/clock")
+    return ri.from_time(msgs[-1].clock) if msgs else -1.0
+
+
+def statuses(probe: Probe, kind: str) -> list[dict]:
+    return [s for s in probe.statuses() if s["event"] == kind]
+
+
+def plans(probe: Probe) -> list[dict]:
+    return [json.loads(m.data) for m in probe.received("plan")]
+
+
+def plan_end(probe: Probe, after: int, timeout: float) -> dict:
+    """The first plan payload after the `after`-th that is done / failed / cancelled."""
+    return wait_for(lambda: next((p for p in plans(probe)[after:] if p["state"] in ("done", "failed", "cancelled")), None),
+                    timeout, message="the plan's end")
+
+
+def plan_ok(probe: Probe, timeout: float = 60.0) -> dict:
+    n = len(plans(probe))
+    answer = wait_for(lambda: try_call(probe, "planner/plan"), START, interval=0.5, message="planner/plan accepted")
+    assert answer.success, answer.message
+    return plan_end(probe, n, timeout)
+
+
+def try_call(probe: Probe, service: str):
+    """A Trigger answer with success, or None. Short timeouts, retried by the caller: the endpoints of a node
+    killed with -9 stay in the DDS discovery data until its participant lease expires (Fast DDS: 20 s), so a
+    request may go to the dead node while the restarted one is not matched yet."""
+    try:
+        answer = probe.call(service, Trigger, timeout=5.0)
+    except AssertionError:
+        return None
+    return answer if answer.success else None
+
+
+def assert_sane(probe: Probe) -> int:
+    """Every joint state and body pose heard is finite and physical (no NaN, nothing 100 m away)."""
+    n = 0
+    for msg in probe.received("joint_states"):
+        q = np.asarray(msg.position, dtype=float)
+        assert q.size == 18 and np.all(np.isfinite(q)) and np.all(np.abs(q) <= 1.5708 + 0.2), q
+        n += 1
+    for msg in probe.received("body_poses"):
+        x = ri.pose_array_positions(msg)
+        assert x.shape == (10, 3) and np.all(np.isfinite(x)) and np.all(np.abs(x) < 100.0), x
+        n += 1
+    assert n > 0
+    return n
+
+
+def kill9(proc) -> float:
+    os.kill(proc.pid, signal.SIGKILL)
+    t = time.monotonic()
+    proc.wait(timeout=10)
+    return t
+
+
+def alive(*procs) -> bool:
+    return all(p.poll() is None for p in procs)
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    raise AssertionError("no VmRSS")
+
+
+def descendants(pid: int) -> set[int]:
+    """Every live process below `pid` (from /proc)."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    out, todo = set(), [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.add(c)
+            todo.append(c)
+    return out
+
+
+def record(name: str, value) -> None:
+    FIGURES[name] = value
+    print(f"FIGURE {name} = {value}")
+    path = os.environ.get("SNAKE_RELIABILITY_FIGURES")   # a JSON file to collect the figures of a run
+    if path:
+        data = json.loads(Path(path).read_text()) if Path(path).exists() else {}
+        data[name] = value
+        Path(path).write_text(json.dumps(data, indent=1))
+
+
+# --- faults ---------------------------------------------------------------------------------------------
+@pytest.mark.reliability("fault: kill -9 planner while the sim is paused",
+                         "the pause is a lease: renewed while the planner searches, expires when it dies; the sim runs "
+                         "on, the executor stays up; a restarted planner plans and executes")
+def test_kill_9_planner_while_the_sim_is_paused_the_lease_expires(processes, probe):
+    sim = processes.snake("sim_node", "--ros-args", "-p", "pause_lease:=2.0")
+    executor = processes.snake("executor_node")
+    watch(probe)
+    first = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
+                            "-p", "algorithm:=exhaustive", "-p", "depth:=3")   # 44,135 simulations: minutes
+    wait_for(lambda: clock(probe) > 0.5, START, message="the sim running")
+    assert probe.call("planner/plan", Trigger, timeout=START).success
+    wait_for(lambda: any(json.loads(m.data)["state"] == "searching" for m in probe.received("planner_status")), START,
+             message="searching")
+    frozen = clock(probe)
+    time.sleep(5.0)   # 2.5 leases: the planner renews it
+    assert clock(probe) == frozen, "the sim ran while the planner searched"
+    killed = kill9(first)
+    wait_for(lambda: clock(probe) > frozen, 2.0 + 3.0, interval=0.02, message="the sim resuming after the lease")
+    resumed_after = time.monotonic() - killed
+    assert alive(sim, executor)
+    record("pause_lease_resume_after_planner_kill_s", round(resumed_after, 3))
+
+    processes.snake(*planner_args_small())
+    plan = plan_ok(probe)
+    assert plan["state"] == "done" and len(plan["executed"]) == 1, plan["reason"]
+    record("planner_kill_messages_checked", assert_sane(probe))
+    assert alive(sim, executor)
+
+
+def planner_args_small() -> list[str]:
+    return ["planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "algorithm:=greedy",
+            "-p", "depth:=1", "-p", "candidates:=[3,4]", "-p", "snapshot_timeout:=2.0"]
+
+
+@pytest.mark.reliability("fault: kill -9 sim during a plan",
+                         "executor `halted` within its 1 s timeout, the plan fails naming the halt, a new plan fails "
+                         "with 'sim/snapshot is not available'; a restarted sim: `resumed`, a new plan runs")
+def test_kill_9_sim_during_a_plan_executor_halts_planner_fails_clearly_and_both_rejoin(processes, probe):
+    sim = processes.snake("sim_node")
+    executor = processes.snake("executor_node")
+    plan_node = planner(processes, "-p", "depth:=6", "-p", "action_timeout:=5.0")
+    watch(probe)
+    n = len(plans(probe))
+    assert probe.call("planner/plan", Trigger, timeout=START).success
+    wait_for(lambda: statuses(probe, "started"), START, message="the first action started")
+    killed = kill9(sim)
+    halted = wait_for(lambda: statuses(probe, "halted"), 5, interval=0.01, message="halted")[0]
+    halted_after = time.monotonic() - killed
+    assert "no joint_states" in halted["reason"]
+    failed = plan_end(probe, n, 15)
+    assert failed["state"] == "failed" and "halted" in failed["reason"], failed["reason"]
+    assert alive(executor, plan_node)
+    record("sim_kill_executor_halted_after_s", round(halted_after, 3))
+
+    n = len(plans(probe))
+    assert probe.call("planner/plan", Trigger).success
+    no_sim = plan_end(probe, n, 15)
+    assert no_sim["state"] == "failed" and "sim/snapshot is not available" in no_sim["reason"]
+
+    processes.snake("sim_node")
+    wait_for(lambda: statuses(probe, "resumed"), START, message="the executor resumed")
+    plan = plan_ok(probe)
+    assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
+    assert alive(executor, plan_node)
+    record("sim_kill_messages_checked", assert_sane(probe))
+
+
+@pytest.mark.reliability("fault: kill -9 executor during a plan",
+                         "the sim runs on (holding its last command); the plan fails after action_timeout naming the "
+                         "executor; a restarted executor rejoins and a new plan runs")
+def test_kill_9_executor_during_a_plan_the_sim_runs_on_and_a_restarted_executor_rejoins(processes, probe):
+    sim = processes.snake("sim_node")
+    executor = processes.snake("executor_node")
+    plan_node = planner(processes, "-p", "depth:=6", "-p", "action_timeout:=3.0")
+    watch(probe)
+    n = len(plans(probe))
+    assert probe.call("planner/plan", Trigger, timeout=START).success
+    wait_for(lambda: statuses(probe, "started"), START, message="the first action started")
+    killed = kill9(executor)
+    failed = plan_end(probe, n, 20)
+    failed_after = time.monotonic() - killed
+    assert failed["state"] == "failed" and "executor_node" in failed["reason"], failed["reason"]
+    before = clock(probe)
+    wait_for(lambda: clock(probe) > before + 0.5, 5, message="the sim running on")
+    assert alive(sim, plan_node)
+    record("executor_kill_plan_failed_after_s", round(failed_after, 3))
+
+    processes.snake("executor_node")
+    plan = plan_ok(probe)
+    assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
+    record("executor_kill_messages_checked", assert_sane(probe))
+
+
+# --- load -----------------------------------------------------------------------------------------------
+FLOOD = """
+import json, sys, time
+import rclpy
+from rclpy.node import Node
+from std_msgs.msg import Int32, String
+from snake_sim_node import ros_interface as ri
+mode, rate, seconds, out = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+rclpy.init()
+node = Node("flood_" + mode, namespace="snake")
+if mode == "publish":   # `rate` ids per second for `seconds`, every 36th one out of range (35)
+    pub = node.create_publisher(Int32, "atomic_action", ri.QOS["atomic_action"])
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    print("publishing", flush=True)
+    msg, sent, t0 = Int32(), 0, time.monotonic()
+    while (now := time.monotonic() - t0) < seconds:
+        while sent < int(now * rate):
+            msg.data = sent % 36
+            pub.publish(msg)
+            sent += 1
+        time.sleep(0.0005)
+    result = {"sent": sent, "seconds": time.monotonic() - t0}
+    time.sleep(1.0)
+else:                   # count action_status events for `seconds`
+    counts, seen = {}, {"n": 0, "max_seq": 0, "max_queue": 0}
+    def on(msg):
+        e = json.loads(msg.data)
+        counts[e["event"]] = counts.get(e["event"], 0) + 1
+        seen["n"] += 1
+        seen["max_seq"] = max(seen["max_seq"], e["seq"])
+        seen["max_queue"] = max(seen["max_queue"], e["queue_length"])
+    node.create_subscription(String, "action_status", on, ri.QOS["action_status"])
+    print("counting", flush=True)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    result = {"counts": counts, **seen}
+with open(out, "w") as f:
+    json.dump(result, f)
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def _read_line(proc, text: str, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if text in line:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(proc.stderr.read()[-2000:])
+    raise AssertionError(f"no {text!r} in {timeout} s")
+
+
+@pytest.mark.reliability("load: 10,000 ids/s at the executor",
+                         "queue bounded (<= queue_size), RSS grows < 50 MB, drops counted on action_status, "
+                         "executor/stop answered < 100 ms throughout")
+def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe, tmp_path):
+    seconds = float(os.environ.get("SNAKE_FLOOD_SECONDS", "3"))
+    rate = 10_000.0
+    script = tmp_path / "flood.py"
+    script.write_text(FLOOD)
+    sim = processes.snake("sim_node")
+    executor = processes.snake("executor_node")
+    assert probe.call("executor/stop", Trigger, timeout=START).success   # up, and idle: "0 action(s) dropped"
+    base = rss_mb(executor.pid)
+    counter = processes.start(sys.executable, str(script), "count", "0", str(seconds + 6.0), str(tmp_path / "count.json"))
+    _read_line(counter, "counting", START)
+    flood = processes.start(sys.executable, str(script), "publish", str(rate), str(seconds), str(tmp_path / "sent.json"))
+    _read_line(flood, "publishing", START)
+    client = probe.node.create_client(Trigger, "executor/stop")
+    assert client.wait_for_service(timeout_sec=10)
+    latencies, peak = [], base
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        t0 = time.monotonic()
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            assert time.monotonic() - t0 < 5.0, "executor/stop did not answer in 5 s"
+            time.sleep(0.001)
+        latencies.append(time.monotonic() - t0)
+        assert future.result().success
+        peak = max(peak, rss_mb(executor.pid))
+        time.sleep(0.1)
+    flood.wait(timeout=30)
+    counter.wait(timeout=30)
+    assert alive(sim, executor)
+    peak = max(peak, rss_mb(executor.pid))
+    sent = json.loads((tmp_path / "sent.json").read_text())
+    count = json.loads((tmp_path / "count.json").read_text())
+    c = count["counts"]
+    received_ids = c.get("queued", 0) + c.get("dropped", 0) + c.get("rejected", 0)   # (dropped includes stop's)
+    figures = {"seconds": round(sent["seconds"], 2), "ids_sent": sent["sent"],
+               "ids_per_s": round(sent["sent"] / sent["seconds"]), "events": c,
+               "status_heard": count["n"], "status_seq_max": count["max_seq"], "max_queue_length": count["max_queue"],
+               "rss_base_mb": round(base, 1), "rss_peak_mb": round(peak, 1), "rss_growth_mb": round(peak - base, 1),
+               "stop_calls": len(latencies), "stop_latency_max_ms": round(1000 * max(latencies), 1),
+               "stop_latency_median_ms": round(1000 * float(np.median(latencies)), 1),
+               "ids_not_reaching_the_executor": sent["sent"] - received_ids}
+    record("flood", figures)
+    assert sent["sent"] >= 0.9 * rate * seconds
+    assert count["max_queue"] <= 32
+    assert c.get("dropped", 0) > 0 and c.get("rejected", 0) > 0
+    assert peak - base < 50.0
+    assert max(latencies) < 0.1, figures
+
+
+@pytest.mark.reliability("load: plans in a row",
+                         "SNAKE_PLANS plans (CI 30, figures 100) each done; no worker process or memory leak")
+def test_many_plans_in_a_row_leak_no_workers_and_no_memory(processes, probe):
+    count = int(os.environ.get("SNAKE_PLANS", "30"))
+    processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.0")
+    processes.snake("executor_node")
+    node = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=local", "-p", "workers:=1",
+                           "-p", "algorithm:=greedy", "-p", "depth:=1", "-p", "candidates:=[3,4]")
+    probe.subscribe("plan", String, ri.QOS["plan"])
+    t0 = time.monotonic()
+    rss, workers = [], []
+    for k in range(count):
+        plan = plan_ok(probe)
+        assert plan["state"] == "done" and len(plan["executed"]) == 1, (k, plan["reason"])
+        workers.append(len(descendants(node.pid)))
+        rss.append(rss_mb(node.pid) + sum(rss_mb(p) for p in descendants(node.pid) if Path(f"/proc/{p}").exists()))
+    warm = min(5, count - 1)
+    figures = {"plans": count, "wall_s": round(time.monotonic() - t0, 1), "workers_first": workers[0],
+               "workers_max": max(workers), "workers_last": workers[-1], "rss_mb_after_warmup": round(rss[warm], 1),
+               "rss_mb_last": round(rss[-1], 1), "rss_growth_mb": round(rss[-1] - rss[warm], 1)}
+    record("plans_in_a_row", figures)
+    assert max(workers) == workers[0] == workers[-1], workers
+    assert rss[-1] - rss[warm] < 20.0, figures
+
+
+# --- containment ----------------------------------------------------------------------------------------
+@pytest.mark.reliability("containment: ROS graph isolation",
+                         "two graphs on two domains (localhost-only) never see each other's nodes, topics or ids")
+def test_two_graphs_on_two_domains_do_not_cross(processes):
+    env_a, env_b = processes.env, fresh_ros_env()
+    processes.snake("sim_node", "--ros-args", "-p", "terrain:=flat")
+    processes.start(sys.executable, "-m", "snake_cli.main", "sim_node", "--ros-args", "-p", "terrain:=rubble", env=env_b)
+    processes.start(sys.executable, "-m", "snake_cli.main", "executor_node", env=env_b)
+    a, b = Probe(env_a, "probe_a"), Probe(env_b, "probe_b")
+    try:
+        snap_a = json.loads(a.call("sim/snapshot", Trigger, timeout=START).message)
+        snap_b = json.loads(b.call("sim/snapshot", Trigger, timeout=START).message)
+        assert snap_a["spec"]["terrain"]["name"] == "flat" and snap_b["spec"]["terrain"]["name"] == "rubble"
+        wait_for(lambda: ("executor_node", "/snake") in b.node.get_node_names_and_namespaces(), 30, message="B's executor")
+        time.sleep(2.0)   # discovery had time to cross, if it could
+        names_a = a.node.get_node_names_and_namespaces()
+        assert sorted(n for n, ns in names_a if ns == "/snake" and not n.startswith("probe")) == ["sim_node"], names_a
+        a.publish("atomic_action", Int32(data=3), ri.QOS["atomic_action"])
+        assert a._publishers["atomic_action"].get_subscription_count() == 0   # B's executor is not A's
+    finally:
+        a.close()
+        b.close()
