@@ -208,7 +208,7 @@ class PlannerNode(Node):
             if self.cancel.is_set():
                 raise PlanFailed("cancelled")
             if time.monotonic() > deadline:
-                raise PlanFailed(f"sim/snapshot did not answer in {timeout:g} s")
+                raise PlanFailed(f"sim/snapshot did not answer in {timeout:g} s (is sim_node running?)")
             time.sleep(0.01)
         answer = future.result()
         if not answer.success:
@@ -233,7 +233,7 @@ class PlannerNode(Node):
         deadline = time.monotonic() + timeout
         while not future.done():
             if time.monotonic() > deadline:
-                raise PlanFailed(f"sim/pause did not answer in {timeout:g} s")
+                raise PlanFailed(f"sim/pause did not answer in {timeout:g} s (is sim_node running?)")
             time.sleep(0.005)
         self.sim_paused = paused
 

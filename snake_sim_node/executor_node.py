@@ -71,8 +71,11 @@ class ExecutorNode(Node):
     def publish_events(self, events: list[dict]) -> None:
         for event in events:
             self.status_pub.publish(String(data=snake_msgs_json.encode(event, "action_status")))
-            if event["event"] in ("rejected", "dropped", "halted"):
-                self.get_logger().warning(f"{event['event']} {event['id']}: {event['reason']}")
+            if event["event"] == "halted":
+                self.get_logger().warning(f"halted: {event['reason']}")
+            elif event["event"] in ("rejected", "dropped"):   # a flood of ids must not become a flood of log lines
+                self.get_logger().warning(f"{event['event']} {event['id']}: {event['reason']} (every one is on "
+                                          "action_status; this log at most once a second)", throttle_duration_sec=1.0)
 
     def send(self, command: Command | None) -> None:
         if command is not None:
