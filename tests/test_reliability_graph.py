@@ -361,7 +361,9 @@ def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe
                          "SNAKE_PLANS plans (CI 30, figures 100) each done; no worker process or memory leak")
 def test_many_plans_in_a_row_leak_no_workers_and_no_memory(processes, probe):
     count = int(os.environ.get("SNAKE_PLANS", "30"))
-    processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.0")
+    # Paced (real time): free-running, the sim can publish more than the planner's 600-state window between
+    # an action's last state and its `done` on a loaded machine (then that plan fails to measure; seen at plan 27).
+    processes.snake("sim_node")
     processes.snake("executor_node")
     node = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=local", "-p", "workers:=1",
                            "-p", "algorithm:=greedy", "-p", "depth:=1", "-p", "candidates:=[3,4]")
