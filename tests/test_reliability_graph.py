@@ -239,6 +239,8 @@ def test_kill_9_executor_during_a_plan_the_sim_runs_on_and_a_restarted_executor_
     record("executor_kill_plan_failed_after_s", round(failed_after, 3))
 
     processes.snake("executor_node")
+    # The dead executor's subscription stays discovered until its DDS lease ends: wait for the new one to answer.
+    wait_for(lambda: try_call(probe, "executor/stop"), START, interval=0.2, message="the restarted executor")
     plan = plan_ok(probe)
     assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
     record("executor_kill_messages_checked", assert_sane(probe))
