@@ -63,3 +63,16 @@ def test_ros2_run_launcher_starts_the_node_command():
                          text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert "usage: snake sim_node" in out.stdout and "--ros-args" in out.stdout
+
+
+def test_every_python_package_of_the_source_tree_is_installed(repo):
+    """A subpackage left out of setup.py would work from the checkout and fail for `ros2 run` users."""
+    from setuptools import find_packages
+    expected = set(find_packages(str(repo), include=["snake_*"]))
+    code = ("import importlib.util, sys, json; names = json.loads(sys.argv[1]); "
+            "print(json.dumps([n for n in names if importlib.util.find_spec(n) is None]))")
+    import json
+    out = subprocess.run([str(PREFIX / "bin" / "python"), "-c", code, json.dumps(sorted(expected))],
+                         cwd="/", capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == [] and len(expected) >= 6
