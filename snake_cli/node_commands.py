@@ -69,14 +69,6 @@ def _run_node(module: str, name: str, args: argparse.Namespace) -> int:
 
 
 # --- snake launch ---------------------------------------------------------------------------------------
-def recorder_available() -> bool:
-    """True when `snake recorder_node` exists (the bag module is installed)."""
-    from .main import build_parser
-
-    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    return "recorder_node" in sub.choices
-
-
 def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     """(name, argv) of every process `snake launch` starts, in start order."""
     params = args.params or default_params()
@@ -90,8 +82,6 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     extra = ["--ros-args", *args.ros_args] if args.ros_args else []
     commands = []
     if not args.no_record:
-        if not recorder_available():
-            raise CommandError("the recorder (snake recorder_node) is not installed; use --no-record")
         bag = args.bag or str(Path("runs") / datetime.now(timezone.utc).strftime("launch_%Y%m%d_%H%M%S"))
         # The recorder takes ROS arguments only; its own section may be added to the same parameter file.
         commands.append(("recorder_node", base + ["recorder_node", "--ros-args", "--params-file", params, "-p", f"bag:={bag}"]))

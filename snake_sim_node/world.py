@@ -1,7 +1,7 @@
 """A PyBullet world: one snake on one terrain, in DIRECT mode, several per process.
 
 The world is the unit the search clones: `save()` / `restore()` work in process (a child node starts
-from its parent's saved state), `snapshot()` / `World.from_snapshot()` rebuild it in another process.
+from its parent's saved state); `clone.snapshot()` / `clone.world_from_snapshot()` rebuild it in another process.
 PyBullet's saved state leaves out the motor targets (bullet3 #4364), so the world keeps them itself
 and re-sends them after every restore; sleeping is off because it breaks restores (#3993)."""
 from __future__ import annotations
