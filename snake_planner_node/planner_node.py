@@ -345,7 +345,7 @@ class PlannerNode(Node):
                 self.start_positions = np.asarray(root["state"]["start_positions"], dtype=float)
                 self.reward_settings = spec.reward
                 remaining = total - len(plan["executed"])
-                this = replace(round_settings, depth=min(round_settings.depth, remaining))
+                this = round_settings.limited_to(remaining)
                 result = self.search(root, this, tier_offset=len(plan["executed"]))
                 if plan["actions"]:
                     plan["replans"] += 1

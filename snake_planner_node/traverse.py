@@ -73,7 +73,7 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
                 plan["state"], plan["reason"] = "cancelled", "cancelled"
                 break
             remaining = settings.depth - len(plan["executed"])
-            this = replace(settings, depth=min(per_round, remaining))
+            this = replace(settings, depth=per_round).limited_to(remaining)
             result = planner.plan(snapshot(robot), this, cancel=cancel)
             if plan["actions"]:
                 plan["replans"] += 1

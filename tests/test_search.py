@@ -292,3 +292,13 @@ def test_random_ranker_is_a_function_of_seed_and_state():
     assert RandomRanker(6).rank(world_a, 2, range(10)) != order
     world_b.path = (2, 2)
     assert RandomRanker(5).rank(world_b, 2, range(10)) != order
+
+
+def test_the_last_short_round_of_a_receding_horizon_plan_is_a_valid_search():
+    """A round that stopped short leaves fewer actions than a tier: the next search shrinks its tier."""
+    from snake_planner_node.search import SearchSettings
+    settings = SearchSettings(search="beam", depth=3, tier=3, beam=5)
+    for remaining, expected in [(3, (3, 3)), (2, (2, 2)), (1, (1, 1)), (7, (3, 3))]:
+        short = settings.limited_to(remaining)
+        assert (short.depth, short.tier) == expected
+        short.resolved(35)      # would raise "depth 1 is not a multiple of tier 3" before the fix

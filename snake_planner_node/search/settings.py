@@ -109,6 +109,13 @@ class SearchSettings:
     def tiers(self) -> int:
         return self.depth // self.tier
 
+    def limited_to(self, depth: int) -> "SearchSettings":
+        """The settings of a search for at most `depth` more actions (a receding-horizon round, or the
+        end of a plan whose earlier round stopped short): the tier shrinks with the depth so that the
+        depth stays a multiple of it."""
+        depth = max(1, min(self.depth, depth))
+        return replace(self, depth=depth, tier=min(self.tier, depth))
+
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data.pop("extra")
