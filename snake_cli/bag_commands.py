@@ -4,27 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import CommandError, emit_json, non_negative_int
-
-
-def _float_arg(text: str, zero_ok: bool) -> float:
-    """A finite float > 0 (or >= 0 when zero_ok), as an argparse type."""
-    what = "a number >= 0" if zero_ok else "a positive number"
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-    if not (value >= 0 if zero_ok else value > 0) or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    return _float_arg(text, zero_ok=False)
-
-
-def _non_negative_float(text: str) -> float:
-    return _float_arg(text, zero_ok=True)
+from .common import CommandError, emit_json, non_negative_float, non_negative_int, positive_float
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--exclude-regex", default="", help="do not record topics matching this regular expression")
     p.add_argument("--include-hidden", action="store_true", help="also record hidden topics")
     p.add_argument("--max-bag-size", type=non_negative_int, default=None, help="split the .mcap file after this many bytes")
-    p.add_argument("--max-bag-duration", type=_non_negative_float, default=None, help="split the .mcap file after this many seconds")
+    p.add_argument("--max-bag-duration", type=non_negative_float, default=None, help="split the .mcap file after this many seconds")
     p.set_defaults(run=run_record)
 
     p = sub.add_parser("replay_node", help="the player node (same as `ros2 run snake_atomic replay_node`)")
@@ -49,15 +29,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("replay", help="play a bag back with its recorded timing and QoS")
     p.add_argument("bag", help="bag folder (or .mcap file)")
-    p.add_argument("--rate", type=_positive_float, default=None, help="playback speed factor (default 1)")
+    p.add_argument("--rate", type=positive_float, default=None, help="playback speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=None, help="play only these topics")
     p.add_argument("--exclude", nargs="+", default=None, help="do not play these topics")
-    p.add_argument("--start-offset", type=_non_negative_float, default=None, help="start this many seconds into the bag")
-    p.add_argument("--delay", type=_non_negative_float, default=None, help="seconds to wait for subscribers before playing")
+    p.add_argument("--start-offset", type=non_negative_float, default=None, help="start this many seconds into the bag")
+    p.add_argument("--delay", type=non_negative_float, default=None, help="seconds to wait for subscribers before playing")
     p.add_argument("--wait-for-subscribers", action="store_true",
                    help="start as soon as every (non-latched) topic has a subscriber, waiting at most --delay s")
-    p.add_argument("--clock", type=_non_negative_float, default=None,
+    p.add_argument("--clock", type=non_negative_float, default=None,
                    help="publish /clock at this rate (Hz) from the bag time when the bag has no /clock")
     p.add_argument("--json", action="store_true", help="print the playback summary as JSON")
     p.set_defaults(run=run_replay)
@@ -67,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", default=None, help="run.gif, run.mp4 (animation) or frames.png (still strip)")
     p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
                    help="plot lateral distance, reward and c_pairwise over time (default file: <bag>/plot.png)")
-    p.add_argument("--fps", type=_positive_float, default=10.0, help="animation frames per second of sim time (default 10)")
+    p.add_argument("--fps", type=positive_float, default=10.0, help="animation frames per second of sim time (default 10)")
     p.add_argument("--stills", type=int, default=6, help="number of stills in a strip (default 6)")
     p.add_argument("--json", action="store_true", help="print what was written as JSON")
     p.set_defaults(run=run_render)

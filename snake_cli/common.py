@@ -50,6 +50,37 @@ def positive_int(text: str) -> int:
     return value
 
 
+def _float_arg(text: str, zero_ok: bool) -> float:
+    """A finite float > 0 (or >= 0 when zero_ok), as an argparse type."""
+    what = "a number >= 0" if zero_ok else "a positive number"
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if not (value >= 0 if zero_ok else value > 0) or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    return _float_arg(text, zero_ok=False)
+
+
+def non_negative_float(text: str) -> float:
+    return _float_arg(text, zero_ok=True)
+
+
+def fraction(text: str) -> float:
+    """A number in [0, 1] (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
+    return value
+
+
 def emit_json(payload: dict[str, Any]) -> None:
     """One JSON object on stdout."""
     sys.stdout.write(json.dumps(payload, allow_nan=False) + "\n")

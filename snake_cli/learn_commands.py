@@ -7,27 +7,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .common import CommandError, emit_json, id_list, non_negative_int, positive_int, progress
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
-    return value
+from .common import (CommandError, emit_json, fraction, id_list, non_negative_int, positive_float, positive_int,
+                     progress)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tier", type=positive_int, default=None, help="tier depth d_tier (tiered mode)")
     p.add_argument("--mode", choices=["tiered", "rollout"], default=None,
                    help="tiered: the tiered search with every expansion recorded; rollout: fully expanded nodes along one path per field")
-    p.add_argument("--epsilon", type=_fraction, default=None, help="rollout mode: chance of a random unpruned step")
+    p.add_argument("--epsilon", type=fraction, default=None, help="rollout mode: chance of a random unpruned step")
     p.add_argument("--seed", type=non_negative_int, default=None,
                    help="first field seed (default: the first training seed of config/learning.yaml)")
     p.add_argument("--held-out", action="store_true", help="draw the fields from the held-out seeds (evaluation data)")
@@ -57,9 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--samples-per-action", type=non_negative_int, default=None, help="rows per action (0: the full set)")
     p.add_argument("--full", action="store_true", help="train on the full set (same as --samples-per-action 0)")
     p.add_argument("--field-seeds", type=id_list, default=None, help="use only these fields of the data (e.g. for a validation split)")
-    p.add_argument("--C", dest="C", type=_positive_float, default=None, help="SVM regularisation C")
-    p.add_argument("--fp-penalty", type=_positive_float, default=None, help="weight of a false positive")
-    p.add_argument("--fn-penalty", type=_positive_float, default=None, help="weight of a false negative")
+    p.add_argument("--C", dest="C", type=positive_float, default=None, help="SVM regularisation C")
+    p.add_argument("--fp-penalty", type=positive_float, default=None, help="weight of a false positive")
+    p.add_argument("--fn-penalty", type=positive_float, default=None, help="weight of a false negative")
     p.add_argument("--no-normalise", action="store_true", help="skip the per-action zero-mean / unit-variance scaling")
     p.add_argument("--config", default=None)
     p.add_argument("--json", action="store_true")

@@ -32,8 +32,9 @@ from snake_sim_node.config import ConfigError, data_path
 from snake_sim_node.reward import measure
 
 from .search import SEARCHES, Planner, SearchError, SearchSettings
+from .plan_record import add_round, final_fidelity, new_plan
 
-PLAN_SCHEMA, STATUS_SCHEMA = "snake_atomic/plan@1", "snake_atomic/planner_status@1"
+STATUS_SCHEMA = "snake_atomic/planner_status@1"
 STAMP_EPS = 1e-6
 
 
@@ -191,11 +192,7 @@ class PlannerNode(Node):
         self.status_pub.publish(String(data=snake_msgs_json.encode(payload, "planner_status")))
 
     def publish_plan(self, plan: dict[str, Any]) -> None:
-        executed, predicted = plan["executed"], plan["predicted"]
-        if executed:
-            p, e = predicted[len(executed) - 1]["reward"], executed[-1]["reward"]
-            plan["final"] = {"predicted_reward": p, "executed_reward": e,
-                             "relative_error": abs(e - p) / max(abs(p), 1e-9)}
+        final_fidelity(plan)
         self.plan_pub.publish(String(data=snake_msgs_json.encode(plan, "plan")))
 
     # --- the background job -------------------------------------------------------------------------
@@ -326,10 +323,7 @@ class PlannerNode(Node):
         p = self.get_parameter
         snap_timeout, action_timeout = float(p("snapshot_timeout").value), float(p("action_timeout").value)
         lookahead, pause = bool(p("lookahead").value), bool(p("pause_sim").value)
-        plan: dict[str, Any] = {"schema": PLAN_SCHEMA, "plan_id": plan_id, "state": "planned", "reason": "",
-                                "actions": [], "names": [], "predicted": [], "executed": [], "evaluations": 0,
-                                "pruned": {}, "search_wall_time_s": 0.0, "replans": 0,
-                                "settings": {**settings.to_dict(), "receding_horizon": receding}}
+        plan = new_plan(plan_id, settings, receding)
         try:
             total = settings.depth
             round_settings = settings
@@ -347,15 +341,7 @@ class PlannerNode(Node):
                 remaining = total - len(plan["executed"])
                 this = round_settings.limited_to(remaining)
                 result = self.search(root, this, tier_offset=len(plan["executed"]))
-                if plan["actions"]:
-                    plan["replans"] += 1
-                plan["actions"] += result.actions
-                plan["names"] += [spec.actions[a].name for a in result.actions]
-                plan["predicted"] += [{k: float(v) for k, v in s.items()} for s in result.steps]
-                plan["evaluations"] += result.evaluations
-                for reason, count in result.pruned.items():
-                    plan["pruned"][reason] = plan["pruned"].get(reason, 0) + count
-                plan["search_wall_time_s"] += result.wall_time_s
+                add_round(plan, result, [spec.actions[a].name for a in result.actions])
                 plan["state"] = "executing"
                 self.publish_plan(plan)
                 if not result.actions:

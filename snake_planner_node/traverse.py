@@ -15,9 +15,9 @@ from snake_sim_node.clone import snapshot
 from snake_sim_node.spec import WorldSpec
 from snake_sim_node.world import World
 
+from .plan_record import add_round, final_fidelity, new_plan
 from .search import Planner, SearchSettings
 
-PLAN_SCHEMA = "snake_atomic/plan@1"
 SUMMARY_SCHEMA = "snake_atomic/traverse_summary@1"
 Progress = Callable[[dict[str, Any]], None]
 
@@ -36,23 +36,11 @@ class Recording:
         self.joint_angles.append(world.joint_angles())
 
 
-def final_fidelity(plan: dict[str, Any]) -> None:
-    """plan['final']: predicted vs executed reward after the last executed action (as planner_node does)."""
-    executed, predicted = plan["executed"], plan["predicted"]
-    if executed:
-        p, e = predicted[len(executed) - 1]["reward"], executed[-1]["reward"]
-        plan["final"] = {"predicted_reward": p, "executed_reward": e,
-                         "relative_error": abs(e - p) / max(abs(p), 1e-9)}
-
-
 def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Planner, receding: bool = True,
                         progress: Progress | None = None, cancel: threading.Event | None = None,
                         record_every: int = 6) -> tuple[dict[str, Any], Recording]:
     """Plan and execute `settings.depth` actions on a world of `spec`; returns (plan record, recording)."""
-    plan: dict[str, Any] = {"schema": PLAN_SCHEMA, "plan_id": 1, "state": "planned", "reason": "", "actions": [],
-                            "names": [], "predicted": [], "executed": [], "evaluations": 0, "pruned": {},
-                            "search_wall_time_s": 0.0, "replans": 0,
-                            "settings": {**settings.to_dict(), "receding_horizon": receding}}
+    plan = new_plan(1, settings, receding)
     recording = Recording()
     ticks = 0
 
@@ -75,15 +63,7 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
             remaining = settings.depth - len(plan["executed"])
             this = replace(settings, depth=per_round).limited_to(remaining)
             result = planner.plan(snapshot(robot), this, cancel=cancel)
-            if plan["actions"]:
-                plan["replans"] += 1
-            plan["actions"] += result.actions
-            plan["names"] += [spec.actions[a].name for a in result.actions]
-            plan["predicted"] += result.steps
-            plan["evaluations"] += result.evaluations
-            for reason, count in result.pruned.items():
-                plan["pruned"][reason] = plan["pruned"].get(reason, 0) + count
-            plan["search_wall_time_s"] += result.wall_time_s
+            add_round(plan, result, [spec.actions[a].name for a in result.actions])
             if result.cancelled:
                 plan["state"], plan["reason"] = "cancelled", "cancelled"
                 break
