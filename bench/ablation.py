@@ -28,18 +28,21 @@ LEGACY = str(REPO / "models" / "legacy_one_step_paper.npz")   # the model shippe
 
 
 def variants(rounds: int) -> list[tuple[str, dict, int]]:
-    """(label, train settings, data rounds used): the paper's model, each change alone, then all together."""
+    """(label, train settings, data rounds used): the paper's model, each change alone, then together."""
     base = {"kind": "regress", "target": "one_step", "features": "paper"}
+    both = {**base, "target": "tier_value", "features": "extended"}
     out = [("paper: one-step target, 94 features, round 0", base, 1),
            ("(1) tier-value target", {**base, "target": "tier_value"}, 1),
            ("(2) extended features", {**base, "features": "extended"}, 1),
-           ("(4) classification margins (tier-value sign), extended", {**base, "kind": "classify", "target": "tier_value",
-                                                                       "features": "extended"}, 1),
-           ("(1)+(2) tier value + extended, round 0", {**base, "target": "tier_value", "features": "extended"}, 1)]
+           ("(4) classification margins (tier-value sign), extended", {**both, "kind": "classify"}, 1),
+           ("(5) node-relative target (rank within the node)", {**base, "target_scaling": "node_rank"}, 1),
+           ("(1)+(2) tier value + extended, round 0", both, 1),
+           ("(1)+(2)+(5) + node-relative, round 0", {**both, "target_scaling": "node_rank"}, 1)]
     if rounds > 1:
-        out.insert(3, (f"(3) + planner-visited data (rounds 0..{rounds - 1}), one-step, 94", base, rounds))
-        out.append((f"(1)+(2)+(3) all, rounds 0..{rounds - 1}", {**base, "target": "tier_value", "features": "extended"},
-                    rounds))
+        last = f"rounds 0..{rounds - 1}"
+        out.insert(3, (f"(3) + planner-visited data ({last}), one-step, 94", base, rounds))
+        out.append((f"(1)+(2)+(3) tier value + extended, {last}", both, rounds))
+        out.append((f"(1)+(2)+(3)+(5) all, {last}", {**both, "target_scaling": "node_rank"}, rounds))
     return out
 
 

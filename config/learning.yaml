@@ -28,6 +28,10 @@ train:
   target: tier_value
   # features paper: the 94 of the paper; extended: + joint angles, their magnitudes, the previous action.
   features: extended
+  # target_scaling global: the target divided by its spread over all rows; node_z / node_rank: each target
+  # standardised / ranked among the actions tried from the same state (a beam compares actions at one node
+  # only; the node's shared offset, large where the snake is far across, is taken out).
+  target_scaling: global
   samples_per_action: 1000   # the paper's "1000 samples per action"; 0 = the full set
   normalise: true        # per action, zero mean / unit variance
   C: 0.01               # regressor: C 0.01 / 0.1 / 1 / 10 gave top-10 shares 0.82 / 0.79 / 0.81 / 0.81 on validation

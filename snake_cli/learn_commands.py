@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from snake_planner_node.features import FEATURE_SETS
-from snake_planner_node.models import KINDS, TARGETS
+from snake_planner_node.models import KINDS, TARGET_SCALINGS, TARGETS
 
 from .common import (CommandError, emit_json, fraction, id_list, non_negative_int, positive_float, positive_int,
                      progress)
@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "in the action's subtree within the rest of its tier, minus the node's reward")
     p.add_argument("--features", choices=list(FEATURE_SETS), default=None,
                    help="feature set: paper (the 94) or extended (+ joint angles, magnitudes, previous action)")
+    p.add_argument("--target-scaling", choices=list(TARGET_SCALINGS), default=None,
+                   help="global: one spread over all rows; node_z / node_rank: standardise / rank each target among "
+                        "the actions tried from the same state (the order a beam needs, without the node's offset)")
     p.add_argument("--samples-per-action", type=non_negative_int, default=None, help="rows per action (0: the full set)")
     p.add_argument("--full", action="store_true", help="train on the full set (same as --samples-per-action 0)")
     p.add_argument("--field-seeds", type=id_list, default=None, help="use only these fields of the data (e.g. for a validation split)")
@@ -137,7 +140,8 @@ def train_settings(config: dict[str, Any], args: argparse.Namespace) -> Any:
     from snake_planner_node.models import TrainSettings
 
     values = dict(config["train"])
-    overrides = {"kind": args.kind, "target": args.target, "features": args.features, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
+    overrides = {"kind": args.kind, "target": args.target, "features": args.features,
+                 "target_scaling": args.target_scaling, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
                  "fp_penalty": args.fp_penalty, "fn_penalty": args.fn_penalty}
     values.update({k: v for k, v in overrides.items() if v is not None})
     if args.no_normalise:

@@ -139,6 +139,7 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
         columns["pruned"][i] = pruned
         columns["node"][i] = node
         columns["depth"][i] = depth
+    columns["remaining"][:] = 1            # one action deep: every row is its own tier's last action
     columns["field_seed"][:] = field_seed
     info = {"rows": len(rows), "nodes": len(path) + (1 if stop != "depth reached" else 0), "evaluations": evaluations,
             "blowups": blowups, "path": path, "final_y_min": final.y_min, "stop": stop,
@@ -178,7 +179,7 @@ def _search_columns(samples: dict[str, np.ndarray] | None) -> dict[str, np.ndarr
     n = len(s.get("action", []))
     columns = make_columns(n)
     for name in ("previous_action", "action", "node_reward", "reward_after", "y_min_after", "c_pairwise_after", "depth",
-                 "tier_best"):
+                 "tier_best", "remaining"):
         columns[name][:] = s[name]
     if n:
         columns["features"][:] = s["features"]

@@ -42,6 +42,9 @@ COLUMNS: dict[str, tuple[str, tuple[int, ...]]] = {
     # best reward in the row's subtree within the rest of its tier (tiered search); a rollout row, one
     # action deep, has its reward_after. tier_best - node_reward is the tier-value label.
     "tier_best": ("float64", ()),
+    # actions left in the row's tier counting its own (1: the tier's last action); 0 in shards written before
+    # the column existed, filled in by load_dataset from the collection's settings (tier - depth + 1)
+    "remaining": ("int16", ()),
 }
 REQUIRED = ("features", "previous_action", "action", "node_reward", "reward_after", "y_min_after",
             "c_pairwise_after", "pruned")
@@ -168,7 +171,7 @@ class Dataset:
         """The rows' features in a named feature set (features.FEATURE_SETS)."""
         from .features import feature_matrix
         c = self.columns
-        return feature_matrix(c["features"], c["joint_angles"], c["previous_action"], feature_set)
+        return feature_matrix(c["features"], c["joint_angles"], c["previous_action"], feature_set, c["remaining"])
 
     def target(self, name: str) -> np.ndarray:
         """one_step: reward_after - node_reward; tier_value: tier_best - node_reward (models.TARGETS)."""
@@ -181,6 +184,13 @@ class Dataset:
     def improvement(self) -> np.ndarray:
         """reward_after - node_reward per row."""
         return self.columns["reward_after"] - self.columns["node_reward"]
+
+    def node_groups(self) -> list[np.ndarray]:
+        """Row indices of each expanded node (same field, same node index): the actions tried from one state."""
+        keys = self.columns["field_seed"].astype(np.int64) * 1_000_000 + self.columns["node"].astype(np.int64)
+        order = np.argsort(keys, kind="stable")
+        _, starts = np.unique(keys[order], return_index=True)
+        return np.split(order, starts[1:]) if len(order) else []
 
     def subset(self, mask: np.ndarray) -> "Dataset":
         return Dataset({k: v[mask] for k, v in self.columns.items()}, self.provenance)
@@ -209,5 +219,16 @@ def load_dataset(folder: str | Path) -> Dataset:
         path = shard_path(folder, seed)
         if not path.exists():
             raise DataError(f"{folder}: provenance lists field {seed} but {path.name} is missing")
-        parts.append(load_shard(path))
+        parts.append(_fill_remaining(load_shard(path), provenance))
     return Dataset(concatenate(parts), provenance)
+
+
+def _fill_remaining(columns: dict[str, np.ndarray], provenance: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A shard from before the `remaining` column: derive it from the collection's mode and tier."""
+    unknown = columns["remaining"] <= 0
+    if unknown.any():
+        settings = provenance.get("settings", {})
+        tier = int(settings.get("tier", 1)) if settings.get("mode", "tiered") != "rollout" else 1
+        derived = np.maximum(tier - columns["depth"].astype(np.int64) + 1, 1)
+        columns["remaining"] = np.where(unknown, derived, columns["remaining"]).astype(np.int16)
+    return columns

@@ -50,14 +50,6 @@ def classify_rates(models: ActionModels, data: Dataset, margin: float = 0.0) -> 
     return rates(predicted, truth_of(data, margin))
 
 
-def node_groups(data: Dataset) -> list[np.ndarray]:
-    """Row indices of each expanded node (same field, same node index)."""
-    keys = data.columns["field_seed"].astype(np.int64) * 1_000_000 + data.columns["node"].astype(np.int64)
-    order = np.argsort(keys, kind="stable")
-    _, starts = np.unique(keys[order], return_index=True)
-    return np.split(order, starts[1:])
-
-
 def rank_analysis(models: ActionModels, data: Dataset, prior: np.ndarray | None = None,
                   target: str = "one_step") -> dict[str, Any]:
     """At each node with all actions evaluated and one unpruned: the model's rank (1 = first) of the truly
@@ -69,7 +61,7 @@ def rank_analysis(models: ActionModels, data: Dataset, prior: np.ndarray | None 
     ids = sorted(int(a) for a in models.action_ids)
     ranks, prior_ranks = [], []
     skipped = 0
-    for rows in node_groups(data):
+    for rows in data.node_groups():
         acts = data.columns["action"][rows]
         if sorted(acts.tolist()) != ids:
             skipped += 1

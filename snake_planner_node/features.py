@@ -21,6 +21,11 @@ Two named feature sets (FEATURE_SETS), a model file says which one it was fit on
             94..111   joint_<i>_<pitch|yaw>: the 18 joint angles (rad), joint order of the robot;
             112..129  abs_joint_<i>_<pitch|yaw>: their magnitudes (c_pairwise is their sum);
             130..164  previous_action_<a>: one-hot of the action that led to the state (all 0 at the start).
+  extended_tier  the extended 165, then where the action falls in the search's tier (a tier-value label
+            depends on it: the best last action of a tier is the one that ends it well, e.g. relaxing a bent
+            snake; with actions left after it, the best is often one that moves the snake and bends it):
+            165       tier_last: 1 when the action to be scored is the last of its tier, else 0;
+            166       tier_last_x_bend: tier_last times the sum of the joint magnitudes (c_pairwise, rad).
 """
 from __future__ import annotations
 
@@ -52,6 +57,9 @@ FEATURE_SETS: dict[str, list[str]] = {
     "extended": FEATURE_NAMES + _JOINTS + [f"abs_{j}" for j in _JOINTS]
     + [f"previous_action_{a}" for a in range(PREVIOUS_ACTIONS)],
 }
+FEATURE_SETS["extended_tier"] = FEATURE_SETS["extended"] + ["tier_last", "tier_last_x_bend"]
+# the feature sets whose value depends on the actions left in the tier (`remaining`), not only on the state
+TIER_AWARE = frozenset({"extended_tier"})
 
 
 class FeatureSetError(ValueError):
@@ -67,9 +75,10 @@ def feature_names(feature_set: str) -> list[str]:
 
 
 def feature_matrix(paper: np.ndarray, joint_angles: np.ndarray, previous_action: np.ndarray,
-                   feature_set: str) -> np.ndarray:
-    """Rows of a feature set from the paper's 94 (N, 94), joint angles (N, 18) and previous actions (N,)
-    (-1: none). Works on one row too (1-D inputs give a 1-D result)."""
+                   feature_set: str, remaining: np.ndarray | int | None = None) -> np.ndarray:
+    """Rows of a feature set from the paper's 94 (N, 94), joint angles (N, 18), previous actions (N,)
+    (-1: none) and, for a TIER_AWARE set, the actions left in the tier counting the scored one (N,) (1: the
+    tier's last; None: unknown, read as not the last). Works on one row too (1-D inputs give a 1-D result)."""
     feature_names(feature_set)
     paper = np.asarray(paper, dtype=float)
     single = paper.ndim == 1
@@ -85,6 +94,10 @@ def feature_matrix(paper: np.ndarray, joint_angles: np.ndarray, previous_action:
     known = (previous >= 0) & (previous < PREVIOUS_ACTIONS)
     onehot[np.flatnonzero(known), previous[known]] = 1.0
     out = np.hstack([paper, joints, np.abs(joints), onehot])
+    if feature_set in TIER_AWARE:
+        last = np.zeros(len(paper)) if remaining is None else \
+            (np.broadcast_to(np.asarray(remaining), (len(paper),)) == 1).astype(float)
+        out = np.hstack([out, last[:, None], (last * np.abs(joints).sum(axis=1))[:, None]])
     return out[0] if single else out
 
 
@@ -151,11 +164,13 @@ def state_features(world: Any) -> np.ndarray:
     return features_from_poses(positions, quats, world.spec.terrain, world.spec.robot)
 
 
-def world_features(world: Any, previous_action: int | None, feature_set: str) -> np.ndarray:
-    """The features of a feature set at a World's current state, reached by `previous_action` (None: start)."""
+def world_features(world: Any, previous_action: int | None, feature_set: str,
+                   remaining: int | None = None) -> np.ndarray:
+    """The features of a feature set at a World's current state, reached by `previous_action` (None: start),
+    for an action with `remaining` actions left in its tier (counting itself; TIER_AWARE sets only)."""
     paper = state_features(world)
     if feature_set == "paper":
         feature_names(feature_set)
         return paper
     previous = -1 if previous_action is None else int(previous_action)
-    return feature_matrix(paper, world.joint_angles(), np.array([previous]), feature_set)
+    return feature_matrix(paper, world.joint_angles(), np.array([previous]), feature_set, remaining)

@@ -35,6 +35,10 @@ MODEL_VERSION = 2           # 2: the feature_set array (version-1 files are the 
 ACTION_ID_LIMIT = 1024      # an id beyond any action set: refused before it sizes an array (ids are 0..34)
 KINDS = ("classify", "regress")
 TARGETS = ("one_step", "tier_value")
+# How a regression target is put in one unit before the fit: "global" divides by its spread over all rows;
+# "node_z" standardises it among the actions tried from the same state (subtract the node's mean, divide by
+# its spread); "node_rank" replaces it by its rank among them (-0.5 worst .. +0.5 best, ties averaged).
+TARGET_SCALINGS = ("global", "node_z", "node_rank")
 ARRAYS = ("schema", "version", "kind", "normalised", "weights", "bias", "mean", "scale", "action_ids",
           "feature_names", "provenance")      # and "feature_set" (absent in version-1 files: "paper")
 
@@ -58,12 +62,15 @@ class TrainSettings:
     seed: int = 0
     target: str = "one_step"
     features: str = "paper"
+    target_scaling: str = "global"
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
         if self.target not in TARGETS:
             raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
+        if self.target_scaling not in TARGET_SCALINGS:
+            raise ValueError(f"target_scaling must be one of {', '.join(TARGET_SCALINGS)}, got {self.target_scaling!r}")
         if self.features not in FEATURE_SETS:
             raise ValueError(f"features must be one of {', '.join(FEATURE_SETS)}, got {self.features!r}")
         if self.samples_per_action < 0:
@@ -83,7 +90,7 @@ class TrainSettings:
             raise ValueError(f"unknown train settings: {', '.join(unknown)}")
         types = {"kind": str, "samples_per_action": int, "normalise": bool, "C": float, "fp_penalty": float,
                  "fn_penalty": float, "improvement_margin": float, "max_iter": int, "seed": int, "target": str,
-                 "features": str}
+                 "features": str, "target_scaling": str}
         return cls(**{k: types[k](v) for k, v in known.items()})
 
     def to_dict(self) -> dict[str, Any]:
@@ -336,6 +343,32 @@ def fit_prior(dataset: Any, settings: TrainSettings, action_ids: Sequence[int] |
                         provenance=[json.dumps(record, sort_keys=True)], feature_set=settings.features)
 
 
+def node_relative(target: np.ndarray, groups: Sequence[np.ndarray], scaling: str) -> np.ndarray:
+    """The target of each row relative to the other actions tried from the same state (TARGET_SCALINGS).
+
+    Why: a beam only compares actions at one node, and most of a raw reward change's variance is the node's
+    own (a snake far across has rewards ten times larger than one at the start); per-action linear models
+    spend their capacity on that shared offset unless it is taken out. A node whose actions are all equal
+    gets 0 everywhere (nothing to learn about the order there)."""
+    target = np.asarray(target, dtype=float)
+    if scaling == "global":
+        return target.copy()
+    if scaling not in TARGET_SCALINGS:
+        raise ValueError(f"target_scaling must be one of {', '.join(TARGET_SCALINGS)}, got {scaling!r}")
+    from scipy.stats import rankdata
+
+    out = np.zeros_like(target)
+    for rows in groups:
+        values = target[rows]
+        if len(rows) < 2 or np.ptp(values) <= 1e-12 * max(1.0, float(np.max(np.abs(values)))):
+            continue
+        if scaling == "node_z":
+            out[rows] = (values - values.mean()) / values.std()
+        else:
+            out[rows] = (rankdata(values) - 1) / (len(rows) - 1) - 0.5
+    return out
+
+
 def fit_dataset(dataset: Any, settings: TrainSettings, action_ids: Sequence[int] | None = None,
                 provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
     """Fit on a dataset.Dataset with the target the settings name."""
@@ -346,4 +379,6 @@ def fit_dataset(dataset: Any, settings: TrainSettings, action_ids: Sequence[int]
     else:
         # pruned results are never expanded: teach the regressor they are worth nothing more than the worst
         target = np.where(c["pruned"], np.minimum(improvement, 0.0), improvement)
+        target = node_relative(target, dataset.node_groups() if settings.target_scaling != "global" else [],
+                               settings.target_scaling)
     return fit(dataset.feature_matrix(settings.features), c["action"], target, settings, action_ids, provenance)

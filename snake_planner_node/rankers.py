@@ -27,7 +27,10 @@ class Ranker(Protocol):
 
     name: str
 
-    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
+             remaining: int | None = None) -> list[int]:
+        """`remaining`: actions left in the search's tier counting the one chosen now (1: the tier's last;
+        None: unknown). A ranker that does not need it ignores it."""
         ...
 
 
@@ -36,7 +39,8 @@ class AllRanker:
 
     name = "all"
 
-    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
+             remaining: int | None = None) -> list[int]:
         return sorted(int(c) for c in candidates)
 
 
@@ -49,7 +53,8 @@ class RandomRanker:
     def __init__(self, seed: int = 0):
         self.seed = int(seed)
 
-    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
+             remaining: int | None = None) -> list[int]:
         digest = hashlib.sha256()
         digest.update(self.seed.to_bytes(8, "little", signed=True))
         digest.update((-1 if previous_action is None else int(previous_action)).to_bytes(8, "little", signed=True))
@@ -69,7 +74,8 @@ class OracleRanker:
     def __init__(self) -> None:
         self.evaluations = 0
 
-    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
+             remaining: int | None = None) -> list[int]:
         saved = world.save()
         try:
             scored = []
@@ -83,8 +89,10 @@ class OracleRanker:
         return [c for _, c in sorted(scored)]
 
 
-def make_ranker(name: str, model_path: str | Path | None = None, seed: int = 0) -> Ranker:
-    """A ranker by name: all, random (seeded), oracle, svm (needs a model file; imported lazily)."""
+def make_ranker(name: str, model_path: str | Path | None = None, seed: int = 0,
+                n_actions: int | None = None) -> Ranker:
+    """A ranker by name: all, random (seeded), oracle, svm (needs a model file; imported lazily).
+    `n_actions`: the action set's size (ids 0..n-1); an SVM model with ids outside it is refused."""
     if name == "all":
         return AllRanker()
     if name == "random":
@@ -104,7 +112,25 @@ def make_ranker(name: str, model_path: str | Path | None = None, seed: int = 0) 
                 raise
             raise RankerError("the svm ranker is not available (snake_planner_node/svm_ranker.py is missing)") from None
         try:
-            return SvmRanker.from_file(path)
+            ranker = SvmRanker.from_file(path)
         except (OSError, ValueError, KeyError) as exc:
             raise RankerError(f"cannot load SVM model {str(path)!r}: {exc}") from None
+        if n_actions is not None:
+            ids = np.flatnonzero(ranker.known)
+            foreign = ids[ids >= n_actions]
+            if len(foreign):
+                raise RankerError(f"SVM model {str(path)!r} scores action ids {_id_ranges(foreign)} that the action set "
+                                  f"(ids 0..{n_actions - 1}) does not have: it was trained for another action set")
+        return ranker
     raise RankerError(f"unknown ranker {name!r}: choose one of {', '.join(RANKER_NAMES)}")
+
+
+def _id_ranges(ids: Sequence[int]) -> str:
+    """'100..134' style runs of sorted ids, for messages."""
+    runs: list[list[int]] = []
+    for i in sorted(int(x) for x in ids):
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ", ".join(f"{a}..{b}" if b > a else f"{a}" for a, b in runs)

@@ -59,9 +59,10 @@ class SvmRanker:
         keyed = [(-(s[c] if 0 <= c < len(s) else -np.inf), c) for c in (int(c) for c in candidates)]
         return [c for _, c in sorted(keyed)]
 
-    def rank(self, world: Any, previous_action: int | None, candidates: Sequence[int]) -> list[int]:
+    def rank(self, world: Any, previous_action: int | None, candidates: Sequence[int],
+             remaining: int | None = None) -> list[int]:
         """Ranker protocol: the candidates best first by score at the world's features, no-ops last."""
-        order = self.order(world_features(world, previous_action, self.feature_set), candidates)
+        order = self.order(world_features(world, previous_action, self.feature_set, remaining), candidates)
         noop = no_op_actions(world, order)
         return [c for c in order if c not in noop] + [c for c in order if c in noop]
 

@@ -126,7 +126,7 @@ def test_the_extended_feature_set_is_named_and_deterministic(flat_world):
     assert names[:94] == FEATURE_NAMES and len(names) == 94 + 18 + 18 + 35 == len(set(names))
     assert names[94] == "joint_1_pitch" and names[112] == "abs_joint_1_pitch" and names[129] == "abs_joint_9_yaw"
     assert names[130] == "previous_action_0" and names[-1] == "previous_action_34"
-    assert set(FEATURE_SETS) == {"paper", "extended"}
+    assert set(FEATURE_SETS) == {"paper", "extended", "extended_tier"}
     with pytest.raises(FeatureSetError, match="unknown feature set 'fancy'"):
         feature_names("fancy")
     flat_world.run_action(3)                      # head turned left: a joint is off zero
@@ -140,3 +140,23 @@ def test_the_extended_feature_set_is_named_and_deterministic(flat_world):
     np.testing.assert_array_equal(world_features(flat_world, 3, "paper"), state_features(flat_world))
     rows = feature_matrix(np.tile(f[:94], (3, 1)), np.tile(f[94:112], (3, 1)), np.array([-1, 0, 34]), "extended")
     assert rows.shape == (3, 165) and rows[0, 130:].sum() == 0 and rows[1, 130] == 1 and rows[2, 164] == 1
+
+
+def test_the_tier_aware_features_say_whether_the_action_ends_its_tier(flat_world):
+    """extended_tier = extended + tier_last + tier_last x bend, from the actions left in the tier."""
+    from snake_planner_node.features import feature_matrix, feature_names, world_features
+
+    names = feature_names("extended_tier")
+    assert names[:165] == feature_names("extended") and names[165:] == ["tier_last", "tier_last_x_bend"]
+    flat_world.run_action(3)
+    bend = float(np.abs(flat_world.joint_angles()).sum())
+    assert bend > 0.05
+    last = world_features(flat_world, 3, "extended_tier", remaining=1)
+    more = world_features(flat_world, 3, "extended_tier", remaining=2)
+    np.testing.assert_array_equal(last[:165], world_features(flat_world, 3, "extended"))
+    assert last[165] == 1.0 and abs(last[166] - bend) < 1e-12
+    assert more[165] == 0.0 and more[166] == 0.0
+    assert world_features(flat_world, 3, "extended_tier")[165] == 0.0          # unknown: not the last
+    rows = feature_matrix(np.tile(last[:94], (3, 1)), np.tile(last[94:112], (3, 1)), np.array([3, 3, 3]),
+                          "extended_tier", np.array([1, 2, 3]))
+    assert rows.shape == (3, 167) and rows[:, 165].tolist() == [1.0, 0.0, 0.0]

@@ -63,6 +63,21 @@ def test_shard_round_trip_and_bad_shards(tmp_path):
     assert not (tmp_path / "field_44.npz").exists()
 
 
+def test_shards_from_before_the_remaining_column_get_it_from_the_collection_settings(tmp_path):
+    """`remaining` (actions left in the tier) is derived as tier - depth + 1 for older tiered shards."""
+    from snake_planner_node.dataset import write_json
+
+    columns = synthetic_columns(20)
+    columns["depth"][:] = np.arange(20) % 3 + 1
+    old = {k: v for k, v in columns.items() if k != "remaining"}
+    np.savez(tmp_path / "field_42.npz", schema=np.array("snake_atomic/training_data@1"), **old)
+    write_json(tmp_path / "provenance.json", {"schema": "snake_atomic/training_data@1", "fields_done": [42],
+                                              "settings": {"mode": "tiered", "tier": 3}})
+    data = load_dataset(tmp_path)
+    np.testing.assert_array_equal(data.columns["remaining"], 3 - columns["depth"] + 1)
+    assert data.feature_matrix("extended_tier")[:, 165].tolist() == (columns["depth"] == 3).astype(float).tolist()
+
+
 def test_collect_resumes_after_interruption(tmp_path):
     """Interrupted after the first field, a rerun collects only the rest; the data equals one uninterrupted run."""
     settings = CollectSettings(mode="rollout", depth=1, epsilon=0.5)
@@ -449,3 +464,64 @@ def test_planner_mode_labels_the_states_the_planner_visits_and_resumes(tmp_path)
     assert again["fields"] == provenance["fields"] and len(again["commands"]) == 2
     with pytest.raises(ValueError, match="outside the training range"):
         field_seeds(config, "training", 1, first=int(config["held_out_seeds"]["start"]))
+
+
+def test_node_relative_targets_order_actions_within_each_node_only():
+    """node_z / node_rank take out each node's shared offset and scale; the order inside a node is kept."""
+    from snake_planner_node.models import node_relative
+
+    target = np.array([1.0, 3.0, 2.0, 100.0, 130.0, 110.0, 5.0, 5.0])
+    groups = [np.array([0, 1, 2]), np.array([3, 4, 5]), np.array([6, 7])]
+    z = node_relative(target, groups, "node_z")
+    for rows in groups[:2]:
+        assert abs(z[rows].mean()) < 1e-12 and abs(z[rows].std() - 1.0) < 1e-12
+        assert list(np.argsort(z[rows])) == list(np.argsort(target[rows]))
+    assert np.all(z[6:] == 0.0)                                  # all equal: nothing to learn there
+    np.testing.assert_allclose(node_relative(target, groups, "node_rank"), [-0.5, 0.5, 0.0, -0.5, 0.5, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(node_relative(target, groups, "global"), target)
+    with pytest.raises(ValueError, match="target_scaling must be one of"):
+        node_relative(target, groups, "bogus")
+
+
+def test_node_scaled_regressor_ranks_like_the_truth_on_separable_data():
+    """A node-standardised tier-value regressor fit on rows whose shared node offset dwarfs the differences
+    between actions still ranks the best action first at held-out nodes."""
+    from snake_planner_node.dataset import Dataset
+    from snake_planner_node.evaluate import rank_analysis
+
+    rng = np.random.default_rng(3)
+    nodes, n_act = 1500, 6
+    X = rng.normal(size=(nodes, FEATURE_COUNT))
+    offset = 50.0 * rng.normal(size=nodes) + 40.0 * X[:, 0] * (np.arange(nodes) % 2)  # big, node-wide
+    gain = X[:, 1:1 + n_act]                                                            # which action is best
+    cols = make_columns(nodes * n_act)
+    cols["features"][:] = np.repeat(X, n_act, axis=0)
+    cols["action"][:] = np.tile(np.arange(n_act), nodes)
+    cols["node"][:] = np.repeat(np.arange(nodes), n_act)
+    cols["field_seed"][:] = 1000
+    cols["node_reward"][:] = 0.0
+    cols["tier_best"][:] = (offset[:, None] + gain).ravel()
+    cols["reward_after"][:] = cols["tier_best"]
+    data = Dataset(check_columns(cols), {})
+    train, test = data.subset(cols["node"] < 1200), data.subset(cols["node"] >= 1200)
+    common = dict(kind="regress", target="tier_value", samples_per_action=0, C=1.0)
+    scaled = fit_dataset(train, TrainSettings(target_scaling="node_z", **common), action_ids=range(n_act))
+    assert rank_analysis(scaled, test, target="tier_value")["top_1"] > 0.9
+    with pytest.raises(ValueError, match="target_scaling"):
+        TrainSettings(target_scaling="per_field")
+
+
+def test_a_model_for_another_action_set_is_refused(tmp_path, trained):
+    """Ids the robot's action set does not have (a model trained for another set) are refused by name."""
+    from snake_planner_node.rankers import RankerError, make_ranker
+
+    path = _rewrite(_saved(tmp_path, trained[1]), tmp_path / "foreign.npz", action_ids=np.arange(35) + 100)
+    with pytest.raises(RankerError, match=r"action ids 100\.\.134 that the action set \(ids 0\.\.34\) does not have"):
+        make_ranker("svm", path, n_actions=35)
+    assert make_ranker("svm", _saved(tmp_path, trained[1]), n_actions=35).name == "svm"
+
+
+def _saved(tmp_path: Path, model: ActionModels) -> Path:
+    path = tmp_path / "model.npz"
+    model.save(path)
+    return path

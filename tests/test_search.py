@@ -140,7 +140,7 @@ class ModRanker:
     def __init__(self, n: int):
         self.n = n
 
-    def rank(self, world, previous_action, candidates):
+    def rank(self, world, previous_action, candidates, remaining=None):
         s = int(world.joint_angles()[0])
         return sorted(candidates, key=lambda a: ((a + 3 * s) % self.n, a))
 
@@ -278,7 +278,7 @@ def test_the_action_that_led_to_the_root_reaches_the_ranker_and_the_samples(monk
     seen = []
 
     class Recording(ModRanker):
-        def rank(self, world, previous_action, candidates):
+        def rank(self, world, previous_action, candidates, remaining=None):
             seen.append((len(world.path), previous_action))
             return super().rank(world, previous_action, candidates)
 
@@ -291,6 +291,28 @@ def test_the_action_that_led_to_the_root_reaches_the_ranker_and_the_samples(monk
     assert all(prev != 7 for depth, prev in seen[1:]) and all(depth == 1 for depth, _ in seen[1:])
     top = result.samples["depth"] == 1
     assert np.all(result.samples["previous_action"][top] == 7)
+
+
+def test_the_ranker_is_told_how_many_actions_are_left_in_the_tier(monkeypatch):
+    """A tier-value ranker needs to know whether it picks a tier's last action: the tier root ranks with
+    `remaining` = d_tier, each level below with one less; the recorded rows carry the same count."""
+    seen = []
+
+    class Recording(ModRanker):
+        def rank(self, world, previous_action, candidates, remaining=None):
+            seen.append((len(world.path), remaining))
+            return super().rank(world, previous_action, candidates)
+
+    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: Recording(4))
+    settings = SearchSettings(backend="inline", search="beam", depth=6, tier=3, beam=2, record_samples=True)
+    with Planner("inline") as planner:
+        result = planner.plan(FakeRoot(4), settings, featurizer=lambda w: np.zeros(1))
+    by_depth = {}
+    for depth, remaining in seen:
+        by_depth.setdefault(depth % 3, set()).add(remaining)
+    assert by_depth == {0: {3}, 1: {2}, 2: {1}}, seen
+    s = result.samples
+    np.testing.assert_array_equal(s["remaining"], 3 - s["depth"] + 1)
 
 
 def test_cancel_stops_between_work_units_and_reports_it():

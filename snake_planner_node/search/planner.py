@@ -145,11 +145,12 @@ class Planner:
              cancel: threading.Event | None = None, featurizer: Callable | None = None) -> SearchResult:
         """Search from `root` (a WorldSpec, a snapshot dict, or a world factory with `n_actions`)."""
         start = time.perf_counter()
-        settings = settings.resolved(_action_count(root))
+        n_actions = _action_count(root)
+        settings = settings.resolved(n_actions)
         if settings.search == "gait":
             from .gait import run_gait
             return run_gait(root, settings, progress)
-        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed)
+        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, n_actions)
         job = Job(root=root, root_key=root_key(root), ranker=ranker, candidates=settings.candidates,
                   beam=settings.beam, prune=settings.prune, record_samples=settings.record_samples,
                   featurizer=featurizer,
@@ -164,7 +165,7 @@ class Planner:
             for tier in range(tiers):
                 order: list[int] = list(settings.candidates)
                 if settings.beam < len(settings.candidates):
-                    ranked = self.backend.run([RankTask(prefix)], cancel)[0]
+                    ranked = self.backend.run([RankTask(prefix, settings.tier)], cancel)[0]
                     total.merge(ranked)
                     order = ranked.ranking or []
                 # The beam's first level, like every node below it, keeps the best-ranked `beam` actions that

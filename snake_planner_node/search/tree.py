@@ -23,7 +23,7 @@ import numpy as np
 from ..rankers import Ranker
 
 SAMPLE_COLUMNS = ("features", "joint_angles", "previous_action", "action", "node_reward", "reward_after",
-                  "y_min_after", "c_pairwise_after", "pruned", "depth", "tier_best")
+                  "y_min_after", "c_pairwise_after", "pruned", "depth", "tier_best", "remaining")
 # tier_best: the best reward reached in the row's subtree within the rest of its tier (its own reward
 # included; a pruned row's own reward). tier_best - node_reward is the tier-value label of the learning.
 BLOWUP = "blowup"   # the simulation became unphysical: never expanded, even without pruning
@@ -54,6 +54,7 @@ class SubtreeTask:
 @dataclass(frozen=True)
 class RankTask:
     prefix: tuple[int, ...]
+    remaining: int | None = None    # actions in the tier below this root (the ranker may use it)
 
 
 @dataclass
@@ -192,22 +193,23 @@ class WorkerCore:
             self._go_to_root(task.prefix, result)
             if isinstance(task, RankTask):
                 previous = task.prefix[-1] if task.prefix else self.job.root_previous
-                result.ranking = self._rank(None if previous < 0 else previous, result)
+                result.ranking = self._rank(None if previous < 0 else previous, result, task.remaining)
                 return result
             self._subtree(task, result)
         except _Cancelled:
             result.cancelled = True
         return result
 
-    def _rank(self, previous: int | None, result: TaskResult) -> list[int]:
+    def _rank(self, previous: int | None, result: TaskResult, remaining: int | None) -> list[int]:
         """Every candidate at the current state, best first (in id order without reduction). The beam
         expands them in this order until `beam` of them survived pruning, so a node whose top `beam`
-        children are all pruned falls back to the next-ranked ones instead of ending the branch."""
+        children are all pruned falls back to the next-ranked ones instead of ending the branch.
+        `remaining`: actions left in the tier counting the one ranked here (1: the tier's last)."""
         job = self.job
         if job.beam >= len(job.candidates):
             return list(job.candidates)
         before = getattr(job.ranker, "evaluations", 0)
-        order = [int(c) for c in job.ranker.rank(self.world, previous, job.candidates)]
+        order = [int(c) for c in job.ranker.rank(self.world, previous, job.candidates, remaining)]
         result.ranker_evaluations += getattr(job.ranker, "evaluations", 0) - before
         if sorted(order) != sorted(job.candidates):
             raise RuntimeError(f"ranker {job.ranker.name!r} returned {order}, not a permutation of the candidates")
@@ -254,6 +256,7 @@ class WorkerCore:
             s["c_pairwise_after"].append(metrics.c_pairwise)
             s["pruned"].append(reason or "")
             s["depth"].append(len(path))
+            s["remaining"].append(depth_left + 1)
         if reason is not None:
             result.pruned[reason] = result.pruned.get(reason, 0) + 1
             return None
@@ -269,7 +272,7 @@ class WorkerCore:
             try:
                 features = self._node_state(world) if job.record_samples else None
                 kept = 0
-                for child in self._rank(action, result):
+                for child in self._rank(action, result, depth_left):
                     world.restore(saved)
                     below = self._visit(path + (child,), action, metrics.reward, features, depth_left - 1,
                                         root_mean_y, trail, result)
@@ -319,6 +322,7 @@ def columnar(samples: dict[str, list] | None) -> dict[str, np.ndarray] | None:
         "c_pairwise_after": np.array(samples["c_pairwise_after"], dtype=np.float64),
         "pruned": np.array(samples["pruned"], dtype=str),
         "depth": np.array(samples["depth"], dtype=np.int64),
+        "remaining": np.array(samples["remaining"], dtype=np.int64),
     }
 
 
