@@ -31,18 +31,22 @@ def variants(rounds: int) -> list[tuple[str, dict, int]]:
     """(label, train settings, data rounds used): the paper's model, each change alone, then together."""
     base = {"kind": "regress", "target": "one_step", "features": "paper"}
     both = {**base, "target": "tier_value", "features": "extended"}
+    ranked = {**both, "target_scaling": "node_rank"}
     out = [("paper: one-step target, 94 features, round 0", base, 1),
            ("(1) tier-value target", {**base, "target": "tier_value"}, 1),
            ("(2) extended features", {**base, "features": "extended"}, 1),
            ("(4) classification margins (tier-value sign), extended", {**both, "kind": "classify"}, 1),
            ("(5) node-relative target (rank within the node)", {**base, "target_scaling": "node_rank"}, 1),
+           ("(6) tier position features (extended_tier)", {**base, "features": "extended_tier"}, 1),
            ("(1)+(2) tier value + extended, round 0", both, 1),
-           ("(1)+(2)+(5) + node-relative, round 0", {**both, "target_scaling": "node_rank"}, 1)]
+           ("(1)+(2)+(5) + node-relative, round 0", ranked, 1),
+           ("(1)+(2)+(5)+(6) + tier position, round 0", {**ranked, "features": "extended_tier"}, 1)]
     if rounds > 1:
         last = f"rounds 0..{rounds - 1}"
         out.insert(3, (f"(3) + planner-visited data ({last}), one-step, 94", base, rounds))
         out.append((f"(1)+(2)+(3) tier value + extended, {last}", both, rounds))
-        out.append((f"(1)+(2)+(3)+(5) all, {last}", {**both, "target_scaling": "node_rank"}, rounds))
+        out.append((f"(1)+(2)+(3)+(5) + node-relative, {last}", ranked, rounds))
+        out.append((f"(1)+(2)+(3)+(5)+(6) all, {last}", {**ranked, "features": "extended_tier"}, rounds))
     return out
 
 
@@ -63,6 +67,7 @@ def main() -> None:
     parser.add_argument("--depth", type=int, default=60)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--save-dir", default=None, help="keep every variant's model file here")
+    parser.add_argument("--no-legacy", action="store_true", help="no beam plans for the model shipped before")
     args = parser.parse_args()
     start = time.perf_counter()
     heldout = load([args.heldout])
@@ -71,11 +76,12 @@ def main() -> None:
     save_dir.mkdir(parents=True, exist_ok=True)
     beam_fields = [int(s) for s in args.beam_fields.split(",") if s]
     rows, raw = [], {}
-    prior_settings = TrainSettings(kind="regress", target="tier_value", features="paper")
+    # the baseline of the final variant: same target and scaling, blind to the state (not to the tier position)
+    prior_settings = TrainSettings(kind="regress", target="tier_value", features="extended_tier", target_scaling="node_rank")
     prior = fit_prior(rounds[-1], prior_settings)
     prior.save(save_dir / "prior.npz")
     prior_rank = rank_analysis(prior, heldout, target="tier_value")
-    for label, settings_dict, used in [("state-blind per-action prior (tier value)", None, len(rounds))] + variants(len(rounds)):
+    for label, settings_dict, used in [("state-blind per-action prior (tier value, rank within the node, last / not last)", None, len(rounds))] + variants(len(rounds)):
         if settings_dict is None:
             model, path = prior, save_dir / "prior.npz"
         else:
@@ -97,7 +103,8 @@ def main() -> None:
                      f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}" if beam else "-"])
         print(rows[-1], file=sys.stderr)
     if beam_fields:
-        for label, model in (("random ranker (beam only)", None), ("model shipped before (beam only)", LEGACY)):
+        extra = [("random ranker (beam only)", None)] + ([] if args.no_legacy else [("model shipped before (beam only)", LEGACY)])
+        for label, model in extra:
             beam = beam_runs(model, beam_fields, args.depth, args.workers)
             raw[label] = {"beam": beam}
             rows.append([label, "-", "-", "-", "-", "-", f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}"])

@@ -18,23 +18,26 @@ collect:
   prune: true            # pruned nodes are recorded (label: no improvement) but never expanded
 train:
   # classify: the sign of the reward improvement; regress: the reward change. The shipped ranker
-  # (models/default.npz) is a regressor of the tier value on the extended features, trained on all rows of
-  # two data rounds (tiered d 4 / d_tier 2 on 16 fields, then planner-visited states on 4 more): in the
-  # ablation of docs/results.md its beam went furthest (d 30 on 3 held-out fields). Table I and the ROC of
-  # `snake evaluate` always use the paper's one-step target and 94 features, as the paper defines them.
+  # (models/default.npz) is a regressor of the tier value, ranked within each node, on the tier-aware
+  # extended features, trained on all rows of three data rounds (tiered d 4 / d_tier 2, then states visited
+  # by the beam planner with the previous round's model): in the ablation of docs/results.md its beam went
+  # furthest. Table I and the ROC of `snake evaluate` always use the paper's one-step target and 94
+  # features, as the paper defines them.
   kind: regress
   # target one_step: the reward change after the action (the paper's); tier_value: the best reward in the
   # action's subtree within the rest of its tier minus the node's reward (needs tiered data).
   target: tier_value
-  # features paper: the 94 of the paper; extended: + joint angles, their magnitudes, the previous action.
-  features: extended
+  # features paper: the 94 of the paper; extended: + joint angles, their magnitudes, the previous action;
+  # extended_tier: + whether the scored action is the last of its tier (the search tells the ranker).
+  features: extended_tier
   # target_scaling global: the target divided by its spread over all rows; node_z / node_rank: each target
   # standardised / ranked among the actions tried from the same state (a beam compares actions at one node
   # only; the node's shared offset, large where the snake is far across, is taken out).
-  target_scaling: global
+  target_scaling: node_rank
   samples_per_action: 1000   # the paper's "1000 samples per action"; 0 = the full set
   normalise: true        # per action, zero mean / unit variance
-  C: 0.01               # regressor: C 0.01 / 0.1 / 1 / 10 gave top-10 shares 0.82 / 0.79 / 0.81 / 0.81 on validation
+  C: 0.1                # node_rank regressor, validation inside the training seeds (fit 1000..1004, test 1005..1006):
+                        # C 0.01 / 0.1 gave top-5 shares 0.66 / 0.75 (tier value; global scaling: 0.63 / 0.63)
   fp_penalty: 1.0        # class weight of the negatives (cost of a false positive)
   fn_penalty: 1.0        # class weight of the positives (cost of a false negative)
   improvement_margin: 0.0   # an action improves when reward_after - node_reward > margin

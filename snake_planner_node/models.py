@@ -11,7 +11,13 @@ target "one_step" (the paper's): the change after the action. target "tier_value
   what a beam inside a tier needs to know. Regression scores of every action are then predictions of one
   common quantity in one unit (metres of reward), so they are comparable across the 35 separately trained
   models; raw classification margins are not.
-features: a named feature set of snake_planner_node.features ("paper": the 94; "extended": 165).
+target_scaling (regression): "global" fits the target in units of its spread over all rows; "node_z" /
+  "node_rank" fit it standardised / ranked among the actions tried from the same state. A beam compares
+  actions at one node only, so what each per-action model must get right is the order within a node; the
+  node's shared part (a snake far across has rewards many times larger than one at the start) is noise to
+  that order and is taken out. Ranks also make a few huge reward changes count no more than small ones.
+features: a named feature set of snake_planner_node.features ("paper": the 94; "extended": 165;
+  "extended_tier": 167, the extended set and whether the scored action is its tier's last).
 
 A model file is an .npz of plain arrays (see `save`), loaded with allow_pickle=False and checked before
 use: a truncated file, a pickle, wrong shapes, other features or a newer version are refused.
@@ -328,19 +334,42 @@ def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainS
 
 
 def fit_prior(dataset: Any, settings: TrainSettings, action_ids: Sequence[int] | None = None) -> ActionModels:
-    """The state-blind baseline: every weight 0, each action's bias its mean target (the same target and
-    pruned-row rule as fit_dataset), so it ranks actions by their average value over the training rows."""
+    """The state-blind baseline: each action's score its mean target over the training rows (the same target,
+    scaling and pruned-row rule as fit_dataset). With a tier-aware feature set it keeps two means per action,
+    for a tier's last action and for the others (weight on tier_last), and is still blind to the state."""
+    from .features import TIER_AWARE
+
+    c = dataset.columns
+    target = _regression_target(dataset, settings)
+    ids = sorted(int(a) for a in (np.unique(c["action"]) if action_ids is None else action_ids))
+    names = feature_names(settings.features)
+    weights = np.zeros((len(ids), len(names)))
+    last = (c["remaining"] == 1) if settings.features in TIER_AWARE else np.zeros(len(target), dtype=bool)
+
+    def mean(mask: np.ndarray) -> float:
+        return float(target[mask].mean()) if mask.any() else -np.inf
+
+    bias = np.array([mean((c["action"] == a) & ~last) for a in ids])
+    floor = float(np.min(bias[np.isfinite(bias)])) - 1.0 if np.isfinite(bias).any() else 0.0
+    bias[~np.isfinite(bias)] = floor
+    if settings.features in TIER_AWARE:
+        at_last = np.array([mean((c["action"] == a) & last) for a in ids])
+        at_last[~np.isfinite(at_last)] = floor
+        weights[:, names.index("tier_last")] = at_last - bias
+    record = {"step": "prior", "settings": settings.to_dict(), "rows_total": int(len(target))}
+    return ActionModels(kind="regress", weights=weights, bias=bias, mean=np.zeros((len(ids), len(names))),
+                        scale=np.ones((len(ids), len(names))), action_ids=np.array(ids), normalised=False,
+                        provenance=[json.dumps(record, sort_keys=True)], feature_set=settings.features)
+
+
+def _regression_target(dataset: Any, settings: TrainSettings) -> np.ndarray:
+    """The regression target of fit_dataset: the settings' target, pruned rows clipped to <= 0 (they are
+    never expanded: worth nothing more than the worst), then scaled as target_scaling says."""
     c = dataset.columns
     improvement = dataset.target(settings.target)
     target = np.where(c["pruned"], np.minimum(improvement, 0.0), improvement)
-    ids = sorted(int(a) for a in (np.unique(c["action"]) if action_ids is None else action_ids))
-    width = len(feature_names(settings.features))
-    bias = np.array([float(target[c["action"] == a].mean()) if np.any(c["action"] == a) else -np.inf for a in ids])
-    bias[~np.isfinite(bias)] = float(np.min(bias[np.isfinite(bias)])) - 1.0 if np.isfinite(bias).any() else 0.0
-    record = {"step": "prior", "settings": settings.to_dict(), "rows_total": int(len(target))}
-    return ActionModels(kind="regress", weights=np.zeros((len(ids), width)), bias=bias, mean=np.zeros((len(ids), width)),
-                        scale=np.ones((len(ids), width)), action_ids=np.array(ids), normalised=False,
-                        provenance=[json.dumps(record, sort_keys=True)], feature_set=settings.features)
+    return node_relative(target, dataset.node_groups() if settings.target_scaling != "global" else [],
+                         settings.target_scaling)
 
 
 def node_relative(target: np.ndarray, groups: Sequence[np.ndarray], scaling: str) -> np.ndarray:
@@ -373,12 +402,8 @@ def fit_dataset(dataset: Any, settings: TrainSettings, action_ids: Sequence[int]
                 provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
     """Fit on a dataset.Dataset with the target the settings name."""
     c = dataset.columns
-    improvement = dataset.target(settings.target)
     if settings.kind == "classify":
-        target = labels(improvement, c["pruned"], settings.improvement_margin)
+        target = labels(dataset.target(settings.target), c["pruned"], settings.improvement_margin)
     else:
-        # pruned results are never expanded: teach the regressor they are worth nothing more than the worst
-        target = np.where(c["pruned"], np.minimum(improvement, 0.0), improvement)
-        target = node_relative(target, dataset.node_groups() if settings.target_scaling != "global" else [],
-                               settings.target_scaling)
+        target = _regression_target(dataset, settings)
     return fit(dataset.feature_matrix(settings.features), c["action"], target, settings, action_ids, provenance)

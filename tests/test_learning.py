@@ -525,3 +525,24 @@ def _saved(tmp_path: Path, model: ActionModels) -> Path:
     path = tmp_path / "model.npz"
     model.save(path)
     return path
+
+
+def test_the_state_blind_prior_keeps_a_mean_per_action_and_tier_position():
+    """fit_prior: zero state weights; each action's score its mean target, for the tier's last action apart."""
+    from snake_planner_node.dataset import Dataset
+    from snake_planner_node.models import fit_prior
+
+    cols = synthetic_columns(400, seed=5)
+    cols["remaining"][:] = np.where(np.arange(400) % 2, 1, 2)
+    cols["pruned"][:] = False
+    data = Dataset(check_columns(cols), {})
+    value = cols["reward_after"] - cols["node_reward"]
+    prior = fit_prior(data, TrainSettings(kind="regress", target="one_step", features="extended_tier"),
+                      action_ids=range(N_ACTIONS))
+    assert np.count_nonzero(prior.weights[:, :165]) == 0 and np.count_nonzero(prior.weights[:, 166]) == 0
+    for a in (0, 7, 34):
+        rows = cols["action"] == a
+        f = np.zeros(167)
+        assert prior.scores(f)[a] == pytest.approx(value[rows & (cols["remaining"] == 2)].mean())
+        f[165] = 1.0
+        assert prior.scores(f)[a] == pytest.approx(value[rows & (cols["remaining"] == 1)].mean())
