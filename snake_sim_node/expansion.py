@@ -21,9 +21,11 @@ def tick_count(action: AtomicAction, control_rate: float) -> int:
     return max(1, int(round(action.duration * control_rate)))
 
 
-def gait_angles(gait: Gait, t: float, direction: int, pair_count: int) -> np.ndarray:
-    """The gait equation at time t for all 2 * pair_count joints (pitch/yaw alternating)."""
+def gait_angles(gait: Gait, t: float | np.ndarray, direction: int, pair_count: int) -> np.ndarray:
+    """The gait equation at time t for all 2 * pair_count joints (pitch/yaw alternating); for an array of
+    times (T,), one row per time (T, 2 * pair_count), each row the value of the scalar call."""
     n = np.arange(2 * pair_count, dtype=float)   # module index along the body
+    t = np.asarray(t, dtype=float)[..., None] if np.ndim(t) else t
     phase = gait.spatial_frequency * n - direction * gait.temporal_frequency * t
     is_yaw = (np.arange(2 * pair_count) % 2) == 1
     amplitude = np.where(is_yaw, gait.yaw_amplitude, gait.pitch_amplitude)
@@ -78,11 +80,11 @@ def expand(current: np.ndarray, action: AtomicAction, robot: RobotModel, actions
         t1 = float(p["end"]) * gait.period
         start_offset = q0 - gait_angles(gait, t0, direction, pairs)
         blend = smoothstep(s / max(gait.blend, 1e-9))
-        targets = np.stack([gait_angles(gait, t0 + (t1 - t0) * sk, direction, pairs) for sk in s])
+        targets = gait_angles(gait, t0 + (t1 - t0) * s, direction, pairs)   # one row per tick
         targets += np.outer(1.0 - blend, start_offset)
     else:  # guarded by ActionSet loading
         raise ValueError(f"unknown expansion kind {action.kind!r}")
-    return np.stack([make_feasible(row, robot) for row in targets])
+    return make_feasible(targets, robot)   # row by row, in one call (issue 13: it was one call per row)
 
 
 def expansion_duration(action: AtomicAction, control_rate: float) -> float:

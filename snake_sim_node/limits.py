@@ -15,16 +15,21 @@ def infeasible_pairs(angles: np.ndarray, robot: RobotModel) -> np.ndarray:
 
 def make_feasible(angles: np.ndarray, robot: RobotModel) -> np.ndarray:
     """Clamp to the joint limits, then, in every infeasible pair, bring the joint with the smaller
-    magnitude back to the infeasibility threshold; non-finite values become 0. Returns a new array."""
-    q = np.nan_to_num(np.asarray(angles, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
-    q = np.clip(q, -robot.joint_limit, robot.joint_limit).reshape(-1, 2).copy()
+    magnitude back to the infeasibility threshold; non-finite values become 0. Returns a new array of the
+    input's shape: one joint vector (J,) or a stream of them (..., J), each row treated alone (the rows of a
+    stream give exactly the values one call per row gives: every operation is elementwise or per pair)."""
+    q = np.asarray(angles, dtype=float)
+    shape = q.shape
+    if not np.isfinite(q).all():     # nan_to_num only when needed: it costs more than the rest (issue 13)
+        q = np.nan_to_num(q, nan=0.0, posinf=0.0, neginf=0.0)
+    q = np.clip(q, -robot.joint_limit, robot.joint_limit).reshape(-1, 2)   # clip returns a new array
     threshold = robot.infeasible_fraction * robot.joint_limit
     bad = np.all(np.abs(q) > threshold, axis=1)
     if bad.any():
         rows = np.nonzero(bad)[0]
         smaller = np.argmin(np.abs(q[rows]), axis=1)
         q[rows, smaller] = np.sign(q[rows, smaller]) * threshold
-    return q.reshape(-1)
+    return q.reshape(shape)
 
 
 def within_limits(angles: np.ndarray, robot: RobotModel, tolerance: float = 1e-9) -> bool:

@@ -1,0 +1,107 @@
+"""Issue 13's optimisations change no result: the vectorised expansion, the batched make_feasible and the
+SVM ranker's no-op test give bit for bit what the straightforward code gave (tests/reference_impl.py, the
+code they replaced), on random joint vectors and on states of the real simulator; a beam search with the
+SVM ranker plans the same actions with the same rewards through either path."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import reference_impl as ref  # noqa: E402
+
+from snake_sim_node.expansion import expand  # noqa: E402
+from snake_sim_node.limits import make_feasible  # noqa: E402
+from snake_sim_node.spec import WorldSpec  # noqa: E402
+from snake_sim_node.world import World  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+MODEL = REPO / "models" / "default.npz"
+
+
+def joint_vectors(robot, count: int = 60) -> list[np.ndarray]:
+    """Straight, tiny, moderate and beyond-the-limit joint vectors, some with NaN / inf entries."""
+    rng = np.random.default_rng(13)
+    out = [np.zeros(robot.joint_count)]
+    for k in range(count):
+        q = rng.normal(0.0, [1e-4, 0.3, 1.0, 3.0][k % 4], robot.joint_count)
+        if k % 11 == 0:
+            q[k % robot.joint_count] = [np.nan, np.inf, -np.inf][k % 3]
+        out.append(q)
+    return out
+
+
+def test_expand_and_make_feasible_equal_the_reference_bit_for_bit():
+    spec = WorldSpec.load("rubble", 9050)
+    robot, actions, rate = spec.robot, spec.actions, spec.physics.control_rate
+    for q in joint_vectors(robot):
+        assert make_feasible(q, robot).tobytes() == ref.make_feasible(q, robot).tobytes()
+        for a in range(len(actions)):
+            new = expand(q, actions.get(a), robot, actions, rate)
+            old = ref.expand(q, actions.get(a), robot, actions, rate)
+            assert new.shape == old.shape and new.tobytes() == old.tobytes(), f"action {a} differs"
+        # a stream in one call gives, row by row, what one call per row gives; the input is not touched
+        stream = np.stack([q, -q, 2 * q])
+        before = stream.copy()
+        rows = make_feasible(stream, robot)
+        assert rows.shape == stream.shape
+        assert rows.tobytes() == np.stack([ref.make_feasible(r, robot) for r in stream]).tobytes()
+        assert np.array_equal(stream, before, equal_nan=True)
+
+
+@pytest.fixture(scope="module")
+def ranker():
+    from snake_planner_node.svm_ranker import SvmRanker
+    if not MODEL.is_file():
+        pytest.skip("models/default.npz is not in this tree")
+    return SvmRanker.from_file(MODEL)
+
+
+def test_svm_ranking_and_no_ops_equal_the_reference_on_simulated_states(ranker):
+    """States a search meets on two held-out rubble fields: straight at rest, turned, sidewinding, relaxed."""
+    from snake_planner_node.features import world_features
+    from snake_planner_node.svm_ranker import no_op_actions
+
+    seen_noops = set()
+    for seed in (9050, 9051):
+        with World(WorldSpec.load("rubble", seed)) as world:
+            previous = None
+            for action in (None, 3, 15, 16, 0, 0, 5, 27, 34):
+                if action is not None:
+                    world.run_action(action)
+                    previous = action
+                expected_noop = ref.no_op_actions(world, range(35))
+                assert no_op_actions(world, range(35)) == expected_noop
+                seen_noops |= expected_noop
+                order = ranker.order(world_features(world, previous, ranker.feature_set), range(35))
+                expected = [c for c in order if c not in expected_noop] + [c for c in order if c in expected_noop]
+                assert ranker.rank(world, previous, range(35)) == expected
+    assert seen_noops, "no state had a no-op action: the comparison did not exercise the rule"
+
+
+def test_beam_search_with_the_svm_ranker_plans_the_same_through_the_reference_path(monkeypatch):
+    """The whole search, in process: the same actions, rewards and counts with the old expansion."""
+    if not MODEL.is_file():
+        pytest.skip("models/default.npz is not in this tree")
+    from snake_planner_node.search import Planner, SearchSettings
+    import snake_planner_node.svm_ranker as svm
+    import snake_sim_node.expansion as expansion
+    import snake_sim_node.world as world_module
+
+    spec = WorldSpec.load("rubble", 9050)
+    settings = SearchSettings(search="beam", depth=4, tier=2, beam=3, ranker="svm", model=str(MODEL), backend="inline")
+
+    def run():
+        with Planner("inline") as planner:
+            return planner.plan(spec, settings)
+    new = run()
+    monkeypatch.setattr(world_module, "expand", ref.expand)       # what World.run_action simulates
+    monkeypatch.setattr(expansion, "expand", ref.expand)          # what the no-op test expands
+    monkeypatch.setattr(svm, "no_op_actions", ref.no_op_actions)
+    old = run()
+    assert new.actions == old.actions and new.steps == old.steps
+    assert (new.evaluations, new.pruned) == (old.evaluations, old.pruned)
+    assert len(new.actions) == 4
