@@ -179,10 +179,13 @@ def to_duration(seconds: float) -> Duration:
 
 
 # --- joint states and commands --------------------------------------------------------------------------
-def joint_state(names: list[str], positions: np.ndarray, velocities: np.ndarray, stamp: float) -> JointState:
-    msg = JointState()
+def joint_state(names: list[str], positions: np.ndarray, velocities: np.ndarray, stamp: float,
+                reuse: JointState | None = None) -> JointState:
+    """A JointState; `reuse` (a previous result) is updated in place (rclpy message constructors are slow)."""
+    msg = reuse if reuse is not None else JointState()
     msg.header.stamp = to_time(stamp)
-    msg.name = names
+    if reuse is None:
+        msg.name = names
     msg.position = array.array("d", np.asarray(positions, dtype=float).tobytes())
     msg.velocity = array.array("d", np.asarray(velocities, dtype=float).tobytes())
     return msg

@@ -75,6 +75,8 @@ class SimNode(Node):
         self.blowups = 0
         self._poses_msg: ri.PoseArray | None = None     # re-used messages (constructors are slow)
         self._markers_msg: ri.MarkerArray | None = None
+        self._js_msg: ri.JointState | None = None
+        self._clock_msg = Clock()
         self.lock = threading.Lock()   # the world: ticks on the main thread, callbacks on the spinner
 
         self.clock_pub = self.create_publisher(Clock, "/clock", ri.QOS["/clock"])
@@ -182,11 +184,11 @@ class SimNode(Node):
         self.world.tick(targets)
         self.ticks += 1
         try:
-            self.world.check_health()
+            poses = self.world.check_health()
         except PhysicsBlowup as exc:
             self.on_blowup(str(exc))
             return
-        self.publish_state()
+        self.publish_state(poses=poses)
 
     def publish_diagnostic(self, level: bytes, message: str, **values: str) -> None:
         diag = DiagnosticArray()
@@ -205,20 +207,24 @@ class SimNode(Node):
         self.diag_pub.publish(diag)
         self.reset("physics blow-up")
 
-    def publish_state(self, force: bool = False) -> None:
+    def publish_state(self, force: bool = False, poses: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """/clock, and what is due this tick (or everything, `force`); `poses`: the body poses of this state
+        if already read (check_health's), so that a tick reads the simulator once."""
         stamp = self.now
-        self.clock_pub.publish(Clock(clock=ri.to_time(stamp)))
+        self._clock_msg.clock = ri.to_time(stamp)
+        self.clock_pub.publish(self._clock_msg)
         n = self.ticks
         if force or (self.js_every and n % self.js_every == 0):
-            q, v = self.world.joint_angles(), self.world.joint_velocities()
+            q, v = self.world.joint_state()
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):   # never publish NaN
                 self.on_blowup("non-finite joint state")
                 return
-            self.js_pub.publish(ri.joint_state(self.names, q, v, stamp))
+            self._js_msg = ri.joint_state(self.names, q, v, stamp, self._js_msg)
+            self.js_pub.publish(self._js_msg)
         want_pose = force or (self.pose_every and n % self.pose_every == 0)
         want_markers = force or (self.marker_every and n % self.marker_every == 0)
         if want_pose or want_markers:
-            positions, quats = self.world.body_poses()   # finite: check_health passed
+            positions, quats = self.world.body_poses() if poses is None else poses   # finite: check_health passed
             if want_pose:
                 self._poses_msg = ri.pose_array(positions, quats, stamp, self._poses_msg)
                 self.pose_pub.publish(self._poses_msg)

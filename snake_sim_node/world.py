@@ -146,6 +146,11 @@ class World:
     def joint_velocities(self) -> np.ndarray:
         return np.array([s[1] for s in self.client.getJointStates(self.snake, self.joint_ids)])
 
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(joint_angles(), joint_velocities()) from one PyBullet call (the sim node's every tick)."""
+        states = self.client.getJointStates(self.snake, self.joint_ids)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(positions (10, 3), quaternions (10, 4) as x, y, z, w) of the body centres."""
         c = self.client
@@ -167,11 +172,16 @@ class World:
         return prune_reason(positions, self.joint_angles(), float(np.mean(positions[:, 1])), root_mean_y,
                             self.spec.reward, self.robot)
 
-    def check_health(self) -> None:
-        """Raise PhysicsBlowup when a pose or velocity is non-finite or beyond the configured bounds."""
-        positions, quats = self.body_poses()
-        velocities = np.array([self.client.getBaseVelocity(self.snake)[0]]
-                              + [s[6] for s in self.client.getLinkStates(self.snake, self.body_links[1:], computeLinkVelocity=1)])
+    def check_health(self) -> tuple[np.ndarray, np.ndarray]:
+        """Raise PhysicsBlowup when a pose or velocity is non-finite or beyond the configured bounds; else
+        return the body poses it read, equal to body_poses() (one getLinkStates call gives poses and
+        velocities: the sim node checks and publishes every tick from the same reading)."""
+        c = self.client
+        base_pos, base_orn = c.getBasePositionAndOrientation(self.snake)
+        states = c.getLinkStates(self.snake, self.body_links[1:], computeLinkVelocity=1, computeForwardKinematics=1)
+        positions = np.array([base_pos] + [s[0] for s in states])
+        quats = np.array([base_orn] + [s[1] for s in states])
+        velocities = np.array([c.getBaseVelocity(self.snake)[0]] + [s[6] for s in states])
         physics = self.spec.physics
         if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(quats)) and np.all(np.isfinite(velocities))):
             raise PhysicsBlowup("non-finite body pose or velocity")
@@ -180,6 +190,7 @@ class World:
         speed = float(np.max(np.linalg.norm(velocities, axis=1)))
         if speed > physics.blowup_max_speed:
             raise PhysicsBlowup(f"a body moves at {speed:.1f} m/s")
+        return positions, quats
 
     # --- stepping -------------------------------------------------------------------------------------
     def apply_targets(self) -> None:
