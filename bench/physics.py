@@ -3,11 +3,19 @@ docs/performance.md): raw stepSimulation rate, wall time per atomic action and s
 rubble worlds, plus the physics-settings comparison behind config/physics.yaml.
 
     .venv/bin/python bench/physics.py [--quick]
+    .venv/bin/python bench/physics.py --speed [--quick]   # issue 13: contacts vs cost, planning fidelity
+
+--speed (section "physics_speed", measure only: config/physics.yaml is not changed): what a stepSimulation
+costs against the contacts of the state (a straight snake at rest, moving, pressed against rocks), and the
+planning fidelity of cheaper physics settings: on (state, 35 actions) cases from several rubble fields, how
+often the best action and the top-5 set under a setting agree with a fine reference (1/480 s, 50 solver
+iterations), beside today's settings and the CPU time each setting takes.
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
 import sys
 import time
@@ -95,10 +103,160 @@ def _healthy(world: World) -> bool:
         return False
 
 
+REFERENCE = (1 / 480, 50)
+CANDIDATES = [(1 / 240, 30), (1 / 240, 20), (1 / 240, 15), (1 / 240, 10), (1 / 120, 30), (1 / 120, 15)]
+
+
+def contact_counts(world: World) -> tuple[int, int]:
+    """(points with the ground, points with rocks) of the snake now."""
+    points = world.client.getContactPoints(bodyA=world.snake)
+    ground = sum(1 for p in points if p[2] == world.ground)
+    rocks = sum(1 for p in points if p[2] in world.rocks)
+    return ground, rocks
+
+
+def fidelity_cases(seeds: list[int], per_field: int) -> list[dict]:
+    """States a search meets: on each rubble field a seeded mix of sidewinding toward the rocks (+y) and
+    other actions; a state every 3 actions, kept as a snapshot (spec + .bullet state) under today's settings."""
+    from snake_sim_node.clone import snapshot
+
+    cases = []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        with World(WorldSpec.load("rubble", seed)) as world:
+            k = 0
+            for n in range(per_field):
+                for _ in range(3):
+                    action = SIDEWIND[k % 4] if rng.random() < 0.7 else int(rng.integers(0, len(world.spec.actions)))
+                    k += 1
+                    world.run_action(action)
+                ground, rocks = contact_counts(world)
+                cases.append({"seed": seed, "index": n, "snapshot": snapshot(world), "ground": ground, "rocks": rocks})
+    return cases
+
+
+def world_with_settings(case: dict, time_step: float, iterations: int) -> World:
+    """The case's state in a world with other physics settings (the .bullet state carries no solver settings)."""
+    from snake_sim_node.clone import world_from_snapshot
+
+    data = dict(case["snapshot"], spec=dict(case["snapshot"]["spec"]))
+    data["spec"]["physics"] = dict(data["spec"]["physics"], time_step=time_step, solver_iterations=iterations)
+    world = world_from_snapshot(data)
+    world.client.setPhysicsEngineParameter(fixedTimeStep=time_step, numSolverIterations=iterations)
+    return world
+
+
+def action_rewards(case: dict, time_step: float, iterations: int) -> tuple[np.ndarray, float, list[dict]]:
+    """Reward after each of the 35 actions from the case's state; CPU s of the 35; per action: the
+    stepSimulation CPU per step and the contacts at its end."""
+    world = world_with_settings(case, time_step, iterations)
+    try:
+        saved = world.save()
+        raw, spent = world.client.stepSimulation, [0.0]
+
+        def timed() -> None:
+            t = time.process_time()
+            raw()
+            spent[0] += time.process_time() - t
+        world.client.stepSimulation = timed
+        rewards, costs, start = [], [], time.process_time()
+        for a in range(len(world.spec.actions)):
+            world.restore(saved)
+            before, steps = spent[0], world.steps
+            rewards.append(world.run_action(a).reward)
+            ground, rocks = contact_counts(world)
+            costs.append({"step_ms": 1e3 * (spent[0] - before) / (world.steps - steps), "ground": ground, "rocks": rocks})
+        cpu = time.process_time() - start
+        saved.release()
+    finally:
+        world.close()
+    return np.array(rewards), cpu, costs
+
+
+def top(rewards: np.ndarray, k: int) -> set[int]:
+    return set(np.argsort(-rewards, kind="stable")[:k].tolist())
+
+
+def physics_speed(quick: bool) -> tuple[str, dict]:
+    seeds = [1, 2, 3] if quick else [1, 2, 3, 4, 5]
+    cases = fidelity_cases(seeds, 2 if quick else 4)
+    # Step cost at rest: a straight snake lying on the ground (every box face down: 4 points each).
+    rest = []
+    for terrain, seed in (("flat", 0), ("rubble", 1)):
+        with World(WorldSpec.load(terrain, seed)) as world:
+            ground, rocks = contact_counts(world)
+            t = time.process_time()
+            world.step(480)
+            rest.append({"state": f"{terrain} {seed}, straight at rest", "step_ms": 1e3 * (time.process_time() - t) / 480,
+                         "ground": ground, "rocks": rocks})
+    settings = [REFERENCE] + CANDIDATES
+    results = {f"1/{round(1 / ts)}_{it}": {"rewards": [], "cpu_s": 0.0, "costs": []} for ts, it in settings}
+    for case in cases:
+        for ts, it in settings:
+            rewards, cpu, costs = action_rewards(case, ts, it)
+            r = results[f"1/{round(1 / ts)}_{it}"]
+            r["rewards"].append(rewards.tolist())
+            r["cpu_s"] += cpu
+            r["costs"] += costs
+    ref = [np.array(r) for r in results[f"1/{round(1 / REFERENCE[0])}_{REFERENCE[1]}"]["rewards"]]
+    rows = []
+    today = f"1/{round(1 / CANDIDATES[0][0])}_{CANDIDATES[0][1]}"
+    for key, r in results.items():
+        got = [np.array(x) for x in r["rewards"]]
+        best = sum(int(np.argmax(g) == np.argmax(f)) for g, f in zip(got, ref))
+        top5 = sum(int(top(g, 5) == top(f, 5)) for g, f in zip(got, ref))
+        overlap = np.mean([len(top(g, 5) & top(f, 5)) / 5 for g, f in zip(got, ref)])
+        r.update(best_agree=best, top5_agree=top5, top5_overlap=float(overlap))
+        ts, it = key.split("_")
+        rows.append([ts, it, "reference" if key.startswith("1/480") else ("today (config/physics.yaml)" if key == today else ""),
+                     f"{best} / {len(cases)}", f"{top5} / {len(cases)}", f"{overlap:.2f}",
+                     f"{1e3 * r['cpu_s'] / (35 * len(cases)):.1f}",
+                     f"{results[today]['cpu_s'] / r['cpu_s']:.2f}"])
+    # step cost against contacts, today's settings, over every simulated action of the cases
+    costs = results[today]["costs"]
+    bins = [(0, 4), (5, 8), (9, 16), (17, 40)]
+    crow = [[x["state"], x["ground"], x["rocks"], f"{x['step_ms']:.3f}"] for x in rest]
+    for lo, hi in bins:
+        sel = [c for c in costs if lo <= c["ground"] + c["rocks"] <= hi]
+        if sel:
+            crow.append([f"after an action, {lo}-{hi} contact points ({len(sel)} actions)",
+                         f"{np.mean([c['ground'] for c in sel]):.1f}", f"{np.mean([c['rocks'] for c in sel]):.1f}",
+                         f"{np.median([c['step_ms'] for c in sel]):.3f}"])
+    with_rocks = [c for c in costs if c["rocks"] > 0]
+    if with_rocks:
+        crow.append([f"after an action, touching rocks ({len(with_rocks)} actions)",
+                     f"{np.mean([c['ground'] for c in with_rocks]):.1f}", f"{np.mean([c['rocks'] for c in with_rocks]):.1f}",
+                     f"{np.median([c['step_ms'] for c in with_rocks]):.3f}"])
+    md = "\n\n".join([
+        f"## Physics speed (issue 13, `bench/physics.py --speed{' --quick' if quick else ''}`)",
+        "Measure only: config/physics.yaml is unchanged (1/240 s, 30 iterations). CPU time of the process "
+        f"(not wall time: the machine was shared, load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end).",
+        "**stepSimulation cost against contacts** (today's settings; the contacts counted at the end of each "
+        "action, the cost the median over the action's steps):",
+        table(crow, ["state", "ground contact points", "rock contact points", "CPU per stepSimulation (ms)"]),
+        f"**Planning fidelity** on {len(cases)} (state, 35 actions) cases from rubble fields {seeds} (a seeded "
+        "mix of sidewinding toward +y and other actions, a state every 3 actions, each carried to every setting "
+        "as a snapshot): the reward after each of the 35 actions under a setting, against the fine reference. "
+        "best = the same best action, top-5 = the same set of 5 best:",
+        table(rows, ["time step (s)", "solver iterations", "", "best agrees", "top-5 set agrees", "top-5 overlap",
+                     "CPU per action (ms)", "speed vs today"]),
+        "A setting is acceptable only if it agrees with the reference at least as often as today's; the lead "
+        "decides (the learned models are trained on today's physics).",
+    ])
+    return md, {"cases": [{k: v for k, v in c.items() if k != "snapshot"} for c in cases], "rest": rest,
+                "settings": {k: {kk: vv for kk, vv in v.items() if kk != "costs"} for k, v in results.items()}}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
+    parser.add_argument("--speed", action="store_true", help="only issue 13's contacts and fidelity (section physics_speed)")
     args = parser.parse_args()
+    if args.speed:
+        md, results = physics_speed(args.quick)
+        write_section("physics_speed", md, results)
+        print(md)
+        return
     actions, repeats = (8, 2) if args.quick else (40, 5)
     worlds = [measure_world("flat", 0, actions, repeats), measure_world("rubble", 1, actions, repeats)]
     comparison = [row for terrain in ("flat", "rubble") for row in settings_comparison(8 if args.quick else 32, terrain)]

@@ -8,11 +8,19 @@
 
     python bench/search.py --quick     # small sizes, a minute or two
     python bench/search.py             # full sizes; --skip-d3 leaves out (c), the long one
+    python bench/search.py --speed --baseline DIR   # issue 13: this tree vs the code in DIR, side by side
+
+--speed (section "speed"): where a beam search's time goes (in process, every stepSimulation timed), the
+d = 60 beam-5 SVM plan on held-out fields with 2 workers, and 2 / 1 workers, each run in a fresh process
+(bench/_plan_run.py) on this tree and, alternating with it, on the tree in --baseline (e.g. the commit
+before an optimisation: `git archive COMMIT | tar -x -C DIR`).
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -136,13 +144,122 @@ def run_d3(workers: int) -> dict:
             "workers": workers, "actions": result.actions, "reward": result.reward}
 
 
+REPO = Path(__file__).resolve().parent.parent
+
+
+def plan_run(src: str, **options) -> dict:
+    """One measurement of bench/_plan_run.py on the package in `src`, in a fresh process."""
+    command = [sys.executable, str(REPO / "bench" / "_plan_run.py"), "--src", src]
+    for key, value in options.items():
+        command += [f"--{key}", str(value)]
+    done = subprocess.run(command, capture_output=True, text=True, cwd=src, timeout=3600)
+    if done.returncode != 0:
+        raise SystemExit(f"bench/_plan_run.py failed on {src}: {done.stderr.strip().splitlines()[-1:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def run_speed(baseline: str | None, seeds: list[int], quick: bool) -> tuple[dict, str]:
+    """Issue 13's measurements, this tree ("new") beside `baseline` ("old") in the same run."""
+    trees = {"new": str(REPO)} | ({"old": str(Path(baseline).resolve())} if baseline else {})
+    out: dict = {"trees": trees, "load_average_at_start": os.getloadavg()[0]}
+    depth = 12 if quick else 60
+    # 1. Where the time goes: beam 5, d 12, SVM ranker, in process, field 9050.
+    out["breakdown"] = {}
+    for name, src in trees.items():
+        r = plan_run(src, mode="breakdown", seed=seeds[0], depth=12)
+        out["breakdown"][name] = r
+        log(f"breakdown {name}: {r['search_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, stepSimulation "
+            f"{r['step_time_s']:.1f} s, {r['evaluations']} simulations, load {r['load_average']:.1f}")
+    # 2. The d = 60 plan on held-out fields, 2 workers, old and new alternating per field.
+    out["plans"] = {}
+    for seed in seeds:
+        for name, src in trees.items():
+            r = plan_run(src, mode="plan", seed=seed, depth=depth, workers=2)
+            out["plans"][f"{name}_{seed}"] = r
+            log(f"plan d {depth} field {seed} {name}: {r['search_s']:.1f} s, {r['evaluations']} simulations, "
+                f"workers' CPU {r['workers_cpu_s']:.1f} s, load {r['load_average']:.1f}")
+    # 3. 2 / 1 workers on this tree: beam 5, d 12 (SVM), alternating, best of 2.
+    (REPO / "bench" / "results").mkdir(parents=True, exist_ok=True)   # kept if the report below fails
+    (REPO / "bench" / "results" / "speed_partial.json").write_text(json.dumps(out, indent=1))
+    out["scaling"] = {}
+    for repeat in range(1 if quick else 2):
+        for workers in (1, 2):
+            r = plan_run(trees["new"], mode="plan", seed=seeds[0], depth=12, workers=workers)
+            key = f"workers_{workers}"
+            log(f"scaling x{workers}: {r['search_s']:.1f} s, load {r['load_average']:.1f}")
+            if key not in out["scaling"] or r["search_s"] < out["scaling"][key]["search_s"]:
+                out["scaling"][key] = r
+    return out, speed_markdown(out, depth, seeds)
+
+
+def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
+    b = out["breakdown"]
+    rows = []
+    for name, r in b.items():
+        sims = r["evaluations"] + r["replay_evaluations"]
+        rows.append([name, f"{r['search_s']:.1f}", f"{r['cpu_s']:.1f}", f"{r['step_time_s']:.1f}",
+                     f"{r['step_time_s'] / r['search_s']:.3f}",
+                     f"{1e3 * (r['search_s'] - r['step_time_s']) / sims:.2f}", r["evaluations"],
+                     f"{r['load_average']:.1f}"])
+    same = len({json.dumps(r["actions"]) for r in b.values()}) == 1
+    parts = [f"## Speed (issue 13, `bench/search.py --speed{' --baseline DIR' if 'old' in out['trees'] else ''}`)",
+             "`new` is this tree; `old` is the code before issue 13's optimisations (`--baseline`, the commit "
+             "named below), run alternately in the same benchmark run, each in a fresh process. The machine was "
+             f"shared: load average {out['load_average_at_start']:.1f} on {os.cpu_count()} cores at the start, "
+             "each run's own load in the table. Wall times under load are inflated for both alike; CPU seconds "
+             "are the load-independent cost.",
+             f"**Where a beam search's time goes** (beam 5, d = 12, d_tier 3, SVM ranker models/default.npz, "
+             f"field {seeds[0]}, in process, every stepSimulation call timed):",
+             table(rows, ["code", "search wall (s)", "search CPU (s)", "in stepSimulation (s)",
+                          "physics ÷ wall (goal ≥ 0.9)", "not physics per simulation (ms)", "simulations", "load"]),
+             f"Both trees planned {'the same' if same else 'DIFFERENT'} actions "
+             f"({','.join(map(str, next(iter(b.values()))['actions']))}).",
+             ]
+    g = b["new"]["granularity_bound_2"]
+    parts.append(f"Task granularity: with every simulation the same cost, this search's work units (a rank task, "
+                 f"then a tier of 5 subtrees of 31 simulations each) allow at most **{g:.2f}x** on 2 workers "
+                 "(bench/_plan_run.py `granularity_bound`): 5 equal subtrees on 2 workers take 3 rounds.")
+    prow = []
+    for seed in seeds:
+        for name in out["trees"]:
+            r = out["plans"][f"{name}_{seed}"]
+            prow.append([seed, name, f"{r['search_s']:.1f}", f"{r['workers_cpu_s']:.1f}", r["evaluations"],
+                         f"{1e3 * r['workers_cpu_s'] / (r['evaluations'] + r['replay_evaluations']):.1f}",
+                         f"{r['y_min']:+.3f}", "met" if r["search_s"] <= 30 else "not met", f"{r['load_average']:.1f}"])
+    parts += [f"**d = {depth} beam-5 SVM plan, 2 workers** (local pool, held-out fields; search time without the "
+              "pool start-up and per-plan world set-up; workers' CPU = the two workers' user + system seconds):",
+              table(prow, ["field", "code", "search wall (s)", "workers' CPU (s)", "simulations",
+                           "CPU per simulation (ms)", "y_min (m)", "≤ 30 s", "load"])]
+    for seed in seeds:
+        if "old" in out["trees"]:
+            o, n = out["plans"][f"old_{seed}"], out["plans"][f"new_{seed}"]
+            parts.append(f"Field {seed}: new ÷ old wall {n['search_s'] / o['search_s']:.2f}, CPU "
+                         f"{n['workers_cpu_s'] / o['workers_cpu_s']:.2f}; same plan: {o['actions'] == n['actions']}.")
+    sc = out["scaling"]
+    s1, s2 = sc["workers_1"], sc["workers_2"]
+    parts.append(f"**2 ÷ 1 workers** (this tree, beam 5, d = 12, SVM, field {seeds[0]}, best of alternating runs): "
+                 f"{s1['search_s'] / s2['search_s']:.2f} ({s1['search_s']:.1f} s vs {s2['search_s']:.1f} s; load "
+                 f"{s1['load_average']:.1f} / {s2['load_average']:.1f}); goal ≥ 1.8; the task split allows "
+                 f"{g:.2f}.")
+    return "\n\n".join(parts)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes (a minute or two)")
     parser.add_argument("--skip-d3", action="store_true", help="leave out (c), exhaustive d = 3 (full mode)")
     parser.add_argument("--no-ray", action="store_true", help="leave out the Ray backend")
+    parser.add_argument("--speed", action="store_true", help="only issue 13's measurements (section 'speed')")
+    parser.add_argument("--baseline", default=None, help="with --speed: a source tree of the old code to time beside this one")
+    parser.add_argument("--seeds", default="9050,9051,9052", help="with --speed: held-out fields of the d = 60 plans")
     args = parser.parse_args(argv)
     cores = os.cpu_count() or 1
+    if args.speed:
+        seeds = [int(s) for s in args.seeds.split(",")]
+        results, markdown = run_speed(args.baseline, seeds, args.quick)
+        write_section("speed", markdown, results)
+        log("wrote the speed section of docs/performance.md")
+        return 0
     load = os.getloadavg()[0]
     # (a), (b): exhaustive d = 2 over all 35 actions (1,260 simulations), or 8 actions in quick mode.
     candidates = (0, 3, 5, 9, 14, 15, 16, 17) if args.quick else None

@@ -105,3 +105,25 @@ def test_beam_search_with_the_svm_ranker_plans_the_same_through_the_reference_pa
     assert new.actions == old.actions and new.steps == old.steps
     assert (new.evaluations, new.pruned) == (old.evaluations, old.pruned)
     assert len(new.actions) == 4
+
+
+def test_one_reading_per_tick_equals_the_separate_readings():
+    """The sim node's tick reads the simulator once: check_health's poses are body_poses(), joint_state() is
+    (joint_angles(), joint_velocities()), bit for bit, while moving, against rocks and right after a restore."""
+    with World(WorldSpec.load("rubble", 1)) as world:
+        saved = world.save()
+        for action in (15, 16, 17, 18, 14, 27):
+            world.run_action(action)
+            for restored in (False, True):
+                if restored:
+                    inner = world.save()
+                    world.restore(inner)
+                    inner.release()
+                positions, quats = world.check_health()
+                expected_p, expected_q = world.body_poses()
+                assert positions.tobytes() == expected_p.tobytes() and quats.tobytes() == expected_q.tobytes()
+                q, v = world.joint_state()
+                assert q.tobytes() == world.joint_angles().tobytes()
+                assert v.tobytes() == world.joint_velocities().tobytes()
+        world.restore(saved)
+        saved.release()

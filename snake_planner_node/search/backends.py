@@ -126,6 +126,7 @@ class LocalPool(Backend):
         self._procs: list[Any] = []
         self._conns: list[Any] = []
         self._timeout = start_timeout
+        self._broken: set[Any] = set()   # pipes of workers found dead (EOF / broken pipe)
         for _ in range(self.workers):
             self._procs.append(None)
             self._conns.append(None)
@@ -142,17 +143,18 @@ class LocalPool(Backend):
             self._conns[i].close()
         self._procs[i], self._conns[i] = proc, parent
 
-    @staticmethod
-    def _send(conn: Any, message: tuple) -> None:
+    def _send(self, conn: Any, message: tuple) -> None:
         try:
             conn.send(message)
         except (OSError, BrokenPipeError):
+            self._broken.add(conn)
             raise SearchError("a search worker process died") from None
 
     def _recv(self, conn: Any) -> tuple:
         try:
             status, index, payload = conn.recv()
         except (EOFError, OSError):
+            self._broken.add(conn)
             raise SearchError("a search worker process died") from None
         if status == "error":
             raise SearchError(f"a search worker failed: {payload.splitlines()[0]}")
@@ -162,8 +164,15 @@ class LocalPool(Backend):
         if not self._procs:
             raise SearchError("the local pool is closed")
         for i, proc in enumerate(self._procs):
-            if not proc.is_alive():      # a worker that died in an earlier search is replaced
-                proc.join(timeout=1)
+            # A worker that died in an earlier search is replaced. Its pipe can report the death before the
+            # kernel lets waitpid see it (is_alive() still True for a moment on a loaded machine), so a
+            # broken pipe counts as dead too: the process is reaped (killed if it somehow lives) and replaced.
+            if not proc.is_alive() or self._conns[i] in self._broken:
+                proc.join(timeout=5)
+                if proc.is_alive():
+                    proc.kill()
+                    proc.join(timeout=5)
+                self._broken.discard(self._conns[i])
                 self._spawn(i)
         for conn in self._conns:
             self._send(conn, ("setup", job))

@@ -1,0 +1,116 @@
+"""One search measurement in a fresh process, on the package found in --src (this tree, or a checkout of an
+older commit: bench/search.py times the old code path beside the new one in the same run this way).
+Prints one JSON object. Modes:
+
+  plan       `snake plan`'s search on a local pool: wall time, search time (without the per-plan world
+             set-up), simulations, plan;
+  breakdown  the same search in process (inline), every stepSimulation timed and the other costs of a
+             simulation measured per call: where a search's time goes.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import time
+
+
+def children_cpu() -> float:
+    """CPU seconds of this process's exited (waited-for) children: the pool's workers after close()."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def granularity_bound(batches: list[list[int]], workers: int) -> float:
+    """The speed-up the task split allows on `workers` equal workers: all simulations / the sum over
+    batches (a tier, or a rank task) of the makespan of handing the batch's tasks, in order, to whichever
+    worker is free first (what the pool does), with every simulation the same cost."""
+    total = sum(sum(b) for b in batches)
+    span = 0
+    for batch in batches:
+        free = [0] * workers
+        for size in batch:
+            free[free.index(min(free))] += size
+        span += max(free)
+    return total / span if span else 1.0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--src", required=True, help="source tree whose packages are imported")
+    parser.add_argument("--mode", choices=("plan", "breakdown"), default="plan")
+    parser.add_argument("--seed", type=int, required=True, help="rubble field seed")
+    parser.add_argument("--depth", type=int, default=60)
+    parser.add_argument("--tier", type=int, default=3)
+    parser.add_argument("--beam", type=int, default=5)
+    parser.add_argument("--search", default="beam")
+    parser.add_argument("--ranker", default="svm")
+    parser.add_argument("--model", default="models/default.npz")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    sys.path.insert(0, os.path.abspath(args.src))
+    from snake_sim_node.spec import WorldSpec
+    from snake_planner_node.search import Planner, SearchSettings
+
+    spec = WorldSpec.load("rubble", args.seed)
+    settings = SearchSettings(search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
+                              ranker=args.ranker, model=os.path.join(args.src, args.model) if args.ranker == "svm" else None,
+                              prune=True)
+    out: dict = {"src": args.src, "seed": args.seed, "mode": args.mode, "workers": args.workers,
+                 "load_average": os.getloadavg()[0]}
+    if args.mode == "plan":
+        with Planner("local", args.workers) as planner:
+            planner.plan(spec, SearchSettings(search="greedy", depth=1, candidates=(0,)))   # warm-up: start-up out
+            before = children_cpu()
+            start = time.perf_counter()
+            result = planner.plan(spec, settings)
+            wall = time.perf_counter() - start
+        out["workers_cpu_s"] = children_cpu() - before   # the workers have exited: their CPU is counted
+    else:
+        world_box: dict = {}
+        step_time = [0.0, 0]
+
+        class Root:
+            n_actions = len(spec.actions)
+
+            def __call__(self):
+                from snake_sim_node.world import World
+                world = World(spec)
+                raw, clock = world.client.stepSimulation, time.perf_counter
+
+                def timed() -> None:
+                    t = clock()
+                    raw()
+                    step_time[0] += clock() - t
+                    step_time[1] += 1
+                world.client.stepSimulation = timed
+                world_box["world"] = world
+                return world
+        batches: list[list[int]] = []   # simulations (tree + replays) of every task, one list per backend.run
+
+        with Planner("inline") as planner:
+            run = planner.backend.run
+
+            def recorded(tasks, cancel=None, on_result=None):
+                results = run(tasks, cancel, on_result)
+                batches.append([r.evaluations + r.replay_evaluations + r.ranker_evaluations for r in results])
+                return results
+            planner.backend.run = recorded
+            cpu = time.process_time()
+            start = time.perf_counter()
+            result = planner.plan(Root(), settings)
+            wall = time.perf_counter() - start
+            cpu = time.process_time() - cpu
+        out.update(step_time_s=step_time[0], steps=step_time[1], cpu_s=cpu, task_batches=batches,
+                   granularity_bound_2=granularity_bound(batches, 2))
+    out.update(wall_s=wall, search_s=result.wall_time_s - result.setup_time_s, setup_s=result.setup_time_s,
+               evaluations=result.evaluations, replay_evaluations=result.replay_evaluations,
+               actions=result.actions, reward=result.reward, y_min=result.y_min, stopped=result.stopped)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
