@@ -70,7 +70,7 @@ def main() -> int:
         out["workers_cpu_s"] = children_cpu() - before   # the workers have exited: their CPU is counted
     else:
         world_box: dict = {}
-        step_time = [0.0, 0]
+        step_time = [0.0, 0, 0.0]   # wall s, calls, CPU s of stepSimulation
 
         class Root:
             n_actions = len(spec.actions)
@@ -78,12 +78,13 @@ def main() -> int:
             def __call__(self):
                 from snake_sim_node.world import World
                 world = World(spec)
-                raw, clock = world.client.stepSimulation, time.perf_counter
+                raw, clock, cpu_clock = world.client.stepSimulation, time.perf_counter, time.process_time
 
                 def timed() -> None:
-                    t = clock()
+                    t, c = clock(), cpu_clock()
                     raw()
                     step_time[0] += clock() - t
+                    step_time[2] += cpu_clock() - c
                     step_time[1] += 1
                 world.client.stepSimulation = timed
                 world_box["world"] = world
@@ -103,7 +104,7 @@ def main() -> int:
             result = planner.plan(Root(), settings)
             wall = time.perf_counter() - start
             cpu = time.process_time() - cpu
-        out.update(step_time_s=step_time[0], steps=step_time[1], cpu_s=cpu, task_batches=batches,
+        out.update(step_time_s=step_time[0], steps=step_time[1], step_cpu_s=step_time[2], cpu_s=cpu, task_batches=batches,
                    granularity_bound_2=granularity_bound(batches, 2))
     out.update(wall_s=wall, search_s=result.wall_time_s - result.setup_time_s, setup_s=result.setup_time_s,
                evaluations=result.evaluations, replay_evaluations=result.replay_evaluations,

@@ -197,11 +197,16 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
     rows = []
     for name, r in b.items():
         sims = r["evaluations"] + r["replay_evaluations"]
-        rows.append([name, f"{r['search_s']:.1f}", f"{r['cpu_s']:.1f}", f"{r['step_time_s']:.1f}",
-                     f"{r['step_time_s'] / r['search_s']:.3f}",
-                     f"{1e3 * (r['search_s'] - r['step_time_s']) / sims:.2f}", r["evaluations"],
-                     f"{r['load_average']:.1f}"])
+        rows.append([name, f"{r['search_s']:.1f}", f"{r['cpu_s']:.1f}", f"{r['step_cpu_s']:.1f}",
+                     f"**{r['step_cpu_s'] / r['cpu_s']:.3f}**", f"{r['step_time_s'] / r['search_s']:.3f}",
+                     f"{1e3 * (r['cpu_s'] - r['step_cpu_s']) / sims:.2f}",
+                     f"{1e3 * r['step_cpu_s'] / sims:.1f}", r["evaluations"], f"{r['load_average']:.1f}"])
     same = len({json.dumps(r["actions"]) for r in b.values()}) == 1
+    if "old" in b:
+        rows.append(["new ÷ old", f"{b['new']['search_s'] / b['old']['search_s']:.2f}",
+                     f"{b['new']['cpu_s'] / b['old']['cpu_s']:.2f}", f"{b['new']['step_cpu_s'] / b['old']['step_cpu_s']:.2f}",
+                     "", "", f"{(b['new']['cpu_s'] - b['new']['step_cpu_s']) / (b['old']['cpu_s'] - b['old']['step_cpu_s']):.2f}",
+                     "", "", ""])
     parts = [f"## Speed (issue 13, `bench/search.py --speed{' --baseline DIR' if 'old' in out['trees'] else ''}`)",
              "`new` is this tree; `old` is the code before issue 13's optimisations (`--baseline`, the commit "
              "named below), run alternately in the same benchmark run, each in a fresh process. The machine was "
@@ -210,8 +215,9 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
              "are the load-independent cost.",
              f"**Where a beam search's time goes** (beam 5, d = 12, d_tier 3, SVM ranker models/default.npz, "
              f"field {seeds[0]}, in process, every stepSimulation call timed):",
-             table(rows, ["code", "search wall (s)", "search CPU (s)", "in stepSimulation (s)",
-                          "physics ÷ wall (goal ≥ 0.9)", "not physics per simulation (ms)", "simulations", "load"]),
+             table(rows, ["code", "search wall (s)", "search CPU (s)", "stepSimulation CPU (s)",
+                          "physics ÷ all, CPU (goal ≥ 0.9)", "physics ÷ all, wall", "not physics per simulation, CPU (ms)",
+                          "physics per simulation, CPU (ms)", "simulations", "load"]),
              f"Both trees planned {'the same' if same else 'DIFFERENT'} actions "
              f"({','.join(map(str, next(iter(b.values()))['actions']))}).",
              ]

@@ -64,6 +64,25 @@ MAX_COMMAND_BYTES = 2 * 1024 * 1024
 MARKERS_SUBSCRIBER_QOS = _qos(10, latched=True)
 
 
+# --- parameters -----------------------------------------------------------------------------------------
+PARAMS_FILE = "snake_params.yaml"
+
+
+def parameter_defaults(node: str) -> dict:
+    """The ros__parameters of `/snake/<node>` in the package's config/snake_params.yaml: the one source of a
+    node's parameter defaults (the node declares them with these values; ConfigError when missing)."""
+    from .config import config_file, load_yaml
+
+    path = config_file(PARAMS_FILE)
+    try:
+        params = load_yaml(path)[f"/{NAMESPACE}/{node}"]["ros__parameters"]
+    except (KeyError, TypeError):
+        raise ConfigError(f"{path}: missing /{NAMESPACE}/{node}.ros__parameters") from None
+    if not isinstance(params, dict):
+        raise ConfigError(f"{path}: /{NAMESPACE}/{node}.ros__parameters must be a mapping")
+    return params
+
+
 # --- start-up and shutdown -----------------------------------------------------------------------------
 # rclpy's own signal handler shuts the context down from its signal thread, at any moment: a timer, a
 # background thread or the sim's run loop then publishes on an invalid context (RCLError tracebacks, exit 1,

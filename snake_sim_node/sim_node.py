@@ -23,6 +23,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from . import ros_interface as ri
 from .clone import snapshot
+from .config import ConfigError
 from .limits import make_feasible
 from .spec import WorldSpec
 from .trajectory import MAX_POINTS, TrajectoryError, TrajectoryFollower, validate
@@ -39,18 +40,28 @@ class SimNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("sim_node", namespace=ri.NAMESPACE, **kwargs)
-        self.declare_parameter("terrain", "flat", ParameterDescriptor(
+        defaults = ri.parameter_defaults("sim_node")   # config/snake_params.yaml: the one source of defaults
+
+        def default(key: str):
+            if key not in defaults:
+                raise ConfigError(f"config/{ri.PARAMS_FILE}: /snake/sim_node has no default for {key!r}")
+            return defaults[key]
+        self.declare_parameter("terrain", str(default("terrain")), ParameterDescriptor(
             description="terrain name from config/terrains.yaml", read_only=True))
-        self.declare_parameter("seed", 0, ParameterDescriptor(
+        self.declare_parameter("seed", int(default("seed")), ParameterDescriptor(
             description="terrain seed", read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1)]))
-        self.declare_parameter("config_dir", "", ParameterDescriptor(
+        self.declare_parameter("config_dir", str(default("config_dir")), ParameterDescriptor(
             description="folder with robot/terrains/atomic_actions/physics/reward YAML ('' = the package's)", read_only=True))
-        self.declare_parameter("real_time_factor", 1.0, _float_param(
+        self.declare_parameter("real_time_factor", float(default("real_time_factor")), _float_param(
             "sim seconds per wall second: 1.0 paced to real time, 0 = as fast as possible", 0.0, 1000.0, read_only=True))
-        self.declare_parameter("joint_state_rate", 60.0, _float_param("joint_states rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
-        self.declare_parameter("body_pose_rate", 60.0, _float_param("body_poses rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
-        self.declare_parameter("marker_rate", 10.0, _float_param("snake body markers rate, Hz of sim time (0 = none)", 0.0, 10000.0, True))
-        self.declare_parameter("pause_lease", 5.0, _float_param(
+        # Rates of what a viewer or recorder needs less often than every control tick (0 = never, for markers).
+        self.declare_parameter("joint_state_rate", float(default("joint_state_rate")), _float_param(
+            "joint_states rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
+        self.declare_parameter("body_pose_rate", float(default("body_pose_rate")), _float_param(
+            "body_poses rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
+        self.declare_parameter("marker_rate", float(default("marker_rate")), _float_param(
+            "snake body markers rate, Hz of sim time (0 = none)", 0.0, 10000.0, True))
+        self.declare_parameter("pause_lease", float(default("pause_lease")), _float_param(
             "wall s a sim/pause(true) lasts unless renewed: a pausing client that dies cannot freeze the sim", 0.1, 3600.0, True))
         p = self.get_parameter
         terrain, seed = p("terrain").value, p("seed").value

@@ -127,3 +127,46 @@ def test_one_reading_per_tick_equals_the_separate_readings():
                 assert v.tobytes() == world.joint_velocities().tobytes()
         world.restore(saved)
         saved.release()
+
+
+SIM_PARAMETERS = """
+import json, rclpy
+from snake_sim_node.sim_node import SimNode
+rclpy.init()
+node = SimNode()
+print(json.dumps({name: node.get_parameter(name).value for name in
+                  ("marker_rate", "body_pose_rate", "joint_state_rate", "real_time_factor", "terrain", "pause_lease")}
+                 | {"marker_every": node.marker_every, "pose_every": node.pose_every}))
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+def test_sim_node_parameter_defaults_come_from_snake_params_yaml(tmp_path):
+    """config/snake_params.yaml is the one source of the sim node's defaults: edit it, the node follows;
+    remove a key, the node refuses to start with one line naming it."""
+    import json
+    import shutil
+    import subprocess
+
+    from conftest import fresh_ros_env
+
+    share = tmp_path / "share"
+    shutil.copytree(REPO / "config", share / "config")
+    params = share / "config" / "snake_params.yaml"
+    text = params.read_text()
+    assert "    marker_rate: 10.0" in text and "    body_pose_rate: 60.0" in text
+    params.write_text(text.replace("    marker_rate: 10.0", "    marker_rate: 7.5")
+                      .replace("    body_pose_rate: 60.0", "    body_pose_rate: 20.0"))
+    env = fresh_ros_env() | {"SNAKE_ATOMIC_SHARE": str(share)}
+    done = subprocess.run([sys.executable, "-c", SIM_PARAMETERS], cwd=REPO, env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    values = json.loads(done.stdout.strip().splitlines()[-1])
+    assert values["marker_rate"] == 7.5 and values["marker_every"] == 8      # 60 Hz / 7.5 Hz
+    assert values["body_pose_rate"] == 20.0 and values["pose_every"] == 3
+    assert values["joint_state_rate"] == 60.0 and values["terrain"] == "flat" and values["pause_lease"] == 5.0
+    params.write_text(text.replace("    marker_rate: 10.0", ""))
+    done = subprocess.run([sys.executable, "-m", "snake_cli.main", "sim_node"], cwd=REPO, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and "marker_rate" in done.stderr and "Traceback" not in done.stderr
