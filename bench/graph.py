@@ -7,6 +7,11 @@
    (open loop, and receding horizon), the clone's fidelity as the planner reports it.
 
     .venv/bin/python bench/graph.py [--quick]
+    .venv/bin/python bench/graph.py --speed [--baseline DIR]   # issue 13: the sim node's cost, old vs new
+
+--speed (section "graph_speed"): the sim node's CPU per tick in process against the bare World.tick in
+alternating windows (bench/_node_tick.py), and its free-running real-time factor over DDS with every topic
+subscribed, for this tree and, alternating with it, the tree in --baseline.
 """
 from __future__ import annotations
 
@@ -29,13 +34,13 @@ from conftest import fresh_ros_env  # noqa: E402  (isolated DDS domain, localhos
 
 
 class Graph:
-    """Node processes of one benchmark step, stopped by pid."""
+    """Node processes of one benchmark step, stopped by pid; `src`: the source tree they run from."""
 
-    def __init__(self, env: dict[str, str]):
-        self.env, self.procs = env, []
+    def __init__(self, env: dict[str, str], src: Path = REPO):
+        self.env, self.procs, self.src = env, [], src
 
     def snake(self, *args: str) -> subprocess.Popen:
-        proc = subprocess.Popen([sys.executable, "-m", "snake_cli.main", *args], cwd=REPO, env=self.env,
+        proc = subprocess.Popen([sys.executable, "-m", "snake_cli.main", *args], cwd=self.src, env=self.env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         self.procs.append(proc)
         return proc
@@ -74,13 +79,13 @@ def core_rtf(terrain: str, seed: int, seconds: float) -> float:
         return n / world.spec.physics.control_rate / (time.perf_counter() - t0)
 
 
-def free_running(terrain: str, seed: int, seconds: float) -> dict:
+def free_running(terrain: str, seed: int, seconds: float, src: Path = REPO) -> dict:
     from rosgraph_msgs.msg import Clock
     from ros_probe import Probe
     from snake_sim_node import ros_interface as ri
 
     env = fresh_ros_env()
-    graph, probe = Graph(env), Probe(env, "bench_probe")
+    graph, probe = Graph(env, src), Probe(env, "bench_probe")
     try:
         graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.0", "-p", f"terrain:={terrain}", "-p", f"seed:={seed}")
         for topic, kind, qos in (("joint_states", ri.JointState, ri.QOS["joint_states"]),
@@ -175,10 +180,69 @@ def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, ti
             graph.close()
 
 
+def node_tick(src: Path, terrain: str, seed: int, windows: int, ticks: int, extra: list[str] | None = None) -> dict:
+    """bench/_node_tick.py on the package in `src`, in a fresh process with its own DDS domain."""
+    command = [sys.executable, str(REPO / "bench" / "_node_tick.py"), "--src", str(src), "--terrain", terrain,
+               "--seed", str(seed), "--windows", str(windows), "--ticks", str(ticks)]
+    done = subprocess.run(command, cwd=src, env=fresh_ros_env(), capture_output=True, text=True, timeout=1800)
+    if done.returncode != 0:
+        raise SystemExit(f"bench/_node_tick.py failed on {src}: {done.stderr.strip().splitlines()[-1:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def speed(baseline: str | None, quick: bool) -> tuple[str, dict]:
+    """Issue 13: the sim node's own cost per tick and its free-running RTF, this tree beside `baseline`."""
+    trees = {"new": REPO} | ({"old": Path(baseline).resolve()} if baseline else {})
+    windows, ticks, seconds = (2, 120, 4.0) if quick else (8, 300, 15.0)
+    results: dict = {"trees": {k: str(v) for k, v in trees.items()}, "load_average_at_start": os.getloadavg()[0],
+                     "tick": {}, "free": {}}
+    for terrain, seed in (("flat", 0), ("rubble", 1)):
+        for name, src in trees.items():
+            r = node_tick(src, terrain, seed, windows, ticks)
+            results["tick"][f"{name}_{terrain}"] = r
+            print(name, terrain, r, flush=True)
+        for name, src in trees.items():
+            r = free_running(terrain, seed, seconds, src) | {"load_average": os.getloadavg()[0]}
+            results["free"][f"{name}_{terrain}"] = r
+            print(name, terrain, r, flush=True)
+    rows = []
+    for key, r in results["tick"].items():
+        name, terrain = key.split("_")
+        rows.append([terrain, name, f"{r['bare_cpu_us_per_tick']:.0f}", f"{r['node_cpu_us_per_tick']:.0f}",
+                     f"{r['node_cpu_us_per_tick'] - r['bare_cpu_us_per_tick']:+.0f}",
+                     f"{r['node_cpu_us_per_tick'] / r['bare_cpu_us_per_tick']:.2f}",
+                     f"{r['bare_rtf_cpu']:.1f}x", f"{r['node_rtf_cpu']:.1f}x", f"{r['load_average']:.1f}"])
+    frows = [[key.split("_")[1], key.split("_")[0], f"{r['rtf']:.1f}x", "met" if r["rtf"] >= 20 else "not met",
+              f"{r['joint_states_received_per_s']:.0f} / {r['expected_per_s']:.0f}", f"{r['load_average']:.1f}"]
+             for key, r in results["free"].items()]
+    md = "\n\n".join([
+        f"## Sim node speed (issue 13, `bench/graph.py --speed{' --baseline DIR' if baseline else ''}`)",
+        "`new` is this tree, `old` the code before issue 13 (`--baseline`), measured alternately in one run. "
+        f"Shared machine: load average {results['load_average_at_start']:.1f} on {os.cpu_count()} cores at the start.",
+        f"**The node's own cost per tick** (in process, no DDS subscriber; SimNode.tick with the default rates of "
+        "config/snake_params.yaml - /clock, joint_states and body_poses every tick, markers at 10 Hz - against the "
+        f"bare World.tick of the same world in alternating windows, {windows} x {ticks} ticks each; CPU time; "
+        "the snake lies straight at rest, as a free-running sim with no command does):",
+        table(rows, ["terrain", "code", "bare tick CPU (µs)", "node tick CPU (µs)", "node - bare (µs)", "node ÷ bare",
+                     "bare RTF (CPU)", "node RTF (CPU)", "load"]),
+        f"**Free-running over DDS** (`real_time_factor:=0.0`, every topic subscribed by a probe process, {seconds:g} s; "
+        "wall-clock RTF, so it moves with the machine's load):",
+        table(frows, ["terrain", "code", "node RTF", "≥ 20x", "joint_states received / published per s", "load"]),
+    ])
+    return md, results
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs, a 12-action plan over 6 candidates")
+    parser.add_argument("--speed", action="store_true", help="only issue 13's sim node measurements (section graph_speed)")
+    parser.add_argument("--baseline", default=None, help="with --speed: a source tree of the old code")
     args = parser.parse_args()
+    if args.speed:
+        md, results = speed(args.baseline, args.quick)
+        write_section("graph_speed", md, results)
+        print(md)
+        return
     q = args.quick
     seconds = 4.0 if q else 15.0
     # Head turns and sidewinding quarters (greedy with relax among the candidates stands still at R = 0).

@@ -158,10 +158,11 @@ def plan_run(src: str, **options) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def run_speed(baseline: str | None, seeds: list[int], quick: bool) -> tuple[dict, str]:
+def run_speed(baseline: str | None, seeds: list[int], quick: bool,
+              baseline_seeds: list[int] | None = None, baseline_label: str | None = None) -> tuple[dict, str]:
     """Issue 13's measurements, this tree ("new") beside `baseline` ("old") in the same run."""
     trees = {"new": str(REPO)} | ({"old": str(Path(baseline).resolve())} if baseline else {})
-    out: dict = {"trees": trees, "load_average_at_start": os.getloadavg()[0]}
+    out: dict = {"trees": trees, "load_average_at_start": os.getloadavg()[0], "baseline_label": baseline_label}
     depth = 12 if quick else 60
     # 1. Where the time goes: beam 5, d 12, SVM ranker, in process, field 9050.
     out["breakdown"] = {}
@@ -174,6 +175,8 @@ def run_speed(baseline: str | None, seeds: list[int], quick: bool) -> tuple[dict
     out["plans"] = {}
     for seed in seeds:
         for name, src in trees.items():
+            if name == "old" and baseline_seeds is not None and seed not in baseline_seeds:
+                continue
             r = plan_run(src, mode="plan", seed=seed, depth=depth, workers=2)
             out["plans"][f"{name}_{seed}"] = r
             log(f"plan d {depth} field {seed} {name}: {r['search_s']:.1f} s, {r['evaluations']} simulations, "
@@ -208,8 +211,8 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
                      "", "", f"{(b['new']['cpu_s'] - b['new']['step_cpu_s']) / (b['old']['cpu_s'] - b['old']['step_cpu_s']):.2f}",
                      "", "", ""])
     parts = [f"## Speed (issue 13, `bench/search.py --speed{' --baseline DIR' if 'old' in out['trees'] else ''}`)",
-             "`new` is this tree; `old` is the code before issue 13's optimisations (`--baseline`, the commit "
-             "named below), run alternately in the same benchmark run, each in a fresh process. The machine was "
+             f"`new` is this tree; `old` is {out.get('baseline_label') or 'the --baseline tree'}, run alternately "
+             "in the same benchmark run, each in a fresh process. The machine was "
              f"shared: load average {out['load_average_at_start']:.1f} on {os.cpu_count()} cores at the start, "
              "each run's own load in the table. Wall times under load are inflated for both alike; CPU seconds "
              "are the load-independent cost.",
@@ -228,7 +231,9 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
     prow = []
     for seed in seeds:
         for name in out["trees"]:
-            r = out["plans"][f"{name}_{seed}"]
+            r = out["plans"].get(f"{name}_{seed}")
+            if r is None:
+                continue
             prow.append([seed, name, f"{r['search_s']:.1f}", f"{r['workers_cpu_s']:.1f}", r["evaluations"],
                          f"{1e3 * r['workers_cpu_s'] / (r['evaluations'] + r['replay_evaluations']):.1f}",
                          f"{r['y_min']:+.3f}", "met" if r["search_s"] <= 30 else "not met", f"{r['load_average']:.1f}"])
@@ -237,7 +242,7 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
               table(prow, ["field", "code", "search wall (s)", "workers' CPU (s)", "simulations",
                            "CPU per simulation (ms)", "y_min (m)", "≤ 30 s", "load"])]
     for seed in seeds:
-        if "old" in out["trees"]:
+        if f"old_{seed}" in out["plans"]:
             o, n = out["plans"][f"old_{seed}"], out["plans"][f"new_{seed}"]
             parts.append(f"Field {seed}: new ÷ old wall {n['search_s'] / o['search_s']:.2f}, CPU "
                          f"{n['workers_cpu_s'] / o['workers_cpu_s']:.2f}; same plan: {o['actions'] == n['actions']}.")
@@ -258,11 +263,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--speed", action="store_true", help="only issue 13's measurements (section 'speed')")
     parser.add_argument("--baseline", default=None, help="with --speed: a source tree of the old code to time beside this one")
     parser.add_argument("--seeds", default="9050,9051,9052", help="with --speed: held-out fields of the d = 60 plans")
+    parser.add_argument("--baseline-label", default=None, help="with --speed: what the baseline tree is (for the report)")
+    parser.add_argument("--baseline-seeds", default=None, help="with --speed: the fields the baseline plans too (default: all)")
     args = parser.parse_args(argv)
     cores = os.cpu_count() or 1
     if args.speed:
         seeds = [int(s) for s in args.seeds.split(",")]
-        results, markdown = run_speed(args.baseline, seeds, args.quick)
+        baseline_seeds = [int(s) for s in args.baseline_seeds.split(",")] if args.baseline_seeds else None
+        results, markdown = run_speed(args.baseline, seeds, args.quick, baseline_seeds, args.baseline_label)
         write_section("speed", markdown, results)
         log("wrote the speed section of docs/performance.md")
         return 0
