@@ -70,15 +70,15 @@ class SvmRanker:
         return f"SvmRanker(kind={self.kind!r}, actions={int(self.known.sum())})"
 
 
-def no_op_actions(world: Any, candidates: Sequence[int], angles: np.ndarray | None = None) -> set[int]:
-    """The candidates whose expansion from the world's joint angles (or `angles`, if given) moves no joint
-    target (pure, no simulation). Every candidate is expanded in full, the same expansion the simulator
-    runs, so the rule has no second model of the actions; expand() is vectorised over the ticks of an
-    action (issue 13: this test was 16 % of a beam search; docs/performance.md)."""
+def no_op_actions(world: Any, candidates: Sequence[int]) -> set[int]:
+    """The candidates whose expansion from the world's joint angles moves no joint target (pure, no
+    simulation). Every candidate is expanded in full, the same expansion the simulator runs, so the rule
+    has no second model of the actions; expand() is vectorised over the ticks of an action (issue 13: this
+    test was 16 % of a beam search; docs/performance.md)."""
     from snake_sim_node.expansion import expand
 
     spec = world.spec
-    angles = world.joint_angles() if angles is None else np.asarray(angles, dtype=float)
+    angles = world.joint_angles()
     actions, robot, rate = spec.actions, spec.robot, spec.physics.control_rate
     out = set()
     for c in candidates:
