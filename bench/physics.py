@@ -4,6 +4,7 @@ rubble worlds, plus the physics-settings comparison behind config/physics.yaml.
 
     .venv/bin/python bench/physics.py [--quick]
     .venv/bin/python bench/physics.py --speed [--quick]   # issue 13: contacts vs cost, planning fidelity
+    .venv/bin/python bench/physics.py --calls [--quick]   # issue 13: CPU per call of a search node / sim tick
 
 --speed (section "physics_speed", measure only: config/physics.yaml is not changed): what a stepSimulation
 costs against the contacts of the state (a straight snake at rest, moving, pressed against rocks), and the
@@ -247,11 +248,78 @@ def physics_speed(quick: bool) -> tuple[str, dict]:
                 "settings": {k: {kk: vv for kk, vv in v.items() if kk != "costs"} for k, v in results.items()}}
 
 
+def per_call_costs(repeats: int) -> tuple[str, dict]:
+    """CPU µs of every call a search node or a sim tick makes, in a state a search meets (rubble 9050 after
+    three sidewinding quarters), with the code issue 13 replaced (tests/reference_impl.py) beside the new."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+    import reference_impl as ref
+    from snake_planner_node.svm_ranker import SvmRanker, no_op_actions
+    from snake_sim_node.expansion import expand
+
+    spec = WorldSpec.load("rubble", 9050)
+    build = time.process_time()
+    world = World(spec)
+    build_us = 1e6 * (time.process_time() - build)
+    for a in (15, 16, 17):
+        world.run_action(a)
+    ranker = SvmRanker.from_file(Path(__file__).resolve().parent.parent / "models" / "default.npz")
+    saved = world.save()
+    q, actions, robot, rate = world.joint_angles(), spec.actions, spec.robot, spec.physics.control_rate
+
+    def cost(f, n: int = repeats) -> float:
+        start = time.process_time()
+        for _ in range(n):
+            f()
+        return 1e6 * (time.process_time() - start) / n
+
+    def save_release() -> None:
+        world.save().release()
+    rows = [
+        ("per tick", "World.command + apply_targets (rate limit, setJointMotorControlArray)", cost(lambda: world.command(world.targets)), None),
+        ("per tick", f"stepSimulation x {spec.physics.substeps} (one control tick)", cost(lambda: world.step(spec.physics.substeps), repeats // 4), None),
+        ("per simulation", "expand, a sidewinding quarter (gait)", cost(lambda: expand(q, actions.get(15), robot, actions, rate)),
+         cost(lambda: ref.expand(q, actions.get(15), robot, actions, rate))),
+        ("per simulation", "expand, a delta action", cost(lambda: expand(q, actions.get(3), robot, actions, rate)),
+         cost(lambda: ref.expand(q, actions.get(3), robot, actions, rate))),
+        ("per simulation", "metrics()", cost(world.metrics), None),
+        ("per simulation", "check_health()", cost(world.check_health), None),
+        ("per simulation", "prune_reason()", cost(lambda: world.prune_reason(0.0)), None),
+        ("per simulation", "restore()", cost(lambda: world.restore(saved)), None),
+        ("per expanded node", "save() + release()", cost(save_release, max(10, repeats // 20)), None),
+        ("per expanded node", "SVM no-op test, 35 actions", cost(lambda: no_op_actions(world, range(35)), max(10, repeats // 10)),
+         cost(lambda: ref.no_op_actions(world, range(35)), max(10, repeats // 10))),
+        ("per expanded node", "SvmRanker.rank, 35 actions (features + scores + no-op test)",
+         cost(lambda: ranker.rank(world, 17, range(35)), max(10, repeats // 10)), None),
+        ("per search root", "World build (terrain, URDF, settle)", build_us, None),
+    ]
+    world.restore(saved)
+    action = cost(lambda: (world.restore(saved), world.run_action(15)), max(5, repeats // 50))
+    saved.release()
+    world.close()
+    table_rows = [[where, what, f"{new:,.1f}", "" if old is None else f"{old:,.1f}",
+                   "" if old is None else f"{old / new:.1f}x"] for where, what, new, old in rows]
+    md = "\n\n".join([
+        "## Per-call costs (issue 13, `bench/physics.py --calls`)",
+        "CPU µs per call (process time, the mean over repeats) on rubble 9050 after three sidewinding "
+        "quarters, a state a search meets; `old` is the code issue 13 replaced (tests/reference_impl.py), timed "
+        f"beside the new in the same run. One whole simulated action (restore + run_action) costs {action / 1e3:.1f} ms. "
+        f"Shared machine: load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores.",
+        table(table_rows, ["paid", "call", "new (µs)", "old (µs)", "old ÷ new"]),
+    ])
+    return md, {"rows": [dict(zip(("paid", "call", "new_us", "old_us"), r)) for r in rows], "action_us": action}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
     parser.add_argument("--speed", action="store_true", help="only issue 13's contacts and fidelity (section physics_speed)")
+    parser.add_argument("--calls", action="store_true", help="only the per-call costs of issue 13 (section physics_calls)")
     args = parser.parse_args()
+    if args.calls:
+        md, results = per_call_costs(100 if args.quick else 400)
+        write_section("physics_calls", md, results)
+        print(md)
+        return
     if args.speed:
         md, results = physics_speed(args.quick)
         write_section("physics_speed", md, results)

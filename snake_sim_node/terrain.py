@@ -3,6 +3,7 @@ about z only, generated from a seed, with an exact height query h(x, y)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -42,15 +43,24 @@ class Terrain:
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         x, y = np.broadcast_arrays(x, y)
-        h = np.zeros(x.shape)
-        for rock in self.rocks:
-            c, s = np.cos(rock.yaw), np.sin(rock.yaw)
-            dx, dy = x - rock.x, y - rock.y
-            u = c * dx + s * dy      # into the rock's own frame
-            v = -s * dx + c * dy
-            inside = (np.abs(u) <= rock.size_x / 2) & (np.abs(v) <= rock.size_y / 2)
-            h = np.where(inside, np.maximum(h, rock.height), h)
-        return h
+        if not self.rocks:
+            return np.zeros(x.shape)
+        # Every rock at once (issue 13: a loop over 40 rocks was most of a ranker's feature cost); the same
+        # elementwise arithmetic as one rock at a time, and a max is exact in any order.
+        rx, ry, half_x, half_y, top, c, s = (a.reshape((-1,) + (1,) * x.ndim) for a in self._rock_arrays)
+        dx, dy = x - rx, y - ry
+        u = c * dx + s * dy      # into each rock's own frame
+        v = -s * dx + c * dy
+        inside = (np.abs(u) <= half_x) & (np.abs(v) <= half_y)
+        return np.maximum(np.max(np.where(inside, top, 0.0), axis=0), 0.0)
+
+    @cached_property
+    def _rock_arrays(self) -> tuple[np.ndarray, ...]:
+        """Per-rock columns: x, y, half sizes, height, cos and sin of the yaw (each computed per rock)."""
+        r = self.rocks
+        return (np.array([k.x for k in r]), np.array([k.y for k in r]), np.array([k.size_x / 2 for k in r]),
+                np.array([k.size_y / 2 for k in r]), np.array([k.height for k in r]),
+                np.array([np.cos(k.yaw) for k in r]), np.array([np.sin(k.yaw) for k in r]))
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "seed": self.seed, "rocks": [r.to_dict() for r in self.rocks]}

@@ -95,3 +95,19 @@ def no_op_actions(world: Any, candidates: Sequence[int]) -> set[int]:
         if float(np.max(np.abs(targets - angles))) < NO_OP_TOLERANCE:
             out.add(int(c))
     return out
+
+
+def terrain_height(terrain: Any, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+    """Terrain.height as it was: one rock at a time."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    x, y = np.broadcast_arrays(x, y)
+    h = np.zeros(x.shape)
+    for rock in terrain.rocks:
+        c, s = np.cos(rock.yaw), np.sin(rock.yaw)
+        dx, dy = x - rock.x, y - rock.y
+        u = c * dx + s * dy      # into the rock's own frame
+        v = -s * dx + c * dy
+        inside = (np.abs(u) <= rock.size_x / 2) & (np.abs(v) <= rock.size_y / 2)
+        h = np.where(inside, np.maximum(h, rock.height), h)
+    return h

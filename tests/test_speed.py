@@ -170,3 +170,24 @@ def test_sim_node_parameter_defaults_come_from_snake_params_yaml(tmp_path):
     done = subprocess.run([sys.executable, "-m", "snake_cli.main", "sim_node"], cwd=REPO, env=env,
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "marker_rate" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_terrain_height_equals_the_rock_by_rock_reference():
+    """On many rubble fields, at random points, rock centres and rock edges, any array shape, and after a
+    pickle round trip (workers receive the terrain pickled)."""
+    import pickle
+
+    rng = np.random.default_rng(5)
+    for seed in list(range(1, 13)) + [9050, 9051, 9052]:
+        terrain = WorldSpec.load("rubble", seed).terrain
+        assert terrain.rocks
+        edges_x = np.array([r.x + sign * r.size_x / 2 for r in terrain.rocks for sign in (-1, 0, 1)])
+        edges_y = np.array([r.y for r in terrain.rocks for _ in (-1, 0, 1)])
+        for x, y in ((rng.uniform(-2, 2, 10), rng.uniform(-1, 4, 10)), (rng.uniform(-2, 2, (3, 5)), 0.7),
+                     (edges_x, edges_y), (0.1, 0.2)):
+            expected = ref.terrain_height(terrain, x, y)
+            assert terrain.height(x, y).tobytes() == expected.tobytes()
+            assert pickle.loads(pickle.dumps(terrain)).height(x, y).tobytes() == expected.tobytes()
+        assert terrain.height(edges_x, edges_y).max() > 0, "no point on a rock: the comparison saw only ground"
+    flat = WorldSpec.load("flat", 0).terrain
+    assert flat.height(np.ones(4), np.ones(4)).tobytes() == np.zeros(4).tobytes()
