@@ -267,10 +267,14 @@ def per_call_costs(repeats: int) -> tuple[str, dict]:
     q, actions, robot, rate = world.joint_angles(), spec.actions, spec.robot, spec.physics.control_rate
 
     def cost(f, n: int = repeats) -> float:
-        start = time.process_time()
-        for _ in range(n):
-            f()
-        return 1e6 * (time.process_time() - start) / n
+        """CPU µs per call: the least of 5 batch means (the machine's other jobs only ever add)."""
+        batch, best = max(1, n // 5), float("inf")
+        for _ in range(5):
+            start = time.process_time()
+            for _ in range(batch):
+                f()
+            best = min(best, (time.process_time() - start) / batch)
+        return 1e6 * best
 
     def save_release() -> None:
         world.save().release()
@@ -300,7 +304,7 @@ def per_call_costs(repeats: int) -> tuple[str, dict]:
                    "" if old is None else f"{old / new:.1f}x"] for where, what, new, old in rows]
     md = "\n\n".join([
         "## Per-call costs (issue 13, `bench/physics.py --calls`)",
-        "CPU µs per call (process time, the mean over repeats) on rubble 9050 after three sidewinding "
+        "CPU µs per call (process time, the least of 5 batch means) on rubble 9050 after three sidewinding "
         "quarters, a state a search meets; `old` is the code issue 13 replaced (tests/reference_impl.py), timed "
         f"beside the new in the same run. One whole simulated action (restore + run_action) costs {action / 1e3:.1f} ms. "
         f"Shared machine: load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores.",

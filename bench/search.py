@@ -159,11 +159,35 @@ def plan_run(src: str, **options) -> dict:
 
 
 def run_speed(baseline: str | None, seeds: list[int], quick: bool,
-              baseline_seeds: list[int] | None = None, baseline_label: str | None = None) -> tuple[dict, str]:
+              baseline_seeds: list[int] | None = None, baseline_label: str | None = None,
+              scaling_repeats: int = 2, reuse_partial: bool = False) -> tuple[dict, str]:
     """Issue 13's measurements, this tree ("new") beside `baseline` ("old") in the same run."""
     trees = {"new": str(REPO)} | ({"old": str(Path(baseline).resolve())} if baseline else {})
     out: dict = {"trees": trees, "load_average_at_start": os.getloadavg()[0], "baseline_label": baseline_label}
     depth = 12 if quick else 60
+    partial = REPO / "bench" / "results" / "speed_partial.json"
+    if reuse_partial:   # a run stopped after its plans: keep its breakdown and plans, measure the rest
+        out = json.loads(partial.read_text())
+        trees = out["trees"]
+        log(f"reusing the breakdown and plans of {partial}")
+    else:
+        run_breakdown_and_plans(out, trees, seeds, depth, baseline_seeds)
+        partial.parent.mkdir(parents=True, exist_ok=True)   # kept if what follows fails or is stopped
+        partial.write_text(json.dumps(out, indent=1))
+    out["scaling"] = {}   # 2 / 1 workers on this tree: beam 5, d 12 (SVM), alternating, the best of each
+    for repeat in range(scaling_repeats):
+        for workers in (1, 2):
+            r = plan_run(trees["new"], mode="plan", seed=seeds[0], depth=12, workers=workers)
+            key = f"workers_{workers}"
+            log(f"scaling x{workers}: {r['search_s']:.1f} s, load {r['load_average']:.1f}")
+            if key not in out["scaling"] or r["search_s"] < out["scaling"][key]["search_s"]:
+                out["scaling"][key] = r
+    partial.unlink(missing_ok=True)
+    return out, speed_markdown(out, depth, seeds)
+
+
+def run_breakdown_and_plans(out: dict, trees: dict, seeds: list[int], depth: int,
+                            baseline_seeds: list[int] | None) -> None:
     # 1. Where the time goes: beam 5, d 12, SVM ranker, in process, field 9050.
     out["breakdown"] = {}
     for name, src in trees.items():
@@ -181,18 +205,6 @@ def run_speed(baseline: str | None, seeds: list[int], quick: bool,
             out["plans"][f"{name}_{seed}"] = r
             log(f"plan d {depth} field {seed} {name}: {r['search_s']:.1f} s, {r['evaluations']} simulations, "
                 f"workers' CPU {r['workers_cpu_s']:.1f} s, load {r['load_average']:.1f}")
-    # 3. 2 / 1 workers on this tree: beam 5, d 12 (SVM), alternating, best of 2.
-    (REPO / "bench" / "results").mkdir(parents=True, exist_ok=True)   # kept if the report below fails
-    (REPO / "bench" / "results" / "speed_partial.json").write_text(json.dumps(out, indent=1))
-    out["scaling"] = {}
-    for repeat in range(1 if quick else 2):
-        for workers in (1, 2):
-            r = plan_run(trees["new"], mode="plan", seed=seeds[0], depth=12, workers=workers)
-            key = f"workers_{workers}"
-            log(f"scaling x{workers}: {r['search_s']:.1f} s, load {r['load_average']:.1f}")
-            if key not in out["scaling"] or r["search_s"] < out["scaling"][key]["search_s"]:
-                out["scaling"][key] = r
-    return out, speed_markdown(out, depth, seeds)
 
 
 def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
@@ -264,13 +276,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", default=None, help="with --speed: a source tree of the old code to time beside this one")
     parser.add_argument("--seeds", default="9050,9051,9052", help="with --speed: held-out fields of the d = 60 plans")
     parser.add_argument("--baseline-label", default=None, help="with --speed: what the baseline tree is (for the report)")
+    parser.add_argument("--scaling-repeats", type=int, default=2, help="with --speed: alternating 1 / 2-worker runs")
+    parser.add_argument("--reuse-partial", action="store_true",
+                        help="with --speed: take the breakdown and plans of an interrupted run (bench/results/speed_partial.json)")
     parser.add_argument("--baseline-seeds", default=None, help="with --speed: the fields the baseline plans too (default: all)")
     args = parser.parse_args(argv)
     cores = os.cpu_count() or 1
     if args.speed:
         seeds = [int(s) for s in args.seeds.split(",")]
         baseline_seeds = [int(s) for s in args.baseline_seeds.split(",")] if args.baseline_seeds else None
-        results, markdown = run_speed(args.baseline, seeds, args.quick, baseline_seeds, args.baseline_label)
+        results, markdown = run_speed(args.baseline, seeds, args.quick, baseline_seeds, args.baseline_label,
+                                      args.scaling_repeats, args.reuse_partial)
         write_section("speed", markdown, results)
         log("wrote the speed section of docs/performance.md")
         return 0
