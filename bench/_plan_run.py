@@ -49,6 +49,8 @@ def main() -> int:
     parser.add_argument("--ranker", default="svm")
     parser.add_argument("--model", default="models/default.npz")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--log", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "plan_runs.jsonl"),
+                        help="append the result to this JSONL file too (default: bench/results/plan_runs.jsonl)")
     args = parser.parse_args()
     sys.path.insert(0, os.path.abspath(args.src))
     from snake_sim_node.spec import WorldSpec
@@ -110,6 +112,10 @@ def main() -> int:
                evaluations=result.evaluations, replay_evaluations=result.replay_evaluations,
                actions=result.actions, reward=result.reward, y_min=result.y_min, stopped=result.stopped)
     print(json.dumps(out))
+    if args.log:   # one line per run as well, so that an interrupted benchmark keeps what it measured
+        os.makedirs(os.path.dirname(os.path.abspath(args.log)), exist_ok=True)
+        with open(args.log, "a", encoding="utf-8") as f:
+            f.write(json.dumps(out) + "\n")
     return 0
 
 

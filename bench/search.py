@@ -160,7 +160,8 @@ def plan_run(src: str, **options) -> dict:
 
 def run_speed(baseline: str | None, seeds: list[int], quick: bool,
               baseline_seeds: list[int] | None = None, baseline_label: str | None = None,
-              scaling_repeats: int = 2, reuse_partial: bool = False) -> tuple[dict, str]:
+              scaling_repeats: int = 2, reuse_partial: bool = False,
+              scaling_json: str | None = None) -> tuple[dict, str]:
     """Issue 13's measurements, this tree ("new") beside `baseline` ("old") in the same run."""
     trees = {"new": str(REPO)} | ({"old": str(Path(baseline).resolve())} if baseline else {})
     out: dict = {"trees": trees, "load_average_at_start": os.getloadavg()[0], "baseline_label": baseline_label}
@@ -174,7 +175,8 @@ def run_speed(baseline: str | None, seeds: list[int], quick: bool,
         run_breakdown_and_plans(out, trees, seeds, depth, baseline_seeds)
         partial.parent.mkdir(parents=True, exist_ok=True)   # kept if what follows fails or is stopped
         partial.write_text(json.dumps(out, indent=1))
-    out["scaling"] = {}   # 2 / 1 workers on this tree: beam 5, d 12 (SVM), alternating, the best of each
+    out["scaling"] = json.loads(Path(scaling_json).read_text()) if scaling_json else {}
+    # 2 / 1 workers on this tree: beam 5, d 12 (SVM), alternating, the best of each
     for repeat in range(scaling_repeats):
         for workers in (1, 2):
             r = plan_run(trees["new"], mode="plan", seed=seeds[0], depth=12, workers=workers)
@@ -247,8 +249,9 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
             if r is None:
                 continue
             prow.append([seed, name, f"{r['search_s']:.1f}", f"{r['workers_cpu_s']:.1f}", r["evaluations"],
-                         f"{1e3 * r['workers_cpu_s'] / (r['evaluations'] + r['replay_evaluations']):.1f}",
-                         f"{r['y_min']:+.3f}", "met" if r["search_s"] <= 30 else "not met", f"{r['load_average']:.1f}"])
+                         f"{1e3 * r['workers_cpu_s'] / (r['evaluations'] + r.get('replay_evaluations', 0)):.1f}",
+                         f"{r['y_min']:+.3f}" if "y_min" in r else "-", "met" if r["search_s"] <= 30 else "not met",
+                         f"{r['load_average']:.1f}"])
     parts += [f"**d = {depth} beam-5 SVM plan, 2 workers** (local pool, held-out fields; search time without the "
               "pool start-up and per-plan world set-up; workers' CPU = the two workers' user + system seconds):",
               table(prow, ["field", "code", "search wall (s)", "workers' CPU (s)", "simulations",
@@ -256,8 +259,10 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
     for seed in seeds:
         if f"old_{seed}" in out["plans"]:
             o, n = out["plans"][f"old_{seed}"], out["plans"][f"new_{seed}"]
-            parts.append(f"Field {seed}: new ÷ old wall {n['search_s'] / o['search_s']:.2f}, CPU "
-                         f"{n['workers_cpu_s'] / o['workers_cpu_s']:.2f}; same plan: {o['actions'] == n['actions']}.")
+            same = f"same plan: {o['actions'] == n['actions']}" if "actions" in o else "same number of simulations: " \
+                f"{o['evaluations'] == n['evaluations']}"
+            parts.append(f"Field {seed}: new ÷ old wall {n['search_s'] / o['search_s']:.2f}, workers' CPU "
+                         f"{n['workers_cpu_s'] / o['workers_cpu_s']:.2f}; {same}.")
     sc = out["scaling"]
     s1, s2 = sc["workers_1"], sc["workers_2"]
     parts.append(f"**2 ÷ 1 workers** (this tree, beam 5, d = 12, SVM, field {seeds[0]}, best of alternating runs): "
@@ -277,6 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", default="9050,9051,9052", help="with --speed: held-out fields of the d = 60 plans")
     parser.add_argument("--baseline-label", default=None, help="with --speed: what the baseline tree is (for the report)")
     parser.add_argument("--scaling-repeats", type=int, default=2, help="with --speed: alternating 1 / 2-worker runs")
+    parser.add_argument("--scaling-json", default=None,
+                        help="with --speed: 2 / 1-worker runs measured apart ({'workers_1': ..., 'workers_2': ...} of bench/_plan_run.py)")
     parser.add_argument("--reuse-partial", action="store_true",
                         help="with --speed: take the breakdown and plans of an interrupted run (bench/results/speed_partial.json)")
     parser.add_argument("--baseline-seeds", default=None, help="with --speed: the fields the baseline plans too (default: all)")
@@ -286,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         seeds = [int(s) for s in args.seeds.split(",")]
         baseline_seeds = [int(s) for s in args.baseline_seeds.split(",")] if args.baseline_seeds else None
         results, markdown = run_speed(args.baseline, seeds, args.quick, baseline_seeds, args.baseline_label,
-                                      args.scaling_repeats, args.reuse_partial)
+                                      args.scaling_repeats, args.reuse_partial, args.scaling_json)
         write_section("speed", markdown, results)
         log("wrote the speed section of docs/performance.md")
         return 0
