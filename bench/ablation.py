@@ -11,6 +11,7 @@ the variants named in --beam, on d = 60 beam plans of held-out fields.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -102,6 +103,29 @@ def main() -> None:
                      f"{tier['top_10']:.2f}", f"{step['top_5']:.2f}",
                      f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}" if beam else "-"])
         print(rows[-1], file=sys.stderr)
+    rounds_rows = []
+    if len(rounds) > 1:
+        # dataset aggregation, round by round: the final variant's settings on rounds 0, 0..1, ... (the last is
+        # the final variant itself, above)
+        final_label, final_settings, _ = variants(len(rounds))[-1]
+        for k in range(len(rounds)):
+            if k == len(rounds) - 1:
+                entry = raw[final_label]
+            else:
+                model = fit_dataset(rounds[k], TrainSettings(samples_per_action=args.samples_per_action, C=args.C,
+                                                             **final_settings))
+                path = save_dir / f"final_settings_rounds_0_{k}.npz"
+                model.save(path)
+                entry = {"model": str(path), "rows": len(rounds[k]),
+                         "tier_value": rank_analysis(model, heldout, target="tier_value")}
+                if beam_fields:
+                    entry["beam"] = beam_runs(str(path), beam_fields, args.depth, args.workers)
+                raw[f"rounds 0..{k} (final settings)"] = entry
+            beam = entry.get("beam")
+            rounds_rows.append([f"0..{k}" if k else "0", ", ".join(args.data[:k + 1]), f"{entry['rows']:,}",
+                                f"{entry['tier_value']['top_5']:.2f}",
+                                f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}" if beam else "-"]
+                               + ([f"{b['y_min']:+.3f}" for b in beam] if beam else []))
     if beam_fields:
         extra = [("random ranker (beam only)", None)] + ([] if args.no_legacy else [("model shipped before (beam only)", LEGACY)])
         for label, model in extra:
@@ -117,7 +141,13 @@ def main() -> None:
           "share of nodes whose truly best action - the one leading to the best reward within the rest of its tier - "
           "is among the ranker's first k; \"one step\": the same for the best next reward. A random ranker's top-5 "
           f"share is {5 / 35:.2f}." + (f" Beam plans on held-out fields {args.beam_fields}." if beam_fields else ""), "",
-          table(rows, header), "", f"_Measured in {time.perf_counter() - start:.0f} s._"]
+          table(rows, header), ""]
+    if rounds_rows:
+        md += ["Dataset aggregation, round by round (the last row's settings: "
+               f"`{json.dumps(variants(len(rounds))[-1][1], sort_keys=True)}`, C {args.C}):", "",
+               table(rounds_rows, ["rounds", "data", "training rows", "top-5 (tier value)",
+                                   f"beam d={args.depth} mean y_min (m)"] + [str(f) for f in beam_fields]), ""]
+    md += [f"_Measured in {time.perf_counter() - start:.0f} s._"]
     write_section("ablation", "\n".join(md), {"rows": raw}, doc=RESULTS_DOC)
     print("\n".join(md))
 
