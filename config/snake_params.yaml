@@ -37,3 +37,6 @@
     pause_sim: true          # freeze the sim (sim/pause) from the snapshot until the first action starts
     snapshot_timeout: 10.0   # s to wait for sim/snapshot
     action_timeout: 30.0     # s of wall time to wait for an action's `done`
+    wait_for_node: ""        # a node that must subscribe to the planner's topics before a plan starts ("" = none;
+                             # snake launch / traverse set recorder_node_io: the bag holds every id from the first)
+    wait_for_node_timeout: 60.0  # s of wall time a plan waits for it before failing

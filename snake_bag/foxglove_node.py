@@ -22,20 +22,18 @@ from __future__ import annotations
 
 import collections
 import queue
-import signal
 import sys
 import threading
 import time
 from typing import Any
 
-import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from . import qos as qos_io
 from .msgdefs import full_definition
+from .node_main import run_node
 from .raw_topics import RawTopic, RawTopics, take_all
 from .select import TopicFilter
 
@@ -312,29 +310,22 @@ class FoxgloveNode(Node):
         sys.stderr.write(f"{NAME}: {self.summary()}\n")
 
 
-def _terminate(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt   # SIGTERM (a service manager, `timeout`) stops the node like Ctrl-C
-
-
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
-    """Run the node until Ctrl-C / SIGTERM; FoxgloveError (missing extra, port in use) before any ROS work."""
+    """Run the node until Ctrl-C / SIGTERM; FoxgloveError (missing extra, port in use, a bad parameter or ROS
+    argument) in one line, the extra checked before any ROS work."""
+    from snake_sim_node import ros_interface as ri
+
     foxglove = import_foxglove()
-    rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, _terminate)
-    node = None
-    try:
+
+    def make() -> FoxgloveNode:
         try:
-            node = FoxgloveNode(foxglove, parameter_overrides)
+            return FoxgloveNode(foxglove, parameter_overrides)
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             raise FoxgloveError(f"bad parameter: {exc}") from None
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    try:
+        run_node(make, args)
+    except ri.StartupError as exc:
+        raise FoxgloveError(str(exc)) from None
     return 0
 
 

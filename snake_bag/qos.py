@@ -6,7 +6,11 @@ from typing import Any
 
 import yaml
 
+import snake_msgs_json
+
 from . import BagError
+
+MAX_QOS_TEXT = 1024 * 1024   # a topic's offered profiles: ~200 bytes each
 
 INFINITE_NS = 2**63 - 1           # rmw's "infinite" duration (RMW_DURATION_INFINITE)
 HISTORY = ["system_default", "keep_last", "keep_all", "unknown"]
@@ -78,8 +82,10 @@ def parse(text: str | list | None) -> list[dict[str, Any]]:
     if not text:
         return []
     if isinstance(text, str):
-        try:
-            text = yaml.safe_load(text)
+        try:   # from a bag's channel metadata: bounded (size, nesting) before yaml parses it
+            text = snake_msgs_json.loads_yaml_bounded(text, "offered_qos_profiles", max_bytes=MAX_QOS_TEXT)
+        except snake_msgs_json.PayloadError as exc:
+            raise BagError(str(exc)) from None
         except yaml.YAMLError as exc:
             raise BagError(f"offered_qos_profiles is not valid YAML: {exc}") from None
     if not isinstance(text, list):

@@ -50,9 +50,14 @@ class RawTopics:
     def __init__(self, owner: Node, topic_filter: TopicFilter, depth: Callable[[RawTopic], int],
                  accept: Callable[[RawTopic], None] | None = None):
         self.owner, self.filter, self.depth, self.accept = owner, topic_filter, depth, accept
-        self.io = rclpy.create_node(f"{owner.get_name()}_io", context=owner.context)
+        self.io = rclpy.create_node(self.io_name(owner.get_name()), context=owner.context)
         self.topics: dict[str, RawTopic] = {}
         self.skipped: set[str] = set()
+
+    @staticmethod
+    def io_name(owner: str) -> str:
+        """The name of the helper node that holds the subscriptions of node `owner` (seen in the graph)."""
+        return f"{owner}_io"
 
     def discover(self) -> list[RawTopic]:
         """Subscribe to selected topics that have publishers and are not subscribed yet; the new ones."""

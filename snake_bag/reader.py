@@ -15,6 +15,8 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Header
 
+import snake_msgs_json
+
 from . import BagError
 from . import qos as qos_io
 from .writer import TopicInfo
@@ -86,10 +88,12 @@ def sorted_mcaps(folder: Path) -> list[Path]:
 def read_metadata(folder: Path) -> dict[str, Any]:
     """The `rosbag2_bagfile_information` mapping of folder/metadata.yaml, checked."""
     path = folder / "metadata.yaml"
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    try:   # someone else's file: size and nesting bounded before yaml (which recurses) parses it
+        data = snake_msgs_json.read_yaml_file(path)
     except OSError as exc:
         raise BagError(f"{path}: cannot read: {exc.strerror}") from None
+    except snake_msgs_json.PayloadError as exc:
+        raise BagError(str(exc)) from None
     except yaml.YAMLError as exc:
         raise BagError(f"{path}: not valid YAML: {exc}") from None
     info = data.get("rosbag2_bagfile_information") if isinstance(data, dict) else None

@@ -9,23 +9,21 @@ the recorder's load on the simulator small."""
 from __future__ import annotations
 
 import sys
-import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from . import BagError
 from . import qos as qos_io
-from .ros_types import declare_parameters, message_class, profile_to_dict
+from .node_main import run_node
+from .raw_topics import RawTopic, RawTopics
+from .ros_types import declare_parameters
 from .select import TopicFilter
 from .writer import BagWriter
 
 NAME = "recorder_node"
+IO_NODE = RawTopics.io_name(NAME)   # the node that holds the recorder's subscriptions (a launcher waits for them)
 _ARRAYS = {"topics": "record only these topics (plus regex matches); empty = all"}
 
 
@@ -49,58 +47,29 @@ class RecorderNode(Node):
                                              "log_time": "DDS reception time, system clock (ns since epoch)",
                                              "publish_time": "publisher source timestamp, system clock"})
         self.bag = folder
-        # Subscriptions on a node that no executor spins: drained by self.drain (see the module docstring).
-        self.io = rclpy.create_node(f"{NAME}_io", context=self.context)
-        self.subscriptions_by_topic: dict[str, object] = {}
-        self.skipped: set[str] = set()
+        # Raw subscriptions on a node that no executor spins, drained by self.drain (see the module docstring).
+        self.raw = RawTopics(self, self.filter, depth=lambda _topic: self.depth, accept=self._add_topic)
         self.get_logger().info(f"recording to {folder}")
         self.discover()
         self.create_timer(float(p["discovery_period"]), self.discover)
         self.create_timer(min(0.1, float(p["flush_interval"]) / 2), self.writer.poll)
         self.create_timer(float(p["drain_period"]), self.drain)
 
+    def _add_topic(self, topic: RawTopic) -> None:
+        """A new topic's entry in the bag (BagError skips the topic)."""
+        self.writer.add_topic(topic.name, topic.type, topic.offered, topic.type_hash)
+
     def discover(self) -> None:
         """Subscribe to selected topics that have publishers and are not recorded yet."""
-        for name, types in self.get_topic_names_and_types():
-            if name in self.subscriptions_by_topic or name in self.skipped or not self.filter(name):
-                continue
-            infos = self.get_publishers_info_by_topic(name)
-            if not infos:
-                continue          # a subscriber-only topic: nothing to record (yet)
-            type_name = types[0]
-            try:
-                cls = message_class(type_name)
-                offered = [profile_to_dict(i.qos_profile) for i in infos]
-                type_hash = str(infos[0].topic_type_hash)
-                self.writer.add_topic(name, type_name, offered, type_hash)
-            except BagError as exc:
-                self.get_logger().warning(f"not recording {name}: {exc}")
-                self.skipped.add(name)
-                continue
-            # Subscribe so that every offer matches: reliable / transient local only if all publishers offer it
-            # (a late recorder still gets the latched messages).
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
-                             reliability=ReliabilityPolicy.RELIABLE if qos_io.is_reliable(offered) else ReliabilityPolicy.BEST_EFFORT,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if qos_io.is_latched(offered) else DurabilityPolicy.VOLATILE)
-            self.subscriptions_by_topic[name] = self.io.create_subscription(cls, name, _never_called, qos, raw=True)
-            self.get_logger().info(f"recording {name} [{type_name}] ({qos_io.summary(offered)})")
+        for topic in self.raw.discover():
+            self.get_logger().info(f"recording {topic.name} [{topic.type}] ({qos_io.summary(topic.offered)})")
 
     def drain(self) -> int:
         """Take every message waiting on the subscriptions and write them in reception order."""
-        batch = []
-        for topic, sub in self.subscriptions_by_topic.items():
-            with sub.handle:
-                while True:
-                    taken = sub.handle.take_message(sub.msg_type, True)
-                    if taken is None:
-                        break
-                    data, info = taken
-                    received = info.get("received_timestamp") or time.time_ns()
-                    batch.append((received, topic, data, info.get("source_timestamp") or received,
-                                  info.get("publication_sequence_number")))
-        batch.sort(key=lambda m: m[0])
-        for received, topic, data, sent, sequence in batch:
-            self.writer.write(topic, data, received, sent, sequence)
+        batch = self.raw.take()
+        for received, topic, data, info in batch:
+            self.writer.write(topic.name, data, received, info.get("source_timestamp") or received,
+                              info.get("publication_sequence_number"))
         return len(batch)
 
     def close(self) -> None:
@@ -110,32 +79,18 @@ class RecorderNode(Node):
         except Exception:   # noqa: BLE001 - after shutdown the subscriptions may be gone; keep what we have
             pass
         self.writer.close()
+        self.raw.destroy()
         # After Ctrl-C the context is shut down and /rosout is gone: report on stderr.
         sys.stderr.write(f"recorder_node: bag {self.bag}: {self.writer.message_count} messages on "
                          f"{len(self.writer.topics)} topics\n")
 
 
-def _never_called(_data: bytes) -> None:
-    """The io node is never spun; its subscriptions are drained by RecorderNode.drain."""
-
-
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
+    """Record until Ctrl-C / SIGTERM (both finish the bag); 2 with one line when ROS refuses the arguments."""
     from snake_sim_node import ros_interface as ri
 
     try:
-        ri.init(args)   # SIGINT and SIGTERM (a service manager, `timeout`) finish the bag alike
+        run_node(lambda: RecorderNode(parameter_overrides), args)
     except ri.StartupError as exc:
         return ri.startup_error(NAME, exc)
-    node = None
-    try:
-        node = RecorderNode(parameter_overrides)
-        ri.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.io.destroy_node()
-            node.destroy_node()
-        rclpy.try_shutdown()
     return 0

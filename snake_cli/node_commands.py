@@ -73,7 +73,18 @@ def add_foxglove_options(p: argparse.ArgumentParser) -> None:
 
 def _run_node(module: str, name: str, args: argparse.Namespace) -> int:
     argv = ros_argv(name, args.params, args.ros_args)
+    check_param_files(argv)
     return int(importlib.import_module(module).main(argv) or 0)
+
+
+def check_param_files(argv: list[str]) -> None:
+    """CommandError (one line) for a --params-file that is too large or nested too deep for the parsers."""
+    import snake_msgs_json
+
+    try:
+        snake_msgs_json.check_param_files(argv)
+    except snake_msgs_json.PayloadError as exc:
+        raise CommandError(str(exc)) from None
 
 
 # --- snake launch ---------------------------------------------------------------------------------------
@@ -82,6 +93,7 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     params = args.params or default_params()
     if not Path(params).is_file():
         raise CommandError(f"no such parameter file: {params}")
+    check_param_files(["--params-file", params])   # one line now, not every node failing after the start
     wanted = [n.strip() for n in args.nodes.split(",") if n.strip()]
     unknown = [n for n in wanted if n not in NODES]
     if unknown:
@@ -102,7 +114,14 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         # Started after the recorder and stopped just before it; a foxglove_node section of the file applies.
         commands.append(("foxglove_node", base + ["foxglove_node", "--ros-args", "--params-file", params,
                                                   "-p", f"port:={int(getattr(args, 'foxglove_port', 8765))}"]))
-    commands += [(n, base + [n, "--params", params, *extra]) for n in wanted]
+    for n in wanted:
+        node_extra = extra
+        if n == "planner_node" and not args.no_record:
+            # "Everything is logged": a plan waits until the recorder subscribes to the planner's topics (the
+            # user's --ros-args come after, so -p wait_for_node:='' turns it off).
+            from snake_bag.recorder_node import IO_NODE
+            node_extra = ["--ros-args", "-p", f"wait_for_node:={IO_NODE}", *args.ros_args]
+        commands.append((n, base + [n, "--params", params, *node_extra]))
     return commands
 
 

@@ -1,10 +1,13 @@
-"""JSON message payloads of snake_atomic: JSON Schema files in schemas/, and encode / decode / validate.
+"""JSON message payloads of snake_atomic: JSON Schema files in schemas/, and encode / decode / validate;
+and the one place where untrusted JSON and YAML text (messages, service answers, files) is parsed with
+bounds on its size and nesting (loads_bounded, read_json_file, loads_yaml_bounded, read_yaml_file).
 
 Every payload carries a "schema" field "snake_atomic/<name>@<version>"; the schema file is
-schemas/<name>.json. Decoding checks size, JSON syntax, the schema name and version, and the schema."""
+schemas/<name>.json. Decoding checks size, nesting, JSON syntax, the schema name and version, and the schema."""
 from __future__ import annotations
 
 import json
+import os
 import re
 from functools import lru_cache
 from importlib import resources
@@ -15,7 +18,12 @@ import jsonschema
 PREFIX = "snake_atomic/"
 MAX_PAYLOAD_BYTES = 4 * 1024 * 1024   # a snapshot is ~130 kB; anything near this is an error or an attack
 MAX_DEPTH = 32                        # nesting of arrays / objects; our payloads need < 10 (json recurses: "[" * 100000 crashes it)
+MAX_FILE_BYTES = 64 * 1024 * 1024   # a file read whole: a plan / summary is kB, a bag's metadata.yaml tens of kB
 _STRINGS = re.compile(r'"(?:[^"\\]|\\.)*"')
+_YAML_QUOTED = re.compile(r'"(?:[^"\\]|\\.)*"|\'(?:[^\']|\'\')*\'')
+_YAML_COMMENT = re.compile(r"(?:^|\s)#[^\n]*")
+_YAML_DASHES = re.compile(r"(?:- +)*")
+_YAML_BLOCK_SCALAR = re.compile(r"(?:^|[:\s-])[|>][-+0-9]*\s*(?:#.*)?$")
 _BRACKETS = re.compile(r"[^\[\]{}]+")
 
 
@@ -60,9 +68,13 @@ def validate(payload: Any, name: str) -> None:
         raise PayloadError(f"{name} payload invalid at {where}: {error.message}")
 
 
-def encode(payload: dict[str, Any], name: str) -> str:
-    """Validate and serialise (no NaN, no infinity: they are not JSON)."""
-    validate(payload, name)
+def encode(payload: dict[str, Any], name: str, validate_first: bool = True) -> str:
+    """Validate and serialise (no NaN, no infinity: they are not JSON).
+
+    validate_first=False is for a hot path whose payloads are built in one place that the tests validate
+    kind by kind (the executor's status events: validating each again costs ~0.1 ms, most of an id's cost)."""
+    if validate_first:
+        validate(payload, name)
     try:
         return json.dumps(payload, allow_nan=False, separators=(",", ":"))
     except ValueError as exc:
@@ -70,29 +82,9 @@ def encode(payload: dict[str, Any], name: str) -> str:
 
 
 def decode(text: str | bytes, name: str) -> dict[str, Any]:
-    """Parse and validate a received payload; every failure is a PayloadError with the reason."""
-    size = len(text)
-    if size > MAX_PAYLOAD_BYTES:
-        raise PayloadError(f"{name} payload of {size} bytes exceeds the {MAX_PAYLOAD_BYTES}-byte limit")
-
-    if isinstance(text, (bytes, bytearray)):
-        try:
-            text = bytes(text).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise PayloadError(f"{name} payload is not valid JSON: {exc}") from None
-    depth = nesting_depth(text)
-    if depth > MAX_DEPTH:
-        raise PayloadError(f"{name} payload nests {depth} levels deep, more than the limit of {MAX_DEPTH}")
-
-    def no_constants(token: str) -> float:
-        raise PayloadError(f"{name} payload contains {token}, which is not JSON")
-
-    try:
-        payload = json.loads(text, parse_constant=no_constants)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise PayloadError(f"{name} payload is not valid JSON: {exc}") from None
-    except RecursionError:   # not reachable after the depth check; kept so that no input can crash a node
-        raise PayloadError(f"{name} payload nests too deep") from None
+    """Parse (bounded: size, depth; loads_bounded) and validate a received payload; every failure is a
+    PayloadError with the reason."""
+    payload = loads_bounded(text, f"{name} payload")
     validate(payload, name)
     return payload
 
@@ -114,8 +106,9 @@ def nesting_depth(text: str) -> int:
 
 
 def loads_bounded(text: str | bytes, what: str = "JSON", max_bytes: int = MAX_PAYLOAD_BYTES) -> Any:
-    """json.loads for untrusted text (files, messages) without a schema: size and depth bounded, every
-    failure a PayloadError naming `what`."""
+    """json.loads for untrusted text (messages, service answers, files) without a schema: size and depth
+    bounded (json recurses: "[" * 100000 would raise RecursionError), NaN / Infinity refused (they are not
+    JSON); every failure a PayloadError naming `what`."""
     if len(text) > max_bytes:
         raise PayloadError(f"{what} of {len(text)} bytes exceeds the {max_bytes}-byte limit")
     if isinstance(text, (bytes, bytearray)):
@@ -125,8 +118,115 @@ def loads_bounded(text: str | bytes, what: str = "JSON", max_bytes: int = MAX_PA
             raise PayloadError(f"{what} is not valid JSON: {exc}") from None
     depth = nesting_depth(text)
     if depth > MAX_DEPTH:
-        raise PayloadError(f"{what} nests {depth} levels deep, more than the limit of {MAX_DEPTH}")
+        raise PayloadError(f"{what} nests more than {MAX_DEPTH} levels deep (arrays / objects)")
+
+    def no_constants(token: str) -> float:
+        raise PayloadError(f"{what} contains {token}, which is not JSON")
+
     try:
-        return json.loads(text)
-    except (json.JSONDecodeError, RecursionError) as exc:
+        return json.loads(text, parse_constant=no_constants)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise PayloadError(f"{what} is not valid JSON: {exc}") from None
+    except RecursionError:   # not reachable after the depth check; kept so that no input can crash a node
+        raise PayloadError(f"{what} nests too deep") from None
+
+
+def read_json_file(path: str | os.PathLike, what: str | None = None, max_bytes: int = MAX_FILE_BYTES) -> Any:
+    """A JSON file that someone else may have written (plan.json, summary.json, ...), bounded like a
+    payload: its size checked before it is read, then loads_bounded. PayloadError names the file."""
+    what = what or str(path)
+    size = _file_size(path, what)
+    if size > max_bytes:
+        raise PayloadError(f"{what} of {size} bytes exceeds the {max_bytes}-byte limit")
+    with open(path, "rb") as handle:
+        return loads_bounded(handle.read(max_bytes + 1), what, max_bytes)
+
+
+def read_yaml_file(path: str | os.PathLike, what: str | None = None, max_bytes: int = MAX_FILE_BYTES) -> Any:
+    """A YAML file from outside (a --params file, a bag's metadata.yaml, a config folder), bounded: size
+    checked before it is read, nesting bounded before it is parsed (yaml's composer recurses too), loaded
+    with yaml.safe_load. PayloadError on a size or depth beyond the limits; yaml.YAMLError as yaml raises
+    it (the callers say where the syntax is wrong)."""
+    import yaml
+
+    what = what or str(path)
+    size = _file_size(path, what)
+    if size > max_bytes:
+        raise PayloadError(f"{what} of {size} bytes exceeds the {max_bytes}-byte limit")
+    with open(path, "rb") as handle:
+        data = handle.read(max_bytes + 1)
+    return loads_yaml_bounded(data, what, max_bytes)
+
+
+def loads_yaml_bounded(text: str | bytes, what: str = "YAML", max_bytes: int = MAX_FILE_BYTES) -> Any:
+    """yaml.safe_load for untrusted text, with the size and nesting bounds of loads_bounded."""
+    import yaml
+
+    if len(text) > max_bytes:
+        raise PayloadError(f"{what} of {len(text)} bytes exceeds the {max_bytes}-byte limit")
+    if isinstance(text, (bytes, bytearray)):
+        try:
+            text = bytes(text).decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise PayloadError(f"{what} is not UTF-8 text: {exc}") from None
+    depth = yaml_nesting_depth(text)
+    if depth > MAX_DEPTH:
+        raise PayloadError(f"{what} nests more than {MAX_DEPTH} levels deep (mappings / sequences)")
+    try:
+        return yaml.safe_load(text)
+    except RecursionError:   # not reachable after the depth check; kept so that no input can crash a node
+        raise PayloadError(f"{what} nests too deep") from None
+
+
+def yaml_nesting_depth(text: str) -> int:
+    """An upper bound of a YAML text's nesting, without parsing it: the deepest block level (nested
+    indentations, each "- " of a compact sequence one more; block scalars' text skipped) plus the deepest
+    flow nesting ([ and { outside quoted scalars and comments)."""
+    flow = nesting_depth(_YAML_QUOTED.sub("", _YAML_COMMENT.sub("", text)))
+    if flow > MAX_DEPTH:
+        return flow
+    indents: list[int] = []
+    block = 0
+    scalar_indent: int | None = None   # inside a block scalar (| or >) started at this indentation
+    for line in text.splitlines():
+        stripped = line.lstrip(" ")
+        if not stripped or stripped.startswith("#"):
+            continue
+        indent = len(line) - len(stripped)
+        if scalar_indent is not None:
+            if indent > scalar_indent:
+                continue
+            scalar_indent = None
+        while indents and indents[-1] >= indent:
+            indents.pop()
+        indents.append(indent)
+        block = max(block, len(indents) + len(_YAML_DASHES.match(stripped).group(0).split("-")) - 1)
+        if _YAML_BLOCK_SCALAR.search(stripped):
+            scalar_indent = indent
+        if block + flow > MAX_DEPTH:
+            break
+    return block + flow
+
+
+def _file_size(path: str | os.PathLike, what: str) -> int:
+    try:
+        return os.stat(path).st_size
+    except FileNotFoundError:
+        raise PayloadError(f"{what}: no such file") from None
+    except OSError as exc:
+        raise PayloadError(f"{what}: {exc.strerror}") from None
+
+
+def check_param_files(argv: list[str] | None) -> None:
+    """PayloadError when a `--params-file FILE` of a ROS argv is too large or nests too deep (rclpy and our
+    nodes parse it with recursive parsers); a missing file or bad YAML is left to the node's own message."""
+    argv = list(argv or [])
+    for flag, path in zip(argv, argv[1:]):
+        if flag == "--params-file":
+            try:
+                read_yaml_file(path, f"parameter file {path}")
+            except PayloadError as exc:
+                if "no such file" not in str(exc):
+                    raise
+            except Exception:   # noqa: BLE001 - yaml syntax, encoding: the node reports them in its own words
+                pass

@@ -76,6 +76,11 @@ class PlannerNode(Node):
                                                     "(a robot without sim/pause simply keeps standing)"))
         self.declare_parameter("snapshot_timeout", 10.0, d("s to wait for sim/snapshot", flo=0.1, fhi=600.0))
         self.declare_parameter("action_timeout", 30.0, d("wall s to wait for an action's done", flo=0.1, fhi=3600.0))
+        self.declare_parameter("wait_for_node", "", d("a node that must be subscribed to every topic this planner uses "
+                                                      "before a plan starts, e.g. recorder_node_io (the recorder's "
+                                                      "subscriptions: the bag then holds every id from the first); '' = none"))
+        self.declare_parameter("wait_for_node_timeout", 60.0, d("wall s a plan waits for wait_for_node before it fails",
+                                                                flo=0.1, fhi=3600.0))
 
         # `ros2 param set` of a bad search setting is refused at once, with the reason a plan request would give.
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -307,12 +312,39 @@ class PlannerNode(Node):
             raise PlanFailed("cancelled")
         return result
 
+    def wait_for_node(self, node: str, timeout: float) -> None:
+        """Until `node` subscribes to every topic this planner publishes or takes that has a publisher (the
+        recorder discovers topics every half second; under load a plan started at once had its first ids
+        missing from the bag), and this planner's publishers are matched with every subscription the graph
+        shows (the DDS matching completes after the graph shows it). PlanFailed after `timeout` s."""
+        if not node:
+            return
+        own = {pub.topic_name: pub for pub in (self.plan_pub, self.status_pub, self.action_pub)}
+        topics = list(own) + [self.resolve_topic_name(t) for t in ("action_status", "joint_states", "body_poses")]
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = [t for t in topics if (t in own or self.get_publishers_info_by_topic(t)) and not any(
+                i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
+            unmatched = [t for t, pub in own.items() if pub.get_subscription_count() < self.count_subscribers(t)]
+            if not missing and not unmatched:
+                return
+            if self.cancel.is_set():
+                raise PlanFailed("cancelled")
+            if time.monotonic() > deadline:
+                raise PlanFailed(f"{node} did not subscribe to {', '.join(missing or unmatched)} within {timeout:g} s "
+                                 "(parameter wait_for_node): no id sent that it would not see")
+            time.sleep(0.05)
+
     def wait_event(self, action_id: int, kind: str, since: int, deadline: float) -> tuple[int, dict[str, Any]]:
-        """The first `kind` event of `action_id` after event number `since` (a rejection, drop or halt fails)."""
+        """The first `kind` event of `action_id` after event number `since` (a rejection, drop, halt or loss fails)."""
         with self.lock:
             while True:
                 for n, event in self.events:
-                    if n <= since or (event["id"] != action_id and event["event"] != "halted"):
+                    if n <= since:
+                        continue
+                    if event["event"] == "lost":   # (counted only while this planner is the one publisher of ids)
+                        raise PlanFailed(f"the executor lost ids before it took them: {event['reason']}")
+                    if event["id"] != action_id and event["event"] != "halted":
                         continue
                     if event["event"] == kind:
                         return n, event
@@ -376,6 +408,7 @@ class PlannerNode(Node):
         log.info(f"plan {plan_id} started: {settings.search} depth {settings.depth} tier {settings.tier} beam {settings.beam}, "
                  f"ranker {settings.ranker}{', receding horizon' if receding else ''}")
         try:
+            self.wait_for_node(str(p("wait_for_node").value), float(p("wait_for_node_timeout").value))
             total = settings.depth
             round_settings = settings
             if receding:   # one tier per search (greedy: one action)

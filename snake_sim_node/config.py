@@ -40,12 +40,17 @@ def data_path(*parts: str) -> Path:
 
 def load_yaml(path: str | os.PathLike[str], expected_schema: str | None = None) -> dict[str, Any]:
     """Read a YAML mapping; check its `schema` field when `expected_schema` (e.g. 'snake_atomic/robot') is given."""
+    import snake_msgs_json   # (bounded reading: a config_dir may be anyone's; yaml recurses on deep nesting)
+
     path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such file")
     try:
-        with path.open("r", encoding="utf-8") as handle:
-            data = yaml.safe_load(handle)
-    except FileNotFoundError as exc:
-        raise ConfigError(f"{path}: no such file") from exc
+        data = snake_msgs_json.read_yaml_file(path)
+    except snake_msgs_json.PayloadError as exc:
+        raise ConfigError(str(exc)) from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict):

@@ -6,7 +6,7 @@ stamped T has row k as the target for T + (k + 1) / control_rate and is done onc
 T + ticks / control_rate is seen. Everything it commands passes limits.make_feasible."""
 from __future__ import annotations
 
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,6 +53,7 @@ class ActionExecutor:
     active: _Active | None = None
     last_target: np.ndarray | None = None
     halted: bool = False
+    totals: Counter = field(default_factory=Counter)   # events by kind since the start (lost: ids, by count)
     _seq: int = 0
 
     def __post_init__(self) -> None:
@@ -62,14 +63,16 @@ class ActionExecutor:
             raise ValueError(f"queue_size must be >= 1, got {self.queue_size}")
 
     # --- events ---------------------------------------------------------------------------------------
-    def event(self, kind: str, action_id: int | None, now: float, reason: str = "", name: str | None = None) -> dict[str, Any]:
+    def event(self, kind: str, action_id: int | None, now: float, reason: str = "", name: str | None = None,
+              **extra: Any) -> dict[str, Any]:
         """One action_status payload (schema snake_atomic/action_status@1)."""
         if name is None and action_id is not None and 0 <= action_id < len(self.actions):
             name = self.actions[action_id].name
         self._seq += 1
+        self.totals[kind] += int(extra.get("count", 1))
         return {"schema": STATUS_SCHEMA, "event": kind, "id": action_id, "name": name or "", "reason": reason,
                 "queue_length": len(self.queue), "active": self.active.id if self.active else None,
-                "stamp": float(now), "seq": self._seq}
+                "stamp": float(now), "seq": self._seq, **extra}
 
     # --- inputs ---------------------------------------------------------------------------------------
     def submit(self, action_id: int, now: float) -> list[dict[str, Any]]:
@@ -83,6 +86,11 @@ class ActionExecutor:
             return [self.event("dropped", action_id, now, f"queue full ({self.queue_size} waiting)")]
         self.queue.append(action_id)
         return [self.event("queued", action_id, now)]
+
+    def lost(self, count: int, now: float, reason: str) -> list[dict[str, Any]]:
+        """`count` ids that never reached the executor (overwritten in transport before they were taken): one
+        `lost` event with the count, so that sent = done + dropped + rejected + lost holds."""
+        return [self.event("lost", None, now, reason, count=int(count))] if count > 0 else []
 
     def stop(self, now: float, reason: str = "stopped") -> list[dict[str, Any]]:
         """Empty the queue and abort the running action; the caller sends hold()."""
@@ -138,6 +146,13 @@ class ActionExecutor:
                 return Command(self.active.rows[k][None, :], np.zeros(1), None), events
         return None, events
 
+    def fates(self) -> str:
+        """Every id's fate since the start, one line: sent = done + dropped + rejected + lost (+ waiting)."""
+        t = self.totals
+        waiting = len(self.queue) + (self.active is not None)
+        return (f"ids: {t['done']} done, {t['dropped']} dropped, {t['rejected']} rejected, {t['lost']} lost before "
+                f"they were taken, {waiting} waiting or running ({t['queued']} were queued)")
+
     def lost_states(self, now: float, silence: float) -> list[dict[str, Any]]:
         """Joint states stopped arriving: abort everything, hold, say so (once)."""
         if self.halted:
@@ -146,3 +161,29 @@ class ActionExecutor:
         events = self.stop(now, f"joint_states lost ({silence:.1f} s without one)")
         events.append(self.event("halted", None, now, f"no joint_states for {silence:.1f} s: holding position"))
         return events
+
+
+@dataclass
+class SequenceGaps:
+    """Ids lost before the executor took them, from the publisher's sequence numbers (DDS numbers each
+    writer's samples 1, 2, 3, ...; a keep-last subscription that overflows skips some).
+
+    Counted only while the topic has exactly one publisher: several writers' numbers interleave and the
+    message does not say which writer sent it. The first id of a new publisher (its number not above the
+    last one seen, or after a time with several) starts the count again: what it sent before the
+    subscription matched it was never sent to the executor."""
+
+    last: int | None = None
+    total: int = 0
+    uncounted: bool = False   # ids arrived while several publishers were matched (their losses not counted)
+
+    def gap(self, sequence: int | None, publishers: int) -> int:
+        """The number of ids missing just before the one numbered `sequence` (0 when none or not known)."""
+        if sequence is None or sequence <= 0 or publishers != 1:
+            self.uncounted |= sequence is not None and publishers > 1
+            self.last = None
+            return 0
+        missing = sequence - self.last - 1 if self.last is not None and sequence > self.last else 0
+        self.last = sequence
+        self.total += missing
+        return missing

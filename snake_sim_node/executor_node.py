@@ -6,6 +6,8 @@ Its time is the clock of the joint states it receives (sim time under use_sim_ti
 stops and holds when they stop arriving."""
 from __future__ import annotations
 
+import collections
+import sys
 import time
 
 import rclpy
@@ -22,7 +24,7 @@ import snake_msgs_json
 from . import ros_interface as ri
 from .actions import ActionSet
 from .config import ConfigError
-from .executor import MODES, ActionExecutor, Command
+from .executor import MODES, ActionExecutor, Command, SequenceGaps
 from .physics import PhysicsSettings
 from .robot import RobotModel
 
@@ -59,7 +61,10 @@ class ExecutorNode(Node):
 
         self.command_pub = self.create_publisher(ri.JointTrajectory, "joint_commands", ri.QOS["joint_commands"])
         self.status_pub = self.create_publisher(String, "action_status", ri.QOS["action_status"])
-        self.create_subscription(Int32, "atomic_action", self.on_action, ri.QOS["atomic_action"])
+        self.action_sub = self.create_subscription(Int32, "atomic_action", self.on_action, ri.QOS["atomic_action"])
+        self.gaps = SequenceGaps()
+        self.refused: collections.Counter[str] = collections.Counter()   # rejected / dropped / lost since the last log line
+        self.next_refusal_log = 0.0
         self.create_subscription(ri.JointState, "joint_states", self.on_state, ri.QOS["joint_states"])
         self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, ri.QOS["/diagnostics"])
         self.create_service(Trigger, "executor/stop", self.on_stop)
@@ -72,20 +77,64 @@ class ExecutorNode(Node):
 
     def publish_events(self, events: list[dict]) -> None:
         for event in events:
-            self.status_pub.publish(String(data=snake_msgs_json.encode(event, "action_status")))
+            # Built in one place (ActionExecutor.event), every kind validated against the schema by the tests
+            # (test_reliability_hardening); validating each again costs ~0.1 ms, most of an id's cost in a flood.
+            self.status_pub.publish(String(data=snake_msgs_json.encode(event, "action_status", validate_first=False)))
             if event["event"] == "halted":
                 self.get_logger().warning(f"halted: {event['reason']}")
-            elif event["event"] in ("rejected", "dropped"):   # a flood of ids must not become a flood of log lines
-                self.get_logger().warning(f"{event['event']} {event['id']}: {event['reason']} (every one is on "
-                                          "action_status; this log at most once a second)", throttle_duration_sec=1.0)
+            elif event["event"] in ("rejected", "dropped", "lost"):
+                self._log_refusal(event)
+
+    def _log_refusal(self, event: dict) -> None:
+        """A flood of ids must not become a flood of log lines: the first refusal at once, then at most one
+        line a second with the counts since the last. (Not rclpy's throttle_duration_sec: it inspects the
+        caller's stack on every call, throttled or not, ~0.4 ms: most of the cost of an id in a flood.)"""
+        kind = event["event"]
+        self.refused[kind] += event.get("count", 1)
+        now = time.monotonic()
+        if now < self.next_refusal_log:
+            return
+        counts = ", ".join(f"{n} {k}" for k, n in sorted(self.refused.items()))
+        what = kind if event["id"] is None else f"{kind} {event['id']}"
+        self.get_logger().warning(f"{what}: {event['reason']} ({counts} since the last such line; every one is on "
+                                  "action_status)")
+        self.refused.clear()
+        self.next_refusal_log = now + 1.0
 
     def send(self, command: Command | None) -> None:
         if command is not None:
             self.command_pub.publish(ri.joint_trajectory(self.names, command.positions, command.times, command.start))
 
     # --- callbacks ----------------------------------------------------------------------------------
-    def on_action(self, msg: Int32) -> None:
-        self.publish_events(self.core.submit(int(msg.data), self.stamp()))
+    def on_action(self, msg: Int32, info: dict) -> None:
+        """An id, and every other id already waiting in the subscription (one executor callback per id
+        could not keep up with a burst: the subscription's keep-last queue would overwrite the oldest).
+        What was overwritten before it was taken is counted from the sequence numbers: a `lost` event."""
+        now = self.stamp()
+        publishers = self.action_sub.get_publisher_count()
+        events: list[dict] = []
+        for data, sequence in [(msg.data, info.get("publication_sequence_number")), *self._waiting_ids()]:
+            if sequence is not None and sequence >= 2 ** 63:   # RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED
+                sequence = None
+            missing = self.gaps.gap(sequence, publishers)
+            if missing:
+                events += self.core.lost(missing, now, f"{missing} id(s) overwritten in the atomic_action subscription's "
+                                                      f"DDS queue (keep last {self.action_sub.qos_profile.depth}) before "
+                                                      f"the executor took them (publisher sequence numbers "
+                                                      f"{sequence - missing}..{sequence - 1})")
+            events += self.core.submit(int(data), now)
+        self.publish_events(events)
+
+    def _waiting_ids(self) -> list[tuple[int, int | None]]:
+        """Take the ids waiting in the atomic_action subscription now: (id, publisher sequence number)."""
+        out = []
+        with self.action_sub.handle:   # rclpy's own take, as its executor does for one message
+            while True:
+                taken = self.action_sub.handle.take_message(Int32, False)
+                if taken is None:
+                    return out
+                msg, info = taken
+                out.append((msg.data, info.get("publication_sequence_number")))
 
     def on_state(self, msg: ri.JointState) -> None:
         angles = ri.joint_state_positions(msg, self.names)
@@ -139,6 +188,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        sys.stderr.write(f"executor_node: {node.core.fates()}\n")   # (stderr: /rosout may be gone after a signal)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
