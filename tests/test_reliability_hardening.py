@@ -3,6 +3,7 @@ summary). Each case: a clear, specific answer, nothing half-written, every proce
 from __future__ import annotations
 
 import json
+import shutil
 import os
 import signal
 import subprocess
@@ -15,6 +16,7 @@ from conftest import REPO, run_snake, wait_for
 
 pytestmark = pytest.mark.timeout(300)
 START = 90.0
+
 
 
 # --- JSON depth (item 4) ----------------------------------------------------------------------------------
@@ -414,3 +416,192 @@ def test_traverse_under_cpu_load_records_every_id(tmp_path, ros_env):
                     for c, _, raw in reader.messages([c for c in reader.connections if c.topic == "/snake/action_status"])]
     assert sent == summary["actions"] and len(sent) == 6
     assert [s["id"] for s in statuses if s["event"] == "queued"] == summary["actions"]
+
+
+# --- bounded JSON / YAML at every entry point (item 4) ----------------------------------------------------
+DEEP_YAML = "[" * 100_000                                          # yaml recursed: RecursionError traceback
+DEEP_BLOCK_YAML = "a:\n" + "".join(" " * (i + 1) + "- \n" for i in range(3000))
+
+
+@pytest.mark.reliability("payload: JSON / YAML files", "plan.json / summary.json nested 100,000 deep or larger than the "
+                                                       "limit, YAML nested (flow or block) 100,000 deep: PayloadError "
+                                                       "naming the file, no RecursionError; legitimate files parse as before")
+def test_json_and_yaml_files_are_read_bounded(tmp_path):
+    import yaml
+
+    import snake_msgs_json as sj
+
+    for name, text, fragment in [("plan.json", "[" * 100_000, "levels deep"),
+                                 ("summary.json", '{"a": ' * 50_000, "levels deep"),
+                                 ("summary2.json", '{"reward": NaN}', "NaN"),
+                                 ("deep.yaml", DEEP_YAML, "levels deep"),
+                                 ("block.yaml", DEEP_BLOCK_YAML, "levels deep")]:
+        path = tmp_path / name
+        path.write_text(text)
+        read = sj.read_yaml_file if name.endswith(".yaml") else sj.read_json_file
+        with pytest.raises(sj.PayloadError, match=fragment) as err:
+            read(path)
+        assert str(path) in str(err.value)
+    big = tmp_path / "big.json"
+    with open(big, "wb") as f:          # a sparse file: its size is refused before anything is read
+        f.truncate(sj.MAX_FILE_BYTES + 1)
+    with pytest.raises(sj.PayloadError, match="exceeds the"):
+        sj.read_json_file(big)
+    with pytest.raises(sj.PayloadError, match="exceeds the"):
+        sj.read_yaml_file(big)
+    # the package's own YAML files (and a bag's metadata) read exactly as yaml reads them
+    for path in sorted((REPO / "config").glob("*.yaml")):
+        assert sj.read_yaml_file(path) == yaml.safe_load(path.read_text()), path.name
+    summary = tmp_path / "ok.json"
+    summary.write_text(json.dumps({"state": "done", "actions": [1, 2, 3], "nested": {"a": [[1]]}}))
+    assert sj.read_json_file(summary)["actions"] == [1, 2, 3]
+
+
+def _deep_bag(folder, how: str):
+    """A bag whose metadata.yaml (or, with no metadata.yaml, its MCAP channel's QoS metadata) nests 100,000 deep."""
+    from test_bag_files import simulated_bag
+
+    simulated_bag(folder, [15])
+    meta = folder / "metadata.yaml"
+    if how == "metadata":
+        meta.write_text("rosbag2_bagfile_information:\n  version: 9\n  topics: " + DEEP_YAML)
+    elif how == "metadata_block":
+        meta.write_text("rosbag2_bagfile_information:\n" + "".join(" " * (i + 2) + "- \n" for i in range(3000)))
+    else:   # an MCAP file written by someone else, its channel's offered_qos_profiles a YAML bomb
+        from mcap.writer import Writer
+        meta.unlink()
+        for f in folder.glob("*.mcap"):
+            f.unlink()
+        with open(folder / "foreign.mcap", "wb") as stream:
+            w = Writer(stream)
+            w.start(profile="ros2", library="test")
+            sid = w.register_schema(name="std_msgs/msg/Int32", encoding="ros2msg", data=b"int32 data")
+            cid = w.register_channel(topic="/x", message_encoding="cdr", schema_id=sid,
+                                     metadata={"offered_qos_profiles": DEEP_YAML})
+            w.add_message(channel_id=cid, log_time=1, publish_time=1, data=b"\x00\x01\x00\x00\x07\x00\x00\x00")
+            w.finish()
+
+
+@pytest.mark.reliability("payload: JSON / YAML files", "a bag whose metadata.yaml (flow or block) or MCAP QoS metadata "
+                                                       "nests 100,000 deep: bag info / replay / render answer one line, "
+                                                       "exit 2, no traceback (the player read it with a recursive parser)")
+@pytest.mark.parametrize("how", ["metadata", "metadata_block", "mcap_qos"])
+@pytest.mark.parametrize("command", [["bag", "info"], ["replay"]])
+def test_bag_with_deeply_nested_metadata_is_one_line(tmp_path, ros_env, how, command):
+    bag = tmp_path / "bag"
+    _deep_bag(bag, how)
+    result = run_snake(*command, str(bag), timeout=120, env=ros_env)
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert "Traceback" not in result.stderr and "RecursionError" not in result.stderr, result.stderr[-2000:]
+    assert "levels deep" in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+@pytest.mark.reliability("node start-up", "--params file or a config_dir YAML nested 100,000 deep (flow or block): one "
+                                          "line naming the file, exit 2, no RecursionError traceback; snake launch "
+                                          "refuses it before starting a node")
+@pytest.mark.parametrize("node", ["sim_node", "executor_node", "planner_node", "recorder_node", "launch"])
+def test_node_parameter_and_config_files_nested_deep_are_one_line(tmp_path, ros_env, node):
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("/snake/sim_node:\n  ros__parameters:\n    terrain: " + DEEP_YAML)
+    if node == "recorder_node":
+        args = ["recorder_node", "--ros-args", "--params-file", str(deep)]
+    elif node == "launch":
+        args = ["launch", "--params", str(deep), "--bag", str(tmp_path / "bag")]
+    else:
+        args = [node, "--params", str(deep)]
+    result = run_snake(*args, timeout=120, env=ros_env)
+    assert result.returncode == 2, result.stderr[-2000:]
+    lines = [line for line in result.stderr.splitlines() if line.strip() and not line.startswith("pybullet build")]
+    assert "Traceback" not in result.stderr and len(lines) == 1, result.stderr[-2000:]
+    assert f"parameter file {deep} nests more than 32 levels deep" in lines[0], lines
+    assert not (tmp_path / "bag").exists()
+    if node in ("sim_node", "executor_node"):   # a config_dir whose robot.yaml is a block-nesting bomb
+        config = tmp_path / "config"
+        shutil.copytree(REPO / "config", config)
+        (config / "robot.yaml").write_text(DEEP_BLOCK_YAML)
+        result = run_snake(node, "--ros-args", "-p", f"config_dir:={config}", timeout=120, env=ros_env)
+        lines = [line for line in result.stderr.splitlines() if line.strip() and not line.startswith("pybullet build")]
+        assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr[-2000:]
+        assert len(lines) == 1 and "robot.yaml nests more than 32 levels deep" in lines[0], lines
+
+
+# --- the executor's status events and its count of lost ids (item 14), in the core -----------------------
+@pytest.mark.reliability("load: executor queue", "ids overwritten before the executor took them are counted from "
+                                                 "the publisher's sequence numbers (one publisher), not guessed with "
+                                                 "several; every event kind the core emits is a valid action_status")
+def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
+    import numpy as np
+
+    import snake_msgs_json
+    from snake_sim_node.actions import ActionSet
+    from snake_sim_node.executor import ActionExecutor, SequenceGaps
+    from snake_sim_node.robot import RobotModel
+
+    gaps = SequenceGaps()
+    assert [gaps.gap(s, 1) for s in (1, 2, 3, 10, 11, 50)] == [0, 0, 0, 6, 0, 38] and gaps.total == 44
+    assert gaps.gap(1, 1) == 0 and gaps.gap(5, 1) == 3          # a new publisher (numbers start again)
+    assert gaps.gap(9, 2) == 0 and gaps.gap(20, 2) == 0 and gaps.uncounted   # two publishers: not attributed
+    assert gaps.gap(30, 1) == 0 and gaps.gap(32, 1) == 1         # one again: counting restarts from its next id
+    assert gaps.gap(None, 1) == 0
+
+    robot = RobotModel.load(None)
+    ex = ActionExecutor(robot, ActionSet.load(None, robot.pair_count), 60.0, queue_size=1)
+    events = ex.submit(3, 0.0) + ex.submit(4, 0.0) + ex.submit(99, 0.0) + ex.lost(7, 0.0, "7 id(s) overwritten")
+    q = np.zeros(robot.joint_count)
+    _, started = ex.on_state(q, 0.0)
+    _, finished = ex.on_state(q, 100.0)
+    events += started + finished + ex.submit(5, 100.0) + ex.lost_states(101.0, 1.5)
+    _, resumed = ex.on_state(q, 102.0)
+    events += resumed
+    kinds = [e["event"] for e in events]
+    assert set(kinds) == {"queued", "dropped", "rejected", "lost", "started", "done", "halted", "resumed"}, kinds
+    for event in events:   # the executor node publishes them without validating each again (its hot path)
+        snake_msgs_json.validate(event, "action_status")
+        assert snake_msgs_json.decode(snake_msgs_json.encode(event, "action_status", validate_first=False),
+                                      "action_status") == event
+    assert ex.lost(0, 0.0, "none") == []
+    assert ex.totals["lost"] == 7 and "7 lost before they were taken" in ex.fates()
+
+
+# --- snake launch: the recorder sees the first id (item 16) -----------------------------------------------
+@pytest.mark.reliability("load", "snake launch beside a CPU-burning process, its recorder slow to discover topics "
+                                 "(discovery_period 2 s), a plan asked for the moment planner/plan exists: the bag "
+                                 "holds every id sent, from the first (the planner waits for recorder_node_io)")
+def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_path):
+    from ros_probe import Probe
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from snake_sim_node import ros_interface as ri
+
+    params = tmp_path / "params.yaml"
+    params.write_text((REPO / "config" / "snake_params.yaml").read_text()
+                      + "recorder_node:\n  ros__parameters:\n    discovery_period: 2.0\n")
+    bag = tmp_path / "bag"
+    burner = subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+    launcher = processes.snake("launch", "--params", str(params), "--bag", str(bag), "--ros-args",
+                               "-p", "ranker:=all", "-p", "backend:=inline", "-p", "algorithm:=greedy",
+                               "-p", "candidates:=[3,4]", "-p", "depth:=4", "-p", "receding_horizon:=true")
+    probe = Probe(processes.env)
+    try:
+        probe.subscribe("plan", String, ri.QOS["plan"])
+        answer = probe.call("planner/plan", Trigger, timeout=START)   # at the first moment it exists
+        assert answer.success, answer.message
+        end = wait_for(lambda: next((json.loads(m.data) for m in probe.received("plan")
+                                     if json.loads(m.data)["state"] in ("done", "failed", "cancelled")), None),
+                       240, message="the plan's end")
+        assert end["state"] == "done" and len(end["executed"]) == 4, end
+    finally:
+        probe.close()
+        os.kill(burner.pid, signal.SIGKILL)
+        burner.wait(timeout=10)
+    os.kill(launcher.pid, signal.SIGINT)
+    assert launcher.wait(timeout=60) == 0, launcher.stderr.read()[-3000:]
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag]) as reader:
+        sent = [reader.deserialize(raw, c.msgtype).data
+                for c, _, raw in reader.messages([c for c in reader.connections if c.topic == "/snake/atomic_action"])]
+        statuses = [json.loads(reader.deserialize(raw, c.msgtype).data)
+                    for c, _, raw in reader.messages([c for c in reader.connections if c.topic == "/snake/action_status"])]
+    assert sent == end["actions"], (sent, end["actions"])
+    assert [s["id"] for s in statuses if s["event"] == "queued"] == end["actions"]
