@@ -565,7 +565,7 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
 
 # --- snake launch: the recorder sees the first id (item 16) -----------------------------------------------
 @pytest.mark.reliability("load", "snake launch beside a CPU-burning process, its recorder slow to discover topics "
-                                 "(discovery_period 2 s), a plan asked for the moment planner/plan exists: the bag "
+                                 "(discovery_period 15 s, as a recorder whose discovery lags under load), a plan asked for the moment planner/plan exists: the bag "
                                  "holds every id sent, from the first (the planner waits for recorder_node_io)")
 def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_path):
     from ros_probe import Probe
@@ -576,7 +576,7 @@ def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_pa
 
     params = tmp_path / "params.yaml"
     params.write_text((REPO / "config" / "snake_params.yaml").read_text()
-                      + "recorder_node:\n  ros__parameters:\n    discovery_period: 2.0\n")
+                      + "recorder_node:\n  ros__parameters:\n    discovery_period: 15.0\n")
     bag = tmp_path / "bag"
     burner = subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
     launcher = processes.snake("launch", "--params", str(params), "--bag", str(bag), "--ros-args",
