@@ -1,10 +1,16 @@
 """Benchmark of foxglove_node (section "foxglove" of docs/performance.md): the free-running sim node's tick
 rate (rubble, seed 1, real_time_factor 0, so every message the sim sends is a cost) with foxglove_node
-serving the graph to no client, to one client that reads everything, and to one client that subscribes to
-everything and then stops reading (a frozen viewer). Windows alternate between the conditions; the CPU of
-the sim node and of foxglove_node is read from /proc.
+serving the graph to no client and to one client that subscribes to everything and then stops reading (a
+frozen viewer), side by side in one run: short windows, the two conditions in ABBA order round after round
+(a drift of the machine's load cancels), each stalled window paired with its round's no-client window.
+With --reading, a third condition: a client that reads everything.
 
-    .venv/bin/python bench/foxglove.py [--rounds 3] [--window 8]
+Beside the tick rate: the sim node's CPU share (CPU seconds per wall second: what the machine's other jobs
+left it) and its CPU per tick (the load-independent cost of the node beside it), and the voluntary context
+switches per tick (a sim that blocks on anything shows them); the drops foxglove_node counted for the
+stalled client (its summary line).
+
+    .venv/bin/python bench/foxglove.py [--rounds 8] [--window 4] [--reading]
 """
 from __future__ import annotations
 
@@ -24,7 +30,15 @@ from _report import table, write_section  # noqa: E402
 from bag import Probe, cpu_seconds, ros_env, snake, stop  # noqa: E402  (the recorder benchmark's helpers)
 from foxglove_client import FoxgloveClient, free_port  # noqa: E402  (the tests' Foxglove WebSocket client)
 
-CONDITIONS = ["no client", "one client reading", "one client stalled"]
+NO_CLIENT, STALLED, READING = "no client", "one client stalled", "one client reading"
+
+
+def context_switches(pid: int) -> int:
+    """Voluntary context switches of a process so far (it waited for something: I/O, a lock, a sleep)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("voluntary_ctxt_switches:"):
+            return int(line.split()[1])
+    return 0
 
 
 def connect(port: int, timeout: float = 90.0, small_buffer: bool = False) -> FoxgloveClient:
@@ -53,11 +67,13 @@ def all_topics(client: FoxgloveClient, timeout: float = 60.0) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--window", type=float, default=8.0, help="seconds per measured window")
+    parser.add_argument("--rounds", type=int, default=8)
+    parser.add_argument("--window", type=float, default=4.0, help="seconds per measured window")
+    parser.add_argument("--reading", action="store_true", help="also a client that reads everything")
     args = parser.parse_args()
     from snake_sim_node.spec import WorldSpec
 
+    conditions = [NO_CLIENT, STALLED] + ([READING] if args.reading else [])
     control_rate = WorldSpec.load("rubble", 1).physics.control_rate
     os.environ.update(ros_env())
     work = Path(tempfile.mkdtemp(prefix="bench_foxglove_"))
@@ -66,73 +82,87 @@ def main() -> None:
                 log=work / "sim.log")
     fox = snake("foxglove_node", "--port", str(port), "--ros-args", "-p", "stats_period:=0.0", log=work / "foxglove.log")
     probe = Probe()
-    rows: dict[str, dict[str, list[float]]] = {c: {"ticks": [], "sim_cpu": [], "fox_cpu": [], "received": []} for c in CONDITIONS}
+    keys = ("ticks", "sim_cpu", "cpu_us_per_tick", "switches_per_tick", "fox_cpu", "received")
+    rows: dict[str, dict[str, list[float]]] = {c: {k: [] for k in keys} for c in conditions}
     try:
         first = connect(port)
         topics = all_topics(first)
         first.close()
         time.sleep(3.0)   # the sim settles (PyBullet warm-up, discovery)
         for r in range(args.rounds):
-            # The order rotates from round to round: the machine's drift does not favour one condition.
-            for condition in CONDITIONS[r % 3:] + CONDITIONS[:r % 3]:
+            order = conditions if r % 2 == 0 else conditions[::-1]   # ABBA: a linear drift cancels in pairs
+            for condition in order:
                 client = None
-                if condition != "no client":
-                    client = connect(port, small_buffer=condition.endswith("stalled"))
+                if condition != NO_CLIENT:
+                    client = connect(port, small_buffer=condition == STALLED)
                     all_topics(client)
                     client.subscribe(*topics)
                     time.sleep(1.0)
-                    if condition.endswith("stalled"):
+                    if condition == STALLED:
                         client.stall()
-                        time.sleep(2.0)   # let the socket buffers fill: the stall is under way when we measure
+                        time.sleep(2.5)   # the socket buffers fill, the node notices (1 s checks): the stall is on
+                else:
+                    time.sleep(1.0)       # the previous client's connection is gone
                 n0 = len(client.messages) if client else 0
-                c0, f0, t0 = cpu_seconds(sim.pid), cpu_seconds(fox.pid), time.monotonic()
-                rate = probe.sim_rate(args.window)
+                c0, f0, v0, t0 = cpu_seconds(sim.pid), cpu_seconds(fox.pid), context_switches(sim.pid), time.monotonic()
+                w0, s0 = probe.clock
+                time.sleep(args.window)
+                w1, s1 = probe.clock
                 dt = time.monotonic() - t0
+                ticks = (s1 - s0) * control_rate            # sim ticks in the window (from /clock)
                 row = rows[condition]
-                row["ticks"].append(rate * control_rate)
+                row["ticks"].append(ticks / (w1 - w0) if w1 > w0 else float("nan"))
                 row["sim_cpu"].append(100 * (cpu_seconds(sim.pid) - c0) / dt)
+                row["cpu_us_per_tick"].append(1e6 * (cpu_seconds(sim.pid) - c0) / max(ticks, 1.0))
+                row["switches_per_tick"].append((context_switches(sim.pid) - v0) / max(ticks, 1.0))
                 row["fox_cpu"].append(100 * (cpu_seconds(fox.pid) - f0) / dt)
                 row["received"].append((len(client.messages) - n0) / dt if client else 0.0)
                 if client is not None:
                     client.close()
                 print(f"round {r + 1} {condition}: {row['ticks'][-1]:.0f} ticks/s, sim {row['sim_cpu'][-1]:.0f} % CPU, "
+                      f"{row['cpu_us_per_tick'][-1]:.0f} us/tick, {row['switches_per_tick'][-1]:.2f} switches/tick, "
                       f"foxglove_node {row['fox_cpu'][-1]:.1f} % CPU, client got {row['received'][-1]:.0f} msgs/s", flush=True)
-                time.sleep(1.0)
     finally:
         probe.close()
         codes = {"foxglove_node": stop(fox), "sim_node": stop(sim)}
-    summary = (work / "foxglove.log").read_text(errors="replace").strip().splitlines()[-1:]
-    med = {c: {k: float(np.median(v)) for k, v in rows[c].items()} for c in CONDITIONS}
-    # Paired by round (same minute of the machine's load): each condition against that round's no-client window.
-    base = np.array(rows["no client"]["ticks"])
-    change = {c: float(100 * (np.median(np.array(rows[c]["ticks"]) / base) - 1)) for c in CONDITIONS}
-    stalled_vs_reading = float(100 * (np.median(np.array(rows["one client stalled"]["ticks"]) /
-                                                 np.array(rows["one client reading"]["ticks"])) - 1))
-    # CPU per tick of the sim node: what the node costs the sim, whatever CPU share the machine left it.
-    per_tick = {c: float(np.median(np.array(rows[c]["sim_cpu"]) / 100 / np.array(rows[c]["ticks"])) * 1e6) for c in CONDITIONS}
-    per_tick_change = {c: 100 * (per_tick[c] / per_tick["no client"] - 1) for c in CONDITIONS}
+    log = (work / "foxglove.log").read_text(errors="replace").strip().splitlines()
+    summary = next((line for line in reversed(log) if line.startswith("foxglove_node: ws://")), "")
+    dropped = summary.split("messages dropped per client (not sent while it did not read): ")[-1] if summary else "?"
+    med = {c: {k: float(np.median(v)) for k, v in rows[c].items()} for c in conditions}
+    base = {k: np.array(rows[NO_CLIENT][k]) for k in keys}
+
+    def paired(c: str, k: str) -> float:
+        """Median over rounds of (condition / that round's no-client window) - 1, in %."""
+        return float(100 * (np.median(np.array(rows[c][k]) / base[k]) - 1))
+    change = {c: {k: paired(c, k) for k in ("ticks", "sim_cpu", "cpu_us_per_tick")} for c in conditions}
     results = {"rounds": args.rounds, "window_s": args.window, "control_rate": control_rate, "raw": rows,
-               "median": med, "change_vs_no_client_percent": change, "sim_cpu_us_per_tick": per_tick,
-               "sim_cpu_per_tick_change_percent": per_tick_change, "stalled_vs_reading_percent": stalled_vs_reading,
-               "exit_codes": codes, "node_summary": summary}
+               "median": med, "paired_change_percent": change, "exit_codes": codes, "node_summary": summary,
+               "dropped_for_the_stalled_clients": dropped}
+    st = change[STALLED]
+    switches = (med[STALLED]["switches_per_tick"], med[NO_CLIENT]["switches_per_tick"])
+    moved = (f"{st['cpu_us_per_tick']:+.1f} % CPU per tick, {switches[0]:.2f} against {switches[1]:.2f} switches per tick"
+             + (" (within the windows' spread)" if abs(st["cpu_us_per_tick"]) < 5 else ""))
     md = ["## Foxglove live view: the sim's tick rate with a stalled client (`bench/foxglove.py`)", "",
           f"Free-running sim node (rubble, seed 1, real_time_factor 0) with foxglove_node serving every topic; "
-          f"{args.rounds} alternating windows of {args.window:g} s per condition; the client subscribes to all "
-          f"{len(topics)} channels (the stalled one then stops reading: a frozen viewer).", "",
+          f"{args.rounds} rounds of {args.window:g} s windows, the conditions in ABBA order (no client, then a "
+          f"client that subscribed to all {len(topics)} channels and stopped reading: a frozen viewer; its socket "
+          "filled before the window started), each stalled window paired with its round's no-client window.", "",
           table([[c, f"{med[c]['ticks']:.0f}", ", ".join(f"{x:.0f}" for x in rows[c]["ticks"]),
-                  f"{change[c]:+.1f} %", f"{med[c]['sim_cpu']:.0f}", f"{per_tick[c]:.0f} ({per_tick_change[c]:+.1f} %)",
-                  f"{med[c]['fox_cpu']:.1f}", f"{med[c]['received']:.0f}" if c != "no client" else "-"] for c in CONDITIONS],
-                ["condition", "sim ticks/s (median)", "per window (round order)", "vs no client (paired by round)",
-                 "sim node CPU %", "sim CPU µs per tick (vs no client)", "foxglove_node CPU % of a core",
-                 "client received msgs/s"]), "",
-          f"**A stalled client: sim CPU per tick {per_tick_change['one client stalled']:+.1f} %, tick rate "
-          f"{change['one client stalled']:+.1f} %** against no client ({stalled_vs_reading:+.1f} % against a client "
-          f"that reads; goal: no more than 5 % lower). The CPU per tick is the load-independent cost; the tick rate "
-          f"also moves with the CPU share other jobs leave the sim on this shared 2-core machine. foxglove_node's CPU "
-          f"with one connected, reading client: {med['one client reading']['fox_cpu']:.1f} % of one core "
-          f"(the reading client runs in the benchmark's process on the same 2 cores). "
-          "The stalled client's messages are dropped for it alone, in the SDK's bounded per-client queue "
-          "(message_backlog_size); the node keeps taking from DDS, so no publisher is held up."]
+                  f"{change[c]['ticks']:+.1f} %", f"{med[c]['sim_cpu']:.0f} ({change[c]['sim_cpu']:+.1f} %)",
+                  f"{med[c]['cpu_us_per_tick']:.0f} ({change[c]['cpu_us_per_tick']:+.1f} %)",
+                  f"{med[c]['switches_per_tick']:.2f}", f"{med[c]['fox_cpu']:.1f}",
+                  f"{med[c]['received']:.0f}" if c != NO_CLIENT else "-"] for c in conditions],
+                ["condition", "sim ticks/s (median)", "per window (round order)", "tick rate vs no client (paired)",
+                 "sim CPU % (paired change)", "sim CPU µs per tick (paired change)", "sim voluntary switches per tick",
+                 "foxglove_node CPU % of a core", "client received msgs/s"]), "",
+          f"**A stalled client: the sim's tick rate {st['ticks']:+.1f} % against no client** (median of the "
+          f"{args.rounds} paired rounds; goal: no more than 5 % lower); its CPU per tick {st['cpu_us_per_tick']:+.1f} % "
+          f"and its CPU share {st['sim_cpu']:+.1f} %. foxglove_node stopped sending to the stalled client once it saw "
+          f"its send queue full and counted what it did not send: {dropped} (client, messages; over all its "
+          "stalled windows). The tick rate follows the CPU share the machine's other jobs leave the free-running "
+          "sim (2 shared cores); the CPU per tick and the context switches per tick are what the stalled client "
+          f"could change in the sim itself: {moved}. foxglove_node takes from DDS keep-last, on its own schedule, "
+          "so no publisher ever waits for it."]
     write_section("foxglove", "\n".join(md), results)
     print("\n".join(md))
 

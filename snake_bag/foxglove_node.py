@@ -11,17 +11,22 @@ Latched topics (transient local: robot description, terrain markers, plan) reach
 late: the node subscribes once more as a late ROS subscriber would, and sends what DDS retained (each
 publisher's last messages) to that client only.
 
-A slow or stalled client never slows the graph: the SDK queues at most `message_backlog_size` messages
-per client and drops that client's oldest when its queue is full (the others are not affected; the SDK
-0.30 does not expose a per-client drop count to Python, only a throttled log line); the node tells which
-clients stopped reading from their TCP send queues (Linux /proc/net/tcp) and logs it. The node takes the
+A slow or stalled client never slows the graph, and what it misses is counted, per client: the node
+tells which clients stopped reading from their TCP send queues (Linux /proc/net/tcp; a client's address
+is matched to its SDK client id from the SDK's own subscribe log record) and stops sending to them (the
+others still get every message: to each its own, by sink id), counting every message that client did not
+get; when its queue drains, it gets messages again. Before the node notices (within STALL_CHECK_S), the
+SDK's bounded per-client queue (`message_backlog_size`) drops that client's oldest messages (the SDK 0.30
+does not count those for Python; it logs a throttled "outbox ... full" line). The node takes the
 messages from DDS on its own schedule, keep-last, so it never back-pressures a publisher; what DDS
 overwrote before the node took it (the node itself behind) is counted per topic from the publishers'
 sequence numbers and logged with the other counts."""
 from __future__ import annotations
 
 import collections
+import logging
 import queue
+import re
 import sys
 import threading
 import time
@@ -103,21 +108,67 @@ def unsent_bytes(port: int) -> dict[str, int]:
     return out
 
 
-class _Listener:
-    """The SDK's callbacks (its threads): which client subscribed to what; latched replays are queued for
-    the node's own thread, which owns the latched messages."""
+_SUBSCRIBED = re.compile(r"Client (\S+) subscribed to channel (\d+)")
+
+
+class _ClientAddresses(logging.Handler):
+    """Reads the SDK's own debug record 'Client <ip:port> subscribed to channel <id> ...', logged (through
+    Python logging) on the SDK thread that calls on_subscribe just after: the client's address, which the
+    SDK's Client object does not carry."""
+
+    LOGGER = "foxglove.websocket.connected_client"
 
     def __init__(self):
+        super().__init__(level=logging.DEBUG)
+        # By OS thread id, not threading.local: the SDK's threads are not Python's, and their Python thread
+        # state (with its locals) is made anew each time they take the GIL.
+        self.last: dict[int, tuple[str, int]] = {}
+
+    def emit(self, record: logging.LogRecord) -> None:
+        m = _SUBSCRIBED.match(record.getMessage())
+        if m:
+            self.last[threading.get_ident()] = (m.group(1), int(m.group(2)))
+
+    def install(self, foxglove) -> None:
+        """Before the server starts. The SDK's records reach Python logging once set_log_level is called
+        (its first call counts); the others keep the root's level (WARNING: to stderr, as Python does)."""
+        if not logging.getLogger().handlers:
+            logging.basicConfig(level=logging.WARNING, format="foxglove-sdk %(levelname)s %(name)s: %(message)s")
+        logger = logging.getLogger(self.LOGGER)
+        logger.setLevel(logging.DEBUG)   # only this logger: its records are per connection, not per message
+        logger.propagate = False
+        logger.addHandler(self)
+        foxglove.set_log_level(logging.DEBUG)
+
+    def remove(self) -> None:
+        logging.getLogger(self.LOGGER).removeHandler(self)
+
+    def address_of(self, channel_id: int) -> str | None:
+        """The address of the client whose subscription to `channel_id` this thread just logged."""
+        address, channel = self.last.pop(threading.get_ident(), (None, None))
+        return address if channel == channel_id else None
+
+
+class _Listener:
+    """The SDK's callbacks (its threads): which client subscribed to what, and its address; latched replays
+    are queued for the node's own thread, which owns the latched messages."""
+
+    def __init__(self, addresses: _ClientAddresses):
         self.lock = threading.Lock()
         self.subscriptions: dict[int, set[int]] = collections.defaultdict(set)
+        self.addresses = addresses
+        self.address: dict[int, str] = {}       # client id -> "ip:port" (kept after it leaves: its counts)
         self.replays: queue.SimpleQueue[tuple[int, int, int]] = queue.SimpleQueue()
         self.connected_ever = 0
 
     def on_subscribe(self, client, channel) -> None:
+        address = self.addresses.address_of(channel.id)
         with self.lock:
             if client.id not in self.subscriptions:
                 self.connected_ever += 1
             self.subscriptions[client.id].add(channel.id)
+            if address is not None:
+                self.address.setdefault(client.id, address)
         self.replays.put((client.id, channel.id, time.time_ns()))
 
     def on_unsubscribe(self, client, channel) -> None:
@@ -132,6 +183,19 @@ class _Listener:
         with self.lock:
             return len(self.subscriptions)
 
+    def subscribers(self, channel_id: int) -> list[int]:
+        with self.lock:
+            return [c for c, channels in self.subscriptions.items() if channel_id in channels]
+
+    def ids_at(self, addresses: set[str]) -> set[int]:
+        """The subscribed clients at these addresses."""
+        with self.lock:
+            return {c for c in self.subscriptions if self.address.get(c) in addresses}
+
+    def name(self, client_id: int) -> str:
+        with self.lock:
+            return self.address.get(client_id, f"client {client_id}")
+
 
 class FoxgloveNode(Node):
     """Raw subscriptions to the graph's topics, each served as a Foxglove channel (cdr, ros2msg)."""
@@ -143,7 +207,9 @@ class FoxgloveNode(Node):
         self.params = p
         self.filter = TopicFilter(topics=p["topics"], regex=p["regex"], exclude=p["exclude"],
                                   exclude_regex=p["exclude_regex"], include_hidden=p["include_hidden"])
-        self.listener = _Listener()
+        self.addresses = _ClientAddresses()
+        self.addresses.install(foxglove)
+        self.listener = _Listener(self.addresses)
         self.fx = foxglove.Context()         # this node's channels and server only
         self.channels: dict[int, RawTopic] = {}   # Foxglove channel id -> topic
         self.forwarded: collections.Counter[str] = collections.Counter()
@@ -155,6 +221,8 @@ class FoxgloveNode(Node):
         self.unsent: dict[str, int] = {}        # client -> bytes unsent at the last look
         self.stalled: dict[str, int] = {}       # client -> bytes unsent, for clients not reading (at the last look)
         self.stalled_ever: set[str] = set()
+        self.paused: set[int] = set()           # client ids the node does not send to (they stopped reading)
+        self.dropped: collections.Counter[int] = collections.Counter()   # client id -> messages it did not get
         try:
             self.server = foxglove.start_server(
                 name="snake_atomic", host=p["host"], port=int(p["port"]), context=self.fx,
@@ -218,11 +286,24 @@ class FoxgloveNode(Node):
         for received, topic, data, info in batch:
             if topic.name == CLOCK:
                 self._on_clock(data)
-            topic.extra["channel"].log(data, log_time=self.sim_ns if self.sim_ns is not None else received)
+            self._send(topic, data, self.sim_ns if self.sim_ns is not None else received)
             self.forwarded[topic.name] += 1
             self._count_lost(topic, info.get("publication_sequence_number"))
         self._replay()
         return len(batch)
+
+    def _send(self, topic: RawTopic, data: bytes, stamp: int) -> None:
+        """To every subscribed client (one call), or, while some stopped reading, to each of the others by
+        its sink id, counting a drop for each paused one."""
+        channel = topic.extra["channel"]
+        if not self.paused:
+            channel.log(data, log_time=stamp)
+            return
+        for client_id in self.listener.subscribers(channel.id()):
+            if client_id in self.paused:
+                self.dropped[client_id] += 1
+            else:
+                channel.log(data, log_time=stamp, sink_id=client_id)
 
     def _replay(self) -> None:
         """Latched topics to a client that subscribed late, sent to that client only (sink_id).
@@ -256,15 +337,19 @@ class FoxgloveNode(Node):
 
     def check_clients(self) -> None:
         """Which clients stopped reading: a send queue of at least STALL_BYTES that did not shrink since the
-        last look (a reading client's queue empties within milliseconds on localhost)."""
+        last look (a reading client's queue empties within milliseconds on localhost). The node stops
+        sending to them and counts what they miss; once their queue shrinks, it sends to them again."""
         now = unsent_bytes(self.server.port)
         stalled = {c: n for c, n in now.items() if n >= STALL_BYTES and n >= self.unsent.get(c, -1) > 0}
         for client in stalled.keys() - self.stalled.keys():
-            self.get_logger().warning(f"client {client} is not reading ({stalled[client]} bytes unsent): its messages "
-                                      "queue up (the socket, then message_backlog_size messages) and the oldest "
-                                      "are dropped, for it alone")
+            self.get_logger().warning(f"client {client} is not reading ({stalled[client]} bytes unsent): the node "
+                                      "stops sending to it and counts what it misses; the others get everything")
+        paused = self.listener.ids_at(set(stalled))
+        for client_id in self.paused - paused:
+            self.get_logger().info(f"client {self.listener.name(client_id)} reads again: sending to it again "
+                                   f"({self.dropped[client_id]} messages dropped for it so far)")
         self.stalled_ever |= stalled.keys()
-        self.unsent, self.stalled = now, stalled
+        self.unsent, self.stalled, self.paused = now, stalled, paused
 
     def _count_lost(self, topic: RawTopic, sequence: int | None) -> None:
         """Messages DDS overwrote (keep-last) before the node took them: gaps in the publisher's sequence
@@ -289,16 +374,18 @@ class FoxgloveNode(Node):
                 "clients_ever": self.listener.connected_ever, "forwarded": sum(self.forwarded.values()),
                 "forwarded_per_topic": dict(self.forwarded), "latched_replayed": self.replayed,
                 "lost_before_forwarding": dict(self.lost), "stalled_clients": dict(self.stalled),
+                "dropped_per_client": {self.listener.name(c): n for c, n in self.dropped.items()},
                 "stalled_clients_ever": sorted(self.stalled_ever), "uptime_s": round(time.monotonic() - self.started, 1)}
 
     def summary(self) -> str:
         s = self.stats()
         lost = ", ".join(f"{t} {n}" for t, n in s["lost_before_forwarding"].items()) or "none"
         stalled = ", ".join(s["stalled_clients_ever"]) or "none"
+        dropped = ", ".join(f"{c} {n}" for c, n in s["dropped_per_client"].items()) or "none"
         return (f"{s['url']}: {s['channels']} channels, {s['clients']} clients subscribed ({s['clients_ever']} ever), "
                 f"{s['forwarded']} messages forwarded, {s['latched_replayed']} latched replayed to late subscribers, "
-                f"lost before forwarding (node behind DDS): {lost}; clients that stopped reading (their oldest "
-                f"messages dropped by the SDK): {stalled}")
+                f"lost before forwarding (node behind DDS): {lost}; clients that stopped reading: {stalled}; "
+                f"messages dropped per client (not sent while it did not read): {dropped}")
 
     def close(self) -> None:
         try:
@@ -306,6 +393,7 @@ class FoxgloveNode(Node):
         except Exception:   # noqa: BLE001 - stopping twice or after a failed start: nothing left to stop
             pass
         self.raw.destroy()
+        self.addresses.remove()
         # After Ctrl-C the context is shut down and /rosout is gone: report on stderr.
         sys.stderr.write(f"{NAME}: {self.summary()}\n")
 

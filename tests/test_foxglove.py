@@ -109,7 +109,8 @@ def test_live_graph_in_a_foxglove_client(processes):
     assert int(re.search(r"(\d+) latched replayed", summary).group(1)) >= 2, summary
 
 
-@pytest.mark.reliability("foxglove", "a client that stops reading loses its own oldest messages; other clients and the sim go on")
+@pytest.mark.reliability("foxglove", "a client that stops reading: the node stops sending to it and counts its drops "
+                                    "(per client, in the node's log and summary); other clients get every message, the sim goes on")
 def test_stalled_client_does_not_hold_up_the_others(processes):
     port = free_port()
     _, _, fox = start_graph(processes, port, "--ros-args", "-p", "message_backlog_size:=16", "-p", "stats_period:=1.0")
@@ -139,10 +140,17 @@ def test_stalled_client_does_not_hold_up_the_others(processes):
     assert "Traceback" not in err, err[-3000:]
     summary = err.strip().splitlines()[-1]
     assert "lost before forwarding (node behind DDS)" in summary, err[-3000:]
-    # The node noticed which client stopped reading (its TCP send queue stays full), and only that one.
-    stalled_clients = summary.split("clients that stopped reading (their oldest messages dropped by the SDK): ")[1]
+    # The node noticed which client stopped reading (its TCP send queue stays full), and only that one; it
+    # stopped sending to it and counted, for it alone, every message it did not get.
+    stalled_clients = summary.split("clients that stopped reading: ")[1].split(";")[0]
     assert re.fullmatch(r"127\.0\.0\.1:\d+", stalled_clients), summary
     assert "is not reading" in err
+    dropped = summary.split("messages dropped per client (not sent while it did not read): ")[1]
+    m = re.fullmatch(r"(127\.0\.0\.1:\d+) (\d+)", dropped)
+    assert m and m.group(1) == stalled_clients, summary
+    # 10 s of a paced graph: joint states and body poses at 60 Hz alone are > 1,000 messages
+    assert int(m.group(2)) > 1000, summary
+    assert re.search(rf"{re.escape(stalled_clients)}: (\d+) messages? dropped|{re.escape(stalled_clients)} \d+", err)
 
 
 @pytest.mark.reliability("foxglove", "without foxglove-sdk the node fails with one line naming the extra, exit 2")
