@@ -109,16 +109,7 @@ def loads_bounded(text: str | bytes, what: str = "JSON", max_bytes: int = MAX_PA
     """json.loads for untrusted text (messages, service answers, files) without a schema: size and depth
     bounded (json recurses: "[" * 100000 would raise RecursionError), NaN / Infinity refused (they are not
     JSON); every failure a PayloadError naming `what`."""
-    if len(text) > max_bytes:
-        raise PayloadError(f"{what} of {len(text)} bytes exceeds the {max_bytes}-byte limit")
-    if isinstance(text, (bytes, bytearray)):
-        try:
-            text = bytes(text).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise PayloadError(f"{what} is not valid JSON: {exc}") from None
-    depth = nesting_depth(text)
-    if depth > MAX_DEPTH:
-        raise PayloadError(f"{what} nests more than {MAX_DEPTH} levels deep (arrays / objects)")
+    text = _bounded_text(text, what, max_bytes, nesting_depth, "arrays / objects")
 
     def no_constants(token: str) -> float:
         raise PayloadError(f"{what} contains {token}, which is not JSON")
@@ -131,51 +122,58 @@ def loads_bounded(text: str | bytes, what: str = "JSON", max_bytes: int = MAX_PA
         raise PayloadError(f"{what} nests too deep") from None
 
 
+def loads_yaml_bounded(text: str | bytes, what: str = "YAML", max_bytes: int = MAX_FILE_BYTES) -> Any:
+    """yaml.safe_load for untrusted text, with the size and nesting bounds of loads_bounded (yaml's composer
+    recurses too); yaml.YAMLError as yaml raises it (the callers say where the syntax is wrong)."""
+    import yaml
+
+    text = _bounded_text(text, what, max_bytes, yaml_nesting_depth, "mappings / sequences")
+    try:
+        return yaml.safe_load(text)
+    except RecursionError:   # not reachable after the depth check; kept so that no input can crash a node
+        raise PayloadError(f"{what} nests too deep") from None
+
+
 def read_json_file(path: str | os.PathLike, what: str | None = None, max_bytes: int = MAX_FILE_BYTES) -> Any:
-    """A JSON file that someone else may have written (plan.json, summary.json, ...), bounded like a
-    payload: its size checked before it is read, then loads_bounded. PayloadError names the file."""
+    """A JSON file that someone else may have written (plan.json, summary.json, ...): its size checked
+    before it is read, then loads_bounded. PayloadError names the file."""
     what = what or str(path)
-    size = _file_size(path, what)
-    if size > max_bytes:
-        raise PayloadError(f"{what} of {size} bytes exceeds the {max_bytes}-byte limit")
-    with open(path, "rb") as handle:
-        return loads_bounded(handle.read(max_bytes + 1), what, max_bytes)
+    return loads_bounded(_read_bounded(path, what, max_bytes), what, max_bytes)
 
 
 def read_yaml_file(path: str | os.PathLike, what: str | None = None, max_bytes: int = MAX_FILE_BYTES) -> Any:
-    """A YAML file from outside (a --params file, a bag's metadata.yaml, a config folder), bounded: size
-    checked before it is read, nesting bounded before it is parsed (yaml's composer recurses too), loaded
-    with yaml.safe_load. PayloadError on a size or depth beyond the limits; yaml.YAMLError as yaml raises
-    it (the callers say where the syntax is wrong)."""
-    import yaml
-
+    """A YAML file from outside (a --params file, a bag's metadata.yaml, a config folder): its size checked
+    before it is read, then loads_yaml_bounded. PayloadError names the file."""
     what = what or str(path)
-    size = _file_size(path, what)
-    if size > max_bytes:
-        raise PayloadError(f"{what} of {size} bytes exceeds the {max_bytes}-byte limit")
-    with open(path, "rb") as handle:
-        data = handle.read(max_bytes + 1)
-    return loads_yaml_bounded(data, what, max_bytes)
+    return loads_yaml_bounded(_read_bounded(path, what, max_bytes), what, max_bytes)
 
 
-def loads_yaml_bounded(text: str | bytes, what: str = "YAML", max_bytes: int = MAX_FILE_BYTES) -> Any:
-    """yaml.safe_load for untrusted text, with the size and nesting bounds of loads_bounded."""
-    import yaml
-
+def _bounded_text(text: str | bytes, what: str, max_bytes: int, depth_of, nested: str) -> str:
+    """`text` as str once its size and its nesting (depth_of) are within the limits; else PayloadError."""
     if len(text) > max_bytes:
         raise PayloadError(f"{what} of {len(text)} bytes exceeds the {max_bytes}-byte limit")
     if isinstance(text, (bytes, bytearray)):
         try:
             text = bytes(text).decode("utf-8")
         except UnicodeDecodeError as exc:
-            raise PayloadError(f"{what} is not UTF-8 text: {exc}") from None
-    depth = yaml_nesting_depth(text)
-    if depth > MAX_DEPTH:
-        raise PayloadError(f"{what} nests more than {MAX_DEPTH} levels deep (mappings / sequences)")
+            raise PayloadError(f"{what} is not valid UTF-8 text: {exc}") from None
+    if depth_of(text) > MAX_DEPTH:
+        raise PayloadError(f"{what} nests more than {MAX_DEPTH} levels deep ({nested})")
+    return text
+
+
+def _read_bounded(path: str | os.PathLike, what: str, max_bytes: int) -> bytes:
+    """A file's bytes, its size checked before it is read (a sparse 1 TB file is refused at once)."""
     try:
-        return yaml.safe_load(text)
-    except RecursionError:   # not reachable after the depth check; kept so that no input can crash a node
-        raise PayloadError(f"{what} nests too deep") from None
+        size = os.stat(path).st_size
+    except FileNotFoundError:
+        raise PayloadError(f"{what}: no such file") from None
+    except OSError as exc:
+        raise PayloadError(f"{what}: {exc.strerror}") from None
+    if size > max_bytes:
+        raise PayloadError(f"{what} of {size} bytes exceeds the {max_bytes}-byte limit")
+    with open(path, "rb") as handle:
+        return handle.read(max_bytes + 1)
 
 
 def yaml_nesting_depth(text: str) -> int:
@@ -206,15 +204,6 @@ def yaml_nesting_depth(text: str) -> int:
         if block + flow > MAX_DEPTH:
             break
     return block + flow
-
-
-def _file_size(path: str | os.PathLike, what: str) -> int:
-    try:
-        return os.stat(path).st_size
-    except FileNotFoundError:
-        raise PayloadError(f"{what}: no such file") from None
-    except OSError as exc:
-        raise PayloadError(f"{what}: {exc.strerror}") from None
 
 
 def check_param_files(argv: list[str] | None) -> None:

@@ -113,7 +113,9 @@ class ExecutorNode(Node):
         now = self.stamp()
         publishers = self.action_sub.get_publisher_count()
         events: list[dict] = []
-        for data, sequence in [(msg.data, info.get("publication_sequence_number")), *self._waiting_ids()]:
+        # At most one subscription queue's worth per callback: executor/stop is answered between two batches.
+        waiting = self._waiting_ids(self.action_sub.qos_profile.depth)
+        for data, sequence in [(msg.data, info.get("publication_sequence_number")), *waiting]:
             if sequence is not None and sequence >= 2 ** 63:   # RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED
                 sequence = None
             missing = self.gaps.gap(sequence, publishers)
@@ -125,16 +127,17 @@ class ExecutorNode(Node):
             events += self.core.submit(int(data), now)
         self.publish_events(events)
 
-    def _waiting_ids(self) -> list[tuple[int, int | None]]:
-        """Take the ids waiting in the atomic_action subscription now: (id, publisher sequence number)."""
+    def _waiting_ids(self, limit: int) -> list[tuple[int, int | None]]:
+        """Take up to `limit` ids waiting in the atomic_action subscription: (id, publisher sequence number)."""
         out = []
         with self.action_sub.handle:   # rclpy's own take, as its executor does for one message
-            while True:
+            while len(out) < limit:
                 taken = self.action_sub.handle.take_message(Int32, False)
                 if taken is None:
                     return out
                 msg, info = taken
                 out.append((msg.data, info.get("publication_sequence_number")))
+        return out
 
     def on_state(self, msg: ri.JointState) -> None:
         angles = ri.joint_state_positions(msg, self.names)

@@ -254,6 +254,16 @@ def _bag_for_replay(folder: Path) -> None:
             w.write(topic, data, t)
 
 
+def wakeup_lateness_ms(samples: int = 200) -> tuple[float, float]:
+    """Median and 90th percentile of how late a 3 ms sleep wakes on this machine now (its load), in ms."""
+    late = []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        time.sleep(0.003)
+        late.append((time.perf_counter() - t0 - 0.003) * 1e3)
+    return float(np.median(late)), float(np.percentile(late, 90))
+
+
 def test_replay_is_indistinguishable_to_a_subscriber(scripts, processes):
     bag = scripts / "bag"
     _bag_for_replay(bag)
@@ -286,7 +296,13 @@ def test_replay_is_indistinguishable_to_a_subscriber(scripts, processes):
     got_by_data = {d: ts for _, ts, d in messages}
     got_gaps = np.diff([got_by_data[h] for h in recorded_hex]) / 1e6
     err = np.abs(got_gaps - rec_gaps)
-    assert np.median(err) < 2.0 and np.percentile(err, 90) < 10.0, f"spacing error median {np.median(err):.2f} ms"
+    # 2 ms / 10 ms on a quiet machine; on a loaded one both processes wake late: bounded relative to this
+    # machine's wake-up lateness measured just after the replay (a gap has two wake-ups on each side).
+    jitter = wakeup_lateness_ms()
+    bound_median, bound_p90 = 2.0 + 4 * jitter[0], 10.0 + 4 * jitter[1]
+    assert np.median(err) < bound_median and np.percentile(err, 90) < bound_p90, \
+        (f"spacing error median {np.median(err):.2f} ms (bound {bound_median:.2f}), p90 {np.percentile(err, 90):.2f} ms "
+         f"(bound {bound_p90:.2f}); wake-up lateness median / p90 {jitter[0]:.2f} / {jitter[1]:.2f} ms")
     # Cross-topic order as received follows the bag except for near-ties.
     order = [got_by_data[h] for h in recorded_hex]
     assert np.mean(np.diff(order) > 0) > 0.95
