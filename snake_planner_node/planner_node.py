@@ -321,12 +321,14 @@ class PlannerNode(Node):
             return
         own = {pub.topic_name: pub for pub in (self.plan_pub, self.status_pub, self.action_pub)}
         topics = list(own) + [self.resolve_topic_name(t) for t in ("action_status", "joint_states", "body_poses")]
-        deadline = time.monotonic() + timeout
+        deadline, seen = time.monotonic() + timeout, None
         while True:
             missing = [t for t in topics if (t in own or self.get_publishers_info_by_topic(t)) and not any(
                 i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
             unmatched = [t for t, pub in own.items() if pub.get_subscription_count() < self.count_subscribers(t)]
-            if not missing and not unmatched:
+            seen = seen or (time.monotonic() if not missing else None)
+            # (a subscriber with an incompatible QoS is never matched: the matching is waited for 2 s at most)
+            if not missing and (not unmatched or time.monotonic() > seen + 2.0):
                 return
             if self.cancel.is_set():
                 raise PlanFailed("cancelled")
