@@ -168,10 +168,10 @@ class SequenceGaps:
     """Ids lost before the executor took them, from the publisher's sequence numbers (DDS numbers each
     writer's samples 1, 2, 3, ...; a keep-last subscription that overflows skips some).
 
-    Counted only while the topic has exactly one publisher: several writers' numbers interleave and the
-    message does not say which writer sent it. The first id of a new publisher (its number not above the
-    last one seen, or after a time with several) starts the count again: what it sent before the
-    subscription matched it was never sent to the executor."""
+    Counted while the topic has at most one publisher (none: the last one left, its ids still waiting):
+    several writers' numbers interleave and the message does not say which writer sent it. The first id of
+    a new publisher (its number not above the last one seen, or after a time with several) starts the
+    count again: what it sent before the subscription matched it was never sent to the executor."""
 
     last: int | None = None
     total: int = 0
@@ -179,7 +179,7 @@ class SequenceGaps:
 
     def gap(self, sequence: int | None, publishers: int) -> int:
         """The number of ids missing just before the one numbered `sequence` (0 when none or not known)."""
-        if sequence is None or sequence <= 0 or publishers != 1:
+        if sequence is None or sequence <= 0 or publishers > 1:
             self.uncounted |= sequence is not None and publishers > 1
             self.last = None
             return 0

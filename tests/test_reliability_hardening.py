@@ -542,6 +542,7 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
     assert gaps.gap(1, 1) == 0 and gaps.gap(5, 1) == 3          # a new publisher (numbers start again)
     assert gaps.gap(9, 2) == 0 and gaps.gap(20, 2) == 0 and gaps.uncounted   # two publishers: not attributed
     assert gaps.gap(30, 1) == 0 and gaps.gap(32, 1) == 1         # one again: counting restarts from its next id
+    assert gaps.gap(40, 0) == 7                                  # the publisher left: its last ids still count
     assert gaps.gap(None, 1) == 0
 
     robot = RobotModel.load(None)
