@@ -185,7 +185,8 @@ def planner_args_small() -> list[str]:
 
 
 @pytest.mark.reliability("fault: kill -9 sim during a plan",
-                         "executor `halted` within its 1 s timeout, the plan fails naming the lost joint_states, a new plan fails "
+                         "executor `halted` within its 1 s timeout, the plan fails naming the lost sim (joint_states lost, or its "
+                         "sim/pause unanswered), a new plan fails "
                          "with '... (is sim_node running?)'; a restarted sim: `resumed`, a new plan runs")
 def test_kill_9_sim_during_a_plan_executor_halts_planner_fails_clearly_and_both_rejoin(processes, probe):
     sim = processes.snake("sim_node")
@@ -200,7 +201,10 @@ def test_kill_9_sim_during_a_plan_executor_halts_planner_fails_clearly_and_both_
     halted_after = time.monotonic() - killed
     assert "no joint_states" in halted["reason"]
     failed = plan_end(probe, n, 15)
-    assert failed["state"] == "failed" and "joint_states lost" in failed["reason"], failed["reason"]
+    # Whichever the planner meets first names the lost sim: the executor's halt, or (when the kill came just as
+    # the first action started) the resume of the paused sim that no longer answers.
+    assert failed["state"] == "failed" and ("joint_states lost" in failed["reason"] or
+                                            "sim/pause did not answer" in failed["reason"]), failed["reason"]
     assert alive(executor, plan_node)
     record("sim_kill_executor_halted_after_s", round(halted_after, 3))
 
