@@ -123,16 +123,17 @@ def init(args: list[str] | None = None) -> None:
 def check_params_files(args: list[str] | None) -> None:
     """StartupError (one line) when a `--params-file FILE` of `args` is missing or not a YAML mapping."""
     import yaml
+
+    from snake_msgs_json import PayloadError, read_yaml_file
     args = list(args or [])
     for i, arg in enumerate(args[:-1]):
         if arg != "--params-file":
             continue
         path = args[i + 1]
         try:
-            with open(path, encoding="utf-8") as f:
-                data = yaml.safe_load(f)
-        except OSError as exc:
-            raise StartupError(f"parameter file {path}: {exc.strerror}") from None
+            data = read_yaml_file(path, f"parameter file {path}")     # size and nesting bounded
+        except PayloadError as exc:
+            raise StartupError(str(exc)) from None
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
