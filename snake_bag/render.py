@@ -1,7 +1,9 @@
 """Pictures of a recorded run, headless (matplotlib Agg): an animation (GIF, or MP4 with imageio-ffmpeg)
 and a strip of stills like the paper's Fig. 2, each a top view (x-y) above a side view (y-z) of the 10
-body centres (/snake/body_poses) over the terrain (the latched cube markers on /snake/markers); and a plot
-of lateral distance y_min, reward and c_pairwise over time (/snake/joint_states, snake_sim_node.reward)."""
+body centres (/snake/body_poses) over the terrain (the latched cube markers on /snake/markers), each
+titled with the atomic action running then (/snake/action_status); and a plot of y_min (the lateral
+displacement of any body), reward and c_pairwise over simulated time (/snake/joint_states,
+snake_sim_node.reward), with the tier boundaries and, when given, the baselines' curves."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -16,6 +18,7 @@ from .reader import BagReader
 POSES_TOPIC = "/snake/body_poses"
 MARKERS_TOPIC = "/snake/markers"
 JOINTS_TOPIC = "/snake/joint_states"
+STATUS_TOPIC = "/snake/action_status"
 CUBE = 1          # visualization_msgs/Marker CUBE
 DELETEALL = 3
 BODY_RADIUS = 0.025
@@ -48,6 +51,52 @@ class Run:
     boxes: list[Box] = field(default_factory=list)
     joint_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     joint_angles: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    actions: list["ActionSpan"] = field(default_factory=list)   # executed atomic actions, in order
+
+
+@dataclass
+class ActionSpan:
+    """One executed atomic action on the run's time axis (s since the first pose)."""
+
+    start: float
+    end: float
+    id: int
+    name: str
+
+    @staticmethod
+    def sequence(ids: list[int], names: list[str], durations: list[float], start: float = 0.0) -> list["ActionSpan"]:
+        """Back-to-back actions from `start` (an in-process run: nothing happens between actions)."""
+        spans, t = [], start
+        for i, name, d in zip(ids, names, durations):
+            spans.append(ActionSpan(t, t + d, int(i), name))
+            t += d
+        return spans
+
+
+def action_at(actions: list[ActionSpan], t: float) -> ActionSpan | None:
+    """The action running at time t (None between actions: resting or planning)."""
+    for a in actions:
+        if a.start <= t < a.end or (a is actions[-1] and abs(t - a.end) < 1e-9):
+            return a
+    return None
+
+
+def action_spans(events: list[dict[str, Any]], t0: float) -> list[ActionSpan]:
+    """Executed actions from the executor's action_status events (started ... done, `stamp` in clock time):
+    a started action without its done event (the run was stopped) lasts until the last event."""
+    spans: list[ActionSpan] = []
+    open_: dict[str, Any] | None = None
+    last = t0
+    for e in events:
+        last = max(last, float(e.get("stamp", last)))
+        if e.get("event") == "started":
+            open_ = e
+        elif e.get("event") == "done" and open_ is not None and open_.get("id") == e.get("id"):
+            spans.append(ActionSpan(float(open_["stamp"]) - t0, float(e["stamp"]) - t0, int(e["id"]), str(e.get("name", ""))))
+            open_ = None
+    if open_ is not None:
+        spans.append(ActionSpan(float(open_["stamp"]) - t0, last - t0, int(open_["id"]), str(open_.get("name", ""))))
+    return spans
 
 
 def _stamp(header: Any, fallback_ns: int) -> int:
@@ -89,10 +138,20 @@ def load_run(path: Path) -> Run:
                 if len(js.position):
                     jt.append(_stamp(js.header, msg.log_time))
                     ja.append(list(js.position))
+        events = []
+        if STATUS_TOPIC in reader.topics:
+            import json
+            for _msg, status in reader.decoded([STATUS_TOPIC]):
+                try:
+                    event = json.loads(status.data)
+                except ValueError:
+                    continue     # a foreign payload on the topic: not an action of this run
+                if isinstance(event, dict) and event.get("event") in ("started", "done") and "stamp" in event:
+                    events.append(event)
     order = np.argsort(stamps, kind="stable")
     t0 = stamps[order[0]]
     run = Run(times=(np.asarray(stamps)[order] - t0) / 1e9, positions=np.asarray(frames, dtype=float)[order],
-              boxes=list(boxes.values()))
+              boxes=list(boxes.values()), actions=action_spans(events, t0 / 1e9))
     if ja and len({len(a) for a in ja}) == 1:
         run.joint_times = (np.asarray(jt) - t0) / 1e9
         run.joint_angles = np.asarray(ja, dtype=float)
@@ -121,11 +180,18 @@ class _Scene:
         pos = run.positions
         pad = 0.15
         lo, hi = pos.reshape(-1, 3).min(0) - pad, pos.reshape(-1, 3).max(0) + pad
-        hi[1] = max(hi[1], lo[1] + 0.6)     # show the field laterally ahead of the snake, not only its path
+        if run.boxes:   # the whole field: every rock ahead of the snake, not only its path
+            corners = np.vstack([b.corners() for b in run.boxes])
+            lo[:2] = np.minimum(lo[:2], corners.min(0) - 0.05)
+            hi[:2] = np.maximum(hi[:2], corners.max(0) + 0.05)
+        hi[1] = max(hi[1], lo[1] + 0.6)
         zmax = max(hi[2], max((b.z + b.sz / 2 for b in run.boxes), default=0.0)) + 0.05
-        self.fig = Figure(figsize=(width * panels, width * 1.05), dpi=80)
+        # the top view keeps x and y to scale: its height follows the field's shape
+        top_h = width * float(np.clip((hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-6), 0.6, 2.5))
+        side_h = width * 0.35
+        self.fig = Figure(figsize=(width * panels, top_h + side_h + 1.2), dpi=80)
         FigureCanvasAgg(self.fig)
-        grid = self.fig.add_gridspec(2, panels, height_ratios=[3, 1])
+        grid = self.fig.add_gridspec(2, panels, height_ratios=[top_h, side_h])
         self.lines = []
         self.titles = []
         for k in range(panels):
@@ -145,8 +211,8 @@ class _Scene:
             (th,) = top.plot([], [], "o", color="tab:red", ms=7)
             (sl,) = side.plot([], [], "o", color="tab:green", ms=4)
             self.lines.append((tl, th, sl))
-            self.titles.append(top.set_title(""))
-        self.fig.tight_layout()
+            self.titles.append(top.set_title("t = 00.0 s\n00 sidewind_right_0", fontsize=10))
+        self.fig.tight_layout()   # with a title of the longest kind in place, so that none is cut off
 
     def show(self, panel: int, index: int) -> None:
         p = self.run.positions[index]
@@ -154,7 +220,11 @@ class _Scene:
         tl.set_data(p[:, 0], p[:, 1])
         th.set_data([p[0, 0]], [p[0, 1]])       # body_0 is the head
         sl.set_data(p[:, 1], p[:, 2])
-        self.titles[panel].set_text(f"t = {self.run.times[index]:.1f} s")
+        t = self.run.times[index]
+        action = action_at(self.run.actions, t)
+        what = f"{action.id} {action.name}" if action else ("resting" if not self.run.actions or t < self.run.actions[0].start
+                                                            else "planning / resting")
+        self.titles[panel].set_text(f"t = {t:.1f} s\n{what}")
 
     def image(self) -> np.ndarray:
         self.fig.canvas.draw()
@@ -218,30 +288,75 @@ def run_metrics(run: Run, c_des: float | None = None) -> dict[str, np.ndarray]:
     return out
 
 
-def render_plot(run: Run, out: Path) -> None:
+def render_plot(run: Run, out: Path, tier: int | None = None, baselines: dict[str, dict[str, Any]] | None = None) -> None:
+    """Three panels over simulated time: y_min, reward R, c_pairwise. `tier`: a dotted line at the start
+    of every tier of `tier` executed actions. `baselines`: label -> {"step_s": seconds per step, "y_min":
+    [...], "reward": [...], "c_pairwise": [...]} (after each step), drawn from the first action's start."""
     import matplotlib
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     m = run_metrics(run)
-    fig = Figure(figsize=(8, 7), dpi=90)
+    fig = Figure(figsize=(8, 7.5), dpi=90)
     FigureCanvasAgg(fig)
     axes = fig.subplots(3, 1, sharex=True)
-    axes[0].plot(m["t"], m["y_min"], color="tab:green"); axes[0].set_ylabel("y_min (m)")
-    axes[0].set_title("lateral distance, reward and c_pairwise")
+    label = "planner (executed)" if run.actions else "run"
+    axes[0].plot(m["t"], m["y_min"], color="tab:green", label=label)
+    axes[0].set_ylabel("y_min (m)")
+    axes[0].set_title("y_min: the smallest lateral (+y) displacement of any body (m)")
     if "c_pairwise" in m:
-        axes[1].plot(m["t_joints"], m["reward"], color="tab:blue")
-        axes[2].plot(m["t_joints"], m["c_pairwise"], color="tab:orange")
+        axes[1].plot(m["t_joints"], m["reward"], color="tab:blue", label=label)
+        axes[2].plot(m["t_joints"], m["c_pairwise"], color="tab:orange", label=label)
     else:
         for ax in axes[1:]:
             ax.text(0.5, 0.5, f"no {JOINTS_TOPIC} in the bag", ha="center", va="center", transform=ax.transAxes)
+    axes[1].set_title("reward R = y_min exp(-(c_pairwise - c_des)), the search's objective")
     axes[1].set_ylabel("reward R")
-    axes[2].set_ylabel("c_pairwise (rad)"); axes[2].set_xlabel("time (s)")
+    axes[2].set_title("c_pairwise: sum of |pitch| + |yaw| over the joints (rad), the bending cost")
+    axes[2].set_ylabel("c_pairwise (rad)"); axes[2].set_xlabel("simulated time (s)")
+    origin = run.actions[0].start if run.actions else 0.0
+    styles = ["--", ":", "-."]
+    for k, (name, line) in enumerate((baselines or {}).items()):
+        step = float(line["step_s"])
+        t = origin + step * np.arange(0, len(line["y_min"]) + 1)
+        for ax, key in zip(axes, ("y_min", "reward", "c_pairwise")):
+            if line.get(key):   # after each step; y_min and R start at 0, c_pairwise is known after the first step
+                ts, ys = (t, [0.0, *line[key]]) if key != "c_pairwise" else (t[1:], line[key])
+                ax.plot(ts, ys, styles[k % len(styles)], color=f"C{k + 4}", lw=1.5, label=name)
+    if tier and run.actions:
+        for i in range(0, len(run.actions), tier):
+            for ax in axes:
+                ax.axvline(run.actions[i].start, color="0.5", lw=0.8, ls=":",
+                           label="tier start" if (i == 0 and ax is axes[0]) else None)
     for ax in axes:
         ax.grid(alpha=0.3)
+    if baselines or (tier and run.actions):
+        axes[0].legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(out)
+
+
+def run_folder_plot_options(bag_folder: Path) -> dict[str, Any]:
+    """The tier depth and baselines of a `snake traverse` run folder (its summary.json beside bag/), so that
+    `snake render --plot` redraws the traverse's plot; {} for any other bag."""
+    import json
+
+    summary = bag_folder.parent / "summary.json"
+    try:
+        data = json.loads(summary.read_text())
+        return {"tier": int(data["settings"]["tier"]), "baselines": baseline_lines(data.get("baselines") or {})}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def baseline_lines(baselines: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """summary.json `baselines` -> render_plot's lines (label -> step_s and per-step metrics)."""
+    lines = {}
+    for b in baselines.values():
+        if isinstance(b, dict) and b.get("steps"):
+            lines[b["label"]] = {"step_s": b["step_s"], **{k: [s[k] for s in b["steps"]] for k in ("y_min", "reward", "c_pairwise")}}
+    return lines
 
 
 MIN_FPS, MAX_FPS = 0.01, 100.0   # a GIF frame lasts at most 655.35 s and at least 10 ms
@@ -258,6 +373,8 @@ def render_command(bag: Path, output: str | None, plot: str | None, fps: float =
     folder = bag if bag.is_dir() else bag.parent
     if output is None and plot is None:
         output = str(folder / "run.gif")
+    if plot == "" and output is not None:   # `--plot -o FILE`: the plot goes where -o says
+        plot, output = output, None
     jobs = []
     if output is not None:
         out = Path(output)
@@ -283,7 +400,7 @@ def render_command(bag: Path, output: str | None, plot: str | None, fps: float =
             elif kind == "animation":
                 render_animation(run, partial, fps)
             else:
-                render_plot(run, partial)
+                render_plot(run, partial, **run_folder_plot_options(folder))
             partial.replace(out)
         except BaseException:
             partial.unlink(missing_ok=True)

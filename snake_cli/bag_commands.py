@@ -46,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("bag", help="bag folder (or .mcap file)")
     p.add_argument("-o", "--output", default=None, help="run.gif, run.mp4 (animation) or frames.png (still strip)")
     p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
-                   help="plot lateral distance, reward and c_pairwise over time (default file: <bag>/plot.png)")
+                   help="plot y_min, reward and c_pairwise over time into PNG (or into -o FILE; default: <bag>/plot.png)")
     p.add_argument("--fps", type=positive_float, default=10.0, help="animation frames per second of sim time (default 10)")
     p.add_argument("--stills", type=int, default=6, help="number of stills in a strip (default 6)")
     p.add_argument("--json", action="store_true", help="print what was written as JSON")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import threading
 from typing import Any, Iterable, Iterator, TypeVar
 
 T = TypeVar("T")
@@ -93,3 +94,116 @@ def progress(items: Iterable[T], total: int | None = None, desc: str = "", enabl
 
     yield from tqdm(items, total=total, desc=desc, file=sys.stderr, disable=not enabled or None,
                     dynamic_ncols=True, leave=False)
+
+
+def default_model(model: str | None, ranker: str) -> str | None:
+    """The SVM model file a command uses: the one given, else (ranker svm) the shipped models/default.npz.
+    Every command that takes --model defaults the same way (planner_node's '' means the same)."""
+    if model is not None or ranker != "svm":
+        return model
+    from snake_sim_node.config import ConfigError, data_path
+
+    try:
+        return str(data_path("models", "default.npz"))
+    except ConfigError as exc:
+        raise CommandError(f"no SVM model given and none shipped: {exc}") from None
+
+
+# --- what a search will cost, before it starts ------------------------------------------------------------
+def cost_guard_config(path: str | None = None) -> dict[str, float]:
+    """`cost_guard` of config/planner.yaml (the one source of these defaults), or of the planner.yaml at `path`."""
+    from snake_planner_node.search.settings import load_planner_config
+
+    section = load_planner_config(path).get("cost_guard") or {}
+    return {"max_simulations": int(section.get("max_simulations", 200_000)),
+            "simulations_per_second": float(section.get("simulations_per_second", 20.0)),
+            "progress_interval_s": float(section.get("progress_interval_s", 10.0))}
+
+
+def search_cost(settings: Any, n_actions: int, searches: int = 1, config: str | None = None) -> tuple[int, float]:
+    """(simulations without pruning, estimated seconds) of `searches` searches of resolved `settings`.
+    The estimate uses the configured simulations per second per worker (measured on a loaded 2-core
+    machine; pruning only lowers the count)."""
+    from snake_planner_node.search import tree_size
+
+    if settings.search == "gait":
+        return 0, 0.0
+    n = len(settings.candidates) if settings.candidates else n_actions
+    beam = settings.beam if settings.search == "beam" else None
+    sims = searches * tree_size(n, settings.depth, settings.tier, beam)
+    rate = cost_guard_config(config)["simulations_per_second"] * settings.worker_count()
+    return sims, sims / rate
+
+
+def duration(seconds: float) -> str:
+    """12 s, 4.2 min, 3.1 h, 2.5 days: a human-readable estimate."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.1f} min"
+    if seconds < 172800:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:,.1f} days"
+
+
+def check_cost(command: str, settings: Any, n_actions: int, force: bool, searches: int = 1,
+               config: str | None = None) -> tuple[int, float]:
+    """Print the tree size and the estimated time on stderr before a search; refuse (CommandError, exit 2,
+    before anything is written) above cost_guard.max_simulations unless `force`."""
+    sims, seconds = search_cost(settings, n_actions, searches, config)
+    if not sims:
+        return sims, seconds
+    guard = cost_guard_config(config)
+    bound, rate = guard["max_simulations"], guard["simulations_per_second"]
+    what = (f"{settings.search} search, depth {settings.depth}: at most {sims:,} simulations (fewer when pruned), "
+            f"estimated {duration(seconds)} with {settings.worker_count()} worker(s) at {rate:g} simulations/s each")
+    if sims > bound and not force:
+        raise CommandError(f"refused: {what}; above the bound of {bound:,} simulations (config/planner.yaml "
+                           f"cost_guard.max_simulations): use a smaller depth, tier or beam, or --force")
+    sys.stderr.write(f"snake {command}: {what}\n")
+    return sims, seconds
+
+
+class LiveLine:
+    """A progress line on stderr. On a terminal one line rewritten in place (refreshed every second); when
+    stderr is a file or a pipe a full line every `interval` seconds (so a log gets a handful of lines, not
+    one per update) and the last state at close. `render()` gives the current text."""
+
+    def __init__(self, render: Any, interval: float | None = None, tty: bool | None = None):
+        self.render = render
+        self.tty = sys.stderr.isatty() if tty is None else tty
+        self.interval = 1.0 if self.tty else (cost_guard_config()["progress_interval_s"] if interval is None else interval)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._written = ""
+        self._thread = threading.Thread(target=self._run, name="progress-line", daemon=True)
+        self._thread.start()
+
+    def _write(self, final: bool = False) -> None:
+        with self._lock:
+            text = self.render()
+            if not text or (final and text == self._written and not self.tty):
+                return
+            if self.tty:
+                sys.stderr.write("\r" + text + "\033[K" + ("\n" if final else ""))
+            else:
+                sys.stderr.write(text + "\n")
+            sys.stderr.flush()
+            self._written = text
+
+    def update(self) -> None:
+        """The state changed: on a terminal show it now (elsewhere it waits for the next tick)."""
+        if self.tty:
+            self._write()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            self._write()
+
+    def close(self) -> None:
+        """Stop the ticks and leave the last state on its own line."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self._write(final=True)

@@ -60,8 +60,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--nodes", default=",".join(LAUNCH_ORDER),
                    help=f"comma-separated nodes to start (default: {','.join(LAUNCH_ORDER)})")
     p.add_argument("--stop-timeout", type=float, default=10.0, help="seconds to wait after Ctrl-C before killing (default 10)")
+    add_domain_option(p)
     add_foxglove_options(p)
     p.set_defaults(run=run_launch)
+
+
+MAX_DOMAIN_ID = 101   # the largest ROS_DOMAIN_ID whose DDS ports stay below the Linux ephemeral range
+
+
+def domain_id(text: str) -> int:
+    """A ROS_DOMAIN_ID, 0..101 (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer 0..{MAX_DOMAIN_ID}, got {text!r}") from None
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise argparse.ArgumentTypeError(f"expected an integer 0..{MAX_DOMAIN_ID}, got {value}")
+    return value
+
+
+def add_domain_option(p: argparse.ArgumentParser) -> None:
+    """--domain-id of `snake launch` and `snake traverse`: the graph's DDS domain (ROS_DOMAIN_ID)."""
+    p.add_argument("--domain-id", type=domain_id, default=None, metavar="N",
+                   help="ROS_DOMAIN_ID of every node (0..101; default: the environment's, else 0). Two graphs on "
+                        "one network see each other unless their domains differ")
 
 
 def add_foxglove_options(p: argparse.ArgumentParser) -> None:
@@ -152,6 +174,10 @@ def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float) ->
 
 def run_launch(args: argparse.Namespace) -> int:
     commands = launch_commands(args)
+    if args.domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)   # inherited by every node started below
+    sys.stderr.write(f"snake launch: ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}, discovery "
+                     f"{os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET (the default)')}\n")
     procs: list[tuple[str, subprocess.Popen]] = []
     interrupted = False
 

@@ -2,14 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
-import sys
 import tempfile
+import time
 from pathlib import Path
-from typing import Any
 
-from .common import CommandError, emit_json, id_list, non_negative_int, positive_int
+from .common import CommandError, LiveLine, check_cost, cost_guard_config, default_model, duration, emit_json, id_list, non_negative_int, positive_int
 
 SEARCH_CHOICES = ("exhaustive", "greedy", "tiered", "beam", "gait")
 
@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tier", type=positive_int, default=None, help="d_tier of tiered / beam search (d must be a multiple)")
     p.add_argument("--beam", type=positive_int, default=None, help="n_reduced of beam search (1..number of actions)")
     p.add_argument("--ranker", default=None, help="all | random | oracle | svm")
-    p.add_argument("--model", default=None, help="SVM model file (ranker svm)")
+    p.add_argument("--model", default=None, help="SVM model file (ranker svm; default: the shipped models/default.npz)")
     p.add_argument("--ranker-seed", type=non_negative_int, default=None, help="seed of the random ranker")
     p.add_argument("--candidates", type=id_list, default=None, help="restrict the actions searched, e.g. 0,15,16")
     p.add_argument("--terrain", default="flat", help="terrain name from config/terrains.yaml (default: flat)")
@@ -35,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-prune", action="store_true", help="no pruning: evaluations are the paper's tree sizes")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--out", default=None, help="also write the JSON result to this file (atomically)")
+    p.add_argument("--force", action="store_true",
+                   help="run a search above config/planner.yaml cost_guard.max_simulations (refused otherwise)")
     p.set_defaults(run=run_plan)
 
 
@@ -67,22 +69,30 @@ def run_plan(args: argparse.Namespace) -> int:
             ranker=args.ranker, model=args.model, ranker_seed=args.ranker_seed, workers=args.workers,
             backend=args.backend, ray_address=args.ray_address, prune=False if args.no_prune else None,
             candidates=args.candidates)
+        settings = dataclasses.replace(settings, model=default_model(settings.model, settings.ranker))
         resolved = settings.resolved(len(spec.actions))
         if resolved.search != "gait":
             make_ranker(resolved.ranker, resolved.model, resolved.ranker_seed)   # a bad model fails before any worker starts
     except (ConfigError, SearchError, RankerError, TypeError) as exc:
         raise CommandError(str(exc)) from None
+    check_cost("plan", resolved, len(spec.actions), args.force, config=args.planner_config)
 
-    bar: Any = None
-    if not args.json and sys.stderr.isatty():
-        from tqdm import tqdm
-        bar = tqdm(total=1000, desc=resolved.search, file=sys.stderr, leave=False, dynamic_ncols=True)
+    state = {"fraction": 0.0, "tier": 0, "evaluations": 0}
+    start = time.monotonic()
+    tiers = max(1, resolved.depth // resolved.tier) if resolved.search != "gait" else 1
+
+    def text() -> str:
+        elapsed = time.monotonic() - start
+        f = state["fraction"]
+        eta = duration(elapsed / f * (1 - f)) if f > 0 else "?"
+        return (f"[{resolved.search}] {100 * f:.0f} %  tier {min(state['tier'] + 1, tiers)}/{tiers}  "
+                f"{state['evaluations']:,} simulations  elapsed {duration(elapsed)}  ETA {eta}")
+
+    line = LiveLine(text, cost_guard_config(args.planner_config)["progress_interval_s"])
 
     def show(fraction: float, tier: int, evaluations: int) -> None:
-        if bar is not None:
-            bar.n = int(fraction * 1000)
-            bar.set_postfix(tier=tier + 1, evaluations=evaluations, refresh=False)
-            bar.refresh()
+        state.update(fraction=fraction, tier=tier, evaluations=evaluations)
+        line.update()
 
     try:
         if resolved.search == "gait":
@@ -94,8 +104,7 @@ def run_plan(args: argparse.Namespace) -> int:
     except SearchError as exc:
         raise CommandError(str(exc)) from None
     finally:
-        if bar is not None:
-            bar.close()
+        line.close()
     payload = {**result.to_dict(), "terrain": args.terrain, "seed": args.seed}
     if out is not None:
         _write_atomic(out, json.dumps(payload, indent=2, allow_nan=False) + "\n")

@@ -1,6 +1,9 @@
 """`snake traverse`: the main job. A rubble field crossed by the SVM-guided beam search in receding-horizon
 mode, through the real ROS 2 graph (sim, executor, planner, recorder as processes) or in process
-(`--no-ros`), leaving a run folder: the bag, run.gif, the Fig.-2-style strip, the plots and summary.json."""
+(`--no-ros`), leaving a run folder: the bag, run.gif, the Fig.-2-style strip, the plots and summary.json.
+Beside the planner's result it measures its baselines on the same field for the same simulated time: the
+open-loop sidewinding gait (always; best of its two directions) and, with `--compare random`, the same
+search with a random ranker."""
 from __future__ import annotations
 
 import argparse
@@ -15,7 +18,8 @@ from typing import Any
 
 import yaml
 
-from .common import CommandError, emit_json, non_negative_float, non_negative_int, positive_float, positive_int
+from .common import (CommandError, LiveLine, check_cost, default_model, duration, emit_json, non_negative_float,
+                     non_negative_int, positive_float, positive_int)
 
 SPINNER_TIMEOUT = 0.1
 RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node
@@ -52,27 +56,26 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="simulator pace: 1.0 real time (default), 2.0 twice as fast, 0 as fast as possible")
     p.add_argument("--out", default=None, help="run folder (default: runs/traverse_<terrain>_<seed>_<time>)")
     p.add_argument("--no-ros", action="store_true", help="plan and execute in process, without the ROS 2 graph")
-    p.add_argument("--headless", action="store_true", help="render without a display (always true here: matplotlib Agg)")
     p.add_argument("--no-render", action="store_true", help="skip the GIF, strip and plot")
     p.add_argument("--timeout", type=positive_float, default=1800.0, help="give up after this many seconds (default: 1800)")
+    p.add_argument("--compare", action="append", choices=["random"], default=[],
+                   help="also run the same search with a random ranker on the same field (as long again), "
+                        "for summary.json and the plot; the open-loop gait baseline always runs")
+    p.add_argument("--force", action="store_true",
+                   help="run a search above config/planner.yaml cost_guard.max_simulations (refused otherwise)")
     p.add_argument("--json", action="store_true", help="print summary.json on stdout")
-    from .node_commands import add_foxglove_options
+    from .node_commands import add_domain_option, add_foxglove_options
+    add_domain_option(p)
     add_foxglove_options(p)
     p.set_defaults(run=run_traverse)
 
 
 def _settings(args: argparse.Namespace):
     from snake_planner_node.search import SearchError, SearchSettings
-    from snake_sim_node.config import ConfigError, data_path
 
-    model = args.model
-    if args.ranker == "svm":
-        try:
-            model = model or str(data_path("models", "default.npz"))
-        except ConfigError as exc:
-            raise CommandError(f"no SVM model: {exc}") from None
-        if not Path(model).is_file():
-            raise CommandError(f"no such model file: {model}")
+    model = default_model(args.model, args.ranker)
+    if model is not None and not Path(model).is_file():
+        raise CommandError(f"no such model file: {model}")
     settings = SearchSettings.from_config(search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
                                           ranker=args.ranker, model=model, workers=args.workers,
                                           backend=args.backend, ray_address=args.ray_address)
@@ -98,23 +101,38 @@ def run_traverse(args: argparse.Namespace) -> int:
     out = Path(args.out or Path("runs") / f"traverse_{args.terrain}_{args.seed}_{stamp}")
     if out.exists() and any(out.iterdir()):
         raise CommandError(f"run folder {out} exists and is not empty")
+    resolved = settings.resolved(len(spec.actions))
+    _, planning_s = check_cost("traverse", resolved, len(spec.actions), args.force, searches=1 + len(args.compare))
+    executing_s = settings.depth * _mean_duration(spec) / args.real_time_factor if args.real_time_factor else 0.0
+    estimate_s = planning_s + (executing_s if not args.no_ros else 0.0) + (0.0 if args.no_ros else GRAPH_STARTUP_S)
+    if args.domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)   # this process's DDS participant and every node's
     out.mkdir(parents=True, exist_ok=True)
     sys.stderr.write(f"snake traverse: {args.terrain} seed {args.seed}, {settings.search} depth {settings.depth} "
                      f"tier {settings.tier} beam {settings.beam} ranker {settings.ranker}"
-                     f"{' (open loop)' if args.open_loop else ', receding horizon'}; run folder {out}\n")
+                     f"{' (open loop)' if args.open_loop else ', receding horizon'}; run folder {out}\n"
+                     f"snake traverse: estimated {duration(estimate_s)} in all"
+                     + ("" if args.no_ros else f" (graph start-up ~{GRAPH_STARTUP_S:.0f} s, executing "
+                                              f"{duration(executing_s)} at real-time factor {args.real_time_factor:g})")
+                     + (", including the random-ranker comparison" if args.compare else "")
+                     + f"; ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}\n")
     start = time.monotonic()
-    line = ProgressLine(settings.depth, settings.tier, start)
+    line = ProgressLine(settings.depth, settings.tier, start, estimate_s)
     if args.no_ros:
         plan, start_mean_y, bag, run = _in_process(spec, settings, not args.open_loop, line)
     else:
         plan, start_mean_y, bag = _through_graph(args, settings, out, line)
         run = None
     line.close()
-    files = [] if args.no_render else _render(out, bag, run, spec)
     from snake_planner_node.traverse import summarize
 
-    summary = summarize(plan, args.terrain, args.seed, start_mean_y, time.monotonic() - start,
+    baseline_start = time.monotonic()
+    baselines = measure_baselines(spec, settings, plan, not args.open_loop, args.compare)
+    baseline_s = time.monotonic() - baseline_start   # not part of the traversal's wall time (each has its own)
+    files = [] if args.no_render else _render(out, bag, run, spec, plan, settings.tier, baselines)
+    summary = summarize(plan, args.terrain, args.seed, start_mean_y, time.monotonic() - start - baseline_s,
                         str(bag) if bag else None, files, "in-process" if args.no_ros else "ros2-graph")
+    summary["baselines"] = baselines
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     (out / "plan.json").write_text(json.dumps(plan, indent=2, allow_nan=False) + "\n")
     if args.json:
@@ -135,34 +153,111 @@ def print_summary(s: dict[str, Any], out: Path) -> None:
     if fidelity is not None:
         print(f"predicted vs executed reward {s['predicted_reward']:+.4f} / {s['executed_reward']:+.4f} "
               f"(relative error {100 * fidelity:.1f} %)")
+    for b in s.get("baselines", {}).values():
+        print(f"baseline {b['label']}, same field, {b['sim_time_s']:.1f} s simulated: y_min {b['y_min']:+.3f} m, "
+              f"reward {b['reward']:+.4f}{' (' + b['note'] + ')' if b.get('note') else ''}")
     print(f"run folder {out}: " + ", ".join(Path(f).name for f in ["summary.json", *s["files"]] + ([s["bag"]] if s["bag"] else [])))
 
 
-class ProgressLine:
-    """One live line on stderr: tier, actions done, lateral distance, reward, ETA."""
+GRAPH_STARTUP_S = 30.0   # starting the four node processes and their discovery (loaded 2-core machine)
 
-    def __init__(self, total: int, tier: int, start: float):
-        self.total, self.tier, self.start = total, tier, start
-        self.tty = sys.stderr.isatty()
-        self.last = ""
+
+def _mean_duration(spec) -> float:
+    return sum(a.duration for a in spec.actions.actions) / len(spec.actions.actions)
+
+
+class ProgressLine:
+    """The live line on stderr (common.LiveLine: in place on a terminal, every few seconds in a log): tier,
+    actions done, y_min, reward, elapsed and ETA (the up-front estimate until the first action is done)."""
+
+    def __init__(self, total: int, tier: int, start: float, estimate_s: float = 0.0):
+        self.total, self.tier, self.start, self.estimate_s = total, tier, start, estimate_s
+        self.plan: dict[str, Any] = {}
+        self.state = "starting"
+        self.line = LiveLine(self.text)
 
     def update(self, plan: dict[str, Any], state: str = "executing") -> None:
-        done = len(plan.get("executed", []))
-        last = plan["executed"][-1] if done else {"y_min": 0.0, "reward": 0.0}
+        self.plan, self.state = plan, state or self.state
+        self.line.update()
+
+    def text(self) -> str:
+        executed = list(self.plan.get("executed", []))
+        done = len(executed)
+        last = executed[-1] if done else {"y_min": 0.0, "reward": 0.0}
         elapsed = time.monotonic() - self.start
-        eta = f"{elapsed / done * (self.total - done):.0f} s" if done else "?"
-        text = (f"[{state}] tier {min(done // self.tier + 1, -(-self.total // self.tier))}/{-(-self.total // self.tier)}  "
+        eta = (duration(elapsed / done * (self.total - done)) if done
+               else "~" + duration(max(self.estimate_s - elapsed, 0.0)) if self.estimate_s else "?")
+        tiers = -(-self.total // self.tier)
+        return (f"[{self.state}] tier {min(done // self.tier + 1, tiers)}/{tiers}  "
                 f"actions {done}/{self.total}  y_min {last['y_min']:+.3f} m  reward {last['reward']:+.4f}  "
-                f"elapsed {elapsed:.0f} s  ETA {eta}")
-        if text == self.last:
-            return
-        self.last = text
-        sys.stderr.write(("\r" + text + "\033[K") if self.tty else text + "\n")
-        sys.stderr.flush()
+                f"elapsed {duration(elapsed)}  ETA {eta}")
 
     def close(self) -> None:
-        if self.tty and self.last:
-            sys.stderr.write("\n")
+        self.line.close()
+
+
+# --- baselines ------------------------------------------------------------------------------------------
+GAIT_LABEL = "open-loop sidewinding gait"
+RANDOM_LABEL = "beam, random ranker"
+
+
+def gait_baseline(spec, actions: int) -> dict[str, Any]:
+    """The open-loop sidewinding gait (search/gait.run_gait, as bench/learning.py's scoreboard runs it) on
+    `spec` for the simulated time of `actions` atomic actions, in both directions; the better one."""
+    import dataclasses
+
+    from snake_planner_node.search import SearchSettings
+    from snake_planner_node.search.gait import run_gait
+
+    gait = SearchSettings.from_config(search="gait", depth=actions)
+    runs = {}
+    for direction in (-1, 1):
+        extra = {**gait.extra, "gait_baseline": {**gait.extra["gait_baseline"], "direction": direction}}
+        runs[direction] = run_gait(spec, dataclasses.replace(gait, extra=extra))
+    best = max(runs, key=lambda d: runs[d].y_min)
+    r = runs[best]
+    return {"label": GAIT_LABEL, "direction": best, "y_min_by_direction": {str(d): runs[d].y_min for d in runs},
+            "y_min": r.y_min, "reward": r.reward, "c_pairwise": r.steps[-1]["c_pairwise"] if r.steps else 0.0,
+            "sim_time_s": r.sim_time_s, "step_s": r.sim_time_s / max(len(r.steps), 1),
+            "wall_time_s": sum(x.wall_time_s for x in runs.values()), "evaluations": 0, "steps": r.steps}
+
+
+def random_baseline(spec, settings, receding: bool) -> dict[str, Any]:
+    """The same search with the random ranker (settings.ranker_seed), planned and executed in process
+    (the clone is exact, so this is what the graph would execute, within millimetres)."""
+    import dataclasses
+
+    from snake_planner_node.search import Planner
+    from snake_planner_node.traverse import traverse_in_process
+
+    start = time.monotonic()
+    random_settings = dataclasses.replace(settings, ranker="random", model=None)
+    with Planner.for_settings(random_settings) as planner:
+        plan, recording = traverse_in_process(spec, random_settings, planner, receding)
+    steps = [{k: e[k] for k in ("y_min", "reward", "c_pairwise")} for e in plan["executed"]]
+    last = steps[-1] if steps else {"y_min": 0.0, "reward": 0.0, "c_pairwise": 0.0}
+    return {"label": RANDOM_LABEL, "ranker_seed": settings.ranker_seed, **last,
+            "sim_time_s": float(recording.times[-1] - recording.times[0]),
+            "step_s": _mean_duration(spec), "wall_time_s": time.monotonic() - start,
+            "evaluations": plan["evaluations"], "planning_time_s": plan["search_wall_time_s"], "steps": steps}
+
+
+def measure_baselines(spec, settings, plan: dict[str, Any], receding: bool, compare: list[str]) -> dict[str, Any]:
+    """summary.json `baselines`: the gait for the simulated time the planner executed; with --compare random
+    the random-ranked search when the traversal ran to its end (skipped after Ctrl-C, with a note)."""
+    executed = len(plan.get("executed", []))
+    out: dict[str, Any] = {}
+    if executed:
+        sys.stderr.write(f"snake traverse: baseline: the {GAIT_LABEL} for {executed} actions' time, both directions\n")
+        out["gait"] = gait_baseline(spec, executed)
+    if "random" in compare:
+        if plan.get("state") == "done" and executed == settings.depth and settings.ranker != "random":
+            sys.stderr.write("snake traverse: baseline: the same search with a random ranker (in process)\n")
+            out["random"] = random_baseline(spec, settings, receding)
+        else:
+            why = "the planner already ranks at random" if settings.ranker == "random" else "the traversal did not finish"
+            out["random"] = {"label": RANDOM_LABEL, "skipped": why}
+    return out
 
 
 # --- in process -----------------------------------------------------------------------------------------
@@ -365,12 +460,15 @@ def _drive(procs, timeout: float, line: ProgressLine) -> tuple[dict[str, Any], f
 
 
 # --- pictures -------------------------------------------------------------------------------------------
-def _render(out: Path, bag: Path | None, recording, spec) -> list[str]:
-    """run.gif, frames.png (Fig. 2 style strip) and plot.png, from the bag or the in-process recording."""
+def _render(out: Path, bag: Path | None, recording, spec, plan: dict[str, Any], tier: int,
+            baselines: dict[str, Any]) -> list[str]:
+    """run.gif, frames.png (Fig. 2 style strip) and plot.png (with the tier starts and the baselines), from
+    the bag or the in-process recording."""
     import numpy as np
 
     from snake_bag import BagError
-    from snake_bag.render import Box, Run, load_run, render_animation, render_plot, render_strip
+    from snake_bag.render import (ActionSpan, Box, Run, baseline_lines, load_run, render_animation, render_plot,
+                                  render_strip)
 
     try:
         if bag is not None:
@@ -380,6 +478,8 @@ def _render(out: Path, bag: Path | None, recording, spec) -> list[str]:
             run = Run(times=times, positions=np.asarray(recording.positions),
                       boxes=[Box(r.x, r.y, r.height / 2, r.size_x, r.size_y, r.height, r.yaw) for r in spec.terrain.rocks],
                       joint_times=times, joint_angles=np.asarray(recording.joint_angles))
+            ids = plan["actions"][: len(plan["executed"])]
+            run.actions = ActionSpan.sequence(ids, plan["names"][: len(ids)], [spec.actions[i].duration for i in ids])
     except BagError as exc:
         sys.stderr.write(f"snake traverse: no pictures: {exc}\n")
         return []
@@ -387,5 +487,5 @@ def _render(out: Path, bag: Path | None, recording, spec) -> list[str]:
     fps = float(min(10.0, MAX_FRAMES / max(run.times[-1], 1e-9)))
     render_animation(run, out / "run.gif", fps=max(fps, 0.1))
     render_strip(run, out / "frames.png")
-    render_plot(run, out / "plot.png")
+    render_plot(run, out / "plot.png", tier=tier, baselines=baseline_lines(baselines))
     return [str(out / name) for name in ("run.gif", "frames.png", "plot.png")]

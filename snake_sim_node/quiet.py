@@ -1,5 +1,9 @@
-"""PyBullet's C code prints banners ("pybullet build time", "argv[0]=") on stdout; a `--json` command or
-a node must keep stdout clean, so those calls run with the C-level stdout pointed at /dev/null."""
+"""PyBullet's C code prints on the process's file descriptors, past Python's sys.stdout: the banner
+"pybullet build time: ..." on stderr at import (bullet3 PR #3192 moved it there from stdout), "argv[0]="
+on stdout at connect. A `--json` command, a node's log and a progress line must stay clean, so those calls
+run with the C-level stdout and stderr pointed at /dev/null (the fd redirection others use for it:
+bullet3 issues #3131, #4308, #4514). Python exceptions still propagate; they are printed after the
+descriptors are restored."""
 from __future__ import annotations
 
 import contextlib
@@ -12,20 +16,28 @@ _libc = ctypes.CDLL(None)
 
 
 @contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    sys.stdout.flush()
+def quiet_stdout(fds: tuple[int, ...] = (1, 2)) -> Iterator[None]:
+    """Silence the C-level file descriptors `fds` (default stdout and stderr; the name predates stderr)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, ValueError, OSError):
+            pass
     _libc.fflush(None)
-    try:
-        saved = os.dup(1)
-    except OSError:          # no stdout at all: nothing to protect
-        yield
-        return
+    saved: list[tuple[int, int]] = []
+    for fd in fds:
+        try:
+            saved.append((fd, os.dup(fd)))
+        except OSError:      # no such descriptor: nothing to protect
+            pass
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, 1)
+        for fd, _ in saved:
+            os.dup2(devnull, fd)
         yield
     finally:
-        _libc.fflush(None)   # C buffers go to /dev/null, not to the restored stdout later
-        os.dup2(saved, 1)
-        os.close(saved)
+        _libc.fflush(None)   # C buffers go to /dev/null, not to the restored descriptors later
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
         os.close(devnull)
