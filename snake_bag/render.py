@@ -222,8 +222,10 @@ class _Scene:
         sl.set_data(p[:, 1], p[:, 2])
         t = self.run.times[index]
         action = action_at(self.run.actions, t)
-        what = f"{action.id} {action.name}" if action else ("resting" if not self.run.actions or t < self.run.actions[0].start
-                                                            else "planning / resting")
+        acts = self.run.actions
+        what = (f"{action.id} {action.name}" if action else "" if not acts
+                else "before the first action" if t < acts[0].start else "after the last action" if t >= acts[-1].end
+                else "between actions (planning)")
         self.titles[panel].set_text(f"t = {t:.1f} s\n{what}")
 
     def image(self) -> np.ndarray:
@@ -262,7 +264,8 @@ def render_strip(run: Run, out: Path, stills: int = 6) -> int:
 
     if stills < 1:
         raise BagError("the number of stills must be at least 1")
-    picks = np.unique(np.searchsorted(run.times, np.linspace(0, run.times[-1], stills)).clip(0, len(run.times) - 1))
+    first = run.actions[0].start if run.actions else 0.0   # the stills show the actions, not the wait before them
+    picks = np.unique(np.searchsorted(run.times, np.linspace(first, run.times[-1], stills)).clip(0, len(run.times) - 1))
     scene = _Scene(run, panels=len(picks), width=3.5)
     for k, i in enumerate(picks):
         scene.show(k, i)

@@ -326,6 +326,7 @@ def _through_graph(args: argparse.Namespace, settings, out: Path, line: Progress
         codes = stop_processes(procs, 15.0)
         for log in logs:
             log.close()
+    line.close()   # the live line ends before anything else is written on stderr
     sys.stderr.write("snake traverse: graph stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")\n")
     _ensure_readable(bag)
     return plan, start_mean_y, bag
