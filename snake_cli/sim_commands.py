@@ -13,6 +13,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=run_actions)
 
+    p = sub.add_parser("terrains", help="list the terrains of config/terrains.yaml and their parameters")
+    p.add_argument("--config-dir", default=None, help="a folder with its own terrains.yaml")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(run=run_terrains)
+
     p = sub.add_parser("simulate", help="run a fixed sequence of atomic actions and print the metrics")
     p.add_argument("--terrain", default="flat", help="terrain name from config/terrains.yaml (default: flat)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="terrain seed (default: 0)")
@@ -34,6 +39,38 @@ def run_actions(args: argparse.Namespace) -> int:
     width = max(len(a.name) for a in actions.actions)
     for a in actions.actions:
         print(f"{a.id:>2}  {a.name:<{width}}  {a.category:<17}  {a.description}")
+    return 0
+
+
+def run_terrains(args: argparse.Namespace) -> int:
+    """Every terrain: name, kind, description, its parameters, and how many rocks seed 0 gives."""
+    from pathlib import Path
+
+    from snake_sim_node.config import ConfigError
+    from snake_sim_node.terrain import TerrainLibrary
+
+    try:
+        library = TerrainLibrary.load(Path(args.config_dir) / "terrains.yaml" if args.config_dir else None)
+        rows = []
+        for name, spec in library.definitions.items():
+            params = {k: v for k, v in spec.items() if k not in ("description", "kind")}
+            rows.append({"name": name, "kind": spec.get("kind"), "description": spec.get("description", ""),
+                         "seeded": spec.get("kind") == "rubble", "rocks": len(library.make(name, 0).rocks),
+                         "parameters": params})
+    except ConfigError as exc:
+        raise CommandError(str(exc)) from None
+    if args.json:
+        emit_json({"schema": "snake_atomic/terrains_list@1", "terrains": rows})
+        return 0
+    for r in rows:
+        seeded = "  (--seed N picks the field)" if r["seeded"] else ""
+        print(f"{r['name']}: {r['kind']}, {r['rocks']} rock(s){seeded}. {r['description']}")
+        for key, value in r["parameters"].items():
+            if key == "rocks":
+                for rock in value:
+                    print("    rock " + ", ".join(f"{k} {v}" for k, v in rock.items()))
+            else:
+                print(f"    {key}: {value}")
     return 0
 
 

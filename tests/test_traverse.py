@@ -31,6 +31,10 @@ def test_traverse_through_the_graph_leaves_a_consistent_run_folder(tmp_path, ros
     assert summary["mode"] == "ros2-graph" and summary["state"] == "done"
     assert summary["actions_executed"] == 6 and summary["replans"] == 1     # receding horizon: one replan per tier
     _check_run_folder(out, summary)
+    # the baseline beside the result: the open-loop gait on the same field for the same simulated time
+    gait = summary["baselines"]["gait"]
+    assert gait["sim_time_s"] == pytest.approx(3.0, abs=1e-6) and len(gait["steps"]) == 6
+    assert gait["y_min"] == max(gait["y_min_by_direction"].values())
     # the bag is a rosbag2 folder an independent reader opens, and it agrees with the summary
     from rosbags.highlevel import AnyReader
     with AnyReader([out / "bag"]) as reader:
