@@ -102,7 +102,7 @@ def run_traverse(args: argparse.Namespace) -> int:
     if out.exists() and any(out.iterdir()):
         raise CommandError(f"run folder {out} exists and is not empty")
     resolved = settings.resolved(len(spec.actions))
-    _, planning_s = check_cost("traverse", resolved, len(spec.actions), args.force, searches=1 + len(args.compare))
+    _, planning_s = check_cost("traverse", resolved, len(spec.actions), args.force, searches=1 + len(set(args.compare)))
     executing_s = settings.depth * _mean_duration(spec) / args.real_time_factor if args.real_time_factor else 0.0
     estimate_s = planning_s + (executing_s if not args.no_ros else 0.0) + (0.0 if args.no_ros else GRAPH_STARTUP_S)
     if args.domain_id is not None:
