@@ -99,9 +99,19 @@ def action_spans(events: list[dict[str, Any]], t0: float) -> list[ActionSpan]:
     return spans
 
 
-def _stamp(header: Any, fallback_ns: int) -> int:
-    ns = int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-    return ns if ns > 0 else fallback_ns
+def _stamp(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def stamped(stamps: list[int], log_times: list[int]) -> tuple[list[int], list[int]]:
+    """(times in ns, kept indices) of messages: their header stamps (sim time under /clock); a message
+    stamped 0 (published before the first /clock) is dropped when the others carry stamps, and a bag
+    without any stamps falls back to the recorder's log times. Mixing the two would put one message
+    decades after the rest (log times are wall-clock)."""
+    if any(stamps):
+        keep = [i for i, ns in enumerate(stamps) if ns > 0]
+        return [stamps[i] for i in keep], keep
+    return list(log_times), list(range(len(log_times)))
 
 
 def _yaw(q: Any) -> float:
@@ -113,12 +123,15 @@ def load_run(path: Path) -> Run:
     with BagReader(path) as reader:
         if POSES_TOPIC not in reader.topics or not reader.topics[POSES_TOPIC].count:
             raise BagError(f"{path}: no {POSES_TOPIC} messages to render")
-        stamps, frames = [], []
+        stamps, logs, frames = [], [], []
         for msg, pa in reader.decoded([POSES_TOPIC]):
             if not pa.poses:
                 continue
-            stamps.append(_stamp(pa.header, msg.log_time))
+            stamps.append(_stamp(pa.header))
+            logs.append(msg.log_time)
             frames.append([[p.position.x, p.position.y, p.position.z] for p in pa.poses])
+        stamps, keep = stamped(stamps, logs)
+        frames = [frames[i] for i in keep]
         if not frames or len({len(f) for f in frames}) != 1:
             raise BagError(f"{path}: {POSES_TOPIC} messages are empty or change their number of bodies")
         boxes: dict[tuple[str, int], Box] = {}
@@ -132,12 +145,15 @@ def load_run(path: Path) -> Run:
                         if p.z + s.z / 2 <= 1e-6:
                             continue    # the ground slab (top at z = 0): the views draw the ground themselves
                         boxes[(m.ns, m.id)] = Box(p.x, p.y, p.z, s.x, s.y, s.z, _yaw(m.pose.orientation))
-        jt, ja = [], []
+        jt, jl, ja = [], [], []
         if JOINTS_TOPIC in reader.topics:
             for msg, js in reader.decoded([JOINTS_TOPIC]):
                 if len(js.position):
-                    jt.append(_stamp(js.header, msg.log_time))
+                    jt.append(_stamp(js.header))
+                    jl.append(msg.log_time)
                     ja.append(list(js.position))
+        jt, keep = stamped(jt, jl)
+        ja = [ja[i] for i in keep]
         events = []
         if STATUS_TOPIC in reader.topics:
             import json

@@ -202,3 +202,13 @@ def test_launch_domain_id_puts_the_graph_on_that_domain(processes, ros_env):
         here.close()
     assert processes.stop(launch) == 0
     assert f"ROS domain {domain}" in launch.stderr.read()
+
+
+def test_a_message_stamped_before_the_first_clock_does_not_stretch_the_time_axis():
+    """The demo's bag had one joint state stamped 0 (before /clock): its wall-clock log time put the plot's
+    end 1.8e9 s after its start. Sim stamps win; log times only for a bag without any stamps."""
+    from snake_bag.render import stamped
+
+    wall = 1_797_427_848_043_620_823
+    assert stamped([0, 16_666_667, 33_333_333], [wall, wall + 1, wall + 2]) == ([16_666_667, 33_333_333], [1, 2])
+    assert stamped([0, 0], [wall, wall + 5]) == ([wall, wall + 5], [0, 1])
