@@ -183,7 +183,9 @@ def frame_indices(times: np.ndarray, fps: float) -> np.ndarray:
 
 
 class _Scene:
-    """One figure (top view above side view) whose snake is moved frame by frame."""
+    """One figure (top view above side view) whose snake is moved frame by frame. Both views put the goal
+    direction +y to the right on a shared axis: the top view is y right, x up (to scale), the side view y
+    right, z up; the top view spans the whole field."""
 
     def __init__(self, run: Run, panels: int = 1, width: float = 6.0):
         import matplotlib
@@ -200,11 +202,11 @@ class _Scene:
             corners = np.vstack([b.corners() for b in run.boxes])
             lo[:2] = np.minimum(lo[:2], corners.min(0) - 0.05)
             hi[:2] = np.maximum(hi[:2], corners.max(0) + 0.05)
-        hi[1] = max(hi[1], lo[1] + 0.6)
+        hi[1] = max(hi[1], lo[1] + max(0.6, hi[0] - lo[0]))   # room ahead of the snake, even on flat ground
         zmax = max(hi[2], max((b.z + b.sz / 2 for b in run.boxes), default=0.0)) + 0.05
         # the top view keeps x and y to scale: its height follows the field's shape
-        top_h = width * float(np.clip((hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-6), 0.6, 2.5))
-        side_h = width * 0.35
+        top_h = width * float(np.clip((hi[0] - lo[0]) / max(hi[1] - lo[1], 1e-6), 0.3, 1.5))
+        side_h = width * 0.3
         self.fig = Figure(figsize=(width * panels, top_h + side_h + 1.2), dpi=80)
         FigureCanvasAgg(self.fig)
         grid = self.fig.add_gridspec(2, panels, height_ratios=[top_h, side_h])
@@ -214,12 +216,12 @@ class _Scene:
             top = self.fig.add_subplot(grid[0, k])
             side = self.fig.add_subplot(grid[1, k])
             for b in run.boxes:
-                top.add_patch(Polygon(b.corners(), closed=True, color="0.6", alpha=0.6))
+                top.add_patch(Polygon(b.corners()[:, ::-1], closed=True, color="0.6", alpha=0.6))
                 # the side view looks along the snake (-x): lateral y to the right, height z up
                 ys = b.corners()[:, 1]
                 side.add_patch(Rectangle((ys.min(), b.z - b.sz / 2), ys.max() - ys.min(), b.sz, color="0.6", alpha=0.5))
-            top.set_xlim(lo[0], hi[0]); top.set_ylim(lo[1], hi[1]); top.set_aspect("equal")
-            top.set_xlabel("x (m)"); top.set_ylabel("y (m), goal direction")
+            top.set_xlim(lo[1], hi[1]); top.set_ylim(lo[0], hi[0]); top.set_aspect("equal")
+            top.set_xlabel("y (m), goal direction"); top.set_ylabel("x (m)")
             side.set_xlim(lo[1], hi[1]); side.set_ylim(min(0.0, lo[2]), zmax)
             side.set_xlabel("y (m)"); side.set_ylabel("z (m)")
             side.axhline(0.0, color="0.3", lw=0.8)
@@ -233,8 +235,8 @@ class _Scene:
     def show(self, panel: int, index: int) -> None:
         p = self.run.positions[index]
         tl, th, sl = self.lines[panel]
-        tl.set_data(p[:, 0], p[:, 1])
-        th.set_data([p[0, 0]], [p[0, 1]])       # body_0 is the head
+        tl.set_data(p[:, 1], p[:, 0])
+        th.set_data([p[0, 1]], [p[0, 0]])       # body_0 is the head
         sl.set_data(p[:, 1], p[:, 2])
         t = self.run.times[index]
         action = action_at(self.run.actions, t)

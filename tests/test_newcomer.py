@@ -91,7 +91,7 @@ def test_stills_show_the_whole_field_and_name_the_running_action(tmp_path):
     scene = _Scene(run, panels=3)
     top = scene.fig.axes[0]
     far = max(r.y + max(r.size_x, r.size_y) / 2 for r in spec.terrain.rocks)
-    assert top.get_ylim()[1] >= far > 2.0
+    assert top.get_xlim()[1] >= far > 2.0       # the goal direction y runs to the right
     for k in range(3):
         scene.show(k, k)
     titles = [t.get_text() for t in scene.titles]
