@@ -122,8 +122,9 @@ def cost_guard_config(path: str | None = None) -> dict[str, float]:
 
 def search_cost(settings: Any, n_actions: int, searches: int = 1, config: str | None = None) -> tuple[int, float]:
     """(simulations without pruning, estimated seconds) of `searches` searches of resolved `settings`.
-    The estimate uses the configured simulations per second per worker (measured on a loaded 2-core
-    machine; pruning only lowers the count)."""
+    The estimate uses the configured simulations per second per worker, scaled down by the machine's load
+    when it is above its core count (each worker then gets about cores / load of a core); pruning only
+    lowers the count."""
     from snake_planner_node.search import tree_size
 
     if settings.search == "gait":
@@ -131,8 +132,20 @@ def search_cost(settings: Any, n_actions: int, searches: int = 1, config: str | 
     n = len(settings.candidates) if settings.candidates else n_actions
     beam = settings.beam if settings.search == "beam" else None
     sims = searches * tree_size(n, settings.depth, settings.tier, beam)
-    rate = cost_guard_config(config)["simulations_per_second"] * settings.worker_count()
+    rate = cost_guard_config(config)["simulations_per_second"] * settings.worker_count() * cpu_share()
     return sims, sims / rate
+
+
+def cpu_share() -> float:
+    """The share of a core a new process can expect: 1, or cores / (1-minute load) on a loaded machine."""
+    import os
+
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        return 1.0
+    cores = os.cpu_count() or 1
+    return 1.0 if load <= cores else cores / load
 
 
 def duration(seconds: float) -> str:
@@ -155,8 +168,11 @@ def check_cost(command: str, settings: Any, n_actions: int, force: bool, searche
         return sims, seconds
     guard = cost_guard_config(config)
     bound, rate = guard["max_simulations"], guard["simulations_per_second"]
+    share = cpu_share()
+    loaded = f", machine load {1 / share:.1f}x its cores" if share < 1 else ""
     what = (f"{settings.search} search, depth {settings.depth}: at most {sims:,} simulations (fewer when pruned), "
-            f"estimated {duration(seconds)} with {settings.worker_count()} worker(s) at {rate:g} simulations/s each")
+            f"estimated {duration(seconds)} with {settings.worker_count()} worker(s) at {rate * share:.3g} "
+            f"simulations/s each ({rate:g} on an idle core{loaded})")
     if sims > bound and not force:
         raise CommandError(f"refused: {what}; above the bound of {bound:,} simulations (config/planner.yaml "
                            f"cost_guard.max_simulations): use a smaller depth, tier or beam, or --force")
