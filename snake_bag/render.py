@@ -175,9 +175,12 @@ def load_run(path: Path) -> Run:
 
 
 def frame_indices(times: np.ndarray, fps: float) -> np.ndarray:
-    """Pose indices sampled every 1/fps s of (sim) time."""
+    """Pose indices sampled every 1/fps s of (sim) time; never more frames than poses (a bad stamp far in
+    the future would otherwise ask for billions of frames)."""
     if times[-1] <= 0:
         return np.array([0])
+    if times[-1] * fps + 1 > len(times):
+        return np.arange(len(times))
     wanted = np.arange(0.0, times[-1] + 1e-9, 1.0 / fps)
     return np.unique(np.clip(np.searchsorted(times, wanted), 0, len(times) - 1))
 

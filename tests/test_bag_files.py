@@ -386,3 +386,14 @@ def test_topic_filter_selects_like_ros2_bag_record():
     assert [t for t in ("/a", "/b", "/snake/body_poses", "/snake/markers") if chosen(t)] == ["/a", "/snake/body_poses"]
     with pytest.raises(BagError, match="absolute"):
         TopicFilter(exclude=["rosout"])
+
+
+def test_frame_sampling_never_asks_for_more_frames_than_poses():
+    """A pose stamped far in the future (a wall-clock stamp in a sim-time bag) must not size a huge array."""
+    from snake_bag.render import frame_indices
+
+    times = np.array([0.0, 0.05, 0.1, 1.8e9])
+    assert frame_indices(times, 10.0).tolist() == [0, 1, 2, 3]
+    regular = np.arange(0, 2.0 + 1e-9, 1 / 60)
+    picked = frame_indices(regular, 10.0)
+    assert len(picked) == 21 and np.allclose(np.diff(regular[picked]), 0.1, atol=1 / 60)
