@@ -236,3 +236,46 @@ def test_beam_with_an_svm_model_file_expands_the_models_top_k(tmp_path):
         top = SvmRanker.from_file(model).rank(world, None, SMALL)[:3]
     first_level = result.samples["action"][result.samples["depth"] == 1]
     assert sorted(first_level) == sorted(top) and result.actions[0] in top
+
+
+@pytest.mark.reliability("search pool", "owner SIGKILLed mid-search: workers exit by themselves, no traceback")
+def test_workers_whose_owner_was_killed_exit_quietly(processes):
+    """A `snake plan` killed with SIGKILL cannot stop its pool: each worker finds the broken pipe when it
+    answers its current task and exits, without a traceback on the terminal."""
+    import os
+    import signal
+    import time
+
+    proc = processes.snake("plan", "--search", "tiered", "--depth", "4", "--tier", "2", "--terrain", "rubble",
+                           "--seed", "3", "--workers", "2", "--json")
+    deadline = time.monotonic() + 120
+    group_size = 0
+    while time.monotonic() < deadline and group_size < 3:      # the planner and its two workers
+        time.sleep(0.5)
+        group_size = sum(1 for pid in os.listdir("/proc") if pid.isdigit() and _pgid(int(pid)) == proc.pid)
+    assert group_size >= 3, "the search's workers did not start"
+    time.sleep(2.0)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)                  # reap the owner itself (a zombie keeps its group id)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and any(_pgid(int(p)) == proc.pid for p in os.listdir("/proc") if p.isdigit()):
+        time.sleep(0.5)
+    left = [p for p in os.listdir("/proc") if p.isdigit() and _pgid(int(p)) == proc.pid]
+    assert not left, f"workers still running 60 s after their owner died: {[_cmdline(int(p)) for p in left]}"
+    stderr = proc.stderr.read()
+    assert "Traceback" not in stderr, stderr[-2000:]
+
+
+def _pgid(pid: int) -> int | None:
+    import os
+    try:
+        return os.getpgid(pid)
+    except (ProcessLookupError, PermissionError):
+        return None
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()[:200]
+    except OSError:
+        return str(pid)

@@ -106,9 +106,14 @@ def _worker_main(conn: Any, cancel_flag: Any) -> None:
                     conn.send(("ok", None, None))
                 else:
                     conn.send(("ok", message[1], core.run(message[2])))
+            except (BrokenPipeError, ConnectionResetError):
+                break          # the owner is gone (killed, or stopped the pool): nobody to answer, exit quietly
             except Exception as exc:   # reported to the coordinator as one line, with the traceback kept
-                conn.send(("error", message[1] if len(message) > 2 else None,
-                           f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+                try:
+                    conn.send(("error", message[1] if len(message) > 2 else None,
+                               f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+                except (BrokenPipeError, ConnectionResetError):
+                    break
     finally:
         core.close()
         conn.close()
