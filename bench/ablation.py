@@ -69,6 +69,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--save-dir", default=None, help="keep every variant's model file here")
     parser.add_argument("--no-legacy", action="store_true", help="no beam plans for the model shipped before")
+    parser.add_argument("--rounds-beam", action="store_true", help="beam plans for the earlier rounds' models too")
     args = parser.parse_args()
     start = time.perf_counter()
     heldout = load([args.heldout])
@@ -118,14 +119,14 @@ def main() -> None:
                 model.save(path)
                 entry = {"model": str(path), "rows": len(rounds[k]),
                          "tier_value": rank_analysis(model, heldout, target="tier_value")}
-                if beam_fields:
+                if beam_fields and args.rounds_beam:
                     entry["beam"] = beam_runs(str(path), beam_fields, args.depth, args.workers)
                 raw[f"rounds 0..{k} (final settings)"] = entry
             beam = entry.get("beam")
             rounds_rows.append([f"0..{k}" if k else "0", ", ".join(args.data[:k + 1]), f"{entry['rows']:,}",
                                 f"{entry['tier_value']['top_5']:.2f}",
                                 f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}" if beam else "-"]
-                               + ([f"{b['y_min']:+.3f}" for b in beam] if beam else []))
+                               + ([f"{b['y_min']:+.3f}" for b in beam] if beam else ["-"] * len(beam_fields)))
     if beam_fields:
         extra = [("random ranker (beam only)", None)] + ([] if args.no_legacy else [("model shipped before (beam only)", LEGACY)])
         for label, model in extra:
