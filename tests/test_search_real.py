@@ -4,6 +4,7 @@ chosen plan, the gait baseline, and `snake plan` from the command line."""
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 
 import numpy as np
@@ -165,7 +166,9 @@ def test_snake_plan_no_prune_gives_the_formula():
     (["--search", "beam", "--depth", "2", "--tier", "1", "--ranker", "bogus"], "unknown ranker"),
     (["--search", "beam", "--depth", "1", "--tier", "1", "--ranker", "svm", "--model", "/nonexistent/m.npz"], "does not exist"),
     (["--search", "greedy", "--depth", "0"], "expected a positive integer"),
-    (["--backend", "ray", "--ray-address", "127.0.0.1:9"], "cannot reach Ray"),
+    # Ray is an extra (`make test EXTRAS=ray`): without it the same command says what to install
+    (["--backend", "ray", "--ray-address", "127.0.0.1:9"],
+     "cannot reach Ray" if importlib.util.find_spec("ray") else "the ray backend needs Ray: pip install"),
     (["--terrain", "nowhere"], "nowhere"),
 ])
 def test_snake_plan_bad_settings(tmp_path, args, message):
