@@ -403,7 +403,8 @@ def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe
     # beside the same flood on a topic it does not take (the difference: the executor's own work, thousands of
     # ids a second, and the status events the counter decodes): 5 x that, 250 ms at least; every call < 1 s.
     bound = max(0.25, 5 * idle_p90)
-    assert float(np.percentile(latencies, 90)) < bound and max(latencies) < max(1.0, 10 * idle_p90), figures
+    slowest = sorted(round(1000 * t) for t in latencies)[-5:]   # (ms: shown when the bound fails)
+    assert float(np.percentile(latencies, 90)) < bound and max(latencies) < max(1.0, 10 * idle_p90), (slowest, figures)
 
 
 def _fates(stderr: str) -> dict[str, int]:
