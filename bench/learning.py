@@ -72,13 +72,25 @@ def beam60(model: str, depth: int, seed: int, workers: int) -> dict:
 
 
 SCOREBOARD_FIELDS = list(range(9090, 9100))
-RANKED = [("beam-SVM (new default)", "svm", "models/default.npz"),
-          ("beam-SVM (shipped before)", "svm", "models/legacy_one_step_paper.npz"),
-          ("beam-random", "random", None),
-          ("beam-prior (state-blind)", "svm", "models/prior.npz")]
+# (label, ranker, model, explore): explore = beam slots per node given to seeded random picks
+RANKED = [("beam-SVM (new default)", "svm", "models/default.npz", 0),
+          ("beam-SVM (shipped before)", "svm", "models/legacy_one_step_paper.npz", 0),
+          ("beam-random", "random", None, 0),
+          ("beam-prior (state-blind)", "svm", "models/prior.npz", 0)]
 
 
-def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int) -> dict:
+def parse_row(text: str) -> tuple[str, str, str | None, int]:
+    """--row 'LABEL=RANKER[:MODEL][+explore=N]', e.g. 'paper, explore 2=svm:runs/m.npz+explore=2'."""
+    label, _, spec = text.partition("=")
+    if not label or not spec:
+        raise SystemExit(f"--row {text!r}: expected LABEL=RANKER[:MODEL][+explore=N]")
+    spec, _, explore = spec.partition("+explore=")
+    ranker, _, model = spec.partition(":")
+    return label, ranker, model or None, int(explore or 0)
+
+
+def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
+               ranked: list[tuple[str, str, str | None, int]] = RANKED, gait_rows: bool = True) -> dict:
     """Every row of the scoreboard on every field, in one run (see the module docstring)."""
     import dataclasses
 
@@ -94,14 +106,16 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int) 
     with Planner("local", workers) as planner:
         for k, seed in enumerate(fields):
             spec = WorldSpec.load("rubble", seed)
-            for label, ranker, model in RANKED:
+            for label, ranker, model, explore in ranked:
                 settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=5, ranker=ranker,
-                                                      model=model, ranker_seed=seed, workers=workers)
+                                                      model=model, explore=explore, ranker_seed=seed, workers=workers)
                 r = planner.plan(spec, settings)
                 rows.setdefault(label, {})[seed] = {"y_min": r.y_min, "evaluations": r.evaluations,
                                                     "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped}
                 print(f"field {seed} {label}: y_min {r.y_min:+.3f} m, {r.evaluations} simulations, "
                       f"{r.wall_time_s:.0f} s", file=sys.stderr)
+            if not gait_rows:
+                continue
             gait = SearchSettings.from_config(search="gait", depth=depth)
             best = None
             for direction in (-1, 1):
@@ -144,16 +158,25 @@ def main() -> None:
     parser.add_argument("--model", default="models/default.npz")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--fields", type=int, default=None, help="pipeline fields (default 35; quick 2)")
+    parser.add_argument("--row", action="append", default=[], type=parse_row,
+                        help="scoreboard: a ranked row instead of the default ones, LABEL=RANKER[:MODEL][+explore=N] "
+                             "(repeat it)")
+    parser.add_argument("--no-gait", action="store_true", help="scoreboard: without the gait rows")
+    parser.add_argument("--section", default="scoreboard", help="scoreboard: the docs/results.md section to write")
     args = parser.parse_args()
     if args.full or args.scoreboard:
         count = len(SCOREBOARD_FIELDS) if args.full else args.scoreboard
-        board = scoreboard(SCOREBOARD_FIELDS[:count], args.tiered_fields, args.depth, args.workers)
+        board = scoreboard(SCOREBOARD_FIELDS[:count], args.tiered_fields, args.depth, args.workers,
+                           args.row or RANKED, not args.no_gait)
         command = "bench/learning.py " + ("--full" if args.full else f"--scoreboard {count}") + \
-            f" --tiered-fields {args.tiered_fields}" + ("" if args.depth == 60 else f" --depth {args.depth}")
+            f" --tiered-fields {args.tiered_fields}" + ("" if args.depth == 60 else f" --depth {args.depth}") + \
+            "".join(f" --row '{label}={ranker}{':' + model if model else ''}{f'+explore={e}' if e else ''}'"
+                    for label, ranker, model, e in args.row) + (" --no-gait" if args.no_gait else "") + \
+            ("" if args.section == "scoreboard" else f" --section {args.section}")
         md = [f"### Scoreboard (`{command}`)", "",
               f"Held-out rubble fields, d = {args.depth}, d_tier = 3, beam 5, {args.workers} workers; y_min after the "
               "plan, per field and mean.", "", scoreboard_markdown(board)]
-        write_section("scoreboard", "\n".join(md), board, doc=RESULTS_DOC)
+        write_section(args.section, "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
         return
     fields, depth = (2, 3) if args.quick else (35, 30)

@@ -22,6 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tier", type=positive_int, default=None, help="d_tier of tiered / beam search (d must be a multiple)")
     p.add_argument("--beam", type=positive_int, default=None, help="n_reduced of beam search (1..number of actions)")
     p.add_argument("--ranker", default=None, help="all | random | oracle | svm")
+    p.add_argument("--explore", type=non_negative_int, default=None,
+                   help="beam: slots per node given to seeded random picks instead of the ranker's next best")
     p.add_argument("--model", default=None, help="SVM model file (ranker svm; default: the shipped models/default.npz)")
     p.add_argument("--ranker-seed", type=non_negative_int, default=None, help="seed of the random ranker")
     p.add_argument("--candidates", type=id_list, default=None, help="restrict the actions searched, e.g. 0,15,16")
@@ -66,8 +68,8 @@ def run_plan(args: argparse.Namespace) -> int:
         spec = WorldSpec.load(args.terrain, args.seed, args.config_dir)
         settings = SearchSettings.from_config(
             args.planner_config, search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
-            ranker=args.ranker, model=args.model, ranker_seed=args.ranker_seed, workers=args.workers,
-            backend=args.backend, ray_address=args.ray_address, prune=False if args.no_prune else None,
+            ranker=args.ranker, model=args.model, ranker_seed=args.ranker_seed, explore=args.explore,
+            workers=args.workers, backend=args.backend, ray_address=args.ray_address, prune=False if args.no_prune else None,
             candidates=args.candidates)
         settings = dataclasses.replace(settings, model=default_model(settings.model, settings.ranker))
         resolved = settings.resolved(len(spec.actions))

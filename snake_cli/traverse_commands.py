@@ -47,6 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tier", type=positive_int, default=3, help="tier depth: replanning period (default: 3)")
     p.add_argument("--beam", type=positive_int, default=5, help="n_reduced: actions kept per node (default: 5)")
     p.add_argument("--ranker", default="svm", choices=["svm", "all", "random", "oracle"], help="ranker (default: svm)")
+    p.add_argument("--explore", type=non_negative_int, default=None,
+                   help="beam slots per node given to seeded random picks (default: config/planner.yaml)")
     p.add_argument("--model", default=None, help="SVM model file (default: the shipped models/default.npz)")
     p.add_argument("--workers", type=non_negative_int, default=0, help="search workers (default: 0 = one per core)")
     p.add_argument("--backend", default="local", choices=["local", "ray"], help="search backend (default: local)")
@@ -77,8 +79,8 @@ def _settings(args: argparse.Namespace):
     if model is not None and not Path(model).is_file():
         raise CommandError(f"no such model file: {model}")
     settings = SearchSettings.from_config(search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
-                                          ranker=args.ranker, model=model, workers=args.workers,
-                                          backend=args.backend, ray_address=args.ray_address)
+                                          ranker=args.ranker, model=model, explore=args.explore,
+                                          workers=args.workers, backend=args.backend, ray_address=args.ray_address)
     try:
         settings.resolved(35)
     except SearchError as exc:
@@ -286,7 +288,8 @@ def _params_file(args: argparse.Namespace, settings, out: Path) -> Path:
     sim.update(terrain=args.terrain, seed=args.seed, real_time_factor=float(args.real_time_factor))
     planner = params["/snake/planner_node"]["ros__parameters"]
     planner.update(algorithm=settings.search, depth=settings.depth, tier=settings.tier, beam=settings.beam,
-                   ranker=settings.ranker, model=settings.model or "", workers=settings.workers,
+                   ranker=settings.ranker, model=settings.model or "", explore=settings.explore,
+                   workers=settings.workers,
                    backend=settings.backend, receding_horizon=not args.open_loop)
     path = out / "params.yaml"
     path.write_text(yaml.safe_dump(params, sort_keys=False))

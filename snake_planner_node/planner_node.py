@@ -62,6 +62,9 @@ class PlannerNode(Node):
         self.declare_parameter("depth", 6, d("actions per plan", lo=1, hi=1000))
         self.declare_parameter("tier", 3, d("tier depth (tiered, beam); replanning period in receding-horizon mode", lo=1, hi=10))
         self.declare_parameter("beam", 5, d("actions the ranker keeps per expanded node (beam)", lo=1, hi=1000))
+        self.declare_parameter("explore", SearchSettings.from_config().explore,
+                               d("beam slots per expanded node given to seeded random picks (config/planner.yaml)",
+                                 lo=0, hi=1000))
         self.declare_parameter("ranker", "svm", d("all | random | oracle | svm"))
         self.declare_parameter("model", "", d("SVM model file ('' = the shipped models/default.npz)"))
         self.declare_parameter("candidates", [-1], d("candidate action ids ([-1] = all)"))
@@ -224,7 +227,7 @@ class PlannerNode(Node):
         candidates = [int(c) for c in p("candidates")]
         settings = SearchSettings.from_config(
             search=p("algorithm"), depth=int(p("depth")), tier=int(p("tier")), beam=int(p("beam")),
-            ranker=p("ranker"), model=model, workers=int(p("workers")), backend=p("backend"),
+            explore=int(p("explore")), ranker=p("ranker"), model=model, workers=int(p("workers")), backend=p("backend"),
             prune=bool(p("prune")), candidates=None if candidates == [-1] else candidates)
         settings.resolved(self.n_actions)   # a bad setting is the plan request's answer, not a failed thread
         return settings, bool(p("receding_horizon"))

@@ -65,6 +65,29 @@ class RandomRanker:
         return [ordered[i] for i in rng.permutation(len(ordered))]
 
 
+class ExploringRanker:
+    """A beam that explores: the base ranker's first `lead` candidates, then the others in a seeded random
+    order (RandomRanker's, of the same state). A beam of K keeps the base's top `lead` and K - lead random
+    picks, so that near-equal top-ranked moves (five ways to straighten) do not fill every slot; a pruned
+    pick falls back to the next random one."""
+
+    def __init__(self, base: Ranker, lead: int, seed: int = 0):
+        if lead < 0:
+            raise RankerError(f"an exploring ranker's lead must be >= 0, got {lead}")
+        self.base, self.lead, self.random = base, int(lead), RandomRanker(seed)
+        self.name = f"{base.name}+explore"
+
+    @property
+    def evaluations(self) -> int:
+        return getattr(self.base, "evaluations", 0)
+
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
+             remaining: int | None = None) -> list[int]:
+        order = self.base.rank(world, previous_action, candidates, remaining)
+        head = order[:self.lead]
+        return head + self.random.rank(world, previous_action, order[self.lead:], remaining)
+
+
 class OracleRanker:
     """For analysis: simulate each candidate from the current state (save/restore) and rank by the true
     reward after it. Its simulations are counted in `evaluations` (reported as ranker_evaluations)."""

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from snake_sim_node.reward import Metrics
-from snake_planner_node.rankers import AllRanker, OracleRanker, RandomRanker, RankerError, make_ranker
+from snake_planner_node.rankers import (AllRanker, ExploringRanker, OracleRanker, RandomRanker, RankerError,
+                                        make_ranker)
 from snake_planner_node.search import Planner, SearchError, SearchSettings, tree_size
 
 
@@ -386,6 +387,47 @@ def test_random_ranker_is_a_function_of_seed_and_state():
     assert RandomRanker(6).rank(world_a, 2, range(10)) != order
     world_b.path = (2, 2)
     assert RandomRanker(5).rank(world_b, 2, range(10)) != order
+
+
+def test_an_exploring_ranker_keeps_the_bases_lead_then_a_seeded_random_order():
+    world = FakeWorld([])
+    world.path = (4, 1)
+    base = ModRanker(10)
+    ranked = base.rank(world, 1, range(10))
+    explored = ExploringRanker(base, 3, seed=7).rank(world, 1, range(10))
+    assert explored[:3] == ranked[:3] and sorted(explored) == list(range(10))
+    assert explored[3:] == RandomRanker(7).rank(world, 1, ranked[3:])      # the random ranker's order of the rest
+    assert explored[3:] != ranked[3:]
+    assert ExploringRanker(base, 3, seed=7).rank(world, 1, range(10)) == explored   # a function of seed and state
+    assert ExploringRanker(base, 0, seed=7).rank(world, 1, range(10)) == RandomRanker(7).rank(world, 1, ranked)
+    with pytest.raises(RankerError, match="lead must be >= 0"):
+        ExploringRanker(base, -1)
+
+
+def test_a_beam_with_explore_expands_the_rankers_lead_and_random_picks(monkeypatch):
+    """explore = m: at every expanded node the beam's K children are the ranker's top K - m and m of the
+    seeded random order of the others."""
+    n, k, m = 8, 3, 1
+    base = ModRanker(n)
+    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: base)
+    root = FakeRoot(n)
+    result = run(root, search="beam", depth=4, tier=2, beam=k, explore=m, ranker="svm", ranker_seed=3, prune=False)
+    assert result.evaluations == tree_size(n, 4, 2, k)
+    lead = lambda path: sorted(range(n), key=lambda a: ((a + 3 * sum(path)) % n, a))[:k - m]
+    by_parent: dict = {}
+    for path in set(root.log):
+        by_parent.setdefault(path[:-1], set()).add(path[-1])
+    explored = 0
+    for parent, children in by_parent.items():
+        assert len(children) == k and set(lead(parent)) <= children   # the lead always, plus m others
+        explored += len(children - set(lead(parent)))
+    assert explored == m * len(by_parent)
+
+
+@pytest.mark.parametrize("explore", [-1, 6, True, 1.5])
+def test_explore_must_be_a_count_of_beam_slots(explore):
+    with pytest.raises(SearchError, match="explore must be an integer 0..beam"):
+        SearchSettings(search="beam", depth=3, tier=3, beam=5, explore=explore).resolved(35)
 
 
 def test_the_last_short_round_of_a_receding_horizon_plan_is_a_valid_search():

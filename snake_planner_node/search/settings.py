@@ -31,6 +31,7 @@ class SearchSettings:
     depth: int = 6
     tier: int = 3
     beam: int = 5
+    explore: int = 0          # beam slots per node given to seeded random picks instead of the ranker's next best
     ranker: str = "all"
     ranker_seed: int = 0
     model: str | None = None
@@ -83,6 +84,8 @@ class SearchSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise bad(f"{name} must be an integer >= 1, got {value!r}")
+        if isinstance(self.explore, bool) or not isinstance(self.explore, int) or not 0 <= self.explore <= self.beam:
+            raise bad(f"explore must be an integer 0..beam ({self.beam}), got {self.explore!r}")
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 0:
             raise bad(f"workers must be an integer >= 0 (0 = one per core), got {self.workers!r}")
         candidates = tuple(range(n_actions)) if self.candidates is None else tuple(self.candidates)
