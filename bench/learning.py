@@ -90,18 +90,23 @@ def parse_row(text: str) -> tuple[str, str, str | None, int]:
 
 
 def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
-               ranked: list[tuple[str, str, str | None, int]] = RANKED, gait_rows: bool = True) -> dict:
-    """Every row of the scoreboard on every field, in one run (see the module docstring)."""
+               ranked: list[tuple[str, str, str | None, int]] = RANKED, gait_rows: bool = True,
+               validation: bool = False) -> dict:
+    """Every row of the scoreboard on every field, in one run (see the module docstring). `validation`:
+    fields may be training seeds no data round used (model selection there, the report on held-out ones)."""
     import dataclasses
 
     from snake_planner_node.collect import load_learning_config
     from snake_planner_node.search import Planner, SearchSettings
     from snake_sim_node.spec import WorldSpec
 
-    held = load_learning_config()["held_out_seeds"]
-    outside = [f for f in fields if not held["start"] <= f < held["start"] + held["count"]]
+    config = load_learning_config()
+    held, train = config["held_out_seeds"], config["training_seeds"]
+    inside = lambda f, r: r["start"] <= f < r["start"] + r["count"]
+    outside = [f for f in fields if not (inside(f, held) or (validation and inside(f, train)))]
     if outside:
-        raise SystemExit(f"scoreboard fields {outside} are not held-out seeds")
+        raise SystemExit(f"scoreboard fields {outside} are not held-out seeds"
+                         + (" or training seeds" if validation else ""))
     rows: dict[str, dict[int, dict]] = {}
     with Planner("local", workers) as planner:
         for k, seed in enumerate(fields):
@@ -163,18 +168,25 @@ def main() -> None:
                              "(repeat it)")
     parser.add_argument("--no-gait", action="store_true", help="scoreboard: without the gait rows")
     parser.add_argument("--section", default="scoreboard", help="scoreboard: the docs/results.md section to write")
+    parser.add_argument("--validation", default=None, metavar="SEEDS",
+                        help="scoreboard on these training seeds (comma-separated; seeds no data round used) "
+                             "instead of the held-out ones: for choosing between models, not for reporting")
     args = parser.parse_args()
     if args.full or args.scoreboard:
         count = len(SCOREBOARD_FIELDS) if args.full else args.scoreboard
-        board = scoreboard(SCOREBOARD_FIELDS[:count], args.tiered_fields, args.depth, args.workers,
-                           args.row or RANKED, not args.no_gait)
+        fields = [int(f) for f in args.validation.split(",")][:count] if args.validation else SCOREBOARD_FIELDS[:count]
+        board = scoreboard(fields, args.tiered_fields, args.depth, args.workers, args.row or RANKED,
+                           not args.no_gait, validation=bool(args.validation))
         command = "bench/learning.py " + ("--full" if args.full else f"--scoreboard {count}") + \
+            (f" --validation {args.validation}" if args.validation else "") + \
             f" --tiered-fields {args.tiered_fields}" + ("" if args.depth == 60 else f" --depth {args.depth}") + \
             "".join(f" --row '{label}={ranker}{':' + model if model else ''}{f'+explore={e}' if e else ''}'"
                     for label, ranker, model, e in args.row) + (" --no-gait" if args.no_gait else "") + \
             ("" if args.section == "scoreboard" else f" --section {args.section}")
         md = [f"### Scoreboard (`{command}`)", "",
-              f"Held-out rubble fields, d = {args.depth}, d_tier = 3, beam 5, {args.workers} workers; y_min after the "
+              ("Validation fields (training seeds no data round used: for choosing a model, not for the report)"
+               if args.validation else "Held-out rubble fields")
+              + f", d = {args.depth}, d_tier = 3, beam 5, {args.workers} workers; y_min after the "
               "plan, per field and mean.", "", scoreboard_markdown(board)]
         write_section(args.section, "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
