@@ -42,6 +42,7 @@ bench: $(STAMP)
 
 docs: $(STAMP)
 	$(PY) -m snake_cli.main docs
+	$(PY) bench/readme_results.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,5 +1,6 @@
 """The `snake` command as a user types it: output, --json, and one-line errors with exit code 2."""
 import json
+import shutil
 
 import pytest
 
@@ -63,3 +64,53 @@ def test_bad_arguments_are_a_one_line_error_with_exit_code_2(args, fragment):
 def test_generated_docs_match_the_config():
     out = run_snake("docs", "--check")
     assert out.returncode == 0, out.stderr
+
+
+# --- README's results table: generated from bench/results/*.json by bench/readme_results.py -------------
+
+@pytest.fixture
+def readme_results(monkeypatch):
+    import importlib
+    from conftest import REPO
+    monkeypatch.syspath_prepend(str(REPO))          # bench/ is not installed: the tree's own module
+    return importlib.import_module("bench.readme_results")
+
+
+def test_readme_results_table_is_what_the_bench_data_gives():
+    import subprocess
+    import sys
+    from conftest import REPO
+    out = subprocess.run([sys.executable, "bench/readme_results.py", "--check"], cwd=REPO, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+
+
+def test_a_retyped_number_fails_the_check_and_the_command_rewrites_it(readme_results, tmp_path, monkeypatch):
+    readme = tmp_path / "README.md"
+    text = readme_results.README.read_text()
+    table = text.split("<!-- results:begin -->")[1].split("<!-- results:end -->")[0]
+    cell = next(line for line in table.splitlines() if "steps/s" in line)
+    retyped = text.replace(cell, cell.replace("steps/s", "steps/s (retyped 9,999)"))
+    readme.write_text(retyped)
+    monkeypatch.setattr(readme_results, "README", readme)
+    assert readme_results.main(["--check"]) == 1
+    assert "retyped 9,999" in readme_results.difference(retyped, readme_results.rebuilt(retyped))
+    assert readme_results.main([]) == 0
+    assert readme.read_text() == text and readme_results.main(["--check"]) == 0
+
+
+def test_results_rows_follow_the_json(readme_results, tmp_path):
+    results = tmp_path / "results"
+    shutil.copytree(readme_results.RESULTS, results)
+    board = json.loads((results / "scoreboard.json").read_text())
+    random = sum(v["y_min"] for v in board["rows"]["beam-random"].values()) / len(board["rows"]["beam-random"])
+    board["rows"]["beam-new-row"] = {"9090": {"y_min": 2 * random}}     # a row added to the section flows through
+    (results / "scoreboard.json").write_text(json.dumps(board))
+    (results / "physics.json").unlink()
+    table = readme_results.render(results)
+    assert f"beam-new-row: {2 * random:.3f} m (2.00 × beam-random)" in table
+    physics = next(line for line in table.splitlines() if "stepSimulation" in line)
+    assert readme_results.NOT_MEASURED in physics and "steps/s" not in physics   # no stale number kept
+    empty = readme_results.render(tmp_path / "none")
+    rows = [line for line in empty.splitlines()[2:]]
+    assert len(rows) == len(readme_results.ROWS) and all(readme_results.NOT_MEASURED in row for row in rows)

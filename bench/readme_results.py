@@ -1,0 +1,298 @@
+"""The README's "Results against the paper" table, rebuilt from the benchmarks' data (never retyped).
+
+Every benchmark section (bench/_report.write_section) leaves its raw numbers in bench/results/<name>.json and
+its markdown between <!-- bench:<name> --> markers in docs/. Each row of ROWS below names the section, the JSON
+keys it reads, the paper's figure or the goal, and the command; the "measured" cell is formatted from the
+JSON, the record cell links to the section (with its "Measured on" date and commit). A row whose JSON or key is
+missing says "not measured in this checkout" instead of keeping an old number. The table is written between
+<!-- results:begin --> and <!-- results:end --> in README.md.
+
+    python bench/readme_results.py           # rewrite the table in README.md
+    python bench/readme_results.py --check   # exit 1 if README.md's table is not what the data gives
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from bench._report import REPO, RESULTS  # noqa: E402
+from snake_cli.common import CommandError  # noqa: E402
+from snake_cli.docs_commands import replace_block  # noqa: E402
+
+README = REPO / "README.md"
+MARKER = "results"
+# Sections measured before this time ran on the capsule model (the physics issue, commit 6d3f3d7): their
+# distances contain the capsule's free sideways drift (docs/performance.md says the same).
+CAPSULE_UNTIL = "2026-12-15 14:51"
+NOT_MEASURED = "*not measured in this checkout*"
+
+
+class Missing(Exception):
+    """A JSON file or key a row reads is not there."""
+
+
+def get(data: Any, path: str) -> Any:
+    """data["a"][0]["b"] for path "a/0/b"; Missing if any step is absent (or null)."""
+    for key in path.split("/"):
+        try:
+            data = data[int(key)] if isinstance(data, list) else data[key]
+        except (KeyError, IndexError, TypeError, ValueError):
+            raise Missing(path) from None
+        if data is None:
+            raise Missing(path)
+    return data
+
+
+Measure = Callable[[dict], str]
+
+
+def fmt(template: str, **paths: str) -> Measure:
+    """A cell: `template` formatted with each name's value at its key path (lists joined by ", ")."""
+    def measure(data: dict) -> str:
+        values = {name: get(data, path) for name, path in paths.items()}
+        return template.format(**{k: ", ".join(map(str, v)) if isinstance(v, list) else v
+                                  for k, v in values.items()})
+    return measure
+
+
+def mean(values: list[float]) -> float:
+    return sum(values) / len(values)
+
+
+def mean_y_min_over_fields(entry: dict) -> float | None:
+    """A scoreboard row ({field: {"y_min": ...}}): its mean y_min over the fields it ran on."""
+    ys = [v["y_min"] for v in entry.values() if isinstance(v, dict) and "y_min" in v]
+    return mean(ys) if ys else None
+
+
+def mean_beam_y_min(entry: dict) -> float | None:
+    """An ablation row: the mean y_min of its beam plans (None: the row ran no beam)."""
+    beams = entry.get("beam") or []
+    return mean([b["y_min"] for b in beams]) if beams else None
+
+
+def per_label(at: str, value: Callable[[dict], float | None], template: str, *, head: Measure | None = None,
+              ratio_to: str | None = None, top: int | None = None, keep: tuple[str, ...] = ()) -> Measure:
+    """A cell listing, for every label of the dict at `at`, its value (so new rows of a section flow through).
+
+    ratio_to: also give each value as a multiple of that label's. top: only the `top` best by value, plus the
+    labels containing one of `keep`, and a count of the others."""
+    def measure(data: dict) -> str:
+        found = {label: value(entry) for label, entry in get(data, at).items()}
+        found = {label: v for label, v in found.items() if v is not None}
+        if not found:
+            raise Missing(at)
+        shown = list(found)
+        if top is not None:      # the best first, then the kept ones
+            ranked = sorted(found, key=found.__getitem__, reverse=True)
+            shown = ranked[:top] + [lb for lb in ranked[top:] if any(k in lb for k in keep)]
+        base = found.get(ratio_to) if ratio_to else None
+        parts = [f"{label}: " + template.format(found[label])
+                 + (f" ({found[label] / base:.2f} × {ratio_to})" if base and label != ratio_to else "")
+                 for label in shown]
+        more = len(found) - len(shown)
+        return (head(data) if head else "") + "; ".join(parts) + (f"; {more} more in the section" if more else "")
+    return measure
+
+
+@dataclass(frozen=True)
+class Row:
+    what: str
+    section: str                  # bench/results/<section>.json and <!-- bench:<section> --> in `doc`
+    doc: str
+    measured: Measure
+    goal: str
+    command: str | None = None    # None: the command in the section's heading
+    met: Callable[[dict], bool] | None = None   # the goal met? (appended to the goal cell)
+
+
+PERF, RES = "docs/performance.md", "docs/results.md"
+
+ROWS: list[Row] = [
+    Row("beam search on held-out fields: mean y_min per ranker / baseline (the scoreboard)", "scoreboard", RES,
+        per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
+                  head=fmt("fields {f}, d = {d}: ", f="fields", d="depth")),
+        "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction"),
+    Row("beam with explore slots (random picks in the beam) on held-out fields: mean y_min per row",
+        "scoreboard_explore", RES,
+        per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
+                  head=fmt("fields {f}, d = {d}: ", f="fields", d="depth")),
+        "goal: beam-SVM ≥ 2 × beam-random"),
+    Row("ablation: beam plans per model, mean y_min over the ablation's beam fields", "ablation", RES,
+        per_label("rows", mean_beam_y_min, "{:.3f} m", ratio_to="random ranker (beam only)"),
+        "goal: 2 × random", command="python bench/ablation.py ..."),
+    Row("best action in the learned top 5, held-out nodes (tier value)", "ablation", RES,
+        per_label("rows", lambda e: e.get("tier_value", {}).get("top_5"), "{:.2f}", top=3,
+                  keep=("prior", "paper")),
+        "goal ≥ 0.80 and ≥ the state-blind prior + 5 points", command="python bench/ablation.py ..."),
+    Row("raw `stepSimulation`, one snake; a whole atomic action through `World.run_action`", "physics", PERF,
+        fmt("{t0} / {t1}: {r0:,.0f} / {r1:,.0f} steps/s; an atomic action ({n} steps) {a0:.1f} / {a1:.1f} ms",
+            t0="worlds/0/terrain", t1="worlds/1/terrain", r0="worlds/0/raw_steps_per_s",
+            r1="worlds/1/raw_steps_per_s", n="worlds/0/steps_per_action", a0="worlds/0/action_wall_ms",
+            a1="worlds/1/action_wall_ms"),
+        "—", command="python bench/physics.py"),
+    Row("exhaustive d = 3 on rubble, all cores", "search", PERF,
+        fmt("{s:,.0f} s, {n:,} simulations on {w} workers", s="d3/wall_time_s", n="d3/evaluations", w="d3/workers"),
+        "paper: \"could not expand past d ≈ 3\"; goal ≤ 300 s", command="python bench/search.py",
+        met=lambda d: get(d, "d3/wall_time_s") <= 300),
+    Row("search steps/s ÷ raw physics rate, 1 worker", "search", PERF,
+        fmt("{a:.2f}", a="parallel/ratio_a"), "goal ≥ 0.9", command="python bench/search.py",
+        met=lambda d: get(d, "parallel/ratio_a") >= 0.9),
+    Row("search, 2 workers ÷ 1 worker", "search", PERF,
+        fmt("{local:.2f} local pool, {ray:.2f} Ray", local="parallel/ratio_b_local", ray="parallel/ratio_b_ray"),
+        "goal ≥ 1.8 local, ≥ 1.6 Ray", command="python bench/search.py",
+        met=lambda d: get(d, "parallel/ratio_b_local") >= 1.8 and get(d, "parallel/ratio_b_ray") >= 1.6),
+    Row("tiered greedy d = 6 (d_tier 2) vs CMU sidewinding gait, same simulated time: y_min", "search", PERF,
+        fmt("flat {ft:+.3f} m vs {fg:+.3f} m; rubble {rt:+.3f} m vs {rg:+.3f} m",
+            ft="lateral/flat_0/tiered/y_min", fg="lateral/flat_0/gait/y_min",
+            rt="lateral/rubble_1/tiered/y_min", rg="lateral/rubble_1/gait/y_min"),
+        "—", command="python bench/search.py"),
+    Row("predicted vs executed reward, a d = 60 plan through the graph", "graph", PERF,
+        fmt("{ol:.2%} open loop, {rh:.2%} receding horizon", ol="open_loop/relative_error",
+            rh="receding_horizon/relative_error"),
+        "goal within 5 %", command="python bench/graph.py",
+        met=lambda d: max(get(d, "open_loop/relative_error"), get(d, "receding_horizon/relative_error")) <= 0.05),
+    Row("sim node free-running with everything published (real-time factor)", "graph", PERF,
+        fmt("flat {f:.1f}×, rubble {r:.1f}× (the bare core beside it: {cf:.1f}× / {cr:.1f}×)",
+            f="free_running_flat/rtf", r="free_running_rubble/rtf",
+            cf="free_running_flat/core_rtf", cr="free_running_rubble/core_rtf"),
+        "goal ≥ 20×", command="python bench/graph.py",
+        met=lambda d: min(get(d, "free_running_flat/rtf"), get(d, "free_running_rubble/rtf")) >= 20),
+    Row("replay timing error (median), bag `paced`", "bag", PERF,
+        fmt("{send:.3f} ms at the player, {spacing:.2f} ms spacing at a subscriber",
+            send="replay/0/send_error_median_ms", spacing="replay/0/spacing_error_median_ms"),
+        "goal ≤ 1 ms", command="python bench/bag.py",
+        met=lambda d: max(get(d, "replay/0/send_error_median_ms"), get(d, "replay/0/spacing_error_median_ms")) <= 1),
+]
+
+
+def github_anchor(heading: str, seen: dict[str, int]) -> str:
+    """GitHub's anchor for a heading: lower case, punctuation dropped, spaces to hyphens, -1, -2 for repeats."""
+    slug = re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+    count = seen.get(slug, 0)
+    seen[slug] = count + 1
+    return f"{slug}-{count}" if count else slug
+
+
+@dataclass(frozen=True)
+class Section:
+    heading: str
+    anchor: str
+    measured_on: str | None       # "2026-12-16 14:58 UTC, commit 48a9968"
+
+
+def find_section(doc_text: str, name: str) -> Section | None:
+    """The heading, anchor and "Measured on" stamp of the <!-- bench:name --> block of a docs file."""
+    seen: dict[str, int] = {}
+    inside = False
+    found: Section | None = None
+    for line in doc_text.splitlines():
+        if line.startswith("#"):
+            text = line.lstrip("#").strip()
+            anchor = github_anchor(text, seen)
+            if inside and found is None:
+                found = Section(text, anchor, None)
+        elif line.strip() == f"<!-- bench:{name} -->":
+            inside = True
+        elif line.strip() == f"<!-- /bench:{name} -->":
+            break
+        elif inside and found and (m := re.search(r"(\d{4}-\d\d-\d\d \d\d:\d\d) UTC, commit (\w+)", line)):
+            found = Section(found.heading, found.anchor, f"{m.group(1)} UTC, commit {m.group(2)}")
+    return found
+
+
+def heading_command(heading: str) -> str | None:
+    """The `bench/...` command a section's heading names, if it names one."""
+    m = re.search(r"`((?:python )?bench/[^`]+)`", heading)
+    return None if m is None else (m.group(1) if m.group(1).startswith("python ") else "python " + m.group(1))
+
+
+def cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render(results: Path = RESULTS, repo: Path = REPO) -> str:
+    """The results table as the data in `results` (bench/results) and the docs under `repo` give it."""
+    lines = ["| what | measured | paper / goal | command | record |", "|---|---|---|---|---|"]
+    for row in ROWS:
+        doc_path = repo / row.doc
+        section = find_section(doc_path.read_text(), row.section) if doc_path.exists() else None
+        path = results / f"{row.section}.json"
+        goal = row.goal
+        if not path.exists():
+            measured = f"{NOT_MEASURED} (no bench/results/{row.section}.json)"
+        else:
+            data = json.loads(path.read_text())
+            try:
+                measured = row.measured(data)
+                if row.met is not None:
+                    goal += " (met)" if row.met(data) else " (not met)"
+            except Missing as missing:
+                measured = f"{NOT_MEASURED} (no `{missing}` in bench/results/{row.section}.json)"
+        what = row.what
+        if section and section.measured_on and section.measured_on < CAPSULE_UNTIL:
+            what += " *(capsule)*"
+        command = row.command or (heading_command(section.heading) if section else None)
+        if section:
+            stamp = f" ({section.measured_on})" if section.measured_on else ""
+            record = f"[{row.doc} § {section.heading.split(' (')[0]}]({row.doc}#{section.anchor}){stamp}"
+        else:
+            record = f"[{row.doc}]({row.doc}) (no `{row.section}` section yet)"
+        lines.append("| " + " | ".join(cell(c) for c in (what, measured, goal, f"`{command}`" if command else "—", record)) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def rebuilt(readme: str, results: Path = RESULTS, repo: Path = REPO) -> str:
+    """`readme` with its results block replaced by the table the data gives."""
+    return replace_block(readme, MARKER, render(results, repo))
+
+
+def difference(old: str, new: str) -> str | None:
+    """A one-line summary of how two READMEs' results tables differ (None: they do not)."""
+    if old == new:
+        return None
+    pick = lambda text: text.split(f"<!-- {MARKER}:begin -->", 1)[-1].split(f"<!-- {MARKER}:end -->", 1)[0]
+    a, b = pick(old).strip().splitlines(), pick(new).strip().splitlines()
+    changed = [i for i in range(max(len(a), len(b))) if a[i:i + 1] != b[i:i + 1]]
+    if not changed:
+        return "README.md differs outside the results table"
+    i = changed[0]
+    if i >= len(a) or i >= len(b):
+        return f"{len(changed)} row(s) differ: the README has {len(a)} lines, the data gives {len(b)}"
+    old_cells, new_cells = a[i].split(" | "), b[i].split(" | ")
+    j = next((j for j, (x, y) in enumerate(zip(old_cells, new_cells)) if x != y), 0)
+    short = lambda t: t if len(t) <= 80 else t[:77] + "..."
+    return (f"{len(changed)} row(s) differ; row {old_cells[0].lstrip('| ')[:50]!r}: README has "
+            f"{short(old_cells[j])!r}, the data gives {short(new_cells[j])!r}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="exit 1 if README.md's table is not what the data gives")
+    args = parser.parse_args(argv)
+    text = README.read_text()
+    try:
+        new = rebuilt(text)
+    except CommandError as error:
+        print(f"README.md: {error}", file=sys.stderr)
+        return 2
+    if args.check:
+        diff = difference(text, new)
+        if diff:
+            print(f"README.md is out of date ({diff}); run `python bench/readme_results.py`", file=sys.stderr)
+            return 1
+        return 0
+    README.write_text(new)
+    print("wrote README.md (results table)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
