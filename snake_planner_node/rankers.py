@@ -88,6 +88,35 @@ class ExploringRanker:
         return head + self.random.rank(world, previous_action, order[self.lead:], remaining)
 
 
+class CategoryRanker:
+    """The base ranker's order regrouped by action category (config/atomic_actions.yaml): the best-ranked
+    action of each category first (categories in the order of their best action), then the second best of
+    each, and so on. A beam of K then tries K kinds of move instead of K variants of one. Moves that change
+    nothing (svm_ranker.no_op_actions) stay last, as the SVM ranker puts them."""
+
+    def __init__(self, base: Ranker):
+        self.base = base
+        self.name = f"{base.name}+categories"
+
+    @property
+    def evaluations(self) -> int:
+        return getattr(self.base, "evaluations", 0)
+
+    def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
+             remaining: int | None = None) -> list[int]:
+        from .svm_ranker import no_op_actions
+
+        order = self.base.rank(world, previous_action, candidates, remaining)
+        actions, noop = world.spec.actions, no_op_actions(world, order)
+        seen: dict[str, int] = {}
+        keyed = []
+        for position, c in enumerate(order):
+            category = actions.get(c).category
+            keyed.append((c in noop, seen.get(category, 0), position, c))
+            seen[category] = seen.get(category, 0) + 1
+        return [c for *_, c in sorted(keyed)]
+
+
 class OracleRanker:
     """For analysis: simulate each candidate from the current state (save/restore) and rank by the true
     reward after it. Its simulations are counted in `evaluations` (reported as ranker_evaluations)."""

@@ -348,6 +348,7 @@ def test_progress_reaches_one_and_counts_evaluations():
     (dict(search="walk", depth=2), "unknown search"),
     (dict(search="greedy", depth=2, candidates=(1, 1)), "distinct ids"),
     (dict(search="greedy", depth=2, candidates=(40,)), "distinct ids"),
+    (dict(search="beam", depth=3, tier=3, by_category="yes"), "by_category must be true or false"),
 ])
 def test_bad_settings_are_one_clear_error(overrides, message):
     with pytest.raises(SearchError, match=message):

@@ -282,3 +282,24 @@ def _cmdline(pid: int) -> str:
         return open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode()[:200]
     except OSError:
         return str(pid)
+
+
+def test_the_category_ranker_gives_the_beam_one_move_of_each_kind_and_no_ops_last():
+    """By category: the base order regrouped, best of each action category first; on the straight start
+    state relax and the follow-the-leader shifts change nothing and stay behind every move that does."""
+    from snake_planner_node.rankers import AllRanker, CategoryRanker
+    from snake_planner_node.svm_ranker import no_op_actions
+
+    spec = WorldSpec.load("flat", 0)
+    with World(spec) as world:
+        order = CategoryRanker(AllRanker()).rank(world, None, range(len(spec.actions)))
+        noop = no_op_actions(world, range(len(spec.actions)))
+    assert sorted(order) == list(range(len(spec.actions)))
+    assert {0, 5, 6, 7} <= noop and set(order[-len(noop):]) == noop
+    moving = [c for c in order if c not in noop]
+    categories = [spec.actions.get(c).category for c in moving]
+    kinds = len(set(categories))
+    assert kinds >= 4 and len(set(categories[:kinds])) == kinds       # the first K picks: K different kinds
+    assert moving[:kinds] == sorted(moving[:kinds])                     # each the kind's best by the base (id order)
+    first_of = {k: min(c for c in moving if spec.actions.get(c).category == k) for k in set(categories)}
+    assert sorted(moving[:kinds]) == sorted(first_of.values())

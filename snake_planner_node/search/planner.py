@@ -32,7 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..rankers import ExploringRanker, make_ranker
+from ..rankers import CategoryRanker, ExploringRanker, make_ranker
 from .backends import Backend, Cancelled, make_backend
 from .settings import SearchError, SearchSettings
 from .tree import BLOWUP, Job, RankTask, SubtreeTask, TaskResult, columnar, split_tier
@@ -151,8 +151,11 @@ class Planner:
             from .gait import run_gait
             return run_gait(root, settings, progress)
         ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, n_actions)
-        if settings.explore and settings.beam < len(settings.candidates) and settings.ranker not in ("all", "random"):
-            ranker = ExploringRanker(ranker, settings.beam - settings.explore, settings.ranker_seed)
+        if settings.beam < len(settings.candidates) and settings.ranker not in ("all", "random"):
+            if settings.by_category:
+                ranker = CategoryRanker(ranker)
+            if settings.explore:
+                ranker = ExploringRanker(ranker, settings.beam - settings.explore, settings.ranker_seed)
         job = Job(root=root, root_key=root_key(root), ranker=ranker, candidates=settings.candidates,
                   beam=settings.beam, prune=settings.prune, record_samples=settings.record_samples,
                   featurizer=featurizer,

@@ -32,6 +32,7 @@ class SearchSettings:
     tier: int = 3
     beam: int = 5
     explore: int = 0          # beam slots per node given to seeded random picks instead of the ranker's next best
+    by_category: bool = False  # beam: the ranker's best action of each action category first, then the second ...
     ranker: str = "all"
     ranker_seed: int = 0
     model: str | None = None
@@ -86,6 +87,8 @@ class SearchSettings:
                 raise bad(f"{name} must be an integer >= 1, got {value!r}")
         if isinstance(self.explore, bool) or not isinstance(self.explore, int) or not 0 <= self.explore <= self.beam:
             raise bad(f"explore must be an integer 0..beam ({self.beam}), got {self.explore!r}")
+        if not isinstance(self.by_category, bool):
+            raise bad(f"by_category must be true or false, got {self.by_category!r}")
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 0:
             raise bad(f"workers must be an integer >= 0 (0 = one per core), got {self.workers!r}")
         candidates = tuple(range(n_actions)) if self.candidates is None else tuple(self.candidates)
