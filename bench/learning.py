@@ -72,27 +72,27 @@ def beam60(model: str, depth: int, seed: int, workers: int) -> dict:
 
 
 SCOREBOARD_FIELDS = list(range(9090, 9100))
-# (label, ranker, model, explore, by_category): explore = beam slots per node given to seeded random picks;
-# by_category: the ranker's best action of each action category first (SearchSettings)
-RANKED = [("beam-SVM (new default)", "svm", "models/default.npz", 0, False),
-          ("beam-SVM (shipped before)", "svm", "models/legacy_one_step_paper.npz", 0, False),
-          ("beam-random", "random", None, 0, False),
-          ("beam-prior (state-blind)", "svm", "models/prior.npz", 0, False)]
+# (label, ranker, model, explore, by_category, explore_pool): SearchSettings' beam options (None: the config's)
+RANKED = [("beam-SVM (new default)", "svm", "models/default.npz", None, None, None),
+          ("beam-SVM (shipped before)", "svm", "models/legacy_one_step_paper.npz", 0, False, 0),
+          ("beam-random", "random", None, 0, False, 0),
+          ("beam-prior (state-blind)", "svm", "models/prior.npz", 0, False, 0)]
 
 
-def parse_row(text: str) -> tuple[str, str, str | None, int, bool]:
-    """--row 'LABEL=RANKER[:MODEL][+categories][+explore=N]', e.g. 'paper, explore 2=svm:runs/m.npz+explore=2'."""
+def parse_row(text: str) -> tuple[str, str, str | None, int, bool, int]:
+    """--row 'LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]]', e.g. 'x=svm:runs/m.npz+explore=2/15'."""
     label, _, spec = text.partition("=")
     if not label or not spec:
         raise SystemExit(f"--row {text!r}: expected LABEL=RANKER[:MODEL][+explore=N]")
     by_category = "+categories" in spec
     spec, _, explore = spec.replace("+categories", "").partition("+explore=")
+    explore, _, pool = explore.partition("/")
     ranker, _, model = spec.partition(":")
-    return label, ranker, model or None, int(explore or 0), by_category
+    return label, ranker, model or None, int(explore or 0), by_category, int(pool or 0)
 
 
 def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
-               ranked: list[tuple[str, str, str | None, int, bool]] = RANKED, gait_rows: bool = True,
+               ranked: list[tuple] = RANKED, gait_rows: bool = True,
                validation: bool = False) -> dict:
     """Every row of the scoreboard on every field, in one run (see the module docstring). `validation`:
     fields may be training seeds no data round used (model selection there, the report on held-out ones)."""
@@ -113,10 +113,10 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
     with Planner("local", workers) as planner:
         for k, seed in enumerate(fields):
             spec = WorldSpec.load("rubble", seed)
-            for label, ranker, model, explore, by_category in ranked:
+            for label, ranker, model, explore, by_category, pool in ranked:
                 settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=5, ranker=ranker,
                                                       model=model, explore=explore, by_category=by_category,
-                                                      ranker_seed=seed, workers=workers)
+                                                      explore_pool=pool, ranker_seed=seed, workers=workers)
                 r = planner.plan(spec, settings)
                 rows.setdefault(label, {})[seed] = {"y_min": r.y_min, "evaluations": r.evaluations,
                                                     "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped}
@@ -167,7 +167,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--fields", type=int, default=None, help="pipeline fields (default 35; quick 2)")
     parser.add_argument("--row", action="append", default=[], type=parse_row,
-                        help="scoreboard: a ranked row instead of the default ones, LABEL=RANKER[:MODEL][+categories][+explore=N] "
+                        help="scoreboard: a ranked row instead of the default ones, LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]] "
                              "(repeat it)")
     parser.add_argument("--no-gait", action="store_true", help="scoreboard: without the gait rows")
     parser.add_argument("--section", default="scoreboard", help="scoreboard: the docs/results.md section to write")
@@ -184,7 +184,8 @@ def main() -> None:
             (f" --validation {args.validation}" if args.validation else "") + \
             f" --tiered-fields {args.tiered_fields}" + ("" if args.depth == 60 else f" --depth {args.depth}") + \
             "".join(f" --row '{label}={ranker}{':' + model if model else ''}{'+categories' if c else ''}"
-                    f"{f'+explore={e}' if e else ''}'" for label, ranker, model, e, c in args.row) + (" --no-gait" if args.no_gait else "") + \
+                    f"{f'+explore={e}' if e else ''}{f'/{pool}' if pool else ''}'"
+                    for label, ranker, model, e, c, pool in args.row) + (" --no-gait" if args.no_gait else "") + \
             ("" if args.section == "scoreboard" else f" --section {args.section}")
         md = [f"### Scoreboard (`{command}`)", "",
               ("Validation fields (training seeds no data round used: for choosing a model, not for the report)"

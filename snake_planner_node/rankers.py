@@ -66,15 +66,16 @@ class RandomRanker:
 
 
 class ExploringRanker:
-    """A beam that explores: the base ranker's first `lead` candidates, then the others in a seeded random
-    order (RandomRanker's, of the same state). A beam of K keeps the base's top `lead` and K - lead random
-    picks, so that near-equal top-ranked moves (five ways to straighten) do not fill every slot; a pruned
-    pick falls back to the next random one."""
+    """A beam that explores: the base ranker's first `lead` candidates, then the next ones up to the base's
+    top `pool` in a seeded random order (RandomRanker's, of the same state), then the rest in that order.
+    A beam of K keeps the base's top `lead` and K - lead random picks among its top `pool` (0: among all),
+    so that near-equal top-ranked moves (five ways to straighten) do not fill every slot while the moves the
+    base ranks worst stay out; a pruned pick falls back to the next random one."""
 
-    def __init__(self, base: Ranker, lead: int, seed: int = 0):
-        if lead < 0:
-            raise RankerError(f"an exploring ranker's lead must be >= 0, got {lead}")
-        self.base, self.lead, self.random = base, int(lead), RandomRanker(seed)
+    def __init__(self, base: Ranker, lead: int, seed: int = 0, pool: int = 0):
+        if lead < 0 or pool < 0:
+            raise RankerError(f"an exploring ranker's lead and pool must be >= 0, got {lead}, {pool}")
+        self.base, self.lead, self.pool, self.random = base, int(lead), int(pool), RandomRanker(seed)
         self.name = f"{base.name}+explore"
 
     @property
@@ -84,8 +85,10 @@ class ExploringRanker:
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
         order = self.base.rank(world, previous_action, candidates, remaining)
-        head = order[:self.lead]
-        return head + self.random.rank(world, previous_action, order[self.lead:], remaining)
+        pool = max(self.pool, self.lead) if self.pool else len(order)
+        head, middle, tail = order[:self.lead], order[self.lead:pool], order[pool:]
+        return (head + self.random.rank(world, previous_action, middle, remaining)
+                + (self.random.rank(world, previous_action, tail, remaining) if tail else []))
 
 
 class CategoryRanker:

@@ -401,7 +401,10 @@ def test_an_exploring_ranker_keeps_the_bases_lead_then_a_seeded_random_order():
     assert explored[3:] != ranked[3:]
     assert ExploringRanker(base, 3, seed=7).rank(world, 1, range(10)) == explored   # a function of seed and state
     assert ExploringRanker(base, 0, seed=7).rank(world, 1, range(10)) == RandomRanker(7).rank(world, 1, ranked)
-    with pytest.raises(RankerError, match="lead must be >= 0"):
+    pooled = ExploringRanker(base, 1, seed=7, pool=5).rank(world, 1, range(10))
+    assert pooled[0] == ranked[0] and set(pooled[1:5]) == set(ranked[1:5]) and set(pooled[5:]) == set(ranked[5:])
+    assert pooled[1:5] == RandomRanker(7).rank(world, 1, ranked[1:5])   # random within the base's top 5
+    with pytest.raises(RankerError, match="lead and pool must be >= 0"):
         ExploringRanker(base, -1)
 
 
@@ -423,6 +426,11 @@ def test_a_beam_with_explore_expands_the_rankers_lead_and_random_picks(monkeypat
         assert len(children) == k and set(lead(parent)) <= children   # the lead always, plus m others
         explored += len(children - set(lead(parent)))
     assert explored == m * len(by_parent)
+
+
+def test_explore_pool_must_be_a_count():
+    with pytest.raises(SearchError, match="explore_pool must be an integer >= 0"):
+        SearchSettings(search="beam", depth=3, tier=3, beam=5, explore=2, explore_pool=-3).resolved(35)
 
 
 @pytest.mark.parametrize("explore", [-1, 6, True, 1.5])

@@ -155,7 +155,8 @@ class Planner:
             if settings.by_category:
                 ranker = CategoryRanker(ranker)
             if settings.explore:
-                ranker = ExploringRanker(ranker, settings.beam - settings.explore, settings.ranker_seed)
+                ranker = ExploringRanker(ranker, settings.beam - settings.explore, settings.ranker_seed,
+                                         settings.explore_pool)
         job = Job(root=root, root_key=root_key(root), ranker=ranker, candidates=settings.candidates,
                   beam=settings.beam, prune=settings.prune, record_samples=settings.record_samples,
                   featurizer=featurizer,
