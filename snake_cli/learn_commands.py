@@ -10,8 +10,8 @@ from typing import Any
 from snake_planner_node.features import FEATURE_SETS
 from snake_planner_node.models import KINDS, TARGET_SCALINGS, TARGETS
 
-from .common import (CommandError, emit_json, fraction, id_list, non_negative_int, positive_float, positive_int,
-                     progress)
+from .common import (CommandError, default_model, emit_json, fraction, id_list, non_negative_int, positive_float,
+                     positive_int, progress)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run_train)
 
     p = sub.add_parser("evaluate", help="the paper's analyses of a model on held-out fields")
-    p.add_argument("--model", required=True, help="model file from `snake train`")
+    p.add_argument("--model", default=None, help="model file from `snake train` (default: the shipped models/default.npz)")
     p.add_argument("--fields", type=positive_int, default=None, help="held-out fields for the search comparison")
     p.add_argument("--field-seeds", type=id_list, default=None, help="explicit held-out field seeds for the search comparison")
     p.add_argument("--data", default=None, help="held-out data folder (default: OUT/heldout_data, collected if missing)")
@@ -219,6 +219,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
     from snake_planner_node.evaluate import EvaluationError, evaluate
 
     config = _config(args.config)
+    args.model = default_model(args.model, "svm")
+    if not Path(args.model).is_file():
+        raise CommandError(f"--model {args.model}: no such model file")
     try:
         summary = evaluate(args, config, progress_enabled=not args.json)
     except EvaluationError as exc:

@@ -546,3 +546,12 @@ def test_the_state_blind_prior_keeps_a_mean_per_action_and_tier_position():
         assert prior.scores(f)[a] == pytest.approx(value[rows & (cols["remaining"] == 2)].mean())
         f[165] = 1.0
         assert prior.scores(f)[a] == pytest.approx(value[rows & (cols["remaining"] == 1)].mean())
+
+
+def test_evaluate_defaults_to_the_shipped_model(tmp_path):
+    """Without --model, `snake evaluate` takes models/default.npz as plan and traverse do (it gets as far
+    as checking the fields: a training seed is refused, nothing written)."""
+    r = run_snake("evaluate", "--skip", "table", "--skip", "roc", "--skip", "rank", "--field-seeds", "1000",
+                  "--out", str(tmp_path / "e"))
+    assert r.returncode == 2 and "not held-out seeds" in r.stderr, r.stderr[-2000:]
+    assert not (tmp_path / "e").exists()
