@@ -22,6 +22,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", default=None, help="planner mode: the beam planner's model (default: a random ranker)")
     p.add_argument("--label-every", type=positive_int, default=None,
                    help="planner mode: label every k-th state of the planner's path (default 3)")
+    p.add_argument("--explore", type=non_negative_int, default=0,
+                   help="planner mode: the beam's explore slots (random picks per node; default 0)")
+    p.add_argument("--label-beam", type=non_negative_int, default=0,
+                   help="planner mode: label each state by a wide beam of depth --tier (every action at the state, "
+                        "the model's beam of K below) instead of a full expansion; only the state's rows are kept")
     p.add_argument("--mode", choices=["tiered", "rollout", "planner"], default=None,
                    help="tiered: the tiered search with every expansion recorded; rollout: fully expanded nodes along one path per field")
     p.add_argument("--epsilon", type=fraction, default=None, help="rollout mode: chance of a random unpruned step")
@@ -109,7 +114,8 @@ def run_collect(args: argparse.Namespace) -> int:
                                    epsilon=float(c.get("epsilon", 0.3)) if args.epsilon is None else args.epsilon,
                                    prune=bool(c.get("prune", True)) and not args.no_prune,
                                    model=str(Path(args.model).resolve()) if args.model else None,
-                                   label_every=args.label_every or int(c.get("label_every", 3)))
+                                   label_every=args.label_every or int(c.get("label_every", 3)),
+                                   explore=args.explore, label_beam=args.label_beam)
         if settings.model and not Path(settings.model).is_file():
             raise ValueError(f"--model {args.model}: no such model file")
         seeds = field_seeds(config, "held_out" if args.held_out else "training", args.fields, args.seed)

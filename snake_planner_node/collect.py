@@ -18,6 +18,7 @@ Pruned results are recorded (their label is "no improvement") and never expanded
 """
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import sys
 import time
@@ -47,6 +48,10 @@ class CollectSettings:
     model: str | None = None   # planner mode: the beam's model file (None: a random ranker)
     label_every: int = 3       # planner mode: label every k-th state of the planner's path
     beam: int = 5              # planner mode: the beam's K (its tiers are 3 deep)
+    explore: int = 0           # planner mode: the beam's explore slots (search setting `explore`)
+    label_beam: int = 0        # planner mode: 0 = label by a full tiered expansion of depth `tier`; K = by a
+    # wide beam of depth `tier`: all actions at the state, then the model's beam of K below each; only the
+    # state's own rows are kept (35 tier-value labels of a deep tier: 35 x (1 + K + K^2) simulations for 3)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -57,6 +62,11 @@ class CollectSettings:
             raise ValueError(f"depth {self.depth} is not a multiple of tier {self.tier}")
         if self.mode == "planner" and (self.tier < 1 or self.label_every < 1 or self.depth % 3):
             raise ValueError(f"planner mode: depth must be a multiple of 3 (got {self.depth}), tier and label_every >= 1")
+        if self.mode == "planner" and (self.label_beam < 0 or not 0 <= self.explore <= self.beam):
+            raise ValueError(f"planner mode: label_beam must be >= 0 and explore 0..beam, got {self.label_beam}, "
+                             f"{self.explore}")
+        if self.label_beam and not self.model:
+            raise ValueError("label_beam needs a model (--model): the wide beam's lower levels are the model's")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
 
@@ -67,8 +77,12 @@ class CollectSettings:
         if self.mode == "rollout":
             data.pop("tier")
         if self.mode != "planner":
-            for key in ("model", "label_every", "beam"):
+            for key in ("model", "label_every", "beam", "explore", "label_beam"):
                 data.pop(key)
+        elif not self.label_beam:   # a collection from before these settings keeps its provenance's form
+            for key in ("explore", "label_beam"):
+                if not data[key]:
+                    data.pop(key)
         return data
 
 
@@ -204,11 +218,16 @@ def planner_field(field_seed: int, settings: CollectSettings, workers: int = 1, 
     common = {"workers": workers, "backend": backend, "ray_address": ray_address}
     beam = SearchSettings.from_config(search="beam", depth=settings.depth, tier=3, beam=settings.beam,
                                       ranker="svm" if settings.model else "random", model=settings.model,
-                                      ranker_seed=int(field_seed), prune=settings.prune, **common)
+                                      explore=settings.explore, ranker_seed=int(field_seed), prune=settings.prune,
+                                      **common)
     planned = plan(spec, beam)
     path = list(planned.actions)
-    label = SearchSettings.from_config(search="tiered", depth=settings.tier, tier=settings.tier, prune=settings.prune,
-                                       record_samples=True, **common)
+    if settings.label_beam:
+        label = dataclasses.replace(beam, depth=settings.tier, tier=settings.tier, beam=settings.label_beam,
+                                    root_beam=len(spec.actions), record_samples=True)
+    else:
+        label = SearchSettings.from_config(search="tiered", depth=settings.tier, tier=settings.tier,
+                                           prune=settings.prune, record_samples=True, **common)
     parts, evaluations, done = [], planned.evaluations, 0
     with World(spec) as world:
         for step in range(0, len(path) + 1, settings.label_every):
@@ -219,6 +238,8 @@ def planner_field(field_seed: int, settings: CollectSettings, workers: int = 1, 
             columns = _search_columns(result.samples)
             # a clone's search starts without a previous action: its first level was reached by path[step - 1]
             columns["previous_action"][columns["depth"] == 1] = path[step - 1] if step else -1
+            if settings.label_beam:   # below the state only the model's K were tried: not a node's full ranking
+                columns = {k: v[columns["depth"] == 1] for k, v in columns.items()}
             parts.append(columns)
     columns = check_columns(concatenate(parts), f"planner samples of field {field_seed}")
     columns["node"][:] = node_ids(columns["features"], columns["previous_action"])

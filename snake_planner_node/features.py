@@ -26,6 +26,10 @@ Two named feature sets (FEATURE_SETS), a model file says which one it was fit on
             snake; with actions left after it, the best is often one that moves the snake and bends it):
             165       tier_last: 1 when the action to be scored is the last of its tier, else 0;
             166       tier_last_x_bend: tier_last times the sum of the joint magnitudes (c_pairwise, rad).
+  extended_tier3  the extended_tier 167, then whether the action is the first of a tier of 3 or more (the
+            beam's tier root, whose label needs two more actions: labels of wide-beam collections):
+            167       tier_root: 1 when 3 or more actions are left in the tier counting the scored one;
+            168       tier_root_x_bend: tier_root times the sum of the joint magnitudes (rad).
 """
 from __future__ import annotations
 
@@ -58,8 +62,9 @@ FEATURE_SETS: dict[str, list[str]] = {
     + [f"previous_action_{a}" for a in range(PREVIOUS_ACTIONS)],
 }
 FEATURE_SETS["extended_tier"] = FEATURE_SETS["extended"] + ["tier_last", "tier_last_x_bend"]
+FEATURE_SETS["extended_tier3"] = FEATURE_SETS["extended_tier"] + ["tier_root", "tier_root_x_bend"]
 # the feature sets whose value depends on the actions left in the tier (`remaining`), not only on the state
-TIER_AWARE = frozenset({"extended_tier"})
+TIER_AWARE = frozenset({"extended_tier", "extended_tier3"})
 
 
 class FeatureSetError(ValueError):
@@ -95,9 +100,12 @@ def feature_matrix(paper: np.ndarray, joint_angles: np.ndarray, previous_action:
     onehot[np.flatnonzero(known), previous[known]] = 1.0
     out = np.hstack([paper, joints, np.abs(joints), onehot])
     if feature_set in TIER_AWARE:
-        last = np.zeros(len(paper)) if remaining is None else \
-            (np.broadcast_to(np.asarray(remaining), (len(paper),)) == 1).astype(float)
-        out = np.hstack([out, last[:, None], (last * np.abs(joints).sum(axis=1))[:, None]])
+        left = None if remaining is None else np.broadcast_to(np.asarray(remaining), (len(paper),))
+        bend = np.abs(joints).sum(axis=1)
+        flags = [1] + ([3] if feature_set == "extended_tier3" else [])   # tier_last; tier_root (3 or more left)
+        for k in flags:
+            on = np.zeros(len(paper)) if left is None else (left == 1 if k == 1 else left >= k).astype(float)
+            out = np.hstack([out, on[:, None], (on * bend)[:, None]])
     return out[0] if single else out
 
 

@@ -126,7 +126,7 @@ def test_the_extended_feature_set_is_named_and_deterministic(flat_world):
     assert names[:94] == FEATURE_NAMES and len(names) == 94 + 18 + 18 + 35 == len(set(names))
     assert names[94] == "joint_1_pitch" and names[112] == "abs_joint_1_pitch" and names[129] == "abs_joint_9_yaw"
     assert names[130] == "previous_action_0" and names[-1] == "previous_action_34"
-    assert set(FEATURE_SETS) == {"paper", "extended", "extended_tier"}
+    assert set(FEATURE_SETS) == {"paper", "extended", "extended_tier", "extended_tier3"}
     with pytest.raises(FeatureSetError, match="unknown feature set 'fancy'"):
         feature_names("fancy")
     flat_world.run_action(3)                      # head turned left: a joint is off zero
@@ -160,3 +160,20 @@ def test_the_tier_aware_features_say_whether_the_action_ends_its_tier(flat_world
     rows = feature_matrix(np.tile(last[:94], (3, 1)), np.tile(last[94:112], (3, 1)), np.array([3, 3, 3]),
                           "extended_tier", np.array([1, 2, 3]))
     assert rows.shape == (3, 167) and rows[:, 165].tolist() == [1.0, 0.0, 0.0]
+
+
+def test_the_tier3_features_also_say_whether_the_action_is_a_deep_tiers_first(flat_world):
+    """extended_tier3 = extended_tier + tier_root (3 or more actions left) + tier_root x bend."""
+    from snake_planner_node.features import feature_matrix, feature_names, world_features
+
+    names = feature_names("extended_tier3")
+    assert names[:167] == feature_names("extended_tier") and names[167:] == ["tier_root", "tier_root_x_bend"]
+    flat_world.run_action(3)
+    bend = float(np.abs(flat_world.joint_angles()).sum())
+    root = world_features(flat_world, 3, "extended_tier3", remaining=3)
+    np.testing.assert_array_equal(root[:167], world_features(flat_world, 3, "extended_tier", remaining=3))
+    assert root[167] == 1.0 and abs(root[168] - bend) < 1e-12 and root[165] == 0.0
+    rows = feature_matrix(np.tile(root[:94], (4, 1)), np.tile(root[94:112], (4, 1)), np.array([3, 3, 3, 3]),
+                          "extended_tier3", np.array([1, 2, 3, 4]))
+    assert rows.shape == (4, 169) and rows[:, 165].tolist() == [1, 0, 0, 0] and rows[:, 167].tolist() == [0, 0, 1, 1]
+    assert world_features(flat_world, 3, "extended_tier3")[165:].tolist() == [0.0, 0.0, 0.0, 0.0]   # unknown

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_snake
+from conftest import REPO, run_snake
 from snake_planner_node.collect import CollectSettings, collect, load_learning_config, rollout_field
 from snake_planner_node.dataset import (DataError, check_columns, load_dataset, load_shard, make_columns,
                                         save_shard)
@@ -555,3 +555,40 @@ def test_evaluate_defaults_to_the_shipped_model(tmp_path):
                   "--out", str(tmp_path / "e"))
     assert r.returncode == 2 and "not held-out seeds" in r.stderr, r.stderr[-2000:]
     assert not (tmp_path / "e").exists()
+
+
+def test_wide_beam_labels_are_the_best_reward_under_each_action_with_the_models_beam_below(tmp_path):
+    """label_beam K: at each labelled state every action is tried and the model's K children below each
+    (a deep tier's value for all 35 at a planner-visited state); only the state's own rows are kept, and
+    each label equals a brute-force recomputation from a fresh world."""
+    from snake_planner_node.collect import CollectSettings, collect, field_seeds, load_learning_config
+    from snake_planner_node.dataset import load_dataset
+    from snake_planner_node.rankers import make_ranker
+    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.world import World
+
+    model = REPO / "models" / "default.npz"
+    settings = CollectSettings(mode="planner", depth=3, tier=2, label_every=3, beam=1, label_beam=2,
+                               model=str(model), prune=False)
+    seeds = field_seeds(load_learning_config(), "training", 1)
+    provenance = collect(tmp_path / "wide", settings, seeds)
+    info = provenance["fields"][str(seeds[0])]
+    data = load_dataset(tmp_path / "wide").columns
+    assert len(data["action"]) == 2 * N_ACTIONS and set(data["depth"]) == {1} and set(data["remaining"]) == {2}
+    assert info["evaluations"] == info["planner_evaluations"] + 2 * N_ACTIONS * (1 + 2)
+    ranker = make_ranker("svm", model)
+    start = {int(a): float(t) for a, t, p in zip(data["action"], data["tier_best"], data["previous_action"]) if p == -1}
+    assert len(start) == N_ACTIONS
+    with World(WorldSpec.load("rubble", seeds[0])) as world:
+        base = world.save()
+        for action in range(N_ACTIONS):
+            world.restore(base)
+            best = world.run_action(action).reward
+            after = world.save()
+            for child in ranker.rank(world, action, range(N_ACTIONS), 1)[:2]:
+                world.restore(after)
+                best = max(best, world.run_action(child).reward)
+            after.release()
+            assert start[action] == pytest.approx(best, abs=1e-12), action
+    with pytest.raises(ValueError, match="label_beam needs a model"):
+        CollectSettings(mode="planner", depth=3, tier=2, label_beam=2)

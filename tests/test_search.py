@@ -428,6 +428,19 @@ def test_a_beam_with_explore_expands_the_rankers_lead_and_random_picks(monkeypat
     assert explored == m * len(by_parent)
 
 
+def test_a_wide_beam_tries_every_action_at_the_tier_root_and_k_below(monkeypatch):
+    """root_beam: the tier root's first level keeps that many (all: a wide beam, the labels of a deep
+    tier at a state), every node below it the ranker's K."""
+    n, k = 6, 2
+    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: ModRanker(n))
+    root = FakeRoot(n)
+    result = run(root, search="beam", depth=3, tier=3, beam=k, root_beam=n, ranker="svm", prune=False)
+    assert result.evaluations == n * (1 + k + k * k)
+    assert {p for p in root.log if len(p) == 1} == {(a,) for a in range(n)}
+    with pytest.raises(SearchError, match="root_beam must be an integer 1..35"):
+        SearchSettings(search="beam", depth=3, tier=3, beam=5, root_beam=36).resolved(35)
+
+
 def test_explore_pool_must_be_a_count():
     with pytest.raises(SearchError, match="explore_pool must be an integer >= 0"):
         SearchSettings(search="beam", depth=3, tier=3, beam=5, explore=2, explore_pool=-3).resolved(35)

@@ -170,7 +170,8 @@ class Planner:
         try:
             for tier in range(tiers):
                 order: list[int] = list(settings.candidates)
-                if settings.beam < len(settings.candidates):
+                width = settings.root_beam or settings.beam   # the tier root's first level (a wide beam: more)
+                if width < len(settings.candidates):
                     ranked = self.backend.run([RankTask(prefix, settings.tier)], cancel)[0]
                     total.merge(ranked)
                     order = ranked.ranking or []
@@ -178,8 +179,8 @@ class Planner:
                 # survive pruning: the top `beam`, then as many next-ranked ones as were pruned, and so on.
                 tier_total = TaskResult()
                 offset = 0
-                while offset < len(order) and tier_total.kept_first < settings.beam:
-                    first = order[offset:offset + settings.beam - tier_total.kept_first]
+                while offset < len(order) and tier_total.kept_first < width:
+                    first = order[offset:offset + width - tier_total.kept_first]
                     offset += len(first)
                     tasks = [SubtreeTask(prefix, chunk, settings.tier)
                              for chunk in split_tier(first, settings.tier, settings.leaf_batch)]

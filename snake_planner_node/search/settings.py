@@ -33,6 +33,7 @@ class SearchSettings:
     beam: int = 5
     explore: int = 0          # beam slots per node given to seeded random picks instead of the ranker's next best
     explore_pool: int = 0     # explore picks come from the ranker's top explore_pool (0: from all candidates)
+    root_beam: int | None = None  # beam: actions kept at each tier root's first level (None: beam; labels: all)
     by_category: bool = False  # beam: the ranker's best action of each action category first, then the second ...
     ranker: str = "all"
     ranker_seed: int = 0
@@ -90,6 +91,9 @@ class SearchSettings:
             raise bad(f"explore must be an integer 0..beam ({self.beam}), got {self.explore!r}")
         if isinstance(self.explore_pool, bool) or not isinstance(self.explore_pool, int) or self.explore_pool < 0:
             raise bad(f"explore_pool must be an integer >= 0 (0: every candidate), got {self.explore_pool!r}")
+        if self.root_beam is not None and (isinstance(self.root_beam, bool) or not isinstance(self.root_beam, int)
+                                           or not 1 <= self.root_beam <= n_actions):
+            raise bad(f"root_beam must be an integer 1..{n_actions} or null, got {self.root_beam!r}")
         if not isinstance(self.by_category, bool):
             raise bad(f"by_category must be true or false, got {self.by_category!r}")
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 0:
