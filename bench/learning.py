@@ -171,17 +171,21 @@ def main() -> None:
                              "(repeat it)")
     parser.add_argument("--no-gait", action="store_true", help="scoreboard: without the gait rows")
     parser.add_argument("--section", default="scoreboard", help="scoreboard: the docs/results.md section to write")
+    parser.add_argument("--field-seeds", default=None, metavar="SEEDS",
+                        help="scoreboard on these held-out seeds (comma-separated) instead of the first N of 9090..9099")
     parser.add_argument("--validation", default=None, metavar="SEEDS",
                         help="scoreboard on these training seeds (comma-separated; seeds no data round used) "
                              "instead of the held-out ones: for choosing between models, not for reporting")
     args = parser.parse_args()
     if args.full or args.scoreboard:
         count = len(SCOREBOARD_FIELDS) if args.full else args.scoreboard
-        fields = [int(f) for f in args.validation.split(",")][:count] if args.validation else SCOREBOARD_FIELDS[:count]
+        chosen = args.validation or args.field_seeds
+        fields = [int(f) for f in chosen.split(",")][:count] if chosen else SCOREBOARD_FIELDS[:count]
         board = scoreboard(fields, args.tiered_fields, args.depth, args.workers, args.row or RANKED,
                            not args.no_gait, validation=bool(args.validation))
         command = "bench/learning.py " + ("--full" if args.full else f"--scoreboard {count}") + \
             (f" --validation {args.validation}" if args.validation else "") + \
+            (f" --field-seeds {args.field_seeds}" if args.field_seeds else "") + \
             f" --tiered-fields {args.tiered_fields}" + ("" if args.depth == 60 else f" --depth {args.depth}") + \
             "".join(f" --row '{label}={ranker}{':' + model if model else ''}{'+categories' if c else ''}"
                     f"{f'+explore={e}' if e else ''}{f'/{pool}' if pool else ''}'"

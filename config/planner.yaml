@@ -5,7 +5,8 @@ search:
   depth: 6              # actions in the plan (d)
   tier: 3               # d_tier of tiered and beam search; d must be a multiple of it
   beam: 5               # n_reduced of beam search: actions the ranker lets through at each expanded node
-  explore: 0            # beam: slots per node given to seeded random picks (the ranker fills beam - explore)
+  explore: 2            # beam: slots per node given to seeded random picks (the ranker fills beam - explore);
+                        # 2 won on the validation fields (docs/results.md, "Diversity in the beam")
   ranker: all           # all | random | oracle | svm
   ranker_seed: 0        # seed of the random ranker
   model: null           # SVM model file (ranker svm)

@@ -446,10 +446,24 @@ def test_explore_pool_must_be_a_count():
         SearchSettings(search="beam", depth=3, tier=3, beam=5, explore=2, explore_pool=-3).resolved(35)
 
 
-@pytest.mark.parametrize("explore", [-1, 6, True, 1.5])
+@pytest.mark.parametrize("explore", [-1, True, 1.5])
 def test_explore_must_be_a_count_of_beam_slots(explore):
-    with pytest.raises(SearchError, match="explore must be an integer 0..beam"):
+    with pytest.raises(SearchError, match="explore must be an integer >= 0"):
         SearchSettings(search="beam", depth=3, tier=3, beam=5, explore=explore).resolved(35)
+
+
+def test_the_rankers_best_keeps_its_slot_whatever_explore_asks(monkeypatch):
+    """explore >= beam leaves the ranker one slot (its best); beam 1 is the ranker's greedy choice."""
+    n = 8
+    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: ModRanker(n))
+    best = lambda path: sorted(range(n), key=lambda a: ((a + 3 * sum(path)) % n, a))[0]
+    root = FakeRoot(n)
+    run(root, search="beam", depth=2, tier=2, beam=3, explore=9, ranker="svm", prune=False)
+    for parent in {p[:-1] for p in set(root.log)}:
+        assert (*parent, best(parent)) in root.log
+    greedy = FakeRoot(n)
+    result = run(greedy, search="beam", depth=2, tier=2, beam=1, explore=2, ranker="svm", prune=False)
+    assert result.evaluations == 2 and result.actions[0] == best(())
 
 
 def test_the_last_short_round_of_a_receding_horizon_plan_is_a_valid_search():

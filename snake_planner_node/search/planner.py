@@ -154,9 +154,9 @@ class Planner:
         if settings.beam < len(settings.candidates) and settings.ranker not in ("all", "random"):
             if settings.by_category:
                 ranker = CategoryRanker(ranker)
-            if settings.explore:
-                ranker = ExploringRanker(ranker, settings.beam - settings.explore, settings.ranker_seed,
-                                         settings.explore_pool)
+            if settings.explore and settings.beam > 1:
+                lead = max(1, settings.beam - settings.explore)   # the ranker's best always has a slot
+                ranker = ExploringRanker(ranker, lead, settings.ranker_seed, settings.explore_pool)
         job = Job(root=root, root_key=root_key(root), ranker=ranker, candidates=settings.candidates,
                   beam=settings.beam, prune=settings.prune, record_samples=settings.record_samples,
                   featurizer=featurizer,

@@ -32,6 +32,7 @@ class SearchSettings:
     tier: int = 3
     beam: int = 5
     explore: int = 0          # beam slots per node given to seeded random picks instead of the ranker's next best
+    #                           (at most beam - 1: the ranker's best always has a slot)
     explore_pool: int = 0     # explore picks come from the ranker's top explore_pool (0: from all candidates)
     root_beam: int | None = None  # beam: actions kept at each tier root's first level (None: beam; labels: all)
     by_category: bool = False  # beam: the ranker's best action of each action category first, then the second ...
@@ -87,8 +88,8 @@ class SearchSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise bad(f"{name} must be an integer >= 1, got {value!r}")
-        if isinstance(self.explore, bool) or not isinstance(self.explore, int) or not 0 <= self.explore <= self.beam:
-            raise bad(f"explore must be an integer 0..beam ({self.beam}), got {self.explore!r}")
+        if isinstance(self.explore, bool) or not isinstance(self.explore, int) or self.explore < 0:
+            raise bad(f"explore must be an integer >= 0, got {self.explore!r}")
         if isinstance(self.explore_pool, bool) or not isinstance(self.explore_pool, int) or self.explore_pool < 0:
             raise bad(f"explore_pool must be an integer >= 0 (0: every candidate), got {self.explore_pool!r}")
         if self.root_beam is not None and (isinstance(self.root_beam, bool) or not isinstance(self.root_beam, int)
