@@ -65,7 +65,19 @@ class RandomRanker:
         return [ordered[i] for i in rng.permutation(len(ordered))]
 
 
-class ExploringRanker:
+class _Reordering:
+    """A ranker that reorders another one's ranking (the base's own simulations are counted as its)."""
+
+    def __init__(self, base: Ranker, kind: str):
+        self.base = base
+        self.name = f"{base.name}+{kind}"
+
+    @property
+    def evaluations(self) -> int:
+        return getattr(self.base, "evaluations", 0)
+
+
+class ExploringRanker(_Reordering):
     """A beam that explores: the base ranker's first `lead` candidates, then the next ones up to the base's
     top `pool` in a seeded random order (RandomRanker's, of the same state), then the rest in that order.
     A beam of K keeps the base's top `lead` and K - lead random picks among its top `pool` (0: among all),
@@ -75,12 +87,8 @@ class ExploringRanker:
     def __init__(self, base: Ranker, lead: int, seed: int = 0, pool: int = 0):
         if lead < 0 or pool < 0:
             raise RankerError(f"an exploring ranker's lead and pool must be >= 0, got {lead}, {pool}")
-        self.base, self.lead, self.pool, self.random = base, int(lead), int(pool), RandomRanker(seed)
-        self.name = f"{base.name}+explore"
-
-    @property
-    def evaluations(self) -> int:
-        return getattr(self.base, "evaluations", 0)
+        super().__init__(base, "explore")
+        self.lead, self.pool, self.random = int(lead), int(pool), RandomRanker(seed)
 
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
@@ -91,19 +99,14 @@ class ExploringRanker:
                 + (self.random.rank(world, previous_action, tail, remaining) if tail else []))
 
 
-class CategoryRanker:
+class CategoryRanker(_Reordering):
     """The base ranker's order regrouped by action category (config/atomic_actions.yaml): the best-ranked
     action of each category first (categories in the order of their best action), then the second best of
     each, and so on. A beam of K then tries K kinds of move instead of K variants of one. Moves that change
     nothing (svm_ranker.no_op_actions) stay last, as the SVM ranker puts them."""
 
     def __init__(self, base: Ranker):
-        self.base = base
-        self.name = f"{base.name}+categories"
-
-    @property
-    def evaluations(self) -> int:
-        return getattr(self.base, "evaluations", 0)
+        super().__init__(base, "categories")
 
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
