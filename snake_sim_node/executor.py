@@ -169,30 +169,21 @@ class SequenceGaps:
     writer's samples 1, 2, 3, ...; a keep-last subscription that overflows skips some).
 
     Counted while the topic has at most one publisher (none: the last one left, its ids still waiting):
-    several writers' numbers interleave and the message does not say which writer sent it. The first id
-    taken from a publisher (the first of all, or one whose number is not above the last one seen: numbers
-    started again) counts the ids that publisher numbered before it as lost: it sent them before the
-    subscription matched it, or they were overwritten before the first take. After a time with several
-    publishers the count starts again from the next id (the numbers before it are not attributable)."""
+    several writers' numbers interleave and the message does not say which writer sent it. The first id of
+    a new publisher (its number not above the last one seen, or after a time with several) starts the
+    count again: what it sent before the subscription matched it was never sent to the executor."""
 
     last: int | None = None
     total: int = 0
     uncounted: bool = False   # ids arrived while several publishers were matched (their losses not counted)
-    attributable: bool = True  # the next first id's predecessors belong to its publisher alone
 
     def gap(self, sequence: int | None, publishers: int) -> int:
         """The number of ids missing just before the one numbered `sequence` (0 when none or not known)."""
         if sequence is None or sequence <= 0 or publishers > 1:
             self.uncounted |= sequence is not None and publishers > 1
-            self.attributable = self.attributable and publishers <= 1
             self.last = None
             return 0
-        if self.last is not None and sequence > self.last:
-            missing = sequence - self.last - 1
-        elif self.last is None and not self.attributable:
-            missing = 0
-        else:   # a publisher's first id taken: what it numbered before was never taken
-            missing = sequence - 1
-        self.last, self.attributable = sequence, True
+        missing = sequence - self.last - 1 if self.last is not None and sequence > self.last else 0
+        self.last = sequence
         self.total += missing
         return missing

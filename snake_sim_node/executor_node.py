@@ -120,10 +120,9 @@ class ExecutorNode(Node):
                 sequence = None
             missing = self.gaps.gap(sequence, publishers)
             if missing:
-                events += self.core.lost(missing, now, f"{missing} id(s) lost in DDS before the executor took them: "
-                                                      f"overwritten in the atomic_action subscription's queue (keep last "
-                                                      f"{self.action_sub.qos_profile.depth}) or published before it "
-                                                      f"matched the publisher (publisher sequence numbers "
+                events += self.core.lost(missing, now, f"{missing} id(s) overwritten in the atomic_action subscription's "
+                                                      f"DDS queue (keep last {self.action_sub.qos_profile.depth}) before "
+                                                      f"the executor took them (publisher sequence numbers "
                                                       f"{sequence - missing}..{sequence - 1})")
             events += self.core.submit(int(data), now)
         self.publish_events(events)

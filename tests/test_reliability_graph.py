@@ -267,6 +267,10 @@ if mode in ("publish", "noise"):   # `rate` ids per second for `seconds`, every 
     deadline = time.monotonic() + 30
     while mode == "publish" and pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.05)
+    # This side has matched the executor; its side may match this publisher a moment later, and what is sent
+    # before that never reaches it (nor its count: a publisher's numbers before the first id the executor takes
+    # may have gone to an executor that ran before it). Give discovery that moment.
+    time.sleep(1.0)
     print("publishing", flush=True)
     msg, sent, t0 = Int32(), 0, time.monotonic()
     while (now := time.monotonic() - t0) < seconds:

@@ -544,8 +544,8 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
     assert gaps.gap(30, 1) == 0 and gaps.gap(32, 1) == 1         # one again: counting restarts from its next id
     assert gaps.gap(40, 0) == 7                                  # the publisher left: its last ids still count
     assert gaps.gap(None, 1) == 0
-    late = SequenceGaps()   # the first id taken is a publisher's 22nd: the 21 before it never reached the executor
-    assert late.gap(22, 1) == 21 and late.gap(23, 1) == 0 and late.total == 21
+    late = SequenceGaps()   # the first id taken is a publisher's 22nd: the 21 before it may have gone to an
+    assert late.gap(22, 1) == 0 and late.gap(24, 1) == 1   # executor that ran before this one: not counted
 
     robot = RobotModel.load(None)
     ex = ActionExecutor(robot, ActionSet.load(None, robot.pair_count), 60.0, queue_size=1)
