@@ -3,8 +3,9 @@ summary). Each case: a clear, specific answer, nothing half-written, every proce
 from __future__ import annotations
 
 import json
-import shutil
 import os
+import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -112,8 +113,13 @@ def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env
                                 cwd=REPO, env=ros_env, stdout=stdout, stderr=err, start_new_session=True)
     probe = Probe(ros_env)
     try:
-        wait_for(lambda: proc.poll() is not None or "[executing]" in err_path.read_text(), 240, interval=0.2,
-                 message="the traverse executing")
+        # Running, with half the plan still to come: the payloads (2 s) and the signal land mid-run. (Waiting
+        # for an "[executing]" line instead raced the end: the line comes every 10 s, and under load its first
+        # "[executing]" was the last tier's, so the signal arrived during the baselines.)
+        def mid_run() -> bool:
+            done = [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
+            return bool(done) and done[-1] <= 15
+        wait_for(lambda: proc.poll() is not None or mid_run(), 240, interval=0.2, message="the traverse running")
         assert proc.poll() is None, err_path.read_text()[-3000:]
         for _ in range(5):   # a client must log and ignore what it cannot parse
             probe.publish("planner_status", String(data='{"schema": "someone/else@1"}'), ri.QOS["planner_status"])
