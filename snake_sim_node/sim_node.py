@@ -71,6 +71,7 @@ class SimNode(Node):
         self.names = self.robot.joint_names
         self.control_rate = self.spec.physics.control_rate
         self.dt = 1.0 / self.control_rate
+        self.late_commands = 0   # trajectories that arrived after their start stamp (their first set-points missed)
         self.rtf = float(p("real_time_factor").value)
         self.pause_lease = float(p("pause_lease").value)
         self.pause_until = 0.0       # monotonic time the current pause expires
@@ -140,6 +141,12 @@ class SimNode(Node):
             return
         with self.lock:
             self.follower.replace(trajectory, self.world.targets, self.now)
+            late = self.now - trajectory.start if trajectory.start is not None else 0.0
+        if late > 0.5 * self.dt:   # stamped in the past: the ticks since its start held the previous target
+            self.late_commands += 1
+            self.get_logger().warning(f"joint_commands arrived {late:.4f} s ({late * self.control_rate:.0f} control "
+                                      f"tick(s)) after their start stamp: those set-points were skipped "
+                                      f"({self.late_commands} late so far)", throttle_duration_sec=1.0)
 
     def on_snapshot(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self.resetting:

@@ -59,6 +59,11 @@ def test_traverse_through_the_graph_leaves_a_consistent_run_folder(tmp_path, ros
     lags = [0.0] + [round(t - (t0 + actions.get(a0).duration), 4) for (a0, t0), (_, t) in zip(started, started[1:])]
     plan = json.loads((out / "plan.json").read_text())
     on_time = all(lag < 1e-3 for k, lag in enumerate(lags) if k % 3)   # a round's first action starts from its snapshot
+    # An action can also start on time by its stamp and still reach the simulator a tick late (the executor's
+    # trajectory crosses DDS under load): sim_node says so in its log.
+    late = [line for line in (out / "sim_node.log").read_text().splitlines() if "after their start stamp" in line]
+    on_time = on_time and not late
+    lags = (lags, late)
     for predicted, executed in zip(plan["predicted"], plan["executed"]):
         assert abs(predicted["y_min"] - executed["y_min"]) < (0.005 if on_time else 0.05), (lags, predicted, executed)
 
