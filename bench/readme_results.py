@@ -114,26 +114,25 @@ class Row:
 
 
 PERF, RES = "docs/performance.md", "docs/results.md"
+# every scoreboard section (bench/learning.py) reads the same way: each row label's mean y_min, and its ratio to random
+SCOREBOARD_CELL = per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
+                            head=fmt("fields {f}, d = {d}: ", f="fields", d="depth"))
 
 ROWS: list[Row] = [
     Row("beam search on held-out fields: mean y_min per ranker / baseline (the scoreboard)", "scoreboard", RES,
-        per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
-                  head=fmt("fields {f}, d = {d}: ", f="fields", d="depth")),
+        SCOREBOARD_CELL,
         "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction"),
     Row("beam with explore slots (random picks in the beam) on held-out fields: mean y_min per row",
         "scoreboard_explore", RES,
-        per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
-                  head=fmt("fields {f}, d = {d}: ", f="fields", d="depth")),
+        SCOREBOARD_CELL,
         "goal: beam-SVM ≥ 2 × beam-random"),
     Row("the same, the other six held-out fields (the new default: models/default.npz with explore 2)",
         "scoreboard_heldout_rest", RES,
-        per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
-                  head=fmt("fields {f}, d = {d}: ", f="fields", d="depth")),
+        SCOREBOARD_CELL,
         "goal: beam-SVM ≥ 2 × beam-random (the 10-field mean: the goals table of docs/results.md)"),
     Row("validation fields (training seeds no data round used): the choice of the beam's explore slots",
         "scoreboard_validation", RES,
-        per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
-                  head=fmt("fields {f}, d = {d}: ", f="fields", d="depth")),
+        SCOREBOARD_CELL,
         "for choosing, not for the report"),
     Row("ablation: beam plans per model, mean y_min over the ablation's beam fields", "ablation", RES,
         per_label("rows", mean_beam_y_min, "{:.3f} m", ratio_to="random ranker (beam only)"),
