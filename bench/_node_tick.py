@@ -22,7 +22,7 @@ def main() -> int:
     sys.path.insert(0, os.path.abspath(args.src))
     import rclpy
     from rclpy.parameter import Parameter
-    from snake_sim_node.sim_node import SimNode
+    from snake_sim_node.ros.sim_node import SimNode
 
     rclpy.init()
     node = SimNode(parameter_overrides=[Parameter("terrain", value=args.terrain), Parameter("seed", value=args.seed),

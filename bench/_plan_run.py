@@ -53,8 +53,8 @@ def main() -> int:
                         help="append the result to this JSONL file too (default: bench/results/plan_runs.jsonl)")
     args = parser.parse_args()
     sys.path.insert(0, os.path.abspath(args.src))
-    from snake_sim_node.spec import WorldSpec
-    from snake_planner_node.search import Planner, SearchSettings
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_planner_node.core.search import Planner, SearchSettings
 
     spec = WorldSpec.load("rubble", args.seed)
     settings = SearchSettings(search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
@@ -78,7 +78,7 @@ def main() -> int:
             n_actions = len(spec.actions)
 
             def __call__(self):
-                from snake_sim_node.world import World
+                from snake_sim_node.core.world import World
                 world = World(spec)
                 raw, clock, cpu_clock = world.client.stepSimulation, time.perf_counter, time.process_time
 

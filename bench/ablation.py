@@ -20,9 +20,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench._report import REPO, table, write_section  # noqa: E402
-from snake_planner_node.dataset import Dataset, concatenate, load_dataset  # noqa: E402
-from snake_planner_node.evaluate import rank_analysis  # noqa: E402
-from snake_planner_node.models import TrainSettings, fit_dataset, fit_prior  # noqa: E402
+from snake_planner_node.core.dataset import Dataset, concatenate, load_dataset  # noqa: E402
+from snake_planner_node.core.evaluate import rank_analysis  # noqa: E402
+from snake_planner_node.core.models import TrainSettings, fit_dataset, fit_prior  # noqa: E402
 
 RESULTS_DOC = REPO / "docs" / "results.md"
 LEGACY = str(REPO / "models" / "legacy_one_step_paper.npz")   # the model shipped before the learning issue
@@ -155,8 +155,8 @@ def main() -> None:
 
 def beam_runs(model: str | None, fields: list[int], depth: int, workers: int) -> list[dict]:
     """d-deep beam-5 plans (d_tier 3) with the model's SVM ranker, or a random ranker (seeded by the field)."""
-    from snake_planner_node.search import SearchSettings, plan
-    from snake_sim_node.spec import WorldSpec
+    from snake_planner_node.core.search import SearchSettings, plan
+    from snake_sim_node.core.spec import WorldSpec
 
     out = []
     for seed in fields:

@@ -39,8 +39,8 @@ NULL_SUBSCRIBER = r"""
 import sys, time, rclpy
 sys.path.insert(0, sys.argv[1])
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from snake_bag import qos as qos_io
-from snake_bag.ros_types import message_class, profile_to_dict
+from snake_bag.core import qos as qos_io
+from snake_bag.ros.ros_types import message_class, profile_to_dict
 rclpy.init()
 node = rclpy.create_node("bench_null_subscriber")
 io = rclpy.create_node("bench_null_subscriber_io")
@@ -155,7 +155,7 @@ class Probe:
 
 
 def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict, list[Path]]:
-    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.core.spec import WorldSpec
     control_rate = WorldSpec.load("rubble", 1).physics.control_rate
     sim_log = work / "sim.log"
     sim = snake("sim_node", "--ros-args", "-p", "terrain:=rubble", "-p", "seed:=1", "-p", "real_time_factor:=0.0", log=sim_log)
@@ -205,7 +205,7 @@ def overhead(probe: Probe, work: Path, rounds: int, window: float) -> tuple[dict
                 time.sleep(1.0)
                 null_subscriber()
                 measured(without, sim_cpu_without)
-            from snake_bag.reader import BagReader
+            from snake_bag.core.reader import BagReader
             with BagReader(bag) as reader:
                 counts.append(reader.message_count / max(reader.duration_ns / 1e9, 1e-9))
             time.sleep(1.0)
@@ -244,7 +244,7 @@ def record_paced(probe: Probe, work: Path, seconds: float) -> Path:
 
 
 def replay_timing(probe: Probe, bag: Path, work: Path) -> dict:
-    from snake_bag.reader import BagReader
+    from snake_bag.core.reader import BagReader
 
     with BagReader(bag) as reader:
         recorded = [(m.log_time, m.data.hex()) for m in reader.messages(["/snake/joint_states"])]

@@ -161,7 +161,7 @@ def main() -> None:
     parser.add_argument("--reading", action="store_true", help="also a client that reads everything")
     parser.add_argument("--real-time-factors", default="0,1", help="the sim's real_time_factor, one run each (default 0,1)")
     args = parser.parse_args()
-    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.core.spec import WorldSpec
 
     conditions = [NO_CLIENT, STALLED] + ([READING] if args.reading else [])
     control_rate = WorldSpec.load("rubble", 1).physics.control_rate

@@ -68,8 +68,8 @@ def wait(predicate, timeout: float, what: str):
 
 def core_rtf(terrain: str, seed: int, seconds: float) -> float:
     """Real-time factor of the bare core: World.tick with nothing published."""
-    from snake_sim_node.spec import WorldSpec
-    from snake_sim_node.world import World
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
 
     with World(WorldSpec.load(terrain, seed)) as world:
         q, n, t0 = np.zeros(world.robot.joint_count), 0, time.perf_counter()
@@ -82,7 +82,7 @@ def core_rtf(terrain: str, seed: int, seconds: float) -> float:
 def free_running(terrain: str, seed: int, seconds: float, src: Path = REPO) -> dict:
     from rosgraph_msgs.msg import Clock
     from ros_probe import Probe
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     env = fresh_ros_env()
     graph, probe = Graph(env, src), Probe(env, "bench_probe")
@@ -112,7 +112,7 @@ def free_running(terrain: str, seed: int, seconds: float, src: Path = REPO) -> d
 
 def paced(seconds: float) -> dict:
     from ros_probe import Probe
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     env = fresh_ros_env()
     graph, probe = Graph(env), Probe(env, "bench_probe")
@@ -141,7 +141,7 @@ def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, ti
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
     from ros_probe import Probe
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     env = fresh_ros_env()
     graph, probe = Graph(env), Probe(env, "bench_probe")

@@ -49,7 +49,7 @@ def pipeline(fields: int, depth: int, workers: int) -> dict:
         train_s = time.perf_counter() - start
         assert code == 0, "snake train failed"
         provenance = json.loads((data / "provenance.json").read_text())
-        from snake_planner_node.models import ActionModels
+        from snake_planner_node.core.models import ActionModels
         rows = json.loads(ActionModels.load(model).provenance[-1])["rows"]
     return {"fields": fields, "depth": depth, "workers": workers, "rows": provenance["rows"],
             "evaluations": sum(f["evaluations"] for f in provenance["fields"].values()),
@@ -58,8 +58,8 @@ def pipeline(fields: int, depth: int, workers: int) -> dict:
 
 
 def beam60(model: str, depth: int, seed: int, workers: int) -> dict:
-    from snake_planner_node.search import SearchSettings, plan, tree_size
-    from snake_sim_node.spec import WorldSpec
+    from snake_planner_node.core.search import SearchSettings, plan, tree_size
+    from snake_sim_node.core.spec import WorldSpec
 
     spec = WorldSpec.load("rubble", seed)
     beam = plan(spec, SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=5, ranker="svm", model=model,
@@ -98,9 +98,9 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
     fields may be training seeds no data round used (model selection there, the report on held-out ones)."""
     import dataclasses
 
-    from snake_planner_node.collect import load_learning_config
-    from snake_planner_node.search import Planner, SearchSettings
-    from snake_sim_node.spec import WorldSpec
+    from snake_planner_node.core.collect import load_learning_config
+    from snake_planner_node.core.search import Planner, SearchSettings
+    from snake_sim_node.core.spec import WorldSpec
 
     config = load_learning_config()
     held, train = config["held_out_seeds"], config["training_seeds"]

@@ -27,8 +27,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench._report import table, write_section  # noqa: E402
-from snake_sim_node.spec import WorldSpec  # noqa: E402
-from snake_sim_node.world import World  # noqa: E402
+from snake_sim_node.core.spec import WorldSpec  # noqa: E402
+from snake_sim_node.core.world import World  # noqa: E402
 
 SIDEWIND = [15, 16, 17, 18]
 
@@ -119,7 +119,7 @@ def contact_counts(world: World) -> tuple[int, int]:
 def fidelity_cases(seeds: list[int], per_field: int) -> list[dict]:
     """States a search meets: on each rubble field a seeded mix of sidewinding toward the rocks (+y) and
     other actions; a state every 3 actions, kept as a snapshot (spec + .bullet state) under today's settings."""
-    from snake_sim_node.clone import snapshot
+    from snake_sim_node.core.clone import snapshot
 
     cases = []
     for seed in seeds:
@@ -138,7 +138,7 @@ def fidelity_cases(seeds: list[int], per_field: int) -> list[dict]:
 
 def world_with_settings(case: dict, time_step: float, iterations: int) -> World:
     """The case's state in a world with other physics settings (the .bullet state carries no solver settings)."""
-    from snake_sim_node.clone import world_from_snapshot
+    from snake_sim_node.core.clone import world_from_snapshot
 
     data = dict(case["snapshot"], spec=dict(case["snapshot"]["spec"]))
     data["spec"]["physics"] = dict(data["spec"]["physics"], time_step=time_step, solver_iterations=iterations)
@@ -253,8 +253,8 @@ def per_call_costs(repeats: int) -> tuple[str, dict]:
     three sidewinding quarters), with the code issue 13 replaced (tests/reference_impl.py) beside the new."""
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
     import reference_impl as ref
-    from snake_planner_node.svm_ranker import SvmRanker, no_op_actions
-    from snake_sim_node.expansion import expand
+    from snake_planner_node.core.svm_ranker import SvmRanker, no_op_actions
+    from snake_sim_node.core.expansion import expand
 
     spec = WorldSpec.load("rubble", 9050)
     build = time.process_time()

@@ -19,9 +19,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from snake_sim_node import sanity  # noqa: E402
-from snake_sim_node.clone import snapshot, world_from_snapshot  # noqa: E402
-from snake_sim_node.spec import WorldSpec  # noqa: E402
-from snake_sim_node.world import World  # noqa: E402
+from snake_sim_node.core.clone import snapshot, world_from_snapshot  # noqa: E402
+from snake_sim_node.core.spec import WorldSpec  # noqa: E402
+from snake_sim_node.core.world import World  # noqa: E402
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "physics.md"
 BEFORE = {"body_shape": "capsule", "friction_anchor": False}     # robot.yaml before the physics issue

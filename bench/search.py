@@ -28,8 +28,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench._report import table, write_section  # noqa: E402
-from snake_sim_node.spec import WorldSpec  # noqa: E402
-from snake_planner_node.search import Planner, SearchSettings, tree_size  # noqa: E402
+from snake_sim_node.core.spec import WorldSpec  # noqa: E402
+from snake_planner_node.core.search import Planner, SearchSettings, tree_size  # noqa: E402
 
 
 def log(message: str) -> None:
@@ -47,7 +47,7 @@ class TimedRoot:
         self.step_calls = 0
 
     def __call__(self):
-        from snake_sim_node.world import World
+        from snake_sim_node.core.world import World
         world = World(self.spec)
         raw = world.client.stepSimulation
         clock = time.perf_counter

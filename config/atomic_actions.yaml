@@ -6,7 +6,7 @@
 #   joint_<i>_yaw > 0 bends it concave toward -y (the bend opens toward -y, the joint bulges toward +y):
 #   a negative joint_1_yaw turns the head toward +y.
 #
-# Expansion kinds (snake_sim_node/expansion.py interprets them; every target is clamped to the joint
+# Expansion kinds (snake_sim_node/core/expansion.py interprets them; every target is clamped to the joint
 # limits and projected out of the infeasible pitch-and-yaw-both-near-limit set):
 #   delta: joint-angle changes from the current angles, eased in over the action (smoothstep).
 #          pitch / yaw map joint index (1..9) to radians; unnamed joints keep their angle.

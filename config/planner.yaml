@@ -1,4 +1,4 @@
-# Search settings of `snake plan` and the planner node, as data (snake_planner_node/search/).
+# Search settings of `snake plan` and the planner node, as data (snake_planner_node/core/search/).
 schema: snake_atomic/planner@1
 search:
   search: tiered        # exhaustive | greedy | tiered | beam | gait

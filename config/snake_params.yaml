@@ -22,7 +22,7 @@
 /snake/planner_node:
   ros__parameters:
     use_sim_time: true
-    algorithm: beam          # exhaustive | greedy | tiered | beam | gait (snake_planner_node.search)
+    algorithm: beam          # exhaustive | greedy | tiered | beam | gait (snake_planner_node.core.search)
     depth: 6                 # actions per plan
     tier: 3                  # tier depth of tiered search (and replanning period in receding-horizon mode)
     beam: 5                  # actions kept per node by the ranker (beam search)

@@ -76,7 +76,7 @@ def _ros_args(extra: list[str] | None) -> list[str]:
 
 def run_recorder_node(args: argparse.Namespace) -> int:
     from snake_bag import BagError
-    from snake_bag.recorder_node import main
+    from snake_bag.ros.recorder_node import main
     try:
         return main(_ros_args(args.ros_args))
     except BagError as exc:
@@ -86,7 +86,7 @@ def run_recorder_node(args: argparse.Namespace) -> int:
 def run_record(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
     from snake_bag import BagError
-    from snake_bag.recorder_node import main
+    from snake_bag.ros.recorder_node import main
 
     overrides = [Parameter("bag", value=args.output), Parameter("regex", value=args.regex),
                  Parameter("exclude_regex", value=args.exclude_regex),
@@ -107,7 +107,7 @@ def run_record(args: argparse.Namespace) -> int:
 
 def run_replay_node(args: argparse.Namespace) -> int:
     from snake_bag import BagError
-    from snake_bag.replay_node import main
+    from snake_bag.ros.replay_node import main
     try:
         main(_ros_args(args.ros_args))
     except BagError as exc:
@@ -118,7 +118,7 @@ def run_replay_node(args: argparse.Namespace) -> int:
 def run_replay(args: argparse.Namespace) -> int:
     from rclpy.parameter import Parameter
     from snake_bag import BagError
-    from snake_bag.replay_node import main
+    from snake_bag.ros.replay_node import main
 
     overrides = [Parameter("bag", value=args.bag), Parameter("loop", value=args.loop),
                  Parameter("wait_for_subscribers", value=args.wait_for_subscribers)]
@@ -141,7 +141,7 @@ def run_replay(args: argparse.Namespace) -> int:
 
 def run_info(args: argparse.Namespace) -> int:
     from snake_bag import BagError
-    from snake_bag.info import bag_info, format_info
+    from snake_bag.core.info import bag_info, format_info
     try:
         info = bag_info(args.bag)
     except BagError as exc:
@@ -155,7 +155,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 def run_recover(args: argparse.Namespace) -> int:
     from snake_bag import BagError
-    from snake_bag.recover import recover
+    from snake_bag.core.recover import recover
     try:
         report = recover(args.bag, keep_backup=not args.no_backup)
     except BagError as exc:
@@ -173,7 +173,7 @@ def run_recover(args: argparse.Namespace) -> int:
 
 def run_render(args: argparse.Namespace) -> int:
     from snake_bag import BagError
-    from snake_bag.render import render_command
+    from snake_bag.core.render import render_command
     try:
         written = render_command(Path(args.bag), args.output, args.plot, fps=args.fps, stills=args.stills)
     except BagError as exc:

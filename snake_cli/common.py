@@ -101,7 +101,7 @@ def default_model(model: str | None, ranker: str) -> str | None:
     Every command that takes --model defaults the same way (planner_node's '' means the same)."""
     if model is not None or ranker != "svm":
         return model
-    from snake_sim_node.config import ConfigError, data_path
+    from snake_sim_node.core.config import ConfigError, data_path
 
     try:
         return str(data_path("models", "default.npz"))
@@ -112,7 +112,7 @@ def default_model(model: str | None, ranker: str) -> str | None:
 # --- what a search will cost, before it starts ------------------------------------------------------------
 def cost_guard_config(path: str | None = None) -> dict[str, float]:
     """`cost_guard` of config/planner.yaml (the one source of these defaults), or of the planner.yaml at `path`."""
-    from snake_planner_node.search.settings import load_planner_config
+    from snake_planner_node.core.search.settings import load_planner_config
 
     section = load_planner_config(path).get("cost_guard") or {}
     return {"max_simulations": int(section.get("max_simulations", 200_000)),
@@ -125,7 +125,7 @@ def search_cost(settings: Any, n_actions: int, searches: int = 1, config: str | 
     The estimate uses the configured simulations per second per worker, scaled down by the machine's load
     when it is above its core count (each worker then gets about cores / load of a core); pruning only
     lowers the count."""
-    from snake_planner_node.search import tree_size
+    from snake_planner_node.core.search import tree_size
 
     if settings.search == "gait":
         return 0, 0.0

@@ -11,8 +11,8 @@ REPO = Path(__file__).resolve().parent.parent
 
 def actions_markdown() -> str:
     """docs/actions.md: the 35 atomic actions from config/atomic_actions.yaml."""
-    from snake_sim_node.actions import ActionSet
-    from snake_sim_node.physics import PhysicsSettings
+    from snake_sim_node.core.actions import ActionSet
+    from snake_sim_node.core.physics import PhysicsSettings
 
     actions = ActionSet.load()
     rate = PhysicsSettings.load().control_rate

@@ -31,7 +31,7 @@ def foxglove_argv(host: str | None = None, port: int | None = None, ros_args: li
 
 def run_foxglove_node(args: argparse.Namespace) -> int:
     from snake_bag import BagError
-    from snake_bag.foxglove_node import FoxgloveError, main
+    from snake_bag.ros.foxglove_node import FoxgloveError, main
 
     if args.port is not None and not 0 <= args.port <= 65535:
         raise CommandError(f"--port {args.port}: expected 0..65535")

@@ -7,8 +7,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from snake_planner_node.features import FEATURE_SETS
-from snake_planner_node.models import KINDS, TARGET_SCALINGS, TARGETS
+from snake_planner_node.core.features import FEATURE_SETS
+from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS
 
 from .common import (CommandError, default_model, emit_json, fraction, id_list, non_negative_int, positive_float,
                      positive_int, progress)
@@ -88,8 +88,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _config(path: str | None) -> dict[str, Any]:
-    from snake_sim_node.config import ConfigError
-    from snake_planner_node.collect import load_learning_config
+    from snake_sim_node.core.config import ConfigError
+    from snake_planner_node.core.collect import load_learning_config
 
     try:
         return load_learning_config(path)
@@ -103,8 +103,8 @@ def _workers(n: int) -> int:
 
 
 def run_collect(args: argparse.Namespace) -> int:
-    from snake_planner_node.collect import CollectSettings, collect, field_seeds
-    from snake_planner_node.dataset import DataError
+    from snake_planner_node.core.collect import CollectSettings, collect, field_seeds
+    from snake_planner_node.core.dataset import DataError
 
     config = _config(args.config)
     c = config["collect"]
@@ -143,7 +143,7 @@ def run_collect(args: argparse.Namespace) -> int:
 
 
 def train_settings(config: dict[str, Any], args: argparse.Namespace) -> Any:
-    from snake_planner_node.models import TrainSettings
+    from snake_planner_node.core.models import TrainSettings
 
     values = dict(config["train"])
     overrides = {"kind": args.kind, "target": args.target, "features": args.features,
@@ -161,7 +161,7 @@ def train_settings(config: dict[str, Any], args: argparse.Namespace) -> Any:
 def load_data(folders: list[str]) -> Any:
     """One Dataset from one or more data folders (provenance: the list of them)."""
     import numpy as np
-    from snake_planner_node.dataset import Dataset, DataError, concatenate, load_dataset
+    from snake_planner_node.core.dataset import Dataset, DataError, concatenate, load_dataset
 
     try:
         parts = [load_dataset(f) for f in folders]
@@ -178,7 +178,7 @@ def load_data(folders: list[str]) -> Any:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from snake_planner_node.models import fit_dataset
+    from snake_planner_node.core.models import fit_dataset
 
     config = _config(args.config)
     settings = train_settings(config, args)
@@ -202,7 +202,7 @@ def run_train(args: argparse.Namespace) -> int:
     import json
     train_record = json.loads(models.provenance[-1])
     train_record["wall_time_s"] = round(elapsed, 3)
-    from snake_planner_node.dataset import code_version
+    from snake_planner_node.core.dataset import code_version
     train_record["code_version"] = code_version()
     train_record["created"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     models.provenance[-1] = json.dumps(train_record, sort_keys=True)
@@ -222,7 +222,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from snake_planner_node.evaluate import EvaluationError, evaluate
+    from snake_planner_node.core.evaluate import EvaluationError, evaluate
 
     config = _config(args.config)
     args.model = default_model(args.model, "svm")

@@ -15,16 +15,16 @@ from pathlib import Path
 from .common import CommandError
 
 NODES = {
-    "sim_node": ("snake_sim_node.sim_node", "the simulator: physics, /clock, joint states, body poses, markers, sim/snapshot"),
-    "executor_node": ("snake_sim_node.executor_node", "the action executor: atomic_action ids -> joint_commands, action_status"),
-    "planner_node": ("snake_planner_node.planner_node", "the planner: snapshot, search, plan, execute (planner/plan, planner/cancel)"),
+    "sim_node": ("snake_sim_node.ros.sim_node", "the simulator: physics, /clock, joint states, body poses, markers, sim/snapshot"),
+    "executor_node": ("snake_sim_node.ros.executor_node", "the action executor: atomic_action ids -> joint_commands, action_status"),
+    "planner_node": ("snake_planner_node.ros.planner_node", "the planner: snapshot, search, plan, execute (planner/plan, planner/cancel)"),
 }
 # `snake launch` stops the graph in this order (the recorder last, so it records the end).
 LAUNCH_ORDER = ["sim_node", "executor_node", "planner_node"]
 
 
 def default_params() -> str:
-    from snake_sim_node.config import data_path
+    from snake_sim_node.core.config import data_path
 
     return str(data_path("config", "snake_params.yaml"))
 
@@ -128,7 +128,7 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         # The recorder takes ROS arguments only; its own section may be added to the same parameter file.
         commands.append(("recorder_node", base + ["recorder_node", "--ros-args", "--params-file", params, "-p", f"bag:={bag}"]))
     if getattr(args, "foxglove", False):
-        from snake_bag.foxglove_node import FoxgloveError, import_foxglove
+        from snake_bag.ros.foxglove_node import FoxgloveError, import_foxglove
         try:
             import_foxglove()   # a missing extra is one line now, not a node that dies after the graph started
         except FoxgloveError as exc:
@@ -141,7 +141,7 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         if n == "planner_node" and not args.no_record:
             # "Everything is logged": a plan waits until the recorder subscribes to the planner's topics (the
             # user's --ros-args come after, so -p wait_for_node:='' turns it off).
-            from snake_bag.recorder_node import IO_NODE
+            from snake_bag.ros.recorder_node import IO_NODE
             node_extra = ["--ros-args", "-p", f"wait_for_node:={IO_NODE}", *args.ros_args]
         commands.append((n, base + [n, "--params", params, *node_extra]))
     return commands

@@ -1,4 +1,4 @@
-"""`snake plan`: offline search over simulator clones (snake_planner_node.search)."""
+"""`snake plan`: offline search over simulator clones (snake_planner_node.core.search)."""
 from __future__ import annotations
 
 import argparse
@@ -56,10 +56,10 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    from snake_sim_node.config import ConfigError
-    from snake_sim_node.spec import WorldSpec
-    from snake_planner_node.rankers import RankerError, make_ranker
-    from snake_planner_node.search import Planner, SearchError, SearchSettings
+    from snake_sim_node.core.config import ConfigError
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_planner_node.core.rankers import RankerError, make_ranker
+    from snake_planner_node.core.search import Planner, SearchError, SearchSettings
 
     out = Path(args.out) if args.out else None
     if out is not None and out.is_dir():
@@ -98,7 +98,7 @@ def run_plan(args: argparse.Namespace) -> int:
 
     try:
         if resolved.search == "gait":
-            from snake_planner_node.search.gait import run_gait
+            from snake_planner_node.core.search.gait import run_gait
             result = run_gait(spec, resolved, show)
         else:
             with Planner.for_settings(resolved) as planner:

@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_actions(args: argparse.Namespace) -> int:
-    from snake_sim_node.actions import ActionSet
+    from snake_sim_node.core.actions import ActionSet
 
     actions = ActionSet.load()
     if args.json:
@@ -46,8 +46,8 @@ def run_terrains(args: argparse.Namespace) -> int:
     """Every terrain: name, kind, description, its parameters, and how many rocks seed 0 gives."""
     from pathlib import Path
 
-    from snake_sim_node.config import ConfigError
-    from snake_sim_node.terrain import TerrainLibrary
+    from snake_sim_node.core.config import ConfigError
+    from snake_sim_node.core.terrain import TerrainLibrary
 
     try:
         library = TerrainLibrary.load(Path(args.config_dir) / "terrains.yaml" if args.config_dir else None)
@@ -77,8 +77,8 @@ def run_terrains(args: argparse.Namespace) -> int:
 def simulate(terrain: str, seed: int, action_ids: list[int], config_dir: str | None = None,
              show_progress: bool = True) -> dict[str, Any]:
     """Run a fixed action sequence on a fresh world; the result dict of `snake simulate --json`."""
-    from snake_sim_node.config import ConfigError
-    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.core.config import ConfigError
+    from snake_sim_node.core.spec import WorldSpec
 
     try:
         spec = WorldSpec.load(terrain, seed, config_dir)
@@ -87,7 +87,7 @@ def simulate(terrain: str, seed: int, action_ids: list[int], config_dir: str | N
     bad = [a for a in action_ids if not 0 <= a < len(spec.actions)]
     if bad:
         raise CommandError(f"unknown action id(s) {bad}: ids are 0..{len(spec.actions) - 1}")
-    from snake_sim_node.world import World
+    from snake_sim_node.core.world import World
 
     start = time.perf_counter()
     with World(spec) as world:

@@ -73,7 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _settings(args: argparse.Namespace):
-    from snake_planner_node.search import SearchError, SearchSettings
+    from snake_planner_node.core.search import SearchError, SearchSettings
 
     model = default_model(args.model, args.ranker)
     if model is not None and not Path(model).is_file():
@@ -89,8 +89,8 @@ def _settings(args: argparse.Namespace):
 
 
 def run_traverse(args: argparse.Namespace) -> int:
-    from snake_sim_node.config import ConfigError
-    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.core.config import ConfigError
+    from snake_sim_node.core.spec import WorldSpec
 
     if args.seed is None:
         args.seed = int.from_bytes(os.urandom(3), "big")
@@ -126,7 +126,7 @@ def run_traverse(args: argparse.Namespace) -> int:
         plan, start_mean_y, bag = _through_graph(args, settings, out, line)
         run = None
     line.close()
-    from snake_planner_node.traverse import summarize
+    from snake_planner_node.core.traverse import summarize
 
     baseline_start = time.monotonic()
     baselines = measure_baselines(spec, settings, plan, not args.open_loop, args.compare)
@@ -208,8 +208,8 @@ def gait_baseline(spec, actions: int) -> dict[str, Any]:
     `spec` for the simulated time of `actions` atomic actions, in both directions; the better one."""
     import dataclasses
 
-    from snake_planner_node.search import SearchSettings
-    from snake_planner_node.search.gait import run_gait
+    from snake_planner_node.core.search import SearchSettings
+    from snake_planner_node.core.search.gait import run_gait
 
     gait = SearchSettings.from_config(search="gait", depth=actions)
     runs = {}
@@ -229,8 +229,8 @@ def random_baseline(spec, settings, receding: bool) -> dict[str, Any]:
     (the clone is exact, so this is what the graph would execute, within millimetres)."""
     import dataclasses
 
-    from snake_planner_node.search import Planner
-    from snake_planner_node.traverse import traverse_in_process
+    from snake_planner_node.core.search import Planner
+    from snake_planner_node.core.traverse import traverse_in_process
 
     start = time.monotonic()
     random_settings = dataclasses.replace(settings, ranker="random", model=None)
@@ -264,8 +264,8 @@ def measure_baselines(spec, settings, plan: dict[str, Any], receding: bool, comp
 
 # --- in process -----------------------------------------------------------------------------------------
 def _in_process(spec, settings, receding: bool, line: ProgressLine):
-    from snake_planner_node.search import Planner
-    from snake_planner_node.traverse import traverse_in_process
+    from snake_planner_node.core.search import Planner
+    from snake_planner_node.core.traverse import traverse_in_process
 
     cancel = threading.Event()
     with Planner.for_settings(settings) as planner:
@@ -306,7 +306,7 @@ def _through_graph(args: argparse.Namespace, settings, out: Path, line: Progress
     launch = argparse.Namespace(params=str(params), ros_args=[], bag=str(bag), no_record=False,
                                 nodes="sim_node,executor_node,planner_node",
                                 foxglove=getattr(args, "foxglove", False), foxglove_port=getattr(args, "foxglove_port", 8765))
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     procs: list[tuple[str, subprocess.Popen]] = []
     logs = []
@@ -338,13 +338,13 @@ def _through_graph(args: argparse.Namespace, settings, out: Path, line: Progress
 def _ensure_readable(bag: Path) -> None:
     """A recorder that did not close its bag (killed) leaves it to `snake bag recover`: do that here."""
     from snake_bag import BagError
-    from snake_bag.reader import BagReader
+    from snake_bag.core.reader import BagReader
 
     try:
         with BagReader(bag):
             return
     except BagError:
-        from snake_bag.recover import recover
+        from snake_bag.core.recover import recover
         recover(bag)
 
 
@@ -357,7 +357,7 @@ def _drive(procs, timeout: float, line: ProgressLine) -> tuple[dict[str, Any], f
     from std_srvs.srv import Trigger
 
     import snake_msgs_json
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     from rclpy.signals import SignalHandlerOptions
 
@@ -471,7 +471,7 @@ def _render(out: Path, bag: Path | None, recording, spec, plan: dict[str, Any], 
     import numpy as np
 
     from snake_bag import BagError
-    from snake_bag.render import (ActionSpan, Box, Run, baseline_lines, load_run, render_animation, render_plot,
+    from snake_bag.core.render import (ActionSpan, Box, Run, baseline_lines, load_run, render_animation, render_plot,
                                   render_strip)
 
     try:

@@ -18,13 +18,13 @@ def repo() -> Path:
 
 @pytest.fixture
 def flat_spec():
-    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.core.spec import WorldSpec
     return WorldSpec.load("flat", 0)
 
 
 @pytest.fixture
 def flat_world(flat_spec):
-    from snake_sim_node.world import World
+    from snake_sim_node.core.world import World
     with World(flat_spec) as world:
         yield world
 

@@ -7,9 +7,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from snake_sim_node.actions import ActionSet, AtomicAction, Gait
-from snake_sim_node.expansion import axis_mask, smoothstep, tick_count
-from snake_sim_node.robot import AXES, RobotModel
+from snake_sim_node.core.actions import ActionSet, AtomicAction, Gait
+from snake_sim_node.core.expansion import axis_mask, smoothstep, tick_count
+from snake_sim_node.core.robot import AXES, RobotModel
 
 NO_OP_TOLERANCE = 5e-3
 

@@ -13,10 +13,10 @@ import pytest
 from conftest import run_snake
 
 from snake_bag import BagError
-from snake_bag import qos as qos_io
-from snake_bag.reader import BagReader
-from snake_bag.recover import recover
-from snake_bag.writer import BagWriter
+from snake_bag.core import qos as qos_io
+from snake_bag.core.reader import BagReader
+from snake_bag.core.recover import recover
+from snake_bag.core.writer import BagWriter
 
 rclpy_serialization = pytest.importorskip("rclpy.serialization")
 serialize = rclpy_serialization.serialize_message
@@ -231,7 +231,7 @@ def test_split_by_duration_is_one_bag_for_both_readers(tmp_path):
 
 
 def test_player_keeps_relative_timing_and_rate(tmp_path):
-    from snake_bag.player import Player
+    from snake_bag.core.player import Player
 
     write_bag(tmp_path / "p", n=40)          # 81 messages 5 ms apart
     with BagReader(tmp_path / "p") as reader:
@@ -260,9 +260,9 @@ def simulated_bag(folder: Path, actions: list[int]) -> None:
     from sensor_msgs.msg import JointState
     from visualization_msgs.msg import Marker, MarkerArray
 
-    from snake_sim_node.expansion import expand
-    from snake_sim_node.spec import WorldSpec
-    from snake_sim_node.world import World
+    from snake_sim_node.core.expansion import expand
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
 
     spec = WorldSpec.load("rubble", 1)
     with BagWriter(folder) as w, World(spec) as world:
@@ -324,8 +324,8 @@ def test_render_gif_strip_and_plot_of_a_simulated_run(tmp_path):
 
 
 def test_render_metrics_match_the_reward_functions(tmp_path):
-    from snake_bag.render import load_run, run_metrics
-    from snake_sim_node import reward as rw
+    from snake_bag.core.render import load_run, run_metrics
+    from snake_sim_node.core import reward as rw
 
     bag = tmp_path / "sim"
     simulated_bag(bag, [15])
@@ -334,12 +334,12 @@ def test_render_metrics_match_the_reward_functions(tmp_path):
     assert m["y_min"] == pytest.approx([rw.y_min(p, run.positions[0]) for p in run.positions])
     assert m["y_min"][0] == 0.0 and np.any(m["y_min"] != 0.0)
     assert m["c_pairwise"][-1] == pytest.approx(rw.c_pairwise(run.joint_angles[-1]))
-    from snake_sim_node.spec import WorldSpec
+    from snake_sim_node.core.spec import WorldSpec
     assert len(run.boxes) == len(WorldSpec.load("rubble", 1).terrain.rocks) > 0
 
 
 def test_streams_of_several_latched_publishers_are_told_apart():
-    from snake_bag.player import assign_streams
+    from snake_bag.core.player import assign_streams
 
     # terrain publisher: sample 1 only; bodies publisher joined at sample 7 and counts on (one drop at 10)
     assert assign_streams([1, 7, 8, 9, 11, 12], 2) == [0, 1, 1, 1, 1, 1]
@@ -363,7 +363,7 @@ def test_record_bad_arguments_change_nothing(tmp_path):
 
 
 def test_player_loops_until_stopped(tmp_path):
-    from snake_bag.player import Player
+    from snake_bag.core.player import Player
 
     write_bag(tmp_path / "l", n=10)           # 21 messages over 0.1 s
     with BagReader(tmp_path / "l") as reader:
@@ -378,7 +378,7 @@ def test_player_loops_until_stopped(tmp_path):
 
 
 def test_topic_filter_selects_like_ros2_bag_record():
-    from snake_bag.select import TopicFilter
+    from snake_bag.core.select import TopicFilter
 
     everything = TopicFilter(exclude=["/rosout"])
     assert everything("/snake/joint_states") and not everything("/rosout") and not everything("/_hidden/x")
@@ -390,7 +390,7 @@ def test_topic_filter_selects_like_ros2_bag_record():
 
 def test_frame_sampling_never_asks_for_more_frames_than_poses():
     """A pose stamped far in the future (a wall-clock stamp in a sim-time bag) must not size a huge array."""
-    from snake_bag.render import frame_indices
+    from snake_bag.core.render import frame_indices
 
     times = np.array([0.0, 0.05, 0.1, 1.8e9])
     assert frame_indices(times, 10.0).tolist() == [0, 1, 2, 3]

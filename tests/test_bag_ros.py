@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from conftest import run_snake, wait_for
 
-from snake_bag.reader import BagReader
+from snake_bag.core.reader import BagReader
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -232,8 +232,8 @@ def _bag_for_replay(folder: Path) -> None:
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
 
-    from snake_bag import qos as qos_io
-    from snake_bag.writer import BagWriter
+    from snake_bag.core import qos as qos_io
+    from snake_bag.core.writer import BagWriter
 
     rng = np.random.default_rng(3)
     t = 1_800_000_000_000_000_000

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import snake_msgs_json
-from snake_sim_node.clone import SnapshotError, snapshot, world_from_snapshot
-from snake_sim_node.spec import WorldSpec
-from snake_sim_node.world import World
+from snake_sim_node.core.clone import SnapshotError, snapshot, world_from_snapshot
+from snake_sim_node.core.spec import WorldSpec
+from snake_sim_node.core.world import World
 
 from conftest import REPO
 
@@ -81,7 +81,7 @@ def test_snapshot_rebuilt_in_another_process_matches(rubble_world, tmp_path):
     path.write_text(json.dumps(snapshot(rubble_world)))
     code = (
         "import json, sys\n"
-        "from snake_sim_node.clone import world_from_snapshot\n"
+        "from snake_sim_node.core.clone import world_from_snapshot\n"
         f"w = world_from_snapshot(json.load(open({str(path)!r})))\n"
         f"for a in {SEQUENCE!r}: w.run_action(a)\n"
         "print(json.dumps({'positions': w.body_positions().tolist(), 'angles': w.joint_angles().tolist(), 't': w.sim_time}))\n"

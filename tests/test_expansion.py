@@ -2,12 +2,12 @@
 import numpy as np
 import pytest
 
-from snake_sim_node.actions import ActionSet
-from snake_sim_node.config import ConfigError, config_file, load_yaml
-from snake_sim_node.expansion import expand, tick_count
-from snake_sim_node.limits import infeasible_pairs, make_feasible, within_limits
-from snake_sim_node.physics import PhysicsSettings
-from snake_sim_node.robot import RobotModel
+from snake_sim_node.core.actions import ActionSet
+from snake_sim_node.core.config import ConfigError, config_file, load_yaml
+from snake_sim_node.core.expansion import expand, tick_count
+from snake_sim_node.core.limits import infeasible_pairs, make_feasible, within_limits
+from snake_sim_node.core.physics import PhysicsSettings
+from snake_sim_node.core.robot import RobotModel
 
 ROBOT = RobotModel.load()
 ACTIONS = ActionSet.load()

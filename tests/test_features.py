@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from snake_planner_node.features import (FEATURE_COUNT, FEATURE_NAMES, canonical_quat, features_from_poses,
+from snake_planner_node.core.features import (FEATURE_COUNT, FEATURE_NAMES, canonical_quat, features_from_poses,
                                          quat_multiply, state_features)
-from snake_sim_node.robot import RobotModel
-from snake_sim_node.terrain import Rock, Terrain
+from snake_sim_node.core.robot import RobotModel
+from snake_sim_node.core.terrain import Rock, Terrain
 
 ROBOT = RobotModel.load()
 R = ROBOT.body_half_width
@@ -120,7 +120,7 @@ def test_state_features_on_the_simulator(flat_world):
 
 
 def test_the_extended_feature_set_is_named_and_deterministic(flat_world):
-    from snake_planner_node.features import FEATURE_SETS, FeatureSetError, feature_matrix, feature_names, world_features
+    from snake_planner_node.core.features import FEATURE_SETS, FeatureSetError, feature_matrix, feature_names, world_features
 
     names = feature_names("extended")
     assert names[:94] == FEATURE_NAMES and len(names) == 94 + 18 + 18 + 35 == len(set(names))
@@ -144,7 +144,7 @@ def test_the_extended_feature_set_is_named_and_deterministic(flat_world):
 
 def test_the_tier_aware_features_say_whether_the_action_ends_its_tier(flat_world):
     """extended_tier = extended + tier_last + tier_last x bend, from the actions left in the tier."""
-    from snake_planner_node.features import feature_matrix, feature_names, world_features
+    from snake_planner_node.core.features import feature_matrix, feature_names, world_features
 
     names = feature_names("extended_tier")
     assert names[:165] == feature_names("extended") and names[165:] == ["tier_last", "tier_last_x_bend"]
@@ -164,7 +164,7 @@ def test_the_tier_aware_features_say_whether_the_action_ends_its_tier(flat_world
 
 def test_the_tier3_features_also_say_whether_the_action_is_a_deep_tiers_first(flat_world):
     """extended_tier3 = extended_tier + tier_root (3 or more actions left) + tier_root x bend."""
-    from snake_planner_node.features import feature_matrix, feature_names, world_features
+    from snake_planner_node.core.features import feature_matrix, feature_names, world_features
 
     names = feature_names("extended_tier3")
     assert names[:167] == feature_names("extended_tier") and names[167:] == ["tier_root", "tier_root_x_bend"]

@@ -48,7 +48,7 @@ def connect(port: int, processes, timeout: float = START, small_buffer: bool = F
 def decode(data: bytes, type_name: str):
     from rclpy.serialization import deserialize_message
 
-    from snake_bag.ros_types import message_class
+    from snake_bag.ros.ros_types import message_class
     return deserialize_message(data, message_class(type_name))
 
 
@@ -65,7 +65,7 @@ def test_live_graph_in_a_foxglove_client(processes):
             ch = channels[topic]
             assert (ch["encoding"], ch["schemaEncoding"], ch["schemaName"]) == ("cdr", "ros2msg", type_name), ch
         # The schema is the full ros2msg definition, dependencies included: the bags' text, exactly.
-        from snake_bag.msgdefs import full_definition
+        from snake_bag.core.msgdefs import full_definition
         assert channels["/snake/joint_states"]["schema"] == full_definition("sensor_msgs/msg/JointState")
         assert "MSG: std_msgs/Header" in channels["/snake/joint_states"]["schema"]
         assert "/parameter_events" not in channels

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from conftest import REPO, run_snake
-from snake_planner_node.collect import CollectSettings, collect, load_learning_config, rollout_field
-from snake_planner_node.dataset import (DataError, check_columns, load_dataset, load_shard, make_columns,
+from snake_planner_node.core.collect import CollectSettings, collect, load_learning_config, rollout_field
+from snake_planner_node.core.dataset import (DataError, check_columns, load_dataset, load_shard, make_columns,
                                         save_shard)
-from snake_planner_node.features import FEATURE_COUNT, FEATURE_NAMES, state_features
-from snake_planner_node.models import MODEL_VERSION, ActionModels, ModelError, TrainSettings, fit, fit_dataset
-from snake_planner_node.svm_ranker import SvmRanker
+from snake_planner_node.core.features import FEATURE_COUNT, FEATURE_NAMES, state_features
+from snake_planner_node.core.models import MODEL_VERSION, ActionModels, ModelError, TrainSettings, fit, fit_dataset
+from snake_planner_node.core.svm_ranker import SvmRanker
 
 N_ACTIONS = 35
 
@@ -65,7 +65,7 @@ def test_shard_round_trip_and_bad_shards(tmp_path):
 
 def test_shards_from_before_the_remaining_column_get_it_from_the_collection_settings(tmp_path):
     """`remaining` (actions left in the tier) is derived as tier - depth + 1 for older tiered shards."""
-    from snake_planner_node.dataset import write_json
+    from snake_planner_node.core.dataset import write_json
 
     columns = synthetic_columns(20)
     columns["depth"][:] = np.arange(20) % 3 + 1
@@ -130,8 +130,8 @@ def test_tiered_collection_records_every_expansion(tmp_path):
 
 def test_rollout_rows_describe_the_outcomes():
     """Each row's outcome is what the simulator gives for that action from that node's state."""
-    from snake_sim_node.spec import WorldSpec
-    from snake_sim_node.world import World
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
 
     settings = CollectSettings(mode="rollout", depth=2, epsilon=0.0)
     columns, info = rollout_field(1003, settings)
@@ -296,7 +296,7 @@ def test_svm_ranker_on_the_simulator(tmp_path, trained, flat_world):
     """rank(world) ranks by the world's features; ties and unknown actions go by id; picklable arrays only."""
     import pickle
     ranker = SvmRanker(trained[1])
-    from snake_planner_node.svm_ranker import no_op_actions
+    from snake_planner_node.core.svm_ranker import no_op_actions
     f = state_features(flat_world)
     by_score = ranker.order(f, range(N_ACTIONS))
     noop = no_op_actions(flat_world, range(N_ACTIONS))
@@ -364,9 +364,9 @@ def test_command_errors(tmp_path, args, message):
 
 def test_beam_search_with_the_svm_ranker_expands_exactly_its_top_k(tmp_path, trained):
     """On the real simulator: at every expanded node the beam search simulates exactly the ranker's top K."""
-    from snake_planner_node.search import SearchSettings, plan
-    from snake_sim_node.spec import WorldSpec
-    from snake_sim_node.world import World
+    from snake_planner_node.core.search import SearchSettings, plan
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
 
     path = tmp_path / "m.npz"
     trained[1].save(path)
@@ -394,7 +394,7 @@ def test_beam_search_with_the_svm_ranker_expands_exactly_its_top_k(tmp_path, tra
 
 def test_no_op_actions_go_last(flat_world, trained):
     """Relax and follow-the-leader shifts of a straight snake move nothing: ranked behind every other action."""
-    from snake_planner_node.svm_ranker import no_op_actions
+    from snake_planner_node.core.svm_ranker import no_op_actions
 
     noop = no_op_actions(flat_world, range(N_ACTIONS))
     assert {0, 5, 6, 7, 8, 9, 33, 34} == noop
@@ -445,8 +445,8 @@ def test_evaluate_command_on_held_out_fields(tmp_path):
 def test_planner_mode_labels_the_states_the_planner_visits_and_resumes(tmp_path):
     """Dataset aggregation: the beam planner's path on a training field, every label_every-th state on it
     labelled by a full expansion from a clone; a second run finds the field done; held-out seeds refused."""
-    from snake_planner_node.collect import CollectSettings, collect, field_seeds, load_learning_config
-    from snake_planner_node.dataset import load_dataset
+    from snake_planner_node.core.collect import CollectSettings, collect, field_seeds, load_learning_config
+    from snake_planner_node.core.dataset import load_dataset
 
     settings = CollectSettings(mode="planner", depth=3, tier=1, label_every=3, beam=1)
     config = load_learning_config()
@@ -468,7 +468,7 @@ def test_planner_mode_labels_the_states_the_planner_visits_and_resumes(tmp_path)
 
 def test_node_relative_targets_order_actions_within_each_node_only():
     """node_z / node_rank take out each node's shared offset and scale; the order inside a node is kept."""
-    from snake_planner_node.models import node_relative
+    from snake_planner_node.core.models import node_relative
 
     target = np.array([1.0, 3.0, 2.0, 100.0, 130.0, 110.0, 5.0, 5.0])
     groups = [np.array([0, 1, 2]), np.array([3, 4, 5]), np.array([6, 7])]
@@ -486,8 +486,8 @@ def test_node_relative_targets_order_actions_within_each_node_only():
 def test_node_scaled_regressor_ranks_like_the_truth_on_separable_data():
     """A node-standardised tier-value regressor fit on rows whose shared node offset dwarfs the differences
     between actions still ranks the best action first at held-out nodes."""
-    from snake_planner_node.dataset import Dataset
-    from snake_planner_node.evaluate import rank_analysis
+    from snake_planner_node.core.dataset import Dataset
+    from snake_planner_node.core.evaluate import rank_analysis
 
     rng = np.random.default_rng(3)
     nodes, n_act = 1500, 6
@@ -513,7 +513,7 @@ def test_node_scaled_regressor_ranks_like_the_truth_on_separable_data():
 
 def test_a_model_for_another_action_set_is_refused(tmp_path, trained):
     """Ids the robot's action set does not have (a model trained for another set) are refused by name."""
-    from snake_planner_node.rankers import RankerError, make_ranker
+    from snake_planner_node.core.rankers import RankerError, make_ranker
 
     path = _rewrite(_saved(tmp_path, trained[1]), tmp_path / "foreign.npz", action_ids=np.arange(35) + 100)
     with pytest.raises(RankerError, match=r"action ids 100\.\.134 that the action set \(ids 0\.\.34\) does not have"):
@@ -529,8 +529,8 @@ def _saved(tmp_path: Path, model: ActionModels) -> Path:
 
 def test_the_state_blind_prior_keeps_a_mean_per_action_and_tier_position():
     """fit_prior: zero state weights; each action's score its mean target, for the tier's last action apart."""
-    from snake_planner_node.dataset import Dataset
-    from snake_planner_node.models import fit_prior
+    from snake_planner_node.core.dataset import Dataset
+    from snake_planner_node.core.models import fit_prior
 
     cols = synthetic_columns(400, seed=5)
     cols["remaining"][:] = np.where(np.arange(400) % 2, 1, 2)
@@ -561,11 +561,11 @@ def test_wide_beam_labels_are_the_best_reward_under_each_action_with_the_models_
     """label_beam K: at each labelled state every action is tried and the model's K children below each
     (a deep tier's value for all 35 at a planner-visited state); only the state's own rows are kept, and
     each label equals a brute-force recomputation from a fresh world."""
-    from snake_planner_node.collect import CollectSettings, collect, field_seeds, load_learning_config
-    from snake_planner_node.dataset import load_dataset
-    from snake_planner_node.rankers import make_ranker
-    from snake_sim_node.spec import WorldSpec
-    from snake_sim_node.world import World
+    from snake_planner_node.core.collect import CollectSettings, collect, field_seeds, load_learning_config
+    from snake_planner_node.core.dataset import load_dataset
+    from snake_planner_node.core.rankers import make_ranker
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
 
     model = REPO / "models" / "default.npz"
     settings = CollectSettings(mode="planner", depth=3, tier=2, label_every=3, beam=1, label_beam=2,

@@ -78,8 +78,8 @@ def test_render_plot_goes_where_o_says(tmp_path):
 
 def test_stills_show_the_whole_field_and_name_the_running_action(tmp_path):
     """The top view reaches the far rocks of a rubble field; each still's title names its action."""
-    from snake_bag.render import ActionSpan, Box, Run, _Scene, action_at
-    from snake_sim_node.spec import WorldSpec
+    from snake_bag.core.render import ActionSpan, Box, Run, _Scene, action_at
+    from snake_sim_node.core.spec import WorldSpec
     import numpy as np
 
     spec = WorldSpec.load("rubble", 11)
@@ -184,7 +184,7 @@ def test_launch_domain_id_puts_the_graph_on_that_domain(processes, ros_env):
     from sensor_msgs.msg import JointState
 
     from ros_probe import Probe
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     shell_domain = int(ros_env["ROS_DOMAIN_ID"])
     domain = shell_domain % 100 + 1
@@ -207,7 +207,7 @@ def test_launch_domain_id_puts_the_graph_on_that_domain(processes, ros_env):
 def test_a_message_stamped_before_the_first_clock_does_not_stretch_the_time_axis():
     """The demo's bag had one joint state stamped 0 (before /clock): its wall-clock log time put the plot's
     end 1.8e9 s after its start. Sim stamps win; log times only for a bag without any stamps."""
-    from snake_bag.render import stamped
+    from snake_bag.core.render import stamped
 
     wall = 1_797_427_848_043_620_823
     assert stamped([0, 16_666_667, 33_333_333], [wall, wall + 1, wall + 2]) == ([16_666_667, 33_333_333], [1, 2])

@@ -21,9 +21,9 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from snake_sim_node import ros_interface as ri  # noqa: E402
-from snake_sim_node.clone import world_from_snapshot  # noqa: E402
-from snake_sim_node.expansion import expand  # noqa: E402
+from snake_sim_node.ros import ros_interface as ri  # noqa: E402
+from snake_sim_node.core.clone import world_from_snapshot  # noqa: E402
+from snake_sim_node.core.expansion import expand  # noqa: E402
 
 pytestmark = pytest.mark.timeout(180)
 START = 60.0   # s: bound on a node process coming up on a busy 2-core machine

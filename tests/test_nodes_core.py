@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 import snake_msgs_json
-from snake_sim_node.actions import ActionSet
-from snake_sim_node.executor import ActionExecutor
-from snake_sim_node.expansion import expand
-from snake_sim_node.limits import within_limits
-from snake_sim_node.robot import RobotModel
-from snake_sim_node.trajectory import TrajectoryError, TrajectoryFollower, validate
+from snake_sim_node.core.actions import ActionSet
+from snake_sim_node.core.executor import ActionExecutor
+from snake_sim_node.core.expansion import expand
+from snake_sim_node.core.limits import within_limits
+from snake_sim_node.core.robot import RobotModel
+from snake_sim_node.core.trajectory import TrajectoryError, TrajectoryFollower, validate
 
 
 @pytest.fixture(scope="module")

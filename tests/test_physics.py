@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from snake_sim_node.expansion import expand
-from snake_sim_node.spec import WorldSpec
-from snake_sim_node.world import PhysicsBlowup, World
+from snake_sim_node.core.expansion import expand
+from snake_sim_node.core.spec import WorldSpec
+from snake_sim_node.core.world import PhysicsBlowup, World
 
 
 def test_snake_rests_on_flat_ground_without_drifting(flat_world):

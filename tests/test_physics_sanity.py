@@ -4,9 +4,9 @@ by side, are in docs/physics.md (bench/physics_sanity.py); the bounds and their 
 import numpy as np
 import pytest
 
-from snake_sim_node import sanity
-from snake_sim_node.spec import WorldSpec
-from snake_sim_node.world import World
+from snake_sim_node.core import sanity
+from snake_sim_node.core.spec import WorldSpec
+from snake_sim_node.core.world import World
 
 # Bounds (docs/physics.md says how each was measured).
 REST_COM_TRAVEL_M = 0.005     # the bound: < 5 mm of COM travel over the last 5 s of 10 s of relax

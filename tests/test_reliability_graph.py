@@ -24,7 +24,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from snake_sim_node import ros_interface as ri  # noqa: E402
+from snake_sim_node.ros import ros_interface as ri  # noqa: E402
 
 pytestmark = pytest.mark.timeout(240)
 START = 60.0   # s: bound on a node process coming up on a busy 2-core machine
@@ -256,7 +256,7 @@ import json, sys, time
 import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Int32, String
-from snake_sim_node import ros_interface as ri
+from snake_sim_node.ros import ros_interface as ri
 mode, rate, seconds, out = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
 rclpy.init()
 node = Node("flood_" + mode, namespace="snake")

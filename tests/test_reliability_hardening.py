@@ -45,7 +45,7 @@ def test_planner_survives_deeply_nested_json_on_action_status(processes, ros_env
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline")
     probe = Probe(ros_env)
@@ -102,7 +102,7 @@ def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env
     from ros_probe import Probe
     from std_msgs.msg import String
 
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     out = tmp_path / "run"
     err_path = tmp_path / "traverse.err"
@@ -191,7 +191,7 @@ def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     processes.snake("sim_node")
     processes.snake("executor_node")
@@ -269,7 +269,7 @@ def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
         for pid in pids.values():   # by pid, whatever happened
             if not _gone(pid):
                 os.kill(pid, signal.SIGKILL)
-    from snake_bag.reader import BagReader
+    from snake_bag.core.reader import BagReader
     with BagReader(bag) as reader:
         assert "/clock" in reader.topics or reader.topics
 
@@ -295,7 +295,7 @@ def test_oversize_trajectory_refused_before_decoding(processes, ros_env):
     import numpy as np
     from ros_probe import Probe
 
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     sim = processes.snake("sim_node")
     probe = Probe(ros_env)
@@ -355,7 +355,7 @@ def test_reset_during_an_action_is_reported_interrupted(processes, ros_env):
     from std_msgs.msg import Int32, String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     processes.snake("sim_node")
     processes.snake("executor_node")
@@ -539,9 +539,9 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
     import numpy as np
 
     import snake_msgs_json
-    from snake_sim_node.actions import ActionSet
-    from snake_sim_node.executor import ActionExecutor, SequenceGaps
-    from snake_sim_node.robot import RobotModel
+    from snake_sim_node.core.actions import ActionSet
+    from snake_sim_node.core.executor import ActionExecutor, SequenceGaps
+    from snake_sim_node.core.robot import RobotModel
 
     gaps = SequenceGaps()
     assert [gaps.gap(s, 1) for s in (1, 2, 3, 10, 11, 50)] == [0, 0, 0, 6, 0, 38] and gaps.total == 44
@@ -581,7 +581,7 @@ def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_pa
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node import ros_interface as ri
+    from snake_sim_node.ros import ros_interface as ri
 
     params = tmp_path / "params.yaml"
     params.write_text((REPO / "config" / "snake_params.yaml").read_text()

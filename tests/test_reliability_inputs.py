@@ -91,7 +91,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from snake_sim_node import ros_interface as ri  # noqa: E402
+from snake_sim_node.ros import ros_interface as ri  # noqa: E402
 
 
 @pytest.fixture

@@ -22,7 +22,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from snake_sim_node import ros_interface as ri  # noqa: E402
+from snake_sim_node.ros import ros_interface as ri  # noqa: E402
 
 pytestmark = pytest.mark.timeout(300)
 START = 90.0    # s: a node coming up on a busy 2-core machine
@@ -33,8 +33,8 @@ def _bag_for_replay(folder: Path, seconds: float = 120.0) -> None:
     """A bag that plays for `seconds`: a replay_node stays busy while the test signals it."""
     from rclpy.serialization import serialize_message
 
-    from snake_bag import qos as qos_io
-    from snake_bag.writer import BagWriter
+    from snake_bag.core import qos as qos_io
+    from snake_bag.core.writer import BagWriter
 
     t = 1_800_000_000_000_000_000
     with BagWriter(folder) as w:
@@ -112,6 +112,6 @@ def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_
     bad = {n: (c, o[-3000:]) for n, (c, o) in results.items()
            if c != 0 or "Traceback" in o or "context is invalid" in o or "Failed to publish" in o}
     assert not bad, "\n\n".join(f"--- {n} exit {c}\n{o}" for n, (c, o) in bad.items())
-    from snake_bag.reader import BagReader
+    from snake_bag.core.reader import BagReader
     with BagReader(out_bag) as reader:
         assert reader.topics, "the recorder closed its bag"

@@ -4,8 +4,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from snake_sim_node.config import ConfigError, load_yaml, config_file
-from snake_sim_node.robot import RobotModel
+from snake_sim_node.core.config import ConfigError, load_yaml, config_file
+from snake_sim_node.core.robot import RobotModel
 
 
 def test_robot_has_ten_bodies_and_eighteen_named_joints():

@@ -10,10 +10,10 @@ import threading
 import numpy as np
 import pytest
 
-from snake_sim_node.reward import Metrics
-from snake_planner_node.rankers import (AllRanker, ExploringRanker, OracleRanker, RandomRanker, RankerError,
+from snake_sim_node.core.reward import Metrics
+from snake_planner_node.core.rankers import (AllRanker, ExploringRanker, OracleRanker, RandomRanker, RankerError,
                                         make_ranker)
-from snake_planner_node.search import Planner, SearchError, SearchSettings, tree_size
+from snake_planner_node.core.search import Planner, SearchError, SearchSettings, tree_size
 
 
 def fake_reward(path: tuple[int, ...]) -> float:
@@ -149,7 +149,7 @@ class ModRanker:
 def test_beam_expands_exactly_the_rankers_top_k(monkeypatch):
     n, k = 6, 2
     ranker = ModRanker(n)
-    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: ranker)
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: ranker)
     root = FakeRoot(n)
     result = run(root, search="beam", depth=4, tier=2, beam=k, prune=False)
     assert result.evaluations == 2 * (k + k * k) == tree_size(n, 4, 2, k)
@@ -163,7 +163,7 @@ def test_beam_expands_exactly_the_rankers_top_k(monkeypatch):
 def test_a_beam_whose_top_k_are_pruned_falls_back_to_the_next_ranked_actions(monkeypatch):
     """A big rock prunes many children: the beam keeps the best-ranked K that survive, not the top K."""
     n, k = 6, 2
-    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: AllRanker())
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: AllRanker())
     pruned_ids = {0, 1, 2}                       # the ranker's (id order's) top three are always pruned
     root = FakeRoot(n, prune=lambda p: "backtrack" if p[-1] in pruned_ids else None)
     result = run(root, search="beam", depth=4, tier=2, beam=k)
@@ -248,7 +248,7 @@ def test_the_tier_value_label_is_the_best_reward_in_the_rows_subtree(monkeypatch
     """tier_best of every recorded row equals a brute-force recomputation over the simulated subtree: the
     best reward of the row's node and of every unpruned descendant simulated in the same tier."""
     if beam:
-        monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: ModRanker(4))
+        monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: ModRanker(4))
     rules = lambda p: "coiled" if p[-2:] == (1, 1) else "backtrack" if p == (2,) else None
     root = FakeRoot(4, prune=rules)
     featurizer = lambda world: np.array([float(len(world.path))])
@@ -283,7 +283,7 @@ def test_the_action_that_led_to_the_root_reaches_the_ranker_and_the_samples(monk
             seen.append((len(world.path), previous_action))
             return super().rank(world, previous_action, candidates)
 
-    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: Recording(4))
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: Recording(4))
     settings = SearchSettings(backend="inline", search="beam", depth=2, tier=2, beam=2, record_samples=True,
                               previous_action=7)
     with Planner("inline") as planner:
@@ -304,7 +304,7 @@ def test_the_ranker_is_told_how_many_actions_are_left_in_the_tier(monkeypatch):
             seen.append((len(world.path), remaining))
             return super().rank(world, previous_action, candidates)
 
-    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: Recording(4))
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: Recording(4))
     settings = SearchSettings(backend="inline", search="beam", depth=6, tier=3, beam=2, record_samples=True)
     with Planner("inline") as planner:
         result = planner.plan(FakeRoot(4), settings, featurizer=lambda w: np.zeros(1))
@@ -413,7 +413,7 @@ def test_a_beam_with_explore_expands_the_rankers_lead_and_random_picks(monkeypat
     seeded random order of the others."""
     n, k, m = 8, 3, 1
     base = ModRanker(n)
-    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: base)
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: base)
     root = FakeRoot(n)
     result = run(root, search="beam", depth=4, tier=2, beam=k, explore=m, ranker="svm", ranker_seed=3, prune=False)
     assert result.evaluations == tree_size(n, 4, 2, k)
@@ -432,7 +432,7 @@ def test_a_wide_beam_tries_every_action_at_the_tier_root_and_k_below(monkeypatch
     """root_beam: the tier root's first level keeps that many (all: a wide beam, the labels of a deep
     tier at a state), every node below it the ranker's K."""
     n, k = 6, 2
-    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: ModRanker(n))
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: ModRanker(n))
     root = FakeRoot(n)
     result = run(root, search="beam", depth=3, tier=3, beam=k, root_beam=n, ranker="svm", prune=False)
     assert result.evaluations == n * (1 + k + k * k)
@@ -455,7 +455,7 @@ def test_explore_must_be_a_count_of_beam_slots(explore):
 def test_the_rankers_best_keeps_its_slot_whatever_explore_asks(monkeypatch):
     """explore >= beam leaves the ranker one slot (its best); beam 1 is the ranker's greedy choice."""
     n = 8
-    monkeypatch.setattr("snake_planner_node.search.planner.make_ranker", lambda *a, **kw: ModRanker(n))
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: ModRanker(n))
     best = lambda path: sorted(range(n), key=lambda a: ((a + 3 * sum(path)) % n, a))[0]
     root = FakeRoot(n)
     run(root, search="beam", depth=2, tier=2, beam=3, explore=9, ranker="svm", prune=False)
@@ -468,7 +468,7 @@ def test_the_rankers_best_keeps_its_slot_whatever_explore_asks(monkeypatch):
 
 def test_the_last_short_round_of_a_receding_horizon_plan_is_a_valid_search():
     """A round that stopped short leaves fewer actions than a tier: the next search shrinks its tier."""
-    from snake_planner_node.search import SearchSettings
+    from snake_planner_node.core.search import SearchSettings
     settings = SearchSettings(search="beam", depth=3, tier=3, beam=5)
     for remaining, expected in [(3, (3, 3)), (2, (2, 2)), (1, (1, 1)), (7, (3, 3))]:
         short = settings.limited_to(remaining)

@@ -10,10 +10,10 @@ import json
 import numpy as np
 import pytest
 
-from snake_sim_node.clone import snapshot, world_from_snapshot
-from snake_sim_node.spec import WorldSpec
-from snake_sim_node.world import World
-from snake_planner_node.search import Planner, SearchSettings, plan, tree_size
+from snake_sim_node.core.clone import snapshot, world_from_snapshot
+from snake_sim_node.core.spec import WorldSpec
+from snake_sim_node.core.world import World
+from snake_planner_node.core.search import Planner, SearchSettings, plan, tree_size
 
 from snake_msgs_json import validate
 
@@ -200,7 +200,7 @@ def test_a_worker_dying_mid_search_is_a_clear_error_and_is_replaced():
     import os
     import signal
     import threading
-    from snake_planner_node.search import SearchError
+    from snake_planner_node.core.search import SearchError
     spec = WorldSpec.load("flat", 0)
     with Planner("local", 2) as planner:
         victim = planner.backend._procs[0]
@@ -225,8 +225,8 @@ def test_a_worker_dying_mid_search_is_a_clear_error_and_is_replaced():
 
 
 def test_beam_with_an_svm_model_file_expands_the_models_top_k(tmp_path):
-    from snake_planner_node.models import ActionModels
-    from snake_planner_node.svm_ranker import SvmRanker
+    from snake_planner_node.core.models import ActionModels
+    from snake_planner_node.core.svm_ranker import SvmRanker
     rng = np.random.default_rng(7)
     model = tmp_path / "svm.npz"
     ActionModels(kind="classify", weights=rng.normal(size=(35, 94)), bias=rng.normal(size=35),
@@ -287,8 +287,8 @@ def _cmdline(pid: int) -> str:
 def test_the_category_ranker_gives_the_beam_one_move_of_each_kind_and_no_ops_last():
     """By category: the base order regrouped, best of each action category first; on the straight start
     state relax and the follow-the-leader shifts change nothing and stay behind every move that does."""
-    from snake_planner_node.rankers import AllRanker, CategoryRanker
-    from snake_planner_node.svm_ranker import no_op_actions
+    from snake_planner_node.core.rankers import AllRanker, CategoryRanker
+    from snake_planner_node.core.svm_ranker import no_op_actions
 
     spec = WorldSpec.load("flat", 0)
     with World(spec) as world:

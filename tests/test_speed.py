@@ -13,10 +13,10 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import reference_impl as ref  # noqa: E402
 
-from snake_sim_node.expansion import expand  # noqa: E402
-from snake_sim_node.limits import make_feasible  # noqa: E402
-from snake_sim_node.spec import WorldSpec  # noqa: E402
-from snake_sim_node.world import World  # noqa: E402
+from snake_sim_node.core.expansion import expand  # noqa: E402
+from snake_sim_node.core.limits import make_feasible  # noqa: E402
+from snake_sim_node.core.spec import WorldSpec  # noqa: E402
+from snake_sim_node.core.world import World  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 MODEL = REPO / "models" / "default.npz"
@@ -54,7 +54,7 @@ def test_expand_and_make_feasible_equal_the_reference_bit_for_bit():
 
 @pytest.fixture(scope="module")
 def ranker():
-    from snake_planner_node.svm_ranker import SvmRanker
+    from snake_planner_node.core.svm_ranker import SvmRanker
     if not MODEL.is_file():
         pytest.skip("models/default.npz is not in this tree")
     return SvmRanker.from_file(MODEL)
@@ -62,8 +62,8 @@ def ranker():
 
 def test_svm_ranking_and_no_ops_equal_the_reference_on_simulated_states(ranker):
     """States a search meets on two held-out rubble fields: straight at rest, turned, sidewinding, relaxed."""
-    from snake_planner_node.features import world_features
-    from snake_planner_node.svm_ranker import no_op_actions
+    from snake_planner_node.core.features import world_features
+    from snake_planner_node.core.svm_ranker import no_op_actions
 
     seen_noops = set()
     for seed in (9050, 9051):
@@ -86,10 +86,10 @@ def test_beam_search_with_the_svm_ranker_plans_the_same_through_the_reference_pa
     """The whole search, in process: the same actions, rewards and counts with the old expansion."""
     if not MODEL.is_file():
         pytest.skip("models/default.npz is not in this tree")
-    from snake_planner_node.search import Planner, SearchSettings
-    import snake_planner_node.svm_ranker as svm
-    import snake_sim_node.expansion as expansion
-    import snake_sim_node.world as world_module
+    from snake_planner_node.core.search import Planner, SearchSettings
+    import snake_planner_node.core.svm_ranker as svm
+    import snake_sim_node.core.expansion as expansion
+    import snake_sim_node.core.world as world_module
 
     spec = WorldSpec.load("rubble", 9050)
     settings = SearchSettings(search="beam", depth=4, tier=2, beam=3, ranker="svm", model=str(MODEL), backend="inline")
@@ -131,7 +131,7 @@ def test_one_reading_per_tick_equals_the_separate_readings():
 
 SIM_PARAMETERS = """
 import json, rclpy
-from snake_sim_node.sim_node import SimNode
+from snake_sim_node.ros.sim_node import SimNode
 rclpy.init()
 node = SimNode()
 print(json.dumps({name: node.get_parameter(name).value for name in

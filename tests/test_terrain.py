@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from snake_sim_node.config import ConfigError
-from snake_sim_node.terrain import TerrainLibrary
+from snake_sim_node.core.config import ConfigError
+from snake_sim_node.core.terrain import TerrainLibrary
 
 from conftest import REPO
 
@@ -18,7 +18,7 @@ def test_all_four_terrains_exist():
 
 def test_rubble_same_seed_same_field_in_another_process():
     here = TerrainLibrary.load().make("rubble", 1234).to_dict()
-    code = ("import json; from snake_sim_node.terrain import TerrainLibrary; "
+    code = ("import json; from snake_sim_node.core.terrain import TerrainLibrary; "
             "print(json.dumps(TerrainLibrary.load().make('rubble', 1234).to_dict()))")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert json.loads(out.stdout) == here
@@ -40,8 +40,8 @@ def test_rubble_keeps_the_start_zone_clear_and_respects_its_ranges():
 
 
 def test_height_query_matches_pybullet_ray_casts():
-    from snake_sim_node.spec import WorldSpec
-    from snake_sim_node.world import World
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
     spec = WorldSpec.load("rubble", 5)
     rng = np.random.default_rng(0)
     xs, ys = rng.uniform(-0.8, 0.8, 400), rng.uniform(0.1, 2.5, 400)

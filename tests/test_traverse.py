@@ -52,8 +52,8 @@ def test_traverse_through_the_graph_leaves_a_consistent_run_folder(tmp_path, ros
     # control tick late: the next action then starts late, from other joint angles, and on rubble the runs
     # part (1.5 cm seen once on a busy machine). Late starts are read from the bag's `started` stamps
     # (within a round of 3: a round's first action starts from a fresh snapshot whenever it was taken).
-    from snake_sim_node.actions import ActionSet
-    from snake_sim_node.robot import RobotModel
+    from snake_sim_node.core.actions import ActionSet
+    from snake_sim_node.core.robot import RobotModel
     actions = ActionSet.load(None, RobotModel.load(None).pair_count)
     started = [(s["id"], s["stamp"]) for s in statuses if s["event"] == "started"]
     lags = [0.0] + [round(t - (t0 + actions.get(a0).duration), 4) for (a0, t0), (_, t) in zip(started, started[1:])]

@@ -1,0 +1,420 @@
+"""foxglove_node: the live graph in Foxglove, over the Foxglove WebSocket protocol (foxglove-sdk, the
+package's optional `foxglove` extra), with no ROS install on the viewer's side.
+
+Every topic of the graph (or a selection, topics that appear later included) is subscribed raw, as the
+recorder does (snake_bag.ros.raw_topics), and served as a Foxglove channel with message encoding `cdr` and
+its `ros2msg` schema, the same definition text the bags carry (snake_bag.core.msgdefs). The CDR bytes are
+never deserialised; only /clock is read, to send Foxglove the sim time (its timeline follows it) and to
+stamp the messages with it.
+
+Latched topics (transient local: robot description, terrain markers, plan) reach a client that subscribes
+late: the node subscribes once more as a late ROS subscriber would, and sends what DDS retained (each
+publisher's last messages) to that client only.
+
+A slow or stalled client never slows the graph, and what it misses is counted, per client: the node
+tells which clients stopped reading from their TCP send queues (Linux /proc/net/tcp; a client's address
+is matched to its SDK client id from the SDK's own subscribe log record) and stops sending to them (the
+others still get every message: to each its own, by sink id), counting every message that client did not
+get; when its queue drains, it gets messages again. Before the node notices (within STALL_CHECK_S), the
+SDK's bounded per-client queue (`message_backlog_size`) drops that client's oldest messages (the SDK 0.30
+does not count those for Python; it logs a throttled "outbox ... full" line). The node takes the
+messages from DDS on its own schedule, keep-last, so it never back-pressures a publisher; what DDS
+overwrote before the node took it (the node itself behind) is counted per topic from the publishers'
+sequence numbers and logged with the other counts."""
+from __future__ import annotations
+
+import collections
+import logging
+import queue
+import re
+import sys
+import threading
+import time
+from typing import Any
+
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from snake_bag.core import qos as qos_io
+from snake_bag.core.msgdefs import full_definition
+from snake_bag.ros.node_main import run_node
+from snake_bag.ros.raw_topics import RawTopic, RawTopics, take_all
+from snake_bag.core.select import TopicFilter
+
+NAME = "foxglove_node"
+CLOCK = "/clock"
+STALL_CHECK_S = 1.0     # s between looks at the clients' TCP send queues
+STALL_BYTES = 32768     # a send queue at least this full and not shrinking: the client stopped reading
+REPLAY_WINDOW_S = 3.0   # how long a late client's extra reader of a latched topic waits for the retained messages
+EXTRA_HINT = "pip install 'snake_atomic[foxglove]' (the foxglove-sdk package)"
+# Ranges of the numeric parameters (their defaults and descriptions are in config/foxglove.yaml).
+_INT_RANGES = {"port": (0, 65535), "subscription_depth": (1, 10000), "message_backlog_size": (1, 1_000_000)}
+_FLOAT_RANGES = {"discovery_period": (0.05, 60.0), "drain_period": (0.001, 1.0), "stats_period": (0.0, 3600.0)}
+_ARRAYS = {"topics": "serve only these topics (plus regex matches); empty = all"}
+
+
+class FoxgloveError(RuntimeError):
+    """The extra is missing, or the server cannot start (address in use, bad host): one line says which."""
+
+
+def import_foxglove():
+    """The foxglove-sdk module, or FoxgloveError with the install line (another PyPI `foxglove` is no substitute)."""
+    try:
+        import foxglove
+    except ImportError:
+        raise FoxgloveError(f"the Foxglove live view needs the foxglove extra: {EXTRA_HINT}") from None
+    if not hasattr(foxglove, "start_server") or not hasattr(foxglove, "Schema"):
+        raise FoxgloveError(f"the installed `foxglove` module is not foxglove-sdk: {EXTRA_HINT}")
+    return foxglove
+
+
+def node_defaults() -> dict[str, Any]:
+    """The ros__parameters of foxglove_node in config/foxglove.yaml."""
+    from snake_sim_node.core.config import ConfigError, config_file, load_yaml
+
+    path = config_file("foxglove.yaml")
+    try:
+        params = load_yaml(path)[NAME]["ros__parameters"]
+    except (KeyError, TypeError):
+        raise ConfigError(f"{path}: missing {NAME}.ros__parameters") from None
+    return dict(params)
+
+
+def unsent_bytes(port: int) -> dict[str, int]:
+    """Bytes the kernel still holds for each client of the server's TCP port (Linux /proc/net/tcp*: the
+    tx_queue of the established connections), by the client's 'ip:port'; {} where /proc is not there.
+    A client that stopped reading keeps a full send queue: the SDK's queue behind it fills and drops."""
+    out: dict[str, int] = {}
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            with open(name, encoding="ascii") as handle:
+                lines = handle.read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            if len(fields) < 5 or fields[3] != "01":          # 01: ESTABLISHED
+                continue
+            local, remote, queues = fields[1], fields[2], fields[4]
+            if int(local.rsplit(":", 1)[1], 16) != port:
+                continue
+            ip_hex, port_hex = remote.rsplit(":", 1)
+            if len(ip_hex) == 8:
+                ip = ".".join(str(b) for b in reversed(bytes.fromhex(ip_hex)))
+            else:
+                ip = "[" + ip_hex + "]"
+            out[f"{ip}:{int(port_hex, 16)}"] = int(queues.split(":")[0], 16)
+    return out
+
+
+_SUBSCRIBED = re.compile(r"Client (\S+) subscribed to channel (\d+)")
+
+
+class _ClientAddresses(logging.Handler):
+    """Reads the SDK's own debug record 'Client <ip:port> subscribed to channel <id> ...', logged (through
+    Python logging) on the SDK thread that calls on_subscribe just after: the client's address, which the
+    SDK's Client object does not carry."""
+
+    LOGGER = "foxglove.websocket.connected_client"
+
+    def __init__(self):
+        super().__init__(level=logging.DEBUG)
+        # By OS thread id, not threading.local: the SDK's threads are not Python's, and their Python thread
+        # state (with its locals) is made anew each time they take the GIL.
+        self.last: dict[int, tuple[str, int]] = {}
+
+    def emit(self, record: logging.LogRecord) -> None:
+        m = _SUBSCRIBED.match(record.getMessage())
+        if m:
+            self.last[threading.get_ident()] = (m.group(1), int(m.group(2)))
+
+    def install(self, foxglove) -> None:
+        """Before the server starts. The SDK's records reach Python logging once set_log_level is called
+        (its first call counts); the others keep the root's level (WARNING: to stderr, as Python does)."""
+        if not logging.getLogger().handlers:
+            logging.basicConfig(level=logging.WARNING, format="foxglove-sdk %(levelname)s %(name)s: %(message)s")
+        logger = logging.getLogger(self.LOGGER)
+        logger.setLevel(logging.DEBUG)   # only this logger: its records are per connection, not per message
+        logger.propagate = False
+        logger.addHandler(self)
+        foxglove.set_log_level(logging.DEBUG)
+
+    def remove(self) -> None:
+        logging.getLogger(self.LOGGER).removeHandler(self)
+
+    def address_of(self, channel_id: int) -> str | None:
+        """The address of the client whose subscription to `channel_id` this thread just logged."""
+        address, channel = self.last.pop(threading.get_ident(), (None, None))
+        return address if channel == channel_id else None
+
+
+class _Listener:
+    """The SDK's callbacks (its threads): which client subscribed to what, and its address; latched replays
+    are queued for the node's own thread, which owns the latched messages."""
+
+    def __init__(self, addresses: _ClientAddresses):
+        self.lock = threading.Lock()
+        self.subscriptions: dict[int, set[int]] = collections.defaultdict(set)
+        self.addresses = addresses
+        self.address: dict[int, str] = {}       # client id -> "ip:port" (kept after it leaves: its counts)
+        self.replays: queue.SimpleQueue[tuple[int, int, int]] = queue.SimpleQueue()
+        self.connected_ever = 0
+
+    def on_subscribe(self, client, channel) -> None:
+        address = self.addresses.address_of(channel.id)
+        with self.lock:
+            if client.id not in self.subscriptions:
+                self.connected_ever += 1
+            self.subscriptions[client.id].add(channel.id)
+            if address is not None:
+                self.address.setdefault(client.id, address)
+        self.replays.put((client.id, channel.id, time.time_ns()))
+
+    def on_unsubscribe(self, client, channel) -> None:
+        with self.lock:
+            channels = self.subscriptions.get(client.id)
+            if channels is not None:
+                channels.discard(channel.id)
+                if not channels:
+                    del self.subscriptions[client.id]
+
+    def clients(self) -> int:
+        with self.lock:
+            return len(self.subscriptions)
+
+    def subscribers(self, channel_id: int) -> list[int]:
+        with self.lock:
+            return [c for c, channels in self.subscriptions.items() if channel_id in channels]
+
+    def ids_at(self, addresses: set[str]) -> set[int]:
+        """The subscribed clients at these addresses."""
+        with self.lock:
+            return {c for c in self.subscriptions if self.address.get(c) in addresses}
+
+    def name(self, client_id: int) -> str:
+        with self.lock:
+            return self.address.get(client_id, f"client {client_id}")
+
+
+class FoxgloveNode(Node):
+    """Raw subscriptions to the graph's topics, each served as a Foxglove channel (cdr, ros2msg)."""
+
+    def __init__(self, foxglove, parameter_overrides: list[Parameter] | None = None):
+        super().__init__(NAME, parameter_overrides=parameter_overrides or [])
+        self.fox = foxglove
+        p = self._declare_parameters()
+        self.params = p
+        self.filter = TopicFilter(topics=p["topics"], regex=p["regex"], exclude=p["exclude"],
+                                  exclude_regex=p["exclude_regex"], include_hidden=p["include_hidden"])
+        self.addresses = _ClientAddresses()
+        self.addresses.install(foxglove)
+        self.listener = _Listener(self.addresses)
+        self.fx = foxglove.Context()         # this node's channels and server only
+        self.channels: dict[int, RawTopic] = {}   # Foxglove channel id -> topic
+        self.forwarded: collections.Counter[str] = collections.Counter()
+        self.lost: collections.Counter[str] = collections.Counter()   # overwritten in DDS before a drain
+        self.replayed = 0
+        self.late: list[tuple[float, int, RawTopic, Any, int]] = []   # latched replays under way
+        self.sim_ns: int | None = None
+        self.started = time.monotonic()
+        self.unsent: dict[str, int] = {}        # client -> bytes unsent at the last look
+        self.stalled: dict[str, int] = {}       # client -> bytes unsent, for clients not reading (at the last look)
+        self.stalled_ever: set[str] = set()
+        self.paused: set[int] = set()           # client ids the node does not send to (they stopped reading)
+        self.dropped: collections.Counter[int] = collections.Counter()   # client id -> messages it did not get
+        try:
+            self.server = foxglove.start_server(
+                name="snake_atomic", host=p["host"], port=int(p["port"]), context=self.fx,
+                capabilities=[foxglove.Capability.Time], server_listener=self.listener,
+                supported_encodings=["cdr"], message_backlog_size=int(p["message_backlog_size"]))
+        except Exception as exc:   # noqa: BLE001 - the SDK raises RuntimeError / OSError kinds; say it in one line
+            raise FoxgloveError(f"cannot serve on {p['host']}:{p['port']}: {exc}") from None
+        self.url = f"ws://{p['host']}:{self.server.port}"
+        self.raw = RawTopics(self, self.filter, depth=self._depth, accept=self._advertise)
+        self.get_logger().info(f"serving the graph on {self.url} (Foxglove: Open connection > Foxglove WebSocket)")
+        self.discover()
+        self.create_timer(float(p["discovery_period"]), self.discover)
+        self.create_timer(float(p["drain_period"]), self.drain)
+        self.create_timer(STALL_CHECK_S, self.check_clients)
+        if float(p["stats_period"]) > 0:
+            self.create_timer(float(p["stats_period"]), lambda: self.get_logger().info(self.summary()))
+
+    # --- parameters -----------------------------------------------------------------------------------
+    def _declare_parameters(self) -> dict[str, Any]:
+        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+        from snake_bag.ros.ros_types import parameter_values
+
+        defaults = node_defaults()
+        for key, value in defaults.items():
+            d = ParameterDescriptor(description=f"see config/foxglove.yaml ({key})", read_only=True)
+            if key in _INT_RANGES:
+                lo, hi = _INT_RANGES[key]
+                d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
+            elif key in _FLOAT_RANGES:
+                lo, hi = _FLOAT_RANGES[key]
+                d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+            self.declare_parameter(key, value, d)
+        for key, text in _ARRAYS.items():
+            self.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
+        return parameter_values(self, list(defaults) + list(_ARRAYS))
+
+    # --- topics and channels --------------------------------------------------------------------------
+    def _depth(self, topic: RawTopic) -> int:
+        # /clock: only its newest value matters; every other topic (latched ones too: /rosout, plan updates)
+        # a short queue that absorbs the bursts between two drains.
+        return 1 if topic.name == CLOCK else int(self.params["subscription_depth"])
+
+    def _advertise(self, topic: RawTopic) -> None:
+        """A new topic's channel: cdr messages, its full ros2msg definition (BagError skips the topic)."""
+        schema = self.fox.Schema(name=topic.type, encoding="ros2msg", data=full_definition(topic.type).encode("utf-8"))
+        channel = self.fox.Channel(topic.name, schema=schema, message_encoding="cdr", context=self.fx,
+                                   metadata={"offered_qos_profiles": qos_io.dump(topic.offered)})
+        topic.extra["channel"] = channel
+        self.channels[channel.id()] = topic
+
+    def discover(self) -> None:
+        for topic in self.raw.discover():
+            self.get_logger().info(f"serving {topic.name} [{topic.type}] ({qos_io.summary(topic.offered)}"
+                                   f"{', latched' if topic.latched else ''})")
+
+    # --- messages -------------------------------------------------------------------------------------
+    def drain(self) -> int:
+        """Forward every waiting message to the subscribed clients; then the latched ones to new subscribers."""
+        batch = self.raw.take()
+        for received, topic, data, info in batch:
+            if topic.name == CLOCK:
+                self._on_clock(data)
+            self._send(topic, data, self.sim_ns if self.sim_ns is not None else received)
+            self.forwarded[topic.name] += 1
+            self._count_lost(topic, info.get("publication_sequence_number"))
+        self._replay()
+        return len(batch)
+
+    def _send(self, topic: RawTopic, data: bytes, stamp: int) -> None:
+        """To every subscribed client (one call), or, while some stopped reading, to each of the others by
+        its sink id, counting a drop for each paused one."""
+        channel = topic.extra["channel"]
+        if not self.paused:
+            channel.log(data, log_time=stamp)
+            return
+        for client_id in self.listener.subscribers(channel.id()):
+            if client_id in self.paused:
+                self.dropped[client_id] += 1
+            else:
+                channel.log(data, log_time=stamp, sink_id=client_id)
+
+    def _replay(self) -> None:
+        """Latched topics to a client that subscribed late, sent to that client only (sink_id).
+
+        For each such subscription the node subscribes once more, as a late ROS subscriber: DDS delivers
+        every publisher's retained messages (e.g. the terrain and the last body markers, two publishers of
+        one topic), which are forwarded if they were published before the client subscribed (later ones
+        reach it through the node's main subscription); after `replay_window` s the extra reader goes."""
+        while True:
+            try:
+                client_id, channel_id, since_ns = self.listener.replays.get_nowait()
+            except queue.Empty:
+                break
+            topic = self.channels.get(channel_id)
+            if topic is not None and topic.latched:
+                # Deep enough for every publisher's retained messages (two latched publishers share /snake/markers).
+                sub = self.raw.late_subscription(topic, int(self.params["subscription_depth"]))
+                self.late.append((time.monotonic() + REPLAY_WINDOW_S, client_id, topic, sub, since_ns))
+        keep = []
+        for deadline, client_id, topic, sub, since_ns in self.late:
+            for received, data, info in take_all(sub):
+                if (info.get("source_timestamp") or received) <= since_ns:
+                    stamp = self.sim_ns if self.sim_ns is not None else received
+                    topic.extra["channel"].log(data, log_time=stamp, sink_id=client_id)
+                    self.replayed += 1
+            if time.monotonic() < deadline:
+                keep.append((deadline, client_id, topic, sub, since_ns))
+            else:
+                self.raw.drop(sub)
+        self.late = keep
+
+    def check_clients(self) -> None:
+        """Which clients stopped reading: a send queue of at least STALL_BYTES that did not shrink since the
+        last look (a reading client's queue empties within milliseconds on localhost). The node stops
+        sending to them and counts what they miss; once their queue shrinks, it sends to them again."""
+        now = unsent_bytes(self.server.port)
+        stalled = {c: n for c, n in now.items() if n >= STALL_BYTES and n >= self.unsent.get(c, -1) > 0}
+        for client in stalled.keys() - self.stalled.keys():
+            self.get_logger().warning(f"client {client} is not reading ({stalled[client]} bytes unsent): the node "
+                                      "stops sending to it and counts what it misses; the others get everything")
+        paused = self.listener.ids_at(set(stalled))
+        for client_id in self.paused - paused:
+            self.get_logger().info(f"client {self.listener.name(client_id)} reads again: sending to it again "
+                                   f"({self.dropped[client_id]} messages dropped for it so far)")
+        self.stalled_ever |= stalled.keys()
+        self.unsent, self.stalled, self.paused = now, stalled, paused
+
+    def _count_lost(self, topic: RawTopic, sequence: int | None) -> None:
+        """Messages DDS overwrote (keep-last) before the node took them: gaps in the publisher's sequence
+        numbers, on topics with one publisher (several publishers' numbers interleave)."""
+        if sequence is None or len(topic.offered) != 1 or topic.name == CLOCK:   # /clock: only the newest matters
+            return
+        last = topic.extra.get("sequence")
+        if last is not None and sequence > last + 1:
+            self.lost[topic.name] += sequence - last - 1
+        topic.extra["sequence"] = sequence
+
+    def _on_clock(self, data: bytes) -> None:
+        from rclpy.serialization import deserialize_message
+        from rosgraph_msgs.msg import Clock
+
+        clock = deserialize_message(data, Clock).clock
+        self.sim_ns = int(clock.sec) * 1_000_000_000 + int(clock.nanosec)
+        self.server.broadcast_time(self.sim_ns)
+
+    def stats(self) -> dict[str, Any]:
+        return {"url": self.url, "channels": len(self.channels), "clients": self.listener.clients(),
+                "clients_ever": self.listener.connected_ever, "forwarded": sum(self.forwarded.values()),
+                "forwarded_per_topic": dict(self.forwarded), "latched_replayed": self.replayed,
+                "lost_before_forwarding": dict(self.lost), "stalled_clients": dict(self.stalled),
+                "dropped_per_client": {self.listener.name(c): n for c, n in self.dropped.items()},
+                "stalled_clients_ever": sorted(self.stalled_ever), "uptime_s": round(time.monotonic() - self.started, 1)}
+
+    def summary(self) -> str:
+        s = self.stats()
+        lost = ", ".join(f"{t} {n}" for t, n in s["lost_before_forwarding"].items()) or "none"
+        stalled = ", ".join(s["stalled_clients_ever"]) or "none"
+        dropped = ", ".join(f"{c} {n}" for c, n in s["dropped_per_client"].items()) or "none"
+        return (f"{s['url']}: {s['channels']} channels, {s['clients']} clients subscribed ({s['clients_ever']} ever), "
+                f"{s['forwarded']} messages forwarded, {s['latched_replayed']} latched replayed to late subscribers, "
+                f"lost before forwarding (node behind DDS): {lost}; clients that stopped reading: {stalled}; "
+                f"messages dropped per client (not sent while it did not read): {dropped}")
+
+    def close(self) -> None:
+        try:
+            self.server.stop()
+        except Exception:   # noqa: BLE001 - stopping twice or after a failed start: nothing left to stop
+            pass
+        self.raw.destroy()
+        self.addresses.remove()
+        # After Ctrl-C the context is shut down and /rosout is gone: report on stderr.
+        sys.stderr.write(f"{NAME}: {self.summary()}\n")
+
+
+def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
+    """Run the node until Ctrl-C / SIGTERM; FoxgloveError (missing extra, port in use, a bad parameter or ROS
+    argument) in one line, the extra checked before any ROS work."""
+    from snake_sim_node.ros import ros_interface as ri
+
+    foxglove = import_foxglove()
+
+    def make() -> FoxgloveNode:
+        try:
+            return FoxgloveNode(foxglove, parameter_overrides)
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise FoxgloveError(f"bad parameter: {exc}") from None
+    try:
+        run_node(make, args)
+    except ri.StartupError as exc:
+        raise FoxgloveError(str(exc)) from None
+    return 0
+
+
+__all__ = ["FoxgloveNode", "FoxgloveError", "main", "import_foxglove"]

@@ -1,0 +1,234 @@
+"""Training data: a columnar data set in a folder, one npz shard per field, plus its provenance.
+
+Layout of a data folder DIR:
+  DIR/provenance.json           what was run: settings, field seeds, code version, per-field results
+  DIR/field_<seed>.npz          the rows of one field, columns as plain arrays (no pickles)
+
+One row is one (expanded node, action evaluated from it). A shard is written atomically (temporary file,
+then rename) once its field is done, so an interrupted collection resumes by skipping the fields whose
+shard exists; the provenance is rewritten after every field.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from snake_planner_node.core.features import FEATURE_COUNT, JOINT_COUNT
+
+DATA_SCHEMA = "snake_atomic/training_data@1"
+PROVENANCE = "provenance.json"
+
+# name -> (dtype, trailing shape)
+COLUMNS: dict[str, tuple[str, tuple[int, ...]]] = {
+    "features": ("float64", (FEATURE_COUNT,)),
+    "joint_angles": ("float64", (JOINT_COUNT,)),   # of the expanded node (extended feature set)
+    "previous_action": ("int16", ()),      # -1 at the episode start (no previous action)
+    "action": ("int16", ()),
+    "node_reward": ("float64", ()),        # reward of the expanded node
+    "reward_after": ("float64", ()),       # reward after the action
+    "y_min_after": ("float64", ()),
+    "c_pairwise_after": ("float64", ()),
+    "pruned": ("bool", ()),                # the action's result was pruned (never expanded)
+    "node": ("int64", ()),                 # index of the expanded node within its field
+    "depth": ("int16", ()),                # depth of the action's result below the search root (tiered: the tier root)
+    "field_seed": ("int64", ()),
+    # best reward in the row's subtree within the rest of its tier (tiered search); a rollout row, one
+    # action deep, has its reward_after. tier_best - node_reward is the tier-value label.
+    "tier_best": ("float64", ()),
+    # actions left in the row's tier counting its own (1: the tier's last action); 0 in shards written before
+    # the column existed, filled in by load_dataset from the collection's settings (tier - depth + 1)
+    "remaining": ("int16", ()),
+}
+REQUIRED = ("features", "previous_action", "action", "node_reward", "reward_after", "y_min_after",
+            "c_pairwise_after", "pruned")
+
+
+class DataError(ValueError):
+    """A data folder or shard is missing, malformed, or was collected with other settings."""
+
+
+def code_version() -> str:
+    """The git commit of the source tree (with -dirty), or the package version when not in a checkout."""
+    here = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=12"], cwd=here,
+                             capture_output=True, text=True, timeout=10)
+        if out.returncode == 0 and out.stdout.strip():
+            return "git:" + out.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    try:
+        from importlib.metadata import version
+        return "snake_atomic " + version("snake_atomic")
+    except Exception:  # noqa: BLE001 - any metadata failure means "unknown"
+        return "unknown"
+
+
+def make_columns(rows: int) -> dict[str, np.ndarray]:
+    """Empty columns for `rows` rows."""
+    return {name: np.zeros((rows, *shape), dtype=dtype) for name, (dtype, shape) in COLUMNS.items()}
+
+
+def check_columns(columns: dict[str, np.ndarray], where: str = "samples") -> dict[str, np.ndarray]:
+    """Cast and check columns (required ones present, right trailing shape, equal lengths, finite features)."""
+    missing = [c for c in REQUIRED if c not in columns]
+    if missing:
+        raise DataError(f"{where}: missing columns {', '.join(missing)}")
+    n = len(np.asarray(columns["action"]))
+    out: dict[str, np.ndarray] = {}
+    for name, (dtype, shape) in COLUMNS.items():
+        if name not in columns:
+            if name == "tier_best":      # one action deep: the row's own result
+                out[name] = np.asarray(columns["reward_after"], dtype=dtype)
+                continue
+            default = -1 if name in ("node", "field_seed") else 0
+            out[name] = np.full((n, *shape), default, dtype=dtype)
+            continue
+        array = np.asarray(columns[name])
+        if array.shape != (n, *shape):
+            raise DataError(f"{where}: column {name} has shape {array.shape}, expected {(n, *shape)}")
+        out[name] = array.astype(dtype, copy=False)
+    if not np.all(np.isfinite(out["features"])):
+        raise DataError(f"{where}: non-finite features")
+    return out
+
+
+def save_shard(path: Path, columns: dict[str, np.ndarray]) -> None:
+    """Write one shard atomically."""
+    columns = check_columns(columns, str(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp.npz", dir=path.parent)
+    os.close(fd)
+    try:
+        np.savez_compressed(tmp, schema=np.array(DATA_SCHEMA), **columns)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def load_shard(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            schema = str(data["schema"]) if "schema" in data.files else None
+            if schema != DATA_SCHEMA:
+                raise DataError(f"{path}: schema {schema!r}, expected {DATA_SCHEMA!r}")
+            columns = {name: data[name] for name in data.files if name != "schema"}
+    except DataError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zip/npz errors come in many types; all mean "bad file"
+        raise DataError(f"{path}: not a readable data shard ({type(exc).__name__}: {exc})") from None
+    return check_columns(columns, str(path))
+
+
+def shard_path(folder: Path, seed: int) -> Path:
+    return Path(folder) / f"field_{seed}.npz"
+
+
+def write_json(path: Path, payload: dict[str, Any]) -> None:
+    """Atomic JSON write (no NaN)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    os.replace(tmp, path)
+
+
+def read_provenance(folder: Path) -> dict[str, Any] | None:
+    path = Path(folder) / PROVENANCE
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise DataError(f"{path}: not valid JSON: {exc}") from None
+    if not isinstance(data, dict) or data.get("schema") != DATA_SCHEMA:
+        raise DataError(f"{path}: not a {DATA_SCHEMA} provenance file")
+    return data
+
+
+@dataclass
+class Dataset:
+    """All rows of a data folder, columns concatenated over fields, with the provenance."""
+
+    columns: dict[str, np.ndarray]
+    provenance: dict[str, Any]
+
+    def __len__(self) -> int:
+        return len(self.columns["action"])
+
+    @property
+    def field_seeds(self) -> list[int]:
+        return sorted(int(s) for s in np.unique(self.columns["field_seed"]))
+
+    def feature_matrix(self, feature_set: str) -> np.ndarray:
+        """The rows' features in a named feature set (features.FEATURE_SETS)."""
+        from snake_planner_node.core.features import feature_matrix
+        c = self.columns
+        return feature_matrix(c["features"], c["joint_angles"], c["previous_action"], feature_set, c["remaining"])
+
+    def target(self, name: str) -> np.ndarray:
+        """one_step: reward_after - node_reward; tier_value: tier_best - node_reward (models.TARGETS)."""
+        if name == "one_step":
+            return self.improvement()
+        if name == "tier_value":
+            return self.columns["tier_best"] - self.columns["node_reward"]
+        raise ValueError(f"unknown target {name!r} (one_step, tier_value)")
+
+    def improvement(self) -> np.ndarray:
+        """reward_after - node_reward per row."""
+        return self.columns["reward_after"] - self.columns["node_reward"]
+
+    def node_groups(self) -> list[np.ndarray]:
+        """Row indices of each expanded node (same field, same node index): the actions tried from one state."""
+        keys = self.columns["field_seed"].astype(np.int64) * 1_000_000 + self.columns["node"].astype(np.int64)
+        order = np.argsort(keys, kind="stable")
+        _, starts = np.unique(keys[order], return_index=True)
+        return np.split(order, starts[1:]) if len(order) else []
+
+    def subset(self, mask: np.ndarray) -> "Dataset":
+        return Dataset({k: v[mask] for k, v in self.columns.items()}, self.provenance)
+
+
+def concatenate(parts: Iterable[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    parts = list(parts)
+    if not parts:
+        return make_columns(0)
+    return {name: np.concatenate([p[name] for p in parts]) for name in COLUMNS}
+
+
+def load_dataset(folder: str | Path) -> Dataset:
+    """Read a data folder (provenance + every shard it lists as done)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: no such data folder")
+    provenance = read_provenance(folder)
+    if provenance is None:
+        raise DataError(f"{folder}: no {PROVENANCE} (not a data folder from `snake collect`)")
+    done = [int(s) for s in provenance.get("fields_done", [])]
+    if not done:
+        raise DataError(f"{folder}: no field has been collected yet")
+    parts = []
+    for seed in done:
+        path = shard_path(folder, seed)
+        if not path.exists():
+            raise DataError(f"{folder}: provenance lists field {seed} but {path.name} is missing")
+        parts.append(_fill_remaining(load_shard(path), provenance))
+    return Dataset(concatenate(parts), provenance)
+
+
+def _fill_remaining(columns: dict[str, np.ndarray], provenance: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A shard from before the `remaining` column: derive it from the collection's mode and tier."""
+    unknown = columns["remaining"] <= 0
+    if unknown.any():
+        settings = provenance.get("settings", {})
+        tier = int(settings.get("tier", 1)) if settings.get("mode", "tiered") != "rollout" else 1
+        derived = np.maximum(tier - columns["depth"].astype(np.int64) + 1, 1)
+        columns["remaining"] = np.where(unknown, derived, columns["remaining"]).astype(np.int16)
+    return columns

@@ -1,0 +1,66 @@
+"""The baseline a user would pick instead of a search: CMU's open-loop gait-equation sidewinding.
+
+angle_n(t) = offset + A sin(wS n - direction * wT t + delta) (snake_sim_node.core.expansion.gait_angles),
+pitch on even modules and yaw on odd ones, parameters from config/planner.yaml `gait_baseline`, streamed
+as joint targets at the control rate through `World.tick` (so the same servo rate limit applies) for the
+simulated time of `depth` atomic actions. Metrics are reported after each action-length segment."""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from snake_sim_node.core.actions import Gait
+from snake_sim_node.core.expansion import gait_angles
+from snake_sim_node.core.limits import make_feasible
+
+from snake_planner_node.core.search.settings import SearchSettings, load_planner_config
+from snake_planner_node.core.search.tree import build_world
+
+
+def baseline_gait(config: dict[str, Any] | None = None) -> tuple[Gait, int]:
+    """The baseline's Gait and direction (+1 / -1) from planner.yaml's gait_baseline section."""
+    section = dict(config if config is not None else load_planner_config().get("gait_baseline") or {})
+    direction = int(section.pop("direction", 1))
+    if direction not in (-1, 1):
+        from snake_sim_node.core.config import ConfigError
+        raise ConfigError(f"gait_baseline.direction must be +1 or -1, got {direction}")
+    return Gait.from_dict(section, "gait_baseline"), direction
+
+
+def run_gait(root: Any, settings: SearchSettings, progress: Callable[[float, int, int], None] | None = None) -> Any:
+    """Stream the gait from `root` for depth x (mean action duration) simulated seconds."""
+    from snake_planner_node.core.search.planner import PRUNE_REASONS, SearchResult
+
+    start = time.perf_counter()
+    gait, direction = baseline_gait(settings.extra.get("gait_baseline") or None)
+    world = build_world(root)
+    try:
+        setup_time = time.perf_counter() - start
+        rate = world.spec.physics.control_rate
+        pairs = world.robot.pair_count
+        duration = float(np.mean([a.duration for a in world.spec.actions.actions]))
+        ticks_per_step = max(1, int(round(duration * rate)))
+        sim_start = world.sim_time
+        steps, tick = [], 0
+        for step in range(settings.depth):
+            for _ in range(ticks_per_step):
+                world.tick(make_feasible(gait_angles(gait, tick / rate, direction, pairs), world.robot))
+                tick += 1
+            world.check_health()
+            m = world.metrics()
+            steps.append({"reward": m.reward, "y_min": m.y_min, "c_pairwise": m.c_pairwise})
+            if progress:
+                progress((step + 1) / settings.depth, 0, 0)
+        sim_time = world.sim_time - sim_start
+    finally:
+        world.close()
+    return SearchResult(
+        actions=[], steps=steps, evaluations=0, ranker_evaluations=0, replay_evaluations=0,
+        pruned={r: 0 for r in PRUNE_REASONS}, wall_time_s=time.perf_counter() - start, setup_time_s=setup_time,
+        sim_time_s=sim_time, settings=settings, workers=1, tiers_done=0,
+        extra={"gait": {"pitch_amplitude": gait.pitch_amplitude, "yaw_amplitude": gait.yaw_amplitude,
+                        "spatial_frequency": gait.spatial_frequency, "temporal_frequency": gait.temporal_frequency,
+                        "phase_offset": gait.phase_offset, "direction": direction,
+                        "pitch_offset": gait.pitch_offset, "yaw_offset": gait.yaw_offset}})

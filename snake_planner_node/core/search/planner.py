@@ -1,0 +1,231 @@
+"""The search coordinator: tiers of ranker-reduced exhaustive search over simulator clones.
+
+Definitions (n = number of candidate actions, d = depth, d_tier = tier depth, K = n_reduced):
+
+- A *tier* is an exhaustive search of depth d_tier from the tier root in which every expanded node
+  keeps only the ranker's top K candidates (all n when there is no reduction): children are simulated in
+  ranked order until K of them survived pruning, so pruned children make way for the next-ranked ones
+  (without pruning that is exactly the top K). The tier's result is
+  its best node: the deepest one reached, then the highest reward R after it, ties by the lower action
+  id sequence. The next tier starts from that node; pruned nodes are simulated and counted, never
+  expanded and never chosen. If every branch of a tier is pruned, the search stops there.
+- **exhaustive**: one tier, d_tier = d, K = n: n + n^2 + ... + n^d simulations (44,135 for n = 35, d = 3).
+- **greedy** (best-first): d tiers of depth 1, K = n: n * d simulations.
+- **tiered** (the paper's modified greedy): d / d_tier tiers, K = n: (d / d_tier) * (n + ... + n^d_tier)
+  simulations, whose n^d_tier leaves per tier are the paper's (d / d_tier) * n^d_tier sequences.
+- **beam**: d / d_tier tiers, each over the ranker-reduced tree: (d / d_tier) * (K + K^2 + ... + K^d_tier)
+  simulations, K^d_tier leaves per tier. The ranker's own simulations (oracle) are counted apart as
+  `ranker_evaluations`.
+
+`evaluations` counts tree nodes, i.e. action simulations of the tree: with pruning off (`prune=False`)
+it equals the formula exactly. Moving the workers to a new tier root costs each worker the d_tier
+actions just chosen (`replay_evaluations`, not part of the tree).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from snake_planner_node.core.rankers import CategoryRanker, ExploringRanker, make_ranker
+from snake_planner_node.core.search.backends import Backend, Cancelled, make_backend
+from snake_planner_node.core.search.settings import SearchError, SearchSettings
+from snake_planner_node.core.search.tree import BLOWUP, Job, RankTask, SubtreeTask, TaskResult, columnar, split_tier
+
+RESULT_SCHEMA = "snake_atomic/search_result@1"
+PRUNE_REASONS = ("backtrack", "coiled", "infeasible", BLOWUP)
+Progress = Callable[[float, int, int], None]   # (fraction done, tier index, evaluations so far)
+
+
+def tree_size(n: int, depth: int, tier: int, beam: int | None = None) -> int:
+    """Simulations of a search without pruning: (depth / tier) * (K + K^2 + ... + K^tier), K = beam or n."""
+    k = n if beam is None else beam
+    return (depth // tier) * sum(k ** i for i in range(1, tier + 1))
+
+
+@dataclass
+class SearchResult:
+    """What a search found and what it cost (`to_dict()` is the JSON of `snake plan --json`)."""
+
+    actions: list[int]
+    steps: list[dict[str, float]]          # per chosen action: reward, y_min, c_pairwise after it
+    evaluations: int
+    ranker_evaluations: int
+    replay_evaluations: int
+    pruned: dict[str, int]
+    wall_time_s: float
+    setup_time_s: float
+    sim_time_s: float
+    settings: SearchSettings
+    workers: int
+    tiers_done: int = 0
+    cancelled: bool = False
+    stopped: str | None = None             # why the search ended early, if it did
+    samples: dict[str, np.ndarray] | None = field(default=None, repr=False)
+    extra: dict[str, Any] = field(default_factory=dict)   # e.g. the gait baseline's parameters
+
+    @property
+    def reward(self) -> float:
+        return self.steps[-1]["reward"] if self.steps else 0.0
+
+    @property
+    def y_min(self) -> float:
+        return self.steps[-1]["y_min"] if self.steps else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        s = self.settings
+        return {
+            "schema": RESULT_SCHEMA,
+            "search": s.search, "actions": list(self.actions), "steps": self.steps,
+            "reward": [p["reward"] for p in self.steps], "y_min": [p["y_min"] for p in self.steps],
+            "c_pairwise": [p["c_pairwise"] for p in self.steps],
+            "evaluations": self.evaluations, "ranker_evaluations": self.ranker_evaluations,
+            "replay_evaluations": self.replay_evaluations, "pruned": dict(self.pruned),
+            "wall_time_s": self.wall_time_s, "setup_time_s": self.setup_time_s, "sim_time_s": self.sim_time_s,
+            "tiers_done": self.tiers_done, "cancelled": self.cancelled, "stopped": self.stopped,
+            "workers": self.workers, "settings": s.to_dict(), **self.extra,
+        }
+
+
+def root_key(root: Any) -> str:
+    """A stable identity of a search root (WorldSpec or snapshot): workers keep their world while it holds."""
+    if isinstance(root, dict):
+        text = json.dumps(root, sort_keys=True)
+    elif callable(root):
+        return f"factory:{id(root)}"
+    else:
+        from snake_sim_node.core.clone import spec_to_dict
+        text = json.dumps(spec_to_dict(root), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _action_count(root: Any) -> int:
+    if isinstance(root, dict):
+        from snake_sim_node.core.clone import spec_from_dict
+        try:
+            return len(spec_from_dict(root["spec"]).actions)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise SearchError(f"malformed snapshot: {exc}") from None
+    if callable(root):
+        return int(getattr(root, "n_actions"))
+    return len(root.actions)
+
+
+class Planner:
+    """A reusable search pool: `plan()` many times, `close()` once. Not thread-safe (one plan at a time)."""
+
+    def __init__(self, backend: str = "local", workers: int = 0, ray_address: str | None = None,
+                 ray_options: dict[str, Any] | None = None):
+        if ray_options is None:
+            ray_options = SearchSettings.from_config().extra.get("ray", {})
+        count = workers if workers > 0 else SearchSettings(workers=0).worker_count()
+        self.backend: Backend = make_backend(backend, count, ray_address, ray_options)
+        self.workers = self.backend.workers
+
+    @classmethod
+    def for_settings(cls, settings: SearchSettings) -> "Planner":
+        return cls(settings.backend, settings.worker_count() if settings.backend != "inline" else 1,
+                   settings.ray_address, settings.extra.get("ray"))
+
+    def close(self) -> None:
+        self.backend.close()
+
+    def __enter__(self) -> "Planner":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def plan(self, root: Any, settings: SearchSettings, progress: Progress | None = None,
+             cancel: threading.Event | None = None, featurizer: Callable | None = None) -> SearchResult:
+        """Search from `root` (a WorldSpec, a snapshot dict, or a world factory with `n_actions`)."""
+        start = time.perf_counter()
+        n_actions = _action_count(root)
+        settings = settings.resolved(n_actions)
+        if settings.search == "gait":
+            from snake_planner_node.core.search.gait import run_gait
+            return run_gait(root, settings, progress)
+        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, n_actions)
+        if settings.beam < len(settings.candidates) and settings.ranker not in ("all", "random"):
+            if settings.by_category:
+                ranker = CategoryRanker(ranker)
+            if settings.explore and settings.beam > 1:
+                lead = max(1, settings.beam - settings.explore)   # the ranker's best always has a slot
+                ranker = ExploringRanker(ranker, lead, settings.ranker_seed, settings.explore_pool)
+        job = Job(root=root, root_key=root_key(root), ranker=ranker, candidates=settings.candidates,
+                  beam=settings.beam, prune=settings.prune, record_samples=settings.record_samples,
+                  featurizer=featurizer,
+                  root_previous=-1 if settings.previous_action is None else int(settings.previous_action))
+        self.backend.setup(job)
+        setup_time = time.perf_counter() - start
+        total = TaskResult()
+        prefix: tuple[int, ...] = ()
+        steps: list[tuple[float, float, float]] = []
+        tiers, cancelled, stopped, done = settings.tiers, False, None, 0
+        try:
+            for tier in range(tiers):
+                order: list[int] = list(settings.candidates)
+                width = settings.root_beam or settings.beam   # the tier root's first level (a wide beam: more)
+                if width < len(settings.candidates):
+                    ranked = self.backend.run([RankTask(prefix, settings.tier)], cancel)[0]
+                    total.merge(ranked)
+                    order = ranked.ranking or []
+                # The beam's first level, like every node below it, keeps the best-ranked `beam` actions that
+                # survive pruning: the top `beam`, then as many next-ranked ones as were pruned, and so on.
+                tier_total = TaskResult()
+                offset = 0
+                while offset < len(order) and tier_total.kept_first < width:
+                    first = order[offset:offset + width - tier_total.kept_first]
+                    offset += len(first)
+                    tasks = [SubtreeTask(prefix, chunk, settings.tier)
+                             for chunk in split_tier(first, settings.tier, settings.leaf_batch)]
+                    finished, running = 0, total.evaluations + tier_total.evaluations
+
+                    def report(i: int, result: TaskResult) -> None:
+                        nonlocal finished, running
+                        finished += 1
+                        running += result.evaluations
+                        if progress:
+                            progress((tier + finished / len(tasks)) / tiers, tier, running)
+
+                    results = self.backend.run(tasks, cancel, report)
+                    for result in results:          # task order: deterministic whatever the arrival order
+                        tier_total.merge(result)
+                best = tier_total.best
+                tier_total.best = None
+                total.merge(tier_total)
+                if best is None:
+                    stopped = f"every branch of tier {tier + 1} was pruned"
+                    break
+                prefix += best.path
+                steps += best.steps
+                done += 1
+                if len(best.path) < settings.tier:
+                    stopped = f"tier {tier + 1} reached depth {len(best.path)} of {settings.tier} (deeper branches pruned)"
+        except Cancelled:
+            cancelled = True
+        return SearchResult(
+            actions=list(prefix),
+            steps=[{"reward": r, "y_min": y, "c_pairwise": c} for r, y, c in steps],
+            evaluations=total.evaluations, ranker_evaluations=total.ranker_evaluations,
+            replay_evaluations=total.replay_evaluations,
+            pruned={reason: total.pruned.get(reason, 0) for reason in PRUNE_REASONS},
+            wall_time_s=time.perf_counter() - start, setup_time_s=setup_time, sim_time_s=total.sim_time,
+            settings=settings, workers=self.workers, tiers_done=done, cancelled=cancelled, stopped=stopped,
+            samples=columnar(total.samples))
+
+
+def plan(root: Any, settings: SearchSettings, progress: Progress | None = None,
+         cancel: threading.Event | None = None, featurizer: Callable | None = None) -> SearchResult:
+    """One search on a pool started for it and closed after (use Planner to keep a pool across plans)."""
+    resolved = settings.resolved(_action_count(root))
+    if resolved.search == "gait":
+        from snake_planner_node.core.search.gait import run_gait
+        return run_gait(root, resolved, progress)
+    with Planner.for_settings(settings) as planner:
+        return planner.plan(root, settings, progress, cancel, featurizer)

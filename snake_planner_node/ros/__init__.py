@@ -1,0 +1,1 @@
+"""ROS 2 shell of snake_planner_node: thin rclpy nodes that translate topics and services to the core."""

@@ -1,0 +1,511 @@
+"""planner_node: on `planner/plan`, fetch the simulator clone (`sim/snapshot`), search from it in a
+background thread (snake_planner_node.core.search.Planner), publish the plan (`plan`, transient local), then
+execute it through the executor one id at a time, each after the previous one is `done`. The executed
+metrics are computed with the core's reward functions from the joint state and body poses the simulator
+published at the very stamp of each `done`; the plan carries predicted vs executed reward.
+
+Receding-horizon mode: search one tier, execute it, take a fresh snapshot, search again, so the robot's
+real outcome, not the clone's prediction, seeds every tier. `planner/cancel` stops searching and sending
+within a second (and stops the executor)."""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Int32, String
+from std_srvs.srv import SetBool, Trigger
+
+import snake_msgs_json
+from snake_sim_node.ros import ros_interface as ri
+from snake_sim_node.core.actions import ActionSet
+from snake_sim_node.core.clone import SnapshotError, spec_from_dict
+from snake_sim_node.core.config import ConfigError, data_path
+from snake_sim_node.core.reward import measure
+
+from snake_planner_node.core.search import SEARCHES, Planner, SearchError, SearchSettings
+from snake_planner_node.core.plan_record import add_round, final_fidelity, last_executed_action, new_plan
+
+STATUS_SCHEMA = "snake_atomic/planner_status@1"
+STAMP_EPS = 1e-6
+
+
+class PlanFailed(Exception):
+    """The plan cannot go on (no simulator, bad settings, an action rejected...): one clear reason."""
+
+
+class PlannerNode(Node):
+    """The planner as a ROS 2 node (searches and executes in a background thread)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("planner_node", namespace=ri.NAMESPACE, **kwargs)
+
+        def d(text: str, read_only: bool = False, lo: int | None = None, hi: int | None = None,
+              flo: float | None = None, fhi: float | None = None) -> ParameterDescriptor:
+            desc = ParameterDescriptor(description=text, read_only=read_only)
+            if lo is not None:
+                desc.integer_range = [IntegerRange(from_value=lo, to_value=hi)]
+            if flo is not None:
+                desc.floating_point_range = [FloatingPointRange(from_value=flo, to_value=fhi)]
+            return desc
+        self.declare_parameter("algorithm", "beam", d(f"search: {' | '.join(SEARCHES)}"))
+        self.declare_parameter("depth", 6, d("actions per plan", lo=1, hi=1000))
+        self.declare_parameter("tier", 3, d("tier depth (tiered, beam); replanning period in receding-horizon mode", lo=1, hi=10))
+        self.declare_parameter("beam", 5, d("actions the ranker keeps per expanded node (beam)", lo=1, hi=1000))
+        self.declare_parameter("explore", SearchSettings.from_config().explore,
+                               d("beam slots per expanded node given to seeded random picks (config/planner.yaml)",
+                                 lo=0, hi=1000))
+        self.declare_parameter("ranker", "svm", d("all | random | oracle | svm"))
+        self.declare_parameter("model", "", d("SVM model file ('' = the shipped models/default.npz)"))
+        self.declare_parameter("candidates", [-1], d("candidate action ids ([-1] = all)"))
+        self.declare_parameter("prune", True, d("the paper's pruning heuristics"))
+        self.declare_parameter("workers", 0, d("search worker processes (0 = one per core)", True, 0, 256))
+        self.declare_parameter("backend", "local", d("local (process pool) | ray | inline (in this process)", True))
+        self.declare_parameter("receding_horizon", False, d("replan from a fresh snapshot after every tier"))
+        self.declare_parameter("lookahead", True, d("send the next id when the previous one starts (back to back, as "
+                                                    "the search simulated), not after it is done"))
+        self.declare_parameter("pause_sim", True, d("pause the simulator (sim/pause) from the snapshot until the plan's "
+                                                    "first action starts, so that it starts from the searched state "
+                                                    "(a robot without sim/pause simply keeps standing)"))
+        self.declare_parameter("snapshot_timeout", 10.0, d("s to wait for sim/snapshot", flo=0.1, fhi=600.0))
+        self.declare_parameter("action_timeout", 30.0, d("wall s to wait for an action's done", flo=0.1, fhi=3600.0))
+        self.declare_parameter("wait_for_node", "", d("a node that must be subscribed to every topic this planner uses "
+                                                      "before a plan starts, e.g. recorder_node_io (the recorder's "
+                                                      "subscriptions: the bag then holds every id from the first); '' = none"))
+        self.declare_parameter("wait_for_node_timeout", 60.0, d("wall s a plan waits for wait_for_node before it fails",
+                                                                flo=0.1, fhi=3600.0))
+
+        # `ros2 param set` of a bad search setting is refused at once, with the reason a plan request would give.
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+
+        self.plan_pub = self.create_publisher(String, "plan", ri.QOS["plan"])
+        self.status_pub = self.create_publisher(String, "planner_status", ri.QOS["planner_status"])
+        self.action_pub = self.create_publisher(Int32, "atomic_action", ri.QOS["atomic_action"])
+        self.create_subscription(String, "action_status", self.on_status, ri.QOS["action_status"])
+        self.create_subscription(ri.JointState, "joint_states", self.on_joint_state, ri.QOS["joint_states"])
+        self.create_subscription(ri.PoseArray, "body_poses", self.on_poses, ri.QOS["body_poses"])
+        self.snapshot_client = self.create_client(Trigger, "sim/snapshot")
+        self.stop_client = self.create_client(Trigger, "executor/stop")
+        self.pause_client = self.create_client(SetBool, "sim/pause")
+        self.sim_paused = False
+        self.pause_lock = threading.Lock()
+        # sim/pause is a lease (sim_node's pause_lease, 5 s): renew it every second while we hold it.
+        self.create_timer(1.0, self.renew_pause, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_service(Trigger, "planner/plan", self.on_plan)
+        self.create_service(Trigger, "planner/cancel", self.on_cancel)
+
+        self.lock = threading.Condition()
+        self.events: deque[tuple[int, dict[str, Any]]] = deque(maxlen=1000)   # (count, event)
+        self.event_count = 0
+        self.n_actions = len(ActionSet.load())
+        self.joint_states: deque[tuple[float, np.ndarray]] = deque(maxlen=600)   # ~10 s at 60 Hz
+        self.poses: deque[tuple[float, np.ndarray]] = deque(maxlen=600)
+        self.cancel = threading.Event()
+        self.waiting_plan: int | None = None   # a plan that waits for the cancelled one before it to end
+        self.local = threading.local()          # plan_id of the plan a thread runs (its status messages carry it)
+        self.cancelled_upto = 0   # plans up to this id were cancelled (a queued plan checks it before it starts)
+        self.worker: threading.Thread | None = None
+        self.planner: Planner | None = None
+        self.plan_id = 0
+        self.joint_names: list[str] | None = None
+        self._last_progress = 0.0
+        # Start the search pool now (worker processes take seconds to import the simulator), not on the first plan.
+        self._pool_ready = threading.Thread(target=self._start_pool, daemon=True)
+        self._pool_ready.start()
+        self.publish_status("idle")
+
+    def _start_pool(self) -> None:
+        try:
+            self.planner = Planner.for_settings(self.settings()[0])
+        except Exception as exc:   # reported again, with the reason, by the first plan request
+            self.get_logger().warning(f"search pool not started yet: {exc}")
+
+    # --- inputs -------------------------------------------------------------------------------------
+    def on_status(self, msg: String) -> None:
+        try:
+            event = snake_msgs_json.decode(msg.data, "action_status")
+        except snake_msgs_json.PayloadError as exc:
+            self.get_logger().warning(f"action_status ignored: {exc}", throttle_duration_sec=5.0)
+            return
+        with self.lock:
+            self.event_count += 1
+            self.events.append((self.event_count, event))
+            self.lock.notify_all()
+
+    def on_joint_state(self, msg: ri.JointState) -> None:
+        if self.joint_names is None:
+            return
+        q = ri.joint_state_positions(msg, self.joint_names)
+        if q is not None:
+            with self.lock:
+                self.joint_states.append((ri.from_time(msg.header.stamp), q))
+                self.lock.notify_all()
+
+    def on_poses(self, msg: ri.PoseArray) -> None:
+        positions = ri.pose_array_positions(msg)
+        if len(positions) and np.all(np.isfinite(positions)):
+            with self.lock:
+                self.poses.append((ri.from_time(msg.header.stamp), positions))
+                self.lock.notify_all()
+
+    def on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        # Never wait here for the plan thread: it needs this executor to finish (its sim/pause call).
+        previous = self.worker if self.worker is not None and self.worker.is_alive() else None
+        if previous is not None and (not self.cancel.is_set() or self.waiting_plan is not None):
+            response.success, response.message = False, f"already planning (plan {self.plan_id}); call planner/cancel first"
+            return response
+        try:
+            settings, receding = self.settings()
+        except (SearchError, ConfigError, ValueError) as exc:
+            response.success, response.message = False, f"bad planner parameters: {exc}"
+            return response
+        self.plan_id += 1
+        if previous is None:
+            self.cancel.clear()
+        self.worker = threading.Thread(target=self._after, args=(previous, self.plan_id, settings, receding), daemon=True)
+        self.worker.start()
+        after = f", after plan {self.plan_id - 1} has wound down" if previous is not None else ""
+        response.success, response.message = True, f"plan {self.plan_id} started ({settings.search}, depth {settings.depth}{after})"
+        return response
+
+    def _after(self, previous: threading.Thread | None, plan_id: int, settings: SearchSettings, receding: bool) -> None:
+        """Run plan `plan_id` once the cancelled `previous` plan thread has ended (it resumes the simulator)."""
+        self.local.plan_id = plan_id
+        if previous is not None:
+            self.waiting_plan = plan_id
+            previous.join()
+            with self.lock:
+                self.waiting_plan = None
+                cancelled = self.cancelled_upto >= plan_id   # cancelled while it waited
+                if not cancelled:
+                    self.cancel.clear()
+            if cancelled:
+                self.publish_status("cancelled", reason="cancelled on planner/cancel before it started")
+                self.get_logger().info(f"plan {plan_id} cancelled before it started")
+                return
+        self.run_plan(plan_id, settings, receding)
+
+    def on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        running = self.worker is not None and self.worker.is_alive()
+        with self.lock:
+            self.cancel.set()
+            self.cancelled_upto = self.plan_id
+            self.lock.notify_all()
+        if running and self.stop_client.service_is_ready():
+            self.stop_client.call_async(Trigger.Request())   # the executor drops what it was given
+        response.success = True
+        response.message = f"plan {self.plan_id} cancelled" if running else "nothing to cancel"
+        return response
+
+    # --- settings -----------------------------------------------------------------------------------
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        try:
+            self.settings({param.name: param.value for param in params})
+        except (SearchError, ConfigError, ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=f"bad planner parameters: {exc}")
+        return SetParametersResult(successful=True)
+
+    def settings(self, changes: dict[str, Any] | None = None) -> tuple[SearchSettings, bool]:
+        """The search settings of the current parameters (with `changes` applied: a proposed set)."""
+        changes = changes or {}
+        p = lambda name: changes[name] if name in changes else self.get_parameter(name).value   # noqa: E731
+        model = p("model") or None
+        if p("ranker") == "svm" and model is None:
+            model = str(data_path("models", "default.npz"))   # ConfigError when not shipped
+        if model is not None and not Path(model).is_file():
+            raise ConfigError(f"no such model file: {model}")
+        candidates = [int(c) for c in p("candidates")]
+        settings = SearchSettings.from_config(
+            search=p("algorithm"), depth=int(p("depth")), tier=int(p("tier")), beam=int(p("beam")),
+            explore=int(p("explore")), ranker=p("ranker"), model=model, workers=int(p("workers")), backend=p("backend"),
+            prune=bool(p("prune")), candidates=None if candidates == [-1] else candidates)
+        settings.resolved(self.n_actions)   # a bad setting is the plan request's answer, not a failed thread
+        return settings, bool(p("receding_horizon"))
+
+    # --- outputs ------------------------------------------------------------------------------------
+    def publish_status(self, state: str, reason: str = "", **extra: Any) -> None:
+        payload = {"schema": STATUS_SCHEMA, "state": state, "plan_id": getattr(self.local, "plan_id", self.plan_id), "reason": reason,
+                   "stamp": self.get_clock().now().nanoseconds * 1e-9, **extra}
+        self.status_pub.publish(String(data=snake_msgs_json.encode(payload, "planner_status")))
+
+    def publish_plan(self, plan: dict[str, Any]) -> None:
+        final_fidelity(plan)
+        self.plan_pub.publish(String(data=snake_msgs_json.encode(plan, "plan")))
+
+    # --- the background job -------------------------------------------------------------------------
+    def snapshot(self, timeout: float) -> dict[str, Any]:
+        if not self.snapshot_client.wait_for_service(timeout_sec=min(timeout, 5.0)):
+            raise PlanFailed("the simulator-clone service sim/snapshot is not available (is sim_node running?)")
+        answer = self._call(self.snapshot_client, Trigger.Request(), timeout, "sim/snapshot", cancellable=True)
+        if not answer.success:
+            raise PlanFailed(f"sim/snapshot refused: {answer.message}")
+        try:
+            return snake_msgs_json.decode(answer.message, "snapshot")
+        except snake_msgs_json.PayloadError as exc:
+            raise PlanFailed(f"bad snapshot: {exc}") from None
+
+    def pause_sim(self, paused: bool, timeout: float) -> None:
+        """Pause / resume the simulator when it offers sim/pause (a real robot does not: then nothing)."""
+        if paused == self.sim_paused:
+            return
+        if not self.pause_client.wait_for_service(timeout_sec=min(timeout, 2.0)):
+            self.get_logger().warning("sim/pause is not available: the robot keeps standing while the planner searches",
+                                      once=True)
+            return
+        with self.pause_lock:   # a renewal is never sent after the resume
+            if not paused:
+                self.sim_paused = False
+        self._call(self.pause_client, SetBool.Request(data=paused), timeout, "sim/pause")
+        self.sim_paused = paused
+
+    CALL_ATTEMPTS = 3
+
+    def _call(self, client: Any, request: Any, timeout: float, name: str, cancellable: bool = False) -> Any:
+        """A service call answered within `timeout`, sent again (up to CALL_ATTEMPTS times) when it is not: a
+        restarted sim_node's service is discovered beside its killed predecessor's until that one's DDS lease
+        ends, and a request that went to the dead server is never answered."""
+        for attempt in range(self.CALL_ATTEMPTS):
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if cancellable and self.cancel.is_set():
+                    client.remove_pending_request(future)
+                    raise PlanFailed("cancelled")
+                if time.monotonic() > deadline:
+                    break
+                time.sleep(0.005)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+        raise PlanFailed(f"{name} did not answer in {self.CALL_ATTEMPTS} x {timeout:g} s (is sim_node running?)")
+
+    def renew_pause(self) -> None:
+        """Keep the simulator's pause lease while paused (a dead planner's pause expires by itself)."""
+        with self.pause_lock:
+            if self.sim_paused and self.pause_client.service_is_ready():
+                self.pause_client.call_async(SetBool.Request(data=True))
+
+    def search(self, root: dict[str, Any], settings: SearchSettings, tier_offset: int) -> Any:
+        self._pool_ready.join()
+        if self.planner is None:
+            self.planner = Planner.for_settings(settings)
+
+        def progress(fraction: float, tier: int, evaluations: int) -> None:
+            now = time.monotonic()
+            if now - self._last_progress > 0.1:
+                self._last_progress = now
+                self.publish_status("searching", progress={"fraction": fraction, "tier": tier + tier_offset,
+                                                           "evaluations": evaluations})
+        self.publish_status("searching", progress={"fraction": 0.0, "tier": tier_offset, "evaluations": 0})
+        try:
+            result = self.planner.plan(root, settings, progress=progress, cancel=self.cancel)
+        except (SearchError, SnapshotError, ValueError) as exc:
+            raise PlanFailed(f"search failed: {exc}") from None
+        if result.cancelled or self.cancel.is_set():
+            raise PlanFailed("cancelled")
+        return result
+
+    def wait_for_node(self, node: str, timeout: float) -> None:
+        """Until `node` subscribes to every topic this planner publishes or takes that has a publisher (the
+        recorder discovers topics every half second; under load a plan started at once had its first ids
+        missing from the bag), and this planner's publishers are matched with every subscription the graph
+        shows (the DDS matching completes after the graph shows it). PlanFailed after `timeout` s."""
+        if not node:
+            return
+        own = {pub.topic_name: pub for pub in (self.plan_pub, self.status_pub, self.action_pub)}
+        topics = list(own) + [self.resolve_topic_name(t) for t in ("action_status", "joint_states", "body_poses")]
+        deadline, seen = time.monotonic() + timeout, None
+        while True:
+            missing = [t for t in topics if (t in own or self.get_publishers_info_by_topic(t)) and not any(
+                i.node_name == node for i in self.get_subscriptions_info_by_topic(t))]
+            unmatched = [t for t, pub in own.items() if pub.get_subscription_count() < self.count_subscribers(t)]
+            seen = seen or (time.monotonic() if not missing else None)
+            # (a subscriber with an incompatible QoS is never matched: the matching is waited for 2 s at most)
+            if not missing and (not unmatched or time.monotonic() > seen + 2.0):
+                return
+            if self.cancel.is_set():
+                raise PlanFailed("cancelled")
+            if time.monotonic() > deadline:
+                raise PlanFailed(f"{node} did not subscribe to {', '.join(missing or unmatched)} within {timeout:g} s "
+                                 "(parameter wait_for_node): no id sent that it would not see")
+            time.sleep(0.05)
+
+    def wait_event(self, action_id: int, kind: str, since: int, deadline: float) -> tuple[int, dict[str, Any]]:
+        """The first `kind` event of `action_id` after event number `since` (a rejection, drop, halt or loss fails)."""
+        with self.lock:
+            while True:
+                for n, event in self.events:
+                    if n <= since:
+                        continue
+                    if event["event"] == "lost":   # (counted only while this planner is the one publisher of ids)
+                        raise PlanFailed(f"the executor lost ids before it took them: {event['reason']}")
+                    if event["id"] != action_id and event["event"] != "halted":
+                        continue
+                    if event["event"] == kind:
+                        return n, event
+                    if event["event"] in ("rejected", "dropped", "halted"):
+                        raise PlanFailed(f"action {action_id} {event['event']} by the executor: {event['reason']}")
+                if self.cancel.is_set():
+                    raise PlanFailed("cancelled")
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise PlanFailed(f"action {action_id} not {kind} after the action timeout (is executor_node running?)")
+                self.lock.wait(timeout=min(remaining, 0.1))
+
+    def execute(self, actions: list[int], timeout: float, lookahead: bool, on_done: Any, on_started: Any = None) -> None:
+        """Send the ids one at a time; with lookahead the next id is sent as soon as the previous one has
+        started, so that it waits in the executor's queue and starts on the very tick the previous one
+        ends, as the search simulated it (without it, each id is sent after the previous `done`)."""
+        deadline = time.monotonic() + timeout
+        while self.action_pub.get_subscription_count() == 0:   # an id sent before discovery matched is lost
+            if self.cancel.is_set():
+                raise PlanFailed("cancelled")
+            if time.monotonic() > deadline:
+                raise PlanFailed(f"nobody subscribes to atomic_action after {timeout:g} s (is executor_node running?)")
+            time.sleep(0.02)
+        with self.lock:
+            cursor = self.event_count
+        sent = 0
+        for k, action_id in enumerate(actions):
+            if sent == k:
+                self.action_pub.publish(Int32(data=int(action_id)))
+                sent += 1
+            deadline = time.monotonic() + timeout
+            started, _ = self.wait_event(action_id, "started", cursor, deadline)
+            if k == 0 and on_started is not None:
+                on_started()
+            if lookahead and sent < len(actions):
+                self.action_pub.publish(Int32(data=int(actions[sent])))
+                sent += 1
+            cursor, done = self.wait_event(action_id, "done", started, deadline)
+            with self.lock:
+                metrics = self._measured_at(done["stamp"], deadline)
+            on_done(metrics)
+
+    def _measured_at(self, stamp: float, deadline: float) -> dict[str, float]:
+        """Joint angles and body positions stamped `stamp` (waits for them; called with the lock held)."""
+        while True:
+            q = next((v for t, v in reversed(self.joint_states) if abs(t - stamp) < STAMP_EPS), None)
+            x = next((v for t, v in reversed(self.poses) if abs(t - stamp) < STAMP_EPS), None)
+            if q is not None and x is not None:
+                return measure(x, self.start_positions, q, self.reward_settings).to_dict()
+            if time.monotonic() > deadline:
+                raise PlanFailed(f"no joint_states / body_poses stamped {stamp:.3f} s to measure the executed result")
+            self.lock.wait(timeout=0.05)
+
+    def run_plan(self, plan_id: int, settings: SearchSettings, receding: bool) -> None:
+        p = self.get_parameter
+        snap_timeout, action_timeout = float(p("snapshot_timeout").value), float(p("action_timeout").value)
+        lookahead, pause = bool(p("lookahead").value), bool(p("pause_sim").value)
+        plan = new_plan(plan_id, settings, receding)
+        self.local.plan_id = plan_id
+        log = self.get_logger()
+        log.info(f"plan {plan_id} started: {settings.search} depth {settings.depth} tier {settings.tier} beam {settings.beam}, "
+                 f"ranker {settings.ranker}{', receding horizon' if receding else ''}")
+        try:
+            self.wait_for_node(str(p("wait_for_node").value), float(p("wait_for_node_timeout").value))
+            total = settings.depth
+            round_settings = settings
+            if receding:   # one tier per search (greedy: one action)
+                round_settings = replace(settings, depth=settings.resolved(self.n_actions).tier)
+            while len(plan["executed"]) < total:
+                self.publish_status("snapshot")
+                if pause:
+                    self.pause_sim(True, snap_timeout)
+                root = self.snapshot(snap_timeout)
+                spec = spec_from_dict(root["spec"])
+                self.joint_names = spec.robot.joint_names
+                self.start_positions = np.asarray(root["state"]["start_positions"], dtype=float)
+                self.reward_settings = spec.reward
+                remaining = total - len(plan["executed"])
+                this = replace(round_settings, previous_action=last_executed_action(plan)).limited_to(remaining)
+                result = self.search(root, this, tier_offset=len(plan["executed"]))
+                add_round(plan, result, [spec.actions[a].name for a in result.actions])
+                predicted = f", predicted reward {result.steps[-1]['reward']:+.4f}" if result.steps else ""
+                log.info(f"plan {plan_id} round {plan['replans'] + 1} from step {len(plan['executed'])}: "
+                         f"{result.evaluations} simulations in {result.wall_time_s:.1f} s -> actions {result.actions}{predicted}")
+                plan["state"] = "executing"
+                self.publish_plan(plan)
+                if not result.actions:
+                    if not plan["executed"]:
+                        raise PlanFailed(f"the search found no action ({result.stopped or 'every branch pruned'})")
+                    plan["reason"] = f"the search from step {len(plan['executed'])} found no action ({result.stopped})"
+                    break
+                def on_done(metrics: dict[str, float]) -> None:
+                    plan["executed"].append(metrics)
+                    self.publish_plan(plan)
+                    self.publish_status("executing", step=len(plan["executed"]), total=total)
+                self.publish_status("executing", step=len(plan["executed"]), total=total)
+                # The first action starts on the frozen state the search started from; then the sim runs on.
+                self.execute(result.actions, action_timeout, lookahead, on_done,
+                             on_started=lambda: self.pause_sim(False, snap_timeout))
+                if not receding and len(plan["executed"]) < total:
+                    break   # the search stopped early (pruned): that is the whole plan
+            plan["state"] = "done"
+            if len(plan["executed"]) < total and not plan["reason"]:
+                plan["reason"] = "the search ended early (deeper branches pruned)"
+            self.publish_plan(plan)
+            self.publish_status("done", reason=plan["reason"], step=len(plan["executed"]), total=total,
+                                final=plan.get("final"))
+            final = plan.get("final") or {}
+            result_line = (f", executed reward {final['executed_reward']:+.4f} vs predicted {final['predicted_reward']:+.4f}"
+                           if final else "")
+            log.info(f"plan {plan_id} done: {len(plan['executed'])} of {total} actions executed{result_line}, "
+                     f"{plan['evaluations']} simulations, {plan['replans']} replans"
+                     f"{' (' + plan['reason'] + ')' if plan['reason'] else ''}")
+        except PlanFailed as exc:
+            cancelled = str(exc) == "cancelled"
+            plan["state"], plan["reason"] = ("cancelled", "cancelled on planner/cancel") if cancelled else ("failed", str(exc))
+            self.publish_plan(plan)
+            self.publish_status(plan["state"], reason=plan["reason"], step=len(plan["executed"]), total=settings.depth)
+            (self.get_logger().info if cancelled else self.get_logger().error)(f"plan {plan_id} {plan['state']}: {plan['reason']}")
+        except Exception as exc:   # the node must survive whatever the search does; say what happened
+            plan["state"], plan["reason"] = "failed", f"{type(exc).__name__}: {exc}"
+            self.publish_plan(plan)
+            self.publish_status("failed", reason=plan["reason"])
+            self.get_logger().error(f"plan {plan_id} failed: {plan['reason']}")
+        finally:
+            if self.sim_paused:   # never leave the simulator frozen
+                try:
+                    self.pause_sim(False, snap_timeout)
+                except PlanFailed as exc:
+                    self.get_logger().error(f"could not resume the simulator: {exc}")
+
+    def destroy_node(self) -> None:
+        self.cancel.set()
+        self._pool_ready.join(timeout=30.0)
+        if self.worker is not None:
+            self.worker.join(timeout=5.0)
+        if self.planner is not None:
+            self.planner.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    try:
+        ri.init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
+        node = PlannerNode()
+    except ri.STARTUP_ERRORS as exc:
+        rclpy.try_shutdown()
+        return ri.startup_error("planner_node", exc)
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
+    try:
+        ri.spin(node)   # the plan thread's service calls are answered here
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

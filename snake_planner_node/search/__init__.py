@@ -1,9 +1,0 @@
-"""Search over simulator clones: exhaustive, greedy, tiered and beam search (planner.py has the
-definitions and their simulation counts), on a local process pool or Ray, and the gait baseline."""
-from .backends import Cancelled, InlineBackend, LocalPool, RayPool, make_backend
-from .planner import RESULT_SCHEMA, Planner, SearchResult, plan, tree_size
-from .settings import SEARCHES, SearchError, SearchSettings
-from .tree import SAMPLE_COLUMNS
-
-__all__ = ["Cancelled", "InlineBackend", "LocalPool", "RayPool", "make_backend", "RESULT_SCHEMA", "Planner",
-           "SearchResult", "plan", "tree_size", "SEARCHES", "SearchError", "SearchSettings", "SAMPLE_COLUMNS"]

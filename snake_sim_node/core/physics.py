@@ -1,0 +1,59 @@
+"""Physics settings of a world, from config/physics.yaml."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from snake_sim_node.core.config import ConfigError, config_file, load_yaml, positive, require
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    time_step: float
+    solver_iterations: int
+    control_rate: float
+    gravity: float = -9.81
+    settle_time: float = 1.0
+    disable_sleeping: bool = True
+    deterministic_overlapping_pairs: bool = True
+    blowup_max_speed: float = 20.0
+    blowup_max_abs_position: float = 50.0
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control tick."""
+        return max(1, int(round(1.0 / (self.control_rate * self.time_step))))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "physics") -> "PhysicsSettings":
+        blowup = data.get("blowup", {}) or {}
+        iterations = require(data, "solver_iterations", int, where)
+        if iterations < 1:
+            raise ConfigError(f"{where}.solver_iterations: must be >= 1, got {iterations}")
+        settings = cls(
+            time_step=positive(require(data, "time_step", float, where), f"{where}.time_step"),
+            solver_iterations=iterations,
+            control_rate=positive(require(data, "control_rate", float, where), f"{where}.control_rate"),
+            gravity=float(data.get("gravity", -9.81)),
+            settle_time=float(data.get("settle_time", 1.0)),
+            disable_sleeping=bool(data.get("disable_sleeping", True)),
+            deterministic_overlapping_pairs=bool(data.get("deterministic_overlapping_pairs", True)),
+            blowup_max_speed=float(blowup.get("max_speed", 20.0)),
+            blowup_max_abs_position=float(blowup.get("max_abs_position", 50.0)),
+        )
+        ratio = 1.0 / (settings.control_rate * settings.time_step)
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ConfigError(f"{where}: control period must be a whole number of time steps, got {ratio:.4f}")
+        return settings
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "PhysicsSettings":
+        path = Path(path) if path else config_file("physics.yaml")
+        return cls.from_dict(load_yaml(path, "snake_atomic/physics"), where=str(path))
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["blowup"] = {"max_speed": d.pop("blowup_max_speed"), "max_abs_position": d.pop("blowup_max_abs_position")}
+        d["schema"] = "snake_atomic/physics@1"
+        return d

@@ -1,0 +1,110 @@
+"""Metrics, reward and pruning predicates of the paper (eq. 1, 2; section III-C). Pure numpy."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from snake_sim_node.core.config import config_file, load_yaml, positive, require
+from snake_sim_node.core.limits import infeasible_pairs
+from snake_sim_node.core.robot import RobotModel
+
+
+def c_pairwise(angles: np.ndarray) -> float:
+    """Eq. 1: sum over joint pairs of |pitch| + |yaw|."""
+    return float(np.sum(np.abs(np.asarray(angles, dtype=float))))
+
+
+def y_min(positions: np.ndarray, start_positions: np.ndarray) -> float:
+    """The smallest lateral (+y) displacement of any body from its position at the episode start."""
+    return float(np.min(np.asarray(positions)[:, 1] - np.asarray(start_positions)[:, 1]))
+
+
+def reward(y_minimum: float, cost: float, c_des: float) -> float:
+    """Eq. 2: R = y_min * exp(-(c_pairwise - c_des))."""
+    return float(y_minimum * np.exp(-(cost - c_des)))
+
+
+@dataclass(frozen=True)
+class RewardSettings:
+    c_des: float
+    backtrack_distance: float
+    coil_distance: float
+    coil_min_separation: int
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "reward") -> "RewardSettings":
+        pruning = require(data, "pruning", dict, where)
+        return cls(
+            c_des=require(data, "c_des", float, where),
+            backtrack_distance=positive(require(pruning, "backtrack_distance", float, f"{where}.pruning"), f"{where}.pruning.backtrack_distance"),
+            coil_distance=positive(require(pruning, "coil_distance", float, f"{where}.pruning"), f"{where}.pruning.coil_distance"),
+            coil_min_separation=require(pruning, "coil_min_separation", int, f"{where}.pruning"),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "RewardSettings":
+        path = Path(path) if path else config_file("reward.yaml")
+        return cls.from_dict(load_yaml(path, "snake_atomic/reward"), where=str(path))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"schema": "snake_atomic/reward@1", "c_des": self.c_des,
+                "pruning": {"backtrack_distance": self.backtrack_distance, "coil_distance": self.coil_distance,
+                            "coil_min_separation": self.coil_min_separation}}
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """What the search and the user see of a state."""
+
+    y_min: float
+    c_pairwise: float
+    reward: float
+    mean_y: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {"y_min": self.y_min, "c_pairwise": self.c_pairwise, "reward": self.reward, "mean_y": self.mean_y}
+
+
+def measure(positions: np.ndarray, start_positions: np.ndarray, angles: np.ndarray, settings: RewardSettings) -> Metrics:
+    ym = y_min(positions, start_positions)
+    cost = c_pairwise(angles)
+    return Metrics(y_min=ym, c_pairwise=cost, reward=reward(ym, cost, settings.c_des),
+                   mean_y=float(np.mean(np.asarray(positions)[:, 1])))
+
+
+# Pruning predicates (section III-C). Each returns True when the branch should be cut.
+
+def moved_backwards(mean_y: float, root_mean_y: float, settings: RewardSettings) -> bool:
+    """The snake moved significantly opposite to the goal direction since the search root."""
+    return mean_y < root_mean_y - settings.backtrack_distance
+
+
+def coiled(positions: np.ndarray, settings: RewardSettings) -> bool:
+    """Two bodies far apart along the chain are close in space: the snake is wrapped around itself."""
+    pos = np.asarray(positions, dtype=float)
+    n = len(pos)
+    i, j = np.triu_indices(n, k=settings.coil_min_separation)
+    if len(i) == 0:
+        return False
+    distances = np.linalg.norm(pos[i] - pos[j], axis=1)
+    return bool(np.any(distances < settings.coil_distance))
+
+
+def infeasible(angles: np.ndarray, robot: RobotModel) -> bool:
+    """Some joint pair has pitch and yaw both near their limits (brackets would intersect)."""
+    return bool(infeasible_pairs(angles, robot).any())
+
+
+def prune_reason(positions: np.ndarray, angles: np.ndarray, mean_y: float, root_mean_y: float,
+                 settings: RewardSettings, robot: RobotModel) -> str | None:
+    """The first pruning rule that fires, by name, or None."""
+    if moved_backwards(mean_y, root_mean_y, settings):
+        return "backtrack"
+    if coiled(positions, settings):
+        return "coiled"
+    if infeasible(angles, robot):
+        return "infeasible"
+    return None

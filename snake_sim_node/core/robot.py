@@ -1,0 +1,199 @@
+"""The snake robot model, read from config/robot.yaml, and the URDF generated from it."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from snake_sim_node.core.config import ConfigError, config_file, load_yaml, positive, require
+
+AXES = ("pitch", "yaw")
+BODY_SHAPES = ("box", "capsule")
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """Geometry, mass, motors and contact of the snake. Joint order everywhere is
+    joint_1_pitch, joint_1_yaw, joint_2_pitch, ..., joint_9_yaw (pitch nearest the head first)."""
+
+    name: str
+    body_count: int
+    body_length: float
+    body_shape: str          # "box" (square cross-section, the default) or "capsule"
+    body_half_width: float   # half the side of the square cross-section, or the capsule radius
+    body_mass: float
+    joint_limit: float
+    max_torque: float
+    max_velocity: float
+    position_gain: float
+    velocity_gain: float
+    joint_damping: float
+    infeasible_fraction: float
+    bracket_mass: float
+    lateral_friction: float
+    rolling_friction: float
+    spinning_friction: float
+    restitution: float
+    friction_anchor: bool    # PyBullet's friction anchors: static friction holds a contact point in place
+    anisotropic_friction: tuple[float, float, float]
+    start_height: float
+    start_y: float
+
+    @property
+    def pair_count(self) -> int:
+        return self.body_count - 1
+
+    @property
+    def joint_count(self) -> int:
+        return 2 * self.pair_count
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [f"joint_{i}_{axis}" for i in range(1, self.body_count) for axis in AXES]
+
+    @property
+    def body_names(self) -> list[str]:
+        return [f"body_{i}" for i in range(self.body_count)]
+
+    def joint_index(self, pair: int, axis: str) -> int:
+        """Position of joint_<pair>_<axis> in the joint vector (pair is 1-based)."""
+        if not 1 <= pair <= self.pair_count or axis not in AXES:
+            raise ValueError(f"no joint_{pair}_{axis} on a snake with {self.pair_count} joint pairs")
+        return 2 * (pair - 1) + AXES.index(axis)
+
+    def start_positions(self) -> np.ndarray:
+        """(body_count, 3) body centres of the straight snake at the start, head at +x."""
+        offsets = (np.arange(self.body_count) - (self.body_count - 1) / 2.0) * self.body_length
+        xyz = np.zeros((self.body_count, 3))
+        xyz[:, 0] = -offsets
+        xyz[:, 1] = self.start_y
+        xyz[:, 2] = self.start_height
+        return xyz
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "robot") -> "RobotModel":
+        bodies = require(data, "bodies", dict, where)
+        joints = require(data, "joints", dict, where)
+        contact = require(data, "contact", dict, where)
+        start = require(data, "start", dict, where)
+        bracket = require(data, "bracket", dict, where)
+        count = require(bodies, "count", int, f"{where}.bodies")
+        shape = str(bodies.get("shape", "box"))
+        if shape not in BODY_SHAPES:
+            raise ConfigError(f"{where}.bodies.shape: expected one of {', '.join(BODY_SHAPES)}, got {shape!r}")
+        if count < 2:
+            raise ConfigError(f"{where}.bodies.count: a snake needs at least 2 bodies, got {count}")
+        pairs = require(joints, "pairs", int, f"{where}.joints")
+        if pairs != count - 1:
+            raise ConfigError(f"{where}.joints.pairs: {count} bodies need {count - 1} joint pairs, got {pairs}")
+        aniso = contact.get("anisotropic_friction", [1.0, 1.0, 1.0])
+        if not (isinstance(aniso, list) and len(aniso) == 3 and all(isinstance(v, (int, float)) for v in aniso)):
+            raise ConfigError(f"{where}.contact.anisotropic_friction: expected 3 numbers, got {aniso!r}")
+        limit = positive(require(joints, "limit", float, f"{where}.joints"), f"{where}.joints.limit")
+        fraction = require(joints, "infeasible_fraction", float, f"{where}.joints")
+        if not 0.0 < fraction <= 1.0:
+            raise ConfigError(f"{where}.joints.infeasible_fraction: must be in (0, 1], got {fraction}")
+        return cls(
+            name=str(data.get("name", "snake")),
+            body_count=count,
+            body_length=positive(require(bodies, "length", float, f"{where}.bodies"), f"{where}.bodies.length"),
+            body_shape=shape,
+            body_half_width=positive(require(bodies, "half_width", float, f"{where}.bodies"), f"{where}.bodies.half_width"),
+            body_mass=positive(require(bodies, "mass", float, f"{where}.bodies"), f"{where}.bodies.mass"),
+            joint_limit=limit,
+            max_torque=positive(require(joints, "max_torque", float, f"{where}.joints"), f"{where}.joints.max_torque"),
+            max_velocity=positive(require(joints, "max_velocity", float, f"{where}.joints"), f"{where}.joints.max_velocity"),
+            position_gain=positive(require(joints, "position_gain", float, f"{where}.joints"), f"{where}.joints.position_gain"),
+            velocity_gain=positive(require(joints, "velocity_gain", float, f"{where}.joints"), f"{where}.joints.velocity_gain"),
+            joint_damping=require(joints, "damping", float, f"{where}.joints"),
+            infeasible_fraction=fraction,
+            bracket_mass=positive(require(bracket, "mass", float, f"{where}.bracket"), f"{where}.bracket.mass"),
+            lateral_friction=require(contact, "lateral_friction", float, f"{where}.contact"),
+            rolling_friction=float(contact.get("rolling_friction", 0.0)),
+            spinning_friction=float(contact.get("spinning_friction", 0.0)),
+            restitution=float(contact.get("restitution", 0.0)),
+            friction_anchor=bool(contact.get("friction_anchor", True)),
+            anisotropic_friction=tuple(float(v) for v in aniso),  # type: ignore[arg-type]
+            start_height=positive(require(start, "height", float, f"{where}.start"), f"{where}.start.height"),
+            start_y=require(start, "y", float, f"{where}.start"),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "RobotModel":
+        path = Path(path) if path else config_file("robot.yaml")
+        return cls.from_dict(load_yaml(path, "snake_atomic/robot"), where=str(path))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The YAML layout again (used in snapshots so a clone is built from the same robot)."""
+        return {
+            "schema": "snake_atomic/robot@1",
+            "name": self.name,
+            "bodies": {"count": self.body_count, "length": self.body_length, "shape": self.body_shape,
+                       "half_width": self.body_half_width, "mass": self.body_mass},
+            "joints": {"pairs": self.pair_count, "limit": self.joint_limit, "max_torque": self.max_torque,
+                       "max_velocity": self.max_velocity, "position_gain": self.position_gain,
+                       "velocity_gain": self.velocity_gain, "damping": self.joint_damping,
+                       "infeasible_fraction": self.infeasible_fraction},
+            "bracket": {"mass": self.bracket_mass},
+            "contact": {"lateral_friction": self.lateral_friction, "rolling_friction": self.rolling_friction,
+                        "spinning_friction": self.spinning_friction, "restitution": self.restitution,
+                        "friction_anchor": self.friction_anchor,
+                        "anisotropic_friction": list(self.anisotropic_friction)},
+            "start": {"height": self.start_height, "y": self.start_y},
+        }
+
+    def to_urdf(self) -> str:
+        """URDF of the snake: body_0 (head) is the root; each pair is a pitch joint into a small bracket
+        link, then a yaw joint into the next body. Body link frames sit at the joint, with the body's centre
+        of mass half a body length behind it, so a link's COM frame is the body centre."""
+        half = self.body_length / 2.0
+        w = self.body_half_width
+        m = self.body_mass
+        if self.body_shape == "box":
+            # Square cross-section: a straight snake lies on a face and cannot roll (a capsule snake is in
+            # neutral balance about its long axis, and PyBullet feeds that roll: docs/physics.md).
+            # 2 % shorter than the body so the end faces of neighbours never touch.
+            shape = f'<box size="{0.98 * self.body_length} {2 * w} {2 * w}"/>'
+            rpy = "0 0 0"
+            ixx = m * (2 * w) ** 2 / 6.0
+            iyy = m * ((2 * w) ** 2 + self.body_length ** 2) / 12.0
+        else:
+            cyl = max(self.body_length - 2.0 * w, 1e-4)  # capsule: cylinder part + two caps
+            shape = f'<capsule radius="{w}" length="{cyl}"/>'
+            rpy = "0 1.5707963267948966 0"
+            ixx = 0.5 * m * w * w
+            iyy = m * (3 * w * w + self.body_length ** 2) / 12.0
+        bm = self.bracket_mass
+        bi = 1e-7
+
+        def body_link(name: str, centre_x: float) -> str:
+            geom = f'<origin xyz="{centre_x} 0 0" rpy="{rpy}"/><geometry>{shape}</geometry>'
+            return (
+                f'  <link name={quoteattr(name)}>\n'
+                f'    <inertial><origin xyz="{centre_x} 0 0"/><mass value="{m}"/>'
+                f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{iyy}" ixy="0" ixz="0" iyz="0"/></inertial>\n'
+                f'    <visual>{geom}<material name="snake"><color rgba="0.85 0.45 0.1 1"/></material></visual>\n'
+                f'    <collision>{geom}</collision>\n'
+                f'  </link>\n'
+            )
+
+        parts = [f'<?xml version="1.0"?>\n<robot name={quoteattr(self.name)}>\n', body_link("body_0", 0.0)]
+        for i in range(1, self.body_count):
+            parent_offset = -half if i == 1 else -self.body_length
+            bracket = f"bracket_{i}"
+            limit = f'<limit lower="{-self.joint_limit}" upper="{self.joint_limit}" effort="{self.max_torque}" velocity="{self.max_velocity}"/>'
+            dynamics = f'<dynamics damping="{self.joint_damping}" friction="0"/>'
+            parts.append(
+                f'  <link name="{bracket}"><inertial><mass value="{bm}"/>'
+                f'<inertia ixx="{bi}" iyy="{bi}" izz="{bi}" ixy="0" ixz="0" iyz="0"/></inertial></link>\n'
+                f'  <joint name="joint_{i}_pitch" type="revolute"><parent link="body_{i - 1}"/><child link="{bracket}"/>'
+                f'<origin xyz="{parent_offset} 0 0"/><axis xyz="0 1 0"/>{limit}{dynamics}</joint>\n'
+                f'  <joint name="joint_{i}_yaw" type="revolute"><parent link="{bracket}"/><child link="body_{i}"/>'
+                f'<origin xyz="0 0 0"/><axis xyz="0 0 1"/>{limit}{dynamics}</joint>\n'
+            )
+            parts.append(body_link(f"body_{i}", -half))
+        parts.append("</robot>\n")
+        return "".join(parts)

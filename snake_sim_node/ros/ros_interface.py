@@ -1,0 +1,322 @@
+"""What the nodes share about ROS: topic names, the QoS of every topic (chosen on purpose, one place), and
+message <-> numpy conversions. Imported by nodes only; the core never imports rclpy.
+
+| topic | type | QoS | why |
+|---|---|---|---|
+| `/clock` | rosgraph_msgs/Clock | best effort, keep last 1 | what rclpy's time source subscribes with; only the newest time matters |
+| `joint_states` | sensor_msgs/JointState | reliable, keep last 10, volatile | the ROS convention; the executor expands from them |
+| `body_poses` | geometry_msgs/PoseArray | reliable, keep last 10 | same stream as joint states, recorded |
+| `markers` (bodies) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | a late viewer sees the snake at once |
+| `markers` (terrain) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | published once: latched (subscribe transient local, depth >= 2: `MARKERS_SUBSCRIBER_QOS`) |
+| `robot_description` | std_msgs/String | reliable, keep last 1, transient local | the ROS convention (robot_state_publisher) |
+| `joint_commands` | trajectory_msgs/JointTrajectory | reliable, keep last 10 | no set-point may be lost silently |
+| `atomic_action` | std_msgs/Int32 | reliable, keep last 100 | the executor queues what it takes; a burst of more than 100 ids between two spins loses the oldest in DDS, uncounted (issue 15, item 14) |
+| `action_status` | std_msgs/String | reliable, keep last 100 | every event counts (the planner waits for `done`) |
+| `plan` | std_msgs/String | reliable, keep last 1, transient local | a late subscriber gets the current plan |
+| `planner_status` | std_msgs/String | reliable, keep last 10 | progress |
+| `/diagnostics` | diagnostic_msgs/DiagnosticArray | reliable, keep last 10 | physics blow-ups and resets |
+"""
+from __future__ import annotations
+
+import array
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Pose, PoseArray
+from rclpy.exceptions import ParameterException
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from snake_sim_node.core.config import ConfigError
+
+NAMESPACE = "snake"
+SIM_DIAGNOSTIC_NAME = "snake/sim_node"   # its /diagnostics status: blow-ups, and every reset (values: event=reset)
+FRAME = "world"
+
+
+def _qos(depth: int, latched: bool = False, reliable: bool = True) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+QOS = {
+    "/clock": _qos(1, reliable=False),
+    "joint_states": _qos(10),
+    "body_poses": _qos(10),
+    "markers": _qos(1, latched=True),
+    "robot_description": _qos(1, latched=True),
+    "joint_commands": _qos(10),
+    "atomic_action": _qos(100),
+    "action_status": _qos(100),
+    "plan": _qos(1, latched=True),
+    "planner_status": _qos(10),
+    "/diagnostics": _qos(10),
+}
+# A joint command larger than this (serialized) is refused before it is decoded: a whole action in trajectory
+# mode is ~30 points (~5 kB); 2 MiB is ~12,000 points of 18 positions.
+MAX_COMMAND_BYTES = 2 * 1024 * 1024
+# Subscribers of `markers`: transient local to get the latched terrain, and deep enough that the two latched
+# samples (terrain, last bodies) and the live bodies do not overwrite each other before they are taken.
+MARKERS_SUBSCRIBER_QOS = _qos(10, latched=True)
+
+
+# --- parameters -----------------------------------------------------------------------------------------
+PARAMS_FILE = "snake_params.yaml"
+
+
+def parameter_defaults(node: str) -> dict:
+    """The ros__parameters of `/snake/<node>` in the package's config/snake_params.yaml: the one source of a
+    node's parameter defaults (the node declares them with these values; ConfigError when missing)."""
+    from snake_sim_node.core.config import config_file, load_yaml
+
+    path = config_file(PARAMS_FILE)
+    try:
+        params = load_yaml(path)[f"/{NAMESPACE}/{node}"]["ros__parameters"]
+    except (KeyError, TypeError):
+        raise ConfigError(f"{path}: missing /{NAMESPACE}/{node}.ros__parameters") from None
+    if not isinstance(params, dict):
+        raise ConfigError(f"{path}: /{NAMESPACE}/{node}.ros__parameters must be a mapping")
+    return params
+
+
+# --- start-up and shutdown -----------------------------------------------------------------------------
+# rclpy's own signal handler shuts the context down from its signal thread, at any moment: a timer, a
+# background thread or the sim's run loop then publishes on an invalid context (RCLError tracebacks, exit 1,
+# "Failed to publish log message to rosout"). Our nodes instead turn SIGINT and SIGTERM into one
+# KeyboardInterrupt in the main thread; the context stays valid until main() has destroyed the node (which
+# stops its threads first) and called rclpy.try_shutdown(): the Jazzy idiom, with a deterministic order.
+
+_interrupted = False
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    global _interrupted
+    import signal
+    for s in (signal.SIGINT, signal.SIGTERM):   # once: the clean-up that follows runs undisturbed
+        signal.signal(s, signal.SIG_IGN)
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
+def init(args: list[str] | None = None) -> None:
+    """rclpy.init without rclpy's signal handlers; SIGINT and SIGTERM raise KeyboardInterrupt (once) in the
+    main thread. Raises StartupError (one line) when rclpy refuses its arguments (e.g. a --params-file that
+    is not valid YAML)."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    check_params_files(args)   # before rcl, which logs its own multi-line parse error first
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:   # _rclpy.RCLError (private type): a bad argument or parameter file
+        if type(exc).__name__ != "RCLError":
+            raise
+        first = next((line.strip() for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
+        raise StartupError(f"bad ROS arguments: {first.split(', at ')[0]}") from None
+    interrupt_on_signals()
+
+
+def check_params_files(args: list[str] | None) -> None:
+    """StartupError (one line) when a `--params-file FILE` of `args` is missing or not a YAML mapping."""
+    import yaml
+
+    from snake_msgs_json import PayloadError, read_yaml_file
+    args = list(args or [])
+    for i, arg in enumerate(args[:-1]):
+        if arg != "--params-file":
+            continue
+        path = args[i + 1]
+        try:
+            data = read_yaml_file(path, f"parameter file {path}")     # size and nesting bounded
+        except PayloadError as exc:
+            raise StartupError(str(exc)) from None
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+            problem = getattr(exc, "problem", None) or type(exc).__name__
+            raise StartupError(f"parameter file {path} is not valid YAML{where}: {problem}") from None
+        if not isinstance(data, dict):
+            raise StartupError(f"parameter file {path} must be a YAML mapping of node names to ros__parameters")
+
+
+def interrupt_on_signals() -> None:
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once (later ones are ignored)."""
+    import signal
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, _interrupt)
+
+
+def spin(node, executor=None, until=None) -> None:
+    """Spin until the context shuts down or until() is true; short waits, so that a signal's
+    KeyboardInterrupt (raised between two waits) ends it within 0.1 s."""
+    import rclpy
+    if executor is None:
+        executor = rclpy.get_global_executor()
+        executor.add_node(node)
+    while node.context.ok() and not (until is not None and until()):
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except RuntimeError:
+            # The signal's KeyboardInterrupt can fire inside rclpy's C++ take (it calls back into Python to
+            # build the message); pybind11 then reports "Unable to convert call argument" instead. Measured:
+            # 1 in ~20 SIGTERMs to an idle planner_node on a loaded machine.
+            if _interrupted:
+                raise KeyboardInterrupt from None
+            raise
+
+
+class StartupError(Exception):
+    """A node cannot start: one line for the user."""
+
+
+# A node that cannot start (bad parameter type or value, bad config) says why in one line and exits 2.
+STARTUP_ERRORS = (ConfigError, ParameterException, ValueError, StartupError)
+
+
+def startup_error(name: str, exc: Exception) -> int:
+    import sys
+    sys.stderr.write(f"{name}: error: {exc}\n")
+    return 2
+
+
+# --- time -----------------------------------------------------------------------------------------------
+def to_time(seconds: float) -> Time:
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_time(stamp: Time | Duration) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def to_duration(seconds: float) -> Duration:
+    ns = int(round(seconds * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+# --- joint states and commands --------------------------------------------------------------------------
+def joint_state(names: list[str], positions: np.ndarray, velocities: np.ndarray, stamp: float,
+                reuse: JointState | None = None) -> JointState:
+    """A JointState; `reuse` (a previous result) is updated in place (rclpy message constructors are slow)."""
+    msg = reuse if reuse is not None else JointState()
+    msg.header.stamp = to_time(stamp)
+    if reuse is None:
+        msg.name = names
+    msg.position = array.array("d", np.asarray(positions, dtype=float).tobytes())
+    msg.velocity = array.array("d", np.asarray(velocities, dtype=float).tobytes())
+    return msg
+
+
+def joint_state_positions(msg: JointState, names: list[str]) -> np.ndarray | None:
+    """The positions of `names` from a JointState (any order), or None when one is missing or non-finite."""
+    index = {n: i for i, n in enumerate(msg.name)}
+    if len(msg.position) != len(msg.name) or any(n not in index for n in names):
+        return None
+    q = np.array([msg.position[index[n]] for n in names], dtype=float)
+    return q if np.all(np.isfinite(q)) else None
+
+
+def joint_trajectory(names: list[str], positions: np.ndarray, times: np.ndarray, start: float | None) -> JointTrajectory:
+    """A JointTrajectory; start None leaves the stamp zero (JTC: start now)."""
+    msg = JointTrajectory()
+    if start is not None:
+        msg.header.stamp = to_time(start)
+    msg.joint_names = names
+    points = []
+    for row, t in zip(np.asarray(positions, dtype=float), times):
+        point = JointTrajectoryPoint()
+        point.positions = array.array("d", row.tobytes())
+        point.time_from_start = to_duration(float(t))
+        points.append(point)
+    msg.points = points
+    return msg
+
+
+def trajectory_fields(msg: JointTrajectory) -> tuple[list[str], list[float], list[list[float]], list[list[float]], float | None]:
+    """(joint names, times, positions, velocities, start stamp or None for zero) of a JointTrajectory."""
+    stamp = msg.header.stamp
+    start = None if stamp.sec == 0 and stamp.nanosec == 0 else from_time(stamp)
+    return (list(msg.joint_names), [from_time(p.time_from_start) for p in msg.points],
+            [list(p.positions) for p in msg.points], [list(p.velocities) for p in msg.points], start)
+
+
+# --- poses and markers ----------------------------------------------------------------------------------
+def pose_array(positions: np.ndarray, quats: np.ndarray, stamp: float, reuse: PoseArray | None = None) -> PoseArray:
+    """A PoseArray in frame `world`; `reuse` (a previous result of the same size) is updated in place,
+    which saves building 10 Pose objects per tick (rclpy message constructors are slow)."""
+    msg = reuse if reuse is not None and len(reuse.poses) == len(positions) else PoseArray(poses=[Pose() for _ in positions])
+    msg.header.stamp = to_time(stamp)
+    msg.header.frame_id = FRAME
+    for pose, p, q in zip(msg.poses, positions.tolist(), quats.tolist()):
+        _set_pose(pose, p, q)
+    return msg
+
+
+def _set_pose(pose: Pose, p, q) -> None:
+    pose.position.x, pose.position.y, pose.position.z = p
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+
+
+def pose_array_positions(msg: PoseArray) -> np.ndarray:
+    return np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=float)
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of x, y, z, w quaternions (row-wise)."""
+    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
+    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+# A body's capsule lies along its local x; a Marker cylinder along its z: rotate +90 deg about y.
+_X_TO_Z = np.array([0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)])
+
+
+def _marker(ns: int | str, mid: int, kind: int, stamp: float, position, orientation, scale, rgba) -> Marker:
+    m = Marker()
+    m.header.stamp = to_time(stamp)
+    m.header.frame_id = FRAME
+    m.ns, m.id, m.type, m.action = str(ns), mid, kind, Marker.ADD
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in position)
+    m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = (float(v) for v in orientation)
+    m.scale.x, m.scale.y, m.scale.z = (float(v) for v in scale)
+    m.color.r, m.color.g, m.color.b, m.color.a = rgba
+    m.frame_locked = False
+    return m
+
+
+def body_markers(positions: np.ndarray, quats: np.ndarray, length: float, half_width: float, stamp: float,
+                 reuse: MarkerArray | None = None, shape: str = "box") -> MarkerArray:
+    """One box (or cylinder, for capsule bodies) per body, the head red, namespace 'bodies'; `reuse` is
+    updated in place (poses, stamps)."""
+    box = shape == "box"
+    orientations = np.asarray(quats, dtype=float) if box else quat_multiply(quats, _X_TO_Z)
+    if reuse is not None and len(reuse.markers) == len(positions):
+        t = to_time(stamp)
+        for m, p, q in zip(reuse.markers, positions.tolist(), orientations.tolist()):
+            m.header.stamp = t
+            _set_pose(m.pose, p, q)
+        return reuse
+    kind, scale = (Marker.CUBE, (length, 2 * half_width, 2 * half_width)) if box else \
+        (Marker.CYLINDER, (2 * half_width, 2 * half_width, length))
+    markers = [_marker("bodies", i, kind, stamp, p, q, scale,
+                       (0.9, 0.2, 0.1, 1.0) if i == 0 else (0.2, 0.6, 0.2, 1.0))
+               for i, (p, q) in enumerate(zip(positions, orientations))]
+    return MarkerArray(markers=markers)
+
+
+def terrain_markers(terrain, stamp: float) -> MarkerArray:
+    """The ground and every rock as boxes, namespace 'terrain' (published once, latched)."""
+    markers = [_marker("terrain", 0, Marker.CUBE, stamp, (0.0, 1.0, -0.005), (0, 0, 0, 1), (4.0, 6.0, 0.01),
+                       (0.55, 0.5, 0.45, 1.0))]
+    for i, rock in enumerate(terrain.rocks, start=1):
+        half = rock.yaw / 2
+        markers.append(_marker("terrain", i, Marker.CUBE, stamp, (rock.x, rock.y, rock.height / 2),
+                               (0.0, 0.0, math.sin(half), math.cos(half)), (rock.size_x, rock.size_y, rock.height),
+                               (0.45, 0.42, 0.4, 1.0)))
+    return MarkerArray(markers=markers)
