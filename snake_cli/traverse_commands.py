@@ -236,12 +236,13 @@ def random_baseline(spec, settings, receding: bool) -> dict[str, Any]:
     random_settings = dataclasses.replace(settings, ranker="random", model=None)
     with Planner.for_settings(random_settings) as planner:
         plan, recording = traverse_in_process(spec, random_settings, planner, receding)
-    steps = [{k: e[k] for k in ("y_min", "reward", "c_pairwise")} for e in plan["executed"]]
+    record = plan.to_dict()
+    steps = [{k: e[k] for k in ("y_min", "reward", "c_pairwise")} for e in record["executed"]]
     last = steps[-1] if steps else {"y_min": 0.0, "reward": 0.0, "c_pairwise": 0.0}
     return {"label": RANDOM_LABEL, "ranker_seed": settings.ranker_seed, **last,
             "sim_time_s": float(recording.times[-1] - recording.times[0]),
             "step_s": _mean_duration(spec), "wall_time_s": time.monotonic() - start,
-            "evaluations": plan["evaluations"], "planning_time_s": plan["search_wall_time_s"], "steps": steps}
+            "evaluations": record["evaluations"], "planning_time_s": record["search_wall_time_s"], "steps": steps}
 
 
 def measure_baselines(spec, settings, plan: dict[str, Any], receding: bool, compare: list[str]) -> dict[str, Any]:
@@ -275,7 +276,7 @@ def _in_process(spec, settings, receding: bool, line: ProgressLine):
             raise CommandError("interrupted") from None
     import numpy as np
     start_mean_y = float(np.mean(recording.positions[0][:, 1]))
-    return plan, start_mean_y, None, recording
+    return plan.to_dict(), start_mean_y, None, recording   # the plan's JSON, as the graph publishes it
 
 
 # --- through the ROS 2 graph ----------------------------------------------------------------------------

@@ -1,46 +1,127 @@
-"""The plan record (snake_msgs_json schema `plan`): what was planned, predicted and executed, built the
-same way by planner_node and by the in-process traversal."""
+"""The plan record: what a receding-horizon plan searched, predicted and executed, round by round. Built by
+the driver (snake_planner_node.core.receding) for planner_node and for the in-process traversal alike;
+`Plan.to_dict()` is the JSON of /snake/plan (snake_msgs_json schema `plan`), the one place that JSON is made."""
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
+from snake_sim_node.core.reward import Metrics
+
 from snake_planner_node.core.search import SearchSettings
+from snake_planner_node.core.search.planner import SearchResult
 
 PLAN_SCHEMA = "snake_atomic/plan@1"
+PLAN_STATES = ("planned", "executing", "done", "cancelled", "failed")
 
 
-def new_plan(plan_id: int, settings: SearchSettings, receding: bool) -> dict[str, Any]:
-    """An empty plan record (snake_msgs_json schema `plan`), as planner_node publishes it."""
-    return {"schema": PLAN_SCHEMA, "plan_id": plan_id, "state": "planned", "reason": "", "actions": [],
-            "names": [], "predicted": [], "executed": [], "evaluations": 0, "pruned": {},
-            "search_wall_time_s": 0.0, "replans": 0,
-            "settings": {**settings.to_dict(), "receding_horizon": receding}}
+@dataclass(frozen=True)
+class Round:
+    """One search of a plan: the actions it chose from the state after `start` executed actions, the clone's
+    predicted metrics after each of them and what the search cost."""
+
+    start: int
+    settings: SearchSettings                  # the search's own settings (this round's depth, tier, previous action)
+    actions: tuple[int, ...]
+    names: tuple[str, ...]
+    predicted: tuple[dict[str, float], ...]   # per action: the search's step metrics (reward, y_min, c_pairwise)
+    evaluations: int
+    pruned: dict[str, int]
+    wall_time_s: float
+    stopped: str | None = None                # why the search ended short, if it did
+
+    @classmethod
+    def from_result(cls, start: int, settings: SearchSettings, result: SearchResult, names: list[str]) -> "Round":
+        """The round of a finished search (`names`: the names of its actions)."""
+        return cls(start=start, settings=settings, actions=tuple(int(a) for a in result.actions), names=tuple(names),
+                   predicted=tuple({k: float(v) for k, v in step.items()} for step in result.steps),
+                   evaluations=int(result.evaluations), pruned=dict(result.pruned),
+                   wall_time_s=float(result.wall_time_s), stopped=result.stopped)
 
 
-def last_executed_action(plan: dict[str, Any]) -> int | None:
-    """The id of the last executed action of a plan record (None before the first): a round's root was
-    reached by it, and a ranker with the extended features needs it."""
-    done = len(plan["executed"])
-    return int(plan["actions"][done - 1]) if done and len(plan["actions"]) >= done else None
+@dataclass(frozen=True)
+class ExecutedAction:
+    """One action run on the robot and the metrics measured after it."""
+
+    action: int
+    metrics: Metrics
 
 
-def add_round(plan: dict[str, Any], result: Any, names: list[str]) -> None:
-    """Append one search's plan (`result`: a SearchResult; `names` of its actions) to the plan record."""
-    if plan["actions"]:
-        plan["replans"] += 1
-    plan["actions"] += result.actions
-    plan["names"] += names
-    plan["predicted"] += [{k: float(v) for k, v in step.items()} for step in result.steps]
-    plan["evaluations"] += result.evaluations
-    for reason, count in result.pruned.items():
-        plan["pruned"][reason] = plan["pruned"].get(reason, 0) + count
-    plan["search_wall_time_s"] += result.wall_time_s
+@dataclass
+class Plan:
+    """A plan in the making: its rounds (searches) and the actions executed so far, with its state."""
 
+    plan_id: int
+    settings: dict[str, Any]                  # the plan's settings as published (search settings + receding_horizon)
+    state: str = "planned"
+    reason: str = ""
+    rounds: list[Round] = field(default_factory=list)
+    executed: list[ExecutedAction] = field(default_factory=list)
 
-def final_fidelity(plan: dict[str, Any]) -> None:
-    """plan['final']: predicted vs executed reward after the last executed action (as planner_node does)."""
-    executed, predicted = plan["executed"], plan["predicted"]
-    if executed:
-        p, e = predicted[len(executed) - 1]["reward"], executed[-1]["reward"]
-        plan["final"] = {"predicted_reward": p, "executed_reward": e,
-                         "relative_error": abs(e - p) / max(abs(p), 1e-9)}
+    @classmethod
+    def new(cls, plan_id: int, settings: SearchSettings, receding: bool) -> "Plan":
+        """An empty plan of `settings` (the user's settings: depth = actions in all)."""
+        return cls(plan_id=plan_id, settings={**settings.to_dict(), "receding_horizon": receding})
+
+    def add_round(self, round_: Round) -> None:
+        """Append one search's actions to the plan."""
+        self.rounds.append(round_)
+
+    def add_executed(self, action: int, metrics: Metrics) -> None:
+        """Record that `action` ran on the robot and ended with `metrics`."""
+        self.executed.append(ExecutedAction(int(action), metrics))
+
+    def end(self, state: str, reason: str = "") -> None:
+        """Set the plan's final (or current) state and why."""
+        if state not in PLAN_STATES:
+            raise ValueError(f"unknown plan state {state!r}: one of {', '.join(PLAN_STATES)}")
+        self.state, self.reason = state, reason
+
+    @property
+    def actions(self) -> list[int]:
+        return [a for r in self.rounds for a in r.actions]
+
+    @property
+    def names(self) -> list[str]:
+        return [n for r in self.rounds for n in r.names]
+
+    @property
+    def predicted(self) -> list[dict[str, float]]:
+        return [dict(p) for r in self.rounds for p in r.predicted]
+
+    @property
+    def replans(self) -> int:
+        """Searches after the first (a plan that found nothing has no replan)."""
+        return max(len(self.rounds) - 1, 0)
+
+    @property
+    def last_executed_action(self) -> int | None:
+        """The id of the last executed action (None before the first): the next round's root was reached by it,
+        and a ranker with the extended features needs it."""
+        return self.executed[-1].action if self.executed else None
+
+    def final(self) -> dict[str, float] | None:
+        """Predicted vs executed reward after the last executed action (None before the first)."""
+        if not self.executed:
+            return None
+        p, e = self.predicted[len(self.executed) - 1]["reward"], self.executed[-1].metrics.reward
+        return {"predicted_reward": p, "executed_reward": e, "relative_error": abs(e - p) / max(abs(p), 1e-9)}
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON payload of /snake/plan (snake_msgs_json schema `plan`), the form plan.json and summary.json
+        are made from."""
+        pruned: dict[str, int] = {}
+        for r in self.rounds:
+            for reason, count in r.pruned.items():
+                pruned[reason] = pruned.get(reason, 0) + count
+        data: dict[str, Any] = {
+            "schema": PLAN_SCHEMA, "plan_id": self.plan_id, "state": self.state, "reason": self.reason,
+            "actions": self.actions, "names": self.names, "predicted": self.predicted,
+            "executed": [e.metrics.to_dict() for e in self.executed],
+            "evaluations": sum(r.evaluations for r in self.rounds), "pruned": pruned,
+            "search_wall_time_s": sum((r.wall_time_s for r in self.rounds), 0.0), "replans": self.replans,
+            "settings": dict(self.settings)}
+        final = self.final()
+        if final is not None:
+            data["final"] = final
+        return data

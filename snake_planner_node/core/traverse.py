@@ -1,22 +1,24 @@
-"""Crossing a field in closed loop, in process (no ROS graph): search one tier from a snapshot of the
-robot's world, execute it on the robot's world, take a fresh snapshot, search again (receding horizon).
-Produces the same plan record as planner_node (snake_msgs_json schema `plan`) and a recording of the run
-for the pictures, and the run summary shared with the ROS 2 traversal (`summarize`)."""
+"""Crossing a field in closed loop, in process (no ROS graph): the receding-horizon driver
+(snake_planner_node.core.receding) with an in-process World as the robot and its snapshots as the search
+roots. Produces the same plan record as planner_node (snake_msgs_json schema `plan`) and a recording of the
+run for the pictures, and the run summary shared with the ROS 2 traversal (`summarize`)."""
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from snake_sim_node.core.clone import snapshot
+from snake_sim_node.core.reward import Metrics
 from snake_sim_node.core.spec import WorldSpec
 from snake_sim_node.core.world import World
 
-from snake_planner_node.core.plan_record import add_round, final_fidelity, last_executed_action, new_plan
-from snake_planner_node.core.search import Planner, SearchSettings
+from snake_planner_node.core.plan_record import Plan
+from snake_planner_node.core.receding import EXECUTED, PlanCancelled, drive
+from snake_planner_node.core.search import Planner, SearchResult, SearchSettings
 
 SUMMARY_SCHEMA = "snake_atomic/traverse_summary@1"
 Progress = Callable[[dict[str, Any]], None]
@@ -36,11 +38,34 @@ class Recording:
         self.joint_angles.append(world.joint_angles())
 
 
+class InProcessRobot:
+    """The driver's world in process (RecedingWorld): the robot is a World, a round's root its snapshot."""
+
+    def __init__(self, robot: World, spec: WorldSpec, planner: Planner, on_tick: Callable[[World], None]) -> None:
+        self.robot, self.spec, self.planner, self.on_tick = robot, spec, planner, on_tick
+
+    def take_snapshot(self) -> dict[str, Any]:
+        return snapshot(self.robot)
+
+    def search(self, root: Any, settings: SearchSettings, tier_offset: int, cancel: threading.Event) -> SearchResult:
+        return self.planner.plan(root, settings, cancel=cancel)
+
+    def action_name(self, action_id: int) -> str:
+        return self.spec.actions[action_id].name
+
+    def execute(self, actions: Sequence[int], on_done: Callable[[Metrics], None], cancel: threading.Event) -> None:
+        for action_id in actions:
+            if cancel.is_set():
+                raise PlanCancelled()
+            on_done(self.robot.run_action(action_id, self.on_tick))
+
+
 def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Planner, receding: bool = True,
                         progress: Progress | None = None, cancel: threading.Event | None = None,
-                        record_every: int = 6) -> tuple[dict[str, Any], Recording]:
-    """Plan and execute `settings.depth` actions on a world of `spec`; returns (plan record, recording)."""
-    plan = new_plan(1, settings, receding)
+                        record_every: int = 6) -> tuple[Plan, Recording]:
+    """Plan and execute `settings.depth` actions on a world of `spec` (the receding-horizon driver);
+    returns (plan record, recording). `progress` gets the plan's JSON after each executed action."""
+    plan = Plan.new(1, settings, receding)
     recording = Recording()
     ticks = 0
 
@@ -50,36 +75,14 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
         if ticks % record_every == 0:
             recording.sample(world)
 
+    def on_progress(plan: Plan, event: str) -> None:
+        if event == EXECUTED and progress is not None:
+            progress(plan.to_dict())
+
     with World(spec) as robot:
         recording.sample(robot)
-        resolved = settings.resolved(len(spec.actions))
-        per_round = resolved.tier if receding and resolved.search in ("tiered", "beam", "exhaustive") else resolved.depth
-        if receding and resolved.search == "greedy":
-            per_round = 1
-        while len(plan["executed"]) < settings.depth:
-            if cancel is not None and cancel.is_set():
-                plan["state"], plan["reason"] = "cancelled", "cancelled"
-                break
-            remaining = settings.depth - len(plan["executed"])
-            this = replace(settings, depth=per_round, previous_action=last_executed_action(plan)).limited_to(remaining)
-            result = planner.plan(snapshot(robot), this, cancel=cancel)
-            add_round(plan, result, [spec.actions[a].name for a in result.actions])
-            if result.cancelled:
-                plan["state"], plan["reason"] = "cancelled", "cancelled"
-                break
-            if not result.actions:
-                plan["reason"] = f"the search from step {len(plan['executed'])} found no action ({result.stopped})"
-                break
-            plan["state"] = "executing"
-            for action_id in result.actions:
-                plan["executed"].append(robot.run_action(action_id, on_tick).to_dict())
-                final_fidelity(plan)
-                if progress is not None:
-                    progress(plan)
-            if not receding:
-                break
-        if plan["state"] not in ("cancelled",):
-            plan["state"] = "done"
+        drive(plan, InProcessRobot(robot, spec, planner, on_tick), settings, len(spec.actions), receding,
+              cancel=cancel, progress=on_progress)
         recording.sample(robot)
     return plan, recording
 

@@ -12,9 +12,8 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import rclpy
@@ -31,17 +30,14 @@ from snake_sim_node.ros import ros_interface as ri
 from snake_sim_node.core.actions import ActionSet
 from snake_sim_node.core.clone import SnapshotError, spec_from_dict
 from snake_sim_node.core.config import ConfigError, data_path
-from snake_sim_node.core.reward import measure
+from snake_sim_node.core.reward import Metrics, measure
 
-from snake_planner_node.core.search import SEARCHES, Planner, SearchError, SearchSettings
-from snake_planner_node.core.plan_record import add_round, final_fidelity, last_executed_action, new_plan
+from snake_planner_node.core.plan_record import Plan
+from snake_planner_node.core.receding import EXECUTED, EXECUTING, ROUND, PlanCancelled, PlanFailed, drive
+from snake_planner_node.core.search import SEARCHES, Planner, SearchError, SearchResult, SearchSettings
 
 STATUS_SCHEMA = "snake_atomic/planner_status@1"
 STAMP_EPS = 1e-6
-
-
-class PlanFailed(Exception):
-    """The plan cannot go on (no simulator, bad settings, an action rejected...): one clear reason."""
 
 
 class PlannerNode(Node):
@@ -238,9 +234,8 @@ class PlannerNode(Node):
                    "stamp": self.get_clock().now().nanoseconds * 1e-9, **extra}
         self.status_pub.publish(String(data=snake_msgs_json.encode(payload, "planner_status")))
 
-    def publish_plan(self, plan: dict[str, Any]) -> None:
-        final_fidelity(plan)
-        self.plan_pub.publish(String(data=snake_msgs_json.encode(plan, "plan")))
+    def publish_plan(self, plan: Plan) -> None:
+        self.plan_pub.publish(String(data=snake_msgs_json.encode(plan.to_dict(), "plan")))
 
     # --- the background job -------------------------------------------------------------------------
     def snapshot(self, timeout: float) -> dict[str, Any]:
@@ -280,7 +275,7 @@ class PlannerNode(Node):
             while not future.done():
                 if cancellable and self.cancel.is_set():
                     client.remove_pending_request(future)
-                    raise PlanFailed("cancelled")
+                    raise PlanCancelled()
                 if time.monotonic() > deadline:
                     break
                 time.sleep(0.005)
@@ -295,7 +290,8 @@ class PlannerNode(Node):
             if self.sim_paused and self.pause_client.service_is_ready():
                 self.pause_client.call_async(SetBool.Request(data=True))
 
-    def search(self, root: dict[str, Any], settings: SearchSettings, tier_offset: int) -> Any:
+    def search(self, root: dict[str, Any], settings: SearchSettings, tier_offset: int) -> SearchResult:
+        """One search from `root` with this node's planner, its progress on planner_status."""
         self._pool_ready.join()
         if self.planner is None:
             self.planner = Planner.for_settings(settings)
@@ -311,9 +307,7 @@ class PlannerNode(Node):
             result = self.planner.plan(root, settings, progress=progress, cancel=self.cancel)
         except (SearchError, SnapshotError, ValueError) as exc:
             raise PlanFailed(f"search failed: {exc}") from None
-        if result.cancelled or self.cancel.is_set():
-            raise PlanFailed("cancelled")
-        return result
+        return result   # (a cancelled search ends the plan in the driver)
 
     def wait_for_node(self, node: str, timeout: float) -> None:
         """Until `node` subscribes to every topic this planner publishes or takes that has a publisher (the
@@ -334,7 +328,7 @@ class PlannerNode(Node):
             if not missing and (not unmatched or time.monotonic() > seen + 2.0):
                 return
             if self.cancel.is_set():
-                raise PlanFailed("cancelled")
+                raise PlanCancelled()
             if time.monotonic() > deadline:
                 raise PlanFailed(f"{node} did not subscribe to {', '.join(missing or unmatched)} within {timeout:g} s "
                                  "(parameter wait_for_node): no id sent that it would not see")
@@ -356,20 +350,21 @@ class PlannerNode(Node):
                     if event["event"] in ("rejected", "dropped", "halted"):
                         raise PlanFailed(f"action {action_id} {event['event']} by the executor: {event['reason']}")
                 if self.cancel.is_set():
-                    raise PlanFailed("cancelled")
+                    raise PlanCancelled()
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     raise PlanFailed(f"action {action_id} not {kind} after the action timeout (is executor_node running?)")
                 self.lock.wait(timeout=min(remaining, 0.1))
 
-    def execute(self, actions: list[int], timeout: float, lookahead: bool, on_done: Any, on_started: Any = None) -> None:
+    def execute(self, actions: list[int], timeout: float, lookahead: bool, on_done: Callable[[Metrics], None],
+                on_started: Callable[[], None] | None = None) -> None:
         """Send the ids one at a time; with lookahead the next id is sent as soon as the previous one has
         started, so that it waits in the executor's queue and starts on the very tick the previous one
         ends, as the search simulated it (without it, each id is sent after the previous `done`)."""
         deadline = time.monotonic() + timeout
         while self.action_pub.get_subscription_count() == 0:   # an id sent before discovery matched is lost
             if self.cancel.is_set():
-                raise PlanFailed("cancelled")
+                raise PlanCancelled()
             if time.monotonic() > deadline:
                 raise PlanFailed(f"nobody subscribes to atomic_action after {timeout:g} s (is executor_node running?)")
             time.sleep(0.02)
@@ -392,94 +387,74 @@ class PlannerNode(Node):
                 metrics = self._measured_at(done["stamp"], deadline)
             on_done(metrics)
 
-    def _measured_at(self, stamp: float, deadline: float) -> dict[str, float]:
+    def _measured_at(self, stamp: float, deadline: float) -> Metrics:
         """Joint angles and body positions stamped `stamp` (waits for them; called with the lock held)."""
         while True:
             q = next((v for t, v in reversed(self.joint_states) if abs(t - stamp) < STAMP_EPS), None)
             x = next((v for t, v in reversed(self.poses) if abs(t - stamp) < STAMP_EPS), None)
             if q is not None and x is not None:
-                return measure(x, self.start_positions, q, self.reward_settings).to_dict()
+                return measure(x, self.start_positions, q, self.reward_settings)
             if time.monotonic() > deadline:
                 raise PlanFailed(f"no joint_states / body_poses stamped {stamp:.3f} s to measure the executed result")
             self.lock.wait(timeout=0.05)
 
     def run_plan(self, plan_id: int, settings: SearchSettings, receding: bool) -> None:
+        """Plan `plan_id` with the receding-horizon driver on the graph (GraphRobot), then say how it ended."""
         p = self.get_parameter
-        snap_timeout, action_timeout = float(p("snapshot_timeout").value), float(p("action_timeout").value)
-        lookahead, pause = bool(p("lookahead").value), bool(p("pause_sim").value)
-        plan = new_plan(plan_id, settings, receding)
+        snap_timeout = float(p("snapshot_timeout").value)
+        robot = GraphRobot(self, snap_timeout, float(p("action_timeout").value), bool(p("lookahead").value),
+                           bool(p("pause_sim").value))
+        plan = Plan.new(plan_id, settings, receding)
         self.local.plan_id = plan_id
+        total = settings.depth
         log = self.get_logger()
         log.info(f"plan {plan_id} started: {settings.search} depth {settings.depth} tier {settings.tier} beam {settings.beam}, "
                  f"ranker {settings.ranker}{', receding horizon' if receding else ''}")
-        try:
-            self.wait_for_node(str(p("wait_for_node").value), float(p("wait_for_node_timeout").value))
-            total = settings.depth
-            round_settings = settings
-            if receding:   # one tier per search (greedy: one action)
-                round_settings = replace(settings, depth=settings.resolved(self.n_actions).tier)
-            while len(plan["executed"]) < total:
-                self.publish_status("snapshot")
-                if pause:
-                    self.pause_sim(True, snap_timeout)
-                root = self.snapshot(snap_timeout)
-                spec = spec_from_dict(root["spec"])
-                self.joint_names = spec.robot.joint_names
-                self.start_positions = np.asarray(root["state"]["start_positions"], dtype=float)
-                self.reward_settings = spec.reward
-                remaining = total - len(plan["executed"])
-                this = replace(round_settings, previous_action=last_executed_action(plan)).limited_to(remaining)
-                result = self.search(root, this, tier_offset=len(plan["executed"]))
-                add_round(plan, result, [spec.actions[a].name for a in result.actions])
-                predicted = f", predicted reward {result.steps[-1]['reward']:+.4f}" if result.steps else ""
-                log.info(f"plan {plan_id} round {plan['replans'] + 1} from step {len(plan['executed'])}: "
-                         f"{result.evaluations} simulations in {result.wall_time_s:.1f} s -> actions {result.actions}{predicted}")
-                plan["state"] = "executing"
+
+        def progress(plan: Plan, event: str) -> None:
+            if event == ROUND:
+                r = plan.rounds[-1]
+                predicted = f", predicted reward {r.predicted[-1]['reward']:+.4f}" if r.predicted else ""
+                log.info(f"plan {plan_id} round {len(plan.rounds)} from step {r.start}: "
+                         f"{r.evaluations} simulations in {r.wall_time_s:.1f} s -> actions {list(r.actions)}{predicted}")
                 self.publish_plan(plan)
-                if not result.actions:
-                    if not plan["executed"]:
-                        raise PlanFailed(f"the search found no action ({result.stopped or 'every branch pruned'})")
-                    plan["reason"] = f"the search from step {len(plan['executed'])} found no action ({result.stopped})"
-                    break
-                def on_done(metrics: dict[str, float]) -> None:
-                    plan["executed"].append(metrics)
-                    self.publish_plan(plan)
-                    self.publish_status("executing", step=len(plan["executed"]), total=total)
-                self.publish_status("executing", step=len(plan["executed"]), total=total)
-                # The first action starts on the frozen state the search started from; then the sim runs on.
-                self.execute(result.actions, action_timeout, lookahead, on_done,
-                             on_started=lambda: self.pause_sim(False, snap_timeout))
-                if not receding and len(plan["executed"]) < total:
-                    break   # the search stopped early (pruned): that is the whole plan
-            plan["state"] = "done"
-            if len(plan["executed"]) < total and not plan["reason"]:
-                plan["reason"] = "the search ended early (deeper branches pruned)"
+            elif event == EXECUTED:
+                self.publish_plan(plan)
+            if event in (EXECUTING, EXECUTED):
+                self.publish_status("executing", step=len(plan.executed), total=total)
+        try:
+            try:
+                self.wait_for_node(str(p("wait_for_node").value), float(p("wait_for_node_timeout").value))
+            except PlanCancelled:
+                plan.end("cancelled", "cancelled on planner/cancel")
+            except PlanFailed as exc:
+                plan.end("failed", str(exc))
+            else:
+                drive(plan, robot, settings, self.n_actions, receding, cancel=self.cancel, progress=progress,
+                      cancel_reason="cancelled on planner/cancel")
             self.publish_plan(plan)
-            self.publish_status("done", reason=plan["reason"], step=len(plan["executed"]), total=total,
-                                final=plan.get("final"))
-            final = plan.get("final") or {}
-            result_line = (f", executed reward {final['executed_reward']:+.4f} vs predicted {final['predicted_reward']:+.4f}"
-                           if final else "")
-            log.info(f"plan {plan_id} done: {len(plan['executed'])} of {total} actions executed{result_line}, "
-                     f"{plan['evaluations']} simulations, {plan['replans']} replans"
-                     f"{' (' + plan['reason'] + ')' if plan['reason'] else ''}")
-        except PlanFailed as exc:
-            cancelled = str(exc) == "cancelled"
-            plan["state"], plan["reason"] = ("cancelled", "cancelled on planner/cancel") if cancelled else ("failed", str(exc))
-            self.publish_plan(plan)
-            self.publish_status(plan["state"], reason=plan["reason"], step=len(plan["executed"]), total=settings.depth)
-            (self.get_logger().info if cancelled else self.get_logger().error)(f"plan {plan_id} {plan['state']}: {plan['reason']}")
+            final = plan.final()
+            if plan.state == "done":
+                self.publish_status("done", reason=plan.reason, step=len(plan.executed), total=total, final=final)
+                result_line = (f", executed reward {final['executed_reward']:+.4f} vs predicted {final['predicted_reward']:+.4f}"
+                               if final else "")
+                log.info(f"plan {plan_id} done: {len(plan.executed)} of {total} actions executed{result_line}, "
+                         f"{plan.to_dict()['evaluations']} simulations, {plan.replans} replans"
+                         f"{' (' + plan.reason + ')' if plan.reason else ''}")
+            else:
+                self.publish_status(plan.state, reason=plan.reason, step=len(plan.executed), total=total)
+                (log.info if plan.state == "cancelled" else log.error)(f"plan {plan_id} {plan.state}: {plan.reason}")
         except Exception as exc:   # the node must survive whatever the search does; say what happened
-            plan["state"], plan["reason"] = "failed", f"{type(exc).__name__}: {exc}"
+            plan.end("failed", f"{type(exc).__name__}: {exc}")
             self.publish_plan(plan)
-            self.publish_status("failed", reason=plan["reason"])
-            self.get_logger().error(f"plan {plan_id} failed: {plan['reason']}")
+            self.publish_status("failed", reason=plan.reason)
+            log.error(f"plan {plan_id} failed: {plan.reason}")
         finally:
             if self.sim_paused:   # never leave the simulator frozen
                 try:
                     self.pause_sim(False, snap_timeout)
                 except PlanFailed as exc:
-                    self.get_logger().error(f"could not resume the simulator: {exc}")
+                    log.error(f"could not resume the simulator: {exc}")
 
     def destroy_node(self) -> None:
         self.cancel.set()
@@ -489,6 +464,41 @@ class PlannerNode(Node):
         if self.planner is not None:
             self.planner.close()
         super().destroy_node()
+
+
+class GraphRobot:
+    """The driver's world through the graph (RecedingWorld): a round's root is the sim/snapshot answer
+    (the simulator paused from it until the round's first action starts), its actions go to the executor
+    one id at a time, each measured from the joint state and body poses stamped at its `done`."""
+
+    def __init__(self, node: PlannerNode, snapshot_timeout: float, action_timeout: float, lookahead: bool,
+                 pause: bool) -> None:
+        self.node, self.snapshot_timeout, self.action_timeout = node, snapshot_timeout, action_timeout
+        self.lookahead, self.pause = lookahead, pause
+        self.spec: Any = None
+
+    def take_snapshot(self) -> dict[str, Any]:
+        node = self.node
+        node.publish_status("snapshot")
+        if self.pause:
+            node.pause_sim(True, self.snapshot_timeout)
+        root = node.snapshot(self.snapshot_timeout)
+        self.spec = spec_from_dict(root["spec"])
+        node.joint_names = self.spec.robot.joint_names
+        node.start_positions = np.asarray(root["state"]["start_positions"], dtype=float)
+        node.reward_settings = self.spec.reward
+        return root
+
+    def search(self, root: Any, settings: SearchSettings, tier_offset: int, cancel: threading.Event) -> SearchResult:
+        return self.node.search(root, settings, tier_offset)   # (node.search watches node.cancel, the same event)
+
+    def action_name(self, action_id: int) -> str:
+        return self.spec.actions[action_id].name
+
+    def execute(self, actions: Sequence[int], on_done: Callable[[Metrics], None], cancel: threading.Event) -> None:
+        # The first action starts on the frozen state the search started from; then the sim runs on.
+        self.node.execute(list(actions), self.action_timeout, self.lookahead, on_done,
+                          on_started=lambda: self.node.pause_sim(False, self.snapshot_timeout))
 
 
 def main(args: list[str] | None = None) -> int:

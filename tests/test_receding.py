@@ -1,0 +1,243 @@
+"""The receding-horizon driver (snake_planner_node.core.receding) without DDS: a fake robot built on the fake
+world of test_search.py (the state is the action path) whose snapshots are search roots at the robot's
+current path. Rounds, the shrinking last round, the previous action handed to each round's ranker, cancel,
+failed executions, and the plan record's JSON (schema `plan`). The in-process traversal on the real
+simulator has the same round structure as the driver on the fake world."""
+from __future__ import annotations
+
+import threading
+from dataclasses import replace
+
+import pytest
+
+import snake_msgs_json
+from snake_planner_node.core.plan_record import Plan
+from snake_planner_node.core.receding import EXECUTED, PlanFailed, drive, round_settings
+from snake_planner_node.core.search import Planner, SearchSettings
+from test_search import FakeWorld, fake_reward
+
+
+class SnapshotRoot:
+    """A search root at `path` (a world factory with n_actions): its worlds start where the robot was.
+    `prune(relative_path)` applies to the paths below this root."""
+
+    def __init__(self, n_actions: int, path: tuple[int, ...], log: list, prune=None):
+        self.n_actions, self.path, self.log, self.prune = n_actions, path, log, prune
+
+    def __call__(self) -> FakeWorld:
+        rule = None if self.prune is None else (lambda p: self.prune(p[len(self.path):]))
+        world = FakeWorld(self.log, prune=rule)
+        world.path = self.path
+        return world
+
+
+class FakeRobot:
+    """The driver's world (RecedingWorld) on a FakeWorld robot, searched by an inline Planner. Records the
+    settings of every search; `fail_after` executed actions it raises PlanFailed (an executor's rejection);
+    `prunes[k]` is the pruning rule of round k's search."""
+
+    def __init__(self, n_actions: int = 4, fail_after: int | None = None, prunes: dict | None = None):
+        self.n_actions, self.fail_after, self.prunes = n_actions, fail_after, prunes or {}
+        self.robot = FakeWorld([])
+        self.searched: list[tuple[tuple[int, ...], SearchSettings]] = []
+        self.results: list = []
+        self.roots: list[SnapshotRoot] = []   # kept alive: the inline backend keys a factory by its id()
+        self.planner = Planner("inline")
+
+    def take_snapshot(self) -> SnapshotRoot:
+        self.roots.append(SnapshotRoot(self.n_actions, self.robot.path, [], self.prunes.get(len(self.roots))))
+        return self.roots[-1]
+
+    def search(self, root, settings, tier_offset, cancel):
+        assert tier_offset == len(root.path)
+        self.searched.append((root.path, settings))
+        self.results.append(self.planner.plan(root, settings, cancel=cancel))
+        return self.results[-1]
+
+    def action_name(self, action_id: int) -> str:
+        return f"a{action_id}"
+
+    def execute(self, actions, on_done, cancel):
+        for action in actions:
+            if self.fail_after is not None and len(self.robot.path) >= self.fail_after:
+                raise PlanFailed(f"action {action} rejected by the executor: queue full")
+            on_done(self.robot.run_action(action))
+
+
+def run_driver(robot: FakeRobot, receding: bool = True, cancel=None, progress=None, **overrides) -> Plan:
+    settings = SearchSettings(backend="inline", **{"prune": False, **overrides})
+    plan = Plan.new(7, settings, receding)
+    with robot.planner:
+        return drive(plan, robot, settings, robot.n_actions, receding, cancel=cancel, progress=progress)
+
+
+def rounds(plan: Plan) -> list[tuple[int, int, int, int | None]]:
+    """(start, depth, tier, previous action) of each round: the round structure."""
+    return [(r.start, r.settings.depth, r.settings.tier, r.settings.previous_action) for r in plan.rounds]
+
+
+def test_rounds_of_one_tier_each_from_the_robots_state_with_the_previous_action():
+    robot = FakeRobot()
+    plan = run_driver(robot, search="tiered", depth=6, tier=2)
+    assert plan.state == "done" and plan.reason == ""
+    a = plan.actions
+    assert rounds(plan) == [(0, 2, 2, None), (2, 2, 2, a[1]), (4, 2, 2, a[3])]
+    assert [root for root, _ in robot.searched] == [(), tuple(a[:2]), tuple(a[:4])]   # each from where the robot got
+    assert robot.robot.path == tuple(a)
+    assert [e.metrics.reward for e in plan.executed] == [fake_reward(tuple(a[:i])) for i in range(1, 7)]
+    # each round's best pair below its root (the fake world is exact: predicted == executed)
+    for r in plan.rounds:
+        prefix = tuple(a[:r.start])
+        best = max(((x, y) for x in range(4) for y in range(4)),
+                   key=lambda p: (fake_reward(prefix + p), [-v for v in p]))
+        assert r.actions == best
+    data = plan.to_dict()
+    assert data["replans"] == 2 and data["evaluations"] == 3 * (4 + 16) and data["names"] == [f"a{x}" for x in a]
+    assert data["final"]["relative_error"] == 0.0
+    snake_msgs_json.encode(data, "plan")   # validates against the schema (raises PayloadError otherwise)
+
+
+def test_greedy_receding_replans_after_every_action_and_open_loop_searches_once():
+    robot = FakeRobot()
+    plan = run_driver(robot, search="greedy", depth=3)
+    assert [r[:3] for r in rounds(plan)] == [(0, 1, 1), (1, 1, 1), (2, 1, 1)] and plan.replans == 2
+    robot = FakeRobot()
+    plan = run_driver(robot, receding=False, search="tiered", depth=4, tier=2)
+    assert rounds(plan) == [(0, 4, 2, None)] and plan.state == "done" and len(plan.executed) == 4
+
+
+def test_a_short_round_makes_the_next_rounds_shrink_to_what_is_left():
+    # Round 0's third level is pruned: it returns 2 actions; round 1 searches a whole tier (3) from step 2,
+    # and the last round is 1 action deep, with a tier of 1 (depth 6 is no multiple of 3 any more).
+    robot = FakeRobot(prunes={0: lambda rel: "backtrack" if len(rel) == 3 else None})
+    plan = run_driver(robot, search="beam", depth=6, tier=3, beam=2, prune=True)
+    assert plan.state == "done" and len(plan.executed) == 6
+    assert [r[:3] for r in rounds(plan)] == [(0, 3, 3), (2, 3, 3), (5, 1, 1)]
+    assert plan.rounds[0].stopped and len(plan.rounds[0].actions) == 2
+    # open loop: the short search is the whole plan, said so
+    robot = FakeRobot(prunes={0: lambda rel: "backtrack" if len(rel) == 3 else None})
+    plan = run_driver(robot, receding=False, search="beam", depth=6, tier=3, beam=2, prune=True)
+    assert plan.state == "done" and len(plan.executed) == 2 and "ended early" in plan.reason
+
+
+def test_the_round_rule_per_search():
+    base = SearchSettings(depth=6, tier=3, beam=5)
+    assert round_settings(replace(base, search="greedy"), 35, True, 0, None).depth == 1
+    assert (round_settings(replace(base, search="exhaustive", depth=2), 35, True, 1, 4).depth,
+            round_settings(replace(base, search="exhaustive", depth=2), 35, True, 1, 4).previous_action) == (1, 4)
+    last = round_settings(replace(base, search="beam"), 35, True, 4, 9)
+    assert (last.depth, last.tier, last.previous_action) == (2, 2, 9)
+    last.resolved(35)   # a valid search
+    assert round_settings(replace(base, search="beam"), 35, False, 0, None).depth == 6
+
+
+def test_cancel_between_rounds_within_a_round_and_during_a_search():
+    cancel = threading.Event()
+
+    def stop_after(n):
+        def progress(plan, event):
+            if event == EXECUTED and len(plan.executed) == n:
+                cancel.set()
+        return progress
+    plan = run_driver(FakeRobot(), cancel=cancel, progress=stop_after(2), search="tiered", depth=6, tier=2)
+    assert plan.state == "cancelled" and plan.reason == "cancelled" and len(plan.executed) == 2 and len(plan.rounds) == 1
+
+    class CheckingRobot(FakeRobot):   # checks the event between actions, as the in-process robot does
+        def execute(self, actions, on_done, cancel):
+            from snake_planner_node.core.receding import PlanCancelled
+            for action in actions:
+                if cancel.is_set():
+                    raise PlanCancelled()
+                on_done(self.robot.run_action(action))
+    cancel = threading.Event()
+    plan = run_driver(CheckingRobot(), cancel=cancel, progress=stop_after(3), search="tiered", depth=6, tier=2)
+    assert plan.state == "cancelled" and len(plan.executed) == 3 and plan.to_dict()["actions"][:3] == plan.actions[:3]
+
+    cancel = threading.Event()
+
+    class CancelledInSearch(FakeRobot):
+        def search(self, root, settings, tier_offset, cancel):
+            if tier_offset == 2:
+                cancel.set()   # the search sees it at once
+            return super().search(root, settings, tier_offset, cancel)
+    plan = run_driver(CancelledInSearch(), cancel=cancel, search="tiered", depth=6, tier=2)
+    assert plan.state == "cancelled" and len(plan.rounds) == 1 and len(plan.executed) == 2   # no half search kept
+    snake_msgs_json.encode(plan.to_dict(), "plan")
+
+
+def test_a_failed_execution_ends_the_plan_failed_with_the_reason():
+    robot = FakeRobot(fail_after=3)
+    plan = run_driver(robot, search="tiered", depth=6, tier=2)
+    assert plan.state == "failed" and plan.reason == f"action {plan.actions[3]} rejected by the executor: queue full"
+    assert len(plan.executed) == 3 and len(plan.rounds) == 2
+    data = plan.to_dict()
+    assert data["state"] == "failed" and len(data["executed"]) == 3 and len(data["predicted"]) == 4
+    snake_msgs_json.encode(data, "plan")
+
+
+def test_a_first_search_that_finds_nothing_fails_and_a_later_one_ends_the_plan():
+    plan = run_driver(FakeRobot(prunes={0: lambda rel: "backtrack"}), search="greedy", depth=3, prune=True)
+    assert plan.state == "failed" and "found no action" in plan.reason and plan.executed == []
+    plan = run_driver(FakeRobot(prunes={1: lambda rel: "backtrack"}), search="greedy", depth=3, prune=True)
+    assert plan.state == "done" and len(plan.executed) == 1 and "from step 1 found no action" in plan.reason
+
+
+def dict_record(plan_id, settings, receding, results, executed):
+    """The plan record as planner_node built it before the typed record (new_plan / add_round /
+    final_fidelity on a dict, copied from commit df27de7): the JSON contract to keep."""
+    plan = {"schema": "snake_atomic/plan@1", "plan_id": plan_id, "state": "planned", "reason": "", "actions": [],
+            "names": [], "predicted": [], "executed": [], "evaluations": 0, "pruned": {},
+            "search_wall_time_s": 0.0, "replans": 0, "settings": {**settings.to_dict(), "receding_horizon": receding}}
+    for result in results:
+        if plan["actions"]:
+            plan["replans"] += 1
+        plan["actions"] += result.actions
+        plan["names"] += [f"a{a}" for a in result.actions]
+        plan["predicted"] += [{k: float(v) for k, v in step.items()} for step in result.steps]
+        plan["evaluations"] += result.evaluations
+        for reason, count in result.pruned.items():
+            plan["pruned"][reason] = plan["pruned"].get(reason, 0) + count
+        plan["search_wall_time_s"] += result.wall_time_s
+    plan["executed"] = executed
+    if executed:
+        p, e = plan["predicted"][len(executed) - 1]["reward"], executed[-1]["reward"]
+        plan["final"] = {"predicted_reward": p, "executed_reward": e, "relative_error": abs(e - p) / max(abs(p), 1e-9)}
+    return plan
+
+
+@pytest.mark.parametrize("fail_after", [None, 4])
+def test_the_plan_json_is_what_the_dict_record_was(fail_after):
+    """to_dict() is the /snake/plan payload of before, key for key and in the same order."""
+    robot = FakeRobot(fail_after=fail_after, prunes={0: lambda rel: "backtrack" if len(rel) == 3 else None})
+    plan = run_driver(robot, search="beam", depth=6, tier=3, beam=2, prune=True)
+    data = plan.to_dict()
+    settings = SearchSettings(backend="inline", search="beam", depth=6, tier=3, beam=2, prune=True)
+    expected = dict_record(7, settings, True, robot.results, [e.metrics.to_dict() for e in plan.executed])
+    expected["state"], expected["reason"] = plan.state, plan.reason
+    assert data == expected and list(data) == list(expected)
+    assert data["pruned"]["backtrack"] > 0 and (data["state"] == "done") == (fail_after is None)
+    snake_msgs_json.encode(data, "plan")
+    assert "final" not in Plan.new(1, SearchSettings(), False).to_dict()
+    with pytest.raises(ValueError, match="unknown plan state"):
+        plan.end("finished")
+
+
+@pytest.mark.parametrize("overrides", [dict(search="tiered", depth=4, tier=2), dict(search="greedy", depth=2),
+                                       dict(search="beam", depth=4, tier=2, beam=2)])
+def test_the_in_process_traversal_has_the_drivers_round_structure(overrides):
+    """traverse --no-ros on the real simulator: the same rounds as the driver on the fake world (the
+    per-round rule is the driver's only), and a plan record that validates."""
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_planner_node.core.traverse import traverse_in_process
+
+    spec = WorldSpec.load("flat", 0)
+    candidates = (3, 4, 15)
+    settings = SearchSettings(backend="inline", prune=False, candidates=candidates, **overrides)
+    with Planner("inline") as planner:
+        real, recording = traverse_in_process(spec, settings, planner, receding=True)
+    fake = run_driver(FakeRobot(n_actions=len(spec.actions)), candidates=candidates, **overrides)
+    assert real.state == fake.state == "done"
+    assert [r[:3] for r in rounds(real)] == [r[:3] for r in rounds(fake)]
+    assert [r.settings.previous_action for r in real.rounds] == [None] + [real.actions[r.start - 1] for r in real.rounds[1:]]
+    assert set(real.actions) <= set(candidates) and len(recording.times) > 2
+    snake_msgs_json.encode(real.to_dict(), "plan")
