@@ -21,10 +21,6 @@ import yaml
 from .common import (CommandError, LiveLine, check_cost, default_model, duration, emit_json, non_negative_float,
                      non_negative_int, positive_float, positive_int)
 
-SPINNER_TIMEOUT = 0.1
-RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node
-RECORDED_TOPICS = ["/snake/atomic_action", "/snake/action_status", "/snake/joint_commands", "/snake/joint_states",
-                   "/snake/body_poses", "/snake/plan", "/snake/planner_status", "/clock"]
 MAX_REAL_TIME_FACTOR = 1000.0   # sim_node's real_time_factor range
 
 
@@ -350,118 +346,18 @@ def _ensure_readable(bag: Path) -> None:
 
 
 def _drive(procs, timeout: float, line: ProgressLine) -> tuple[dict[str, Any], float]:
-    """Trigger planner/plan, follow planner_status and plan until the plan ends; Ctrl-C cancels it."""
-    import numpy as np
-    import rclpy
-    from rclpy.node import Node
-    from std_msgs.msg import String
-    from std_srvs.srv import Trigger
+    """Run the plan through the graph with the traversal client; Ctrl-C cancels it (a partial plan)."""
+    from snake_planner_node.ros.traverse_client import TraverseClient, TraverseError
 
-    import snake_msgs_json
-    from snake_sim_node.ros import ros_interface as ri
-
-    from rclpy.signals import SignalHandlerOptions
-
-    rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)   # Ctrl-C: ri.interrupt_on_signals
-    node = Node("traverse", namespace=ri.NAMESPACE)
-    latest: dict[str, Any] = {"plan": None, "status": None}
-
-    def keep(key: str, schema: str):
-        def on_message(msg: String) -> None:   # a foreign payload is logged and ignored, never a crash
-            try:
-                latest[key] = snake_msgs_json.decode(msg.data, schema)
-            except snake_msgs_json.PayloadError as exc:
-                node.get_logger().warning(f"{schema} ignored: {exc}", throttle_duration_sec=5.0)
-        return on_message
-    node.create_subscription(String, "plan", keep("plan", "plan"), ri.QOS["plan"])
-    node.create_subscription(String, "planner_status", keep("status", "planner_status"), ri.QOS["planner_status"])
-    plan_client = node.create_client(Trigger, "planner/plan")
-    cancel_client = node.create_client(Trigger, "planner/cancel")
-    snapshot_client = node.create_client(Trigger, "sim/snapshot")
-    deadline = time.monotonic() + timeout
-
-    def alive() -> None:
-        for name, proc in procs:
-            if proc.poll() is not None:
-                raise CommandError(f"{name} exited with code {proc.returncode} (see its log in the run folder)")
-
-    def call(client, what: str, wait: float = 120.0):
-        end = time.monotonic() + wait
-        while not client.wait_for_service(timeout_sec=0.5):
-            alive()
-            if time.monotonic() > end:
-                raise CommandError(f"{what} did not appear within {wait:.0f} s")
-        future = client.call_async(Trigger.Request())
-        while not future.done():
-            rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
-            alive()
-            if time.monotonic() > end:
-                raise CommandError(f"{what} did not answer within {wait:.0f} s")
-        return future.result()
-
-    def wait_for_recorder(wait: float = 120.0) -> None:
-        """Until the recorder subscribes to every topic of the run that has a publisher (it discovers
-        topics every 0.5 s; under load a plan started at once lost its first tier's ids in the bag)."""
-        end = time.monotonic() + wait
-        while True:
-            missing = [t for t in RECORDED_TOPICS if node.get_publishers_info_by_topic(t) and not any(
-                i.node_name == RECORDER_IO_NODE for i in node.get_subscriptions_info_by_topic(t))]
-            if not missing:
-                break
-            alive()
-            if time.monotonic() > end:
-                raise CommandError(f"the recorder did not subscribe to {', '.join(missing)} within {wait:.0f} s")
-            rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
-        settle = time.monotonic() + 0.5   # the matching of each publisher with the new subscription completes
-        while time.monotonic() < settle:
-            rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
-
-    start_mean_y = 0.0
     try:
-        snap = call(snapshot_client, "the simulator-clone service sim/snapshot")
-        if not snap.success:
-            raise CommandError(f"sim/snapshot failed: {snap.message}")
-        try:
-            state = snake_msgs_json.decode(snap.message, "snapshot")["state"]
-        except snake_msgs_json.PayloadError as exc:
-            raise CommandError(f"sim/snapshot answered a bad snapshot: {exc}") from None
-        start_mean_y = float(np.mean(np.asarray(state["start_positions"])[:, 1]))
-        wait_for_recorder()   # "everything is logged": the first id too
-        answer = call(plan_client, "the planner service planner/plan")
-        if not answer.success:
-            raise CommandError(f"planner/plan refused: {answer.message}")
-        plan_id = None
-        while True:
-            rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
-            alive()
-            status, plan = latest["status"], latest["plan"]
-            if status and plan_id is None and status["state"] != "idle":
-                plan_id = status["plan_id"]
-            if plan and plan.get("plan_id") == plan_id:
-                line.update(plan, status["state"] if status else "")
-            if status and status.get("plan_id") == plan_id and status["state"] in ("done", "failed", "cancelled"):
-                end = time.monotonic() + 5.0    # the last plan message may trail the status
-                while time.monotonic() < end and not (latest["plan"] and latest["plan"].get("state") == status["state"]):
-                    rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
-                return latest["plan"] or {"state": status["state"], "reason": status.get("reason", ""),
-                                          "executed": [], "actions": []}, start_mean_y
-            if time.monotonic() > deadline:
-                raise CommandError(f"the traversal did not finish within {timeout:.0f} s")
-    except KeyboardInterrupt:   # Ctrl-C or SIGTERM (once; later ones are ignored while we stop)
-        sys.stderr.write("\nsnake traverse: interrupted: cancelling the plan and stopping the graph\n")
-        try:
-            call(cancel_client, "planner/cancel", wait=3.0)
-            end = time.monotonic() + 3.0
-            while time.monotonic() < end and not (latest["plan"] and latest["plan"].get("state") == "cancelled"):
-                rclpy.spin_once(node, timeout_sec=SPINNER_TIMEOUT)
-        except CommandError:
-            pass
-        plan = dict(latest["plan"] or {"executed": [], "actions": []})
-        plan["state"], plan["reason"] = "cancelled", "interrupted (Ctrl-C)"
-        return plan, start_mean_y
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        with TraverseClient(procs, line.update) as client:
+            try:
+                return client.run(timeout)
+            except KeyboardInterrupt:   # Ctrl-C or SIGTERM (once; later ones are ignored while we stop)
+                sys.stderr.write("\nsnake traverse: interrupted: cancelling the plan and stopping the graph\n")
+                return client.cancel(), client.start_mean_y
+    except TraverseError as exc:
+        raise CommandError(str(exc)) from None
 
 
 # --- pictures -------------------------------------------------------------------------------------------
