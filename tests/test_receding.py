@@ -12,7 +12,7 @@ import pytest
 
 import snake_msgs_json
 from snake_planner_node.core.plan_record import Plan
-from snake_planner_node.core.receding import EXECUTED, PlanFailed, drive, round_settings
+from snake_planner_node.core.receding import EXECUTED, PlanCancelled, PlanFailed, drive, round_settings
 from snake_planner_node.core.search import Planner, SearchSettings
 from test_search import FakeWorld, fake_reward
 
@@ -144,7 +144,6 @@ def test_cancel_between_rounds_within_a_round_and_during_a_search():
 
     class CheckingRobot(FakeRobot):   # checks the event between actions, as the in-process robot does
         def execute(self, actions, on_done, cancel):
-            from snake_planner_node.core.receding import PlanCancelled
             for action in actions:
                 if cancel.is_set():
                     raise PlanCancelled()

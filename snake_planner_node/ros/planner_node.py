@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import deque
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -30,14 +29,14 @@ from snake_sim_node.ros import ros_interface as ri
 from snake_sim_node.core.actions import ActionSet
 from snake_sim_node.core.clone import SnapshotError, spec_from_dict
 from snake_sim_node.core.config import ConfigError, data_path
-from snake_sim_node.core.reward import Metrics, measure
+from snake_sim_node.core.reward import Metrics
 
+from snake_planner_node.core.execution import ExecutionMonitor
 from snake_planner_node.core.plan_record import Plan
 from snake_planner_node.core.receding import EXECUTED, EXECUTING, ROUND, PlanCancelled, PlanFailed, drive
 from snake_planner_node.core.search import SEARCHES, Planner, SearchError, SearchResult, SearchSettings
 
 STATUS_SCHEMA = "snake_atomic/planner_status@1"
-STAMP_EPS = 1e-6
 
 
 class PlannerNode(Node):
@@ -100,13 +99,11 @@ class PlannerNode(Node):
         self.create_service(Trigger, "planner/plan", self.on_plan)
         self.create_service(Trigger, "planner/cancel", self.on_cancel)
 
-        self.lock = threading.Condition()
-        self.events: deque[tuple[int, dict[str, Any]]] = deque(maxlen=1000)   # (count, event)
-        self.event_count = 0
-        self.n_actions = len(ActionSet.load())
-        self.joint_states: deque[tuple[float, np.ndarray]] = deque(maxlen=600)   # ~10 s at 60 Hz
-        self.poses: deque[tuple[float, np.ndarray]] = deque(maxlen=600)
         self.cancel = threading.Event()
+        # action_status events, joint states and poses, and the execution protocol's waits on them
+        self.monitor = ExecutionMonitor(self.cancel)
+        self.lock = self.monitor.lock
+        self.n_actions = len(ActionSet.load())
         self.waiting_plan: int | None = None   # a plan that waits for the cancelled one before it to end
         self.local = threading.local()          # plan_id of the plan a thread runs (its status messages carry it)
         self.cancelled_upto = 0   # plans up to this id were cancelled (a queued plan checks it before it starts)
@@ -133,26 +130,19 @@ class PlannerNode(Node):
         except snake_msgs_json.PayloadError as exc:
             self.get_logger().warning(f"action_status ignored: {exc}", throttle_duration_sec=5.0)
             return
-        with self.lock:
-            self.event_count += 1
-            self.events.append((self.event_count, event))
-            self.lock.notify_all()
+        self.monitor.add_event(event)
 
     def on_joint_state(self, msg: ri.JointState) -> None:
         if self.joint_names is None:
             return
         q = ri.joint_state_positions(msg, self.joint_names)
         if q is not None:
-            with self.lock:
-                self.joint_states.append((ri.from_time(msg.header.stamp), q))
-                self.lock.notify_all()
+            self.monitor.add_joint_state(ri.from_time(msg.header.stamp), q)
 
     def on_poses(self, msg: ri.PoseArray) -> None:
         positions = ri.pose_array_positions(msg)
         if len(positions) and np.all(np.isfinite(positions)):
-            with self.lock:
-                self.poses.append((ri.from_time(msg.header.stamp), positions))
-                self.lock.notify_all()
+            self.monitor.add_poses(ri.from_time(msg.header.stamp), positions)
 
     def on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         # Never wait here for the plan thread: it needs this executor to finish (its sim/pause call).
@@ -334,33 +324,9 @@ class PlannerNode(Node):
                                  "(parameter wait_for_node): no id sent that it would not see")
             time.sleep(0.05)
 
-    def wait_event(self, action_id: int, kind: str, since: int, deadline: float) -> tuple[int, dict[str, Any]]:
-        """The first `kind` event of `action_id` after event number `since` (a rejection, drop, halt or loss fails)."""
-        with self.lock:
-            while True:
-                for n, event in self.events:
-                    if n <= since:
-                        continue
-                    if event["event"] == "lost":   # (counted only while this planner is the one publisher of ids)
-                        raise PlanFailed(f"the executor lost ids before it took them: {event['reason']}")
-                    if event["id"] != action_id and event["event"] != "halted":
-                        continue
-                    if event["event"] == kind:
-                        return n, event
-                    if event["event"] in ("rejected", "dropped", "halted"):
-                        raise PlanFailed(f"action {action_id} {event['event']} by the executor: {event['reason']}")
-                if self.cancel.is_set():
-                    raise PlanCancelled()
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    raise PlanFailed(f"action {action_id} not {kind} after the action timeout (is executor_node running?)")
-                self.lock.wait(timeout=min(remaining, 0.1))
-
     def execute(self, actions: list[int], timeout: float, lookahead: bool, on_done: Callable[[Metrics], None],
                 on_started: Callable[[], None] | None = None) -> None:
-        """Send the ids one at a time; with lookahead the next id is sent as soon as the previous one has
-        started, so that it waits in the executor's queue and starts on the very tick the previous one
-        ends, as the search simulated it (without it, each id is sent after the previous `done`)."""
+        """Send the ids to the executor once it subscribes, one at a time (ExecutionMonitor.execute)."""
         deadline = time.monotonic() + timeout
         while self.action_pub.get_subscription_count() == 0:   # an id sent before discovery matched is lost
             if self.cancel.is_set():
@@ -368,35 +334,8 @@ class PlannerNode(Node):
             if time.monotonic() > deadline:
                 raise PlanFailed(f"nobody subscribes to atomic_action after {timeout:g} s (is executor_node running?)")
             time.sleep(0.02)
-        with self.lock:
-            cursor = self.event_count
-        sent = 0
-        for k, action_id in enumerate(actions):
-            if sent == k:
-                self.action_pub.publish(Int32(data=int(action_id)))
-                sent += 1
-            deadline = time.monotonic() + timeout
-            started, _ = self.wait_event(action_id, "started", cursor, deadline)
-            if k == 0 and on_started is not None:
-                on_started()
-            if lookahead and sent < len(actions):
-                self.action_pub.publish(Int32(data=int(actions[sent])))
-                sent += 1
-            cursor, done = self.wait_event(action_id, "done", started, deadline)
-            with self.lock:
-                metrics = self._measured_at(done["stamp"], deadline)
-            on_done(metrics)
-
-    def _measured_at(self, stamp: float, deadline: float) -> Metrics:
-        """Joint angles and body positions stamped `stamp` (waits for them; called with the lock held)."""
-        while True:
-            q = next((v for t, v in reversed(self.joint_states) if abs(t - stamp) < STAMP_EPS), None)
-            x = next((v for t, v in reversed(self.poses) if abs(t - stamp) < STAMP_EPS), None)
-            if q is not None and x is not None:
-                return measure(x, self.start_positions, q, self.reward_settings)
-            if time.monotonic() > deadline:
-                raise PlanFailed(f"no joint_states / body_poses stamped {stamp:.3f} s to measure the executed result")
-            self.lock.wait(timeout=0.05)
+        self.monitor.execute(actions, lambda action_id: self.action_pub.publish(Int32(data=action_id)), timeout,
+                             lookahead, on_done, on_started)
 
     def run_plan(self, plan_id: int, settings: SearchSettings, receding: bool) -> None:
         """Plan `plan_id` with the receding-horizon driver on the graph (GraphRobot), then say how it ended."""
@@ -485,8 +424,7 @@ class GraphRobot:
         root = node.snapshot(self.snapshot_timeout)
         self.spec = spec_from_dict(root["spec"])
         node.joint_names = self.spec.robot.joint_names
-        node.start_positions = np.asarray(root["state"]["start_positions"], dtype=float)
-        node.reward_settings = self.spec.reward
+        node.monitor.set_reference(np.asarray(root["state"]["start_positions"], dtype=float), self.spec.reward)
         return root
 
     def search(self, root: Any, settings: SearchSettings, tier_offset: int, cancel: threading.Event) -> SearchResult:
