@@ -232,13 +232,13 @@ def random_baseline(spec, settings, receding: bool) -> dict[str, Any]:
     random_settings = dataclasses.replace(settings, ranker="random", model=None)
     with Planner.for_settings(random_settings) as planner:
         plan, recording = traverse_in_process(spec, random_settings, planner, receding)
-    record = plan.to_dict()
-    steps = [{k: e[k] for k in ("y_min", "reward", "c_pairwise")} for e in record["executed"]]
+    steps = [{"y_min": e.metrics.y_min, "reward": e.metrics.reward, "c_pairwise": e.metrics.c_pairwise}
+             for e in plan.executed]
     last = steps[-1] if steps else {"y_min": 0.0, "reward": 0.0, "c_pairwise": 0.0}
     return {"label": RANDOM_LABEL, "ranker_seed": settings.ranker_seed, **last,
             "sim_time_s": float(recording.times[-1] - recording.times[0]),
             "step_s": _mean_duration(spec), "wall_time_s": time.monotonic() - start,
-            "evaluations": record["evaluations"], "planning_time_s": record["search_wall_time_s"], "steps": steps}
+            "evaluations": plan.evaluations, "planning_time_s": plan.search_wall_time_s, "steps": steps}
 
 
 def measure_baselines(spec, settings, plan: dict[str, Any], receding: bool, compare: list[str]) -> dict[str, Any]:

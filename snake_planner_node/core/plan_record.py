@@ -79,20 +79,42 @@ class Plan:
 
     @property
     def actions(self) -> list[int]:
+        """The planned action ids, round after round."""
         return [a for r in self.rounds for a in r.actions]
 
     @property
     def names(self) -> list[str]:
+        """The names of the planned actions."""
         return [n for r in self.rounds for n in r.names]
 
     @property
     def predicted(self) -> list[dict[str, float]]:
+        """The clone's metrics after each planned action."""
         return [dict(p) for r in self.rounds for p in r.predicted]
 
     @property
     def replans(self) -> int:
         """Searches after the first (a plan that found nothing has no replan)."""
         return max(len(self.rounds) - 1, 0)
+
+    @property
+    def evaluations(self) -> int:
+        """Action simulations run by all the plan's searches."""
+        return sum(r.evaluations for r in self.rounds)
+
+    @property
+    def search_wall_time_s(self) -> float:
+        """Wall time of all the plan's searches (s)."""
+        return sum((r.wall_time_s for r in self.rounds), 0.0)
+
+    @property
+    def pruned(self) -> dict[str, int]:
+        """Pruned branches by reason over all rounds (reasons in the order they first appear)."""
+        pruned: dict[str, int] = {}
+        for r in self.rounds:
+            for reason, count in r.pruned.items():
+                pruned[reason] = pruned.get(reason, 0) + count
+        return pruned
 
     @property
     def last_executed_action(self) -> int | None:
@@ -110,16 +132,12 @@ class Plan:
     def to_dict(self) -> dict[str, Any]:
         """The JSON payload of /snake/plan (snake_msgs_json schema `plan`), the form plan.json and summary.json
         are made from."""
-        pruned: dict[str, int] = {}
-        for r in self.rounds:
-            for reason, count in r.pruned.items():
-                pruned[reason] = pruned.get(reason, 0) + count
         data: dict[str, Any] = {
             "schema": PLAN_SCHEMA, "plan_id": self.plan_id, "state": self.state, "reason": self.reason,
             "actions": self.actions, "names": self.names, "predicted": self.predicted,
             "executed": [e.metrics.to_dict() for e in self.executed],
-            "evaluations": sum(r.evaluations for r in self.rounds), "pruned": pruned,
-            "search_wall_time_s": sum((r.wall_time_s for r in self.rounds), 0.0), "replans": self.replans,
+            "evaluations": self.evaluations, "pruned": self.pruned,
+            "search_wall_time_s": self.search_wall_time_s, "replans": self.replans,
             "settings": dict(self.settings)}
         final = self.final()
         if final is not None:

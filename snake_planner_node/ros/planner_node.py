@@ -378,7 +378,7 @@ class PlannerNode(Node):
                 result_line = (f", executed reward {final['executed_reward']:+.4f} vs predicted {final['predicted_reward']:+.4f}"
                                if final else "")
                 log.info(f"plan {plan_id} done: {len(plan.executed)} of {total} actions executed{result_line}, "
-                         f"{plan.to_dict()['evaluations']} simulations, {plan.replans} replans"
+                         f"{plan.evaluations} simulations, {plan.replans} replans"
                          f"{' (' + plan.reason + ')' if plan.reason else ''}")
             else:
                 self.publish_status(plan.state, reason=plan.reason, step=len(plan.executed), total=total)
