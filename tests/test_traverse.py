@@ -75,7 +75,7 @@ def test_traverse_in_process(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads(result.stdout)
     assert summary["mode"] == "in-process" and summary["state"] == "done" and summary["bag"] is None
-    assert summary["actions_executed"] == 6
+    assert summary["actions_executed"] == 6 and summary["replans"] == 1   # the graph's round structure (same driver)
     assert summary["fidelity"]["max_relative_error"] < 1e-9      # same process, same clone: exact
     _check_run_folder(out, summary)
 
