@@ -6,8 +6,6 @@ simulator has the same round structure as the driver on the fake world."""
 from __future__ import annotations
 
 import threading
-from dataclasses import replace
-
 import pytest
 
 import snake_msgs_json
@@ -64,8 +62,14 @@ class FakeRobot:
             on_done(self.robot.run_action(action))
 
 
+def search_settings(n_actions: int, **overrides) -> SearchSettings:
+    """The settings of a plan over `n_actions` actions searched in this process (the one place the tests
+    make them: no pruning unless asked)."""
+    return SearchSettings(backend="inline", **{"prune": False, **overrides})
+
+
 def run_driver(robot: FakeRobot, receding: bool = True, cancel=None, progress=None, **overrides) -> Plan:
-    settings = SearchSettings(backend="inline", **{"prune": False, **overrides})
+    settings = search_settings(robot.n_actions, **overrides)
     plan = Plan.new(7, settings, receding)
     with robot.planner:
         return drive(plan, robot, settings, robot.n_actions, receding, cancel=cancel, progress=progress)
@@ -121,14 +125,16 @@ def test_a_short_round_makes_the_next_rounds_shrink_to_what_is_left():
 
 
 def test_the_round_rule_per_search():
-    base = SearchSettings(depth=6, tier=3, beam=5)
-    assert round_settings(replace(base, search="greedy"), 35, True, 0, None).depth == 1
-    assert (round_settings(replace(base, search="exhaustive", depth=2), 35, True, 1, 4).depth,
-            round_settings(replace(base, search="exhaustive", depth=2), 35, True, 1, 4).previous_action) == (1, 4)
-    last = round_settings(replace(base, search="beam"), 35, True, 4, 9)
+    def rule(receding, executed, previous, **overrides):
+        return round_settings(search_settings(35, **{"depth": 6, "tier": 3, "beam": 5, **overrides}), 35, receding,
+                              executed, previous)
+    assert rule(True, 0, None, search="greedy").depth == 1
+    exhaustive = rule(True, 1, 4, search="exhaustive", depth=2)
+    assert (exhaustive.depth, exhaustive.tier, exhaustive.previous_action) == (1, 1, 4)
+    last = rule(True, 4, 9, search="beam")
     assert (last.depth, last.tier, last.previous_action) == (2, 2, 9)
     last.resolved(35)   # a valid search
-    assert round_settings(replace(base, search="beam"), 35, False, 0, None).depth == 6
+    assert rule(False, 0, None, search="beam").depth == 6
 
 
 def test_cancel_between_rounds_within_a_round_and_during_a_search():
@@ -210,13 +216,13 @@ def test_the_plan_json_is_what_the_dict_record_was(fail_after):
     robot = FakeRobot(fail_after=fail_after, prunes={0: lambda rel: "backtrack" if len(rel) == 3 else None})
     plan = run_driver(robot, search="beam", depth=6, tier=3, beam=2, prune=True)
     data = plan.to_dict()
-    settings = SearchSettings(backend="inline", search="beam", depth=6, tier=3, beam=2, prune=True)
+    settings = search_settings(robot.n_actions, search="beam", depth=6, tier=3, beam=2, prune=True)
     expected = dict_record(7, settings, True, robot.results, [e.metrics.to_dict() for e in plan.executed])
     expected["state"], expected["reason"] = plan.state, plan.reason
     assert data == expected and list(data) == list(expected)
     assert data["pruned"]["backtrack"] > 0 and (data["state"] == "done") == (fail_after is None)
     snake_msgs_json.encode(data, "plan")
-    assert "final" not in Plan.new(1, SearchSettings(), False).to_dict()
+    assert "final" not in Plan.new(1, search_settings(4), False).to_dict()
     with pytest.raises(ValueError, match="unknown plan state"):
         plan.end("finished")
 
@@ -231,7 +237,7 @@ def test_the_in_process_traversal_has_the_drivers_round_structure(overrides):
 
     spec = WorldSpec.load("flat", 0)
     candidates = (3, 4, 15)
-    settings = SearchSettings(backend="inline", prune=False, candidates=candidates, **overrides)
+    settings = search_settings(len(spec.actions), candidates=candidates, **overrides)
     with Planner("inline") as planner:
         real, recording = traverse_in_process(spec, settings, planner, receding=True)
     fake = run_driver(FakeRobot(n_actions=len(spec.actions)), candidates=candidates, **overrides)

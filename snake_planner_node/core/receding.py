@@ -56,7 +56,7 @@ def round_settings(settings: SearchSettings, n_actions: int, receding: bool, exe
     """The settings of the round that starts after `executed` actions of a plan of `settings` (the per-round
     rule): receding horizon = one resolved tier (greedy 1; exhaustive, gait the whole depth), open loop =
     the whole depth; never more than the actions still to go (the tier shrinks with it)."""
-    per_round = settings.resolved(n_actions).tier if receding else settings.depth
+    per_round = settings.resolved(n_actions).tier if receding else settings.depth   # the effective d_tier
     return replace(settings, depth=per_round, previous_action=previous_action).limited_to(settings.depth - executed)
 
 
