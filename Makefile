@@ -42,6 +42,7 @@ bench: $(STAMP)
 
 docs: $(STAMP)
 	$(PY) -m snake_cli.main docs
+	SNAKE_RELIABILITY_DOC=docs/reliability.md $(PY) -m pytest --collect-only -q -p no:cacheprovider > /dev/null
 	$(PY) bench/readme_results.py
 
 clean:

@@ -93,9 +93,11 @@ def parse_row(text: str) -> tuple[str, str, str | None, int, bool, int]:
 
 def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                ranked: list[tuple] = RANKED, gait_rows: bool = True,
-               validation: bool = False) -> dict:
+               validation: bool = False, seed_offset: int = 0) -> dict:
     """Every row of the scoreboard on every field, in one run (see the module docstring). `validation`:
-    fields may be training seeds no data round used (model selection there, the report on held-out ones)."""
+    fields may be training seeds no data round used (model selection there, the report on held-out ones).
+    A ranker's random stream (random ranker, explore picks) is seeded with the field's seed + `seed_offset`:
+    another offset is another draw of the same rows (how much of a result is the luck of one draw)."""
     import dataclasses
 
     from snake_planner_node.core.collect import load_learning_config
@@ -116,7 +118,7 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
             for label, ranker, model, explore, by_category, pool in ranked:
                 settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=5, ranker=ranker,
                                                       model=model, explore=explore, by_category=by_category,
-                                                      explore_pool=pool, ranker_seed=seed, workers=workers)
+                                                      explore_pool=pool, ranker_seed=seed + seed_offset, workers=workers)
                 r = planner.plan(spec, settings)
                 rows.setdefault(label, {})[seed] = {"y_min": r.y_min, "evaluations": r.evaluations,
                                                     "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped}
@@ -176,13 +178,15 @@ def main() -> None:
     parser.add_argument("--validation", default=None, metavar="SEEDS",
                         help="scoreboard on these training seeds (comma-separated; seeds no data round used) "
                              "instead of the held-out ones: for choosing between models, not for reporting")
+    parser.add_argument("--ranker-seed-offset", type=int, default=0, metavar="N",
+                        help="scoreboard: seed each field's ranker with the field seed + N (another random draw)")
     args = parser.parse_args()
     if args.full or args.scoreboard:
         count = len(SCOREBOARD_FIELDS) if args.full else args.scoreboard
         chosen = args.validation or args.field_seeds
         fields = [int(f) for f in chosen.split(",")][:count] if chosen else SCOREBOARD_FIELDS[:count]
         board = scoreboard(fields, args.tiered_fields, args.depth, args.workers, args.row or RANKED,
-                           not args.no_gait, validation=bool(args.validation))
+                           not args.no_gait, validation=bool(args.validation), seed_offset=args.ranker_seed_offset)
         command = "bench/learning.py " + ("--full" if args.full else f"--scoreboard {count}") + \
             (f" --validation {args.validation}" if args.validation else "") + \
             (f" --field-seeds {args.field_seeds}" if args.field_seeds else "") + \
@@ -190,12 +194,15 @@ def main() -> None:
             "".join(f" --row '{label}={ranker}{':' + model if model else ''}{'+categories' if c else ''}"
                     f"{f'+explore={e}' if e else ''}{f'/{pool}' if pool else ''}'"
                     for label, ranker, model, e, c, pool in args.row) + (" --no-gait" if args.no_gait else "") + \
-            ("" if args.section == "scoreboard" else f" --section {args.section}")
+            ("" if args.section == "scoreboard" else f" --section {args.section}") + \
+            (f" --ranker-seed-offset {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
         md = [f"### Scoreboard (`{command}`)", "",
               ("Validation fields (training seeds no data round used: for choosing a model, not for the report)"
                if args.validation else "Held-out rubble fields")
               + f", d = {args.depth}, d_tier = 3, beam 5, {args.workers} workers; y_min after the "
-              "plan, per field and mean.", "", scoreboard_markdown(board)]
+              "plan, per field and mean"
+              + (f"; rankers seeded with the field seed + {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
+              + ".", "", scoreboard_markdown(board)]
         write_section(args.section, "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
         return

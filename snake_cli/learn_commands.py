@@ -222,14 +222,20 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from snake_planner_node.core.evaluate import EvaluationError, evaluate
+    from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
 
     config = _config(args.config)
-    args.model = default_model(args.model, "svm")
-    if not Path(args.model).is_file():
-        raise CommandError(f"--model {args.model}: no such model file")
+    model = default_model(args.model, "svm")
+    if not Path(model).is_file():
+        raise CommandError(f"--model {model}: no such model file")
+    options = EvaluateOptions(
+        model=Path(model), out=Path(args.out), data=Path(args.data) if args.data else None,
+        data_fields=args.data_fields, data_seeds=tuple(args.data_seeds or ()), data_depth=args.data_depth,
+        train_data=tuple(args.train_data or ()), skip=frozenset(args.skip or ()),
+        field_seeds=tuple(args.field_seeds or ()), fields=args.fields, depth=args.depth, tier=args.tier,
+        beam=args.beam, workers=args.workers, command=("snake", *sys.argv[1:]))
     try:
-        summary = evaluate(args, config, progress_enabled=not args.json)
+        summary = evaluate(options, config, lambda items, total, label: progress(items, total, label, not args.json))
     except EvaluationError as exc:
         raise CommandError(str(exc)) from None
     if args.json:

@@ -6,22 +6,36 @@ import sys
 
 from .common import CommandError, Parser, USAGE_ERROR
 
-# Each module registers its subcommands (`register(sub)`), in the order `snake --help` lists them.
-COMMAND_MODULES = ["snake_cli.sim_commands", "snake_cli.search_commands", "snake_cli.learn_commands",
-                   "snake_cli.node_commands", "snake_cli.bag_commands", "snake_cli.foxglove_commands", "snake_cli.traverse_commands",
-                   "snake_cli.docs_commands"]
+# Which module registers each subcommand (`register(sub)`), in the order `snake --help` lists them. A command
+# imports only its own module, with everything that module needs at its top: `snake plan` does not pay for
+# rclpy, nor `snake actions` for scikit-learn (tests/test_cli.py checks this table against the modules).
+COMMANDS = {
+    "actions": "snake_cli.sim_commands", "terrains": "snake_cli.sim_commands", "simulate": "snake_cli.sim_commands",
+    "plan": "snake_cli.search_commands",
+    "collect": "snake_cli.learn_commands", "train": "snake_cli.learn_commands", "evaluate": "snake_cli.learn_commands",
+    "sim_node": "snake_cli.node_commands", "executor_node": "snake_cli.node_commands",
+    "planner_node": "snake_cli.node_commands", "launch": "snake_cli.node_commands",
+    "recorder_node": "snake_cli.bag_commands", "record": "snake_cli.bag_commands", "replay_node": "snake_cli.bag_commands",
+    "replay": "snake_cli.bag_commands", "render": "snake_cli.bag_commands", "bag": "snake_cli.bag_commands",
+    "foxglove_node": "snake_cli.foxglove_commands",
+    "traverse": "snake_cli.traverse_commands",
+    "docs": "snake_cli.docs_commands",
+}
 
 
-def build_parser() -> Parser:
+def build_parser(command: str | None = None) -> Parser:
+    """The `snake` parser: every command's (for help and errors), or only `command`'s module's."""
     parser = Parser(prog="snake", description="snake_atomic: snake robot locomotion by atomic actions (ROS 2 Jazzy)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
-    for name in COMMAND_MODULES:
+    modules = [COMMANDS[command]] if command in COMMANDS else list(dict.fromkeys(COMMANDS.values()))
+    for name in modules:
         importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv else None)
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)

@@ -148,7 +148,7 @@ class WorkerCore:
         self._release_root()
         self.job = job
         if job.record_samples and job.featurizer is None:
-            from snake_planner_node.core.features import state_features   # the learning engineer's module; only needed to record
+            from snake_planner_node.core.features import state_features   # only needed to record
             self.job = Job(**{**job.__dict__, "featurizer": state_features})
         return rebuilt
 
