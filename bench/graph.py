@@ -90,7 +90,7 @@ def free_running(terrain: str, seed: int, seconds: float, src: Path = REPO) -> d
         graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.0", "-p", f"terrain:={terrain}", "-p", f"seed:={seed}")
         for topic, kind, qos in (("joint_states", ri.JointState, ri.QOS["joint_states"]),
                                  ("body_poses", ri.PoseArray, ri.QOS["body_poses"]),
-                                 ("markers", ri.MarkerArray, ri.MARKERS_SUBSCRIBER_QOS),
+                                 ("markers", ri.MarkerArray, ri.QOS["markers"]),
                                  ("/clock", Clock, ri.QOS["/clock"])):
             probe.subscribe(topic, kind, qos)
         wait(lambda: len(probe.received("joint_states")) > 100, 60, "joint states")

@@ -12,6 +12,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from snake_bag import BagError
+from snake_bag.core import markers
 from snake_bag.core import qos as qos_io
 from snake_bag.core.reader import BagMessage, BagReader
 
@@ -49,33 +50,6 @@ class PlayStats:
                 "max_ms": float(e.max())}
 
 
-def assign_streams(sequences: list[int], publishers: int, sizes: list[int] | None = None) -> list[int]:
-    """Split one topic's messages among `publishers` recorded publishers by their sample numbers: each
-    DDS writer numbers its samples 1, 2, 3..., so a message continues the stream whose last number is the
-    one before it (else a new stream while fewer than `publishers` exist, else the closest lower one).
-    Two streams that both fit (e.g. two publishers that started together) are told apart by the size of
-    their last message: one publisher's messages are usually alike (terrain markers vs body markers)."""
-    sizes = sizes if sizes is not None else [0] * len(sequences)
-    last: list[int] = []
-    last_size: list[int] = []
-    out = []
-    for seq, size in zip(sequences, sizes):
-        exact = [i for i, v in enumerate(last) if v == seq - 1]
-        if exact:
-            k = min(exact, key=lambda i: abs(last_size[i] - size))
-        elif len(last) < publishers:
-            last.append(seq)
-            last_size.append(size)
-            k = len(last) - 1
-        else:
-            lower = [(seq - v, abs(last_size[i] - size), i) for i, v in enumerate(last) if v < seq]
-            k = min(lower)[2] if lower else min(range(len(last)), key=lambda i: abs(last[i] - seq))
-        last[k] = seq
-        last_size[k] = size
-        out.append(k)
-    return out
-
-
 class Player:
     """Plays the selected topics of an open BagReader."""
 
@@ -98,46 +72,46 @@ class Player:
         self.clock_hz = clock_hz
         self.start_ns = reader.start_ns + int(start_offset * 1e9)
         self.latched = [t for t in topics if qos_io.is_latched(reader.topics[t].qos)]
-        # A latched topic fed by several publishers (the sim node's markers: terrain once, bodies often) is
-        # replayed on as many publishers, so that a late subscriber gets the last message of each.
-        self.streams: dict[str, int] = {t: len(reader.topics[t].qos) for t in self.latched if len(reader.topics[t].qos) > 1}
-        self._stream_of: dict[tuple[str, int], int] = {}
-        for t in self.streams:
-            msgs = list(reader.messages([t]))
-            for m, k in zip(msgs, assign_streams([m.sequence for m in msgs], self.streams[t], [len(m.data) for m in msgs])):
-                self._stream_of[(t, m.log_time)] = k
+        # A bag recorded before the terrain got its own topic: its terrain messages (found by content) are
+        # played on /snake/terrain_markers, so that a late subscriber gets them there, as from a new bag.
+        self.renamed: dict[tuple[str, int], str] = {}
+        if markers.MARKERS_TOPIC in topics and markers.is_pre_split(reader):
+            self.renamed = {(m.topic, m.log_time): markers.TERRAIN_TOPIC for m, _ in markers.terrain_messages(reader)}
+        # Played topics that are not in the bag -> the recorded topic whose type and QoS they take.
+        self.added: dict[str, str] = {markers.TERRAIN_TOPIC: markers.MARKERS_TOPIC} if self.renamed else {}
+        self.latched += [t for t, source in self.added.items() if source in self.latched]
 
-    def stream(self, topic: str, log_time: int) -> int:
-        """Which of the topic's replay publishers sends the message recorded at log_time (0 unless split)."""
-        return self._stream_of.get((topic, log_time), 0)
+    def played_topic(self, msg: BagMessage) -> str:
+        """The topic a recorded message is played on (its own, unless renamed above)."""
+        return self.renamed.get((msg.topic, msg.log_time), msg.topic) if self.renamed else msg.topic
 
-    def _events(self) -> Iterator[tuple[int, int, str, bytes, int]]:
-        """(bag time, kind, topic, data, stream) in bag-time order; kind 0 = message, 1 = clock tick."""
+    def _events(self) -> Iterator[tuple[int, int, str, bytes]]:
+        """(bag time, kind, topic, data) in bag-time order; kind 0 = message, 1 = clock tick."""
         # Starting later than the beginning: latched topics still get their last earlier message first.
         if self.start_ns > self.reader.start_ns and self.latched:
-            last: dict[tuple[str, int], BagMessage] = {}
-            for msg in self.reader.messages(self.latched, end_ns=self.start_ns):
-                last[(msg.topic, self.stream(msg.topic, msg.log_time))] = msg
-            for msg in sorted(last.values(), key=lambda m: m.log_time):
-                yield self.start_ns, 0, msg.topic, msg.data, self.stream(msg.topic, msg.log_time)
-        messages = ((m.log_time, 0, m.topic, m.data, self.stream(m.topic, m.log_time))
+            last: dict[str, BagMessage] = {}
+            for msg in self.reader.messages([t for t in self.latched if t not in self.added], end_ns=self.start_ns):
+                last[self.played_topic(msg)] = msg
+            for topic, msg in sorted(last.items(), key=lambda item: item[1].log_time):
+                yield self.start_ns, 0, topic, msg.data
+        messages = ((m.log_time, 0, self.played_topic(m), m.data)
                     for m in self.reader.messages(self.topics, start_ns=self.start_ns))
         if self.clock_hz <= 0:
             yield from messages
             return
         period = int(1e9 / self.clock_hz)
         end = self.reader.end_ns
-        ticks = ((t, 1, "/clock", b"", 0) for t in range(self.start_ns, end + 1, period))
+        ticks = ((t, 1, "/clock", b"") for t in range(self.start_ns, end + 1, period))
         yield from heapq.merge(ticks, messages, key=lambda e: (e[0], -e[1]))
 
-    def run(self, publish: Callable[..., None], stop: threading.Event,
+    def run(self, publish: Callable[[str, bytes], None], stop: threading.Event,
             clock: Callable[[int], None] | None = None) -> PlayStats:
-        """Play (once, or until `stop` when looping): publish(topic, data) or, for a topic split among
-        several publishers, publish(topic, data, stream); clock(bag_time_ns) is called for clock ticks."""
+        """Play (once, or until `stop` when looping): publish(topic, data) for each message;
+        clock(bag_time_ns) is called for clock ticks."""
         stats = PlayStats()
         while True:
             origin = time.perf_counter_ns()
-            for bag_ns, kind, topic, data, stream in self._events():
+            for bag_ns, kind, topic, data in self._events():
                 target = origin + int((bag_ns - self.start_ns) / self.rate)
                 if not wait_until(target, stop):
                     stats.stopped = True
@@ -147,10 +121,7 @@ class Player:
                     if clock is not None:
                         clock(bag_ns)
                     continue
-                if stream:
-                    publish(topic, data, stream)
-                else:
-                    publish(topic, data)
+                publish(topic, data)
                 stats.errors_ns.append(sent - target)
                 stats.sent += 1
             stats.loops += 1

@@ -1,6 +1,6 @@
 """Pictures of a recorded run, headless (matplotlib Agg): an animation (GIF, or MP4 with imageio-ffmpeg)
 and a strip of stills like the paper's Fig. 2, each a top view (x-y) above a side view (y-z) of the 10
-body centres (/snake/body_poses) over the terrain (the latched cube markers on /snake/markers), each
+body centres (/snake/body_poses) over the terrain (the latched cube markers on /snake/terrain_markers), each
 titled with the atomic action running then (/snake/action_status); and a plot of y_min (the lateral
 displacement of any body), reward and c_pairwise over simulated time (/snake/joint_states,
 snake_sim_node.core.reward), with the tier boundaries and, when given, the baselines' curves."""
@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from snake_bag import BagError
+from snake_bag.core import markers
 from snake_bag.core.reader import BagReader
 
 POSES_TOPIC = "/snake/body_poses"
-MARKERS_TOPIC = "/snake/markers"
 JOINTS_TOPIC = "/snake/joint_states"
 STATUS_TOPIC = "/snake/action_status"
 CUBE = 1          # visualization_msgs/Marker CUBE
@@ -135,16 +135,15 @@ def load_run(path: Path) -> Run:
         if not frames or len({len(f) for f in frames}) != 1:
             raise BagError(f"{path}: {POSES_TOPIC} messages are empty or change their number of bodies")
         boxes: dict[tuple[str, int], Box] = {}
-        if MARKERS_TOPIC in reader.topics:
-            for _msg, array in reader.decoded([MARKERS_TOPIC]):
-                for m in array.markers:
-                    if m.action == DELETEALL:
-                        boxes = {k: b for k, b in boxes.items() if k[0] != m.ns}
-                    elif m.type == CUBE and "terrain" in m.ns:
-                        p, s = m.pose.position, m.scale
-                        if p.z + s.z / 2 <= 1e-6:
-                            continue    # the ground slab (top at z = 0): the views draw the ground themselves
-                        boxes[(m.ns, m.id)] = Box(p.x, p.y, p.z, s.x, s.y, s.z, _yaw(m.pose.orientation))
+        for _msg, array in markers.terrain_messages(reader):   # a pre-split bag's terrain too
+            for m in array.markers:
+                if m.action == DELETEALL:
+                    boxes = {k: b for k, b in boxes.items() if k[0] != m.ns}
+                elif m.type == CUBE:
+                    p, s = m.pose.position, m.scale
+                    if p.z + s.z / 2 <= 1e-6:
+                        continue    # the ground slab (top at z = 0): the views draw the ground themselves
+                    boxes[(m.ns, m.id)] = Box(p.x, p.y, p.z, s.x, s.y, s.z, _yaw(m.pose.orientation))
         jt, jl, ja = [], [], []
         if JOINTS_TOPIC in reader.topics:
             for msg, js in reader.decoded([JOINTS_TOPIC]):

@@ -309,9 +309,9 @@ class FoxgloveNode(Node):
         """Latched topics to a client that subscribed late, sent to that client only (sink_id).
 
         For each such subscription the node subscribes once more, as a late ROS subscriber: DDS delivers
-        every publisher's retained messages (e.g. the terrain and the last body markers, two publishers of
-        one topic), which are forwarded if they were published before the client subscribed (later ones
-        reach it through the node's main subscription); after `replay_window` s the extra reader goes."""
+        every publisher's retained messages (e.g. the terrain markers, published once), which are forwarded
+        if they were published before the client subscribed (later ones reach it through the node's main
+        subscription); after `replay_window` s the extra reader goes."""
         while True:
             try:
                 client_id, channel_id, since_ns = self.listener.replays.get_nowait()
@@ -319,7 +319,7 @@ class FoxgloveNode(Node):
                 break
             topic = self.channels.get(channel_id)
             if topic is not None and topic.latched:
-                # Deep enough for every publisher's retained messages (two latched publishers share /snake/markers).
+                # Deep enough for the retained messages of every publisher of the topic (a sim node and a bag replay, say).
                 sub = self.raw.late_subscription(topic, int(self.params["subscription_depth"]))
                 self.late.append((time.monotonic() + REPLAY_WINDOW_S, client_id, topic, sub, since_ns))
         keep = []

@@ -1,7 +1,8 @@
 """replay_node: republishes a bag's serialized messages with their recorded timing (scaled by `rate`), on
-publishers with the recorded QoS (latched topics transient local). A recorded /clock is played like any
-topic, so nodes with use_sim_time follow the bag; `clock` > 0 publishes /clock from the bag time instead
-when the bag has none."""
+one publisher per topic with the recorded QoS (latched topics transient local). A bag recorded before the
+terrain markers got their own topic plays its terrain on /snake/terrain_markers (snake_bag.core.markers).
+A recorded /clock is played like any topic, so nodes with use_sim_time follow the bag; `clock` > 0
+publishes /clock from the bag time instead when the bag has none."""
 from __future__ import annotations
 
 import threading
@@ -12,6 +13,7 @@ from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
@@ -42,12 +44,11 @@ class ReplayNode(Node):
         clock_hz = float(p["clock"]) if "/clock" not in topics else 0.0
         self.player = Player(self.reader, topics, rate=float(p["rate"]), start_offset=float(p["start_offset"]),
                              loop=bool(p["loop"]), clock_hz=clock_hz)
-        self.publishers_by_topic: dict[str, list] = {}
-        for t in topics:
-            info = self.reader.topics[t]
+        self.publishers_by_topic: dict[str, Publisher] = {}
+        for t, source in {**{t: t for t in topics}, **self.player.added}.items():
+            info = self.reader.topics[source]
             qos = replay_profile(info.qos, int(p["default_depth"]))
-            self.publishers_by_topic[t] = [self.create_publisher(message_class(info.type), t, qos)
-                                           for _ in range(self.player.streams.get(t, 1))]
+            self.publishers_by_topic[t] = self.create_publisher(message_class(info.type), t, qos)
         self.clock_publisher = self.create_publisher(Clock, "/clock", QoSProfile(depth=1)) if clock_hz else None
         self.delay = float(p["delay"])
         self.wait_for_subscribers = bool(p["wait_for_subscribers"])
@@ -60,8 +61,8 @@ class ReplayNode(Node):
         self.worker = threading.Thread(target=self._play, daemon=True)
         self.worker.start()
 
-    def _publish(self, topic: str, data: bytes, stream: int = 0) -> None:
-        self.publishers_by_topic[topic][stream].publish(data)
+    def _publish(self, topic: str, data: bytes) -> None:
+        self.publishers_by_topic[topic].publish(data)
 
     def _publish_clock(self, bag_ns: int) -> None:
         self.clock_publisher.publish(Clock(clock=Time(sec=bag_ns // 1_000_000_000, nanosec=bag_ns % 1_000_000_000)))
@@ -69,9 +70,9 @@ class ReplayNode(Node):
     def _wait_for_subscribers(self) -> None:
         """Up to `delay` s until every non-latched topic has a matched subscriber (latched ones serve late joiners)."""
         deadline = time.monotonic() + self.delay
-        waiting = [pubs for t, pubs in self.publishers_by_topic.items() if t not in self.player.latched]
+        waiting = [pub for t, pub in self.publishers_by_topic.items() if t not in self.player.latched]
         while time.monotonic() < deadline and not self.stop.is_set():
-            if all(p.get_subscription_count() > 0 for pubs in waiting for p in pubs):
+            if all(pub.get_subscription_count() > 0 for pub in waiting):
                 self.stop.wait(0.2)     # the other side's matching completes too
                 return
             self.stop.wait(0.02)

@@ -6,8 +6,8 @@ message <-> numpy conversions. Imported by nodes only; the core never imports rc
 | `/clock` | rosgraph_msgs/Clock | best effort, keep last 1 | what rclpy's time source subscribes with; only the newest time matters |
 | `joint_states` | sensor_msgs/JointState | reliable, keep last 10, volatile | the ROS convention; the executor expands from them |
 | `body_poses` | geometry_msgs/PoseArray | reliable, keep last 10 | same stream as joint states, recorded |
-| `markers` (bodies) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | a late viewer sees the snake at once |
-| `markers` (terrain) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | published once: latched (subscribe transient local, depth >= 2: `MARKERS_SUBSCRIBER_QOS`) |
+| `markers` | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | the snake bodies; a late viewer sees the snake at once |
+| `terrain_markers` | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | the terrain, published once: latched, one publisher |
 | `robot_description` | std_msgs/String | reliable, keep last 1, transient local | the ROS convention (robot_state_publisher) |
 | `joint_commands` | trajectory_msgs/JointTrajectory | reliable, keep last 10 | no set-point may be lost silently |
 | `atomic_action` | std_msgs/Int32 | reliable, keep last 100 | the executor queues what it takes; a burst of more than 100 ids between two spins loses the oldest in DDS, uncounted (issue 15, item 14) |
@@ -48,6 +48,7 @@ QOS = {
     "joint_states": _qos(10),
     "body_poses": _qos(10),
     "markers": _qos(1, latched=True),
+    "terrain_markers": _qos(1, latched=True),
     "robot_description": _qos(1, latched=True),
     "joint_commands": _qos(10),
     "atomic_action": _qos(100),
@@ -59,9 +60,6 @@ QOS = {
 # A joint command larger than this (serialized) is refused before it is decoded: a whole action in trajectory
 # mode is ~30 points (~5 kB); 2 MiB is ~12,000 points of 18 positions.
 MAX_COMMAND_BYTES = 2 * 1024 * 1024
-# Subscribers of `markers`: transient local to get the latched terrain, and deep enough that the two latched
-# samples (terrain, last bodies) and the live bodies do not overwrite each other before they are taken.
-MARKERS_SUBSCRIBER_QOS = _qos(10, latched=True)
 
 
 # --- parameters -----------------------------------------------------------------------------------------

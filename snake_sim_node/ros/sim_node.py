@@ -1,6 +1,7 @@
 """sim_node: the PyBullet world (snake_sim_node.core.world) stepped at the control rate, paced to real time or
-free-running; owns /clock; publishes joint states, body poses, markers and the robot description; follows
-joint_commands like ros2_control's joint_trajectory_controller; serves the simulator-clone snapshot.
+free-running; owns /clock; publishes joint states, body poses, body markers, the terrain markers (once,
+latched) and the robot description; follows joint_commands like ros2_control's joint_trajectory_controller;
+serves the simulator-clone snapshot.
 
 Topics, services and QoS: snake_sim_node/ros/ros_interface.py and docs/ros_graph.md."""
 from __future__ import annotations
@@ -95,7 +96,7 @@ class SimNode(Node):
         self.js_pub = self.create_publisher(ri.JointState, "joint_states", ri.QOS["joint_states"])
         self.pose_pub = self.create_publisher(ri.PoseArray, "body_poses", ri.QOS["body_poses"])
         self.marker_pub = self.create_publisher(ri.MarkerArray, "markers", ri.QOS["markers"])
-        self.terrain_pub = self.create_publisher(ri.MarkerArray, "markers", ri.QOS["markers"])
+        self.terrain_pub = self.create_publisher(ri.MarkerArray, "terrain_markers", ri.QOS["terrain_markers"])
         self.description_pub = self.create_publisher(String, "robot_description", ri.QOS["robot_description"])
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", ri.QOS["/diagnostics"])
         # Raw: the size is checked before rclpy builds a Python object per point (1,000,000 points cost ~50 s
