@@ -254,30 +254,29 @@ def test_player_keeps_relative_timing_and_rate(tmp_path):
         assert sent[0] == "/latched" and len(sent) == 1 + sum(1 for m in reader.messages() if m.log_time >= reader.start_ns + 100_000_000)
 
 
-def simulated_bag(folder: Path, actions: list[int]) -> None:
-    """A bag of a real PyBullet run on rubble: body poses and joint states each control tick, terrain markers."""
+def simulated_bag(folder: Path, actions: list[int], pre_split: bool = False) -> None:
+    """A bag of a real PyBullet run on rubble: body poses and joint states each control tick, the terrain
+    markers once and the body markers at 10 Hz as the sim node publishes them (ros_interface). `pre_split`:
+    the layout of bags recorded before the terrain got its own topic (both on /snake/markers, two publishers)."""
     from geometry_msgs.msg import Pose, PoseArray
     from sensor_msgs.msg import JointState
-    from visualization_msgs.msg import Marker, MarkerArray
 
     from snake_sim_node.core.expansion import expand
     from snake_sim_node.core.spec import WorldSpec
     from snake_sim_node.core.world import World
+    from snake_sim_node.ros import ros_interface as ri
 
     spec = WorldSpec.load("rubble", 1)
+    terrain_topic = "/snake/markers" if pre_split else "/snake/terrain_markers"
     with BagWriter(folder) as w, World(spec) as world:
         w.add_topic("/snake/body_poses", "geometry_msgs/msg/PoseArray", [qos_io.profile()])
         w.add_topic("/snake/joint_states", "sensor_msgs/msg/JointState", [qos_io.profile()])
-        w.add_topic("/snake/markers", "visualization_msgs/msg/MarkerArray", LATCHED)
-        markers = MarkerArray()
-        for i, rock in enumerate(spec.terrain.rocks):
-            m = Marker(ns="terrain", id=i, type=Marker.CUBE)
-            m.pose.position.x, m.pose.position.y, m.pose.position.z = rock.x, rock.y, rock.height / 2
-            m.pose.orientation.z, m.pose.orientation.w = np.sin(rock.yaw / 2), np.cos(rock.yaw / 2)
-            m.scale.x, m.scale.y, m.scale.z = rock.size_x, rock.size_y, rock.height
-            markers.markers.append(m)
-        w.write("/snake/markers", serialize(markers), 1)
+        w.add_topic("/snake/markers", "visualization_msgs/msg/MarkerArray", LATCHED * (2 if pre_split else 1))
+        if not pre_split:
+            w.add_topic(terrain_topic, "visualization_msgs/msg/MarkerArray", LATCHED)
+        w.write(terrain_topic, serialize(ri.terrain_markers(spec.terrain, 0.0)), 1)
         rate = spec.physics.control_rate
+        ticks = 0
         for a in actions:
             for targets in expand(world.joint_angles(), spec.actions[a], spec.robot, spec.actions, rate):
                 world.tick(targets)
@@ -295,6 +294,10 @@ def simulated_bag(folder: Path, actions: list[int]) -> None:
                 js.header.stamp = pa.header.stamp
                 w.write("/snake/body_poses", serialize(pa), 10 + ns)
                 w.write("/snake/joint_states", serialize(js), 10 + ns)
+                if ticks % 6 == 0:   # 10 Hz of the 60 Hz control rate
+                    bodies = ri.body_markers(positions, quats, spec.robot.body_length, spec.robot.body_half_width, ns / 1e9)
+                    w.write("/snake/markers", serialize(bodies), 10 + ns)
+                ticks += 1
 
 
 def test_render_gif_strip_and_plot_of_a_simulated_run(tmp_path):
@@ -323,30 +326,54 @@ def test_render_gif_strip_and_plot_of_a_simulated_run(tmp_path):
     assert bad.returncode == 2 and ".gif, .mp4" in bad.stderr
 
 
-def test_render_metrics_match_the_reward_functions(tmp_path):
+@pytest.mark.parametrize("pre_split", [False, True], ids=["terrain_markers", "pre-split bag"])
+def test_render_metrics_match_the_reward_functions(tmp_path, pre_split):
     from snake_bag.core.render import load_run, run_metrics
     from snake_sim_node.core import reward as rw
 
     bag = tmp_path / "sim"
-    simulated_bag(bag, [15])
+    simulated_bag(bag, [15], pre_split=pre_split)
     run = load_run(bag)
     m = run_metrics(run, c_des=3.0)
     assert m["y_min"] == pytest.approx([rw.y_min(p, run.positions[0]) for p in run.positions])
     assert m["y_min"][0] == 0.0 and np.any(m["y_min"] != 0.0)
     assert m["c_pairwise"][-1] == pytest.approx(rw.c_pairwise(run.joint_angles[-1]))
     from snake_sim_node.core.spec import WorldSpec
-    assert len(run.boxes) == len(WorldSpec.load("rubble", 1).terrain.rocks) > 0
+    rocks = WorldSpec.load("rubble", 1).terrain.rocks
+    # The rocks, each where the terrain says, and nothing else: not the ground slab, not the body boxes.
+    assert len(run.boxes) == len(rocks) > 0
+    assert np.allclose(sorted((b.x, b.y) for b in run.boxes), sorted((r.x, r.y) for r in rocks))
 
 
-def test_streams_of_several_latched_publishers_are_told_apart():
-    from snake_bag.core.player import assign_streams
+@pytest.mark.parametrize("pre_split", [False, True], ids=["terrain_markers", "pre-split bag"])
+def test_the_player_plays_the_terrain_on_its_own_latched_topic(tmp_path, pre_split):
+    from visualization_msgs.msg import MarkerArray
 
-    # terrain publisher: sample 1 only; bodies publisher joined at sample 7 and counts on (one drop at 10)
-    assert assign_streams([1, 7, 8, 9, 11, 12], 2) == [0, 1, 1, 1, 1, 1]
-    assert assign_streams([7, 1, 8, 2, 9], 2) == [0, 1, 0, 1, 0]
-    assert assign_streams([1, 2, 3], 1) == [0, 0, 0]
-    # both started together: sizes tell the big terrain message from the small body messages
-    assert assign_streams([1, 1, 2, 3], 2, [900, 120, 121, 119]) == [0, 1, 1, 1]
+    from snake_bag.core.player import Player
+
+    bag = tmp_path / "sim"
+    simulated_bag(bag, [15, 16], pre_split=pre_split)
+    with BagReader(bag) as reader:
+        topics = list(reader.topics)
+        player = Player(reader, topics, rate=50.0)
+        assert player.added == ({"/snake/terrain_markers": "/snake/markers"} if pre_split else {})
+        assert {"/snake/markers", "/snake/terrain_markers"} <= set(player.latched)
+        sent: list[tuple[str, bytes]] = []
+        player.run(lambda t, d: sent.append((t, d)), threading.Event())
+        recorded = list(reader.messages())
+        assert len(sent) == len(recorded)                       # nothing lost, nothing added
+        terrain = [d for t, d in sent if t == "/snake/terrain_markers"]
+        bodies = [d for t, d in sent if t == "/snake/markers"]
+        assert len(terrain) == 1 and len(bodies) > 5
+        decode = lambda d: rclpy_serialization.deserialize_message(d, MarkerArray)   # noqa: E731
+        assert {m.ns for m in decode(terrain[0]).markers} == {"terrain"}
+        assert all([m.ns for m in decode(d).markers] == ["bodies"] * 10 for d in bodies)
+        # From a start offset: the terrain and the last earlier bodies first, each on its own topic.
+        late = []
+        Player(reader, topics, rate=50.0, start_offset=0.5).run(lambda t, d: late.append((t, d)), threading.Event())
+        first = {t for t, _ in late[:2]}
+        assert first == {"/snake/terrain_markers", "/snake/markers"}
+        assert [t for t, _ in late].count("/snake/terrain_markers") == 1
 
 
 @pytest.mark.reliability("CLI arguments", "bad `snake bag record` arguments change nothing")

@@ -17,6 +17,7 @@ pytest.importorskip("rclpy")
 
 from conftest import REPO, Processes, wait_for  # noqa: E402
 from ros_probe import Probe  # noqa: E402
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -119,16 +120,33 @@ def test_states_flow_at_the_configured_rate_and_latched_topics_reach_a_late_subs
     assert bp[-1].header.frame_id == "world" and len(bp[-1].poses) == 10
     assert probe.received("/clock")
 
-    # A subscriber that joins now still gets the URDF and the terrain (transient local).
+    # The terrain has its own latched topic with one publisher (the sim node), offered transient local.
+    offered = wait_for(lambda: probe.node.get_publishers_info_by_topic("/snake/terrain_markers"), 10,
+                       message="a terrain_markers publisher")
+    assert [i.node_name for i in offered] == ["sim_node"]
+    assert offered[0].qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert offered[0].qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    assert [i.node_name for i in probe.node.get_publishers_info_by_topic("/snake/markers")] == ["sim_node"]
+    # A subscriber that joins now (seconds after the one-off publication) still gets the URDF and the
+    # terrain (transient local), with the default subscriber QoS of each topic.
     probe.subscribe("robot_description", String, ri.QOS["robot_description"])
-    probe.subscribe("markers", ri.MarkerArray, ri.MARKERS_SUBSCRIBER_QOS)
+    probe.subscribe("terrain_markers", ri.MarkerArray, ri.QOS["terrain_markers"])
+    probe.subscribe("markers", ri.MarkerArray, ri.QOS["markers"])
     urdf = wait_for(lambda: probe.received("robot_description"), 10, message="robot_description")[0].data
     assert "<robot" in urdf and "joint_9_yaw" in urdf
-    terrain = wait_for(lambda: [a for a in probe.received("markers") if a.markers and a.markers[0].ns == "terrain"],
-                       10, message="terrain markers")[0]
-    assert len(terrain.markers) == 1 + len(snapshot(probe)["spec"]["terrain"]["rocks"]) > 1
-    wait_for(lambda: [a for a in probe.received("markers") if a.markers and a.markers[0].ns == "bodies"], 10,
-             message="body markers")
+    terrain = wait_for(lambda: probe.received("terrain_markers"), 10, message="terrain markers")
+    assert len(terrain) == 1                                      # published once
+    rocks = snapshot(probe)["spec"]["terrain"]["rocks"]
+    assert len(terrain[0].markers) == 1 + len(rocks) > 1          # the ground and every rock
+    assert {m.ns for m in terrain[0].markers} == {"terrain"}
+    assert {m.header.frame_id for m in terrain[0].markers} == {"world"}
+    # /snake/markers: the snake bodies only, the 10 of them in every message, never the terrain.
+    bodies = wait_for(lambda: probe.received("markers")[2:], 10, message="body markers")
+    for array in bodies:
+        assert [m.ns for m in array.markers] == ["bodies"] * 10
+        assert [m.id for m in array.markers] == list(range(10))
+    time.sleep(0.5)
+    assert len(probe.received("terrain_markers")) == 1            # nothing more on the terrain topic
     stop_ok(sim)
 
 
