@@ -13,8 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from conftest import run_snake, wait_for
 
+from snake_bag.core import qos as qos_io
 from snake_bag.core.reader import BagReader
 
 pytestmark = pytest.mark.timeout(240)
@@ -89,30 +91,31 @@ kinds = {"/chatter": (String, 10), "/late": (String, 10), "/snake/joint_states":
          "/snake/body_poses": (PoseArray, QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)),
          "/latched": (String, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)),
          "/clock": (Clock, QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)),
-         "/snake/markers": (MarkerArray, QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))}
+         "/snake/markers": (MarkerArray, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)),
+         "/snake/terrain_markers": (MarkerArray, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))}
 def subscribe(t):
     cls, qos = kinds[t]
     node.create_subscription(cls, t, lambda data, t=t: got.append((t, time.monotonic_ns(), data.hex())), qos, raw=True)
 for t in topics:
     subscribe(t)
-# Optionally subscribe to one more topic only after `after` messages arrived (a subscriber joining late).
-late_topic, after = (sys.argv[5], int(sys.argv[6])) if len(sys.argv) > 6 else (None, 0)
-if late_topic:
-    topics.append(late_topic)
+# Optionally subscribe to more topics (comma-separated) only after `after` messages arrived (joining late).
+late_topics, after = (sys.argv[5].split(","), int(sys.argv[6])) if len(sys.argv) > 6 else ([], 0)
+topics += late_topics
 print("ready", flush=True)
 start = time.monotonic()
 graph = {}
 while True:
     rclpy.spin_once(node, timeout_sec=0.02)
-    if late_topic and len(got) >= after:
-        subscribe(late_topic)
-        print("subscribed", late_topic, time.monotonic_ns(), flush=True)
-        late_topic = None
+    if late_topics and len(got) >= after:
+        for t in late_topics:
+            subscribe(t)
+        print("subscribed", ",".join(late_topics), time.monotonic_ns(), flush=True)
+        late_topics = []
     now = time.monotonic()
     for t in topics:
-        for info in node.get_publishers_info_by_topic(t):
-            if info.node_name != node.get_name():
-                graph[t] = [info.topic_type, int(info.qos_profile.reliability), int(info.qos_profile.durability)]
+        infos = [i for i in node.get_publishers_info_by_topic(t) if i.node_name != node.get_name()]
+        for info in infos:   # type, reliability, durability, publishers
+            graph[t] = [info.topic_type, int(info.qos_profile.reliability), int(info.qos_profile.durability), len(infos)]
     if not got and now - start > first_timeout:
         break
     if got and now - got[-1][1] / 1e9 > idle:
@@ -369,16 +372,31 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
     assert processes.stop(rec) == 0, rec.stderr.read()
     with BagReader(bag) as reader:
         counts = {t: i.count for t, i in reader.topics.items()}
-        for topic in ("/clock", "/snake/joint_states", "/snake/body_poses", "/snake/markers", "/snake/robot_description"):
+        for topic in ("/clock", "/snake/joint_states", "/snake/body_poses", "/snake/markers", "/snake/terrain_markers",
+                      "/snake/robot_description"):
             assert counts.get(topic, 0) > 0, f"{topic} recorded ({counts})"
         assert reader.topics["/snake/robot_description"].qos[0]["durability"] == "transient_local"
         assert counts["/snake/robot_description"] == 1
-    by_rosbags, by_mcap, _ = _decode_all(bag)
+        assert counts["/snake/terrain_markers"] == 1                  # published once
+        terrain_log = next(reader.messages(["/snake/terrain_markers"])).log_time
+        poses_log = [m.log_time for m in reader.messages(["/snake/body_poses"])]
+    # metadata.yaml: the terrain topic recorded with the one publisher's QoS, reliable and transient local.
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    offered = {t["topic_metadata"]["name"]: qos_io.parse(t["topic_metadata"]["offered_qos_profiles"])
+               for t in meta["topics_with_message_count"]}
+    assert [(q["reliability"], q["durability"]) for q in offered["/snake/terrain_markers"]] == [("reliable", "transient_local")]
+    assert len(offered["/snake/markers"]) == 1, "one publisher of the body markers"
+    by_rosbags, by_mcap, conns = _decode_all(bag)
+    assert [q.durability.name for q in conns["/snake/terrain_markers"].ext.offered_qos_profiles] == ["TRANSIENT_LOCAL"]
     assert len(by_rosbags["/snake/body_poses"]) == len(by_mcap["/snake/body_poses"]) == counts["/snake/body_poses"]
     assert "<robot" in by_mcap["/snake/robot_description"][0].data
-    # Foxglove / RViz show the snake and the terrain from the bag alone: everything in frame `world`.
-    assert {m.header.frame_id for arr in by_mcap["/snake/markers"] for m in arr.markers} == {"world"}
-    assert {"terrain", "bodies"} <= {m.ns for arr in by_mcap["/snake/markers"] for m in arr.markers}
+    # Foxglove / RViz show the snake and the terrain from the bag alone: everything in frame `world`;
+    # /snake/markers the 10 bodies in each message, never the terrain; the terrain its ground and rocks.
+    for topic in ("/snake/markers", "/snake/terrain_markers"):
+        assert {m.header.frame_id for arr in by_mcap[topic] for m in arr.markers} == {"world"}
+    assert all([m.ns for m in arr.markers] == ["bodies"] * 10 for arr in by_mcap["/snake/markers"])
+    (terrain,) = by_mcap["/snake/terrain_markers"]
+    assert {m.ns for m in terrain.markers} == {"terrain"} and len(terrain.markers) > 1
     assert {p.header.frame_id for p in by_mcap["/snake/body_poses"]} == {"world"}
     gif = scripts / "run.gif"
     result = run_snake("render", str(bag), "-o", str(gif), timeout=300)
@@ -386,19 +404,25 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
     import imageio.v3 as iio
     frames = iio.imread(gif, index=None)
     assert len(frames) > 3 and np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0
-    # Replay: a viewer joining late (depth 10, transient local) gets both latched marker streams of the
-    # sim node, the terrain published once and the latest bodies, as it would from the live sim node.
+    # Replay: a viewer that subscribes to the markers late (after 30 body poses, the terrain published
+    # before: see the bag's log times) with their ordinary QoS (depth 1, transient local) gets the terrain,
+    # once, from the one terrain publisher, and the latest bodies, as it would from the live sim node.
+    assert terrain_log < poses_log[30]
     (scripts / "subscriber.py").write_text(SUBSCRIBER)
     late = processes.start(sys.executable, str(scripts / "subscriber.py"), str(scripts / "markers.json"), "1.0", "60",
-                           "/snake/body_poses", "/snake/markers", "30")
+                           "/snake/body_poses", "/snake/markers,/snake/terrain_markers", "30")
     _read_line(late, "ready", 60)
     player = processes.snake("replay", str(bag), "--delay", "20", "--wait-for-subscribers",
-                             "--topics", "/snake/body_poses", "/snake/markers")
+                             "--topics", "/snake/body_poses", "/snake/markers", "/snake/terrain_markers")
     assert player.wait(timeout=90) == 0, player.stderr.read()
     late.wait(timeout=60)
     from rosbags.typesys import Stores, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
-    got = json.loads((scripts / "markers.json").read_text())["messages"]
-    spaces = [{m.ns for m in store.deserialize_cdr(bytes.fromhex(d), "visualization_msgs/msg/MarkerArray").markers}
-              for t, _, d in got if t == "/snake/markers"]
-    assert {"terrain"} in spaces[:2] and {"bodies"} in spaces[:2], spaces[:3]
+    result = json.loads((scripts / "markers.json").read_text())
+    spaces = {t: [[m.ns for m in store.deserialize_cdr(bytes.fromhex(d), "visualization_msgs/msg/MarkerArray").markers]
+                  for topic, _, d in result["messages"] if topic == t]
+              for t in ("/snake/markers", "/snake/terrain_markers")}
+    assert len(spaces["/snake/terrain_markers"]) == 1 and set(spaces["/snake/terrain_markers"][0]) == {"terrain"}
+    assert spaces["/snake/markers"] and all(ns == ["bodies"] * 10 for ns in spaces["/snake/markers"])
+    assert result["graph"]["/snake/terrain_markers"][2:] == [1, 1], "transient local, one publisher at replay"
+    assert result["graph"]["/snake/markers"][3] == 1, "one publisher at replay"

@@ -23,6 +23,7 @@ START = 90.0   # s: a node's start on a loaded 2-core machine (the wheels re-exe
 # What sim_node and executor_node publish (docs/ros_graph.md), with their types.
 GRAPH = {"/clock": "rosgraph_msgs/msg/Clock", "/snake/joint_states": "sensor_msgs/msg/JointState",
          "/snake/body_poses": "geometry_msgs/msg/PoseArray", "/snake/markers": "visualization_msgs/msg/MarkerArray",
+         "/snake/terrain_markers": "visualization_msgs/msg/MarkerArray",
          "/snake/robot_description": "std_msgs/msg/String", "/snake/joint_commands": "trajectory_msgs/msg/JointTrajectory",
          "/snake/action_status": "std_msgs/msg/String"}
 
@@ -88,16 +89,21 @@ def test_live_graph_in_a_foxglove_client(processes):
     time.sleep(2.0)
     late = connect(port, processes)
     try:
-        wait_for(lambda: {"/snake/robot_description", "/snake/markers"} <= set(late.topics()), 20, message="late channels")
-        late.subscribe("/snake/robot_description", "/snake/markers")
+        latched = ("/snake/robot_description", "/snake/terrain_markers", "/snake/markers")
+        wait_for(lambda: set(latched) <= set(late.topics()), 20, message="late channels")
+        late.subscribe(*latched)
         urdf = wait_for(lambda: late.received("/snake/robot_description"), 20, message="the latched robot description")
         text = decode(urdf[0][2], "std_msgs/msg/String").data
         assert "<robot" in text and "joint_9_yaw" in text
-        terrain = wait_for(lambda: [m for _, _, d in late.received("/snake/markers")
-                                    if (m := decode(d, "visualization_msgs/msg/MarkerArray")).markers
-                                    and m.markers[0].ns == "terrain"], 20, message="the latched terrain markers")
-        assert terrain[0].markers[0].header.frame_id == "world"
-        assert len(late.received("/snake/robot_description")) == 1     # once: sent to the late client only
+        terrain = wait_for(lambda: late.received("/snake/terrain_markers"), 20, message="the latched terrain markers")
+        array = decode(terrain[0][2], "visualization_msgs/msg/MarkerArray")
+        assert {m.ns for m in array.markers} == {"terrain"} and len(array.markers) > 1
+        assert {m.header.frame_id for m in array.markers} == {"world"}
+        bodies = wait_for(lambda: late.received("/snake/markers"), 20, message="body markers")
+        assert [m.ns for m in decode(bodies[0][2], "visualization_msgs/msg/MarkerArray").markers] == ["bodies"] * 10
+        time.sleep(1.0)
+        for topic in ("/snake/robot_description", "/snake/terrain_markers"):   # once: sent to the late client only
+            assert len(late.received(topic)) == 1, topic
     finally:
         late.close()
 
@@ -106,7 +112,7 @@ def test_live_graph_in_a_foxglove_client(processes):
     assert "Traceback" not in err, err[-3000:]
     summary = err.strip().splitlines()[-1]
     assert summary.startswith("foxglove_node: ws://127.0.0.1:") and "latched replayed" in summary, summary
-    assert int(re.search(r"(\d+) latched replayed", summary).group(1)) >= 2, summary
+    assert int(re.search(r"(\d+) latched replayed", summary).group(1)) >= 2, summary   # URDF, terrain (+ bodies)
 
 
 @pytest.mark.reliability("foxglove", "a client that stops reading: the node stops sending to it and counts its drops "
@@ -211,7 +217,8 @@ def test_layout_file_is_valid():
     assert "/snake/plan" in next(iter(layout["userNodes"].values()))["sourceCode"]
     three_d = next(v for k, v in panels.items() if k.startswith("3D!"))
     assert three_d["followTf"] == "world"
-    assert three_d["topics"]["/snake/markers"]["visible"] is True
+    assert three_d["topics"]["/snake/markers"]["visible"] is True            # the snake
+    assert three_d["topics"]["/snake/terrain_markers"]["visible"] is True    # the terrain
 
 
 def test_ros2_run_launcher_starts_foxglove_node():
