@@ -426,3 +426,44 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
     assert spaces["/snake/markers"] and all(ns == ["bodies"] * 10 for ns in spaces["/snake/markers"])
     assert result["graph"]["/snake/terrain_markers"][2:] == [1, 1], "transient local, one publisher at replay"
     assert result["graph"]["/snake/markers"][3] == 1, "one publisher at replay"
+
+def test_a_bag_recorded_before_the_terrain_topic_replays_its_terrain_on_it(scripts, processes):
+    """The pre-split layout (terrain once and bodies at 10 Hz, both on /snake/markers from two latched
+    publishers): the replay puts the terrain on /snake/terrain_markers (one latched publisher) and the
+    bodies alone on /snake/markers, so a viewer joining late gets both, as from a new bag."""
+    from rclpy.serialization import serialize_message
+
+    from snake_bag.core.writer import BagWriter
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.ros import ros_interface as ri
+
+    bag, spec = scripts / "pre_split", WorldSpec.load("rubble", 1)
+    latched = [qos_io.profile(depth=1, durability="transient_local")]
+    t = 1_800_000_000_000_000_000
+    with BagWriter(bag) as w:
+        w.add_topic("/snake/markers", "visualization_msgs/msg/MarkerArray", latched * 2)
+        w.add_topic("/snake/body_poses", "geometry_msgs/msg/PoseArray", [qos_io.profile()])
+        w.write("/snake/markers", serialize_message(ri.terrain_markers(spec.terrain, 0.0)), t)
+        for i in range(180):   # 3 s: body poses at 60 Hz, body markers at 10 Hz
+            t += 16_666_667
+            positions = np.column_stack([np.zeros(10), 0.001 * i + 0.1 * np.arange(10), np.full(10, 0.02)])
+            quats = np.tile([0.0, 0.0, 0.0, 1.0], (10, 1))
+            w.write("/snake/body_poses", serialize_message(ri.pose_array(positions, quats, i / 60)), t)
+            if i % 6 == 0:
+                w.write("/snake/markers", serialize_message(ri.body_markers(positions, quats, 0.1, 0.02, i / 60)), t)
+    late = processes.start(sys.executable, str(scripts / "subscriber.py"), str(scripts / "pre_split.json"), "1.0", "60",
+                           "/snake/body_poses", "/snake/markers,/snake/terrain_markers", "60")
+    _read_line(late, "ready", 60)
+    player = processes.snake("replay", str(bag), "--delay", "20", "--wait-for-subscribers")
+    assert player.wait(timeout=90) == 0, player.stderr.read()
+    late.wait(timeout=60)
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    result = json.loads((scripts / "pre_split.json").read_text())
+    spaces = {t: [[m.ns for m in store.deserialize_cdr(bytes.fromhex(d), "visualization_msgs/msg/MarkerArray").markers]
+                  for topic, _, d in result["messages"] if topic == t]
+              for t in ("/snake/markers", "/snake/terrain_markers")}
+    assert spaces["/snake/terrain_markers"] == [["terrain"] * (1 + len(spec.terrain.rocks))]   # once, joined late
+    assert spaces["/snake/markers"] and all(ns == ["bodies"] * 10 for ns in spaces["/snake/markers"])
+    assert result["graph"]["/snake/terrain_markers"][2:] == [1, 1], "transient local, one publisher"
+    assert result["graph"]["/snake/markers"][3] == 1, "one publisher"

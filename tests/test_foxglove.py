@@ -97,7 +97,7 @@ def test_live_graph_in_a_foxglove_client(processes):
         assert "<robot" in text and "joint_9_yaw" in text
         terrain = wait_for(lambda: late.received("/snake/terrain_markers"), 20, message="the latched terrain markers")
         array = decode(terrain[0][2], "visualization_msgs/msg/MarkerArray")
-        assert {m.ns for m in array.markers} == {"terrain"} and len(array.markers) > 1
+        assert {m.ns for m in array.markers} == {"terrain"}    # the default terrain (flat): the ground alone
         assert {m.header.frame_id for m in array.markers} == {"world"}
         bodies = wait_for(lambda: late.received("/snake/markers"), 20, message="body markers")
         assert [m.ns for m in decode(bodies[0][2], "visualization_msgs/msg/MarkerArray").markers] == ["bodies"] * 10
