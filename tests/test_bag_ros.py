@@ -398,6 +398,10 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
     (terrain,) = by_mcap["/snake/terrain_markers"]
     assert {m.ns for m in terrain.markers} == {"terrain"} and len(terrain.markers) > 1
     assert {p.header.frame_id for p in by_mcap["/snake/body_poses"]} == {"world"}
+    # The render draws the terrain of the recorded run from /snake/terrain_markers: every rock of rubble seed 1.
+    from snake_bag.core.render import load_run
+    from snake_sim_node.core.spec import WorldSpec
+    assert len(load_run(bag).boxes) == len(WorldSpec.load("rubble", 1).terrain.rocks) > 0
     gif = scripts / "run.gif"
     result = run_snake("render", str(bag), "-o", str(gif), timeout=300)
     assert result.returncode == 0, result.stderr
