@@ -57,14 +57,14 @@ def main() -> int:
     from snake_planner_node.core.search import Planner, SearchSettings
 
     spec = WorldSpec.load("rubble", args.seed)
-    settings = SearchSettings(search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
+    settings = SearchSettings.from_config(search=args.search, depth=args.depth, tier=args.tier, beam=args.beam, explore=0,
                               ranker=args.ranker, model=os.path.join(args.src, args.model) if args.ranker == "svm" else None,
                               prune=True)
     out: dict = {"src": args.src, "seed": args.seed, "mode": args.mode, "workers": args.workers,
                  "load_average": os.getloadavg()[0]}
     if args.mode == "plan":
         with Planner("local", args.workers) as planner:
-            planner.plan(spec, SearchSettings(search="greedy", depth=1, candidates=(0,)))   # warm-up: start-up out
+            planner.plan(spec, SearchSettings.from_config(search="greedy", depth=1, candidates=(0,)))   # warm-up: start-up out
             before = children_cpu()
             start = time.perf_counter()
             result = planner.plan(spec, settings)

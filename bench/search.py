@@ -88,7 +88,7 @@ def run_parallel(spec: WorldSpec, settings: SearchSettings, use_ray: bool, repea
             for workers in (1, 2):
                 with Planner(backend, workers) as planner:
                     # Warm-up on a one-action search: worker start-up (and Ray's) stays out of the timing.
-                    planner.plan(spec, SearchSettings(search="greedy", depth=1, candidates=(0,), prune=settings.prune))
+                    planner.plan(spec, SearchSettings.from_config(search="greedy", depth=1, candidates=(0,), prune=settings.prune))
                     result = planner.plan(spec, settings)
                 assert result.actions == reference and result.evaluations == inline.evaluations, "backends disagree"
                 t = search_time(result)
@@ -113,7 +113,7 @@ def run_lateral(depth: int, tier: int, workers: int) -> dict:
     with Planner("local", workers) as planner:
         for terrain, seed in (("flat", 0), ("rubble", 1)):
             spec = WorldSpec.load(terrain, seed)
-            searched = planner.plan(spec, SearchSettings(search="tiered", depth=depth, tier=tier))
+            searched = planner.plan(spec, SearchSettings.from_config(search="tiered", depth=depth, tier=tier))
             gait = planner.plan(spec, SearchSettings.from_config(search="gait", depth=depth))
             out[f"{terrain}_{seed}"] = {
                 "tiered": {"y_min": searched.y_min, "reward": searched.reward, "actions": searched.actions,
@@ -127,7 +127,7 @@ def run_lateral(depth: int, tier: int, workers: int) -> dict:
 def run_d3(workers: int) -> dict:
     """(c): exhaustive d = 3 over all 35 actions on a rubble field, all cores, pruning off (the full tree)."""
     spec = WorldSpec.load("rubble", 1)
-    settings = SearchSettings(search="exhaustive", depth=3, prune=False)
+    settings = SearchSettings.from_config(search="exhaustive", depth=3, prune=False)
     start = time.perf_counter()
     last = [0.0]
 
@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     load = os.getloadavg()[0]
     # (a), (b): exhaustive d = 2 over all 35 actions (1,260 simulations), or 8 actions in quick mode.
     candidates = (0, 3, 5, 9, 14, 15, 16, 17) if args.quick else None
-    tree = SearchSettings(search="exhaustive", depth=2, prune=False, candidates=candidates)
+    tree = SearchSettings.from_config(search="exhaustive", depth=2, prune=False, candidates=candidates)
     spec = WorldSpec.load("rubble", 1)
     results: dict = {"mode": "quick" if args.quick else "full", "cores": cores, "load_average_at_start": load}
     results["parallel"] = parallel = run_parallel(spec, tree, not args.no_ray, 1 if args.quick else 2)

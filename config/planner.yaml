@@ -7,6 +7,9 @@ search:
   beam: 5               # n_reduced of beam search: actions the ranker lets through at each expanded node
   explore: 2            # beam: slots per node given to seeded random picks (the ranker fills beam - explore);
                         # 2 won on the validation fields (docs/results.md, "Diversity in the beam")
+  explore_pool: 0       # beam: explore picks come from the ranker's top explore_pool (0: from all candidates)
+  root_beam: null       # beam: actions kept at each tier root's first level (null: beam)
+  by_category: false    # beam: the ranker's best action of each action category first, then the second ...
   ranker: all           # all | random | oracle | svm
   ranker_seed: 0        # seed of the random ranker
   model: null           # SVM model file (ranker svm)

@@ -1,6 +1,7 @@
 # Parameters of every snake_atomic node, in the ros__parameters format (`--ros-args --params-file`).
 # `snake <node>` and `snake launch` read this file unless --params FILE is given; `--ros-args -p k:=v`
-# overrides single values. Every parameter is declared with a descriptor (range, read-only) in its node.
+# overrides single values. This file is the one source of the nodes' defaults; each parameter's description,
+# range, choices and read-only flag are in schemas/snake_params.schema.json (the nodes declare from both).
 /snake/sim_node:
   ros__parameters:
     terrain: flat            # a name of config/terrains.yaml
@@ -26,6 +27,7 @@
     depth: 6                 # actions per plan
     tier: 3                  # tier depth of tiered search (and replanning period in receding-horizon mode)
     beam: 5                  # actions kept per node by the ranker (beam search)
+    explore: 2               # beam slots per node given to seeded random picks (as config/planner.yaml's search)
     ranker: svm              # all | random | oracle | svm (svm: the model below)
     model: ""                # "" = the shipped models/default.npz
     workers: 0               # search worker processes, each with a clone of the simulator (0 = one per core)

@@ -120,8 +120,8 @@ def cost_guard_config(path: str | None = None) -> dict[str, float]:
             "progress_interval_s": float(section.get("progress_interval_s", 10.0))}
 
 
-def search_cost(settings: Any, n_actions: int, searches: int = 1, config: str | None = None) -> tuple[int, float]:
-    """(simulations without pruning, estimated seconds) of `searches` searches of resolved `settings`.
+def search_cost(settings: Any, searches: int = 1, config: str | None = None) -> tuple[int, float]:
+    """(simulations without pruning, estimated seconds) of `searches` searches of `settings` (SearchSettings).
     The estimate uses the configured simulations per second per worker, scaled down by the machine's load
     when it is above its core count (each worker then gets about cores / load of a core); pruning only
     lowers the count."""
@@ -129,9 +129,7 @@ def search_cost(settings: Any, n_actions: int, searches: int = 1, config: str | 
 
     if settings.search == "gait":
         return 0, 0.0
-    n = len(settings.candidates) if settings.candidates else n_actions
-    beam = settings.beam if settings.search == "beam" else None
-    sims = searches * tree_size(n, settings.depth, settings.tier, beam)
+    sims = searches * tree_size(len(settings.candidates), settings.depth, settings.tier, settings.beam)
     rate = cost_guard_config(config)["simulations_per_second"] * settings.worker_count() * cpu_share()
     return sims, sims / rate
 
@@ -159,11 +157,11 @@ def duration(seconds: float) -> str:
     return f"{seconds / 86400:,.1f} days"
 
 
-def check_cost(command: str, settings: Any, n_actions: int, force: bool, searches: int = 1,
+def check_cost(command: str, settings: Any, force: bool, searches: int = 1,
                config: str | None = None) -> tuple[int, float]:
     """Print the tree size and the estimated time on stderr before a search; refuse (CommandError, exit 2,
     before anything is written) above cost_guard.max_simulations unless `force`."""
-    sims, seconds = search_cost(settings, n_actions, searches, config)
+    sims, seconds = search_cost(settings, searches, config)
     if not sims:
         return sims, seconds
     guard = cost_guard_config(config)

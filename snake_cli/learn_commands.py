@@ -7,8 +7,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from snake_planner_node.core.collect import MODES as COLLECT_MODES
 from snake_planner_node.core.features import FEATURE_SETS
 from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS
+from snake_planner_node.core.names import REMOTE_BACKENDS
 
 from .common import (CommandError, default_model, emit_json, fraction, id_list, non_negative_int, positive_float,
                      positive_int, progress)
@@ -27,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label-beam", type=non_negative_int, default=0,
                    help="planner mode: label each state by a wide beam of depth --tier (every action at the state, "
                         "the model's beam of K below) instead of a full expansion; only the state's rows are kept")
-    p.add_argument("--mode", choices=["tiered", "rollout", "planner"], default=None,
+    p.add_argument("--mode", choices=COLLECT_MODES, default=None,
                    help="tiered: the tiered search with every expansion recorded; rollout: fully expanded nodes along one path per field")
     p.add_argument("--epsilon", type=fraction, default=None, help="rollout mode: chance of a random unpruned step")
     p.add_argument("--seed", type=non_negative_int, default=None,
@@ -35,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--held-out", action="store_true", help="draw the fields from the held-out seeds (evaluation data)")
     p.add_argument("--no-prune", action="store_true", help="expand pruned nodes too")
     p.add_argument("--workers", type=non_negative_int, default=0, help="worker processes (0: one per core)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--backend", choices=REMOTE_BACKENDS, default="local")
     p.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: a local one)")
     p.add_argument("--out", required=True, help="data folder (an interrupted run resumes there)")
     p.add_argument("--config", default=None, help="learning.yaml to use (default: config/learning.yaml)")

@@ -21,7 +21,13 @@ def build_parser() -> Parser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    from snake_sim_node.core.config import ConfigError
+
+    try:
+        parser = build_parser()
+    except ConfigError as exc:   # a config file some options take their defaults from (snake_params.yaml) is bad
+        sys.stderr.write(f"snake: error: {exc}\n")
+        return USAGE_ERROR
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)

@@ -9,19 +9,19 @@ import tempfile
 import time
 from pathlib import Path
 
-from .common import CommandError, LiveLine, check_cost, cost_guard_config, default_model, duration, emit_json, id_list, non_negative_int, positive_int
+from snake_planner_node.core.names import RANKER_NAMES, REMOTE_BACKENDS, SEARCHES
 
-SEARCH_CHOICES = ("exhaustive", "greedy", "tiered", "beam", "gait")
+from .common import CommandError, LiveLine, check_cost, cost_guard_config, default_model, duration, emit_json, id_list, non_negative_int, positive_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="search a sequence of atomic actions (exhaustive, greedy, tiered, beam) or run the gait baseline",
                        description="Search over simulator clones. Defaults come from config/planner.yaml.")
-    p.add_argument("--search", choices=SEARCH_CHOICES, default=None, help="algorithm (default from planner.yaml)")
+    p.add_argument("--search", choices=SEARCHES, default=None, help="algorithm (default from planner.yaml)")
     p.add_argument("--depth", type=positive_int, default=None, help="actions in the plan, d")
     p.add_argument("--tier", type=positive_int, default=None, help="d_tier of tiered / beam search (d must be a multiple)")
     p.add_argument("--beam", type=positive_int, default=None, help="n_reduced of beam search (1..number of actions)")
-    p.add_argument("--ranker", default=None, help="all | random | oracle | svm")
+    p.add_argument("--ranker", choices=RANKER_NAMES, default=None, help="ranker of beam search (default from planner.yaml)")
     p.add_argument("--explore", type=non_negative_int, default=None,
                    help="beam: slots per node given to seeded random picks instead of the ranker's next best")
     p.add_argument("--model", default=None, help="SVM model file (ranker svm; default: the shipped models/default.npz)")
@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config-dir", default=None, help="a folder with robot/terrains/atomic_actions/physics/reward YAML")
     p.add_argument("--planner-config", default=None, help="a planner.yaml to use instead of the package's")
     p.add_argument("--workers", type=non_negative_int, default=None, help="worker processes (0 = one per core)")
-    p.add_argument("--backend", choices=("local", "ray"), default=None, help="local process pool or Ray")
+    p.add_argument("--backend", choices=REMOTE_BACKENDS, default=None, help="local process pool or Ray")
     p.add_argument("--ray-address", default=None, help="HOST:PORT of a Ray cluster (default: a local instance)")
     p.add_argument("--no-prune", action="store_true", help="no pruning: evaluations are the paper's tree sizes")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -59,7 +59,7 @@ def run_plan(args: argparse.Namespace) -> int:
     from snake_sim_node.core.config import ConfigError
     from snake_sim_node.core.spec import WorldSpec
     from snake_planner_node.core.rankers import RankerError, make_ranker
-    from snake_planner_node.core.search import Planner, SearchError, SearchSettings
+    from snake_planner_node.core.search import SearchError, SearchSettings, plan
 
     out = Path(args.out) if args.out else None
     if out is not None and out.is_dir():
@@ -67,27 +67,26 @@ def run_plan(args: argparse.Namespace) -> int:
     try:
         spec = WorldSpec.load(args.terrain, args.seed, args.config_dir)
         settings = SearchSettings.from_config(
-            args.planner_config, search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
-            ranker=args.ranker, model=args.model, ranker_seed=args.ranker_seed, explore=args.explore,
-            workers=args.workers, backend=args.backend, ray_address=args.ray_address, prune=False if args.no_prune else None,
-            candidates=args.candidates)
+            args.planner_config, n_actions=len(spec.actions), search=args.search, depth=args.depth, tier=args.tier,
+            beam=args.beam, ranker=args.ranker, model=args.model, ranker_seed=args.ranker_seed,
+            explore=args.explore, workers=args.workers, backend=args.backend, ray_address=args.ray_address,
+            prune=False if args.no_prune else None, candidates=args.candidates)
         settings = dataclasses.replace(settings, model=default_model(settings.model, settings.ranker))
-        resolved = settings.resolved(len(spec.actions))
-        if resolved.search != "gait":
-            make_ranker(resolved.ranker, resolved.model, resolved.ranker_seed)   # a bad model fails before any worker starts
+        if settings.search != "gait":
+            make_ranker(settings.ranker, settings.model, settings.ranker_seed)   # a bad model fails before any worker starts
     except (ConfigError, SearchError, RankerError, TypeError) as exc:
         raise CommandError(str(exc)) from None
-    check_cost("plan", resolved, len(spec.actions), args.force, config=args.planner_config)
+    check_cost("plan", settings, args.force, config=args.planner_config)
 
     state = {"fraction": 0.0, "tier": 0, "evaluations": 0}
     start = time.monotonic()
-    tiers = max(1, resolved.depth // resolved.tier) if resolved.search != "gait" else 1
+    tiers = settings.tiers if settings.search != "gait" else 1
 
     def text() -> str:
         elapsed = time.monotonic() - start
         f = state["fraction"]
         eta = duration(elapsed / f * (1 - f)) if f > 0 else "?"
-        return (f"[{resolved.search}] {100 * f:.0f} %  tier {min(state['tier'] + 1, tiers)}/{tiers}  "
+        return (f"[{settings.search}] {100 * f:.0f} %  tier {min(state['tier'] + 1, tiers)}/{tiers}  "
                 f"{state['evaluations']:,} simulations  elapsed {duration(elapsed)}  ETA {eta}")
 
     line = LiveLine(text, cost_guard_config(args.planner_config)["progress_interval_s"])
@@ -97,12 +96,7 @@ def run_plan(args: argparse.Namespace) -> int:
         line.update()
 
     try:
-        if resolved.search == "gait":
-            from snake_planner_node.core.search.gait import run_gait
-            result = run_gait(spec, resolved, show)
-        else:
-            with Planner.for_settings(resolved) as planner:
-                result = planner.plan(spec, resolved, show)
+        result = plan(spec, settings, show)
     except SearchError as exc:
         raise CommandError(str(exc)) from None
     finally:
@@ -113,8 +107,8 @@ def run_plan(args: argparse.Namespace) -> int:
     if args.json:
         emit_json(payload)
         return 0
-    print(f"{resolved.search} search, depth {resolved.depth}, terrain {args.terrain} (seed {args.seed}), "
-          f"{result.workers} worker(s) on {resolved.backend}")
+    print(f"{settings.search} search, depth {settings.depth}, terrain {args.terrain} (seed {args.seed}), "
+          f"{result.workers} worker(s) on {settings.backend}")
     print(f"actions {','.join(map(str, result.actions)) or '(gait baseline)'}")
     if result.steps:
         last = result.steps[-1]

@@ -18,6 +18,9 @@ from typing import Any
 
 import yaml
 
+from snake_planner_node.core.names import RANKER_NAMES, REMOTE_BACKENDS, TREE_SEARCHES
+from snake_sim_node.core.node_params import node_parameters
+
 from .common import (CommandError, LiveLine, check_cost, default_model, duration, emit_json, non_negative_float,
                      non_negative_int, positive_float, positive_int)
 
@@ -25,14 +28,20 @@ SPINNER_TIMEOUT = 0.1
 RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node
 RECORDED_TOPICS = ["/snake/atomic_action", "/snake/action_status", "/snake/joint_commands", "/snake/joint_states",
                    "/snake/body_poses", "/snake/plan", "/snake/planner_status", "/clock"]
-MAX_REAL_TIME_FACTOR = 1000.0   # sim_node's real_time_factor range
+TRAVERSE_DEPTH = 60   # the paper's traversal: 60 actions (the planner node's own default depth is one plan's)
+
+
+def planner_defaults() -> dict[str, Any]:
+    """planner_node's parameter defaults (config/snake_params.yaml): what `snake traverse` runs by default."""
+    return {name: spec.default for name, spec in node_parameters("planner_node").items()}
 
 
 def real_time_factor(text: str) -> float:
     """0 (as fast as possible) or a positive pace up to sim_node's limit (argparse type)."""
     value = non_negative_float(text)
-    if value > MAX_REAL_TIME_FACTOR:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, {MAX_REAL_TIME_FACTOR:g}], got {text!r}")
+    high = node_parameters("sim_node")["real_time_factor"].maximum
+    if value > high:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, {high:g}], got {text!r}")
     return value
 MAX_FRAMES = 150
 
@@ -42,16 +51,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__)
     p.add_argument("--terrain", default="rubble", help="terrain of config/terrains.yaml (default: rubble)")
     p.add_argument("--seed", type=non_negative_int, default=None, help="terrain seed (default: a new one, printed)")
-    p.add_argument("--search", default="beam", choices=["exhaustive", "greedy", "tiered", "beam"], help="search (default: beam)")
-    p.add_argument("--depth", type=positive_int, default=60, help="actions in all (default: 60, the paper's)")
-    p.add_argument("--tier", type=positive_int, default=3, help="tier depth: replanning period (default: 3)")
-    p.add_argument("--beam", type=positive_int, default=5, help="n_reduced: actions kept per node (default: 5)")
-    p.add_argument("--ranker", default="svm", choices=["svm", "all", "random", "oracle"], help="ranker (default: svm)")
-    p.add_argument("--explore", type=non_negative_int, default=None,
-                   help="beam slots per node given to seeded random picks (default: config/planner.yaml)")
+    node = planner_defaults()   # the graph's planner: its parameter defaults are this command's
+    p.add_argument("--search", default=node["algorithm"], choices=TREE_SEARCHES,
+                   help=f"search (default: {node['algorithm']}, planner_node's algorithm)")
+    p.add_argument("--depth", type=positive_int, default=TRAVERSE_DEPTH, help=f"actions in all (default: {TRAVERSE_DEPTH}, the paper's)")
+    p.add_argument("--tier", type=positive_int, default=node["tier"], help=f"tier depth: replanning period (default: {node['tier']})")
+    p.add_argument("--beam", type=positive_int, default=node["beam"], help=f"K: actions kept per node (default: {node['beam']})")
+    p.add_argument("--ranker", default=node["ranker"], choices=RANKER_NAMES, help=f"ranker (default: {node['ranker']})")
+    p.add_argument("--explore", type=non_negative_int, default=node["explore"],
+                   help=f"beam slots per node given to seeded random picks (default: {node['explore']})")
     p.add_argument("--model", default=None, help="SVM model file (default: the shipped models/default.npz)")
-    p.add_argument("--workers", type=non_negative_int, default=0, help="search workers (default: 0 = one per core)")
-    p.add_argument("--backend", default="local", choices=["local", "ray"], help="search backend (default: local)")
+    p.add_argument("--workers", type=non_negative_int, default=node["workers"],
+                   help=f"search workers (default: {node['workers']}; 0 = one per core)")
+    p.add_argument("--backend", default=node["backend"], choices=REMOTE_BACKENDS, help=f"search backend (default: {node['backend']})")
     p.add_argument("--ray-address", default=None, help="Ray cluster address (with --backend ray)")
     p.add_argument("--open-loop", action="store_true", help="plan the whole depth once instead of replanning every tier")
     p.add_argument("--real-time-factor", type=real_time_factor, default=1.0,
@@ -72,20 +84,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run_traverse)
 
 
-def _settings(args: argparse.Namespace):
+def _settings(args: argparse.Namespace, n_actions: int):
+    """The traversal's search settings, resolved once against the field's action set (CommandError if bad)."""
     from snake_planner_node.core.search import SearchError, SearchSettings
 
     model = default_model(args.model, args.ranker)
     if model is not None and not Path(model).is_file():
         raise CommandError(f"no such model file: {model}")
-    settings = SearchSettings.from_config(search=args.search, depth=args.depth, tier=args.tier, beam=args.beam,
-                                          ranker=args.ranker, model=model, explore=args.explore,
-                                          workers=args.workers, backend=args.backend, ray_address=args.ray_address)
     try:
-        settings.resolved(35)
+        return SearchSettings.from_config(n_actions=n_actions, search=args.search, depth=args.depth, tier=args.tier,
+                                          beam=args.beam, ranker=args.ranker, model=model, explore=args.explore,
+                                          workers=args.workers, backend=args.backend, ray_address=args.ray_address)
     except SearchError as exc:
         raise CommandError(str(exc)) from None
-    return settings
 
 
 def run_traverse(args: argparse.Namespace) -> int:
@@ -98,13 +109,12 @@ def run_traverse(args: argparse.Namespace) -> int:
         spec = WorldSpec.load(args.terrain, args.seed)
     except ConfigError as exc:
         raise CommandError(str(exc)) from None
-    settings = _settings(args)
+    settings = _settings(args, len(spec.actions))
     stamp = datetime.now(timezone.utc).strftime("%Y%m%d_%H%M%S")
     out = Path(args.out or Path("runs") / f"traverse_{args.terrain}_{args.seed}_{stamp}")
     if out.exists() and any(out.iterdir()):
         raise CommandError(f"run folder {out} exists and is not empty")
-    resolved = settings.resolved(len(spec.actions))
-    _, planning_s = check_cost("traverse", resolved, len(spec.actions), args.force, searches=1 + len(set(args.compare)))
+    _, planning_s = check_cost("traverse", settings, args.force, searches=1 + len(set(args.compare)))
     executing_s = settings.depth * _mean_duration(spec) / args.real_time_factor if args.real_time_factor else 0.0
     estimate_s = planning_s + (executing_s if not args.no_ros else 0.0) + (0.0 if args.no_ros else GRAPH_STARTUP_S)
     if args.domain_id is not None:
@@ -208,14 +218,13 @@ def gait_baseline(spec, actions: int) -> dict[str, Any]:
     `spec` for the simulated time of `actions` atomic actions, in both directions; the better one."""
     import dataclasses
 
-    from snake_planner_node.core.search import SearchSettings
-    from snake_planner_node.core.search.gait import run_gait
+    from snake_planner_node.core.search import SearchSettings, plan
 
-    gait = SearchSettings.from_config(search="gait", depth=actions)
+    gait = SearchSettings.from_config(search="gait", depth=actions, n_actions=len(spec.actions))
     runs = {}
     for direction in (-1, 1):
         extra = {**gait.extra, "gait_baseline": {**gait.extra["gait_baseline"], "direction": direction}}
-        runs[direction] = run_gait(spec, dataclasses.replace(gait, extra=extra))
+        runs[direction] = plan(spec, dataclasses.replace(gait, extra=extra))
     best = max(runs, key=lambda d: runs[d].y_min)
     r = runs[best]
     return {"label": GAIT_LABEL, "direction": best, "y_min_by_direction": {str(d): runs[d].y_min for d in runs},

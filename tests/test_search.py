@@ -88,8 +88,13 @@ class FakeRoot:
         return self.worlds[-1]
 
 
+def settings_for(root: FakeRoot, **overrides) -> SearchSettings:
+    """Resolved settings for a fake root (the config's defaults, but no explore unless asked: exact trees)."""
+    return SearchSettings.from_config(n_actions=root.n_actions, **{"backend": "inline", "explore": 0, **overrides})
+
+
 def run(root: FakeRoot, **overrides):
-    settings = SearchSettings(backend="inline", **overrides)
+    settings = settings_for(root, **overrides)
     with Planner("inline") as planner:
         return planner.plan(root, settings)
 
@@ -223,7 +228,7 @@ def test_a_tier_with_every_branch_pruned_stops_the_search():
 def test_record_samples_gives_one_row_per_evaluated_action_of_an_expanded_node():
     root = FakeRoot(3, prune=lambda p: "coiled" if p == (1, 2) else None)
     featurizer = lambda world: np.array([len(world.path), sum(world.path), 7.0])
-    settings = SearchSettings(backend="inline", search="tiered", depth=4, tier=2, record_samples=True)
+    settings = settings_for(root, search="tiered", depth=4, tier=2, record_samples=True)
     with Planner("inline") as planner:
         result = planner.plan(root, settings, featurizer=featurizer)
     s = result.samples
@@ -253,7 +258,7 @@ def test_the_tier_value_label_is_the_best_reward_in_the_rows_subtree(monkeypatch
     root = FakeRoot(4, prune=rules)
     featurizer = lambda world: np.array([float(len(world.path))])
     extra = {"beam": beam} if beam else {}
-    settings = SearchSettings(backend="inline", search=search, depth=3, tier=3, record_samples=True, **extra)
+    settings = settings_for(root, search=search, depth=3, tier=3, record_samples=True, **extra)
     with Planner("inline") as planner:
         result = planner.plan(root, settings, featurizer=featurizer)
     s = result.samples
@@ -284,8 +289,8 @@ def test_the_action_that_led_to_the_root_reaches_the_ranker_and_the_samples(monk
             return super().rank(world, previous_action, candidates)
 
     monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: Recording(4))
-    settings = SearchSettings(backend="inline", search="beam", depth=2, tier=2, beam=2, record_samples=True,
-                              previous_action=7)
+    settings = settings_for(FakeRoot(4), search="beam", depth=2, tier=2, beam=2, record_samples=True,
+                            previous_action=7)
     with Planner("inline") as planner:
         result = planner.plan(FakeRoot(4), settings, featurizer=lambda w: np.zeros(1))
     assert seen[0] == (0, 7)                                   # the tier root's ranking
@@ -305,7 +310,7 @@ def test_the_ranker_is_told_how_many_actions_are_left_in_the_tier(monkeypatch):
             return super().rank(world, previous_action, candidates)
 
     monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: Recording(4))
-    settings = SearchSettings(backend="inline", search="beam", depth=6, tier=3, beam=2, record_samples=True)
+    settings = settings_for(FakeRoot(4), search="beam", depth=6, tier=3, beam=2, record_samples=True)
     with Planner("inline") as planner:
         result = planner.plan(FakeRoot(4), settings, featurizer=lambda w: np.zeros(1))
     by_depth = {}
@@ -324,7 +329,8 @@ def test_cancel_stops_between_work_units_and_reports_it():
         calls.append(fraction)
         cancel.set()
     with Planner("inline") as planner:
-        result = planner.plan(FakeRoot(4), SearchSettings(backend="inline", search="greedy", depth=5, prune=False),
+        root = FakeRoot(4)
+        result = planner.plan(root, settings_for(root, search="greedy", depth=5, prune=False),
                               progress=progress, cancel=cancel)
     assert result.cancelled and result.evaluations < 20 and len(calls) == 1
 
@@ -332,7 +338,8 @@ def test_cancel_stops_between_work_units_and_reports_it():
 def test_progress_reaches_one_and_counts_evaluations():
     seen = []
     with Planner("inline") as planner:
-        result = planner.plan(FakeRoot(3), SearchSettings(backend="inline", search="tiered", depth=4, tier=2, prune=False),
+        root = FakeRoot(3)
+        result = planner.plan(root, settings_for(root, search="tiered", depth=4, tier=2, prune=False),
                               progress=lambda f, t, e: seen.append((f, t, e)))
     assert seen[-1][0] == pytest.approx(1.0) and seen[-1][2] == result.evaluations == 24
     assert [f for f, _, _ in seen] == sorted(f for f, _, _ in seen)
@@ -352,17 +359,20 @@ def test_progress_reaches_one_and_counts_evaluations():
 ])
 def test_bad_settings_are_one_clear_error(overrides, message):
     with pytest.raises(SearchError, match=message):
-        SearchSettings(**overrides).resolved(35)
+        SearchSettings.from_config(n_actions=35, **overrides)
 
 
 def test_config_defaults_and_effective_tier_and_beam():
     s = SearchSettings.from_config()
     assert s.search in ("exhaustive", "greedy", "tiered", "beam") and s.depth >= 1
-    assert SearchSettings(search="exhaustive", depth=3).resolved(35).tier == 3
-    g = SearchSettings(search="greedy", depth=4, tier=3, beam=2).resolved(35)
-    assert (g.tier, g.beam, g.tiers) == (1, 35, 4)
-    b = SearchSettings(search="beam", depth=6, tier=3, beam=5).resolved(35)
-    assert (b.tier, b.beam, b.tiers) == (3, 5, 2)
+    assert s.n_actions == 35 and s.candidates == tuple(range(35))   # the action set's size, not a number in code
+    assert SearchSettings.from_config(search="exhaustive", depth=3).tier == 3
+    g = SearchSettings.from_config(search="greedy", depth=4, tier=3, beam=2)
+    assert (g.tier, g.beam, g.tiers, g.reduced) == (1, 35, 4, False)
+    b = SearchSettings.from_config(search="beam", depth=6, tier=3, beam=5)
+    assert (b.tier, b.beam, b.tiers, b.reduced) == (3, 5, 2, True)
+    t = SearchSettings.from_config(search="tiered", depth=6, tier=3, beam=5, candidates=[9, 2, 4])
+    assert (t.tier, t.beam, t.candidates) == (3, 3, (2, 4, 9))   # no reduction: K is every candidate
 
 
 @pytest.mark.reliability("search", "unknown ranker or missing SVM model file: a clear RankerError")
@@ -438,18 +448,18 @@ def test_a_wide_beam_tries_every_action_at_the_tier_root_and_k_below(monkeypatch
     assert result.evaluations == n * (1 + k + k * k)
     assert {p for p in root.log if len(p) == 1} == {(a,) for a in range(n)}
     with pytest.raises(SearchError, match="root_beam must be an integer 1..35"):
-        SearchSettings(search="beam", depth=3, tier=3, beam=5, root_beam=36).resolved(35)
+        SearchSettings.from_config(n_actions=35, search="beam", depth=3, tier=3, beam=5, root_beam=36)
 
 
 def test_explore_pool_must_be_a_count():
     with pytest.raises(SearchError, match="explore_pool must be an integer >= 0"):
-        SearchSettings(search="beam", depth=3, tier=3, beam=5, explore=2, explore_pool=-3).resolved(35)
+        SearchSettings.from_config(n_actions=35, search="beam", depth=3, tier=3, beam=5, explore=2, explore_pool=-3)
 
 
 @pytest.mark.parametrize("explore", [-1, True, 1.5])
 def test_explore_must_be_a_count_of_beam_slots(explore):
     with pytest.raises(SearchError, match="explore must be an integer >= 0"):
-        SearchSettings(search="beam", depth=3, tier=3, beam=5, explore=explore).resolved(35)
+        SearchSettings.from_config(n_actions=35, search="beam", depth=3, tier=3, beam=5, explore=explore)
 
 
 def test_the_rankers_best_keeps_its_slot_whatever_explore_asks(monkeypatch):
@@ -469,8 +479,9 @@ def test_the_rankers_best_keeps_its_slot_whatever_explore_asks(monkeypatch):
 def test_the_last_short_round_of_a_receding_horizon_plan_is_a_valid_search():
     """A round that stopped short leaves fewer actions than a tier: the next search shrinks its tier."""
     from snake_planner_node.core.search import SearchSettings
-    settings = SearchSettings(search="beam", depth=3, tier=3, beam=5)
+    settings = SearchSettings.from_config(search="beam", depth=3, tier=3, beam=5)
     for remaining, expected in [(3, (3, 3)), (2, (2, 2)), (1, (1, 1)), (7, (3, 3))]:
-        short = settings.limited_to(remaining)
-        assert (short.depth, short.tier) == expected
-        short.resolved(35)      # would raise "depth 1 is not a multiple of tier 3" before the fix
+        short = settings.limited_to(remaining)     # checked on construction: a depth-1 round has tier 1
+        assert (short.depth, short.tier, short.beam) == (*expected, 5)
+    exhaustive = SearchSettings.from_config(search="exhaustive", depth=4)
+    assert (exhaustive.limited_to(2).depth, exhaustive.limited_to(2).tier) == (2, 2)

@@ -30,7 +30,7 @@ def summary(result) -> dict:
 
 
 def test_exhaustive_depth_2_over_all_35_actions_is_the_papers_tree():
-    settings = SearchSettings(search="exhaustive", depth=2, prune=False, backend="local", workers=2)
+    settings = SearchSettings.from_config(search="exhaustive", depth=2, prune=False, backend="local", workers=2)
     result = plan(WorldSpec.load("rubble", 1), settings)
     assert result.evaluations == 35 + 35**2 == tree_size(35, 2, 2) == 1260
     assert sum(result.pruned.values()) == 0 and len(result.actions) == 2
@@ -39,7 +39,7 @@ def test_exhaustive_depth_2_over_all_35_actions_is_the_papers_tree():
 
 def test_same_answer_on_1_and_2_workers_and_in_process():
     spec = WorldSpec.load("rubble", 2)
-    settings = SearchSettings(search="tiered", depth=4, tier=2, candidates=SMALL, backend="local", record_samples=True)
+    settings = SearchSettings.from_config(search="tiered", depth=4, tier=2, candidates=SMALL, backend="local", record_samples=True)
     results = {}
     for name, planner in (("inline", Planner("inline")), ("1", Planner("local", 1)), ("2", Planner("local", 2))):
         with planner:
@@ -53,7 +53,7 @@ def test_same_answer_on_1_and_2_workers_and_in_process():
 
 def test_chosen_plan_resimulated_from_the_root_gives_the_reported_metrics():
     spec = WorldSpec.load("rubble", 3)
-    result = plan(spec, SearchSettings(search="beam", depth=4, tier=2, beam=3, ranker="random", ranker_seed=1,
+    result = plan(spec, SearchSettings.from_config(search="beam", depth=4, tier=2, beam=3, ranker="random", ranker_seed=1,
                                        candidates=SMALL, backend="local", workers=2, prune=False))
     assert result.evaluations == 2 * (3 + 9) and len(result.actions) == 4
     with World(spec) as world:
@@ -65,8 +65,8 @@ def test_chosen_plan_resimulated_from_the_root_gives_the_reported_metrics():
 
 def test_oracle_beam_keeps_the_best_single_action_and_counts_its_own_simulations():
     spec = WorldSpec.load("flat", 0)
-    greedy = plan(spec, SearchSettings(search="greedy", depth=1, candidates=SMALL, backend="inline"))
-    oracle = plan(spec, SearchSettings(search="beam", depth=1, tier=1, beam=1, ranker="oracle", candidates=SMALL,
+    greedy = plan(spec, SearchSettings.from_config(search="greedy", depth=1, candidates=SMALL, backend="inline"))
+    oracle = plan(spec, SearchSettings.from_config(search="beam", depth=1, tier=1, beam=1, ranker="oracle", candidates=SMALL,
                                        backend="inline"))
     assert oracle.actions == greedy.actions and oracle.steps == greedy.steps
     assert oracle.evaluations == 1 and oracle.ranker_evaluations == len(SMALL)
@@ -87,7 +87,7 @@ def coiled_root() -> dict:
 
 def test_pruning_matches_the_rules_evaluated_independently():
     root = coiled_root()
-    result = plan(root, SearchSettings(search="greedy", depth=1, backend="local", workers=2))
+    result = plan(root, SearchSettings.from_config(search="greedy", depth=1, backend="local", workers=2))
     expected = {"backtrack": 0, "coiled": 0, "infeasible": 0, "blowup": 0}
     with world_from_snapshot(root) as world:
         base = world.save()
@@ -100,14 +100,14 @@ def test_pruning_matches_the_rules_evaluated_independently():
                 expected[reason] += 1
     assert result.pruned == expected
     assert expected["coiled"] > 0 and expected["backtrack"] > 0 and result.evaluations == 35
-    unpruned = plan(root, SearchSettings(search="greedy", depth=1, backend="inline", prune=False))
+    unpruned = plan(root, SearchSettings.from_config(search="greedy", depth=1, backend="inline", prune=False))
     assert sum(unpruned.pruned.values()) == 0
 
 
 def test_ray_backend_gives_the_same_answer_as_the_local_pool():
     pytest.importorskip("ray")
     spec = WorldSpec.load("rubble", 4)
-    settings = SearchSettings(search="tiered", depth=4, tier=2, candidates=SMALL[:5], workers=2)
+    settings = SearchSettings.from_config(search="tiered", depth=4, tier=2, candidates=SMALL[:5], workers=2)
     with Planner("local", 2) as planner:
         local = planner.plan(spec, settings)
     with Planner("ray", 2) as planner:
@@ -121,8 +121,8 @@ def test_planner_is_reusable_and_close_stops_its_workers():
     planner = Planner("local", 2)
     procs = list(planner.backend._procs)
     try:
-        a = planner.plan(WorldSpec.load("flat", 0), SearchSettings(search="greedy", depth=2, candidates=SMALL))
-        b = planner.plan(WorldSpec.load("rubble", 5), SearchSettings(search="greedy", depth=2, candidates=SMALL))
+        a = planner.plan(WorldSpec.load("flat", 0), SearchSettings.from_config(search="greedy", depth=2, candidates=SMALL))
+        b = planner.plan(WorldSpec.load("rubble", 5), SearchSettings.from_config(search="greedy", depth=2, candidates=SMALL))
         assert a.evaluations == b.evaluations == 12 and all(p.is_alive() for p in procs)
     finally:
         planner.close()
@@ -186,12 +186,12 @@ def test_cancel_stops_a_running_pool_search_promptly():
     cancel = threading.Event()
     with Planner("local", 2) as planner:
         start = time.monotonic()
-        result = planner.plan(WorldSpec.load("flat", 0), SearchSettings(search="exhaustive", depth=2, prune=False),
+        result = planner.plan(WorldSpec.load("flat", 0), SearchSettings.from_config(search="exhaustive", depth=2, prune=False),
                               progress=lambda *_: cancel.set(), cancel=cancel)
         elapsed = time.monotonic() - start
         assert result.cancelled and result.evaluations == 0 and result.actions == []
         assert elapsed < 20                                        # far less than the 1,260-simulation tree
-        after = planner.plan(WorldSpec.load("flat", 0), SearchSettings(search="greedy", depth=1, candidates=SMALL))
+        after = planner.plan(WorldSpec.load("flat", 0), SearchSettings.from_config(search="greedy", depth=1, candidates=SMALL))
         assert after.evaluations == len(SMALL) and not after.cancelled   # the pool is clean for the next search
 
 
@@ -209,7 +209,7 @@ def test_a_worker_dying_mid_search_is_a_clear_error_and_is_replaced():
 
         def search() -> None:
             try:
-                planner.plan(spec, SearchSettings(search="exhaustive", depth=2, prune=False),
+                planner.plan(spec, SearchSettings.from_config(search="exhaustive", depth=2, prune=False),
                              progress=lambda *_: started.set())
                 outcome.append("finished")
             except SearchError as exc:
@@ -220,7 +220,7 @@ def test_a_worker_dying_mid_search_is_a_clear_error_and_is_replaced():
         os.kill(victim.pid, signal.SIGKILL)
         thread.join(60)
         assert not thread.is_alive() and isinstance(outcome[0], SearchError) and "died" in str(outcome[0])
-        result = planner.plan(spec, SearchSettings(search="greedy", depth=1, candidates=SMALL))
+        result = planner.plan(spec, SearchSettings.from_config(search="greedy", depth=1, candidates=SMALL))
         assert result.evaluations == len(SMALL) and planner.backend._procs[0].pid != victim.pid
 
 
@@ -232,7 +232,7 @@ def test_beam_with_an_svm_model_file_expands_the_models_top_k(tmp_path):
     ActionModels(kind="classify", weights=rng.normal(size=(35, 94)), bias=rng.normal(size=35),
                  mean=np.zeros((35, 94)), scale=np.ones((35, 94)), action_ids=np.arange(35)).save(model)
     spec = WorldSpec.load("rubble", 6)
-    result = plan(spec, SearchSettings(search="beam", depth=2, tier=2, beam=3, ranker="svm", model=str(model),
+    result = plan(spec, SearchSettings.from_config(search="beam", depth=2, tier=2, beam=3, ranker="svm", model=str(model), explore=0,
                                        candidates=SMALL, prune=False, record_samples=True, workers=2))
     assert result.evaluations == 3 + 9
     with World(spec) as world:

@@ -92,7 +92,7 @@ def test_beam_search_with_the_svm_ranker_plans_the_same_through_the_reference_pa
     import snake_sim_node.core.world as world_module
 
     spec = WorldSpec.load("rubble", 9050)
-    settings = SearchSettings(search="beam", depth=4, tier=2, beam=3, ranker="svm", model=str(MODEL), backend="inline")
+    settings = SearchSettings.from_config(search="beam", depth=4, tier=2, beam=3, ranker="svm", model=str(MODEL), backend="inline", explore=0)
 
     def run():
         with Planner("inline") as planner:

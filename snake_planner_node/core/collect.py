@@ -172,7 +172,7 @@ def tiered_field(field_seed: int, settings: CollectSettings, workers: int = 1, b
 
     start = time.monotonic()
     spec = WorldSpec.load(settings.terrain, int(field_seed))
-    search = SearchSettings.from_config(search="tiered", depth=settings.depth, tier=settings.tier, prune=settings.prune,
+    search = SearchSettings.from_config(n_actions=len(spec.actions), search="tiered", depth=settings.depth, tier=settings.tier, prune=settings.prune,
                                         workers=workers, backend=backend, ray_address=ray_address,
                                         record_samples=True)
     result = plan(spec, search)
@@ -215,7 +215,7 @@ def planner_field(field_seed: int, settings: CollectSettings, workers: int = 1, 
 
     start = time.monotonic()
     spec = WorldSpec.load(settings.terrain, int(field_seed))
-    common = {"workers": workers, "backend": backend, "ray_address": ray_address}
+    common = {"workers": workers, "backend": backend, "ray_address": ray_address, "n_actions": len(spec.actions)}
     beam = SearchSettings.from_config(search="beam", depth=settings.depth, tier=3, beam=settings.beam,
                                       ranker="svm" if settings.model else "random", model=settings.model,
                                       explore=settings.explore, ranker_seed=int(field_seed), prune=settings.prune,

@@ -184,7 +184,7 @@ def search_quality(model_path: Path, seeds: Sequence[int], depth: int, tier: int
             spec = WorldSpec.load(terrain, int(seed))
             row: dict[str, Any] = {"seed": int(seed)}
             for name, extra in runs.items():
-                settings = SearchSettings.from_config(depth=depth, tier=tier, beam=beam, workers=workers,
+                settings = SearchSettings.from_config(n_actions=len(spec.actions), depth=depth, tier=tier, beam=beam, workers=workers,
                                                       backend="local", **extra)
                 if name == "gait":
                     from snake_planner_node.core.search import plan

@@ -11,10 +11,11 @@ from typing import TYPE_CHECKING, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
+from snake_planner_node.core.names import RANKER_NAMES   # (re-exported here)
+
 if TYPE_CHECKING:  # the world is only passed in; rankers never build one
     from snake_sim_node.core.world import World
 
-RANKER_NAMES = ("all", "random", "oracle", "svm")
 
 
 class RankerError(ValueError):

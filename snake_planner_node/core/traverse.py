@@ -52,10 +52,7 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
 
     with World(spec) as robot:
         recording.sample(robot)
-        resolved = settings.resolved(len(spec.actions))
-        per_round = resolved.tier if receding and resolved.search in ("tiered", "beam", "exhaustive") else resolved.depth
-        if receding and resolved.search == "greedy":
-            per_round = 1
+        per_round = settings.tier if receding else settings.depth   # greedy: 1, exhaustive: the whole depth
         while len(plan["executed"]) < settings.depth:
             if cancel is not None and cancel.is_set():
                 plan["state"], plan["reason"] = "cancelled", "cancelled"

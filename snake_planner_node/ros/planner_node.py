@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -33,7 +33,7 @@ from snake_sim_node.core.clone import SnapshotError, spec_from_dict
 from snake_sim_node.core.config import ConfigError, data_path
 from snake_sim_node.core.reward import measure
 
-from snake_planner_node.core.search import SEARCHES, Planner, SearchError, SearchSettings
+from snake_planner_node.core.search import Planner, SearchError, SearchSettings
 from snake_planner_node.core.plan_record import add_round, final_fidelity, last_executed_action, new_plan
 
 STATUS_SCHEMA = "snake_atomic/planner_status@1"
@@ -50,40 +50,8 @@ class PlannerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("planner_node", namespace=ri.NAMESPACE, **kwargs)
 
-        def d(text: str, read_only: bool = False, lo: int | None = None, hi: int | None = None,
-              flo: float | None = None, fhi: float | None = None) -> ParameterDescriptor:
-            desc = ParameterDescriptor(description=text, read_only=read_only)
-            if lo is not None:
-                desc.integer_range = [IntegerRange(from_value=lo, to_value=hi)]
-            if flo is not None:
-                desc.floating_point_range = [FloatingPointRange(from_value=flo, to_value=fhi)]
-            return desc
-        self.declare_parameter("algorithm", "beam", d(f"search: {' | '.join(SEARCHES)}"))
-        self.declare_parameter("depth", 6, d("actions per plan", lo=1, hi=1000))
-        self.declare_parameter("tier", 3, d("tier depth (tiered, beam); replanning period in receding-horizon mode", lo=1, hi=10))
-        self.declare_parameter("beam", 5, d("actions the ranker keeps per expanded node (beam)", lo=1, hi=1000))
-        self.declare_parameter("explore", SearchSettings.from_config().explore,
-                               d("beam slots per expanded node given to seeded random picks (config/planner.yaml)",
-                                 lo=0, hi=1000))
-        self.declare_parameter("ranker", "svm", d("all | random | oracle | svm"))
-        self.declare_parameter("model", "", d("SVM model file ('' = the shipped models/default.npz)"))
-        self.declare_parameter("candidates", [-1], d("candidate action ids ([-1] = all)"))
-        self.declare_parameter("prune", True, d("the paper's pruning heuristics"))
-        self.declare_parameter("workers", 0, d("search worker processes (0 = one per core)", True, 0, 256))
-        self.declare_parameter("backend", "local", d("local (process pool) | ray | inline (in this process)", True))
-        self.declare_parameter("receding_horizon", False, d("replan from a fresh snapshot after every tier"))
-        self.declare_parameter("lookahead", True, d("send the next id when the previous one starts (back to back, as "
-                                                    "the search simulated), not after it is done"))
-        self.declare_parameter("pause_sim", True, d("pause the simulator (sim/pause) from the snapshot until the plan's "
-                                                    "first action starts, so that it starts from the searched state "
-                                                    "(a robot without sim/pause simply keeps standing)"))
-        self.declare_parameter("snapshot_timeout", 10.0, d("s to wait for sim/snapshot", flo=0.1, fhi=600.0))
-        self.declare_parameter("action_timeout", 30.0, d("wall s to wait for an action's done", flo=0.1, fhi=3600.0))
-        self.declare_parameter("wait_for_node", "", d("a node that must be subscribed to every topic this planner uses "
-                                                      "before a plan starts, e.g. recorder_node_io (the recorder's "
-                                                      "subscriptions: the bag then holds every id from the first); '' = none"))
-        self.declare_parameter("wait_for_node_timeout", 60.0, d("wall s a plan waits for wait_for_node before it fails",
-                                                                flo=0.1, fhi=3600.0))
+        # Defaults, ranges, read-only flags: config/snake_params.yaml and its schema (the one source).
+        ri.declare_parameters(self, "planner_node")
 
         # `ros2 param set` of a bad search setting is refused at once, with the reason a plan request would give.
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -216,7 +184,8 @@ class PlannerNode(Node):
         return SetParametersResult(successful=True)
 
     def settings(self, changes: dict[str, Any] | None = None) -> tuple[SearchSettings, bool]:
-        """The search settings of the current parameters (with `changes` applied: a proposed set)."""
+        """The search settings of the current parameters (with `changes` applied: a proposed set), resolved
+        once here against the action set; the plan uses them as they are."""
         changes = changes or {}
         p = lambda name: changes[name] if name in changes else self.get_parameter(name).value   # noqa: E731
         model = p("model") or None
@@ -225,11 +194,12 @@ class PlannerNode(Node):
         if model is not None and not Path(model).is_file():
             raise ConfigError(f"no such model file: {model}")
         candidates = [int(c) for c in p("candidates")]
+        # (parameter `algorithm` is the search's name: SearchSettings.search)
         settings = SearchSettings.from_config(
-            search=p("algorithm"), depth=int(p("depth")), tier=int(p("tier")), beam=int(p("beam")),
-            explore=int(p("explore")), ranker=p("ranker"), model=model, workers=int(p("workers")), backend=p("backend"),
-            prune=bool(p("prune")), candidates=None if candidates == [-1] else candidates)
-        settings.resolved(self.n_actions)   # a bad setting is the plan request's answer, not a failed thread
+            n_actions=self.n_actions, search=p("algorithm"), depth=int(p("depth")), tier=int(p("tier")),
+            beam=int(p("beam")), explore=int(p("explore")), ranker=p("ranker"), model=model,
+            workers=int(p("workers")), backend=p("backend"), prune=bool(p("prune")),
+            candidates=None if candidates == [-1] else candidates)
         return settings, bool(p("receding_horizon"))
 
     # --- outputs ------------------------------------------------------------------------------------
@@ -417,7 +387,7 @@ class PlannerNode(Node):
             total = settings.depth
             round_settings = settings
             if receding:   # one tier per search (greedy: one action)
-                round_settings = replace(settings, depth=settings.resolved(self.n_actions).tier)
+                round_settings = replace(settings, depth=settings.tier)
             while len(plan["executed"]) < total:
                 self.publish_status("snapshot")
                 if pause:

@@ -11,7 +11,6 @@ import sys
 import time
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -34,16 +33,7 @@ class ExecutorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("executor_node", namespace=ri.NAMESPACE, **kwargs)
-        self.declare_parameter("config_dir", "", ParameterDescriptor(
-            description="folder with robot/atomic_actions/physics YAML ('' = the package's)", read_only=True))
-        self.declare_parameter("mode", "stream", ParameterDescriptor(
-            description=f"one of {MODES}: one point per control tick, or one whole trajectory per action", read_only=True))
-        self.declare_parameter("queue_size", 32, ParameterDescriptor(
-            description="ids that may wait; more are dropped", read_only=True,
-            integer_range=[IntegerRange(from_value=1, to_value=10000)]))
-        self.declare_parameter("joint_state_timeout", 1.0, ParameterDescriptor(
-            description="wall seconds without joint_states before stopping and holding", read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=0.05, to_value=3600.0)]))
+        ri.declare_parameters(self, "executor_node")   # config/snake_params.yaml and its schema (the one source)
         p = self.get_parameter
         config_dir = p("config_dir").value or None
         mode = p("mode").value

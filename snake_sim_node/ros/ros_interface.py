@@ -24,6 +24,7 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseArray
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -31,6 +32,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from snake_sim_node.core.config import ConfigError
+from snake_sim_node.core.node_params import IMPLICIT, node_parameters
 
 NAMESPACE = "snake"
 SIM_DIAGNOSTIC_NAME = "snake/sim_node"   # its /diagnostics status: blow-ups, and every reset (values: event=reset)
@@ -65,22 +67,21 @@ MARKERS_SUBSCRIBER_QOS = _qos(10, latched=True)
 
 
 # --- parameters -----------------------------------------------------------------------------------------
-PARAMS_FILE = "snake_params.yaml"
-
-
-def parameter_defaults(node: str) -> dict:
-    """The ros__parameters of `/snake/<node>` in the package's config/snake_params.yaml: the one source of a
-    node's parameter defaults (the node declares them with these values; ConfigError when missing)."""
-    from snake_sim_node.core.config import config_file, load_yaml
-
-    path = config_file(PARAMS_FILE)
-    try:
-        params = load_yaml(path)[f"/{NAMESPACE}/{node}"]["ros__parameters"]
-    except (KeyError, TypeError):
-        raise ConfigError(f"{path}: missing /{NAMESPACE}/{node}.ros__parameters") from None
-    if not isinstance(params, dict):
-        raise ConfigError(f"{path}: /{NAMESPACE}/{node}.ros__parameters must be a mapping")
-    return params
+def declare_parameters(node, name: str) -> None:
+    """Declare every parameter of `/snake/<name>` on `node` as config/snake_params.yaml and its schema say
+    (snake_sim_node.core.node_params: the one source of defaults, descriptions, ranges, read-only flags)."""
+    for spec in node_parameters(name).values():
+        if spec.name in IMPLICIT:
+            continue
+        descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+        if spec.choices is not None:
+            descriptor.additional_constraints = f"one of: {', '.join(spec.choices)}"
+        if spec.minimum is not None and spec.type == "integer":
+            descriptor.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum))]
+        elif spec.minimum is not None and spec.type == "number":
+            descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.minimum),
+                                                                  to_value=float(spec.maximum))]
+        node.declare_parameter(spec.name, spec.default, descriptor)
 
 
 # --- start-up and shutdown -----------------------------------------------------------------------------

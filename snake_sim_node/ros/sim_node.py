@@ -12,7 +12,6 @@ import time
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -23,16 +22,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from snake_sim_node.ros import ros_interface as ri
 from snake_sim_node.core.clone import snapshot
-from snake_sim_node.core.config import ConfigError
 from snake_sim_node.core.limits import make_feasible
 from snake_sim_node.core.spec import WorldSpec
 from snake_sim_node.core.trajectory import MAX_POINTS, TrajectoryError, TrajectoryFollower, validate
 from snake_sim_node.core.world import PhysicsBlowup, World
-
-
-def _float_param(description: str, low: float, high: float, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(from_value=low, to_value=high)])
 
 
 class SimNode(Node):
@@ -40,29 +33,8 @@ class SimNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("sim_node", namespace=ri.NAMESPACE, **kwargs)
-        defaults = ri.parameter_defaults("sim_node")   # config/snake_params.yaml: the one source of defaults
-
-        def default(key: str):
-            if key not in defaults:
-                raise ConfigError(f"config/{ri.PARAMS_FILE}: /snake/sim_node has no default for {key!r}")
-            return defaults[key]
-        self.declare_parameter("terrain", str(default("terrain")), ParameterDescriptor(
-            description="terrain name from config/terrains.yaml", read_only=True))
-        self.declare_parameter("seed", int(default("seed")), ParameterDescriptor(
-            description="terrain seed", read_only=True, integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1)]))
-        self.declare_parameter("config_dir", str(default("config_dir")), ParameterDescriptor(
-            description="folder with robot/terrains/atomic_actions/physics/reward YAML ('' = the package's)", read_only=True))
-        self.declare_parameter("real_time_factor", float(default("real_time_factor")), _float_param(
-            "sim seconds per wall second: 1.0 paced to real time, 0 = as fast as possible", 0.0, 1000.0, read_only=True))
-        # Rates of what a viewer or recorder needs less often than every control tick (0 = never, for markers).
-        self.declare_parameter("joint_state_rate", float(default("joint_state_rate")), _float_param(
-            "joint_states rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
-        self.declare_parameter("body_pose_rate", float(default("body_pose_rate")), _float_param(
-            "body_poses rate, Hz of sim time (at most the control rate)", 0.1, 10000.0, True))
-        self.declare_parameter("marker_rate", float(default("marker_rate")), _float_param(
-            "snake body markers rate, Hz of sim time (0 = none)", 0.0, 10000.0, True))
-        self.declare_parameter("pause_lease", float(default("pause_lease")), _float_param(
-            "wall s a sim/pause(true) lasts unless renewed: a pausing client that dies cannot freeze the sim", 0.1, 3600.0, True))
+        # Defaults, ranges, read-only flags: config/snake_params.yaml and its schema (the one source).
+        ri.declare_parameters(self, "sim_node")
         p = self.get_parameter
         terrain, seed = p("terrain").value, p("seed").value
         self.spec = WorldSpec.load(terrain, seed, p("config_dir").value or None)   # ConfigError: reported by main()

@@ -2,8 +2,10 @@
 definitions and their simulation counts), on a local process pool or Ray, and the gait baseline."""
 from snake_planner_node.core.search.backends import Cancelled, InlineBackend, LocalPool, RayPool, make_backend
 from snake_planner_node.core.search.planner import RESULT_SCHEMA, Planner, SearchResult, plan, tree_size
-from snake_planner_node.core.search.settings import SEARCHES, SearchError, SearchSettings
+from snake_planner_node.core.search.root import SearchRoot, search_root
+from snake_planner_node.core.search.settings import BACKENDS, REMOTE_BACKENDS, SEARCHES, TREE_SEARCHES, SearchError, SearchSettings
 from snake_planner_node.core.search.tree import SAMPLE_COLUMNS
 
 __all__ = ["Cancelled", "InlineBackend", "LocalPool", "RayPool", "make_backend", "RESULT_SCHEMA", "Planner",
-           "SearchResult", "plan", "tree_size", "SEARCHES", "SearchError", "SearchSettings", "SAMPLE_COLUMNS"]
+           "SearchResult", "plan", "tree_size", "SearchRoot", "search_root", "BACKENDS", "REMOTE_BACKENDS",
+           "SEARCHES", "TREE_SEARCHES", "SearchError", "SearchSettings", "SAMPLE_COLUMNS"]

@@ -15,8 +15,8 @@ from snake_sim_node.core.actions import Gait
 from snake_sim_node.core.expansion import gait_angles
 from snake_sim_node.core.limits import make_feasible
 
+from snake_planner_node.core.search.root import SearchRoot
 from snake_planner_node.core.search.settings import SearchSettings, load_planner_config
-from snake_planner_node.core.search.tree import build_world
 
 
 def baseline_gait(config: dict[str, Any] | None = None) -> tuple[Gait, int]:
@@ -29,13 +29,13 @@ def baseline_gait(config: dict[str, Any] | None = None) -> tuple[Gait, int]:
     return Gait.from_dict(section, "gait_baseline"), direction
 
 
-def run_gait(root: Any, settings: SearchSettings, progress: Callable[[float, int, int], None] | None = None) -> Any:
+def run_gait(root: SearchRoot, settings: SearchSettings, progress: Callable[[float, int, int], None] | None = None) -> Any:
     """Stream the gait from `root` for depth x (mean action duration) simulated seconds."""
     from snake_planner_node.core.search.planner import PRUNE_REASONS, SearchResult
 
     start = time.perf_counter()
     gait, direction = baseline_gait(settings.extra.get("gait_baseline") or None)
-    world = build_world(root)
+    world = root.build_world()
     try:
         setup_time = time.perf_counter() - start
         rate = world.spec.physics.control_rate

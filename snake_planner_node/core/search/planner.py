@@ -23,8 +23,7 @@ actions just chosen (`replay_evaluations`, not part of the tree).
 """
 from __future__ import annotations
 
-import hashlib
-import json
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -34,7 +33,8 @@ import numpy as np
 
 from snake_planner_node.core.rankers import CategoryRanker, ExploringRanker, make_ranker
 from snake_planner_node.core.search.backends import Backend, Cancelled, make_backend
-from snake_planner_node.core.search.settings import SearchError, SearchSettings
+from snake_planner_node.core.search.root import SearchRoot, search_root
+from snake_planner_node.core.search.settings import SearchError, SearchSettings, load_planner_config
 from snake_planner_node.core.search.tree import BLOWUP, Job, RankTask, SubtreeTask, TaskResult, columnar, split_tier
 
 RESULT_SCHEMA = "snake_atomic/search_result@1"
@@ -92,43 +92,20 @@ class SearchResult:
         }
 
 
-def root_key(root: Any) -> str:
-    """A stable identity of a search root (WorldSpec or snapshot): workers keep their world while it holds."""
-    if isinstance(root, dict):
-        text = json.dumps(root, sort_keys=True)
-    elif callable(root):
-        return f"factory:{id(root)}"
-    else:
-        from snake_sim_node.core.clone import spec_to_dict
-        text = json.dumps(spec_to_dict(root), sort_keys=True)
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _action_count(root: Any) -> int:
-    if isinstance(root, dict):
-        from snake_sim_node.core.clone import spec_from_dict
-        try:
-            return len(spec_from_dict(root["spec"]).actions)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise SearchError(f"malformed snapshot: {exc}") from None
-    if callable(root):
-        return int(getattr(root, "n_actions"))
-    return len(root.actions)
-
-
 class Planner:
     """A reusable search pool: `plan()` many times, `close()` once. Not thread-safe (one plan at a time)."""
 
     def __init__(self, backend: str = "local", workers: int = 0, ray_address: str | None = None,
                  ray_options: dict[str, Any] | None = None):
         if ray_options is None:
-            ray_options = SearchSettings.from_config().extra.get("ray", {})
-        count = workers if workers > 0 else SearchSettings(workers=0).worker_count()
+            ray_options = dict(load_planner_config().get("ray") or {})
+        count = workers if workers > 0 else max(1, os.cpu_count() or 1)
         self.backend: Backend = make_backend(backend, count, ray_address, ray_options)
         self.workers = self.backend.workers
 
     @classmethod
     def for_settings(cls, settings: SearchSettings) -> "Planner":
+        """A pool of the settings' backend and worker count."""
         return cls(settings.backend, settings.worker_count() if settings.backend != "inline" else 1,
                    settings.ray_address, settings.extra.get("ray"))
 
@@ -141,26 +118,23 @@ class Planner:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def plan(self, root: Any, settings: SearchSettings, progress: Progress | None = None,
+    def plan(self, root: SearchRoot | Any, settings: SearchSettings, progress: Progress | None = None,
              cancel: threading.Event | None = None, featurizer: Callable | None = None) -> SearchResult:
-        """Search from `root` (a WorldSpec, a snapshot dict, or a world factory with `n_actions`)."""
+        """Search from `root` (a SearchRoot, or what search_root() takes: a WorldSpec, a snapshot dict, a
+        world factory with `n_actions`) with resolved `settings` (SearchSettings.from_config)."""
         start = time.perf_counter()
-        n_actions = _action_count(root)
-        settings = settings.resolved(n_actions)
+        root = _checked_root(root, settings)
         if settings.search == "gait":
             from snake_planner_node.core.search.gait import run_gait
             return run_gait(root, settings, progress)
-        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, n_actions)
-        if settings.beam < len(settings.candidates) and settings.ranker not in ("all", "random"):
+        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions)
+        if settings.reduced and settings.ranker not in ("all", "random"):
             if settings.by_category:
                 ranker = CategoryRanker(ranker)
             if settings.explore and settings.beam > 1:
                 lead = max(1, settings.beam - settings.explore)   # the ranker's best always has a slot
                 ranker = ExploringRanker(ranker, lead, settings.ranker_seed, settings.explore_pool)
-        job = Job(root=root, root_key=root_key(root), ranker=ranker, candidates=settings.candidates,
-                  beam=settings.beam, prune=settings.prune, record_samples=settings.record_samples,
-                  featurizer=featurizer,
-                  root_previous=-1 if settings.previous_action is None else int(settings.previous_action))
+        job = Job(root=root, ranker=ranker, settings=settings, featurizer=featurizer)
         self.backend.setup(job)
         setup_time = time.perf_counter() - start
         total = TaskResult()
@@ -168,7 +142,7 @@ class Planner:
         steps: list[tuple[float, float, float]] = []
         tiers, cancelled, stopped, done = settings.tiers, False, None, 0
         try:
-            for tier in range(tiers):
+            for index in range(tiers):   # (tier: the depth of each; index: which one)
                 order: list[int] = list(settings.candidates)
                 width = settings.root_beam or settings.beam   # the tier root's first level (a wide beam: more)
                 if width < len(settings.candidates):
@@ -191,7 +165,7 @@ class Planner:
                         finished += 1
                         running += result.evaluations
                         if progress:
-                            progress((tier + finished / len(tasks)) / tiers, tier, running)
+                            progress((index + finished / len(tasks)) / tiers, index, running)
 
                     results = self.backend.run(tasks, cancel, report)
                     for result in results:          # task order: deterministic whatever the arrival order
@@ -200,13 +174,13 @@ class Planner:
                 tier_total.best = None
                 total.merge(tier_total)
                 if best is None:
-                    stopped = f"every branch of tier {tier + 1} was pruned"
+                    stopped = f"every branch of tier {index + 1} was pruned"
                     break
                 prefix += best.path
                 steps += best.steps
                 done += 1
                 if len(best.path) < settings.tier:
-                    stopped = f"tier {tier + 1} reached depth {len(best.path)} of {settings.tier} (deeper branches pruned)"
+                    stopped = f"tier {index + 1} reached depth {len(best.path)} of {settings.tier} (deeper branches pruned)"
         except Cancelled:
             cancelled = True
         return SearchResult(
@@ -220,12 +194,20 @@ class Planner:
             samples=columnar(total.samples))
 
 
-def plan(root: Any, settings: SearchSettings, progress: Progress | None = None,
+def _checked_root(root: SearchRoot | Any, settings: SearchSettings) -> SearchRoot:
+    """The SearchRoot of `root`, refused when `settings` were resolved for another action set."""
+    root = search_root(root)
+    if root.n_actions != settings.n_actions:
+        raise SearchError(f"the settings were resolved for {settings.n_actions} actions, the search root has "
+                          f"{root.n_actions}")
+    return root
+
+
+def plan(root: SearchRoot | Any, settings: SearchSettings, progress: Progress | None = None,
          cancel: threading.Event | None = None, featurizer: Callable | None = None) -> SearchResult:
     """One search on a pool started for it and closed after (use Planner to keep a pool across plans)."""
-    resolved = settings.resolved(_action_count(root))
-    if resolved.search == "gait":
+    if settings.search == "gait":
         from snake_planner_node.core.search.gait import run_gait
-        return run_gait(root, resolved, progress)
+        return run_gait(_checked_root(root, settings), settings, progress)
     with Planner.for_settings(settings) as planner:
         return planner.plan(root, settings, progress, cancel, featurizer)

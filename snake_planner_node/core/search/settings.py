@@ -1,6 +1,18 @@
-"""Search settings: defaults from config/planner.yaml, checked before any simulator starts."""
+"""Search settings: resolved once, at the boundary, from config/planner.yaml and the caller's options.
+
+`SearchSettings.from_config(...)` is the one way to make settings: it takes the defaults of
+config/planner.yaml's `search` section, applies the options given (the CLI's, the planner node's
+parameters, a script's), checks them against the action set, and fixes what each algorithm means
+(exhaustive: one tier of depth d; greedy: tiers of depth 1; only beam reduces K below the candidates).
+The result is frozen, and every field means one thing from then on: `tier` is the depth of every tier
+searched (d_tier), `beam` the children kept per expanded node (K, n_reduced in the paper; the number of
+candidates when nothing is reduced). The search, the planner, the backends and the tree take it as it is.
+`limited_to()` and `dataclasses.replace()` give settings that are checked again (`__post_init__`), so an
+inconsistent object cannot exist.
+"""
 from __future__ import annotations
 
+import functools
 import os
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -8,10 +20,10 @@ from typing import Any
 
 from snake_sim_node.core.config import ConfigError, config_file, load_yaml
 
-from snake_planner_node.core.rankers import RANKER_NAMES
+from snake_planner_node.core.names import BACKENDS, RANKER_NAMES, REMOTE_BACKENDS, SEARCHES, TREE_SEARCHES
 
-SEARCHES = ("exhaustive", "greedy", "tiered", "beam", "gait")
-BACKENDS = ("inline", "local", "ray")   # inline: in the calling process (library use, fake worlds in tests)
+__all__ = ["BACKENDS", "REMOTE_BACKENDS", "SEARCHES", "TREE_SEARCHES", "SearchError", "SearchSettings",
+           "default_action_count", "load_planner_config"]
 
 
 class SearchError(ValueError):
@@ -23,117 +35,168 @@ def load_planner_config(path: str | Path | None = None) -> dict[str, Any]:
     return load_yaml(Path(path) if path else config_file("planner.yaml"), "snake_atomic/planner")
 
 
+@functools.lru_cache(maxsize=1)
+def default_action_count() -> int:
+    """The number of atomic actions of the package's config/atomic_actions.yaml (ids 0..n-1)."""
+    from snake_sim_node.core.actions import ActionSet
+
+    return len(ActionSet.load())
+
+
+def _count(value: Any, name: str, low: int, what: str = "") -> None:
+    """`value` is an int >= low (bools are not counts), else SearchError naming `name`."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise SearchError(f"{name} must be an integer >= {low}{what}, got {value!r}")
+
+
 @dataclass(frozen=True)
 class SearchSettings:
-    """One search. `tier` and `beam` are the effective d_tier and n_reduced after `resolved()`."""
+    """One search, resolved and checked (make it with `from_config`). Fields keep one meaning."""
 
-    search: str = "tiered"
-    depth: int = 6
-    tier: int = 3
-    beam: int = 5
-    explore: int = 0          # beam slots per node given to seeded random picks instead of the ranker's next best
-    #                           (at most beam - 1: the ranker's best always has a slot)
-    explore_pool: int = 0     # explore picks come from the ranker's top explore_pool (0: from all candidates)
-    root_beam: int | None = None  # beam: actions kept at each tier root's first level (None: beam; labels: all)
-    by_category: bool = False  # beam: the ranker's best action of each action category first, then the second ...
-    ranker: str = "all"
-    ranker_seed: int = 0
-    model: str | None = None
-    workers: int = 0
-    backend: str = "local"
-    ray_address: str | None = None
-    prune: bool = True
-    leaf_batch: int = 2
+    search: str                    # exhaustive | greedy | tiered | beam | gait
+    depth: int                     # d: actions the search plans
+    tier: int                      # d_tier: depth of every tier searched (exhaustive: d, greedy: 1, gait: d)
+    beam: int                      # K: children kept per expanded node (= len(candidates) unless search is beam)
+    explore: int                   # beam slots per node given to seeded random picks (the ranker's best keeps one)
+    explore_pool: int              # explore picks come from the ranker's top explore_pool (0: from all candidates)
+    root_beam: int | None          # beam: actions kept at each tier root's first level (None: beam)
+    by_category: bool              # beam: the ranker's best action of each category first, then the second ...
+    ranker: str
+    ranker_seed: int
+    model: str | None
+    workers: int                   # worker processes; 0 = one per core
+    backend: str
+    ray_address: str | None
+    prune: bool
+    leaf_batch: int                # depth-1 subtrees per work unit (greedy tiers)
+    candidates: tuple[int, ...]    # the action ids searched, sorted
+    n_actions: int                 # size of the action set the settings were checked against (ids 0..n-1)
     record_samples: bool = False
-    candidates: tuple[int, ...] | None = None   # None: every action of the world's action set
-    previous_action: int | None = None          # the action that led to the root (a ranker's feature)
-    extra: dict[str, Any] = field(default_factory=dict, compare=False)   # ray / gait sections of the config
+    previous_action: int | None = None   # the action that led to the root (a ranker's feature)
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)   # ray / gait_baseline sections
+
+    # Options that planner.yaml's `search` section may set (the others are per call).
+    CONFIG_KEYS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "by_category",
+                   "ranker", "ranker_seed", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
 
     @classmethod
-    def from_config(cls, path: str | Path | None = None, **overrides: Any) -> "SearchSettings":
-        """Defaults from config/planner.yaml, then `overrides` (None values are ignored)."""
+    def from_config(cls, path: str | Path | None = None, *, n_actions: int | None = None,
+                    **options: Any) -> "SearchSettings":
+        """Defaults from config/planner.yaml (or the planner.yaml at `path`), then `options` (None values are
+        ignored: an option not given), resolved against an action set of `n_actions` actions (default: the
+        package's atomic_actions.yaml). SearchError on a bad value, ConfigError on a bad file."""
         data = load_planner_config(path)
         section = data.get("search", {})
         if not isinstance(section, dict):
             raise ConfigError(f"{path or 'planner.yaml'}: 'search' must be a mapping")
-        known = {f for f in cls.__dataclass_fields__ if f not in ("extra", "candidates", "record_samples",
-                                                                  "previous_action")}
-        unknown = set(section) - known
+        unknown = set(section) - set(cls.CONFIG_KEYS)
         if unknown:
             raise ConfigError(f"planner.yaml: unknown search setting(s) {sorted(unknown)}")
-        values = {k: v for k, v in section.items()}
-        values.update({k: v for k, v in overrides.items() if v is not None})
-        if values.get("candidates") is not None:
-            values["candidates"] = tuple(int(c) for c in values["candidates"])
+        allowed = set(cls.CONFIG_KEYS) | {"candidates", "record_samples", "previous_action"}
+        bad = set(options) - allowed
+        if bad:
+            raise TypeError(f"unknown search option(s) {sorted(bad)}")
+        missing = [k for k in cls.CONFIG_KEYS if k not in section]   # the file is the one source of defaults
+        if missing:
+            raise ConfigError(f"{path or 'planner.yaml'}: search setting(s) {missing} missing")
+        values = dict(section)
+        values.update({k: v for k, v in options.items() if v is not None})
+        n = default_action_count() if n_actions is None else n_actions
+        _count(n, "the number of actions", 1)
+        candidates = values.pop("candidates", None)
+        if candidates is None:
+            candidates = tuple(range(n))
+        else:
+            try:
+                candidates = tuple(int(c) for c in candidates)
+            except (TypeError, ValueError):
+                raise SearchError(f"candidate actions must be a list of ids, got {candidates!r}") from None
+            if len(set(candidates)) != len(candidates) or any(not 0 <= c < n for c in candidates):
+                raise SearchError(f"candidate actions must be distinct ids 0..{n - 1}, got {list(candidates)}")
+        search, depth, tier, beam = values["search"], values["depth"], values["tier"], values["beam"]
+        if search not in SEARCHES:
+            raise SearchError(f"unknown search {search!r}: choose one of {', '.join(SEARCHES)}")
+        for name in ("depth", "tier", "beam"):
+            _count(values[name], name, 1)
+        if search in ("tiered", "beam") and (tier > depth or depth % tier):
+            raise SearchError(f"depth {depth} is not a multiple of tier {tier}")
+        if search == "beam" and candidates and beam > len(candidates):
+            raise SearchError(f"beam {beam} is larger than the number of actions ({len(candidates)})")
+        # What each algorithm is, in the two numbers the tree uses (planner.py has the definitions).
+        tier = {"exhaustive": depth, "greedy": 1, "gait": depth}.get(search, tier)
+        beam = beam if search == "beam" else len(candidates)
+        values.update(tier=tier, beam=beam, candidates=tuple(sorted(candidates)), n_actions=n)
         extra = {"ray": dict(data.get("ray") or {}), "gait_baseline": dict(data.get("gait_baseline") or {})}
         return cls(**values, extra=extra)
 
-    def worker_count(self) -> int:
-        return self.workers if self.workers > 0 else max(1, os.cpu_count() or 1)
-
-    def resolved(self, n_actions: int) -> "SearchSettings":
-        """Check the settings against an action set of n_actions and fix the algorithm's d_tier and K:
-        exhaustive = one tier of depth d; greedy = tiers of depth 1; tiered and beam as given; only
-        beam reduces K below the number of candidates."""
-        def bad(message: str) -> SearchError:
-            return SearchError(message)
-
+    def __post_init__(self) -> None:
+        """The invariants every SearchSettings keeps (SearchError names the value that breaks one)."""
         if self.search not in SEARCHES:
-            raise bad(f"unknown search {self.search!r}: choose one of {', '.join(SEARCHES)}")
+            raise SearchError(f"unknown search {self.search!r}: choose one of {', '.join(SEARCHES)}")
         if self.backend not in BACKENDS:
-            raise bad(f"unknown backend {self.backend!r}: choose one of local, ray")
+            raise SearchError(f"unknown backend {self.backend!r}: choose one of {', '.join(REMOTE_BACKENDS)}")
         if self.ranker not in RANKER_NAMES:
-            raise bad(f"unknown ranker {self.ranker!r}: choose one of {', '.join(RANKER_NAMES)}")
-        for name in ("depth", "tier", "beam", "leaf_batch"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise bad(f"{name} must be an integer >= 1, got {value!r}")
-        if isinstance(self.explore, bool) or not isinstance(self.explore, int) or self.explore < 0:
-            raise bad(f"explore must be an integer >= 0, got {self.explore!r}")
-        if isinstance(self.explore_pool, bool) or not isinstance(self.explore_pool, int) or self.explore_pool < 0:
-            raise bad(f"explore_pool must be an integer >= 0 (0: every candidate), got {self.explore_pool!r}")
+            raise SearchError(f"unknown ranker {self.ranker!r}: choose one of {', '.join(RANKER_NAMES)}")
+        for name in ("depth", "tier", "beam", "leaf_batch", "n_actions"):
+            _count(getattr(self, name), name, 1)
+        _count(self.explore, "explore", 0)
+        _count(self.explore_pool, "explore_pool", 0, " (0: every candidate)")
+        _count(self.ranker_seed, "ranker_seed", 0)
+        _count(self.workers, "workers", 0, " (0 = one per core)")
+        n = self.n_actions
         if self.root_beam is not None and (isinstance(self.root_beam, bool) or not isinstance(self.root_beam, int)
-                                           or not 1 <= self.root_beam <= n_actions):
-            raise bad(f"root_beam must be an integer 1..{n_actions} or null, got {self.root_beam!r}")
-        if not isinstance(self.by_category, bool):
-            raise bad(f"by_category must be true or false, got {self.by_category!r}")
-        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 0:
-            raise bad(f"workers must be an integer >= 0 (0 = one per core), got {self.workers!r}")
-        candidates = tuple(range(n_actions)) if self.candidates is None else tuple(self.candidates)
-        if not candidates:
-            raise bad("the candidate action list is empty")
-        if len(set(candidates)) != len(candidates) or any(not 0 <= c < n_actions for c in candidates):
-            raise bad(f"candidate actions must be distinct ids 0..{n_actions - 1}, got {list(candidates)}")
-        n = len(candidates)
-        tier, beam = self.tier, n
-        if self.search == "exhaustive":
-            tier = self.depth
-        elif self.search == "greedy":
-            tier = 1
-        elif self.search in ("tiered", "beam"):
-            if self.tier > self.depth or self.depth % self.tier:
-                raise bad(f"depth {self.depth} is not a multiple of tier {self.tier}")
-            if self.search == "beam":
-                if self.beam > n:
-                    raise bad(f"beam {self.beam} is larger than the number of actions ({n})")
-                beam = self.beam
-        else:  # gait: no tree
-            tier = self.depth
-        return replace(self, tier=tier, beam=beam, candidates=tuple(sorted(candidates)))
+                                           or not 1 <= self.root_beam <= n):
+            raise SearchError(f"root_beam must be an integer 1..{n} or null, got {self.root_beam!r}")
+        for name in ("by_category", "prune", "record_samples"):
+            if not isinstance(getattr(self, name), bool):
+                raise SearchError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        c = self.candidates
+        if not isinstance(c, tuple) or not c:
+            raise SearchError("the candidate action list is empty")
+        if list(c) != sorted(set(c)) or not 0 <= c[0] <= c[-1] < n:
+            raise SearchError(f"candidate actions must be distinct ids 0..{n - 1}, got {list(c)}")
+        if self.tier > self.depth or self.depth % self.tier:
+            raise SearchError(f"depth {self.depth} is not a multiple of tier {self.tier}")
+        expected_tier = {"exhaustive": self.depth, "greedy": 1, "gait": self.depth}.get(self.search)
+        if expected_tier is not None and self.tier != expected_tier:
+            raise SearchError(f"{self.search} search has tier {expected_tier}, got {self.tier}")
+        if self.beam > len(c) or (self.search != "beam" and self.beam != len(c)):
+            raise SearchError(f"beam {self.beam} does not fit {self.search} search over {len(c)} candidates")
+        if self.previous_action is not None:
+            _count(self.previous_action, "previous_action", 0)
 
+    # --- what the settings mean ------------------------------------------------------------------------
     @property
     def tiers(self) -> int:
+        """Tiers of the search (depth / d_tier)."""
         return self.depth // self.tier
+
+    @property
+    def reduced(self) -> bool:
+        """True when a ranker cuts every expanded node down to `beam` of the candidates (beam search)."""
+        return self.beam < len(self.candidates)
+
+    def worker_count(self) -> int:
+        """The worker processes this search uses (workers 0: one per core)."""
+        return self.workers if self.workers > 0 else max(1, os.cpu_count() or 1)
 
     def limited_to(self, depth: int) -> "SearchSettings":
         """The settings of a search for at most `depth` more actions (a receding-horizon round, or the
         end of a plan whose earlier round stopped short): the tier shrinks with the depth so that the
-        depth stays a multiple of it."""
+        depth stays a multiple of it (exhaustive and gait: one tier of the new depth)."""
         depth = max(1, min(self.depth, depth))
-        return replace(self, depth=depth, tier=min(self.tier, depth))
+        tier = depth if self.search in ("exhaustive", "gait") else min(self.tier, depth)
+        return replace(self, depth=depth, tier=tier)
+
+    def after(self, previous_action: int | None) -> "SearchSettings":
+        """The same settings for a search whose root was reached by `previous_action` (a ranker's feature)."""
+        return replace(self, previous_action=previous_action)
 
     def to_dict(self) -> dict[str, Any]:
+        """The settings as JSON (the `settings` of a search result and of a plan record)."""
         data = asdict(self)
-        data.pop("extra")
-        data["candidates"] = None if self.candidates is None else list(self.candidates)
+        for key in ("extra", "n_actions"):
+            data.pop(key)
+        data["candidates"] = list(self.candidates)
         return data
+

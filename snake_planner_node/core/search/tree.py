@@ -1,6 +1,6 @@
 """The work a search worker does: hold one world, and search subtrees of a tier from saved states.
 
-A worker builds its world once per root (a WorldSpec, a snapshot dict, or - in tests - a factory), keeps
+A worker builds its world once per root (a SearchRoot: spec, snapshot or - in tests - a factory), keeps
 the root of the current tier as a saved state, and answers two kinds of work unit:
 
 - `SubtreeTask(prefix, first, depth)`: from the state after `prefix` (the actions chosen so far), search
@@ -21,6 +21,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from snake_planner_node.core.rankers import Ranker
+from snake_planner_node.core.search.root import SearchRoot
+from snake_planner_node.core.search.settings import SearchSettings
 
 SAMPLE_COLUMNS = ("features", "joint_angles", "previous_action", "action", "node_reward", "reward_after",
                   "y_min_after", "c_pairwise_after", "pruned", "depth", "tier_best", "remaining")
@@ -31,17 +33,19 @@ BLOWUP = "blowup"   # the simulation became unphysical: never expanded, even wit
 
 @dataclass(frozen=True)
 class Job:
-    """What every worker needs for one search."""
+    """What every worker needs for one search: where it starts, how it ranks, and the resolved settings
+    (candidates, beam = K children kept per expanded node, prune, record_samples, previous_action)."""
 
-    root: Any                      # WorldSpec | snapshot dict | zero-argument world factory
-    root_key: str                  # identifies the root: a worker keeps its world while the key is the same
+    root: SearchRoot               # a worker keeps its world while root.key stays the same
     ranker: Ranker
-    candidates: tuple[int, ...]
-    beam: int                      # children kept per expanded node: the best-ranked `beam` that survive pruning
-    prune: bool
-    record_samples: bool = False
+    settings: SearchSettings
     featurizer: Callable[[Any], np.ndarray] | None = None   # default: snake_planner_node.core.features.state_features
-    root_previous: int = -1        # the action that led to the search root (-1: none known)
+
+    @property
+    def root_previous(self) -> int:
+        """The action that led to the search root (-1: none known)."""
+        previous = self.settings.previous_action
+        return -1 if previous is None else int(previous)
 
 
 @dataclass(frozen=True)
@@ -111,17 +115,6 @@ class _Cancelled(Exception):
     pass
 
 
-def build_world(root: Any) -> Any:
-    """A world from a WorldSpec, a snapshot dict or a factory."""
-    if callable(root):
-        return root()
-    if isinstance(root, dict):
-        from snake_sim_node.core.clone import world_from_snapshot
-        return world_from_snapshot(root)
-    from snake_sim_node.core.world import World
-    return World(root)
-
-
 class WorkerCore:
     """One search worker: a world, the tier root it is at, and the tree search below it."""
 
@@ -139,15 +132,15 @@ class WorkerCore:
     def setup(self, job: Job) -> bool:
         """Adopt a job; the world is rebuilt only when the root changed. Returns True when rebuilt."""
         rebuilt = False
-        if self.world is None or job.root_key != self._key:
+        if self.world is None or job.root.key != self._key:
             self.close()
-            self.world = build_world(job.root)
+            self.world = job.root.build_world()
             self._base = self.world.save()
-            self._key = job.root_key
+            self._key = job.root.key
             rebuilt = True
         self._release_root()
         self.job = job
-        if job.record_samples and job.featurizer is None:
+        if job.settings.record_samples and job.featurizer is None:
             from snake_planner_node.core.features import state_features   # the learning engineer's module; only needed to record
             self.job = Job(**{**job.__dict__, "featurizer": state_features})
         return rebuilt
@@ -187,7 +180,7 @@ class WorkerCore:
         if self.job is None:
             raise RuntimeError("worker has no job (setup() first)")
         result = TaskResult()
-        if self.job.record_samples and isinstance(task, SubtreeTask):
+        if self.job.settings.record_samples and isinstance(task, SubtreeTask):
             result.samples = {c: [] for c in SAMPLE_COLUMNS}
         try:
             self._go_to_root(task.prefix, result)
@@ -205,13 +198,13 @@ class WorkerCore:
         expands them in this order until `beam` of them survived pruning, so a node whose top `beam`
         children are all pruned falls back to the next-ranked ones instead of ending the branch.
         `remaining`: actions left in the tier counting the one ranked here (1: the tier's last)."""
-        job = self.job
-        if job.beam >= len(job.candidates):
-            return list(job.candidates)
+        job, candidates = self.job, self.job.settings.candidates
+        if not job.settings.reduced:
+            return list(candidates)
         before = getattr(job.ranker, "evaluations", 0)
-        order = [int(c) for c in job.ranker.rank(self.world, previous, job.candidates, remaining)]
+        order = [int(c) for c in job.ranker.rank(self.world, previous, candidates, remaining)]
         result.ranker_evaluations += getattr(job.ranker, "evaluations", 0) - before
-        if sorted(order) != sorted(job.candidates):
+        if sorted(order) != list(candidates):
             raise RuntimeError(f"ranker {job.ranker.name!r} returned {order}, not a permutation of the candidates")
         return order
 
@@ -219,7 +212,7 @@ class WorkerCore:
         world, job = self.world, self.job
         root_saved, root_metrics = self._root_saved, self._root_metrics
         previous = task.prefix[-1] if task.prefix else job.root_previous
-        features = self._node_state(world) if job.record_samples else None
+        features = self._node_state(world) if job.settings.record_samples else None
         trail: list[tuple[float, float, float]] = []
         for action in task.first:
             world.restore(root_saved)
@@ -239,7 +232,7 @@ class WorkerCore:
         result.evaluations += 1
         result.sim_time += world.sim_time - start
         reason = self._health(world)
-        if reason is None and job.prune:
+        if reason is None and job.settings.prune:
             reason = world.prune_reason(root_mean_y)
         row = None
         if result.samples is not None:
@@ -270,7 +263,7 @@ class WorkerCore:
             best = metrics.reward
             saved = world.save()
             try:
-                features = self._node_state(world) if job.record_samples else None
+                features = self._node_state(world) if job.settings.record_samples else None
                 kept = 0
                 for child in self._rank(action, result, depth_left):
                     world.restore(saved)
@@ -279,7 +272,7 @@ class WorkerCore:
                     if below is not None:
                         kept += 1
                         best = max(best, below)
-                        if kept == job.beam:
+                        if kept == job.settings.beam:
                             break
             finally:
                 saved.release()

@@ -1,0 +1,91 @@
+"""The parameters of the snake_atomic nodes as data, from the config files alone.
+
+A node's parameters, their default values and their descriptors come from two files of config/:
+`snake_params.yaml` (the values, in the ros__parameters format that `--params-file` takes) and its JSON
+Schema `schemas/snake_params.schema.json` (per parameter: type, description, minimum/maximum, enum,
+readOnly). The nodes declare exactly what `node_parameters()` returns (snake_sim_node.ros.ros_interface
+`declare_parameters`), and the CLI takes its defaults from the same values, so no default or range is
+written in code. Pure Python: the ROS shell turns a `ParamSpec` into a ParameterDescriptor.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from snake_sim_node.core.config import ConfigError, config_file, data_path, load_yaml
+
+NAMESPACE = "snake"
+PARAMS_FILE = "snake_params.yaml"
+PARAMS_SCHEMA = ("schemas", "snake_params.schema.json")
+IMPLICIT = ("use_sim_time",)   # declared by rclpy itself in every node: set from the file, never declared again
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One node parameter: its default (snake_params.yaml) and its descriptor (the schema)."""
+
+    name: str
+    default: Any
+    type: str                       # JSON Schema type: string | integer | number | boolean | array
+    description: str
+    read_only: bool = False
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] | None = None
+
+
+def _coerce(value: Any, kind: str, where: str) -> Any:
+    """The YAML value as the parameter's ROS type (a float parameter written `10` stays a double)."""
+    if kind == "number" and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    expected = {"string": str, "integer": int, "boolean": bool, "array": list, "number": float}[kind]
+    if not isinstance(value, expected) or (kind == "integer" and isinstance(value, bool)):
+        raise ConfigError(f"{where}: expected {kind}, got {type(value).__name__} {value!r}")
+    return value
+
+
+def params_schema() -> dict[str, Any]:
+    """config/schemas/snake_params.schema.json as a dict."""
+    path = data_path("config", *PARAMS_SCHEMA)
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+
+
+def parameter_values(node: str) -> dict[str, Any]:
+    """The ros__parameters of `/snake/<node>` in the package's config/snake_params.yaml."""
+    path = config_file(PARAMS_FILE)
+    try:
+        params = load_yaml(path)[f"/{NAMESPACE}/{node}"]["ros__parameters"]
+    except (KeyError, TypeError):
+        raise ConfigError(f"{path}: missing /{NAMESPACE}/{node}.ros__parameters") from None
+    if not isinstance(params, dict):
+        raise ConfigError(f"{path}: /{NAMESPACE}/{node}.ros__parameters must be a mapping")
+    return params
+
+
+def node_parameters(node: str) -> dict[str, ParamSpec]:
+    """Every parameter `/snake/<node>` declares, in the schema's order (ConfigError when the YAML lacks one
+    the schema describes, or has one it does not)."""
+    values = parameter_values(node)
+    try:
+        described = params_schema()["properties"][f"/{NAMESPACE}/{node}"]["properties"]["ros__parameters"]["properties"]
+    except (KeyError, TypeError):
+        raise ConfigError(f"config/{'/'.join(PARAMS_SCHEMA)}: no parameters described for /{NAMESPACE}/{node}") from None
+    where = f"config/{PARAMS_FILE}: /{NAMESPACE}/{node}"
+    unknown = sorted(set(values) - set(described))
+    if unknown:
+        raise ConfigError(f"{where}: unknown parameter(s) {unknown} (not in config/{'/'.join(PARAMS_SCHEMA)})")
+    specs = {}
+    for name, entry in described.items():
+        if name not in values:
+            raise ConfigError(f"{where} has no default for {name!r}")
+        kind = entry["type"]
+        specs[name] = ParamSpec(
+            name=name, default=_coerce(values[name], kind, f"{where}.{name}"), type=kind,
+            description=entry.get("description", ""), read_only=bool(entry.get("readOnly", False)),
+            minimum=entry.get("minimum"), maximum=entry.get("maximum"),
+            choices=tuple(entry["enum"]) if "enum" in entry else None)
+    return specs
