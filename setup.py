@@ -27,6 +27,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", files("config", "*.yaml")),
+        ("share/" + PACKAGE + "/config/schemas", files("config/schemas", "*.json")),
         ("share/" + PACKAGE + "/models", files("models", "*.npz")),
         ("share/" + PACKAGE + "/launch", files("launch", "*.py")),
         # `ros2 run snake_atomic <node>` executes <prefix>/lib/snake_atomic/<node>; pip ignores setup.cfg's

@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--search", choices=SEARCHES, default=None, help="algorithm (default from planner.yaml)")
     p.add_argument("--depth", type=positive_int, default=None, help="actions in the plan, d")
     p.add_argument("--tier", type=positive_int, default=None, help="d_tier of tiered / beam search (d must be a multiple)")
-    p.add_argument("--beam", type=positive_int, default=None, help="n_reduced of beam search (1..number of actions)")
+    p.add_argument("--beam", type=positive_int, default=None, help="K, actions kept per expanded node by beam search (the paper's n_reduced; 1..number of actions)")
     p.add_argument("--ranker", choices=RANKER_NAMES, default=None, help="ranker of beam search (default from planner.yaml)")
     p.add_argument("--explore", type=non_negative_int, default=None,
                    help="beam: slots per node given to seeded random picks instead of the ranker's next best")
@@ -78,7 +78,7 @@ def run_plan(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     check_cost("plan", settings, args.force, config=args.planner_config)
 
-    state = {"fraction": 0.0, "tier": 0, "evaluations": 0}
+    state = {"fraction": 0.0, "index": 0, "evaluations": 0}   # index: which tier the search is in
     start = time.monotonic()
     tiers = settings.tiers if settings.search != "gait" else 1
 
@@ -86,13 +86,13 @@ def run_plan(args: argparse.Namespace) -> int:
         elapsed = time.monotonic() - start
         f = state["fraction"]
         eta = duration(elapsed / f * (1 - f)) if f > 0 else "?"
-        return (f"[{settings.search}] {100 * f:.0f} %  tier {min(state['tier'] + 1, tiers)}/{tiers}  "
+        return (f"[{settings.search}] {100 * f:.0f} %  tier {min(state['index'] + 1, tiers)}/{tiers}  "
                 f"{state['evaluations']:,} simulations  elapsed {duration(elapsed)}  ETA {eta}")
 
     line = LiveLine(text, cost_guard_config(args.planner_config)["progress_interval_s"])
 
-    def show(fraction: float, tier: int, evaluations: int) -> None:
-        state.update(fraction=fraction, tier=tier, evaluations=evaluations)
+    def show(fraction: float, index: int, evaluations: int) -> None:
+        state.update(fraction=fraction, index=index, evaluations=evaluations)
         line.update()
 
     try:

@@ -296,7 +296,9 @@ def _params_file(args: argparse.Namespace, settings, out: Path) -> Path:
     sim = params["/snake/sim_node"]["ros__parameters"]
     sim.update(terrain=args.terrain, seed=args.seed, real_time_factor=float(args.real_time_factor))
     planner = params["/snake/planner_node"]["ros__parameters"]
-    planner.update(algorithm=settings.search, depth=settings.depth, tier=settings.tier, beam=settings.beam,
+    # The node's parameters are options (the node resolves them itself): the tier and beam asked for, not the
+    # resolved ones (an exhaustive search's tier is its depth, out of the tier parameter's range).
+    planner.update(algorithm=settings.search, depth=settings.depth, tier=args.tier, beam=args.beam,
                    ranker=settings.ranker, model=settings.model or "", explore=settings.explore,
                    workers=settings.workers,
                    backend=settings.backend, receding_horizon=not args.open_loop)

@@ -163,7 +163,7 @@ def test_snake_plan_no_prune_gives_the_formula():
 @pytest.mark.parametrize("args, message", [
     (["--search", "tiered", "--depth", "5", "--tier", "2"], "not a multiple of tier"),
     (["--search", "beam", "--depth", "2", "--tier", "1", "--beam", "36"], "larger than the number of actions"),
-    (["--search", "beam", "--depth", "2", "--tier", "1", "--ranker", "bogus"], "unknown ranker"),
+    (["--search", "beam", "--depth", "2", "--tier", "1", "--ranker", "bogus"], "--ranker: invalid choice: 'bogus'"),
     (["--search", "beam", "--depth", "1", "--tier", "1", "--ranker", "svm", "--model", "/nonexistent/m.npz"], "does not exist"),
     (["--search", "greedy", "--depth", "0"], "expected a positive integer"),
     # Ray is an extra (`make test EXTRAS=ray`): without it the same command says what to install

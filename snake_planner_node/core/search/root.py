@@ -24,12 +24,18 @@ def _digest(data: dict[str, Any]) -> str:
 
 
 @dataclass(frozen=True, eq=False)
-class SpecRoot:
+class _Root:
+    """What every root has: a key that identifies it, and the size of its action set."""
+
+    key: str
+    n_actions: int
+
+
+@dataclass(frozen=True, eq=False)
+class SpecRoot(_Root):
     """A fresh world of a spec (the episode start)."""
 
     spec: WorldSpec
-    key: str
-    n_actions: int
 
     def build_world(self) -> World:
         """The world the search starts from."""
@@ -37,12 +43,10 @@ class SpecRoot:
 
 
 @dataclass(frozen=True, eq=False)
-class SnapshotRoot:
+class SnapshotRoot(_Root):
     """A running world's clone (snake_msgs_json schema `snapshot`): the planner node's and traverse's root."""
 
     snapshot: dict[str, Any]
-    key: str
-    n_actions: int
 
     def build_world(self) -> World:
         """The world the search starts from (SnapshotError when the snapshot does not load)."""
@@ -50,12 +54,10 @@ class SnapshotRoot:
 
 
 @dataclass(frozen=True, eq=False)
-class FactoryRoot:
+class FactoryRoot(_Root):
     """A zero-argument world factory with an `n_actions` attribute (in-process backend; fake worlds)."""
 
     factory: Callable[[], Any]
-    key: str
-    n_actions: int
 
     def build_world(self) -> Any:
         """The world the search starts from."""
@@ -72,13 +74,13 @@ def search_root(source: "SearchRoot | WorldSpec | dict[str, Any] | Callable[[], 
     if isinstance(source, ROOT_TYPES):
         return source
     if isinstance(source, WorldSpec):
-        return SpecRoot(source, _digest(spec_to_dict(source)), len(source.actions))
+        return SpecRoot(key=_digest(spec_to_dict(source)), n_actions=len(source.actions), spec=source)
     if isinstance(source, dict):
         try:
             n_actions = len(spec_from_dict(source["spec"]).actions)
         except (KeyError, TypeError, ValueError) as exc:
             raise SearchError(f"malformed snapshot: {exc}") from None
-        return SnapshotRoot(source, _digest(source), n_actions)
+        return SnapshotRoot(key=_digest(source), n_actions=n_actions, snapshot=source)
     if callable(source) and isinstance(getattr(source, "n_actions", None), int):
-        return FactoryRoot(source, f"factory:{id(source)}", int(source.n_actions))
+        return FactoryRoot(key=f"factory:{id(source)}", n_actions=int(source.n_actions), factory=source)
     raise SearchError(f"a search starts from a WorldSpec, a snapshot or a world factory, not {type(source).__name__}")
