@@ -169,3 +169,13 @@ def test_a_search_root_is_one_of_three_types_made_in_one_place(flat_spec, flat_w
         search_root({"schema": "snake_atomic/snapshot@1"})
     with pytest.raises(SearchError, match="not str"):
         search_root("rubble")
+
+
+def test_what_a_node_reads_once_at_start_up_is_read_only():
+    """sim_node and executor_node read every parameter once, planner_node starts its pool once: a run-time
+    change of those would be silently ignored, so the declarations refuse it (readOnly in the schema)."""
+    for node in ("sim_node", "executor_node"):
+        assert all(descriptor.read_only for _, descriptor in declared(node).values()), node
+    planner = declared("planner_node")
+    assert planner["workers"][1].read_only and planner["backend"][1].read_only
+    assert not planner["algorithm"][1].read_only and not planner["depth"][1].read_only   # set per plan

@@ -45,6 +45,13 @@ def _coerce(value: Any, kind: str, where: str) -> Any:
     return value
 
 
+def _enum_type(choices: Any, where: str) -> str:
+    """The JSON type of a parameter described by its choices alone (`enum` without `type`)."""
+    if isinstance(choices, list) and choices and all(isinstance(c, str) for c in choices):
+        return "string"
+    raise ConfigError(f"{where}: a parameter needs a type (or an enum of strings)")
+
+
 def params_schema() -> dict[str, Any]:
     """config/schemas/snake_params.schema.json as a dict."""
     path = data_path("config", *PARAMS_SCHEMA)
@@ -80,9 +87,11 @@ def node_parameters(node: str) -> dict[str, ParamSpec]:
         raise ConfigError(f"{where}: unknown parameter(s) {unknown} (not in config/{'/'.join(PARAMS_SCHEMA)})")
     specs = {}
     for name, entry in described.items():
+        if name in IMPLICIT and name not in values:
+            continue   # (rclpy's own default)
         if name not in values:
             raise ConfigError(f"{where} has no default for {name!r}")
-        kind = entry["type"]
+        kind = entry.get("type") or _enum_type(entry.get("enum"), f"config/{'/'.join(PARAMS_SCHEMA)}: {name}")
         specs[name] = ParamSpec(
             name=name, default=_coerce(values[name], kind, f"{where}.{name}"), type=kind,
             description=entry.get("description", ""), read_only=bool(entry.get("readOnly", False)),
