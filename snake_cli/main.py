@@ -4,6 +4,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from snake_sim_node.core.config import ConfigError
+
 from .common import CommandError, Parser, USAGE_ERROR
 
 # Which module registers each subcommand (`register(sub)`), in the order `snake --help` lists them. A command
@@ -35,7 +37,11 @@ def build_parser(command: str | None = None) -> Parser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(argv[0] if argv else None)
+    try:
+        parser = build_parser(argv[0] if argv else None)
+    except ConfigError as exc:   # a config file some options take their defaults from (snake_params.yaml) is bad
+        sys.stderr.write(f"snake: error: {exc}\n")
+        return USAGE_ERROR
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)
