@@ -4,6 +4,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from snake_sim_node.core.actions import ActionSet
+from snake_sim_node.core.physics import PhysicsSettings
+
 from .common import CommandError
 
 REPO = Path(__file__).resolve().parent.parent
@@ -11,9 +14,6 @@ REPO = Path(__file__).resolve().parent.parent
 
 def actions_markdown() -> str:
     """docs/actions.md: the 35 atomic actions from config/atomic_actions.yaml."""
-    from snake_sim_node.core.actions import ActionSet
-    from snake_sim_node.core.physics import PhysicsSettings
-
     actions = ActionSet.load()
     rate = PhysicsSettings.load().control_rate
     lines = [
@@ -47,6 +47,7 @@ def replace_block(text: str, name: str, block: str) -> str:
 
 
 def readme_markdown() -> str:
+    """README.md with its actions table regenerated."""
     return replace_block((REPO / "README.md").read_text(), "actions", actions_table())
 
 
@@ -54,12 +55,14 @@ GENERATED = {"docs/actions.md": actions_markdown, "README.md": readme_markdown}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add `docs` to the CLI."""
     p = sub.add_parser("docs", help="regenerate the generated tables in docs/ from config/")
     p.add_argument("--check", action="store_true", help="exit 1 if a generated file is out of date")
     p.set_defaults(run=run_docs)
 
 
 def run_docs(args: argparse.Namespace) -> int:
+    """`snake docs`: write the generated files, or with --check exit 1 when one is out of date."""
     stale = []
     for relative, make in GENERATED.items():
         path = REPO / relative

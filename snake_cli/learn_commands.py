@@ -2,21 +2,32 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from snake_sim_node.core.config import ConfigError
+
 from snake_planner_node.core.collect import MODES as COLLECT_MODES
+from snake_planner_node.core.collect import CollectSettings, collect, field_seeds, load_learning_config
+from snake_planner_node.core.dataset import Dataset, DataError, code_version, concatenate, load_dataset
+from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
 from snake_planner_node.core.features import FEATURE_SETS
 from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS
 from snake_planner_node.core.names import REMOTE_BACKENDS
+from snake_planner_node.core.training import TrainSettings, fit_dataset
 
 from .common import (CommandError, default_model, emit_json, fraction, id_list, non_negative_int, positive_float,
                      positive_int, progress)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add `collect`, `train` and `evaluate` to the CLI."""
     p = sub.add_parser("collect", help="training data: searches on random rubble fields, every expansion recorded")
     p.add_argument("--fields", type=positive_int, required=True, help="number of rubble fields")
     p.add_argument("--depth", type=positive_int, default=None, help="search depth (tiered) or path length (rollout)")
@@ -90,9 +101,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _config(path: str | None) -> dict[str, Any]:
-    from snake_sim_node.core.config import ConfigError
-    from snake_planner_node.core.collect import load_learning_config
-
     try:
         return load_learning_config(path)
     except ConfigError as exc:
@@ -100,14 +108,11 @@ def _config(path: str | None) -> dict[str, Any]:
 
 
 def _workers(n: int) -> int:
-    import os
     return n if n > 0 else max(1, os.cpu_count() or 1)
 
 
 def run_collect(args: argparse.Namespace) -> int:
-    from snake_planner_node.core.collect import CollectSettings, collect, field_seeds
-    from snake_planner_node.core.dataset import DataError
-
+    """`snake collect`: searches on training (or held-out) fields, every expansion written to --out."""
     config = _config(args.config)
     c = config["collect"]
     try:
@@ -144,9 +149,8 @@ def run_collect(args: argparse.Namespace) -> int:
     return 0
 
 
-def train_settings(config: dict[str, Any], args: argparse.Namespace) -> Any:
-    from snake_planner_node.core.models import TrainSettings
-
+def train_settings(config: dict[str, Any], args: argparse.Namespace) -> TrainSettings:
+    """learning.yaml's `train` section with the command line's overrides."""
     values = dict(config["train"])
     overrides = {"kind": args.kind, "target": args.target, "features": args.features,
                  "target_scaling": args.target_scaling, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
@@ -162,9 +166,6 @@ def train_settings(config: dict[str, Any], args: argparse.Namespace) -> Any:
 
 def load_data(folders: list[str]) -> Any:
     """One Dataset from one or more data folders (provenance: the list of them)."""
-    import numpy as np
-    from snake_planner_node.core.dataset import Dataset, DataError, concatenate, load_dataset
-
     try:
         parts = [load_dataset(f) for f in folders]
     except DataError as exc:
@@ -180,8 +181,7 @@ def load_data(folders: list[str]) -> Any:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from snake_planner_node.core.models import fit_dataset
-
+    """`snake train`: fit the per-action SVMs on the data folders and write the model file."""
     config = _config(args.config)
     settings = train_settings(config, args)
     out = Path(args.out)
@@ -189,7 +189,6 @@ def run_train(args: argparse.Namespace) -> int:
         raise CommandError(f"--out must be an .npz file, got {args.out!r}")
     data = load_data(args.data)
     if args.field_seeds:
-        import numpy as np
         missing = sorted(set(args.field_seeds) - set(data.field_seeds))
         if missing:
             raise CommandError(f"--field-seeds {missing} are not in the data")
@@ -201,10 +200,8 @@ def run_train(args: argparse.Namespace) -> int:
               "collect_wall_time_s": round(sum(float(p.get("wall_time_s", 0.0)) for p in data.provenance["parts"]), 3)}
     models = fit_dataset(data, settings, provenance=[record])
     elapsed = time.monotonic() - start
-    import json
     train_record = json.loads(models.provenance[-1])
     train_record["wall_time_s"] = round(elapsed, 3)
-    from snake_planner_node.core.dataset import code_version
     train_record["code_version"] = code_version()
     train_record["created"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     models.provenance[-1] = json.dumps(train_record, sort_keys=True)
@@ -224,8 +221,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
-
+    """`snake evaluate`: the paper's analyses of a model on held-out fields, written to --out."""
     config = _config(args.config)
     model = default_model(args.model, "svm")
     if not Path(model).is_file():

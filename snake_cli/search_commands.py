@@ -5,16 +5,123 @@ import argparse
 import dataclasses
 import json
 import os
+import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
+from typing import Any
+
+from snake_sim_node.core.config import ConfigError
+from snake_sim_node.core.spec import WorldSpec
 
 from snake_planner_node.core.names import RANKER_NAMES, REMOTE_BACKENDS, SEARCHES
+from snake_planner_node.core.rankers import RankerError, make_ranker
+from snake_planner_node.core.search import SearchError, SearchSettings, plan, tree_size
+from snake_planner_node.core.search.settings import load_planner_config
 
-from .common import CommandError, LiveLine, check_cost, cost_guard_config, default_model, duration, emit_json, id_list, non_negative_int, positive_int
+from .common import CommandError, default_model, duration, emit_json, id_list, non_negative_int, positive_int
+
+
+# --- what a search will cost, before it starts (also used by `snake traverse`) ----------------------------------
+def cost_guard_config(path: str | None = None) -> dict[str, float]:
+    """`cost_guard` of config/planner.yaml (the one source of these defaults), or of the planner.yaml at `path`."""
+    section = load_planner_config(path).get("cost_guard") or {}
+    return {"max_simulations": int(section.get("max_simulations", 200_000)),
+            "simulations_per_second": float(section.get("simulations_per_second", 20.0)),
+            "progress_interval_s": float(section.get("progress_interval_s", 10.0))}
+
+
+def search_cost(settings: Any, searches: int = 1, config: str | None = None) -> tuple[int, float]:
+    """(simulations without pruning, estimated seconds) of `searches` searches of `settings` (SearchSettings).
+    The estimate uses the configured simulations per second per worker, scaled down by the machine's load
+    when it is above its core count (each worker then gets about cores / load of a core); pruning only
+    lowers the count."""
+    if settings.search == "gait":
+        return 0, 0.0
+    sims = searches * tree_size(len(settings.candidates), settings.depth, settings.tier, settings.beam)
+    rate = cost_guard_config(config)["simulations_per_second"] * settings.worker_count() * cpu_share()
+    return sims, sims / rate
+
+
+def cpu_share() -> float:
+    """The share of a core a new process can expect: 1, or cores / (1-minute load) on a loaded machine."""
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        return 1.0
+    cores = os.cpu_count() or 1
+    return 1.0 if load <= cores else cores / load
+
+
+def check_cost(command: str, settings: Any, force: bool, searches: int = 1,
+               config: str | None = None) -> tuple[int, float]:
+    """Print the tree size and the estimated time on stderr before a search; refuse (CommandError, exit 2,
+    before anything is written) above cost_guard.max_simulations unless `force`."""
+    sims, seconds = search_cost(settings, searches, config)
+    if not sims:
+        return sims, seconds
+    guard = cost_guard_config(config)
+    bound, rate = guard["max_simulations"], guard["simulations_per_second"]
+    share = cpu_share()
+    loaded = f", machine load {1 / share:.1f}x its cores" if share < 1 else ""
+    what = (f"{settings.search} search, depth {settings.depth}: at most {sims:,} simulations (fewer when pruned), "
+            f"estimated {duration(seconds)} with {settings.worker_count()} worker(s) at {rate * share:.3g} "
+            f"simulations/s each ({rate:g} on an idle core{loaded})")
+    if sims > bound and not force:
+        raise CommandError(f"refused: {what}; above the bound of {bound:,} simulations (config/planner.yaml "
+                           f"cost_guard.max_simulations): use a smaller depth, tier or beam, or --force")
+    sys.stderr.write(f"snake {command}: {what}\n")
+    return sims, seconds
+
+
+class LiveLine:
+    """A progress line on stderr. On a terminal one line rewritten in place (refreshed every second); when
+    stderr is a file or a pipe a full line every `interval` seconds (so a log gets a handful of lines, not
+    one per update) and the last state at close. `render()` gives the current text."""
+
+    def __init__(self, render: Any, interval: float | None = None, tty: bool | None = None):
+        self.render = render
+        self.tty = sys.stderr.isatty() if tty is None else tty
+        self.interval = 1.0 if self.tty else (cost_guard_config()["progress_interval_s"] if interval is None else interval)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._written = ""
+        self._thread = threading.Thread(target=self._run, name="progress-line", daemon=True)
+        self._thread.start()
+
+    def _write(self, final: bool = False) -> None:
+        with self._lock:
+            text = self.render()
+            if not text or (final and text == self._written and not self.tty):
+                return
+            if self.tty:
+                sys.stderr.write("\r" + text + "\033[K" + ("\n" if final else ""))
+            else:
+                sys.stderr.write(text + "\n")
+            sys.stderr.flush()
+            self._written = text
+
+    def update(self) -> None:
+        """The state changed: on a terminal show it now (elsewhere it waits for the next tick)."""
+        if self.tty:
+            self._write()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval):
+            self._write()
+
+    def close(self) -> None:
+        """Stop the ticks and leave the last state on its own line."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self._write(final=True)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add `plan` to the CLI."""
     p = sub.add_parser("plan", help="search a sequence of atomic actions (exhaustive, greedy, tiered, beam) or run the gait baseline",
                        description="Search over simulator clones. Defaults come from config/planner.yaml.")
     p.add_argument("--search", choices=SEARCHES, default=None, help="algorithm (default from planner.yaml)")
@@ -56,11 +163,7 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def run_plan(args: argparse.Namespace) -> int:
-    from snake_sim_node.core.config import ConfigError
-    from snake_sim_node.core.spec import WorldSpec
-    from snake_planner_node.core.rankers import RankerError, make_ranker
-    from snake_planner_node.core.search import SearchError, SearchSettings, plan
-
+    """`snake plan`: one search from the terrain's start state; the result printed, as JSON or to --out."""
     out = Path(args.out) if args.out else None
     if out is not None and out.is_dir():
         raise CommandError(f"--out {out} is a folder")
@@ -73,7 +176,8 @@ def run_plan(args: argparse.Namespace) -> int:
             prune=False if args.no_prune else None, candidates=args.candidates)
         settings = dataclasses.replace(settings, model=default_model(settings.model, settings.ranker))
         if settings.search != "gait":
-            make_ranker(settings.ranker, settings.model, settings.ranker_seed)   # a bad model fails before any worker starts
+            # a bad model (unreadable, or for another action set) fails before any worker starts or file is written
+            make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions)
     except (ConfigError, SearchError, RankerError, TypeError) as exc:
         raise CommandError(str(exc)) from None
     check_cost("plan", settings, args.force, config=args.planner_config)

@@ -3,12 +3,20 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 from typing import Any
+
+from snake_sim_node.core.actions import ActionSet
+from snake_sim_node.core.config import ConfigError
+from snake_sim_node.core.spec import WorldSpec
+from snake_sim_node.core.terrain import TerrainLibrary
+from snake_sim_node.core.world import World
 
 from .common import CommandError, emit_json, id_list, non_negative_int, progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add `actions`, `terrains` and `simulate` to the CLI."""
     p = sub.add_parser("actions", help="list the 35 atomic actions")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(run=run_actions)
@@ -28,8 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_actions(args: argparse.Namespace) -> int:
-    from snake_sim_node.core.actions import ActionSet
-
+    """`snake actions`: the atomic actions of config/atomic_actions.yaml, one a line or as JSON."""
     actions = ActionSet.load()
     if args.json:
         emit_json({"schema": "snake_atomic/actions@1", "actions": [
@@ -44,11 +51,6 @@ def run_actions(args: argparse.Namespace) -> int:
 
 def run_terrains(args: argparse.Namespace) -> int:
     """Every terrain: name, kind, description, its parameters, and how many rocks seed 0 gives."""
-    from pathlib import Path
-
-    from snake_sim_node.core.config import ConfigError
-    from snake_sim_node.core.terrain import TerrainLibrary
-
     try:
         library = TerrainLibrary.load(Path(args.config_dir) / "terrains.yaml" if args.config_dir else None)
         rows = []
@@ -77,9 +79,6 @@ def run_terrains(args: argparse.Namespace) -> int:
 def simulate(terrain: str, seed: int, action_ids: list[int], config_dir: str | None = None,
              show_progress: bool = True) -> dict[str, Any]:
     """Run a fixed action sequence on a fresh world; the result dict of `snake simulate --json`."""
-    from snake_sim_node.core.config import ConfigError
-    from snake_sim_node.core.spec import WorldSpec
-
     try:
         spec = WorldSpec.load(terrain, seed, config_dir)
     except ConfigError as exc:
@@ -87,8 +86,6 @@ def simulate(terrain: str, seed: int, action_ids: list[int], config_dir: str | N
     bad = [a for a in action_ids if not 0 <= a < len(spec.actions)]
     if bad:
         raise CommandError(f"unknown action id(s) {bad}: ids are 0..{len(spec.actions) - 1}")
-    from snake_sim_node.core.world import World
-
     start = time.perf_counter()
     with World(spec) as world:
         steps = [world.run_action(a).to_dict() for a in progress(action_ids, len(action_ids), "actions", show_progress)]
@@ -107,6 +104,7 @@ def simulate(terrain: str, seed: int, action_ids: list[int], config_dir: str | N
 
 
 def run_simulate(args: argparse.Namespace) -> int:
+    """`snake simulate`: run the given action ids on a fresh world and print the metrics."""
     result = simulate(args.terrain, args.seed, args.actions, args.config_dir, show_progress=not args.json)
     if args.json:
         emit_json(result)

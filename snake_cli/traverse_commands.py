@@ -21,8 +21,9 @@ import yaml
 from snake_planner_node.core.names import RANKER_NAMES, REMOTE_BACKENDS, TREE_SEARCHES
 from snake_sim_node.core.node_params import node_parameters
 
-from .common import (CommandError, LiveLine, check_cost, default_model, duration, emit_json, non_negative_float,
-                     non_negative_int, positive_float, positive_int)
+from .common import (CommandError, default_model, duration, emit_json, non_negative_float, non_negative_int,
+                     positive_float, positive_int)
+from .search_commands import LiveLine, check_cost
 
 SPINNER_TIMEOUT = 0.1
 RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node

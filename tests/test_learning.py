@@ -13,7 +13,8 @@ from snake_planner_node.core.collect import CollectSettings, collect, load_learn
 from snake_planner_node.core.dataset import (DataError, check_columns, load_dataset, load_shard, make_columns,
                                         save_shard)
 from snake_planner_node.core.features import FEATURE_COUNT, FEATURE_NAMES, state_features
-from snake_planner_node.core.models import MODEL_VERSION, ActionModels, ModelError, TrainSettings, fit, fit_dataset
+from snake_planner_node.core.models import MODEL_VERSION, ActionModels, ModelError
+from snake_planner_node.core.training import TrainSettings, fit, fit_dataset, fit_prior, node_relative
 from snake_planner_node.core.svm_ranker import SvmRanker
 
 N_ACTIONS = 35
@@ -468,7 +469,6 @@ def test_planner_mode_labels_the_states_the_planner_visits_and_resumes(tmp_path)
 
 def test_node_relative_targets_order_actions_within_each_node_only():
     """node_z / node_rank take out each node's shared offset and scale; the order inside a node is kept."""
-    from snake_planner_node.core.models import node_relative
 
     target = np.array([1.0, 3.0, 2.0, 100.0, 130.0, 110.0, 5.0, 5.0])
     groups = [np.array([0, 1, 2]), np.array([3, 4, 5]), np.array([6, 7])]
@@ -530,7 +530,6 @@ def _saved(tmp_path: Path, model: ActionModels) -> Path:
 def test_the_state_blind_prior_keeps_a_mean_per_action_and_tier_position():
     """fit_prior: zero state weights; each action's score its mean target, for the tier's last action apart."""
     from snake_planner_node.core.dataset import Dataset
-    from snake_planner_node.core.models import fit_prior
 
     cols = synthetic_columns(400, seed=5)
     cols["remaining"][:] = np.where(np.arange(400) % 2, 1, 2)

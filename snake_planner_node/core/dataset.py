@@ -15,12 +15,13 @@ import os
 import subprocess
 import tempfile
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
-from snake_planner_node.core.features import FEATURE_COUNT, JOINT_COUNT
+from snake_planner_node.core.features import FEATURE_COUNT, JOINT_COUNT, feature_matrix
 
 DATA_SCHEMA = "snake_atomic/training_data@1"
 PROVENANCE = "provenance.json"
@@ -65,8 +66,7 @@ def code_version() -> str:
     except (OSError, subprocess.SubprocessError):
         pass
     try:
-        from importlib.metadata import version
-        return "snake_atomic " + version("snake_atomic")
+        return "snake_atomic " + metadata.version("snake_atomic")
     except Exception:  # noqa: BLE001 - any metadata failure means "unknown"
         return "unknown"
 
@@ -115,6 +115,7 @@ def save_shard(path: Path, columns: dict[str, np.ndarray]) -> None:
 
 
 def load_shard(path: Path) -> dict[str, np.ndarray]:
+    """Read and check one field's .npz shard; a bad file is a DataError naming it."""
     try:
         with np.load(path, allow_pickle=False) as data:
             schema = str(data["schema"]) if "schema" in data.files else None
@@ -129,6 +130,7 @@ def load_shard(path: Path) -> dict[str, np.ndarray]:
 
 
 def shard_path(folder: Path, seed: int) -> Path:
+    """The shard file of field `seed` in a data folder."""
     return Path(folder) / f"field_{seed}.npz"
 
 
@@ -141,6 +143,7 @@ def write_json(path: Path, payload: dict[str, Any]) -> None:
 
 
 def read_provenance(folder: Path) -> dict[str, Any] | None:
+    """A data folder's provenance.json (None when there is none yet); a bad one is a DataError."""
     path = Path(folder) / PROVENANCE
     if not path.exists():
         return None
@@ -165,11 +168,11 @@ class Dataset:
 
     @property
     def field_seeds(self) -> list[int]:
+        """The field seeds the rows come from, sorted."""
         return sorted(int(s) for s in np.unique(self.columns["field_seed"]))
 
     def feature_matrix(self, feature_set: str) -> np.ndarray:
         """The rows' features in a named feature set (features.FEATURE_SETS)."""
-        from snake_planner_node.core.features import feature_matrix
         c = self.columns
         return feature_matrix(c["features"], c["joint_angles"], c["previous_action"], feature_set, c["remaining"])
 
@@ -193,10 +196,12 @@ class Dataset:
         return np.split(order, starts[1:]) if len(order) else []
 
     def subset(self, mask: np.ndarray) -> "Dataset":
+        """The rows where `mask` is true, with the same provenance."""
         return Dataset({k: v[mask] for k, v in self.columns.items()}, self.provenance)
 
 
 def concatenate(parts: Iterable[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The columns of several parts one after the other (empty columns for no part)."""
     parts = list(parts)
     if not parts:
         return make_columns(0)

@@ -24,7 +24,8 @@ from matplotlib.figure import Figure   # the object API: no pyplot state, no GUI
 
 from snake_planner_node.core.collect import CollectSettings, collect, field_seeds
 from snake_planner_node.core.dataset import DataError, Dataset, code_version, concatenate, load_dataset, write_json
-from snake_planner_node.core.models import ActionModels, ModelError, TrainSettings, fit_dataset, labels
+from snake_planner_node.core.models import ActionModels, ModelError
+from snake_planner_node.core.training import TrainSettings, fit_dataset, labels
 from snake_planner_node.core.search import Planner, SearchSettings, plan
 from snake_planner_node.core.svm_ranker import SvmRanker
 from snake_sim_node.core.spec import WorldSpec
@@ -46,10 +47,12 @@ def rates(predicted: np.ndarray, truth: np.ndarray) -> dict[str, float]:
 
 
 def truth_of(data: Dataset, margin: float = 0.0) -> np.ndarray:
+    """The classification truth of each row (labels(): improved by more than `margin`, not pruned)."""
     return labels(data.improvement(), data.columns["pruned"], margin)
 
 
 def classify_rates(models: ActionModels, data: Dataset, margin: float = 0.0) -> dict[str, float]:
+    """The classifier's rates (rates()) on the rows of `data` against truth_of(data)."""
     predicted = models.decision_function(data.feature_matrix(models.feature_set), data.columns["action"]) > 0
     return rates(predicted, truth_of(data, margin))
 
@@ -125,6 +128,7 @@ def _load(folders: Sequence[str]) -> Dataset:
 
 
 def plot_roc(points: list[dict[str, Any]], table: dict[str, dict[str, float]], path: Path) -> None:
+    """Write the ROC curves (one per C) with Table I's operating points as a PNG."""
     fig = Figure(figsize=(5.5, 4.5))
     ax = fig.subplots()
     for C in sorted({p["C"] for p in points}):
@@ -144,6 +148,7 @@ def plot_roc(points: list[dict[str, Any]], table: dict[str, dict[str, float]], p
 
 
 def plot_ranks(rank: dict[str, Any], path: Path) -> None:
+    """Write the histogram of the ranks the model gave each node's best action as a PNG."""
     hist = np.array(rank["histogram"], dtype=float)
     share = hist / max(hist.sum(), 1)
     fig = Figure(figsize=(6, 3.8))

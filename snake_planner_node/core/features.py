@@ -122,6 +122,7 @@ def canonical_quat(q: np.ndarray) -> np.ndarray:
 
 
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    """The conjugate (the inverse of a unit quaternion) of an (x, y, z, w) quaternion."""
     return np.asarray(q, dtype=float) * np.array([-1.0, -1.0, -1.0, 1.0])
 
 

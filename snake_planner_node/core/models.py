@@ -1,5 +1,7 @@
-"""Per-action linear SVMs (paper section IV-D): for each atomic action, a scaler (zero mean, unit variance
-over that action's training rows) and a linear SVM from scikit-learn, stored as plain arrays.
+"""Per-action linear SVMs (paper section IV-D) as plain arrays: for each atomic action, a scaler (zero mean,
+unit variance over that action's training rows) and a linear SVM's weights. This module is the model a
+ranker scores with (numpy only: a search worker imports it); fitting one is snake_planner_node.core.training
+(scikit-learn, scipy).
 
 kind "classify": LinearSVC on the sign of the reward improvement (reward_after - node_reward > margin),
   with separate class weights for false positives (negatives' weight) and false negatives (positives').
@@ -27,10 +29,9 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -51,56 +52,6 @@ ARRAYS = ("schema", "version", "kind", "normalised", "weights", "bias", "mean", 
 
 class ModelError(ValueError):
     """A model file is unreadable, malformed, from a newer version, or does not fit this code."""
-
-
-@dataclass(frozen=True)
-class TrainSettings:
-    """How the per-action SVMs are fit (config/learning.yaml `train`)."""
-
-    kind: str = "classify"
-    samples_per_action: int = 1000     # 0: every row
-    normalise: bool = True
-    C: float = 1.0
-    fp_penalty: float = 1.0
-    fn_penalty: float = 1.0
-    improvement_margin: float = 0.0
-    max_iter: int = 20000
-    seed: int = 0
-    target: str = "one_step"
-    features: str = "paper"
-    target_scaling: str = "global"
-
-    def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
-        if self.target not in TARGETS:
-            raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
-        if self.target_scaling not in TARGET_SCALINGS:
-            raise ValueError(f"target_scaling must be one of {', '.join(TARGET_SCALINGS)}, got {self.target_scaling!r}")
-        if self.features not in FEATURE_SETS:
-            raise ValueError(f"features must be one of {', '.join(FEATURE_SETS)}, got {self.features!r}")
-        if self.samples_per_action < 0:
-            raise ValueError(f"samples_per_action must be >= 0, got {self.samples_per_action}")
-        for name in ("C", "fp_penalty", "fn_penalty"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if self.max_iter <= 0:
-            raise ValueError(f"max_iter must be positive, got {self.max_iter}")
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "TrainSettings":
-        known = {k: data[k] for k in cls.__dataclass_fields__ if k in data}
-        unknown = sorted(set(data) - set(known))
-        if unknown:
-            raise ValueError(f"unknown train settings: {', '.join(unknown)}")
-        types = {"kind": str, "samples_per_action": int, "normalise": bool, "C": float, "fp_penalty": float,
-                 "fn_penalty": float, "improvement_margin": float, "max_iter": int, "seed": int, "target": str,
-                 "features": str, "target_scaling": str}
-        return cls(**{k: types[k](v) for k, v in known.items()})
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 @dataclass
@@ -252,158 +203,5 @@ class ActionModels:
             raise ModelError(f"{path}: malformed arrays ({exc})") from None
 
     def provenance_records(self) -> list[dict[str, Any]]:
+        """The provenance entries (what made the model, oldest first) as dicts."""
         return [json.loads(p) for p in self.provenance]
-
-
-# --- training -----------------------------------------------------------------------------------------
-
-def labels(improvement: np.ndarray, pruned: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """Classification target: the action improved the reward by more than `margin` and was not pruned."""
-    return (np.asarray(improvement) > margin) & ~np.asarray(pruned, dtype=bool)
-
-
-def sample_rows(actions: np.ndarray, action: int, limit: int, rng: np.random.Generator) -> np.ndarray:
-    """Indices of up to `limit` rows of `action` (all when limit is 0), sorted."""
-    rows = np.flatnonzero(actions == action)
-    if limit and len(rows) > limit:
-        rows = np.sort(rng.choice(rows, size=limit, replace=False))
-    return rows
-
-
-def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainSettings,
-        action_ids: Sequence[int] | None = None, provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
-    """Fit one scaler + linear SVM per action. `target`: booleans (classify) or reward changes (regress)."""
-    from sklearn.exceptions import ConvergenceWarning
-    from sklearn.svm import LinearSVC, LinearSVR
-
-    X = np.asarray(X, dtype=float)
-    actions = np.asarray(actions)
-    target = np.asarray(target)
-    width = len(feature_names(settings.features))
-    if X.ndim != 2 or X.shape[1] != width or len(actions) != len(X) or len(target) != len(X):
-        raise ValueError(f"X must be (N, {width}) with N actions and targets; got {X.shape}, {actions.shape}, {target.shape}")
-    ids = sorted(int(a) for a in (np.unique(actions) if action_ids is None else action_ids))
-    rng = np.random.Generator(np.random.PCG64(settings.seed))
-    A = len(ids)
-    weights, bias = np.zeros((A, width)), np.zeros(A)
-    mean, scale = np.zeros((A, width)), np.ones((A, width))
-    report: dict[str, Any] = {"rows": {}, "positives": {}, "converged": {}}
-    # regression targets are tiny (metres); fit them in units of their spread so C means the same thing
-    target_scale = 1.0
-    if settings.kind == "regress":
-        spread = float(np.std(target.astype(float)))
-        target_scale = spread if spread > 0 else 1.0
-    for i, a in enumerate(ids):
-        rows = sample_rows(actions, a, settings.samples_per_action, rng)
-        report["rows"][a] = int(len(rows))
-        if len(rows) == 0:
-            bias[i] = -1.0 if settings.kind == "classify" else 0.0   # never seen: never recommended
-            continue
-        Xa = X[rows]
-        if settings.normalise:
-            mean[i] = Xa.mean(axis=0)
-            std = Xa.std(axis=0)
-            scale[i] = np.where(std > 1e-12, std, 1.0)   # constant features (e.g. the tail's own pose)
-        Z = (Xa - mean[i]) / scale[i]
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", ConvergenceWarning)
-            if settings.kind == "classify":
-                y = target[rows].astype(bool)
-                report["positives"][a] = int(y.sum())
-                if y.all() or not y.any():
-                    bias[i] = 1.0 if y.all() else -1.0    # one class only: a constant answer
-                    report["converged"][a] = True
-                    continue
-                svm = LinearSVC(C=settings.C, class_weight={False: settings.fp_penalty, True: settings.fn_penalty},
-                                dual="auto", max_iter=settings.max_iter, random_state=settings.seed)
-                svm.fit(Z, y)
-                weights[i], bias[i] = svm.coef_[0], svm.intercept_[0]
-            else:
-                y = target[rows].astype(float) / target_scale
-                svm = LinearSVR(C=settings.C, epsilon=0.0, loss="squared_epsilon_insensitive", dual="auto",
-                                max_iter=settings.max_iter, random_state=settings.seed)
-                svm.fit(Z, y)
-                weights[i], bias[i] = svm.coef_ * target_scale, float(np.ravel(svm.intercept_)[0]) * target_scale
-        report["converged"][a] = not any(issubclass(w.category, ConvergenceWarning) for w in caught)
-    record = {"step": "train", "settings": settings.to_dict(), "rows_total": int(len(X)),
-              "target_scale": target_scale, **report}
-    provenance = [json.dumps(p, sort_keys=True) for p in provenance] + [json.dumps(record, sort_keys=True)]
-    return ActionModels(kind=settings.kind, weights=weights, bias=bias, mean=mean, scale=scale,
-                        action_ids=np.array(ids), normalised=settings.normalise, provenance=provenance,
-                        feature_set=settings.features)
-
-
-def fit_prior(dataset: Any, settings: TrainSettings, action_ids: Sequence[int] | None = None) -> ActionModels:
-    """The state-blind baseline: each action's score its mean target over the training rows (the same target,
-    scaling and pruned-row rule as fit_dataset). With a tier-aware feature set it keeps two means per action,
-    for a tier's last action and for the others (weight on tier_last), and is still blind to the state."""
-    from snake_planner_node.core.features import TIER_AWARE
-
-    c = dataset.columns
-    target = _regression_target(dataset, settings)
-    ids = sorted(int(a) for a in (np.unique(c["action"]) if action_ids is None else action_ids))
-    names = feature_names(settings.features)
-    weights = np.zeros((len(ids), len(names)))
-    last = (c["remaining"] == 1) if settings.features in TIER_AWARE else np.zeros(len(target), dtype=bool)
-
-    def mean(mask: np.ndarray) -> float:
-        return float(target[mask].mean()) if mask.any() else -np.inf
-
-    bias = np.array([mean((c["action"] == a) & ~last) for a in ids])
-    floor = float(np.min(bias[np.isfinite(bias)])) - 1.0 if np.isfinite(bias).any() else 0.0
-    bias[~np.isfinite(bias)] = floor
-    if settings.features in TIER_AWARE:
-        at_last = np.array([mean((c["action"] == a) & last) for a in ids])
-        at_last[~np.isfinite(at_last)] = floor
-        weights[:, names.index("tier_last")] = at_last - bias
-    record = {"step": "prior", "settings": settings.to_dict(), "rows_total": int(len(target))}
-    return ActionModels(kind="regress", weights=weights, bias=bias, mean=np.zeros((len(ids), len(names))),
-                        scale=np.ones((len(ids), len(names))), action_ids=np.array(ids), normalised=False,
-                        provenance=[json.dumps(record, sort_keys=True)], feature_set=settings.features)
-
-
-def _regression_target(dataset: Any, settings: TrainSettings) -> np.ndarray:
-    """The regression target of fit_dataset: the settings' target, pruned rows clipped to <= 0 (they are
-    never expanded: worth nothing more than the worst), then scaled as target_scaling says."""
-    c = dataset.columns
-    improvement = dataset.target(settings.target)
-    target = np.where(c["pruned"], np.minimum(improvement, 0.0), improvement)
-    return node_relative(target, dataset.node_groups() if settings.target_scaling != "global" else [],
-                         settings.target_scaling)
-
-
-def node_relative(target: np.ndarray, groups: Sequence[np.ndarray], scaling: str) -> np.ndarray:
-    """The target of each row relative to the other actions tried from the same state (TARGET_SCALINGS).
-
-    Why: a beam only compares actions at one node, and most of a raw reward change's variance is the node's
-    own (a snake far across has rewards ten times larger than one at the start); per-action linear models
-    spend their capacity on that shared offset unless it is taken out. A node whose actions are all equal
-    gets 0 everywhere (nothing to learn about the order there)."""
-    target = np.asarray(target, dtype=float)
-    if scaling == "global":
-        return target.copy()
-    if scaling not in TARGET_SCALINGS:
-        raise ValueError(f"target_scaling must be one of {', '.join(TARGET_SCALINGS)}, got {scaling!r}")
-    from scipy.stats import rankdata
-
-    out = np.zeros_like(target)
-    for rows in groups:
-        values = target[rows]
-        if len(rows) < 2 or np.ptp(values) <= 1e-12 * max(1.0, float(np.max(np.abs(values)))):
-            continue
-        if scaling == "node_z":
-            out[rows] = (values - values.mean()) / values.std()
-        else:
-            out[rows] = (rankdata(values) - 1) / (len(rows) - 1) - 0.5
-    return out
-
-
-def fit_dataset(dataset: Any, settings: TrainSettings, action_ids: Sequence[int] | None = None,
-                provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
-    """Fit on a dataset.Dataset with the target the settings name."""
-    c = dataset.columns
-    if settings.kind == "classify":
-        target = labels(dataset.target(settings.target), c["pruned"], settings.improvement_margin)
-    else:
-        target = _regression_target(dataset, settings)
-    return fit(dataset.feature_matrix(settings.features), c["action"], target, settings, action_ids, provenance)

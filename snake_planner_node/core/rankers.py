@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from snake_planner_node.core.names import RANKER_NAMES   # (re-exported here)
+from snake_planner_node.core.svm_ranker import SvmRanker, no_op_actions
 
 if TYPE_CHECKING:  # the world is only passed in; rankers never build one
     from snake_sim_node.core.world import World
@@ -42,6 +43,7 @@ class AllRanker:
 
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
+        """Ranker protocol: the candidates by id."""
         return sorted(int(c) for c in candidates)
 
 
@@ -56,6 +58,7 @@ class RandomRanker:
 
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
+        """Ranker protocol: a seeded shuffle, a function of the seed, the state and the previous action."""
         digest = hashlib.sha256()
         digest.update(self.seed.to_bytes(8, "little", signed=True))
         digest.update((-1 if previous_action is None else int(previous_action)).to_bytes(8, "little", signed=True))
@@ -93,6 +96,7 @@ class ExploringRanker(_Reordering):
 
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
+        """Ranker protocol: the base ranker's first `lead`, then the rest of its pool shuffled, then the rest shuffled."""
         order = self.base.rank(world, previous_action, candidates, remaining)
         pool = max(self.pool, self.lead) if self.pool else len(order)
         head, middle, tail = order[:self.lead], order[self.lead:pool], order[pool:]
@@ -111,8 +115,7 @@ class CategoryRanker(_Reordering):
 
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
-        from snake_planner_node.core.svm_ranker import no_op_actions
-
+        """Ranker protocol: the base order regrouped by category, no-ops last."""
         order = self.base.rank(world, previous_action, candidates, remaining)
         actions, noop = world.spec.actions, no_op_actions(world, order)
         seen: dict[str, int] = {}
@@ -135,6 +138,7 @@ class OracleRanker:
 
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
+        """Ranker protocol: the candidates by the simulated reward after each, best first."""
         saved = world.save()
         try:
             scored = []
@@ -150,7 +154,7 @@ class OracleRanker:
 
 def make_ranker(name: str, model_path: str | Path | None = None, seed: int = 0,
                 n_actions: int | None = None) -> Ranker:
-    """A ranker by name: all, random (seeded), oracle, svm (needs a model file; imported lazily).
+    """A ranker by name: all, random (seeded), oracle, svm (needs a model file).
     `n_actions`: the action set's size (ids 0..n-1); an SVM model with ids outside it is refused."""
     if name == "all":
         return AllRanker()
@@ -164,12 +168,6 @@ def make_ranker(name: str, model_path: str | Path | None = None, seed: int = 0,
         path = Path(model_path)
         if not path.is_file():
             raise RankerError(f"SVM model file {str(path)!r} does not exist")
-        try:
-            from snake_planner_node.core.svm_ranker import SvmRanker
-        except ModuleNotFoundError as exc:
-            if exc.name != f"{__package__}.svm_ranker":
-                raise
-            raise RankerError("the svm ranker is not available (snake_planner_node/core/svm_ranker.py is missing)") from None
         try:
             ranker = SvmRanker.from_file(path)
         except (OSError, ValueError, KeyError) as exc:

@@ -17,6 +17,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from snake_sim_node.core.expansion import expand
+
 from snake_planner_node.core.features import world_features
 from snake_planner_node.core.models import ActionModels
 
@@ -75,8 +77,6 @@ def no_op_actions(world: Any, candidates: Sequence[int]) -> set[int]:
     simulation). Every candidate is expanded in full, the same expansion the simulator runs, so the rule
     has no second model of the actions; expand() is vectorised over the ticks of an action (issue 13: this
     test was 16 % of a beam search; docs/performance.md)."""
-    from snake_sim_node.core.expansion import expand
-
     spec = world.spec
     angles = world.joint_angles()
     actions, robot, rate = spec.actions, spec.robot, spec.physics.control_rate

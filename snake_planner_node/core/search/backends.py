@@ -36,13 +36,16 @@ class Backend:
     workers = 1
 
     def setup(self, job: Job) -> None:
+        """Send every worker the job (root, ranker, settings) of the coming tasks."""
         raise NotImplementedError
 
     def run(self, tasks: Sequence[Task], cancel: threading.Event | None = None,
             on_result: OnResult | None = None) -> list[TaskResult]:
+        """Run the tasks; results in task order, `on_result(i, result)` as each arrives; Cancelled on `cancel`."""
         raise NotImplementedError
 
     def close(self) -> None:
+        """Stop the workers (a no-op where there are none)."""
         pass
 
     def __enter__(self) -> "Backend":
@@ -62,10 +65,12 @@ class InlineBackend(Backend):
         self.core = WorkerCore(self._cancel)
 
     def setup(self, job: Job) -> None:
+        """Backend.setup, in this process."""
         self.core.setup(job)
 
     def run(self, tasks: Sequence[Task], cancel: threading.Event | None = None,
             on_result: OnResult | None = None) -> list[TaskResult]:
+        """Backend.run: the tasks one after the other in this process."""
         results = []
         for i, task in enumerate(tasks):
             if cancel is not None and cancel.is_set():
@@ -81,6 +86,7 @@ class InlineBackend(Backend):
         return results
 
     def close(self) -> None:
+        """Close the in-process worker's world."""
         self.core.close()
 
 
@@ -166,6 +172,7 @@ class LocalPool(Backend):
         return index, payload
 
     def setup(self, job: Job) -> None:
+        """Backend.setup on every worker process (a dead worker is replaced first)."""
         if not self._procs:
             raise SearchError("the local pool is closed")
         for i, proc in enumerate(self._procs):
@@ -188,6 +195,7 @@ class LocalPool(Backend):
 
     def run(self, tasks: Sequence[Task], cancel: threading.Event | None = None,
             on_result: OnResult | None = None) -> list[TaskResult]:
+        """Backend.run: tasks handed to idle worker processes as they free up."""
         results: list[TaskResult | None] = [None] * len(tasks)
         pending = list(range(len(tasks)))[::-1]
         idle = list(self._conns)
@@ -267,6 +275,7 @@ class RayWorker(WorkerCore):
     """A Ray actor's state: the same worker as a pool process."""
 
     def ping(self) -> bool:
+        """Answer once the actor is up (a liveness check)."""
         return True
 
 
@@ -311,6 +320,7 @@ class RayPool(Backend):
             raise SearchError(f"Ray actors did not start within {start_timeout:.0f} s: {type(exc).__name__}") from None
 
     def setup(self, job: Job) -> None:
+        """Backend.setup on every Ray actor (the job put in the object store once)."""
         ray = self._ray
         ref = ray.put(job)
         try:
@@ -320,6 +330,7 @@ class RayPool(Backend):
 
     def run(self, tasks: Sequence[Task], cancel: threading.Event | None = None,
             on_result: OnResult | None = None) -> list[TaskResult]:
+        """Backend.run: tasks handed to idle Ray actors as they free up."""
         ray = self._ray
         results: list[TaskResult | None] = [None] * len(tasks)
         pending = list(range(len(tasks)))[::-1]
@@ -346,6 +357,7 @@ class RayPool(Backend):
         return results  # type: ignore[return-value]
 
     def close(self) -> None:
+        """Kill the Ray actors, and shut down the local Ray instance if this pool started it."""
         ray = self._ray
         for actor in getattr(self, "_actors", []):
             try:

@@ -12,9 +12,11 @@ from typing import Any, Callable
 import numpy as np
 
 from snake_sim_node.core.actions import Gait
+from snake_sim_node.core.config import ConfigError
 from snake_sim_node.core.expansion import gait_angles
 from snake_sim_node.core.limits import make_feasible
 
+from snake_planner_node.core.search.result import PRUNE_REASONS, SearchResult
 from snake_planner_node.core.search.root import SearchRoot
 from snake_planner_node.core.search.settings import SearchSettings, load_planner_config
 
@@ -24,15 +26,12 @@ def baseline_gait(config: dict[str, Any] | None = None) -> tuple[Gait, int]:
     section = dict(config if config is not None else load_planner_config().get("gait_baseline") or {})
     direction = int(section.pop("direction", 1))
     if direction not in (-1, 1):
-        from snake_sim_node.core.config import ConfigError
         raise ConfigError(f"gait_baseline.direction must be +1 or -1, got {direction}")
     return Gait.from_dict(section, "gait_baseline"), direction
 
 
-def run_gait(root: SearchRoot, settings: SearchSettings, progress: Callable[[float, int, int], None] | None = None) -> Any:
+def run_gait(root: SearchRoot, settings: SearchSettings, progress: Callable[[float, int, int], None] | None = None) -> SearchResult:
     """Stream the gait from `root` for depth x (mean action duration) simulated seconds."""
-    from snake_planner_node.core.search.planner import PRUNE_REASONS, SearchResult
-
     start = time.perf_counter()
     gait, direction = baseline_gait(settings.extra.get("gait_baseline") or None)
     world = root.build_world()

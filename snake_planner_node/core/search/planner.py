@@ -26,19 +26,16 @@ from __future__ import annotations
 import os
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Any, Callable
 
-import numpy as np
-
-from snake_planner_node.core.rankers import CategoryRanker, ExploringRanker, make_ranker
+from snake_planner_node.core.rankers import CategoryRanker, ExploringRanker, Ranker, RankerError, make_ranker
 from snake_planner_node.core.search.backends import Backend, Cancelled, make_backend
+from snake_planner_node.core.search.gait import run_gait
+from snake_planner_node.core.search.result import PRUNE_REASONS, SearchResult
 from snake_planner_node.core.search.root import SearchRoot, search_root
 from snake_planner_node.core.search.settings import SearchError, SearchSettings, load_planner_config
-from snake_planner_node.core.search.tree import BLOWUP, Job, RankTask, SubtreeTask, TaskResult, columnar, split_tier
+from snake_planner_node.core.search.tree import Job, RankTask, SubtreeTask, TaskResult, columnar, split_tier
 
-RESULT_SCHEMA = "snake_atomic/search_result@1"
-PRUNE_REASONS = ("backtrack", "coiled", "infeasible", BLOWUP)
 Progress = Callable[[float, int, int], None]   # (fraction done, tier index, evaluations so far)
 
 
@@ -46,50 +43,6 @@ def tree_size(n: int, depth: int, tier: int, beam: int | None = None) -> int:
     """Simulations of a search without pruning: (depth / tier) * (K + K^2 + ... + K^tier), K = beam or n."""
     k = n if beam is None else beam
     return (depth // tier) * sum(k ** i for i in range(1, tier + 1))
-
-
-@dataclass
-class SearchResult:
-    """What a search found and what it cost (`to_dict()` is the JSON of `snake plan --json`)."""
-
-    actions: list[int]
-    steps: list[dict[str, float]]          # per chosen action: reward, y_min, c_pairwise after it
-    evaluations: int
-    ranker_evaluations: int
-    replay_evaluations: int
-    pruned: dict[str, int]
-    wall_time_s: float
-    setup_time_s: float
-    sim_time_s: float
-    settings: SearchSettings
-    workers: int
-    tiers_done: int = 0
-    cancelled: bool = False
-    stopped: str | None = None             # why the search ended early, if it did
-    samples: dict[str, np.ndarray] | None = field(default=None, repr=False)
-    extra: dict[str, Any] = field(default_factory=dict)   # e.g. the gait baseline's parameters
-
-    @property
-    def reward(self) -> float:
-        return self.steps[-1]["reward"] if self.steps else 0.0
-
-    @property
-    def y_min(self) -> float:
-        return self.steps[-1]["y_min"] if self.steps else 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        s = self.settings
-        return {
-            "schema": RESULT_SCHEMA,
-            "search": s.search, "actions": list(self.actions), "steps": self.steps,
-            "reward": [p["reward"] for p in self.steps], "y_min": [p["y_min"] for p in self.steps],
-            "c_pairwise": [p["c_pairwise"] for p in self.steps],
-            "evaluations": self.evaluations, "ranker_evaluations": self.ranker_evaluations,
-            "replay_evaluations": self.replay_evaluations, "pruned": dict(self.pruned),
-            "wall_time_s": self.wall_time_s, "setup_time_s": self.setup_time_s, "sim_time_s": self.sim_time_s,
-            "tiers_done": self.tiers_done, "cancelled": self.cancelled, "stopped": self.stopped,
-            "workers": self.workers, "settings": s.to_dict(), **self.extra,
-        }
 
 
 class Planner:
@@ -110,6 +63,7 @@ class Planner:
                    settings.ray_address, settings.extra.get("ray"))
 
     def close(self) -> None:
+        """Stop the pool's workers."""
         self.backend.close()
 
     def __enter__(self) -> "Planner":
@@ -125,15 +79,8 @@ class Planner:
         start = time.perf_counter()
         root = _checked_root(root, settings)
         if settings.search == "gait":
-            from snake_planner_node.core.search.gait import run_gait
             return run_gait(root, settings, progress)
-        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions)
-        if settings.reduced and settings.ranker not in ("all", "random"):
-            if settings.by_category:
-                ranker = CategoryRanker(ranker)
-            if settings.explore and settings.beam > 1:
-                lead = max(1, settings.beam - settings.explore)   # the ranker's best always has a slot
-                ranker = ExploringRanker(ranker, lead, settings.ranker_seed, settings.explore_pool)
+        ranker = _ranker(settings)
         job = Job(root=root, ranker=ranker, settings=settings, featurizer=featurizer)
         self.backend.setup(job)
         setup_time = time.perf_counter() - start
@@ -194,6 +141,22 @@ class Planner:
             samples=columnar(total.samples))
 
 
+def _ranker(settings: SearchSettings) -> Ranker:
+    """The ranker the settings name, wrapped as they say; a ranker's refusal (a missing model, a model for
+    another action set) is the caller's input error like bad settings: a SearchError with its message."""
+    try:
+        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions)
+        if settings.reduced and settings.ranker not in ("all", "random"):
+            if settings.by_category:
+                ranker = CategoryRanker(ranker)
+            if settings.explore and settings.beam > 1:
+                lead = max(1, settings.beam - settings.explore)   # the ranker's best always has a slot
+                ranker = ExploringRanker(ranker, lead, settings.ranker_seed, settings.explore_pool)
+    except RankerError as exc:
+        raise SearchError(str(exc)) from None
+    return ranker
+
+
 def _checked_root(root: SearchRoot | Any, settings: SearchSettings) -> SearchRoot:
     """The SearchRoot of `root`, refused when `settings` were resolved for another action set."""
     root = search_root(root)
@@ -207,7 +170,6 @@ def plan(root: SearchRoot | Any, settings: SearchSettings, progress: Progress | 
          cancel: threading.Event | None = None, featurizer: Callable | None = None) -> SearchResult:
     """One search on a pool started for it and closed after (use Planner to keep a pool across plans)."""
     if settings.search == "gait":
-        from snake_planner_node.core.search.gait import run_gait
         return run_gait(_checked_root(root, settings), settings, progress)
     with Planner.for_settings(settings) as planner:
         return planner.plan(root, settings, progress, cancel, featurizer)

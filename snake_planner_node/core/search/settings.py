@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from snake_sim_node.core.actions import ActionSet
 from snake_sim_node.core.config import ConfigError, config_file, load_yaml
 
 from snake_planner_node.core.names import BACKENDS, RANKER_NAMES, REMOTE_BACKENDS, SEARCHES, TREE_SEARCHES
@@ -38,8 +39,6 @@ def load_planner_config(path: str | Path | None = None) -> dict[str, Any]:
 @functools.lru_cache(maxsize=1)
 def default_action_count() -> int:
     """The number of atomic actions of the package's config/atomic_actions.yaml (ids 0..n-1)."""
-    from snake_sim_node.core.actions import ActionSet
-
     return len(ActionSet.load())
 
 

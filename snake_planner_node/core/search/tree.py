@@ -20,6 +20,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from snake_sim_node.core.world import PhysicsBlowup
+
+from snake_planner_node.core.features import state_features
 from snake_planner_node.core.rankers import Ranker
 from snake_planner_node.core.search.root import SearchRoot
 from snake_planner_node.core.search.settings import SearchSettings
@@ -50,6 +53,8 @@ class Job:
 
 @dataclass(frozen=True)
 class SubtreeTask:
+    """A worker's task: the subtrees of depth `depth` below `prefix` whose first actions are `first`."""
+
     prefix: tuple[int, ...]
     first: tuple[int, ...]
     depth: int
@@ -57,6 +62,8 @@ class SubtreeTask:
 
 @dataclass(frozen=True)
 class RankTask:
+    """A worker's task: rank the candidates at the node `prefix` (the tier root's order)."""
+
     prefix: tuple[int, ...]
     remaining: int | None = None    # actions in the tier below this root (the ranker may use it)
 
@@ -70,6 +77,7 @@ class Best:
     steps: list[tuple[float, float, float]]   # (reward, y_min, c_pairwise) after each action of `path`
 
     def beats(self, other: "Best | None") -> bool:
+        """True when this node is better than `other` (None: no node yet)."""
         if other is None:
             return True
         if len(self.path) != len(other.path):
@@ -81,6 +89,8 @@ class Best:
 
 @dataclass
 class TaskResult:
+    """What a task found and cost: counts, prune reasons, its best node, samples or a ranking."""
+
     evaluations: int = 0
     ranker_evaluations: int = 0
     replay_evaluations: int = 0
@@ -141,11 +151,11 @@ class WorkerCore:
         self._release_root()
         self.job = job
         if job.settings.record_samples and job.featurizer is None:
-            from snake_planner_node.core.features import state_features   # only needed to record
             self.job = Job(**{**job.__dict__, "featurizer": state_features})
         return rebuilt
 
     def close(self) -> None:
+        """Release the root state and close the worker's world."""
         self._release_root()
         if self.world is not None:
             self.world.close()
@@ -177,6 +187,7 @@ class WorkerCore:
 
     # --- work units ------------------------------------------------------------------------------------
     def run(self, task: SubtreeTask | RankTask) -> TaskResult:
+        """Run one task on the worker's world (set up by setup()) and return what it found."""
         if self.job is None:
             raise RuntimeError("worker has no job (setup() first)")
         result = TaskResult()
@@ -288,7 +299,6 @@ class WorkerCore:
 
     @staticmethod
     def _health(world: Any) -> str | None:
-        from snake_sim_node.core.world import PhysicsBlowup
         try:
             world.check_health()
         except PhysicsBlowup:
