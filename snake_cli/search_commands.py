@@ -120,6 +120,17 @@ class LiveLine:
         self._write(final=True)
 
 
+def check_ranker(settings: SearchSettings) -> None:
+    """Refuse (CommandError: one line, exit 2) a ranker the search could not use - an unreadable model, a model
+    whose action ids the action set does not have - before any worker starts or any file is written."""
+    if settings.search == "gait":
+        return
+    try:
+        make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions)
+    except RankerError as exc:
+        raise CommandError(str(exc)) from None
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `plan` to the CLI."""
     p = sub.add_parser("plan", help="search a sequence of atomic actions (exhaustive, greedy, tiered, beam) or run the gait baseline",
@@ -175,11 +186,9 @@ def run_plan(args: argparse.Namespace) -> int:
             explore=args.explore, workers=args.workers, backend=args.backend, ray_address=args.ray_address,
             prune=False if args.no_prune else None, candidates=args.candidates)
         settings = dataclasses.replace(settings, model=default_model(settings.model, settings.ranker))
-        if settings.search != "gait":
-            # a bad model (unreadable, or for another action set) fails before any worker starts or file is written
-            make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions)
-    except (ConfigError, SearchError, RankerError, TypeError) as exc:
+    except (ConfigError, SearchError, TypeError) as exc:
         raise CommandError(str(exc)) from None
+    check_ranker(settings)
     check_cost("plan", settings, args.force, config=args.planner_config)
 
     state = {"fraction": 0.0, "index": 0, "evaluations": 0}   # index: which tier the search is in

@@ -23,7 +23,7 @@ from snake_sim_node.core.node_params import node_parameters
 
 from .common import (CommandError, default_model, duration, emit_json, non_negative_float, non_negative_int,
                      positive_float, positive_int)
-from .search_commands import LiveLine, check_cost
+from .search_commands import LiveLine, check_cost, check_ranker
 
 SPINNER_TIMEOUT = 0.1
 RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node
@@ -111,6 +111,7 @@ def run_traverse(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         raise CommandError(str(exc)) from None
     settings = _settings(args, len(spec.actions))
+    check_ranker(settings)   # e.g. a model for another action set: refused before the run folder is made
     stamp = datetime.now(timezone.utc).strftime("%Y%m%d_%H%M%S")
     out = Path(args.out or Path("runs") / f"traverse_{args.terrain}_{args.seed}_{stamp}")
     if out.exists() and any(out.iterdir()):

@@ -511,6 +511,7 @@ def test_node_scaled_regressor_ranks_like_the_truth_on_separable_data():
         TrainSettings(target_scaling="per_field")
 
 
+@pytest.mark.reliability("model files", "a model whose action ids the action set lacks (100..134): refused naming them")
 def test_a_model_for_another_action_set_is_refused(tmp_path, trained):
     """Ids the robot's action set does not have (a model trained for another set) are refused by name."""
     from snake_planner_node.core.rankers import RankerError, make_ranker
@@ -519,6 +520,45 @@ def test_a_model_for_another_action_set_is_refused(tmp_path, trained):
     with pytest.raises(RankerError, match=r"action ids 100\.\.134 that the action set \(ids 0\.\.34\) does not have"):
         make_ranker("svm", path, n_actions=35)
     assert make_ranker("svm", _saved(tmp_path, trained[1]), n_actions=35).name == "svm"
+
+
+def _foreign_model(path: Path) -> Path:
+    """A well-formed model file (plain arrays) for an action set of ids 100..134, which this robot lacks."""
+    width = len(FEATURE_NAMES)
+    ActionModels(kind="regress", weights=np.zeros((N_ACTIONS, width)), bias=np.arange(N_ACTIONS, dtype=float),
+                 mean=np.zeros((N_ACTIONS, width)), scale=np.ones((N_ACTIONS, width)),
+                 action_ids=np.arange(N_ACTIONS) + 100).save(path)
+    return path
+
+
+@pytest.mark.reliability("model files", "snake plan / traverse --no-ros with a model for another action set: one line "
+                                        "naming the ids, exit 2, no --out file, no run folder")
+def test_plan_and_traverse_refuse_a_model_for_another_action_set_before_writing(tmp_path):
+    """Issue 15 R1: the refusal is a one-line CLI error (it was a RankerError traceback, exit 1), and neither the
+    --out file nor traverse's run folder is made; in the core, Planner.plan turns it into a SearchError."""
+    from snake_planner_node.core.search import SearchError, SearchSettings, plan
+    from snake_sim_node.core.spec import WorldSpec
+
+    model = _foreign_model(tmp_path / "foreign.npz")
+    out = tmp_path / "plan.json"
+    result = run_snake("plan", "--search", "beam", "--depth", "3", "--tier", "3", "--beam", "3", "--ranker", "svm",
+                       "--model", str(model), "--workers", "1", "--out", str(out))
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2, result.stderr
+    assert len(lines) == 1 and "action ids 100..134" in lines[0] and "ids 0..34" in lines[0], result.stderr
+    assert not out.exists() and result.stdout == ""
+
+    run = tmp_path / "run"
+    result = run_snake("traverse", "--no-ros", "--terrain", "flat", "--seed", "0", "--depth", "3", "--tier", "3",
+                       "--ranker", "svm", "--model", str(model), "--workers", "1", "--no-render", "--out", str(run))
+    assert result.returncode == 2, result.stderr
+    assert "action ids 100..134" in result.stderr and "Traceback" not in result.stderr, result.stderr
+    assert not run.exists()
+
+    settings = SearchSettings.from_config(n_actions=N_ACTIONS, search="beam", depth=3, tier=3, beam=3, ranker="svm",
+                                          model=str(model), backend="inline")
+    with pytest.raises(SearchError, match=r"action ids 100\.\.134 that the action set \(ids 0\.\.34\)"):
+        plan(WorldSpec.load("flat", 0), settings)
 
 
 def _saved(tmp_path: Path, model: ActionModels) -> Path:
