@@ -37,14 +37,12 @@ class TrainSettings:
     target_scaling: str = "global"
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
-            raise ValueError(f"kind must be one of {', '.join(KINDS)}, got {self.kind!r}")
-        if self.target not in TARGETS:
-            raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {self.target!r}")
-        if self.target_scaling not in TARGET_SCALINGS:
-            raise ValueError(f"target_scaling must be one of {', '.join(TARGET_SCALINGS)}, got {self.target_scaling!r}")
-        if self.features not in FEATURE_SETS:
-            raise ValueError(f"features must be one of {', '.join(FEATURE_SETS)}, got {self.features!r}")
+        """The invariants every TrainSettings keeps (ValueError names the value that breaks one)."""
+        for name, choices in (("kind", KINDS), ("target", TARGETS), ("target_scaling", TARGET_SCALINGS),
+                              ("features", tuple(FEATURE_SETS))):
+            value = getattr(self, name)
+            if value not in choices:
+                raise ValueError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
         if self.samples_per_action < 0:
             raise ValueError(f"samples_per_action must be >= 0, got {self.samples_per_action}")
         for name in ("C", "fp_penalty", "fn_penalty"):
