@@ -2,19 +2,32 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from snake_sim_node.core.config import ConfigError
+
+from snake_planner_node.core.collect import MODES as COLLECT_MODES
+from snake_planner_node.core.collect import CollectSettings, collect, field_seeds, load_learning_config
+from snake_planner_node.core.dataset import Dataset, DataError, code_version, concatenate, load_dataset
+from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
 from snake_planner_node.core.features import FEATURE_SETS
 from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS
+from snake_planner_node.core.names import REMOTE_BACKENDS
+from snake_planner_node.core.training import TrainSettings, fit_dataset
 
 from .common import (CommandError, default_model, emit_json, fraction, id_list, non_negative_int, positive_float,
                      positive_int, progress)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add `collect`, `train` and `evaluate` to the CLI."""
     p = sub.add_parser("collect", help="training data: searches on random rubble fields, every expansion recorded")
     p.add_argument("--fields", type=positive_int, required=True, help="number of rubble fields")
     p.add_argument("--depth", type=positive_int, default=None, help="search depth (tiered) or path length (rollout)")
@@ -27,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label-beam", type=non_negative_int, default=0,
                    help="planner mode: label each state by a wide beam of depth --tier (every action at the state, "
                         "the model's beam of K below) instead of a full expansion; only the state's rows are kept")
-    p.add_argument("--mode", choices=["tiered", "rollout", "planner"], default=None,
+    p.add_argument("--mode", choices=COLLECT_MODES, default=None,
                    help="tiered: the tiered search with every expansion recorded; rollout: fully expanded nodes along one path per field")
     p.add_argument("--epsilon", type=fraction, default=None, help="rollout mode: chance of a random unpruned step")
     p.add_argument("--seed", type=non_negative_int, default=None,
@@ -35,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--held-out", action="store_true", help="draw the fields from the held-out seeds (evaluation data)")
     p.add_argument("--no-prune", action="store_true", help="expand pruned nodes too")
     p.add_argument("--workers", type=non_negative_int, default=0, help="worker processes (0: one per core)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--backend", choices=REMOTE_BACKENDS, default="local")
     p.add_argument("--ray-address", default=None, help="an existing Ray cluster (default: a local one)")
     p.add_argument("--out", required=True, help="data folder (an interrupted run resumes there)")
     p.add_argument("--config", default=None, help="learning.yaml to use (default: config/learning.yaml)")
@@ -88,9 +101,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _config(path: str | None) -> dict[str, Any]:
-    from snake_sim_node.core.config import ConfigError
-    from snake_planner_node.core.collect import load_learning_config
-
     try:
         return load_learning_config(path)
     except ConfigError as exc:
@@ -98,14 +108,11 @@ def _config(path: str | None) -> dict[str, Any]:
 
 
 def _workers(n: int) -> int:
-    import os
     return n if n > 0 else max(1, os.cpu_count() or 1)
 
 
 def run_collect(args: argparse.Namespace) -> int:
-    from snake_planner_node.core.collect import CollectSettings, collect, field_seeds
-    from snake_planner_node.core.dataset import DataError
-
+    """`snake collect`: searches on training (or held-out) fields, every expansion written to --out."""
     config = _config(args.config)
     c = config["collect"]
     try:
@@ -142,9 +149,8 @@ def run_collect(args: argparse.Namespace) -> int:
     return 0
 
 
-def train_settings(config: dict[str, Any], args: argparse.Namespace) -> Any:
-    from snake_planner_node.core.models import TrainSettings
-
+def train_settings(config: dict[str, Any], args: argparse.Namespace) -> TrainSettings:
+    """learning.yaml's `train` section with the command line's overrides."""
     values = dict(config["train"])
     overrides = {"kind": args.kind, "target": args.target, "features": args.features,
                  "target_scaling": args.target_scaling, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
@@ -160,9 +166,6 @@ def train_settings(config: dict[str, Any], args: argparse.Namespace) -> Any:
 
 def load_data(folders: list[str]) -> Any:
     """One Dataset from one or more data folders (provenance: the list of them)."""
-    import numpy as np
-    from snake_planner_node.core.dataset import Dataset, DataError, concatenate, load_dataset
-
     try:
         parts = [load_dataset(f) for f in folders]
     except DataError as exc:
@@ -178,8 +181,7 @@ def load_data(folders: list[str]) -> Any:
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from snake_planner_node.core.models import fit_dataset
-
+    """`snake train`: fit the per-action SVMs on the data folders and write the model file."""
     config = _config(args.config)
     settings = train_settings(config, args)
     out = Path(args.out)
@@ -187,7 +189,6 @@ def run_train(args: argparse.Namespace) -> int:
         raise CommandError(f"--out must be an .npz file, got {args.out!r}")
     data = load_data(args.data)
     if args.field_seeds:
-        import numpy as np
         missing = sorted(set(args.field_seeds) - set(data.field_seeds))
         if missing:
             raise CommandError(f"--field-seeds {missing} are not in the data")
@@ -199,10 +200,8 @@ def run_train(args: argparse.Namespace) -> int:
               "collect_wall_time_s": round(sum(float(p.get("wall_time_s", 0.0)) for p in data.provenance["parts"]), 3)}
     models = fit_dataset(data, settings, provenance=[record])
     elapsed = time.monotonic() - start
-    import json
     train_record = json.loads(models.provenance[-1])
     train_record["wall_time_s"] = round(elapsed, 3)
-    from snake_planner_node.core.dataset import code_version
     train_record["code_version"] = code_version()
     train_record["created"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     models.provenance[-1] = json.dumps(train_record, sort_keys=True)
@@ -222,14 +221,19 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    from snake_planner_node.core.evaluate import EvaluationError, evaluate
-
+    """`snake evaluate`: the paper's analyses of a model on held-out fields, written to --out."""
     config = _config(args.config)
-    args.model = default_model(args.model, "svm")
-    if not Path(args.model).is_file():
-        raise CommandError(f"--model {args.model}: no such model file")
+    model = default_model(args.model, "svm")
+    if not Path(model).is_file():
+        raise CommandError(f"--model {model}: no such model file")
+    options = EvaluateOptions(
+        model=Path(model), out=Path(args.out), data=Path(args.data) if args.data else None,
+        data_fields=args.data_fields, data_seeds=tuple(args.data_seeds or ()), data_depth=args.data_depth,
+        train_data=tuple(args.train_data or ()), skip=frozenset(args.skip or ()),
+        field_seeds=tuple(args.field_seeds or ()), fields=args.fields, depth=args.depth, tier=args.tier,
+        beam=args.beam, workers=args.workers, command=("snake", *sys.argv[1:]))
     try:
-        summary = evaluate(args, config, progress_enabled=not args.json)
+        summary = evaluate(options, config, lambda items, total, label: progress(items, total, label, not args.json))
     except EvaluationError as exc:
         raise CommandError(str(exc)) from None
     if args.json:

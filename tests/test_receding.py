@@ -65,14 +65,14 @@ class FakeRobot:
 def search_settings(n_actions: int, **overrides) -> SearchSettings:
     """The settings of a plan over `n_actions` actions searched in this process (the one place the tests
     make them: no pruning unless asked)."""
-    return SearchSettings(backend="inline", **{"prune": False, **overrides})
+    return SearchSettings.from_config(n_actions=n_actions, backend="inline", **{"prune": False, **overrides})
 
 
 def run_driver(robot: FakeRobot, receding: bool = True, cancel=None, progress=None, **overrides) -> Plan:
     settings = search_settings(robot.n_actions, **overrides)
     plan = Plan.new(7, settings, receding)
     with robot.planner:
-        return drive(plan, robot, settings, robot.n_actions, receding, cancel=cancel, progress=progress)
+        return drive(plan, robot, settings, receding, cancel=cancel, progress=progress)
 
 
 def rounds(plan: Plan) -> list[tuple[int, int, int, int | None]]:
@@ -126,14 +126,14 @@ def test_a_short_round_makes_the_next_rounds_shrink_to_what_is_left():
 
 def test_the_round_rule_per_search():
     def rule(receding, executed, previous, **overrides):
-        return round_settings(search_settings(35, **{"depth": 6, "tier": 3, "beam": 5, **overrides}), 35, receding,
+        return round_settings(search_settings(35, **{"depth": 6, "tier": 3, "beam": 5, **overrides}), receding,
                               executed, previous)
     assert rule(True, 0, None, search="greedy").depth == 1
     exhaustive = rule(True, 1, 4, search="exhaustive", depth=2)
     assert (exhaustive.depth, exhaustive.tier, exhaustive.previous_action) == (1, 1, 4)
     last = rule(True, 4, 9, search="beam")
     assert (last.depth, last.tier, last.previous_action) == (2, 2, 9)
-    last.resolved(35)   # a valid search
+    # (a valid search: SearchSettings checks itself on construction)
     assert rule(False, 0, None, search="beam").depth == 6
 
 

@@ -9,7 +9,7 @@ from typing import Any
 from snake_sim_node.core.reward import Metrics
 
 from snake_planner_node.core.search import SearchSettings
-from snake_planner_node.core.search.planner import SearchResult
+from snake_planner_node.core.search import SearchResult
 
 PLAN_SCHEMA = "snake_atomic/plan@1"
 PLAN_STATES = ("planned", "executing", "done", "cancelled", "failed")

@@ -9,7 +9,6 @@ shrinks to the actions still to go, and each round's ranker is told the action t
 from __future__ import annotations
 
 import threading
-from dataclasses import replace
 from typing import Any, Callable, Protocol, Sequence
 
 from snake_sim_node.core.reward import Metrics
@@ -51,16 +50,16 @@ ROUND, EXECUTING, EXECUTED = "round", "executing", "executed"
 Progress = Callable[[Plan, str], None]
 
 
-def round_settings(settings: SearchSettings, n_actions: int, receding: bool, executed: int,
+def round_settings(settings: SearchSettings, receding: bool, executed: int,
                    previous_action: int | None) -> SearchSettings:
     """The settings of the round that starts after `executed` actions of a plan of `settings` (the per-round
     rule): receding horizon = one resolved tier (greedy 1; exhaustive, gait the whole depth), open loop =
     the whole depth; never more than the actions still to go (the tier shrinks with it)."""
-    per_round = settings.resolved(n_actions).tier if receding else settings.depth   # the effective d_tier
-    return replace(settings, depth=per_round, previous_action=previous_action).limited_to(settings.depth - executed)
+    per_round = settings.tier if receding else settings.depth   # (settings.tier is the effective d_tier)
+    return settings.limited_to(per_round).limited_to(settings.depth - executed).after(previous_action)
 
 
-def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, n_actions: int, receding: bool,
+def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: bool,
           cancel: threading.Event | None = None, progress: Progress | None = None,
           cancel_reason: str = "cancelled") -> Plan:
     """Plan and execute `settings.depth` actions on `world` into `plan` (changed in place and returned, with
@@ -76,7 +75,7 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, n_actions:
                 raise PlanCancelled()
             root = world.take_snapshot()
             start = len(plan.executed)
-            this = round_settings(settings, n_actions, receding, start, plan.last_executed_action)
+            this = round_settings(settings, receding, start, plan.last_executed_action)
             result = world.search(root, this, start, cancel)
             if result.cancelled or cancel.is_set():
                 raise PlanCancelled()

@@ -33,6 +33,7 @@ class Recording:
     joint_angles: list[np.ndarray] = field(default_factory=list)
 
     def sample(self, world: World) -> None:
+        """Record the world's time, body positions and joint angles now."""
         self.times.append(world.sim_time)
         self.positions.append(world.body_positions())
         self.joint_angles.append(world.joint_angles())
@@ -45,15 +46,19 @@ class InProcessRobot:
         self.robot, self.spec, self.planner, self.on_tick = robot, spec, planner, on_tick
 
     def take_snapshot(self) -> dict[str, Any]:
+        """The robot's world as a snapshot (the round's search root)."""
         return snapshot(self.robot)
 
     def search(self, root: Any, settings: SearchSettings, tier_offset: int, cancel: threading.Event) -> SearchResult:
+        """One search from `root` with the traversal's planner."""
         return self.planner.plan(root, settings, cancel=cancel)
 
     def action_name(self, action_id: int) -> str:
+        """The name of an action of the field's action set."""
         return self.spec.actions[action_id].name
 
     def execute(self, actions: Sequence[int], on_done: Callable[[Metrics], None], cancel: threading.Event) -> None:
+        """Run the actions on the robot's world, the cancel event checked before each."""
         for action_id in actions:
             if cancel.is_set():
                 raise PlanCancelled()
@@ -81,7 +86,7 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
 
     with World(spec) as robot:
         recording.sample(robot)
-        drive(plan, InProcessRobot(robot, spec, planner, on_tick), settings, len(spec.actions), receding,
+        drive(plan, InProcessRobot(robot, spec, planner, on_tick), settings, receding,
               cancel=cancel, progress=on_progress)
         recording.sample(robot)
     return plan, recording

@@ -16,7 +16,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -34,7 +34,7 @@ from snake_sim_node.core.reward import Metrics
 from snake_planner_node.core.execution import ExecutionMonitor
 from snake_planner_node.core.plan_record import Plan
 from snake_planner_node.core.receding import EXECUTED, EXECUTING, ROUND, PlanCancelled, PlanFailed, drive
-from snake_planner_node.core.search import SEARCHES, Planner, SearchError, SearchResult, SearchSettings
+from snake_planner_node.core.search import Planner, SearchError, SearchResult, SearchSettings
 
 STATUS_SCHEMA = "snake_atomic/planner_status@1"
 
@@ -45,40 +45,8 @@ class PlannerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("planner_node", namespace=ri.NAMESPACE, **kwargs)
 
-        def d(text: str, read_only: bool = False, lo: int | None = None, hi: int | None = None,
-              flo: float | None = None, fhi: float | None = None) -> ParameterDescriptor:
-            desc = ParameterDescriptor(description=text, read_only=read_only)
-            if lo is not None:
-                desc.integer_range = [IntegerRange(from_value=lo, to_value=hi)]
-            if flo is not None:
-                desc.floating_point_range = [FloatingPointRange(from_value=flo, to_value=fhi)]
-            return desc
-        self.declare_parameter("algorithm", "beam", d(f"search: {' | '.join(SEARCHES)}"))
-        self.declare_parameter("depth", 6, d("actions per plan", lo=1, hi=1000))
-        self.declare_parameter("tier", 3, d("tier depth (tiered, beam); replanning period in receding-horizon mode", lo=1, hi=10))
-        self.declare_parameter("beam", 5, d("actions the ranker keeps per expanded node (beam)", lo=1, hi=1000))
-        self.declare_parameter("explore", SearchSettings.from_config().explore,
-                               d("beam slots per expanded node given to seeded random picks (config/planner.yaml)",
-                                 lo=0, hi=1000))
-        self.declare_parameter("ranker", "svm", d("all | random | oracle | svm"))
-        self.declare_parameter("model", "", d("SVM model file ('' = the shipped models/default.npz)"))
-        self.declare_parameter("candidates", [-1], d("candidate action ids ([-1] = all)"))
-        self.declare_parameter("prune", True, d("the paper's pruning heuristics"))
-        self.declare_parameter("workers", 0, d("search worker processes (0 = one per core)", True, 0, 256))
-        self.declare_parameter("backend", "local", d("local (process pool) | ray | inline (in this process)", True))
-        self.declare_parameter("receding_horizon", False, d("replan from a fresh snapshot after every tier"))
-        self.declare_parameter("lookahead", True, d("send the next id when the previous one starts (back to back, as "
-                                                    "the search simulated), not after it is done"))
-        self.declare_parameter("pause_sim", True, d("pause the simulator (sim/pause) from the snapshot until the plan's "
-                                                    "first action starts, so that it starts from the searched state "
-                                                    "(a robot without sim/pause simply keeps standing)"))
-        self.declare_parameter("snapshot_timeout", 10.0, d("s to wait for sim/snapshot", flo=0.1, fhi=600.0))
-        self.declare_parameter("action_timeout", 30.0, d("wall s to wait for an action's done", flo=0.1, fhi=3600.0))
-        self.declare_parameter("wait_for_node", "", d("a node that must be subscribed to every topic this planner uses "
-                                                      "before a plan starts, e.g. recorder_node_io (the recorder's "
-                                                      "subscriptions: the bag then holds every id from the first); '' = none"))
-        self.declare_parameter("wait_for_node_timeout", 60.0, d("wall s a plan waits for wait_for_node before it fails",
-                                                                flo=0.1, fhi=3600.0))
+        # Defaults, ranges, read-only flags: config/snake_params.yaml and its schema (the one source).
+        ri.declare_parameters(self, "planner_node")
 
         # `ros2 param set` of a bad search setting is refused at once, with the reason a plan request would give.
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -125,6 +93,7 @@ class PlannerNode(Node):
 
     # --- inputs -------------------------------------------------------------------------------------
     def on_status(self, msg: String) -> None:
+        """An action_status event of the executor (a foreign payload is logged and ignored)."""
         try:
             event = snake_msgs_json.decode(msg.data, "action_status")
         except snake_msgs_json.PayloadError as exc:
@@ -133,6 +102,7 @@ class PlannerNode(Node):
         self.monitor.add_event(event)
 
     def on_joint_state(self, msg: ri.JointState) -> None:
+        """The simulator's joint angles, kept by stamp to measure executed actions."""
         if self.joint_names is None:
             return
         q = ri.joint_state_positions(msg, self.joint_names)
@@ -140,11 +110,13 @@ class PlannerNode(Node):
             self.monitor.add_joint_state(ri.from_time(msg.header.stamp), q)
 
     def on_poses(self, msg: ri.PoseArray) -> None:
+        """The simulator's body positions, kept by stamp to measure executed actions."""
         positions = ri.pose_array_positions(msg)
         if len(positions) and np.all(np.isfinite(positions)):
             self.monitor.add_poses(ri.from_time(msg.header.stamp), positions)
 
     def on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """planner/plan: start a plan in a background thread (refused while one runs and is not cancelled)."""
         # Never wait here for the plan thread: it needs this executor to finish (its sim/pause call).
         previous = self.worker if self.worker is not None and self.worker.is_alive() else None
         if previous is not None and (not self.cancel.is_set() or self.waiting_plan is not None):
@@ -182,6 +154,7 @@ class PlannerNode(Node):
         self.run_plan(plan_id, settings, receding)
 
     def on_cancel(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """planner/cancel: stop searching and sending, and stop the executor."""
         running = self.worker is not None and self.worker.is_alive()
         with self.lock:
             self.cancel.set()
@@ -195,6 +168,7 @@ class PlannerNode(Node):
 
     # --- settings -----------------------------------------------------------------------------------
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse a parameter set that would make bad search settings, with the reason."""
         try:
             self.settings({param.name: param.value for param in params})
         except (SearchError, ConfigError, ValueError, TypeError) as exc:
@@ -202,7 +176,8 @@ class PlannerNode(Node):
         return SetParametersResult(successful=True)
 
     def settings(self, changes: dict[str, Any] | None = None) -> tuple[SearchSettings, bool]:
-        """The search settings of the current parameters (with `changes` applied: a proposed set)."""
+        """The search settings of the current parameters (with `changes` applied: a proposed set), resolved
+        once here against the action set; the plan uses them as they are."""
         changes = changes or {}
         p = lambda name: changes[name] if name in changes else self.get_parameter(name).value   # noqa: E731
         model = p("model") or None
@@ -211,24 +186,28 @@ class PlannerNode(Node):
         if model is not None and not Path(model).is_file():
             raise ConfigError(f"no such model file: {model}")
         candidates = [int(c) for c in p("candidates")]
+        # (parameter `algorithm` is the search's name: SearchSettings.search)
         settings = SearchSettings.from_config(
-            search=p("algorithm"), depth=int(p("depth")), tier=int(p("tier")), beam=int(p("beam")),
-            explore=int(p("explore")), ranker=p("ranker"), model=model, workers=int(p("workers")), backend=p("backend"),
-            prune=bool(p("prune")), candidates=None if candidates == [-1] else candidates)
-        settings.resolved(self.n_actions)   # a bad setting is the plan request's answer, not a failed thread
+            n_actions=self.n_actions, search=p("algorithm"), depth=int(p("depth")), tier=int(p("tier")),
+            beam=int(p("beam")), explore=int(p("explore")), ranker=p("ranker"), model=model,
+            workers=int(p("workers")), backend=p("backend"), prune=bool(p("prune")),
+            candidates=None if candidates == [-1] else candidates)
         return settings, bool(p("receding_horizon"))
 
     # --- outputs ------------------------------------------------------------------------------------
     def publish_status(self, state: str, reason: str = "", **extra: Any) -> None:
+        """Publish planner_status (the plan id of the calling thread's plan)."""
         payload = {"schema": STATUS_SCHEMA, "state": state, "plan_id": getattr(self.local, "plan_id", self.plan_id), "reason": reason,
                    "stamp": self.get_clock().now().nanoseconds * 1e-9, **extra}
         self.status_pub.publish(String(data=snake_msgs_json.encode(payload, "planner_status")))
 
     def publish_plan(self, plan: Plan) -> None:
+        """Publish the plan record on plan (transient local)."""
         self.plan_pub.publish(String(data=snake_msgs_json.encode(plan.to_dict(), "plan")))
 
     # --- the background job -------------------------------------------------------------------------
     def snapshot(self, timeout: float) -> dict[str, Any]:
+        """The simulator clone from sim/snapshot (PlanFailed with the reason when there is none)."""
         if not self.snapshot_client.wait_for_service(timeout_sec=min(timeout, 5.0)):
             raise PlanFailed("the simulator-clone service sim/snapshot is not available (is sim_node running?)")
         answer = self._call(self.snapshot_client, Trigger.Request(), timeout, "sim/snapshot", cancellable=True)
@@ -369,7 +348,7 @@ class PlannerNode(Node):
             except PlanFailed as exc:
                 plan.end("failed", str(exc))
             else:
-                drive(plan, robot, settings, self.n_actions, receding, cancel=self.cancel, progress=progress,
+                drive(plan, robot, settings, receding, cancel=self.cancel, progress=progress,
                       cancel_reason="cancelled on planner/cancel")
             self.publish_plan(plan)
             final = plan.final()
@@ -396,6 +375,7 @@ class PlannerNode(Node):
                     log.error(f"could not resume the simulator: {exc}")
 
     def destroy_node(self) -> None:
+        """Cancel the plan, wait for its thread and close the search pool."""
         self.cancel.set()
         self._pool_ready.join(timeout=30.0)
         if self.worker is not None:
@@ -417,6 +397,7 @@ class GraphRobot:
         self.spec: Any = None
 
     def take_snapshot(self) -> dict[str, Any]:
+        """Pause the simulator (when asked) and take the round's root from sim/snapshot."""
         node = self.node
         node.publish_status("snapshot")
         if self.pause:
@@ -428,18 +409,22 @@ class GraphRobot:
         return root
 
     def search(self, root: Any, settings: SearchSettings, tier_offset: int, cancel: threading.Event) -> SearchResult:
+        """One search with the node's planner (its progress on planner_status)."""
         return self.node.search(root, settings, tier_offset)   # (node.search watches node.cancel, the same event)
 
     def action_name(self, action_id: int) -> str:
+        """The name of an action of the snapshot's action set."""
         return self.spec.actions[action_id].name
 
     def execute(self, actions: Sequence[int], on_done: Callable[[Metrics], None], cancel: threading.Event) -> None:
+        """Send the actions to the executor; the simulator resumes when the first one starts."""
         # The first action starts on the frozen state the search started from; then the sim runs on.
         self.node.execute(list(actions), self.action_timeout, self.lookahead, on_done,
                           on_started=lambda: self.node.pause_sim(False, self.snapshot_timeout))
 
 
 def main(args: list[str] | None = None) -> int:
+    """planner_node's entry point: spin until SIGINT/SIGTERM, exit 0."""
     try:
         ri.init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
         node = PlannerNode()

@@ -6,8 +6,8 @@ message <-> numpy conversions. Imported by nodes only; the core never imports rc
 | `/clock` | rosgraph_msgs/Clock | best effort, keep last 1 | what rclpy's time source subscribes with; only the newest time matters |
 | `joint_states` | sensor_msgs/JointState | reliable, keep last 10, volatile | the ROS convention; the executor expands from them |
 | `body_poses` | geometry_msgs/PoseArray | reliable, keep last 10 | same stream as joint states, recorded |
-| `markers` (bodies) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | a late viewer sees the snake at once |
-| `markers` (terrain) | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | published once: latched (subscribe transient local, depth >= 2: `MARKERS_SUBSCRIBER_QOS`) |
+| `markers` | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | the snake bodies; a late viewer sees the snake at once |
+| `terrain_markers` | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | the terrain, published once: latched, one publisher |
 | `robot_description` | std_msgs/String | reliable, keep last 1, transient local | the ROS convention (robot_state_publisher) |
 | `joint_commands` | trajectory_msgs/JointTrajectory | reliable, keep last 10 | no set-point may be lost silently |
 | `atomic_action` | std_msgs/Int32 | reliable, keep last 100 | the executor queues what it takes; a burst of more than 100 ids between two spins loses the oldest in DDS, uncounted (issue 15, item 14) |
@@ -24,6 +24,7 @@ import math
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseArray
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -31,6 +32,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from snake_sim_node.core.config import ConfigError
+from snake_sim_node.core.node_params import IMPLICIT, node_parameters
 
 NAMESPACE = "snake"
 SIM_DIAGNOSTIC_NAME = "snake/sim_node"   # its /diagnostics status: blow-ups, and every reset (values: event=reset)
@@ -48,6 +50,7 @@ QOS = {
     "joint_states": _qos(10),
     "body_poses": _qos(10),
     "markers": _qos(1, latched=True),
+    "terrain_markers": _qos(1, latched=True),
     "robot_description": _qos(1, latched=True),
     "joint_commands": _qos(10),
     "atomic_action": _qos(100),
@@ -59,28 +62,24 @@ QOS = {
 # A joint command larger than this (serialized) is refused before it is decoded: a whole action in trajectory
 # mode is ~30 points (~5 kB); 2 MiB is ~12,000 points of 18 positions.
 MAX_COMMAND_BYTES = 2 * 1024 * 1024
-# Subscribers of `markers`: transient local to get the latched terrain, and deep enough that the two latched
-# samples (terrain, last bodies) and the live bodies do not overwrite each other before they are taken.
-MARKERS_SUBSCRIBER_QOS = _qos(10, latched=True)
 
 
 # --- parameters -----------------------------------------------------------------------------------------
-PARAMS_FILE = "snake_params.yaml"
-
-
-def parameter_defaults(node: str) -> dict:
-    """The ros__parameters of `/snake/<node>` in the package's config/snake_params.yaml: the one source of a
-    node's parameter defaults (the node declares them with these values; ConfigError when missing)."""
-    from snake_sim_node.core.config import config_file, load_yaml
-
-    path = config_file(PARAMS_FILE)
-    try:
-        params = load_yaml(path)[f"/{NAMESPACE}/{node}"]["ros__parameters"]
-    except (KeyError, TypeError):
-        raise ConfigError(f"{path}: missing /{NAMESPACE}/{node}.ros__parameters") from None
-    if not isinstance(params, dict):
-        raise ConfigError(f"{path}: /{NAMESPACE}/{node}.ros__parameters must be a mapping")
-    return params
+def declare_parameters(node, name: str) -> None:
+    """Declare every parameter of `/snake/<name>` on `node` as config/snake_params.yaml and its schema say
+    (snake_sim_node.core.node_params: the one source of defaults, descriptions, ranges, read-only flags)."""
+    for spec in node_parameters(name).values():
+        if spec.name in IMPLICIT:
+            continue
+        descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+        if spec.choices is not None:
+            descriptor.additional_constraints = f"one of: {', '.join(spec.choices)}"
+        if spec.minimum is not None and spec.type == "integer":
+            descriptor.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum))]
+        elif spec.minimum is not None and spec.type == "number":
+            descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.minimum),
+                                                                  to_value=float(spec.maximum))]
+        node.declare_parameter(spec.name, spec.default, descriptor)
 
 
 # --- start-up and shutdown -----------------------------------------------------------------------------
