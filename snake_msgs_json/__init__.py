@@ -48,10 +48,28 @@ def schema_id(name: str) -> str:
 
 @lru_cache(maxsize=None)
 def _validator(name: str) -> jsonschema.protocols.Validator:
-    s = schema(name)
-    cls = jsonschema.validators.validator_for(s)
-    cls.check_schema(s)
-    return cls(s)
+    return make_validator(schema(name))
+
+
+def make_validator(document: dict[str, Any]) -> jsonschema.protocols.Validator:
+    """A validator of the JSON Schema `document` (of the draft its $schema names), the document itself
+    checked first (jsonschema.SchemaError for a broken schema). Payload and config schemas both use it."""
+    cls = jsonschema.validators.validator_for(document)
+    cls.check_schema(document)
+    return cls(document)
+
+
+def schema_error(validator: jsonschema.protocols.Validator, instance: Any) -> tuple[str, str] | None:
+    """The most relevant error of `instance` (jsonschema's best_match) as (key path, message), e.g.
+    ("bodies.count", "1 is less than the minimum of 2") or ("actions[3].id", ...); the path is "" at the
+    top level. None when the instance is valid. The one formatting of schema errors (payloads, config)."""
+    error = jsonschema.exceptions.best_match(validator.iter_errors(instance))
+    if error is None:
+        return None
+    path = ""
+    for part in error.absolute_path:
+        path += f"[{part}]" if isinstance(part, int) else f".{part}" if path else str(part)
+    return path, error.message
 
 
 def validate(payload: Any, name: str) -> None:
@@ -62,10 +80,9 @@ def validate(payload: Any, name: str) -> None:
     found = payload.get("schema")
     if found != expected:
         raise PayloadError(f"{name} payload has schema {found!r}, expected {expected!r}")
-    error = jsonschema.exceptions.best_match(_validator(name).iter_errors(payload))
+    error = schema_error(_validator(name), payload)
     if error is not None:
-        where = "/".join(str(p) for p in error.absolute_path) or "(top level)"
-        raise PayloadError(f"{name} payload invalid at {where}: {error.message}")
+        raise PayloadError(f"{name} payload invalid at {error[0] or '(top level)'}: {error[1]}")
 
 
 def encode(payload: dict[str, Any], name: str, validate_first: bool = True) -> str:

@@ -150,9 +150,9 @@ def test_action_file_errors_are_specific():
         ActionSet.from_dict(data)
     data = load_yaml(config_file("atomic_actions.yaml"))
     data["actions"][1]["delta"]["pitch"][12] = 0.5
-    with pytest.raises(ConfigError, match="joint 1..9"):
+    with pytest.raises(ConfigError, match=r"actions\[1\]\.delta\.pitch: bad joint 12 \(joint 1..9"):
         ActionSet.from_dict(data)
     data = load_yaml(config_file("atomic_actions.yaml"))
     data["actions"][0]["relax"]["rate"] = 2
-    with pytest.raises(ConfigError, match="rate"):
+    with pytest.raises(ConfigError, match=r"actions\[0\]\.relax\.rate: 2 is greater than the maximum of 1"):
         ActionSet.from_dict(data)

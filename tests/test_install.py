@@ -19,6 +19,7 @@ def test_ament_index_lists_the_package():
     found, share = out.stdout.split()
     assert found == "True"
     assert (Path(share) / "package.xml").exists() and (Path(share) / "config" / "robot.yaml").exists()
+    assert (Path(share) / "config" / "schemas" / "robot.schema.json").exists()   # the config schemas are data too
 
 
 @pytest.mark.parametrize("node", NODES)

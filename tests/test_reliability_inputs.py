@@ -68,8 +68,8 @@ def test_bad_json_payloads_are_refused_with_the_reason(text, message):
     ("planner_node", ["-p", "depth:=0"], "depth out of range"),
     ("sim_node", ["-p", "pause_lease:=0.0"], "pause_lease out of range"),
     ("executor_node", ["-p", "joint_state_timeout:=soon"], "expecting type 'DOUBLE'"),
-    ("sim_node", ["-p", "config_dir:={zero}"], "need 9 joint pairs"),
-    ("executor_node", ["-p", "config_dir:={zero}"], "need 9 joint pairs"),
+    ("sim_node", ["-p", "config_dir:={zero}"], "robot.yaml: joints.pairs: 0 is less than the minimum of 1"),
+    ("executor_node", ["-p", "config_dir:={zero}"], "robot.yaml: joints.pairs: 0 is less than the minimum of 1"),
 ])
 def test_bad_start_up_parameters_say_why_and_exit_2(tmp_path, node, args, match):
     zero = tmp_path / "config"

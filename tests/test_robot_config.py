@@ -1,4 +1,5 @@
 """The robot is data: config/robot.yaml -> RobotModel -> URDF, with clear errors for bad config."""
+import re
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -47,18 +48,20 @@ def _robot_dict():
 
 @pytest.mark.reliability("config: robot.yaml", "ConfigError naming the key; nothing built")
 @pytest.mark.parametrize("mutate, message", [
-    (lambda d: d["bodies"].__setitem__("count", 1), "at least 2 bodies"),
-    (lambda d: d["joints"].__setitem__("pairs", 0), "need 9 joint pairs"),
-    (lambda d: d["joints"].pop("limit"), "missing key 'limit'"),
-    (lambda d: d["joints"].__setitem__("max_torque", "strong"), "expected float"),
-    (lambda d: d["bodies"].__setitem__("mass", -1.0), "must be > 0"),
-    (lambda d: d["contact"].__setitem__("anisotropic_friction", [1, 2]), "3 numbers"),
-    (lambda d: d["joints"].__setitem__("infeasible_fraction", 1.5), "in (0, 1]"),
+    (lambda d: d["bodies"].__setitem__("count", 1), "bodies.count: 1 is less than the minimum of 2"),
+    (lambda d: d["joints"].__setitem__("pairs", 5), "joints.pairs: 10 bodies need 9 joint pairs, got 5"),
+    (lambda d: d["joints"].pop("limit"), "joints: 'limit' is a required property"),
+    (lambda d: d["joints"].__setitem__("max_torque", "strong"), "joints.max_torque: 'strong' is not of type 'number'"),
+    (lambda d: d["bodies"].__setitem__("mass", -1.0), "bodies.mass: -1.0 is less than or equal to the minimum of 0"),
+    (lambda d: d["contact"].__setitem__("anisotropic_friction", [1, 2]), "contact.anisotropic_friction: [1, 2] is too short"),
+    (lambda d: d["joints"].__setitem__("infeasible_fraction", 1.5), "joints.infeasible_fraction: 1.5 is greater than the maximum of 1"),
+    (lambda d: d["bodies"].__setitem__("shape", "sphere"), "bodies.shape: 'sphere' is not one of ['box', 'capsule']"),
+    (lambda d: d["bodies"].__setitem__("colour", "red"), "bodies: Additional properties are not allowed ('colour' was unexpected)"),
 ])
 def test_bad_robot_config_is_refused_with_a_specific_error(mutate, message):
     data = _robot_dict()
     mutate(data)
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+    with pytest.raises(ConfigError, match=re.escape(f"robot: {message}")):
         RobotModel.from_dict(data)
 
 

@@ -71,14 +71,9 @@ def import_foxglove():
 
 def node_defaults() -> dict[str, Any]:
     """The ros__parameters of foxglove_node in config/foxglove.yaml."""
-    from snake_sim_node.core.config import ConfigError, config_file, load_yaml
+    from snake_sim_node.core.config import ros_parameters
 
-    path = config_file("foxglove.yaml")
-    try:
-        params = load_yaml(path)[NAME]["ros__parameters"]
-    except (KeyError, TypeError):
-        raise ConfigError(f"{path}: missing {NAME}.ros__parameters") from None
-    return dict(params)
+    return ros_parameters("foxglove.yaml", NAME)   # checked against config/schemas/foxglove.schema.json
 
 
 def unsent_bytes(port: int) -> dict[str, int]:

@@ -376,19 +376,14 @@ def print_line(text: str) -> None:
 
 def load_learning_config(path: str | Path | None = None) -> dict[str, Any]:
     """config/learning.yaml, with the training and held-out seed ranges checked to be disjoint."""
-    from snake_sim_node.core.config import ConfigError, config_file, load_yaml
+    from snake_sim_node.core.config import ConfigError, config_file, load_config
 
-    data = load_yaml(Path(path) if path else config_file("learning.yaml"), "snake_atomic/learning")
-    ranges = {}
-    for which in ("training", "held_out"):
-        section = data.get(f"{which}_seeds")
-        if not isinstance(section, dict) or not {"start", "count"} <= set(section):
-            raise ConfigError(f"learning.yaml: {which}_seeds must be a mapping with start and count")
-        ranges[which] = range(int(section["start"]), int(section["start"]) + int(section["count"]))
+    path = Path(path) if path else config_file("learning.yaml")
+    data = load_config(path, "learning")   # types, ranges, sections: config/schemas/learning.schema.json
+    # A rule between two keys, which a JSON Schema cannot say: no field is both a training and a held-out one.
+    ranges = {which: range(data[f"{which}_seeds"]["start"], data[f"{which}_seeds"]["start"] + data[f"{which}_seeds"]["count"])
+              for which in ("training", "held_out")}
     overlap = set(ranges["training"]) & set(ranges["held_out"])
     if overlap:
-        raise ConfigError(f"learning.yaml: training and held-out seeds overlap ({min(overlap)}..{max(overlap)})")
-    for key in ("collect", "train", "evaluate"):
-        if not isinstance(data.get(key), dict):
-            raise ConfigError(f"learning.yaml: '{key}' must be a mapping")
+        raise ConfigError(f"{path}: training and held-out seeds overlap ({min(overlap)}..{max(overlap)})")
     return data

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from snake_sim_node.core.config import ConfigError, config_file, load_yaml, positive
+from snake_sim_node.core.config import ConfigError, check_config, config_file, load_yaml
 from snake_sim_node.core.robot import AXES
 
 KINDS = ("delta", "shift", "relax", "gait")
@@ -30,17 +30,14 @@ class Gait:
         return 2.0 * 3.141592653589793 / abs(self.temporal_frequency)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], where: str) -> "Gait":
-        try:
-            return cls(
-                pitch_amplitude=float(data["pitch"]["amplitude"]), pitch_offset=float(data["pitch"].get("offset", 0.0)),
-                yaw_amplitude=float(data["yaw"]["amplitude"]), yaw_offset=float(data["yaw"].get("offset", 0.0)),
-                spatial_frequency=float(data["spatial_frequency"]),
-                temporal_frequency=positive(float(data["temporal_frequency"]), f"{where}.temporal_frequency"),
-                phase_offset=float(data.get("phase_offset", 0.0)), blend=float(data.get("blend", 0.5)),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"{where}: malformed gait: {exc}") from exc
+    def from_dict(cls, data: dict[str, Any]) -> "Gait":
+        """A gait of a mapping its schema has checked (atomic_actions.yaml's gaits, planner.yaml's gait_baseline)."""
+        return cls(
+            pitch_amplitude=float(data["pitch"]["amplitude"]), pitch_offset=float(data["pitch"].get("offset", 0.0)),
+            yaw_amplitude=float(data["yaw"]["amplitude"]), yaw_offset=float(data["yaw"].get("offset", 0.0)),
+            spatial_frequency=float(data["spatial_frequency"]), temporal_frequency=float(data["temporal_frequency"]),
+            phase_offset=float(data.get("phase_offset", 0.0)), blend=float(data.get("blend", 0.5)),
+        )
 
 
 @dataclass(frozen=True)
@@ -98,66 +95,49 @@ class ActionSet:
     @classmethod
     def load(cls, path: str | Path | None = None, pair_count: int = 9) -> "ActionSet":
         path = Path(path) if path else config_file("atomic_actions.yaml")
-        return cls.from_dict(load_yaml(path, "snake_atomic/atomic_actions"), pair_count, where=str(path))
+        return cls.from_dict(load_yaml(path), pair_count, where=str(path))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], pair_count: int = 9, where: str = "actions") -> "ActionSet":
+        """The actions of an atomic_actions.yaml mapping (or a snapshot's copy) for a robot of pair_count
+        joint pairs; ConfigError naming the entry and the key otherwise."""
+        check_config(data, "atomic_actions", where)   # types, ranges, enums: config/schemas/atomic_actions.schema.json
         default_duration = float(data.get("defaults", {}).get("duration", 0.5))
-        gaits = {name: Gait.from_dict(g, f"{where}.gaits.{name}") for name, g in (data.get("gaits") or {}).items()}
-        raw = data.get("actions")
-        if not isinstance(raw, list) or not raw:
-            raise ConfigError(f"{where}: 'actions' must be a non-empty list")
+        gaits = {name: Gait.from_dict(g) for name, g in data.get("gaits", {}).items()}
         actions = []
-        for position, entry in enumerate(raw):
-            here = f"{where}.actions[{position}]"
-            if not isinstance(entry, dict):
-                raise ConfigError(f"{here}: expected a mapping")
-            if entry.get("id") != position:
-                raise ConfigError(f"{here}: ids must be 0..n-1 in order, found id {entry.get('id')!r}")
+        for position, entry in enumerate(data["actions"]):
+            here = f"{where}: actions[{position}]"
             kinds = [k for k in KINDS if k in entry]
+            # Rules a JSON Schema cannot say (or only with a oneOf whose error names one of the four kinds):
+            # an id is its position, one expansion per action, a gait defined above, a delta's joints on
+            # this robot, unique names.
+            if entry["id"] != position:
+                raise ConfigError(f"{here}: ids must be 0..n-1 in order, found id {entry['id']!r}")
             if len(kinds) != 1:
                 raise ConfigError(f"{here}: exactly one expansion of {KINDS} expected, found {kinds}")
             kind = kinds[0]
             params = entry[kind]
-            _check_params(kind, params, gaits, pair_count, here)
-            if kind == "delta":  # joint indices as ints, values as floats
-                params = {axis: {int(j): float(v) for j, v in (params.get(axis) or {}).items()} for axis in AXES}
-            for key in ("name", "category", "description"):
-                if not isinstance(entry.get(key), str) or not entry[key]:
-                    raise ConfigError(f"{here}.{key}: a non-empty string is required")
+            if kind == "gait" and params["name"] not in gaits:
+                raise ConfigError(f"{here}.gait.name: unknown gait {params['name']!r} (gaits: {', '.join(gaits)})")
+            if kind == "gait" and params["end"] <= params["start"]:
+                raise ConfigError(f"{here}.gait: start < end (fractions of a period) required")
+            if kind == "delta":  # joint indices as ints (JSON turns the keys into strings), values as floats
+                params = {axis: _joint_deltas(params.get(axis, {}), pair_count, f"{here}.delta.{axis}") for axis in AXES}
             actions.append(AtomicAction(
                 id=position, name=entry["name"], category=entry["category"], description=entry["description"],
-                kind=kind, params=params,
-                duration=positive(float(entry.get("duration", default_duration)), f"{here}.duration")))
+                kind=kind, params=params, duration=float(entry.get("duration", default_duration))))
         names = [a.name for a in actions]
         if len(set(names)) != len(names):
             raise ConfigError(f"{where}: action names must be unique")
         return cls(actions=tuple(actions), gaits=gaits, source=data)
 
 
-def _check_params(kind: str, params: Any, gaits: dict[str, Gait], pair_count: int, where: str) -> None:
-    if not isinstance(params, dict):
-        raise ConfigError(f"{where}.{kind}: expected a mapping")
-    if kind == "delta":
-        for axis, joints in params.items():
-            if axis not in AXES or not isinstance(joints, dict):
-                raise ConfigError(f"{where}.delta: keys must be pitch/yaw mapping joint index to radians")
-            for j, v in joints.items():
-                j = int(j) if isinstance(j, str) and j.isdigit() else j   # JSON turns the keys into strings
-                if not isinstance(j, int) or not 1 <= j <= pair_count or not isinstance(v, (int, float)):
-                    raise ConfigError(f"{where}.delta.{axis}: bad entry {j!r}: {v!r} (joint 1..{pair_count}: radians)")
-    elif kind in ("shift", "relax"):
-        axes = params.get("axes")
-        if not isinstance(axes, list) or not axes or any(a not in AXES for a in axes):
-            raise ConfigError(f"{where}.{kind}.axes: a non-empty list of pitch/yaw is required")
-        if kind == "shift" and (params.get("toward") not in ("tail", "head") or params.get("feed", "keep") not in ("keep", "zero")):
-            raise ConfigError(f"{where}.shift: toward must be tail/head and feed keep/zero")
-        if kind == "relax" and not (isinstance(params.get("rate"), (int, float)) and 0 < params["rate"] <= 1):
-            raise ConfigError(f"{where}.relax.rate: a number in (0, 1] is required")
-    elif kind == "gait":
-        if params.get("name") not in gaits:
-            raise ConfigError(f"{where}.gait.name: unknown gait {params.get('name')!r}")
-        if params.get("direction") not in (1, -1):
-            raise ConfigError(f"{where}.gait.direction: 1 or -1")
-        if not all(isinstance(params.get(k), (int, float)) for k in ("start", "end")) or params["end"] <= params["start"]:
-            raise ConfigError(f"{where}.gait: start < end (fractions of a period) required")
+def _joint_deltas(joints: dict[Any, float], pair_count: int, where: str) -> dict[int, float]:
+    """A delta's {joint index: radians}, each index one of this robot's joints 1..pair_count."""
+    out = {}
+    for j, v in joints.items():
+        index = int(j) if isinstance(j, str) and j.isdigit() else j
+        if not isinstance(index, int) or isinstance(index, bool) or not 1 <= index <= pair_count:
+            raise ConfigError(f"{where}: bad joint {j!r} (joint 1..{pair_count}: radians)")
+        out[index] = float(v)
+    return out

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import sys
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -38,9 +39,10 @@ def data_path(*parts: str) -> Path:
     raise ConfigError(f"cannot find {'/'.join(parts)} in any of: {', '.join(map(str, share_dirs()))}")
 
 
-def load_yaml(path: str | os.PathLike[str], expected_schema: str | None = None) -> dict[str, Any]:
-    """Read a YAML mapping; check its `schema` field when `expected_schema` (e.g. 'snake_atomic/robot') is given."""
-    import snake_msgs_json   # (bounded reading: a config_dir may be anyone's; yaml recurses on deep nesting)
+def load_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read a YAML mapping, bounded in size and nesting (a config_dir may be anyone's; yaml recurses on deep
+    nesting); no schema check (load_config adds it)."""
+    import snake_msgs_json
 
     path = Path(path)
     if not path.is_file():
@@ -55,11 +57,13 @@ def load_yaml(path: str | os.PathLike[str], expected_schema: str | None = None) 
         raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
-    if expected_schema is not None:
-        found = str(data.get("schema", ""))
-        if found.split("@")[0] != expected_schema:
-            raise ConfigError(f"{path}: schema is {found!r}, expected {expected_schema}@<version>")
     return data
+
+
+def load_config(path: str | os.PathLike[str], name: str) -> dict[str, Any]:
+    """The config file at `path` read (load_yaml) and checked against config/schemas/<name>.schema.json:
+    the one loader of config files. ConfigError names the file, the key path and what was expected."""
+    return check_config(load_yaml(path), name, str(path))
 
 
 def config_file(name: str) -> Path:
@@ -67,20 +71,50 @@ def config_file(name: str) -> Path:
     return data_path("config", name)
 
 
-def require(mapping: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str) -> Any:
-    """mapping[key], checked for presence and type, with an error naming the place."""
-    if not isinstance(mapping, dict) or key not in mapping:
-        raise ConfigError(f"{where}: missing key {key!r}")
-    value = mapping[key]
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-        names = kind.__name__ if isinstance(kind, type) else "/".join(k.__name__ for k in kind)
-        raise ConfigError(f"{where}.{key}: expected {names}, got {type(value).__name__} {value!r}")
-    return value
+@lru_cache(maxsize=None)
+def config_schema(name: str) -> dict[str, Any]:
+    """The JSON Schema of config/<name>.yaml (config/schemas/<name>.schema.json, the users' reference)."""
+    import snake_msgs_json
+
+    path = data_path("config", "schemas", f"{name}.schema.json")
+    try:
+        return snake_msgs_json.read_json_file(path)
+    except snake_msgs_json.PayloadError as exc:
+        raise ConfigError(str(exc)) from None
 
 
-def positive(value: float, where: str) -> float:
-    if not value > 0:
-        raise ConfigError(f"{where}: must be > 0, got {value!r}")
-    return value
+@lru_cache(maxsize=None)
+def _config_validator(name: str) -> Any:
+    import snake_msgs_json
+
+    return snake_msgs_json.make_validator(config_schema(name))
+
+
+def check_config(data: Any, name: str, where: str) -> dict[str, Any]:
+    """`data` (a config file's mapping, or the same mapping in a snapshot) if it is valid under the schema
+    `name`, else ConfigError "<where>: <key path>: <what was expected>", e.g.
+    "robot.yaml: bodies.count: 1 is less than the minimum of 2". A file kind with a `schema` field is first
+    checked to be that kind (a wrong file is named as such, not as a list of missing keys)."""
+    import snake_msgs_json
+
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+    if "schema" in config_schema(name).get("required", ()):
+        found = str(data.get("schema", ""))
+        if found.split("@")[0] != f"snake_atomic/{name}":
+            raise ConfigError(f"{where}: schema is {found!r}, expected snake_atomic/{name}@<version>")
+    error = snake_msgs_json.schema_error(_config_validator(name), data)
+    if error is not None:
+        path, message = error
+        raise ConfigError(f"{where}: {path + ': ' if path else ''}{message}")
+    return data
+
+
+def ros_parameters(file: str, node: str) -> dict[str, Any]:
+    """The ros__parameters of `node` in the package's config/<file> (a ros__parameters file, checked against
+    its schema): the one source of that node's parameter defaults."""
+    path = config_file(file)
+    try:
+        return dict(load_config(path, Path(file).stem)[node]["ros__parameters"])
+    except KeyError:
+        raise ConfigError(f"{path}: missing {node}.ros__parameters") from None

@@ -5,7 +5,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from snake_sim_node.core.config import ConfigError, config_file, load_yaml, positive, require
+from snake_sim_node.core.config import ConfigError, check_config, config_file, load_yaml
 
 
 @dataclass(frozen=True)
@@ -27,21 +27,21 @@ class PhysicsSettings:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "physics") -> "PhysicsSettings":
-        blowup = data.get("blowup", {}) or {}
-        iterations = require(data, "solver_iterations", int, where)
-        if iterations < 1:
-            raise ConfigError(f"{where}.solver_iterations: must be >= 1, got {iterations}")
+        """The settings of a physics.yaml mapping (or a snapshot's copy); ConfigError naming the key otherwise."""
+        check_config(data, "physics", where)   # types, ranges, required keys: config/schemas/physics.schema.json
+        blowup = data.get("blowup", {})
         settings = cls(
-            time_step=positive(require(data, "time_step", float, where), f"{where}.time_step"),
-            solver_iterations=iterations,
-            control_rate=positive(require(data, "control_rate", float, where), f"{where}.control_rate"),
+            time_step=float(data["time_step"]),
+            solver_iterations=data["solver_iterations"],
+            control_rate=float(data["control_rate"]),
             gravity=float(data.get("gravity", -9.81)),
             settle_time=float(data.get("settle_time", 1.0)),
-            disable_sleeping=bool(data.get("disable_sleeping", True)),
-            deterministic_overlapping_pairs=bool(data.get("deterministic_overlapping_pairs", True)),
+            disable_sleeping=data.get("disable_sleeping", True),
+            deterministic_overlapping_pairs=data.get("deterministic_overlapping_pairs", True),
             blowup_max_speed=float(blowup.get("max_speed", 20.0)),
             blowup_max_abs_position=float(blowup.get("max_abs_position", 50.0)),
         )
+        # A rule between two keys, which a JSON Schema cannot say: a control tick is whole physics steps.
         ratio = 1.0 / (settings.control_rate * settings.time_step)
         if abs(ratio - round(ratio)) > 1e-6:
             raise ConfigError(f"{where}: control period must be a whole number of time steps, got {ratio:.4f}")
@@ -50,7 +50,7 @@ class PhysicsSettings:
     @classmethod
     def load(cls, path: str | Path | None = None) -> "PhysicsSettings":
         path = Path(path) if path else config_file("physics.yaml")
-        return cls.from_dict(load_yaml(path, "snake_atomic/physics"), where=str(path))
+        return cls.from_dict(load_yaml(path), where=str(path))
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from snake_sim_node.core.config import config_file, load_yaml, positive, require
+from snake_sim_node.core.config import check_config, config_file, load_yaml
 from snake_sim_node.core.limits import infeasible_pairs
 from snake_sim_node.core.robot import RobotModel
 
@@ -36,18 +36,15 @@ class RewardSettings:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "reward") -> "RewardSettings":
-        pruning = require(data, "pruning", dict, where)
-        return cls(
-            c_des=require(data, "c_des", float, where),
-            backtrack_distance=positive(require(pruning, "backtrack_distance", float, f"{where}.pruning"), f"{where}.pruning.backtrack_distance"),
-            coil_distance=positive(require(pruning, "coil_distance", float, f"{where}.pruning"), f"{where}.pruning.coil_distance"),
-            coil_min_separation=require(pruning, "coil_min_separation", int, f"{where}.pruning"),
-        )
+        """The settings of a reward.yaml mapping (or a snapshot's copy); ConfigError naming the key otherwise."""
+        pruning = check_config(data, "reward", where)["pruning"]   # config/schemas/reward.schema.json
+        return cls(c_des=float(data["c_des"]), backtrack_distance=float(pruning["backtrack_distance"]),
+                   coil_distance=float(pruning["coil_distance"]), coil_min_separation=pruning["coil_min_separation"])
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "RewardSettings":
         path = Path(path) if path else config_file("reward.yaml")
-        return cls.from_dict(load_yaml(path, "snake_atomic/reward"), where=str(path))
+        return cls.from_dict(load_yaml(path), where=str(path))
 
     def to_dict(self) -> dict[str, Any]:
         return {"schema": "snake_atomic/reward@1", "c_des": self.c_des,

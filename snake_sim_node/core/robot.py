@@ -8,10 +8,9 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from snake_sim_node.core.config import ConfigError, config_file, load_yaml, positive, require
+from snake_sim_node.core.config import ConfigError, check_config, config_file, load_yaml
 
 AXES = ("pitch", "yaw")
-BODY_SHAPES = ("box", "capsule")
 
 
 @dataclass(frozen=True)
@@ -75,56 +74,42 @@ class RobotModel:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "robot") -> "RobotModel":
-        bodies = require(data, "bodies", dict, where)
-        joints = require(data, "joints", dict, where)
-        contact = require(data, "contact", dict, where)
-        start = require(data, "start", dict, where)
-        bracket = require(data, "bracket", dict, where)
-        count = require(bodies, "count", int, f"{where}.bodies")
-        shape = str(bodies.get("shape", "box"))
-        if shape not in BODY_SHAPES:
-            raise ConfigError(f"{where}.bodies.shape: expected one of {', '.join(BODY_SHAPES)}, got {shape!r}")
-        if count < 2:
-            raise ConfigError(f"{where}.bodies.count: a snake needs at least 2 bodies, got {count}")
-        pairs = require(joints, "pairs", int, f"{where}.joints")
-        if pairs != count - 1:
-            raise ConfigError(f"{where}.joints.pairs: {count} bodies need {count - 1} joint pairs, got {pairs}")
-        aniso = contact.get("anisotropic_friction", [1.0, 1.0, 1.0])
-        if not (isinstance(aniso, list) and len(aniso) == 3 and all(isinstance(v, (int, float)) for v in aniso)):
-            raise ConfigError(f"{where}.contact.anisotropic_friction: expected 3 numbers, got {aniso!r}")
-        limit = positive(require(joints, "limit", float, f"{where}.joints"), f"{where}.joints.limit")
-        fraction = require(joints, "infeasible_fraction", float, f"{where}.joints")
-        if not 0.0 < fraction <= 1.0:
-            raise ConfigError(f"{where}.joints.infeasible_fraction: must be in (0, 1], got {fraction}")
+        """The model of a robot.yaml mapping (or a snapshot's copy); ConfigError naming the key otherwise."""
+        check_config(data, "robot", where)   # types, ranges, required keys: config/schemas/robot.schema.json
+        bodies, joints, contact, start = data["bodies"], data["joints"], data["contact"], data["start"]
+        # A rule between two keys, which a JSON Schema cannot say: one joint pair between neighbouring bodies.
+        if joints["pairs"] != bodies["count"] - 1:
+            raise ConfigError(f"{where}: joints.pairs: {bodies['count']} bodies need {bodies['count'] - 1} "
+                              f"joint pairs, got {joints['pairs']}")
         return cls(
             name=str(data.get("name", "snake")),
-            body_count=count,
-            body_length=positive(require(bodies, "length", float, f"{where}.bodies"), f"{where}.bodies.length"),
-            body_shape=shape,
-            body_half_width=positive(require(bodies, "half_width", float, f"{where}.bodies"), f"{where}.bodies.half_width"),
-            body_mass=positive(require(bodies, "mass", float, f"{where}.bodies"), f"{where}.bodies.mass"),
-            joint_limit=limit,
-            max_torque=positive(require(joints, "max_torque", float, f"{where}.joints"), f"{where}.joints.max_torque"),
-            max_velocity=positive(require(joints, "max_velocity", float, f"{where}.joints"), f"{where}.joints.max_velocity"),
-            position_gain=positive(require(joints, "position_gain", float, f"{where}.joints"), f"{where}.joints.position_gain"),
-            velocity_gain=positive(require(joints, "velocity_gain", float, f"{where}.joints"), f"{where}.joints.velocity_gain"),
-            joint_damping=require(joints, "damping", float, f"{where}.joints"),
-            infeasible_fraction=fraction,
-            bracket_mass=positive(require(bracket, "mass", float, f"{where}.bracket"), f"{where}.bracket.mass"),
-            lateral_friction=require(contact, "lateral_friction", float, f"{where}.contact"),
+            body_count=bodies["count"],
+            body_length=float(bodies["length"]),
+            body_shape=bodies.get("shape", "box"),
+            body_half_width=float(bodies["half_width"]),
+            body_mass=float(bodies["mass"]),
+            joint_limit=float(joints["limit"]),
+            max_torque=float(joints["max_torque"]),
+            max_velocity=float(joints["max_velocity"]),
+            position_gain=float(joints["position_gain"]),
+            velocity_gain=float(joints["velocity_gain"]),
+            joint_damping=float(joints["damping"]),
+            infeasible_fraction=float(joints["infeasible_fraction"]),
+            bracket_mass=float(data["bracket"]["mass"]),
+            lateral_friction=float(contact["lateral_friction"]),
             rolling_friction=float(contact.get("rolling_friction", 0.0)),
             spinning_friction=float(contact.get("spinning_friction", 0.0)),
             restitution=float(contact.get("restitution", 0.0)),
             friction_anchor=bool(contact.get("friction_anchor", True)),
-            anisotropic_friction=tuple(float(v) for v in aniso),  # type: ignore[arg-type]
-            start_height=positive(require(start, "height", float, f"{where}.start"), f"{where}.start.height"),
-            start_y=require(start, "y", float, f"{where}.start"),
+            anisotropic_friction=tuple(float(v) for v in contact.get("anisotropic_friction", (1.0, 1.0, 1.0))),  # type: ignore[arg-type]
+            start_height=float(start["height"]),
+            start_y=float(start["y"]),
         )
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "RobotModel":
         path = Path(path) if path else config_file("robot.yaml")
-        return cls.from_dict(load_yaml(path, "snake_atomic/robot"), where=str(path))
+        return cls.from_dict(load_yaml(path), where=str(path))
 
     def to_dict(self) -> dict[str, Any]:
         """The YAML layout again (used in snapshots so a clone is built from the same robot)."""

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from snake_sim_node.core.config import ConfigError, config_file, load_yaml
+from snake_sim_node.core.config import ConfigError, config_file, load_config
 
 MAX_SEED = 2**32 - 1
 
@@ -83,11 +83,7 @@ class TerrainLibrary:
     @classmethod
     def load(cls, path: str | Path | None = None) -> "TerrainLibrary":
         path = Path(path) if path else config_file("terrains.yaml")
-        data = load_yaml(path, "snake_atomic/terrains")
-        terrains = data.get("terrains")
-        if not isinstance(terrains, dict) or not terrains:
-            raise ConfigError(f"{path}: 'terrains' must be a non-empty mapping")
-        return cls(terrains)
+        return cls(load_config(path, "terrains")["terrains"])   # config/schemas/terrains.schema.json
 
     @property
     def names(self) -> list[str]:

@@ -12,7 +12,6 @@ from typing import Any, Callable
 import numpy as np
 
 from snake_sim_node.core.actions import Gait
-from snake_sim_node.core.config import ConfigError
 from snake_sim_node.core.expansion import gait_angles
 from snake_sim_node.core.limits import make_feasible
 
@@ -24,10 +23,8 @@ from snake_planner_node.core.search.settings import SearchSettings, load_planner
 def baseline_gait(config: dict[str, Any] | None = None) -> tuple[Gait, int]:
     """The baseline's Gait and direction (+1 / -1) from planner.yaml's gait_baseline section."""
     section = dict(config if config is not None else load_planner_config().get("gait_baseline") or {})
-    direction = int(section.pop("direction", 1))
-    if direction not in (-1, 1):
-        raise ConfigError(f"gait_baseline.direction must be +1 or -1, got {direction}")
-    return Gait.from_dict(section, "gait_baseline"), direction
+    direction = int(section.pop("direction", 1))   # +1 or -1: config/schemas/planner.schema.json
+    return Gait.from_dict(section), direction
 
 
 def run_gait(root: SearchRoot, settings: SearchSettings, progress: Callable[[float, int, int], None] | None = None) -> SearchResult:

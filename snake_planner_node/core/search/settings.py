@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from snake_sim_node.core.actions import ActionSet
-from snake_sim_node.core.config import ConfigError, config_file, load_yaml
+from snake_sim_node.core.config import config_file, load_config
 
 from snake_planner_node.core.names import BACKENDS, RANKER_NAMES, REMOTE_BACKENDS, SEARCHES, TREE_SEARCHES
 
@@ -33,7 +33,7 @@ class SearchError(ValueError):
 
 def load_planner_config(path: str | Path | None = None) -> dict[str, Any]:
     """config/planner.yaml as a dict."""
-    return load_yaml(Path(path) if path else config_file("planner.yaml"), "snake_atomic/planner")
+    return load_config(Path(path) if path else config_file("planner.yaml"), "planner")
 
 
 @functools.lru_cache(maxsize=1)
@@ -85,19 +85,12 @@ class SearchSettings:
         ignored: an option not given), resolved against an action set of `n_actions` actions (default: the
         package's atomic_actions.yaml). SearchError on a bad value, ConfigError on a bad file."""
         data = load_planner_config(path)
-        section = data.get("search", {})
-        if not isinstance(section, dict):
-            raise ConfigError(f"{path or 'planner.yaml'}: 'search' must be a mapping")
-        unknown = set(section) - set(cls.CONFIG_KEYS)
-        if unknown:
-            raise ConfigError(f"planner.yaml: unknown search setting(s) {sorted(unknown)}")
+        # every setting and no other: config/schemas/planner.schema.json (the file is the one source of defaults)
+        section = data["search"]
         allowed = set(cls.CONFIG_KEYS) | {"candidates", "record_samples", "previous_action"}
         bad = set(options) - allowed
         if bad:
             raise TypeError(f"unknown search option(s) {sorted(bad)}")
-        missing = [k for k in cls.CONFIG_KEYS if k not in section]   # the file is the one source of defaults
-        if missing:
-            raise ConfigError(f"{path or 'planner.yaml'}: search setting(s) {missing} missing")
         values = dict(section)
         values.update({k: v for k, v in options.items() if v is not None})
         n = default_action_count() if n_actions is None else n_actions
