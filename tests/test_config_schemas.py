@@ -80,6 +80,10 @@ def test_schema_enums_are_the_codes_constants():
     assert tuple(train["features"]["enum"]) == tuple(FEATURE_SETS)
     assert tuple(actions["$defs"]["axes"]["items"]["enum"]) == AXES
     assert tuple(k for k in action if k in KINDS) == KINDS
+    # the keys a section allows are settings its dataclass has (the loaders pass them on as keywords)
+    from snake_planner_node.core.search.settings import SearchSettings
+    assert set(search) <= set(SearchSettings.__dataclass_fields__)
+    assert set(train) == set(models.TrainSettings.__dataclass_fields__)
 
 
 DELETE = object()

@@ -1,7 +1,19 @@
 """A rosbag2 (Jazzy, metadata version 9) bag writer with MCAP storage: profile ros2, ros2msg schemas,
-cdr messages, QoS in channel metadata, zstd chunks. Crash-safe by design: metadata.yaml is written at open
-and rewritten (atomically) as the bag grows, and the open chunk is flushed to disk at least every
-`flush_interval` seconds, so a killed writer loses at most that much data (see recover.py)."""
+cdr messages, QoS in channel metadata, zstd chunks, split files.
+
+Why a layer over `mcap.writer` at all: crash-safe metadata. `mcap.writer.Writer` writes one MCAP file whose
+summary and indexes come only with `finish()`, and a rosbag2 folder also needs the metadata.yaml beside it,
+which rosbag2's own recorder writes when it closes (a killed one leaves a folder that needs `ros2 bag
+reindex`: ros2/rosbag2#791, #1619). A recorder that is killed (kill -9, a crash, an OOM kill) would leave an
+MCAP file without a summary and no metadata.yaml: not a bag. BagWriter instead writes
+metadata.yaml when the bag is opened and rewrites it as the bag grows: on every new topic, every file split,
+every flush (`poll()` flushes the open chunk once its oldest message is `flush_interval` s old) and at close,
+each time atomically (metadata.yaml.tmp, then os.replace: no reader and no kill ever sees half a file). So a
+killed recorder leaves a bag folder whose metadata.yaml is current as of the last flush (topics, files,
+counts, custom_data) and whose MCAP records are complete up to that flush, losing about the last `flush_interval`
+s of messages; `snake bag recover` (recover.py) turns it into a finished bag. Neither the chunk flush nor
+the metadata rewrite calls fsync (only closing a file does): they survive a killed process, not
+necessarily a power cut."""
 from __future__ import annotations
 
 import os

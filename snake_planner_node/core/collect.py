@@ -381,9 +381,8 @@ def load_learning_config(path: str | Path | None = None) -> dict[str, Any]:
     path = Path(path) if path else config_file("learning.yaml")
     data = load_config(path, "learning")   # types, ranges, sections: config/schemas/learning.schema.json
     # A rule between two keys, which a JSON Schema cannot say: no field is both a training and a held-out one.
-    ranges = {which: range(data[f"{which}_seeds"]["start"], data[f"{which}_seeds"]["start"] + data[f"{which}_seeds"]["count"])
-              for which in ("training", "held_out")}
-    overlap = set(ranges["training"]) & set(ranges["held_out"])
+    training, held_out = (range(s["start"], s["start"] + s["count"]) for s in (data["training_seeds"], data["held_out_seeds"]))
+    overlap = set(training) & set(held_out)
     if overlap:
         raise ConfigError(f"{path}: training and held-out seeds overlap ({min(overlap)}..{max(overlap)})")
     return data
