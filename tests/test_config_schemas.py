@@ -165,6 +165,7 @@ def test_every_file_has_bad_value_cases():
     assert {case[0] for case in BAD} == set(NAMES)
 
 
+@pytest.mark.reliability("config: every file", "ConfigError naming the file, the key path and what was expected")
 @pytest.mark.parametrize("name, key, value, message", BAD, ids=[f"{c[0]}:{c[1]}" for c in BAD])
 def test_a_bad_value_is_refused_naming_the_file_and_the_key(tmp_path, monkeypatch, name, key, value, message):
     data = yaml.safe_load((CONFIG / f"{name}.yaml").read_text())
