@@ -1,4 +1,5 @@
-"""Where the package's data lives (config/, models/) and how YAML files are read from it."""
+"""Where the package's data lives (config/, models/) and how config files are read from it: bounded YAML, checked
+against its JSON Schema in config/schemas/ (load_config, check_config)."""
 from __future__ import annotations
 
 import os
@@ -8,6 +9,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+import snake_msgs_json
 
 PACKAGE = "snake_atomic"
 
@@ -42,8 +45,6 @@ def data_path(*parts: str) -> Path:
 def load_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read a YAML mapping, bounded in size and nesting (a config_dir may be anyone's; yaml recurses on deep
     nesting); no schema check (load_config adds it)."""
-    import snake_msgs_json
-
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: no such file")
@@ -74,8 +75,6 @@ def config_file(name: str) -> Path:
 @lru_cache(maxsize=None)
 def config_schema(name: str) -> dict[str, Any]:
     """The JSON Schema of config/<name>.yaml (config/schemas/<name>.schema.json, the users' reference)."""
-    import snake_msgs_json
-
     path = data_path("config", "schemas", f"{name}.schema.json")
     try:
         return snake_msgs_json.read_json_file(path)
@@ -85,8 +84,6 @@ def config_schema(name: str) -> dict[str, Any]:
 
 @lru_cache(maxsize=None)
 def _config_validator(name: str) -> Any:
-    import snake_msgs_json
-
     return snake_msgs_json.make_validator(config_schema(name))
 
 
@@ -95,8 +92,6 @@ def check_config(data: Any, name: str, where: str) -> dict[str, Any]:
     `name`, else ConfigError "<where>: <key path>: <what was expected>", e.g.
     "robot.yaml: bodies.count: 1 is less than the minimum of 2". A file kind with a `schema` field is first
     checked to be that kind (a wrong file is named as such, not as a list of missing keys)."""
-    import snake_msgs_json
-
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
     if "schema" in config_schema(name).get("required", ()):
