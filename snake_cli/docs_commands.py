@@ -96,6 +96,8 @@ def _allowed(node: dict) -> list[str]:
         allowed.append(f"`{node['pattern']}`")
     if node.get("minLength"):
         allowed.append("not empty")
+    if node.get("readOnly"):
+        allowed.append("read-only (set at start-up)")
     items = node.get("items")
     if isinstance(items, dict) and "properties" not in items:
         allowed.append("each " + " ".join([items.get("type", "")] + _allowed(items)).strip())

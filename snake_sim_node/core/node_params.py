@@ -9,11 +9,10 @@ written in code. Pure Python: the ROS shell turns a `ParamSpec` into a Parameter
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from typing import Any
 
-from snake_sim_node.core.config import ConfigError, config_file, data_path, load_yaml
+from snake_sim_node.core.config import ConfigError, config_schema, ros_parameters
 
 NAMESPACE = "snake"
 PARAMS_FILE = "snake_params.yaml"
@@ -54,23 +53,13 @@ def _enum_type(choices: Any, where: str) -> str:
 
 def params_schema() -> dict[str, Any]:
     """config/schemas/snake_params.schema.json as a dict."""
-    path = data_path("config", *PARAMS_SCHEMA)
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{path}: cannot read: {exc}") from None
+    return config_schema("snake_params")
 
 
 def parameter_values(node: str) -> dict[str, Any]:
-    """The ros__parameters of `/snake/<node>` in the package's config/snake_params.yaml."""
-    path = config_file(PARAMS_FILE)
-    try:
-        params = load_yaml(path)[f"/{NAMESPACE}/{node}"]["ros__parameters"]
-    except (KeyError, TypeError):
-        raise ConfigError(f"{path}: missing /{NAMESPACE}/{node}.ros__parameters") from None
-    if not isinstance(params, dict):
-        raise ConfigError(f"{path}: /{NAMESPACE}/{node}.ros__parameters must be a mapping")
-    return params
+    """The ros__parameters of `/snake/<node>` in the package's config/snake_params.yaml (the file checked
+    against its schema first: types, ranges, choices, no unknown parameter)."""
+    return ros_parameters(PARAMS_FILE, f"/{NAMESPACE}/{node}")
 
 
 def node_parameters(node: str) -> dict[str, ParamSpec]:
