@@ -88,7 +88,7 @@ def _allowed(node: dict) -> list[str]:
     allowed = [" \\| ".join(f"`{json.dumps(v)}`" for v in node["enum"])] if "enum" in node else []
     for key, sign in (("minimum", "≥"), ("exclusiveMinimum", ">"), ("maximum", "≤"), ("exclusiveMaximum", "<")):
         if key in node:
-            allowed.append(f"{sign} {node[key]:g}")
+            allowed.append(f"{sign} {node[key] if isinstance(node[key], int) else format(node[key], 'g')}")
     if "minItems" in node or "maxItems" in node:
         low, high = node.get("minItems", 0), node.get("maxItems")
         allowed.append(f"{low} items" if low == high else f"{low}..{'' if high is None else high} items")
