@@ -83,7 +83,8 @@ def test_schema_enums_are_the_codes_constants():
     # the keys a section allows are settings its dataclass has (the loaders pass them on as keywords)
     from snake_planner_node.core.search.settings import SearchSettings
     assert set(search) <= set(SearchSettings.__dataclass_fields__)
-    assert set(train) == set(models.TrainSettings.__dataclass_fields__)
+    from snake_planner_node.core.training import TrainSettings
+    assert set(train) == set(TrainSettings.__dataclass_fields__)
 
 
 DELETE = object()
