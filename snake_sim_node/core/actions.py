@@ -94,6 +94,7 @@ class ActionSet:
 
     @classmethod
     def load(cls, path: str | Path | None = None, pair_count: int = 9) -> "ActionSet":
+        """config/atomic_actions.yaml (or the file at `path`) for a robot of pair_count joint pairs, checked."""
         path = Path(path) if path else config_file("atomic_actions.yaml")
         return cls.from_dict(load_yaml(path), pair_count, where=str(path))
 

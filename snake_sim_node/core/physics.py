@@ -49,6 +49,7 @@ class PhysicsSettings:
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "PhysicsSettings":
+        """config/physics.yaml (or the physics.yaml at `path`), checked against its schema."""
         path = Path(path) if path else config_file("physics.yaml")
         return cls.from_dict(load_yaml(path), where=str(path))
 

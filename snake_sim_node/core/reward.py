@@ -43,6 +43,7 @@ class RewardSettings:
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "RewardSettings":
+        """config/reward.yaml (or the reward.yaml at `path`), checked against its schema."""
         path = Path(path) if path else config_file("reward.yaml")
         return cls.from_dict(load_yaml(path), where=str(path))
 

@@ -108,6 +108,7 @@ class RobotModel:
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "RobotModel":
+        """config/robot.yaml (or the robot.yaml at `path`), checked against its schema."""
         path = Path(path) if path else config_file("robot.yaml")
         return cls.from_dict(load_yaml(path), where=str(path))
 

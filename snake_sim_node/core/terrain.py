@@ -82,6 +82,7 @@ class TerrainLibrary:
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "TerrainLibrary":
+        """The terrains of config/terrains.yaml (or of the file at `path`), checked against its schema."""
         path = Path(path) if path else config_file("terrains.yaml")
         return cls(load_config(path, "terrains")["terrains"])   # config/schemas/terrains.schema.json
 
