@@ -43,7 +43,6 @@ bench: $(STAMP)
 docs: $(STAMP)
 	$(PY) -m snake_cli.main docs
 	SNAKE_RELIABILITY_DOC=docs/reliability.md $(PY) -m pytest --collect-only -q -p no:cacheprovider > /dev/null
-	$(PY) bench/readme_results.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

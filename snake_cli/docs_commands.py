@@ -9,7 +9,9 @@ from snake_sim_node.core.actions import ActionSet
 from snake_sim_node.core.config import config_file, config_schema, load_yaml
 from snake_sim_node.core.physics import PhysicsSettings
 
+from . import readme_results
 from .common import CommandError
+from .readme_results import replace_block
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -39,18 +41,10 @@ def actions_table() -> str:
     return text[text.index("| id |"):]
 
 
-def replace_block(text: str, name: str, block: str) -> str:
-    """Replace what stands between <!-- name:begin --> and <!-- name:end --> in text."""
-    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
-    if begin not in text or end not in text:
-        raise CommandError(f"markers {begin} ... {end} not found")
-    head, rest = text.split(begin, 1)
-    return head + begin + "\n" + block.rstrip() + "\n" + end + rest.split(end, 1)[1]
-
-
 def readme_markdown() -> str:
-    """README.md with its actions table regenerated."""
-    return replace_block((REPO / "README.md").read_text(), "actions", actions_table())
+    """README.md with its generated blocks regenerated: the actions table (config/atomic_actions.yaml) and
+    the results table (the benchmarks' bench/results/*.json, snake_cli/readme_results.py)."""
+    return readme_results.rebuilt(replace_block((REPO / "README.md").read_text(), "actions", actions_table()))
 
 
 # The config files in the order a reader meets them (a file of config/ missing here is a test failure).
@@ -153,7 +147,8 @@ def run_docs(args: argparse.Namespace) -> int:
         text = make()
         if args.check:
             if not path.exists() or path.read_text() != text:
-                stale.append(relative)
+                why = readme_results.difference(path.read_text(), text) if relative == "README.md" and path.exists() else None
+                stale.append(f"{relative} ({why})" if why else relative)
             continue
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)

@@ -1,4 +1,5 @@
 """The `snake` command as a user types it: output, --json, and one-line errors with exit code 2."""
+import argparse
 import json
 import shutil
 
@@ -66,37 +67,39 @@ def test_generated_docs_match_the_config():
     assert out.returncode == 0, out.stderr
 
 
-# --- README's results table: generated from bench/results/*.json by bench/readme_results.py -------------
+# --- README's results table: generated from bench/results/*.json by snake_cli/readme_results.py (snake docs) --
 
 @pytest.fixture
-def readme_results(monkeypatch):
-    import importlib
-    from conftest import REPO
-    monkeypatch.syspath_prepend(str(REPO))          # bench/ is not installed: the tree's own module
-    return importlib.import_module("bench.readme_results")
+def readme_results():
+    from snake_cli import readme_results
+    return readme_results
 
 
-def test_readme_results_table_is_what_the_bench_data_gives():
-    import subprocess
-    import sys
-    from conftest import REPO
-    out = subprocess.run([sys.executable, "bench/readme_results.py", "--check"], cwd=REPO, capture_output=True,
-                         text=True, timeout=60)
-    assert out.returncode == 0, out.stderr
+def test_readme_results_table_is_what_the_bench_data_gives(readme_results):
+    text = readme_results.README.read_text()
+    assert readme_results.difference(text, readme_results.rebuilt(text)) is None
 
 
 def test_a_retyped_number_fails_the_check_and_the_command_rewrites_it(readme_results, tmp_path, monkeypatch):
-    readme = tmp_path / "README.md"
+    from snake_cli import docs_commands
+
     text = readme_results.README.read_text()
     table = text.split("<!-- results:begin -->")[1].split("<!-- results:end -->")[0]
     cell = next(line for line in table.splitlines() if "steps/s" in line)
     retyped = text.replace(cell, cell.replace("steps/s", "steps/s (retyped 9,999)"))
-    readme.write_text(retyped)
-    monkeypatch.setattr(readme_results, "README", readme)
-    assert readme_results.main(["--check"]) == 1
     assert "retyped 9,999" in readme_results.difference(retyped, readme_results.rebuilt(retyped))
-    assert readme_results.main([]) == 0
-    assert readme.read_text() == text and readme_results.main(["--check"]) == 0
+    assert readme_results.rebuilt(retyped) == text
+    repo = tmp_path / "repo"          # `snake docs --check` names the row, `snake docs` rewrites it
+    (repo / "docs").mkdir(parents=True)
+    for relative in docs_commands.GENERATED:
+        (repo / relative).write_text((readme_results.REPO / relative).read_text())
+    (repo / "README.md").write_text(retyped)
+    monkeypatch.setattr(docs_commands, "REPO", repo)
+    with pytest.raises(docs_commands.CommandError, match="README.md .*retyped 9,999"):
+        docs_commands.run_docs(argparse.Namespace(check=True))
+    assert docs_commands.run_docs(argparse.Namespace(check=False)) == 0
+    assert (repo / "README.md").read_text() == text
+    docs_commands.run_docs(argparse.Namespace(check=True))
 
 
 def test_results_rows_follow_the_json(readme_results, tmp_path):

@@ -7,25 +7,21 @@ JSON, the record cell links to the section (with its "Measured on" date and comm
 missing says "not measured in this checkout" instead of keeping an old number. The table is written between
 <!-- results:begin --> and <!-- results:end --> in README.md.
 
-    python bench/readme_results.py           # rewrite the table in README.md
-    python bench/readme_results.py --check   # exit 1 if README.md's table is not what the data gives
+    snake docs            # (make docs) rewrite the generated files, this table of README.md among them
+    snake docs --check    # exit 1 if one is not what its data gives (the README: which row differs)
 """
 from __future__ import annotations
 
-import argparse
 import json
 import re
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from .common import CommandError
 
-from bench._report import REPO, RESULTS  # noqa: E402
-from snake_cli.common import CommandError  # noqa: E402
-from snake_cli.docs_commands import replace_block  # noqa: E402
-
+REPO = Path(__file__).resolve().parent.parent   # the checkout: bench/results/ is not installed
+RESULTS = REPO / "bench" / "results"
 README = REPO / "README.md"
 MARKER = "results"
 # Sections measured before this time ran on the capsule model (the physics issue, commit 6d3f3d7): their
@@ -258,6 +254,15 @@ def render(results: Path = RESULTS, repo: Path = REPO) -> str:
     return "\n".join(lines) + "\n"
 
 
+def replace_block(text: str, name: str, block: str) -> str:
+    """Replace what stands between <!-- name:begin --> and <!-- name:end --> in text."""
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    if begin not in text or end not in text:
+        raise CommandError(f"markers {begin} ... {end} not found")
+    head, rest = text.split(begin, 1)
+    return head + begin + "\n" + block.rstrip() + "\n" + end + rest.split(end, 1)[1]
+
+
 def rebuilt(readme: str, results: Path = RESULTS, repo: Path = REPO) -> str:
     """`readme` with its results block replaced by the table the data gives."""
     return replace_block(readme, MARKER, render(results, repo))
@@ -280,28 +285,3 @@ def difference(old: str, new: str) -> str | None:
     short = lambda t: t if len(t) <= 80 else t[:77] + "..."
     return (f"{len(changed)} row(s) differ; row {old_cells[0].lstrip('| ')[:50]!r}: README has "
             f"{short(old_cells[j])!r}, the data gives {short(new_cells[j])!r}")
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--check", action="store_true", help="exit 1 if README.md's table is not what the data gives")
-    args = parser.parse_args(argv)
-    text = README.read_text()
-    try:
-        new = rebuilt(text)
-    except CommandError as error:
-        print(f"README.md: {error}", file=sys.stderr)
-        return 2
-    if args.check:
-        diff = difference(text, new)
-        if diff:
-            print(f"README.md is out of date ({diff}); run `python bench/readme_results.py`", file=sys.stderr)
-            return 1
-        return 0
-    README.write_text(new)
-    print("wrote README.md (results table)")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
