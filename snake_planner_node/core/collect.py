@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing as mp
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -28,8 +27,15 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
-from snake_planner_node.core.dataset import (DATA_SCHEMA, DataError, check_columns, code_version, make_columns, read_provenance,
-                      save_shard, shard_path, write_json)
+from snake_sim_node.core.clone import snapshot
+from snake_sim_node.core.config import ConfigError, config_file, load_config
+from snake_sim_node.core.spec import WorldSpec
+from snake_sim_node.core.world import PhysicsBlowup, World
+
+from snake_planner_node.core.dataset import (DATA_SCHEMA, DataError, check_columns, code_version, concatenate, make_columns,
+                                             read_provenance, save_shard, shard_path, write_json)
+from snake_planner_node.core.features import state_features
+from snake_planner_node.core.search import SearchSettings, plan
 
 MODES = ("tiered", "rollout", "planner")
 
@@ -71,6 +77,7 @@ class CollectSettings:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
 
     def to_dict(self) -> dict[str, Any]:
+        """The settings that apply to this mode, as stored in the provenance (a resumed run must match them)."""
         data = asdict(self)
         if self.mode != "rollout":
             data.pop("epsilon")
@@ -90,11 +97,6 @@ class CollectSettings:
 
 def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """One rollout on the field `field_seed`: every node on the path fully expanded and recorded."""
-    from snake_sim_node.core.spec import WorldSpec
-    from snake_sim_node.core.world import PhysicsBlowup, World
-
-    from snake_planner_node.core.features import state_features
-
     start = time.monotonic()
     spec = WorldSpec.load(settings.terrain, int(field_seed))
     ids = list(spec.actions.ids)
@@ -166,10 +168,6 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
 def tiered_field(field_seed: int, settings: CollectSettings, workers: int = 1, backend: str = "inline",
                  ray_address: str | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """A tiered search on the field with record_samples: its rows, in the search's own (deterministic) order."""
-    from snake_sim_node.core.spec import WorldSpec
-
-    from snake_planner_node.core.search import SearchSettings, plan
-
     start = time.monotonic()
     spec = WorldSpec.load(settings.terrain, int(field_seed))
     search = SearchSettings.from_config(n_actions=len(spec.actions), search="tiered", depth=settings.depth, tier=settings.tier, prune=settings.prune,
@@ -206,13 +204,6 @@ def planner_field(field_seed: int, settings: CollectSettings, workers: int = 1, 
                   ray_address: str | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Dataset aggregation on one field: the beam planner's path, every label_every-th state on it labelled
     by a full tiered expansion of depth `tier` from a clone of that state."""
-    from snake_sim_node.core.clone import snapshot
-    from snake_sim_node.core.spec import WorldSpec
-    from snake_sim_node.core.world import World
-
-    from snake_planner_node.core.dataset import concatenate
-    from snake_planner_node.core.search import SearchSettings, plan
-
     start = time.monotonic()
     spec = WorldSpec.load(settings.terrain, int(field_seed))
     common = {"workers": workers, "backend": backend, "ray_address": ray_address, "n_actions": len(spec.actions)}
@@ -370,14 +361,8 @@ def field_seeds(config: dict[str, Any], which: str, count: int, first: int | Non
     return seeds
 
 
-def print_line(text: str) -> None:
-    sys.stderr.write(text + "\n")
-
-
 def load_learning_config(path: str | Path | None = None) -> dict[str, Any]:
     """config/learning.yaml, with the training and held-out seed ranges checked to be disjoint."""
-    from snake_sim_node.core.config import ConfigError, config_file, load_config
-
     path = Path(path) if path else config_file("learning.yaml")
     data = load_config(path, "learning")   # types, ranges, sections: config/schemas/learning.schema.json
     # A rule between two keys, which a JSON Schema cannot say: no field is both a training and a held-out one.

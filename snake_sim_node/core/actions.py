@@ -27,6 +27,7 @@ class Gait:
 
     @property
     def period(self) -> float:
+        """Seconds of one gait cycle (2 pi / |temporal_frequency|)."""
         return 2.0 * 3.141592653589793 / abs(self.temporal_frequency)
 
     @classmethod
@@ -67,6 +68,8 @@ class AtomicAction:
 
 @dataclass(frozen=True)
 class ActionSet:
+    """The atomic actions of config/atomic_actions.yaml (indexed by id) and the gaits they refer to."""
+
     actions: tuple[AtomicAction, ...]
     gaits: dict[str, Gait] = field(hash=False, compare=False)
     source: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)  # the YAML it came from
@@ -78,11 +81,13 @@ class ActionSet:
         return self.get(action_id)
 
     def get(self, action_id: int) -> AtomicAction:
+        """The action with this id; ValueError naming the valid range otherwise."""
         if isinstance(action_id, bool) or not isinstance(action_id, int) or not 0 <= action_id < len(self.actions):
             raise ValueError(f"unknown atomic action id {action_id!r}: ids are 0..{len(self.actions) - 1}")
         return self.actions[action_id]
 
     def by_name(self, name: str) -> AtomicAction:
+        """The action with this name; ValueError otherwise."""
         for action in self.actions:
             if action.name == name:
                 return action
@@ -90,6 +95,7 @@ class ActionSet:
 
     @property
     def ids(self) -> list[int]:
+        """Every action id, in order."""
         return [a.id for a in self.actions]
 
     @classmethod

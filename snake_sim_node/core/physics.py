@@ -10,6 +10,8 @@ from snake_sim_node.core.config import ConfigError, check_config, config_file, l
 
 @dataclass(frozen=True)
 class PhysicsSettings:
+    """The simulator's step, solver, control rate, gravity and blow-up limits (config/physics.yaml)."""
+
     time_step: float
     solver_iterations: int
     control_rate: float
@@ -54,6 +56,7 @@ class PhysicsSettings:
         return cls.from_dict(load_yaml(path), where=str(path))
 
     def to_dict(self) -> dict[str, Any]:
+        """The physics.yaml form of these settings (what a snapshot carries; from_dict reads it back)."""
         d = asdict(self)
         d["blowup"] = {"max_speed": d.pop("blowup_max_speed"), "max_abs_position": d.pop("blowup_max_abs_position")}
         d["schema"] = "snake_atomic/physics@1"

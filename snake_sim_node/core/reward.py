@@ -29,6 +29,8 @@ def reward(y_minimum: float, cost: float, c_des: float) -> float:
 
 @dataclass(frozen=True)
 class RewardSettings:
+    """The reward's desired pairwise cost c_des and the pruning thresholds (config/reward.yaml)."""
+
     c_des: float
     backtrack_distance: float
     coil_distance: float
@@ -48,6 +50,7 @@ class RewardSettings:
         return cls.from_dict(load_yaml(path), where=str(path))
 
     def to_dict(self) -> dict[str, Any]:
+        """The reward.yaml form of these settings (what a snapshot carries; from_dict reads it back)."""
         return {"schema": "snake_atomic/reward@1", "c_des": self.c_des,
                 "pruning": {"backtrack_distance": self.backtrack_distance, "coil_distance": self.coil_distance,
                             "coil_min_separation": self.coil_min_separation}}
@@ -63,10 +66,12 @@ class Metrics:
     mean_y: float
 
     def to_dict(self) -> dict[str, float]:
+        """The four metrics by name."""
         return {"y_min": self.y_min, "c_pairwise": self.c_pairwise, "reward": self.reward, "mean_y": self.mean_y}
 
 
 def measure(positions: np.ndarray, start_positions: np.ndarray, angles: np.ndarray, settings: RewardSettings) -> Metrics:
+    """The metrics of a state: y_min from the start positions, c_pairwise of the joint angles, Eq. 2's reward."""
     ym = y_min(positions, start_positions)
     cost = c_pairwise(angles)
     return Metrics(y_min=ym, c_pairwise=cost, reward=reward(ym, cost, settings.c_des),

@@ -43,18 +43,22 @@ class RobotModel:
 
     @property
     def pair_count(self) -> int:
+        """Joint pairs (one between each two neighbouring bodies)."""
         return self.body_count - 1
 
     @property
     def joint_count(self) -> int:
+        """Joints: a pitch and a yaw per pair."""
         return 2 * self.pair_count
 
     @property
     def joint_names(self) -> list[str]:
+        """joint_<pair>_<axis> in joint-vector order (pair 1-based, pitch before yaw)."""
         return [f"joint_{i}_{axis}" for i in range(1, self.body_count) for axis in AXES]
 
     @property
     def body_names(self) -> list[str]:
+        """body_0 (the head) .. body_<n-1>."""
         return [f"body_{i}" for i in range(self.body_count)]
 
     def joint_index(self, pair: int, axis: str) -> int:

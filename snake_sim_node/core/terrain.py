@@ -26,6 +26,7 @@ class Rock:
     yaw: float = 0.0
 
     def to_dict(self) -> dict[str, float]:
+        """The rock as a mapping of its fields (Terrain.from_dict reads it back)."""
         return {"x": self.x, "y": self.y, "size_x": self.size_x, "size_y": self.size_y,
                 "height": self.height, "yaw": self.yaw}
 
@@ -63,10 +64,12 @@ class Terrain:
                 np.array([np.cos(k.yaw) for k in r]), np.array([np.sin(k.yaw) for k in r]))
 
     def to_dict(self) -> dict[str, Any]:
+        """The field as a plain mapping (name, seed, rocks): what a snapshot carries."""
         return {"name": self.name, "seed": self.seed, "rocks": [r.to_dict() for r in self.rocks]}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "Terrain":
+        """The field of a to_dict mapping; ConfigError if it is malformed."""
         try:
             rocks = tuple(Rock(**{k: float(v) for k, v in r.items()}) for r in data["rocks"])
             return cls(name=str(data["name"]), seed=int(data["seed"]), rocks=rocks)
@@ -88,9 +91,11 @@ class TerrainLibrary:
 
     @property
     def names(self) -> list[str]:
+        """The terrain names, in the file's order."""
         return list(self.definitions)
 
     def make(self, name: str, seed: int = 0) -> Terrain:
+        """The field `name` built from `seed` (the seed matters for rubble only); ConfigError on a bad name or seed."""
         if name not in self.definitions:
             raise ConfigError(f"unknown terrain {name!r}; known: {', '.join(self.names)}")
         if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
