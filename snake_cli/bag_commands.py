@@ -1,57 +1,18 @@
-"""`snake recorder_node`, `record`, `replay_node`, `replay`, `render`, `bag info|recover`: logs of runs."""
+"""`snake bag info|recover`: tools for recorded bags, offline (no rclpy; recording and playback, which start
+ROS nodes, are in record_commands, and `snake render` with matplotlib in render_commands)."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from .common import CommandError, emit_json, non_negative_float, non_negative_int, positive_float
+from snake_bag import BagError
+from snake_bag.core.info import bag_info, format_info
+from snake_bag.core.recover import recover
+
+from .common import CommandError, emit_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("recorder_node", help="the recorder node (same as `ros2 run snake_atomic recorder_node`)")
-    _add_ros_args(p, "bag:=DIR -p topics:=[/a,/b]")
-    p.set_defaults(run=run_recorder_node)
-
-    p = sub.add_parser("record", help="record the graph's topics into a rosbag2/MCAP bag until Ctrl-C")
-    p.add_argument("topics", nargs="*", help="topics to record (default: all, discovered as they appear)")
-    p.add_argument("-o", "--output", default="", help="bag folder to create (default: runs/bag_<date-time>)")
-    p.add_argument("--regex", default="", help="also record topics matching this regular expression")
-    p.add_argument("--exclude", action="append", default=None, help="a topic not to record (repeatable)")
-    p.add_argument("--exclude-regex", default="", help="do not record topics matching this regular expression")
-    p.add_argument("--include-hidden", action="store_true", help="also record hidden topics")
-    p.add_argument("--max-bag-size", type=non_negative_int, default=None, help="split the .mcap file after this many bytes")
-    p.add_argument("--max-bag-duration", type=non_negative_float, default=None, help="split the .mcap file after this many seconds")
-    p.set_defaults(run=run_record)
-
-    p = sub.add_parser("replay_node", help="the player node (same as `ros2 run snake_atomic replay_node`)")
-    _add_ros_args(p, "bag:=DIR -p rate:=2.0")
-    p.set_defaults(run=run_replay_node)
-
-    p = sub.add_parser("replay", help="play a bag back with its recorded timing and QoS")
-    p.add_argument("bag", help="bag folder (or .mcap file)")
-    p.add_argument("--rate", type=positive_float, default=None, help="playback speed factor (default 1)")
-    p.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
-    p.add_argument("--topics", nargs="+", default=None, help="play only these topics")
-    p.add_argument("--exclude", nargs="+", default=None, help="do not play these topics")
-    p.add_argument("--start-offset", type=non_negative_float, default=None, help="start this many seconds into the bag")
-    p.add_argument("--delay", type=non_negative_float, default=None, help="seconds to wait for subscribers before playing")
-    p.add_argument("--wait-for-subscribers", action="store_true",
-                   help="start as soon as every (non-latched) topic has a subscriber, waiting at most --delay s")
-    p.add_argument("--clock", type=non_negative_float, default=None,
-                   help="publish /clock at this rate (Hz) from the bag time when the bag has no /clock")
-    p.add_argument("--json", action="store_true", help="print the playback summary as JSON")
-    p.set_defaults(run=run_replay)
-
-    p = sub.add_parser("render", help="pictures of a recorded run: animation, still strip, plots")
-    p.add_argument("bag", help="bag folder (or .mcap file)")
-    p.add_argument("-o", "--output", default=None, help="run.gif, run.mp4 (animation) or frames.png (still strip)")
-    p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
-                   help="plot y_min, reward and c_pairwise over time into PNG (or into -o FILE; default: <bag>/plot.png)")
-    p.add_argument("--fps", type=positive_float, default=10.0, help="animation frames per second of sim time (default 10)")
-    p.add_argument("--stills", type=int, default=6, help="number of stills in a strip (default 6)")
-    p.add_argument("--json", action="store_true", help="print what was written as JSON")
-    p.set_defaults(run=run_render)
-
+    """Add `snake bag info|recover` to the `snake` subcommands."""
     p = sub.add_parser("bag", help="bag tools: info, recover")
     bag_sub = p.add_subparsers(dest="bag_command", required=True, metavar="COMMAND", parser_class=type(p))
     q = bag_sub.add_parser("info", help="topics, types, counts, duration, QoS and size of a bag")
@@ -65,83 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.set_defaults(run=run_recover)
 
 
-def _add_ros_args(p: argparse.ArgumentParser, example: str) -> None:
-    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None,
-                   help=f"everything after it goes to ROS, e.g. --ros-args -p {example} (defaults: config/bag.yaml)")
-
-
-def _ros_args(extra: list[str] | None) -> list[str]:
-    return ["snake"] + (["--ros-args", *extra] if extra else [])
-
-
-def run_recorder_node(args: argparse.Namespace) -> int:
-    from snake_bag import BagError
-    from snake_bag.ros.recorder_node import main
-    try:
-        return main(_ros_args(args.ros_args))
-    except BagError as exc:
-        raise CommandError(str(exc)) from None
-
-
-def run_record(args: argparse.Namespace) -> int:
-    from rclpy.parameter import Parameter
-    from snake_bag import BagError
-    from snake_bag.ros.recorder_node import main
-
-    overrides = [Parameter("bag", value=args.output), Parameter("regex", value=args.regex),
-                 Parameter("exclude_regex", value=args.exclude_regex),
-                 Parameter("include_hidden", value=args.include_hidden)]
-    if args.topics:
-        overrides.append(Parameter("topics", value=list(args.topics)))
-    if args.exclude is not None:
-        overrides.append(Parameter("exclude", value=list(args.exclude)))
-    if args.max_bag_size is not None:
-        overrides.append(Parameter("max_bag_size", value=args.max_bag_size))
-    if args.max_bag_duration is not None:
-        overrides.append(Parameter("max_bag_duration", value=args.max_bag_duration))
-    try:
-        return main(["snake"], overrides)
-    except BagError as exc:
-        raise CommandError(str(exc)) from None
-
-
-def run_replay_node(args: argparse.Namespace) -> int:
-    from snake_bag import BagError
-    from snake_bag.ros.replay_node import main
-    try:
-        main(_ros_args(args.ros_args))
-    except BagError as exc:
-        raise CommandError(str(exc)) from None
-    return 0
-
-
-def run_replay(args: argparse.Namespace) -> int:
-    from rclpy.parameter import Parameter
-    from snake_bag import BagError
-    from snake_bag.ros.replay_node import main
-
-    overrides = [Parameter("bag", value=args.bag), Parameter("loop", value=args.loop),
-                 Parameter("wait_for_subscribers", value=args.wait_for_subscribers)]
-    for key, value in (("rate", args.rate), ("start_offset", args.start_offset), ("delay", args.delay),
-                       ("clock", args.clock)):
-        if value is not None:
-            overrides.append(Parameter(key, value=float(value)))
-    if args.topics:
-        overrides.append(Parameter("topics", value=list(args.topics)))
-    if args.exclude:
-        overrides.append(Parameter("exclude", value=list(args.exclude)))
-    try:
-        summary = main(["snake"], overrides)
-    except BagError as exc:
-        raise CommandError(str(exc)) from None
-    if args.json:
-        emit_json({"schema": "snake_atomic/replay@1", **summary})
-    return 0
-
-
 def run_info(args: argparse.Namespace) -> int:
-    from snake_bag import BagError
-    from snake_bag.core.info import bag_info, format_info
+    """`snake bag info`: print a bag's topics, counts, duration, QoS and size (text or --json)."""
     try:
         info = bag_info(args.bag)
     except BagError as exc:
@@ -154,8 +40,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_recover(args: argparse.Namespace) -> int:
-    from snake_bag import BagError
-    from snake_bag.core.recover import recover
+    """`snake bag recover`: repair an unfinished bag and print what each file kept."""
     try:
         report = recover(args.bag, keep_backup=not args.no_backup)
     except BagError as exc:
@@ -168,19 +53,4 @@ def run_recover(args: argparse.Namespace) -> int:
         backup = f"; damaged original kept as {f.backup}" if f.backup else ""
         print(f"{f.path}: {f.messages} messages, {state}{backup}")
     print(f"{report.folder}: metadata.yaml rebuilt, {report.messages} messages")
-    return 0
-
-
-def run_render(args: argparse.Namespace) -> int:
-    from snake_bag import BagError
-    from snake_bag.core.render import render_command
-    try:
-        written = render_command(Path(args.bag), args.output, args.plot, fps=args.fps, stills=args.stills)
-    except BagError as exc:
-        raise CommandError(str(exc)) from None
-    if args.json:
-        emit_json({"schema": "snake_atomic/render@1", "written": written})
-    else:
-        for path in written:
-            print(path)
     return 0

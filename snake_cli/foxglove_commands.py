@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from snake_bag import BagError
+from snake_bag.ros.foxglove_node import FoxgloveError, main
+
 from .common import CommandError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add `snake foxglove_node` to the `snake` subcommands."""
     p = sub.add_parser("foxglove_node", help="serve the graph's topics to Foxglove on ws://127.0.0.1:8765 (the foxglove extra)",
                        description="Serve every topic of the graph (raw CDR, ros2msg schemas, latched topics to late "
                                    "clients, /clock as the timeline) over the Foxglove WebSocket protocol. The same node as "
@@ -30,9 +34,7 @@ def foxglove_argv(host: str | None = None, port: int | None = None, ros_args: li
 
 
 def run_foxglove_node(args: argparse.Namespace) -> int:
-    from snake_bag import BagError
-    from snake_bag.ros.foxglove_node import FoxgloveError, main
-
+    """`snake foxglove_node`: run the node until Ctrl-C; a bad --port, missing extra or busy port in one line."""
     if args.port is not None and not 0 <= args.port <= 65535:
         raise CommandError(f"--port {args.port}: expected 0..65535")
     try:

@@ -17,8 +17,9 @@ COMMANDS = {
     "collect": "snake_cli.learn_commands", "train": "snake_cli.learn_commands", "evaluate": "snake_cli.learn_commands",
     "sim_node": "snake_cli.node_commands", "executor_node": "snake_cli.node_commands",
     "planner_node": "snake_cli.node_commands", "launch": "snake_cli.node_commands",
-    "recorder_node": "snake_cli.bag_commands", "record": "snake_cli.bag_commands", "replay_node": "snake_cli.bag_commands",
-    "replay": "snake_cli.bag_commands", "render": "snake_cli.bag_commands", "bag": "snake_cli.bag_commands",
+    "recorder_node": "snake_cli.record_commands", "record": "snake_cli.record_commands",
+    "replay_node": "snake_cli.record_commands", "replay": "snake_cli.record_commands",
+    "render": "snake_cli.render_commands", "bag": "snake_cli.bag_commands",
     "foxglove_node": "snake_cli.foxglove_commands",
     "traverse": "snake_cli.traverse_commands",
     "docs": "snake_cli.docs_commands",
@@ -36,6 +37,7 @@ def build_parser(command: str | None = None) -> Parser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run `snake ARGV...`; the exit code (2 with one line for a usage or command error, 130 on Ctrl-C)."""
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         parser = build_parser(argv[0] if argv else None)
@@ -58,26 +60,32 @@ def _node(name: str) -> int:
 
 
 def sim_node() -> int:
+    """The `sim_node` console script: `snake sim_node` with the script's arguments."""
     return _node("sim_node")
 
 
 def executor_node() -> int:
+    """The `executor_node` console script: `snake executor_node` with the script's arguments."""
     return _node("executor_node")
 
 
 def planner_node() -> int:
+    """The `planner_node` console script: `snake planner_node` with the script's arguments."""
     return _node("planner_node")
 
 
 def recorder_node() -> int:
+    """The `recorder_node` console script: `snake recorder_node` with the script's arguments."""
     return _node("recorder_node")
 
 
 def replay_node() -> int:
+    """The `replay_node` console script: `snake replay_node` with the script's arguments."""
     return _node("replay_node")
 
 
 def foxglove_node() -> int:
+    """The `foxglove_node` console script: `snake foxglove_node` with the script's arguments."""
     return _node("foxglove_node")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import ctypes
 import importlib
 import os
 import signal
@@ -11,6 +12,11 @@ import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
+
+import snake_msgs_json
+from snake_bag.ros.foxglove_node import FoxgloveError, import_foxglove
+from snake_bag.ros.recorder_node import IO_NODE
+from snake_sim_node.core.config import data_path
 
 from .common import CommandError
 
@@ -24,8 +30,7 @@ LAUNCH_ORDER = ["sim_node", "executor_node", "planner_node"]
 
 
 def default_params() -> str:
-    from snake_sim_node.core.config import data_path
-
+    """The package's config/snake_params.yaml: the parameter file a node starts with unless --params says."""
     return str(data_path("config", "snake_params.yaml"))
 
 
@@ -46,6 +51,7 @@ def _add_ros_options(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add `snake sim_node|executor_node|planner_node` and `snake launch` to the `snake` subcommands."""
     for name, (module, help_text) in NODES.items():
         p = sub.add_parser(name, help=help_text, description=f"{help_text}. The same node as `ros2 run snake_atomic {name}`.")
         _add_ros_options(p)
@@ -101,8 +107,6 @@ def _run_node(module: str, name: str, args: argparse.Namespace) -> int:
 
 def check_param_files(argv: list[str]) -> None:
     """CommandError (one line) for a --params-file that is too large or nested too deep for the parsers."""
-    import snake_msgs_json
-
     try:
         snake_msgs_json.check_param_files(argv)
     except snake_msgs_json.PayloadError as exc:
@@ -128,7 +132,6 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         # The recorder takes ROS arguments only; its own section may be added to the same parameter file.
         commands.append(("recorder_node", base + ["recorder_node", "--ros-args", "--params-file", params, "-p", f"bag:={bag}"]))
     if getattr(args, "foxglove", False):
-        from snake_bag.ros.foxglove_node import FoxgloveError, import_foxglove
         try:
             import_foxglove()   # a missing extra is one line now, not a node that dies after the graph started
         except FoxgloveError as exc:
@@ -141,7 +144,6 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         if n == "planner_node" and not args.no_record:
             # "Everything is logged": a plan waits until the recorder subscribes to the planner's topics (the
             # user's --ros-args come after, so -p wait_for_node:='' turns it off).
-            from snake_bag.ros.recorder_node import IO_NODE
             node_extra = ["--ros-args", "-p", f"wait_for_node:={IO_NODE}", *args.ros_args]
         commands.append((n, base + [n, "--params", params, *node_extra]))
     return commands
@@ -155,7 +157,6 @@ def child_options() -> dict:
     options: dict = {"start_new_session": True}
     if not sys.platform.startswith("linux"):
         return options
-    import ctypes
     try:
         prctl = ctypes.CDLL(None, use_errno=True).prctl
     except (OSError, AttributeError):
@@ -192,6 +193,7 @@ def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float) ->
 
 
 def run_launch(args: argparse.Namespace) -> int:
+    """`snake launch`: start the graph's processes, wait for Ctrl-C or a node's exit, stop them all in order."""
     commands = launch_commands(args)
     if args.domain_id is not None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)   # inherited by every node started below

@@ -14,6 +14,7 @@ from importlib import resources
 from typing import Any
 
 import jsonschema
+import yaml
 
 PREFIX = "snake_atomic/"
 MAX_PAYLOAD_BYTES = 4 * 1024 * 1024   # a snapshot is ~130 kB; anything near this is an error or an attack
@@ -142,8 +143,6 @@ def loads_bounded(text: str | bytes, what: str = "JSON", max_bytes: int = MAX_PA
 def loads_yaml_bounded(text: str | bytes, what: str = "YAML", max_bytes: int = MAX_FILE_BYTES) -> Any:
     """yaml.safe_load for untrusted text, with the size and nesting bounds of loads_bounded (yaml's composer
     recurses too); yaml.YAMLError as yaml raises it (the callers say where the syntax is wrong)."""
-    import yaml
-
     text = _bounded_text(text, what, max_bytes, yaml_nesting_depth, "mappings / sequences")
     try:
         return yaml.safe_load(text)

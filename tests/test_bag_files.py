@@ -424,3 +424,26 @@ def test_frame_sampling_never_asks_for_more_frames_than_poses():
     regular = np.arange(0, 2.0 + 1e-9, 1 / 60)
     picked = frame_indices(regular, 10.0)
     assert len(picked) == 21 and np.allclose(np.diff(regular[picked]), 0.1, atol=1 / 60)
+
+
+def test_rendering_leaves_the_callers_matplotlib_backend_alone(tmp_path):
+    """render draws on its own Agg canvases (matplotlib's object API): a caller's backend stays what it chose
+    and pyplot is never loaded (matplotlib.use("Agg") inside the library switched it for the whole process)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from pathlib import Path; import numpy as np, matplotlib\n"
+        "matplotlib.use('svg')\n"
+        "from snake_bag.core.render import ActionSpan, Box, Run, render_animation, render_plot, render_strip\n"
+        "pos = np.zeros((6, 10, 3)); pos[:, :, 0] = np.linspace(-0.45, 0.45, 10); pos[:, :, 1] = np.linspace(0, 0.2, 6)[:, None]\n"
+        "run = Run(times=np.linspace(0.0, 1.0, 6), positions=pos, boxes=[Box(0.0, 0.5, 0.02, 0.1, 0.1, 0.04, 0.3)],\n"
+        "          actions=ActionSpan.sequence([15, 16], ['a', 'b'], [0.5, 0.5]))\n"
+        f"out = Path({str(tmp_path)!r})\n"
+        "frames = render_animation(run, out / 'run.gif', fps=5.0); stills = render_strip(run, out / 'frames.png', 3)\n"
+        "render_plot(run, out / 'plot.png', tier=1)\n"
+        "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules, frames, stills)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["svg", "False", "6", "3"], out.stdout
+    assert all((tmp_path / f).stat().st_size > 1000 for f in ("run.gif", "frames.png", "plot.png"))

@@ -46,6 +46,7 @@ def _stamp(ns: int) -> str:
 
 
 def format_info(info: dict[str, Any]) -> str:
+    """The `snake bag info` text of bag_info()'s dict, laid out like `ros2 bag info`."""
     lines = [
         f"Files:             {', '.join(info['files'])}",
         f"Bag size:          {_size(info['size_bytes'])}",

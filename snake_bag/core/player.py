@@ -43,6 +43,7 @@ class PlayStats:
     stopped: bool = False
 
     def summary(self) -> dict[str, float]:
+        """Messages sent and the median, p95 and max absolute send error (ms)."""
         e = np.abs(np.asarray(self.errors_ns, dtype=float)) / 1e6
         if not e.size:
             return {"sent": self.sent, "median_ms": 0.0, "p95_ms": 0.0, "max_ms": 0.0}

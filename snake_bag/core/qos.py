@@ -99,6 +99,7 @@ def is_latched(profiles: list[dict[str, Any]]) -> bool:
 
 
 def is_reliable(profiles: list[dict[str, Any]]) -> bool:
+    """True when every publisher's profile is reliable (and there is at least one)."""
     return bool(profiles) and all(p["reliability"] == "reliable" for p in profiles)
 
 

@@ -13,7 +13,8 @@ from typing import Any, Iterable, Iterator
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.records import Header
+from mcap.records import Header, Schema
+from mcap_ros2.decoder import DecoderFactory
 
 import snake_msgs_json
 
@@ -175,9 +176,11 @@ class BagReader:
 
     @property
     def duration_ns(self) -> int:
+        """Log time from the first to the last message (0 for an empty bag)."""
         return 0 if self.start_ns is None or self.end_ns is None else self.end_ns - self.start_ns
 
     def size_bytes(self) -> int:
+        """Bytes on disk of the bag's MCAP files."""
         return sum(f.stat().st_size for f in self.files)
 
     def messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
@@ -197,10 +200,6 @@ class BagReader:
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, Any]]:
         """(message, decoded object) pairs, decoded from the bag's own schemas (mcap_ros2)."""
-        from mcap_ros2.decoder import DecoderFactory
-
-        from mcap.records import Schema
-
         factory = DecoderFactory()
         decoders: dict[str, Any] = {}
         type_ids = {name: i + 1 for i, name in enumerate(sorted(self.schemas))}   # the factory caches by schema id
@@ -214,6 +213,7 @@ class BagReader:
             yield msg, decode(msg.data)
 
     def close(self) -> None:
+        """Close every open file; the reader cannot be used afterwards."""
         for s in self._streams:
             s.close()
         self._streams.clear()

@@ -34,18 +34,22 @@ class FileReport:
 
 @dataclass
 class RecoverReport:
+    """What `snake bag recover` did to a bag folder, file by file."""
     folder: str
     files: list[FileReport] = field(default_factory=list)
 
     @property
     def messages(self) -> int:
+        """Messages kept over all files."""
         return sum(f.messages for f in self.files)
 
     @property
     def last_ns(self) -> int:
+        """Log time of the last message kept (0 if none)."""
         return max((f.last_ns for f in self.files), default=0)
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form printed by `snake bag recover --json`."""
         return {"schema": "snake_atomic/bag_recover@1", "folder": self.folder, "messages": self.messages,
                 "files": [f.__dict__ for f in self.files]}
 

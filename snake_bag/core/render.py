@@ -6,15 +6,21 @@ displacement of any body), reward and c_pairwise over simulated time (/snake/joi
 snake_sim_node.core.reward), with the tier boundaries and, when given, the baselines' curves."""
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import imageio.v2 as imageio
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure   # the object API: no pyplot state, no GUI backend to choose
+from matplotlib.patches import Polygon, Rectangle
 
 from snake_bag import BagError
 from snake_bag.core import markers
 from snake_bag.core.reader import BagReader
+from snake_sim_node.core import reward as rw
 
 POSES_TOPIC = "/snake/body_poses"
 JOINTS_TOPIC = "/snake/joint_states"
@@ -37,6 +43,7 @@ class Box:
     yaw: float
 
     def corners(self) -> np.ndarray:
+        """The (4, 2) x-y corners of the rock's footprint, counter-clockwise."""
         c, s = np.cos(self.yaw), np.sin(self.yaw)
         local = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [self.sx / 2, self.sy / 2]
         return local @ np.array([[c, s], [-s, c]]) + [self.x, self.y]
@@ -155,7 +162,6 @@ def load_run(path: Path) -> Run:
         ja = [ja[i] for i in keep]
         events = []
         if STATUS_TOPIC in reader.topics:
-            import json
             for _msg, status in reader.decoded([STATUS_TOPIC]):
                 try:
                     event = json.loads(status.data)
@@ -190,12 +196,6 @@ class _Scene:
     right, z up; the top view spans the whole field."""
 
     def __init__(self, run: Run, panels: int = 1, width: float = 6.0):
-        import matplotlib
-        matplotlib.use("Agg")
-        from matplotlib.figure import Figure
-        from matplotlib.patches import Polygon, Rectangle
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-
         self.run = run
         pos = run.positions
         pad = 0.15
@@ -255,8 +255,6 @@ class _Scene:
 
 def render_animation(run: Run, out: Path, fps: float = 10.0) -> int:
     """Write a GIF or MP4 of the run; returns the number of frames."""
-    import imageio.v2 as imageio
-
     scene = _Scene(run)
     indices = frame_indices(run.times, fps)
     if out.suffix.lower() == ".mp4":
@@ -280,8 +278,6 @@ def render_animation(run: Run, out: Path, fps: float = 10.0) -> int:
 
 def render_strip(run: Run, out: Path, stills: int = 6) -> int:
     """A row of stills evenly spaced in time (the paper's Fig. 2 style) into one PNG."""
-    import imageio.v2 as imageio
-
     if stills < 1:
         raise BagError("the number of stills must be at least 1")
     first = run.actions[0].start if run.actions else 0.0   # the stills show the actions, not the wait before them
@@ -295,8 +291,6 @@ def render_strip(run: Run, out: Path, stills: int = 6) -> int:
 
 def run_metrics(run: Run, c_des: float | None = None) -> dict[str, np.ndarray]:
     """y_min (per pose), c_pairwise and reward (per joint state, with y_min at that time) over time."""
-    from snake_sim_node.core import reward as rw
-
     if c_des is None:
         c_des = rw.RewardSettings.load().c_des
     start = run.positions[0]
@@ -315,11 +309,6 @@ def render_plot(run: Run, out: Path, tier: int | None = None, baselines: dict[st
     """Three panels over simulated time: y_min, reward R, c_pairwise. `tier`: a dotted line at the start
     of every tier of `tier` executed actions. `baselines`: label -> {"step_s": seconds per step, "y_min":
     [...], "reward": [...], "c_pairwise": [...]} (after each step), drawn from the first action's start."""
-    import matplotlib
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     m = run_metrics(run)
     fig = Figure(figsize=(8, 7.5), dpi=90)
     FigureCanvasAgg(fig)
@@ -363,8 +352,6 @@ def render_plot(run: Run, out: Path, tier: int | None = None, baselines: dict[st
 def run_folder_plot_options(bag_folder: Path) -> dict[str, Any]:
     """The tier depth and baselines of a `snake traverse` run folder (its summary.json beside bag/), so that
     `snake render --plot` redraws the traverse's plot; {} for any other bag."""
-    import json
-
     summary = bag_folder.parent / "summary.json"
     try:
         data = json.loads(summary.read_text())

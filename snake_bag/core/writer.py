@@ -228,13 +228,16 @@ class BagWriter:
         self.update_metadata()
 
     def files(self) -> list[dict[str, Any]]:
+        """metadata.yaml's file entries: the closed split files and the open one."""
         return self.closed_files + ([self._file_info(self._file)] if self._file else [])
 
     def update_metadata(self) -> None:
+        """Rewrite metadata.yaml with the topics, files and counts so far."""
         write_metadata(self.folder, bag_metadata(list(self.topics.values()), self.files(), self.custom_data))
 
     @property
     def message_count(self) -> int:
+        """Messages written so far, over all topics."""
         return sum(t.count for t in self.topics.values())
 
     def close(self) -> None:

@@ -32,15 +32,21 @@ import threading
 import time
 from typing import Any
 
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
 
 from snake_bag.core import qos as qos_io
 from snake_bag.core.msgdefs import full_definition
+from snake_bag.core.select import TopicFilter
 from snake_bag.ros.node_main import run_node
 from snake_bag.ros.raw_topics import RawTopic, RawTopics, take_all
-from snake_bag.core.select import TopicFilter
+from snake_bag.ros.ros_types import parameter_values
+from snake_sim_node.core.config import ros_parameters
+from snake_sim_node.ros import ros_interface as ri
 
 NAME = "foxglove_node"
 CLOCK = "/clock"
@@ -71,8 +77,6 @@ def import_foxglove():
 
 def node_defaults() -> dict[str, Any]:
     """The ros__parameters of foxglove_node in config/foxglove.yaml."""
-    from snake_sim_node.core.config import ros_parameters
-
     return ros_parameters("foxglove.yaml", NAME)   # checked against config/schemas/foxglove.schema.json
 
 
@@ -237,10 +241,6 @@ class FoxgloveNode(Node):
 
     # --- parameters -----------------------------------------------------------------------------------
     def _declare_parameters(self) -> dict[str, Any]:
-        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-
-        from snake_bag.ros.ros_types import parameter_values
-
         defaults = node_defaults()
         for key, value in defaults.items():
             d = ParameterDescriptor(description=f"see config/foxglove.yaml ({key})", read_only=True)
@@ -270,6 +270,7 @@ class FoxgloveNode(Node):
         self.channels[channel.id()] = topic
 
     def discover(self) -> None:
+        """Serve every topic newly seen on the graph, logging each one."""
         for topic in self.raw.discover():
             self.get_logger().info(f"serving {topic.name} [{topic.type}] ({qos_io.summary(topic.offered)}"
                                    f"{', latched' if topic.latched else ''})")
@@ -357,14 +358,12 @@ class FoxgloveNode(Node):
         topic.extra["sequence"] = sequence
 
     def _on_clock(self, data: bytes) -> None:
-        from rclpy.serialization import deserialize_message
-        from rosgraph_msgs.msg import Clock
-
         clock = deserialize_message(data, Clock).clock
         self.sim_ns = int(clock.sec) * 1_000_000_000 + int(clock.nanosec)
         self.server.broadcast_time(self.sim_ns)
 
     def stats(self) -> dict[str, Any]:
+        """Counters of the bridge (channels, clients, forwarded, lost, stalled, dropped) as a dict."""
         return {"url": self.url, "channels": len(self.channels), "clients": self.listener.clients(),
                 "clients_ever": self.listener.connected_ever, "forwarded": sum(self.forwarded.values()),
                 "forwarded_per_topic": dict(self.forwarded), "latched_replayed": self.replayed,
@@ -373,6 +372,7 @@ class FoxgloveNode(Node):
                 "stalled_clients_ever": sorted(self.stalled_ever), "uptime_s": round(time.monotonic() - self.started, 1)}
 
     def summary(self) -> str:
+        """stats() as one log line."""
         s = self.stats()
         lost = ", ".join(f"{t} {n}" for t, n in s["lost_before_forwarding"].items()) or "none"
         stalled = ", ".join(s["stalled_clients_ever"]) or "none"
@@ -383,6 +383,7 @@ class FoxgloveNode(Node):
                 f"messages dropped per client (not sent while it did not read): {dropped}")
 
     def close(self) -> None:
+        """Stop the WebSocket server, destroy the raw subscriptions and write the counts to stderr."""
         try:
             self.server.stop()
         except Exception:   # noqa: BLE001 - stopping twice or after a failed start: nothing left to stop
@@ -396,8 +397,6 @@ class FoxgloveNode(Node):
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
     """Run the node until Ctrl-C / SIGTERM; FoxgloveError (missing extra, port in use, a bad parameter or ROS
     argument) in one line, the extra checked before any ROS work."""
-    from snake_sim_node.ros import ros_interface as ri
-
     foxglove = import_foxglove()
 
     def make() -> FoxgloveNode:

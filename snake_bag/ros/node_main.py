@@ -12,6 +12,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 import snake_msgs_json
+from snake_sim_node.ros import ros_interface as ri
 
 N = TypeVar("N")
 
@@ -21,8 +22,6 @@ def run_node(make_node: Callable[[], N], args: list[str] | None) -> N | None:
     destroy_node() and shut rclpy down; the closed node (None when interrupted before it existed).
     ros_interface.StartupError (one line) for ROS arguments or a parameter file that cannot be used;
     what make_node raises (the node's own errors) is raised after rclpy is shut down."""
-    from snake_sim_node.ros import ros_interface as ri
-
     try:
         snake_msgs_json.check_param_files(args)
     except snake_msgs_json.PayloadError as exc:

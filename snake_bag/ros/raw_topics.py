@@ -99,9 +99,11 @@ class RawTopics:
                                            subscription_qos(topic.offered, depth), raw=True)
 
     def drop(self, subscription) -> None:
+        """Destroy one raw subscription."""
         self.io.destroy_subscription(subscription)
 
     def destroy(self) -> None:
+        """Destroy the node that holds the raw subscriptions."""
         self.io.destroy_node()
 
 

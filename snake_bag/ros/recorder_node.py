@@ -16,11 +16,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from snake_bag.core import qos as qos_io
+from snake_bag.core.select import TopicFilter
+from snake_bag.core.writer import BagWriter
 from snake_bag.ros.node_main import run_node
 from snake_bag.ros.raw_topics import RawTopic, RawTopics
 from snake_bag.ros.ros_types import declare_parameters
-from snake_bag.core.select import TopicFilter
-from snake_bag.core.writer import BagWriter
+from snake_sim_node.ros import ros_interface as ri
 
 NAME = "recorder_node"
 IO_NODE = RawTopics.io_name(NAME)   # the node that holds the recorder's subscriptions (a launcher waits for them)
@@ -28,6 +29,7 @@ _ARRAYS = {"topics": "record only these topics (plus regex matches); empty = all
 
 
 def default_bag_folder() -> Path:
+    """runs/bag_<UTC date_time>: where a recording goes when no folder is given."""
     return Path("runs") / f"bag_{datetime.now(timezone.utc):%Y%m%d_%H%M%S}"
 
 
@@ -87,8 +89,6 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
     """Record until Ctrl-C / SIGTERM (both finish the bag); 2 with one line when ROS refuses the arguments."""
-    from snake_sim_node.ros import ros_interface as ri
-
     try:
         run_node(lambda: RecorderNode(parameter_overrides), args)
     except ri.StartupError as exc:

@@ -20,8 +20,9 @@ from rosgraph_msgs.msg import Clock
 from snake_bag import BagError
 from snake_bag.core.player import Player, PlayStats
 from snake_bag.core.reader import BagReader
-from snake_bag.ros.ros_types import declare_parameters, message_class, replay_profile
 from snake_bag.core.select import TopicFilter
+from snake_bag.ros.ros_types import declare_parameters, message_class, replay_profile
+from snake_sim_node.ros import ros_interface as ri
 
 NAME = "replay_node"
 _ARRAYS = {"topics": "play only these topics; empty = all", "exclude": "topics not to play"}
@@ -91,12 +92,14 @@ class ReplayNode(Node):
             self.done.set()
 
     def report(self) -> dict:
+        """Log and return the playback's summary (sent, send-error percentiles)."""
         s = self.stats.summary()
         self.get_logger().info(f"played {s['sent']} messages; send error median {s['median_ms']:.3f} ms, "
                                f"p95 {s['p95_ms']:.3f} ms")
         return s
 
     def close(self) -> None:
+        """Stop the playback thread (waits up to 5 s) and close the bag."""
         self.stop.set()
         self.worker.join(timeout=5)
         self.reader.close()
@@ -104,8 +107,6 @@ class ReplayNode(Node):
 
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> dict:
     """Play the bag until its end (or Ctrl-C, SIGTERM); returns the playback summary."""
-    from snake_sim_node.ros import ros_interface as ri
-
     try:
         ri.init(args)   # the context stays valid until the report below is logged
     except ri.StartupError as exc:

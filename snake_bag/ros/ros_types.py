@@ -4,12 +4,16 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 from snake_bag import BagError
 from snake_bag.core import qos as qos_io
 from snake_bag.core.msgdefs import split_type
+from snake_bag.core.settings import node_defaults
 
 
 def message_class(type_name: str) -> type:
@@ -62,8 +66,6 @@ def replay_profile(profiles: list[dict[str, Any]], default_depth: int) -> QoSPro
 
 def parameter_values(node, keys: list[str]) -> dict[str, Any]:
     """Values of declared parameters; a string-array parameter declared without a value reads as []."""
-    from rclpy.exceptions import ParameterUninitializedException
-
     out: dict[str, Any] = {}
     for key in keys:
         try:
@@ -77,11 +79,6 @@ def parameter_values(node, keys: list[str]) -> dict[str, Any]:
 def declare_parameters(node, name: str, arrays: dict[str, str]) -> dict[str, Any]:
     """Declare a node's parameters (read-only): those of config/bag.yaml with their defaults, plus string
     arrays that default to empty (`arrays`: name -> description); return all their values."""
-    from rcl_interfaces.msg import ParameterDescriptor
-    from rclpy.parameter import Parameter
-
-    from snake_bag.core.settings import node_defaults
-
     defaults = node_defaults(name)
     for key, value in defaults.items():
         node.declare_parameter(key, value, ParameterDescriptor(description=f"see config/bag.yaml ({key})", read_only=True))

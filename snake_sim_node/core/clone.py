@@ -26,11 +26,13 @@ class SnapshotError(ValueError):
 
 
 def spec_to_dict(spec: WorldSpec) -> dict[str, Any]:
+    """A WorldSpec as plain JSON-able data (the snapshot's spec part)."""
     return {"robot": spec.robot.to_dict(), "terrain": spec.terrain.to_dict(), "actions": spec.actions.source,
             "physics": spec.physics.to_dict(), "reward": spec.reward.to_dict()}
 
 
 def spec_from_dict(data: dict[str, Any]) -> WorldSpec:
+    """The WorldSpec of spec_to_dict's data, each part checked (ConfigError names the bad field)."""
     robot = RobotModel.from_dict(data["robot"], "snapshot.robot")
     return WorldSpec(robot=robot, terrain=Terrain.from_dict(data["terrain"]),
                      actions=ActionSet.from_dict(data["actions"], robot.pair_count, "snapshot.actions"),

@@ -18,6 +18,7 @@ def smoothstep(s: np.ndarray) -> np.ndarray:
 
 
 def tick_count(action: AtomicAction, control_rate: float) -> int:
+    """Control ticks an action lasts at `control_rate` (at least one)."""
     return max(1, int(round(action.duration * control_rate)))
 
 

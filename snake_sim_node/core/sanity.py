@@ -75,6 +75,7 @@ class Settling:
 
     @property
     def energy_grew(self) -> bool:
+        """True when the energy at the end is above the window's start (the world is not settling)."""
         return self.energy_end_j > self.energy_window_start_j
 
 

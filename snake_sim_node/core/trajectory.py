@@ -33,10 +33,12 @@ class Trajectory:
 
     @property
     def duration(self) -> float:
+        """Seconds from the start to the last point (0 when empty)."""
         return float(self.times[-1]) if len(self.times) else 0.0
 
     @property
     def empty(self) -> bool:
+        """True when the trajectory has no points."""
         return len(self.times) == 0
 
 
@@ -107,6 +109,7 @@ class TrajectoryFollower:
         self._start = now if trajectory.start is None else float(trajectory.start)
 
     def cancel(self) -> None:
+        """Drop the active trajectory: the held targets apply from now on."""
         self.active = None
 
     def targets(self, held: np.ndarray, t: float) -> np.ndarray:
@@ -133,4 +136,5 @@ class TrajectoryFollower:
         return out
 
     def finished(self, t: float) -> bool:
+        """True when no trajectory is active or clock time t is past its last point."""
         return self.active is None or t - self._start >= self.active.times[-1] - TIME_EPS

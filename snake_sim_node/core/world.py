@@ -129,6 +129,7 @@ class World:
         # The velocity motors PyBullet puts on every revolute joint are replaced by position control.
 
     def close(self) -> None:
+        """Disconnect from PyBullet (a second call does nothing)."""
         if self.connected:
             self.client.disconnect()
             self.connected = False
@@ -141,9 +142,11 @@ class World:
 
     # --- state ----------------------------------------------------------------------------------------
     def joint_angles(self) -> np.ndarray:
+        """Current joint angles (rad), in joint order."""
         return np.array([s[0] for s in self.client.getJointStates(self.snake, self.joint_ids)])
 
     def joint_velocities(self) -> np.ndarray:
+        """Current joint velocities (rad/s), in joint order."""
         return np.array([s[1] for s in self.client.getJointStates(self.snake, self.joint_ids)])
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -162,12 +165,15 @@ class World:
         return positions, quats
 
     def body_positions(self) -> np.ndarray:
+        """(bodies, 3) centres of the snake's bodies."""
         return self.body_poses()[0]
 
     def metrics(self) -> Metrics:
+        """y_min, c_pairwise and reward of the current state against the episode start."""
         return measure(self.body_positions(), self.start_positions, self.joint_angles(), self.spec.reward)
 
     def prune_reason(self, root_mean_y: float) -> str | None:
+        """The first pruning rule the current state breaks (reward.prune_reason), or None."""
         positions = self.body_positions()
         return prune_reason(positions, self.joint_angles(), float(np.mean(positions[:, 1])), root_mean_y,
                             self.spec.reward, self.robot)
@@ -230,6 +236,7 @@ class World:
         return self.metrics()
 
     def run_sequence(self, action_ids: list[int]) -> list[Metrics]:
+        """run_action for each id in turn; the metrics after each."""
         return [self.run_action(a) for a in action_ids]
 
     def hold(self, seconds: float) -> None:
@@ -240,10 +247,12 @@ class World:
 
     # --- clone ----------------------------------------------------------------------------------------
     def save(self) -> SavedState:
+        """An in-process SavedState of the current state (restore() returns to it)."""
         return SavedState(self.client.saveState(), self.targets.copy(), self.sim_time,
                           self.start_positions.copy(), self.steps, self)
 
     def restore(self, saved: SavedState) -> None:
+        """Return to a state saved by save() in this process."""
         self.client.restoreState(saved.state_id)
         self.targets = saved.targets.copy()
         self.sim_time = saved.sim_time
@@ -267,6 +276,7 @@ class World:
             return Path(path).read_bytes()
 
     def load_bullet_state(self, data: bytes) -> None:
+        """Restore PyBullet's state from the bytes of a .bullet file (a snapshot's)."""
         with tempfile.TemporaryDirectory(prefix="snake_atomic_") as tmp:
             path = os.path.join(tmp, f"state_{os.getpid()}_{time.monotonic_ns()}.bullet")
             Path(path).write_bytes(data)

@@ -63,9 +63,11 @@ class ExecutorNode(Node):
         self.get_logger().info(f"{mode} mode, queue of {self.core.queue_size}, {len(self.core.actions)} actions")
 
     def stamp(self) -> float:
+        """The node clock's time in seconds (sim time under /clock)."""
         return self.get_clock().now().nanoseconds * 1e-9
 
     def publish_events(self, events: list[dict]) -> None:
+        """Publish the executor's events on action_status and log halts and refusals."""
         for event in events:
             # Built in one place (ActionExecutor.event), every kind validated against the schema by the tests
             # (test_reliability_hardening); validating each again costs ~0.1 ms, most of an id's cost in a flood.
@@ -92,6 +94,7 @@ class ExecutorNode(Node):
         self.next_refusal_log = now + 1.0
 
     def send(self, command: Command | None) -> None:
+        """Publish a joint command (nothing for None)."""
         if command is not None:
             self.command_pub.publish(ri.joint_trajectory(self.names, command.positions, command.times, command.start))
 
@@ -130,6 +133,7 @@ class ExecutorNode(Node):
         return out
 
     def on_state(self, msg: ri.JointState) -> None:
+        """A joint state: feed the executor and send the command and events it returns (bad states logged, ignored)."""
         angles = ri.joint_state_positions(msg, self.names)
         if angles is None:
             self.get_logger().warning("joint_states ignored: a joint is missing or not finite", throttle_duration_sec=5.0)
@@ -150,6 +154,7 @@ class ExecutorNode(Node):
                 self.publish_events(events)
 
     def on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """executor/stop: drop the running and queued actions and hold the current position."""
         events = self.core.stop(self.stamp(), "stopped on executor/stop")
         self.send(self.core.hold(self.angles))
         self.publish_events(events)
@@ -157,6 +162,7 @@ class ExecutorNode(Node):
         return response
 
     def watchdog(self) -> None:
+        """No joint state for longer than joint_state_timeout: end the actions as lost and hold position."""
         if self.last_state_wall is None or self.core.halted:
             return
         silence = time.monotonic() - self.last_state_wall
@@ -167,6 +173,7 @@ class ExecutorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run executor_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
     try:
         ri.init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
         node = ExecutorNode()

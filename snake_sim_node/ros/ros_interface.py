@@ -20,17 +20,23 @@ from __future__ import annotations
 
 import array
 import math
+import signal
+import sys
 
 import numpy as np
+import rclpy
+import yaml
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Pose, PoseArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from snake_msgs_json import PayloadError, read_yaml_file
 from snake_sim_node.core.config import ConfigError
 from snake_sim_node.core.node_params import IMPLICIT, node_parameters
 
@@ -94,7 +100,6 @@ _interrupted = False
 
 def _interrupt(signum: int, frame: object) -> None:
     global _interrupted
-    import signal
     for s in (signal.SIGINT, signal.SIGTERM):   # once: the clean-up that follows runs undisturbed
         signal.signal(s, signal.SIG_IGN)
     _interrupted = True
@@ -105,9 +110,6 @@ def init(args: list[str] | None = None) -> None:
     """rclpy.init without rclpy's signal handlers; SIGINT and SIGTERM raise KeyboardInterrupt (once) in the
     main thread. Raises StartupError (one line) when rclpy refuses its arguments (e.g. a --params-file that
     is not valid YAML)."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-
     check_params_files(args)   # before rcl, which logs its own multi-line parse error first
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -121,9 +123,6 @@ def init(args: list[str] | None = None) -> None:
 
 def check_params_files(args: list[str] | None) -> None:
     """StartupError (one line) when a `--params-file FILE` of `args` is missing or not a YAML mapping."""
-    import yaml
-
-    from snake_msgs_json import PayloadError, read_yaml_file
     args = list(args or [])
     for i, arg in enumerate(args[:-1]):
         if arg != "--params-file":
@@ -144,7 +143,6 @@ def check_params_files(args: list[str] | None) -> None:
 
 def interrupt_on_signals() -> None:
     """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once (later ones are ignored)."""
-    import signal
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _interrupt)
 
@@ -152,7 +150,6 @@ def interrupt_on_signals() -> None:
 def spin(node, executor=None, until=None) -> None:
     """Spin until the context shuts down or until() is true; short waits, so that a signal's
     KeyboardInterrupt (raised between two waits) ends it within 0.1 s."""
-    import rclpy
     if executor is None:
         executor = rclpy.get_global_executor()
         executor.add_node(node)
@@ -177,22 +174,25 @@ STARTUP_ERRORS = (ConfigError, ParameterException, ValueError, StartupError)
 
 
 def startup_error(name: str, exc: Exception) -> int:
-    import sys
+    """Write `<node>: error: <exc>` to stderr; the exit code 2."""
     sys.stderr.write(f"{name}: error: {exc}\n")
     return 2
 
 
 # --- time -----------------------------------------------------------------------------------------------
 def to_time(seconds: float) -> Time:
+    """A builtin_interfaces Time of seconds (rounded to ns)."""
     ns = int(round(seconds * 1e9))
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def from_time(stamp: Time | Duration) -> float:
+    """Seconds of a Time or Duration message."""
     return stamp.sec + stamp.nanosec * 1e-9
 
 
 def to_duration(seconds: float) -> Duration:
+    """A builtin_interfaces Duration of seconds (rounded to ns)."""
     ns = int(round(seconds * 1e9))
     return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
@@ -261,6 +261,7 @@ def _set_pose(pose: Pose, p, q) -> None:
 
 
 def pose_array_positions(msg: PoseArray) -> np.ndarray:
+    """(n, 3) positions of a PoseArray's poses."""
     return np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=float)
 
 

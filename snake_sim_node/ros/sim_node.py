@@ -94,6 +94,7 @@ class SimNode(Node):
 
     # --- callbacks ----------------------------------------------------------------------------------
     def on_command_bytes(self, data: bytes) -> None:
+        """Raw joint_commands: refuse an oversized message before decoding, else on_command."""
         if len(data) > ri.MAX_COMMAND_BYTES:
             self.get_logger().warning(f"joint_commands rejected before decoding, keeping the previous command: "
                                       f"{len(data)} bytes exceed the limit of {ri.MAX_COMMAND_BYTES} bytes",
@@ -102,6 +103,7 @@ class SimNode(Node):
         self.on_command(deserialize_message(data, JointTrajectory))
 
     def on_command(self, msg: JointTrajectory) -> None:
+        """A joint trajectory: validated, then followed from its start (a bad one is logged and the previous kept)."""
         if len(msg.points) > MAX_POINTS:   # before converting every point
             self.get_logger().warning(f"joint_commands rejected, keeping the previous command: {len(msg.points)} "
                                       f"points exceed the limit of {MAX_POINTS}")
@@ -122,6 +124,7 @@ class SimNode(Node):
                                       f"({self.late_commands} late so far)", throttle_duration_sec=1.0)
 
     def on_snapshot(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """sim/snapshot: the world's state as JSON in the response message (refused while resetting)."""
         if self.resetting:
             response.success, response.message = False, "the simulator is resetting; ask again"
             return response
@@ -135,6 +138,7 @@ class SimNode(Node):
         return response
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """sim/reset: back to the episode start, the clock running on."""
         with self.lock:
             self.reset("requested on sim/reset")
         response.success, response.message = True, f"reset to the episode start at clock {self.now:.3f} s"
@@ -153,6 +157,7 @@ class SimNode(Node):
         return response
 
     def reset(self, why: str) -> None:
+        """Reset the world (announced on diagnostics first), the clock running on; `why` is logged."""
         self.resetting = True
         # Said before the first state of the new episode: whoever was executing on the old one (the executor)
         # reports its work as interrupted, not done.
@@ -182,6 +187,7 @@ class SimNode(Node):
         self.publish_state(poses=poses)
 
     def publish_diagnostic(self, level: bytes, message: str, **values: str) -> None:
+        """Publish one status of the simulator on /diagnostics (extra key-values from `values`)."""
         diag = DiagnosticArray()
         diag.header.stamp = ri.to_time(self.now)
         diag.status = [DiagnosticStatus(level=level, name=ri.SIM_DIAGNOSTIC_NAME, message=message, hardware_id="pybullet",
@@ -189,6 +195,7 @@ class SimNode(Node):
         self.diag_pub.publish(diag)
 
     def on_blowup(self, reason: str) -> None:
+        """A physics blow-up: count it, report it on /diagnostics and reset the world."""
         self.blowups += 1
         self.get_logger().error(f"physics blow-up ({reason}): resetting the world")
         diag = DiagnosticArray()
@@ -270,11 +277,13 @@ class SimNode(Node):
             spinner.join(timeout=2.0)
 
     def destroy_node(self) -> None:
+        """Close the PyBullet world, then destroy the node."""
         self.world.close()
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
+    """Run sim_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
     try:
         ri.init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
         node = SimNode()
