@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from conftest import Processes, wait_for  # noqa: E402
+from conftest import REPO, Processes, wait_for  # noqa: E402
 from ros_probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
@@ -115,3 +115,39 @@ def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_
     from snake_bag.core.reader import BagReader
     with BagReader(out_bag) as reader:
         assert reader.topics, "the recorder closed its bag"
+
+
+POOL_UNDER_SIGINT = """
+import os, signal, sys, time
+from snake_planner_node.core.search.backends import LocalPool
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, lambda *a: None)    # the owner handles its own Ctrl-C (as the planner node does)
+    pool = LocalPool(2)
+    for _ in range(40):                              # Ctrl-C to the whole group while the workers import
+        os.killpg(os.getpgrp(), signal.SIGINT)
+        time.sleep(0.05)
+    time.sleep(2.0)
+    print("alive", [p.is_alive() for p in pool._procs], flush=True)
+    pool.close()
+"""
+
+
+@pytest.mark.reliability("shutdown", "Ctrl-C to the process group while a search pool's workers start (still importing): "
+                         "no KeyboardInterrupt in a worker, no traceback, both workers alive (the owner stops them)")
+def test_search_workers_starting_ignore_a_ctrl_c_to_their_group(tmp_path: Path) -> None:
+    import subprocess
+
+    script = tmp_path / "pool.py"
+    script.write_text(POOL_UNDER_SIGINT)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.Popen([sys.executable, str(script)], cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)   # its own group to signal
+    try:
+        out, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+    assert "Traceback" not in out and "KeyboardInterrupt" not in out, out[-3000:]
+    assert "alive [True, True]" in out, out[-3000:]
+    assert proc.returncode == 0, out[-3000:]

@@ -96,7 +96,10 @@ def _worker_main(conn: Any, cancel_flag: Any) -> None:
     """A pool process: answer ("setup", job), ("task", i, task) and ("stop",) on its pipe."""
     # A terminal's Ctrl-C reaches the whole foreground process group: the pool's owner stops its workers
     # itself (a "stop" message, then terminate), so a worker ignores SIGINT rather than print a traceback.
+    # It was started with SIGINT blocked (LocalPool._spawn): one that came while the interpreter was still
+    # importing is pending, and is discarded here, once ignored.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     core = WorkerCore(cancel_flag)
     try:
         while True:
@@ -148,7 +151,14 @@ class LocalPool(Backend):
         parent, child = self._ctx.Pipe()
         proc = self._ctx.Process(target=_worker_main, args=(child, self._cancel), daemon=True,
                                  name="snake-search-worker")
-        proc.start()
+        # The child inherits this thread's signal mask: with SIGINT blocked from its first instruction, a
+        # Ctrl-C that reaches the process group while the new interpreter imports numpy and PyBullet cannot
+        # raise KeyboardInterrupt there (a traceback on the terminal); _worker_main then ignores it.
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            proc.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
         child.close()
         if self._conns[i] is not None:
             self._conns[i].close()
