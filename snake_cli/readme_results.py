@@ -59,6 +59,7 @@ def fmt(template: str, **paths: str) -> Measure:
 
 
 def mean(values: list[float]) -> float:
+    """The arithmetic mean."""
     return sum(values) / len(values)
 
 
@@ -100,6 +101,8 @@ def per_label(at: str, value: Callable[[dict], float | None], template: str, *, 
 
 @dataclass(frozen=True)
 class Row:
+    """One row of the table: what is measured, the section and JSON keys it reads, the goal, the command."""
+
     what: str
     section: str                  # bench/results/<section>.json and <!-- bench:<section> --> in `doc`
     doc: str
@@ -188,6 +191,8 @@ def github_anchor(heading: str, seen: dict[str, int]) -> str:
 
 @dataclass(frozen=True)
 class Section:
+    """A benchmark section of a doc: its heading, its link anchor and its "Measured on" line."""
+
     heading: str
     anchor: str
     measured_on: str | None       # "2026-12-16 14:58 UTC, commit 48a9968"
@@ -220,6 +225,7 @@ def heading_command(heading: str) -> str | None:
 
 
 def cell(text: str) -> str:
+    """Text safe inside a markdown table cell."""
     return text.replace("|", "\\|").replace("\n", " ")
 
 
