@@ -112,7 +112,8 @@ def test_ray_backend_gives_the_same_answer_as_the_local_pool():
         local = planner.plan(spec, settings)
     with Planner("ray", 2) as planner:
         first = planner.plan(spec, settings)
-        again = planner.plan(spec, dataclasses.replace(settings, search="greedy"))   # the pool is reusable
+        again = planner.plan(spec, SearchSettings.from_config(search="greedy", depth=4, candidates=SMALL[:5],
+                                                              workers=2))   # the pool is reusable
     assert summary(first) == summary(local)
     assert again.evaluations == 4 * 5 and first.workers == 2
 
