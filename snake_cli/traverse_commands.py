@@ -3,30 +3,51 @@ mode, through the real ROS 2 graph (sim, executor, planner, recorder as processe
 (`--no-ros`), leaving a run folder: the bag, run.gif, the Fig.-2-style strip, the plots and summary.json.
 Beside the planner's result it measures its baselines on the same field for the same simulated time: the
 open-loop sidewinding gait (always; best of its two directions) and, with `--compare random`, the same
-search with a random ranker."""
+search with a random ranker. Ctrl-C (or SIGTERM) at any point writes what is done so far (summary.json with
+where it was interrupted, plan.json) and exits 1."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
+import signal
+import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
+from snake_bag import BagError
+from snake_bag.core.reader import BagReader
+from snake_bag.core.recover import recover
+from snake_bag.core.render import (ActionSpan, Box, Run, baseline_lines, load_run, render_animation, render_plot,
+                                   render_strip)
 from snake_planner_node.core.names import RANKER_NAMES, REMOTE_BACKENDS, TREE_SEARCHES
+from snake_planner_node.core.search import Planner, SearchError, SearchSettings, plan as search_plan
+from snake_planner_node.core.traverse import Recording, summarize, traverse_in_process
 from snake_planner_node.ros.traverse_client import TraverseClient, TraverseError
+from snake_sim_node.core.config import ConfigError
 from snake_sim_node.core.node_params import node_parameters
+from snake_sim_node.core.spec import WorldSpec
+from snake_sim_node.ros import ros_interface as ri
 
 from .common import (CommandError, default_model, duration, emit_json, non_negative_float, non_negative_int,
                      positive_float, positive_int)
+from .node_commands import (add_domain_option, add_foxglove_options, child_options, default_params, launch_commands,
+                            stop_processes)
 from .search_commands import LiveLine, check_cost, check_ranker
 
 TRAVERSE_DEPTH = 60   # the paper's traversal: 60 actions (the planner node's own default depth is one plan's)
+MAX_FRAMES = 150
+GRAPH_STARTUP_S = 30.0   # starting the four node processes and their discovery (loaded 2-core machine)
+INTERRUPTED = "interrupted (Ctrl-C)"
 
 
 def planner_defaults() -> dict[str, Any]:
@@ -41,10 +62,10 @@ def real_time_factor(text: str) -> float:
     if value > high:
         raise argparse.ArgumentTypeError(f"expected a number in [0, {high:g}], got {text!r}")
     return value
-MAX_FRAMES = 150
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the `traverse` command to the `snake` parser."""
     p = sub.add_parser("traverse", help="the main job: cross a rubble field with the SVM-guided planner, through the ROS 2 graph",
                        description=__doc__)
     p.add_argument("--terrain", default="rubble", help="terrain of config/terrains.yaml (default: rubble)")
@@ -76,16 +97,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true",
                    help="run a search above config/planner.yaml cost_guard.max_simulations (refused otherwise)")
     p.add_argument("--json", action="store_true", help="print summary.json on stdout")
-    from .node_commands import add_domain_option, add_foxglove_options
     add_domain_option(p)
     add_foxglove_options(p)
     p.set_defaults(run=run_traverse)
 
 
-def _settings(args: argparse.Namespace, n_actions: int):
+def _settings(args: argparse.Namespace, n_actions: int) -> SearchSettings:
     """The traversal's search settings, resolved once against the field's action set (CommandError if bad)."""
-    from snake_planner_node.core.search import SearchError, SearchSettings
-
     model = default_model(args.model, args.ranker)
     if model is not None and not Path(model).is_file():
         raise CommandError(f"no such model file: {model}")
@@ -97,10 +115,29 @@ def _settings(args: argparse.Namespace, n_actions: int):
         raise CommandError(str(exc)) from None
 
 
-def run_traverse(args: argparse.Namespace) -> int:
-    from snake_sim_node.core.config import ConfigError
-    from snake_sim_node.core.spec import WorldSpec
+@dataclass
+class Outcome:
+    """What a traversal has so far (kept when Ctrl-C ends it early): the plan's JSON, the start position, the
+    bag or the in-process recording, the graph's node exit codes, the baselines and pictures done, and the
+    stage a Ctrl-C interrupted after the plan ended (None when none did)."""
 
+    plan: dict[str, Any] = field(default_factory=lambda: {"state": "failed", "reason": "the plan did not start",
+                                                           "executed": [], "actions": []})
+    start_mean_y: float = 0.0
+    bag: Path | None = None
+    recording: Recording | None = None
+    nodes: dict[str, int] = field(default_factory=dict)
+    baselines: dict[str, Any] = field(default_factory=dict)
+    files: list[str] = field(default_factory=list)
+    interrupted: str | None = None
+
+    def failed_nodes(self) -> dict[str, int]:
+        """The graph's nodes that did not exit 0 (a traceback, an unhandled signal, killed after the stop)."""
+        return {name: code for name, code in self.nodes.items() if code != 0}
+
+
+def run_traverse(args: argparse.Namespace) -> int:
+    """`snake traverse`: 0 when the plan is done and every node exited 0; 1 otherwise (interrupted included)."""
     if args.seed is None:
         args.seed = int.from_bytes(os.urandom(3), "big")
     try:
@@ -119,6 +156,28 @@ def run_traverse(args: argparse.Namespace) -> int:
     if args.domain_id is not None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)   # this process's DDS participant and every node's
     out.mkdir(parents=True, exist_ok=True)
+    _announce(args, settings, out, estimate_s, executing_s)
+    start = time.monotonic()
+    line = ProgressLine(settings.depth, settings.tier, start, estimate_s)
+    outcome = Outcome()
+    if args.no_ros:
+        _in_process(spec, settings, not args.open_loop, line, outcome)
+    else:
+        _through_graph(args, settings, out, line, outcome)
+    line.close()
+    baseline_s = _after_the_plan(args, out, spec, settings, outcome)
+    summary = _summary(args, outcome, time.monotonic() - start - baseline_s)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    (out / "plan.json").write_text(json.dumps(outcome.plan, indent=2, allow_nan=False) + "\n")
+    if args.json:
+        emit_json(summary)
+    else:
+        print_summary(summary, out)
+    return 0 if summary["state"] == "done" and not outcome.interrupted and not outcome.failed_nodes() else 1
+
+
+def _announce(args: argparse.Namespace, settings: SearchSettings, out: Path, estimate_s: float, executing_s: float) -> None:
+    """The two opening lines on stderr: what runs where, and how long it should take."""
     sys.stderr.write(f"snake traverse: {args.terrain} seed {args.seed}, {settings.search} depth {settings.depth} "
                      f"tier {settings.tier} beam {settings.beam} ranker {settings.ranker}"
                      f"{' (open loop)' if args.open_loop else ', receding horizon'}; run folder {out}\n"
@@ -127,33 +186,55 @@ def run_traverse(args: argparse.Namespace) -> int:
                                               f"{duration(executing_s)} at real-time factor {args.real_time_factor:g})")
                      + (", including the random-ranker comparison" if args.compare else "")
                      + f"; ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}\n")
-    start = time.monotonic()
-    line = ProgressLine(settings.depth, settings.tier, start, estimate_s)
-    if args.no_ros:
-        plan, start_mean_y, bag, run = _in_process(spec, settings, not args.open_loop, line)
-    else:
-        plan, start_mean_y, bag = _through_graph(args, settings, out, line)
-        run = None
-    line.close()
-    from snake_planner_node.core.traverse import summarize
 
-    baseline_start = time.monotonic()
-    baselines = measure_baselines(spec, settings, plan, not args.open_loop, args.compare)
-    baseline_s = time.monotonic() - baseline_start   # not part of the traversal's wall time (each has its own)
-    files = [] if args.no_render else _render(out, bag, run, spec, plan, settings.tier, baselines)
-    summary = summarize(plan, args.terrain, args.seed, start_mean_y, time.monotonic() - start - baseline_s,
-                        str(bag) if bag else None, files, "in-process" if args.no_ros else "ros2-graph")
-    summary["baselines"] = baselines
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    (out / "plan.json").write_text(json.dumps(plan, indent=2, allow_nan=False) + "\n")
-    if args.json:
-        emit_json(summary)
-    else:
-        print_summary(summary, out)
-    return 0 if summary["state"] == "done" else 1
+
+def _after_the_plan(args: argparse.Namespace, out: Path, spec: WorldSpec, settings: SearchSettings,
+                    outcome: Outcome) -> float:
+    """The baselines, then the pictures, into `outcome`; a Ctrl-C (or SIGTERM) stops them and is noted in
+    `outcome.interrupted`. Returns the seconds the baselines took (not part of the traversal's wall time)."""
+    ri.interrupt_on_signals()   # again: a Ctrl-C that cancelled the plan disarmed it for the graph's stop
+    stage, baseline_start, baseline_s = "baselines", time.monotonic(), None
+    try:
+        measure_baselines(spec, settings, outcome.plan, not args.open_loop, args.compare, outcome.baselines)
+        baseline_s = time.monotonic() - baseline_start
+        stage = "rendering"
+        if not args.no_render:
+            outcome.files = _render(out, outcome.bag, outcome.recording, spec, outcome.plan, settings.tier,
+                                    outcome.baselines)
+    except KeyboardInterrupt:   # one line; what is done is written (the handler ignores a second signal)
+        outcome.interrupted = stage
+        sys.stderr.write(f"\nsnake traverse: interrupted during the {stage}: writing what is done\n")
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)    # summary.json and plan.json are written whole
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return baseline_s if baseline_s is not None else time.monotonic() - baseline_start
+
+
+def _summary(args: argparse.Namespace, outcome: Outcome, wall_time_s: float) -> dict[str, Any]:
+    """summary.json: the plan's summary, the baselines, the nodes' exit codes and, after a Ctrl-C once the
+    plan had ended, where it was interrupted (the reason says so too)."""
+    summary = summarize(outcome.plan, args.terrain, args.seed, outcome.start_mean_y, wall_time_s,
+                        str(outcome.bag) if outcome.bag else None, outcome.files,
+                        "in-process" if args.no_ros else "ros2-graph")
+    summary["baselines"] = outcome.baselines
+    summary["nodes"] = outcome.nodes
+    summary["interrupted"] = outcome.interrupted
+    if outcome.interrupted:
+        done = [name for name, b in outcome.baselines.items() if "skipped" not in b]
+        where = (f"{INTERRUPTED} during the {outcome.interrupted}, after the plan ended "
+                 f"(baselines done: {', '.join(done) or 'none'})")
+        summary["reason"] = f"{summary['reason']}; {where}" if summary["reason"] else where
+    failed = outcome.failed_nodes()
+    if failed:
+        nodes = ", ".join(f"{name} {code}" for name, code in failed.items())
+        sys.stderr.write(f"snake traverse: error: node(s) did not exit 0: {nodes} (see their logs in the run folder)\n")
+        why = f"node(s) did not exit 0: {nodes}"
+        summary["reason"] = f"{summary['reason']}; {why}" if summary["reason"] else why
+    return summary
 
 
 def print_summary(s: dict[str, Any], out: Path) -> None:
+    """The run's summary for a reader, on stdout (summary.json has it all)."""
     fidelity = s["fidelity"]["final_relative_error"]
     print(f"{s['terrain']} seed {s['seed']}: {s['state']}{' (' + s['reason'] + ')' if s['reason'] else ''}; "
           f"{s['actions_executed']} of {s['settings'].get('depth')} actions executed ({s['mode']})")
@@ -165,15 +246,16 @@ def print_summary(s: dict[str, Any], out: Path) -> None:
         print(f"predicted vs executed reward {s['predicted_reward']:+.4f} / {s['executed_reward']:+.4f} "
               f"(relative error {100 * fidelity:.1f} %)")
     for b in s.get("baselines", {}).values():
+        if "skipped" in b:
+            print(f"baseline {b['label']}: skipped ({b['skipped']})")
+            continue
         print(f"baseline {b['label']}, same field, {b['sim_time_s']:.1f} s simulated: y_min {b['y_min']:+.3f} m, "
               f"reward {b['reward']:+.4f}{' (' + b['note'] + ')' if b.get('note') else ''}")
     print(f"run folder {out}: " + ", ".join(Path(f).name for f in ["summary.json", *s["files"]] + ([s["bag"]] if s["bag"] else [])))
 
 
-GRAPH_STARTUP_S = 30.0   # starting the four node processes and their discovery (loaded 2-core machine)
-
-
-def _mean_duration(spec) -> float:
+def _mean_duration(spec: WorldSpec) -> float:
+    """The mean duration (s) of the field's atomic actions."""
     return sum(a.duration for a in spec.actions.actions) / len(spec.actions.actions)
 
 
@@ -188,10 +270,12 @@ class ProgressLine:
         self.line = LiveLine(self.text)
 
     def update(self, plan: dict[str, Any], state: str = "executing") -> None:
+        """A new plan payload (and the planner's state): the line is redrawn when it is due."""
         self.plan, self.state = plan, state or self.state
         self.line.update()
 
     def text(self) -> str:
+        """The line as it reads now."""
         executed = list(self.plan.get("executed", []))
         done = len(executed)
         last = executed[-1] if done else {"y_min": 0.0, "reward": 0.0}
@@ -204,6 +288,7 @@ class ProgressLine:
                 f"elapsed {duration(elapsed)}  ETA {eta}")
 
     def close(self) -> None:
+        """End the live line (what follows on stderr starts on a new line)."""
         self.line.close()
 
 
@@ -212,18 +297,14 @@ GAIT_LABEL = "open-loop sidewinding gait"
 RANDOM_LABEL = "beam, random ranker"
 
 
-def gait_baseline(spec, actions: int) -> dict[str, Any]:
+def gait_baseline(spec: WorldSpec, actions: int) -> dict[str, Any]:
     """The open-loop sidewinding gait (search/gait.run_gait, as bench/learning.py's scoreboard runs it) on
     `spec` for the simulated time of `actions` atomic actions, in both directions; the better one."""
-    import dataclasses
-
-    from snake_planner_node.core.search import SearchSettings, plan
-
     gait = SearchSettings.from_config(search="gait", depth=actions, n_actions=len(spec.actions))
     runs = {}
     for direction in (-1, 1):
         extra = {**gait.extra, "gait_baseline": {**gait.extra["gait_baseline"], "direction": direction}}
-        runs[direction] = plan(spec, dataclasses.replace(gait, extra=extra))
+        runs[direction] = search_plan(spec, dataclasses.replace(gait, extra=extra))
     best = max(runs, key=lambda d: runs[d].y_min)
     r = runs[best]
     return {"label": GAIT_LABEL, "direction": best, "y_min_by_direction": {str(d): runs[d].y_min for d in runs},
@@ -232,14 +313,9 @@ def gait_baseline(spec, actions: int) -> dict[str, Any]:
             "wall_time_s": sum(x.wall_time_s for x in runs.values()), "evaluations": 0, "steps": r.steps}
 
 
-def random_baseline(spec, settings, receding: bool) -> dict[str, Any]:
+def random_baseline(spec: WorldSpec, settings: SearchSettings, receding: bool) -> dict[str, Any]:
     """The same search with the random ranker (settings.ranker_seed), planned and executed in process
     (the clone is exact, so this is what the graph would execute, within millimetres)."""
-    import dataclasses
-
-    from snake_planner_node.core.search import Planner
-    from snake_planner_node.core.traverse import traverse_in_process
-
     start = time.monotonic()
     random_settings = dataclasses.replace(settings, ranker="random", model=None)
     with Planner.for_settings(random_settings) as planner:
@@ -253,11 +329,13 @@ def random_baseline(spec, settings, receding: bool) -> dict[str, Any]:
             "evaluations": plan.evaluations, "planning_time_s": plan.search_wall_time_s, "steps": steps}
 
 
-def measure_baselines(spec, settings, plan: dict[str, Any], receding: bool, compare: list[str]) -> dict[str, Any]:
-    """summary.json `baselines`: the gait for the simulated time the planner executed; with --compare random
-    the random-ranked search when the traversal ran to its end (skipped after Ctrl-C, with a note)."""
+def measure_baselines(spec: WorldSpec, settings: SearchSettings, plan: dict[str, Any], receding: bool,
+                      compare: list[str], into: dict[str, Any] | None = None) -> dict[str, Any]:
+    """summary.json `baselines` (added to `into` one by one, so that a Ctrl-C keeps those done): the gait for
+    the simulated time the planner executed; with --compare random the random-ranked search when the
+    traversal ran to its end (skipped after Ctrl-C, with a note)."""
     executed = len(plan.get("executed", []))
-    out: dict[str, Any] = {}
+    out: dict[str, Any] = into if into is not None else {}
     if executed:
         sys.stderr.write(f"snake traverse: baseline: the {GAIT_LABEL} for {executed} actions' time, both directions\n")
         out["gait"] = gait_baseline(spec, executed)
@@ -272,26 +350,33 @@ def measure_baselines(spec, settings, plan: dict[str, Any], receding: bool, comp
 
 
 # --- in process -----------------------------------------------------------------------------------------
-def _in_process(spec, settings, receding: bool, line: ProgressLine):
-    from snake_planner_node.core.search import Planner
-    from snake_planner_node.core.traverse import traverse_in_process
-
+def _in_process(spec: WorldSpec, settings: SearchSettings, receding: bool, line: ProgressLine,
+                outcome: Outcome) -> None:
+    """Plan and execute in this process into `outcome`; Ctrl-C (or SIGTERM) cancels the plan (the driver
+    ends it `cancelled` within an action or a search's cancel check) and keeps what was executed."""
     cancel = threading.Event()
-    with Planner.for_settings(settings) as planner:
-        try:
-            plan, recording = traverse_in_process(spec, settings, planner, receding, progress=line.update, cancel=cancel)
-        except KeyboardInterrupt:
-            raise CommandError("interrupted") from None
-    import numpy as np
-    start_mean_y = float(np.mean(recording.positions[0][:, 1]))
-    return plan.to_dict(), start_mean_y, None, recording   # the plan's JSON, as the graph publishes it
+
+    def on_signal(signum: int, frame: object) -> None:
+        if not cancel.is_set():
+            sys.stderr.write("\nsnake traverse: interrupted: cancelling the plan\n")
+        cancel.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with Planner.for_settings(settings) as planner:
+            plan, recording = traverse_in_process(spec, settings, planner, receding, progress=line.update,
+                                                  cancel=cancel, cancel_reason=INTERRUPTED)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    outcome.plan = plan.to_dict()   # the plan's JSON, as the graph publishes it
+    outcome.start_mean_y = float(np.mean(recording.positions[0][:, 1]))
+    outcome.recording = recording
 
 
 # --- through the ROS 2 graph ----------------------------------------------------------------------------
-def _params_file(args: argparse.Namespace, settings, out: Path) -> Path:
+def _params_file(args: argparse.Namespace, settings: SearchSettings, out: Path) -> Path:
     """This run's parameter file (kept in the run folder): the package's, with the run's settings."""
-    from .node_commands import default_params
-
     params = yaml.safe_load(Path(default_params()).read_text())
     sim = params["/snake/sim_node"]["ros__parameters"]
     sim.update(terrain=args.terrain, seed=args.seed, real_time_factor=float(args.real_time_factor))
@@ -307,22 +392,18 @@ def _params_file(args: argparse.Namespace, settings, out: Path) -> Path:
     return path
 
 
-def _through_graph(args: argparse.Namespace, settings, out: Path, line: ProgressLine):
-    import subprocess
-
-    from .node_commands import child_options, launch_commands, stop_processes
-
+def _through_graph(args: argparse.Namespace, settings: SearchSettings, out: Path, line: ProgressLine,
+                   outcome: Outcome) -> None:
+    """Start the graph, run the plan through it, stop it: the plan, the bag and the nodes' exit codes into
+    `outcome` (Ctrl-C: a cancelled partial plan; a node that exits mid-run: a failed one)."""
     params = _params_file(args, settings, out)
-    bag = out / "bag"
-    launch = argparse.Namespace(params=str(params), ros_args=[], bag=str(bag), no_record=False,
+    outcome.bag = out / "bag"
+    launch = argparse.Namespace(params=str(params), ros_args=[], bag=str(outcome.bag), no_record=False,
                                 nodes="sim_node,executor_node,planner_node",
                                 foxglove=getattr(args, "foxglove", False), foxglove_port=getattr(args, "foxglove_port", 8765))
-    from snake_sim_node.ros import ros_interface as ri
-
     procs: list[tuple[str, subprocess.Popen]] = []
     logs = []
-    plan: dict[str, Any] = {"state": "failed", "reason": "the graph did not start", "executed": [], "actions": []}
-    start_mean_y = 0.0
+    outcome.plan = {"state": "failed", "reason": "the graph did not start", "executed": [], "actions": []}
     ri.interrupt_on_signals()   # Ctrl-C / SIGTERM: one KeyboardInterrupt, then a clean stop and a partial summary
     try:
         for name, argv in launch_commands(launch):
@@ -332,57 +413,52 @@ def _through_graph(args: argparse.Namespace, settings, out: Path, line: Progress
             if name == "foxglove_node":
                 sys.stderr.write(f"snake traverse: live view on ws://127.0.0.1:{launch.foxglove_port} "
                                  "(Foxglove: Open connection > Foxglove WebSocket; layout docs/foxglove_layout.json)\n")
-        plan, start_mean_y = _drive(procs, args.timeout, line)
+        _drive(procs, args.timeout, line, outcome)
     except KeyboardInterrupt:
         sys.stderr.write("\nsnake traverse: interrupted while the graph started: stopping it\n")
-        plan = {"state": "cancelled", "reason": "interrupted (Ctrl-C) before the plan started", "executed": [], "actions": []}
+        outcome.plan = {"state": "cancelled", "reason": f"{INTERRUPTED} before the plan started", "executed": [],
+                        "actions": []}
     finally:
-        codes = stop_processes(procs, 15.0)
+        outcome.nodes = stop_processes(procs, 15.0)
         for log in logs:
             log.close()
     line.close()   # the live line ends before anything else is written on stderr
-    sys.stderr.write("snake traverse: graph stopped (" + ", ".join(f"{n} {c}" for n, c in codes.items()) + ")\n")
-    _ensure_readable(bag)
-    return plan, start_mean_y, bag
+    sys.stderr.write("snake traverse: graph stopped (" + ", ".join(f"{n} {c}" for n, c in outcome.nodes.items()) + ")\n")
+    _ensure_readable(outcome.bag)
 
 
 def _ensure_readable(bag: Path) -> None:
     """A recorder that did not close its bag (killed) leaves it to `snake bag recover`: do that here."""
-    from snake_bag import BagError
-    from snake_bag.core.reader import BagReader
-
     try:
         with BagReader(bag):
             return
     except BagError:
-        from snake_bag.core.recover import recover
         recover(bag)
 
 
-def _drive(procs, timeout: float, line: ProgressLine) -> tuple[dict[str, Any], float]:
-    """Run the plan through the graph with the traversal client; Ctrl-C cancels it (a partial plan)."""
+def _drive(procs: list[tuple[str, subprocess.Popen]], timeout: float, line: ProgressLine, outcome: Outcome) -> None:
+    """Run the plan through the graph with the traversal client into `outcome`; Ctrl-C cancels it (a partial
+    plan); a node that exits, a service that does not answer or a refusal fails it with the reason."""
     try:
         with TraverseClient(procs, line.update) as client:
             try:
-                return client.run(timeout)
+                outcome.plan, outcome.start_mean_y = client.run(timeout)
             except KeyboardInterrupt:   # Ctrl-C or SIGTERM (once; later ones are ignored while we stop)
                 sys.stderr.write("\nsnake traverse: interrupted: cancelling the plan and stopping the graph\n")
-                return client.cancel(), client.start_mean_y
-    except TraverseError as exc:
-        raise CommandError(str(exc)) from None
+                outcome.plan, outcome.start_mean_y = client.cancel(), client.start_mean_y
+            except TraverseError as exc:
+                sys.stderr.write(f"snake traverse: error: {exc}\n")
+                outcome.plan, outcome.start_mean_y = client.ended("failed", str(exc)), client.start_mean_y
+    except TraverseError as exc:   # the client could not start
+        sys.stderr.write(f"snake traverse: error: {exc}\n")
+        outcome.plan = {"state": "failed", "reason": str(exc), "executed": [], "actions": []}
 
 
 # --- pictures -------------------------------------------------------------------------------------------
-def _render(out: Path, bag: Path | None, recording, spec, plan: dict[str, Any], tier: int,
+def _render(out: Path, bag: Path | None, recording: Recording | None, spec: WorldSpec, plan: dict[str, Any], tier: int,
             baselines: dict[str, Any]) -> list[str]:
     """run.gif, frames.png (Fig. 2 style strip) and plot.png (with the tier starts and the baselines), from
     the bag or the in-process recording."""
-    import numpy as np
-
-    from snake_bag import BagError
-    from snake_bag.core.render import (ActionSpan, Box, Run, baseline_lines, load_run, render_animation, render_plot,
-                                  render_strip)
-
     try:
         if bag is not None:
             run = load_run(bag)

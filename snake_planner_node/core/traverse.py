@@ -67,9 +67,10 @@ class InProcessRobot:
 
 def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Planner, receding: bool = True,
                         progress: Progress | None = None, cancel: threading.Event | None = None,
-                        record_every: int = 6) -> tuple[Plan, Recording]:
+                        record_every: int = 6, cancel_reason: str = "cancelled") -> tuple[Plan, Recording]:
     """Plan and execute `settings.depth` actions on a world of `spec` (the receding-horizon driver);
-    returns (plan record, recording). `progress` gets the plan's JSON after each executed action."""
+    returns (plan record, recording). `progress` gets the plan's JSON after each executed action; a set
+    `cancel` ends the plan `cancelled` with `cancel_reason`."""
     plan = Plan.new(1, settings, receding)
     recording = Recording()
     ticks = 0
@@ -87,7 +88,7 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
     with World(spec) as robot:
         recording.sample(robot)
         drive(plan, InProcessRobot(robot, spec, planner, on_tick), settings, receding,
-              cancel=cancel, progress=on_progress)
+              cancel=cancel, progress=on_progress, cancel_reason=cancel_reason)
         recording.sample(robot)
     return plan, recording
 

@@ -208,7 +208,7 @@ class PlannerNode(Node):
     # --- the background job -------------------------------------------------------------------------
     def snapshot(self, timeout: float) -> dict[str, Any]:
         """The simulator clone from sim/snapshot (PlanFailed with the reason when there is none)."""
-        if not self.snapshot_client.wait_for_service(timeout_sec=min(timeout, 5.0)):
+        if not self._wait_for_service(self.snapshot_client, min(timeout, 5.0), cancellable=True):
             raise PlanFailed("the simulator-clone service sim/snapshot is not available (is sim_node running?)")
         answer = self._call(self.snapshot_client, Trigger.Request(), timeout, "sim/snapshot", cancellable=True)
         if not answer.success:
@@ -219,18 +219,31 @@ class PlannerNode(Node):
             raise PlanFailed(f"bad snapshot: {exc}") from None
 
     def pause_sim(self, paused: bool, timeout: float) -> None:
-        """Pause / resume the simulator when it offers sim/pause (a real robot does not: then nothing)."""
+        """Pause / resume the simulator on sim/pause, waiting up to `timeout` s for the service to be
+        discovered (a restarted sim takes seconds); PlanFailed when it does not appear: a plan never searches
+        against a sim that moves on. A robot without sim/pause (a physical one) runs with pause_sim false."""
         if paused == self.sim_paused:
             return
-        if not self.pause_client.wait_for_service(timeout_sec=min(timeout, 2.0)):
-            self.get_logger().warning("sim/pause is not available: the robot keeps standing while the planner searches",
-                                      once=True)
-            return
+        if not self._wait_for_service(self.pause_client, timeout, cancellable=paused):
+            raise PlanFailed(f"sim/pause is not available after {timeout:g} s (is sim_node running?); for a robot "
+                             "without sim/pause set the parameter pause_sim to false")
         with self.pause_lock:   # a renewal is never sent after the resume
             if not paused:
                 self.sim_paused = False
         self._call(self.pause_client, SetBool.Request(data=paused), timeout, "sim/pause")
         self.sim_paused = paused
+
+    def _wait_for_service(self, client: Any, timeout: float, cancellable: bool = False) -> bool:
+        """Whether `client`'s service is discovered within `timeout` s (PlanCancelled on planner/cancel when
+        `cancellable`: a resume after a cancel still waits)."""
+        deadline = time.monotonic() + timeout
+        while not client.service_is_ready():
+            if cancellable and self.cancel.is_set():
+                raise PlanCancelled()
+            if time.monotonic() >= deadline or not self.context.ok():
+                return False
+            time.sleep(0.05)
+        return True
 
     CALL_ATTEMPTS = 3
 

@@ -9,6 +9,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
@@ -17,7 +18,6 @@ from std_srvs.srv import Trigger
 import snake_msgs_json
 from snake_sim_node.ros import ros_interface as ri
 
-SPINNER_TIMEOUT = 0.1
 RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node
 RECORDED_TOPICS = ["/snake/atomic_action", "/snake/action_status", "/snake/joint_commands", "/snake/joint_states",
                    "/snake/body_poses", "/snake/plan", "/snake/planner_status", "/clock"]
@@ -49,6 +49,10 @@ class TraverseClient:
         self.plan_client = self.node.create_client(Trigger, "planner/plan")
         self.cancel_client = self.node.create_client(Trigger, "planner/cancel")
         self.snapshot_client = self.node.create_client(Trigger, "sim/snapshot")
+        # Its own executor, spun through ri.spin (as the nodes are): a signal landing inside rclpy's C++ take
+        # (pybind11's "Unable to convert call argument") is a KeyboardInterrupt there, never a traceback.
+        self.executor = SingleThreadedExecutor(context=self.node.context)
+        self.executor.add_node(self.node)
         self.start_mean_y = 0.0
         self.started = time.monotonic()
 
@@ -56,6 +60,7 @@ class TraverseClient:
         return self
 
     def __exit__(self, *exc: Any) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown()
 
@@ -69,8 +74,9 @@ class TraverseClient:
         return on_message
 
     def spin(self) -> None:
-        """Take what arrived (one short wait)."""
-        rclpy.spin_once(self.node, timeout_sec=SPINNER_TIMEOUT)
+        """Take what arrived (one short wait, through the nodes' guarded ri.spin)."""
+        passes = iter((False, True))
+        ri.spin(self.node, self.executor, until=lambda: next(passes))
 
     def check_alive(self) -> None:
         """TraverseError when a process of the graph has exited."""
@@ -161,8 +167,12 @@ class TraverseClient:
             self._wait_for_plan_state("cancelled", 3.0)
         except TraverseError:
             pass
+        return self.ended("cancelled", "interrupted (Ctrl-C)")
+
+    def ended(self, state: str, reason: str) -> dict[str, Any]:
+        """The latest plan payload (what was executed so far), ended in `state` with `reason`."""
         plan = dict(self.latest["plan"] or {"executed": [], "actions": []})
-        plan["state"], plan["reason"] = "cancelled", "interrupted (Ctrl-C)"
+        plan["state"], plan["reason"] = state, reason
         return plan
 
     def run(self, timeout: float) -> tuple[dict[str, Any], float]:
