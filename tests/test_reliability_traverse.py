@@ -1,0 +1,218 @@
+"""Issue 15's residuals in `snake traverse` and its planner (R2, R3, R4, R7 of the audit): every Ctrl-C writes
+what is done, the traversal's client spins through the nodes' guarded helper, the nodes' exit codes count, and
+a plan never searches against a sim it could not pause. Every process is stopped by its pid."""
+from __future__ import annotations
+
+import ast
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO, Processes, wait_for
+
+pytestmark = pytest.mark.timeout(400)
+START = 90.0   # s: bound on a node process or a traverse's start on a busy 2-core machine
+
+
+def _start_traverse(tmp_path: Path, env: dict[str, str] | None, *args: str) -> tuple[subprocess.Popen, Path]:
+    """`snake traverse ARGS --out tmp/run` in its own session, stderr to a file (read while it runs)."""
+    err_path = tmp_path / "traverse.err"
+    with open(err_path, "w") as err, open(tmp_path / "traverse.out", "w") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "snake_cli.main", "traverse", *args, "--out", str(tmp_path / "run")],
+                                cwd=REPO, env=env, stdout=out, stderr=err, start_new_session=True)
+    return proc, err_path
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """SIGKILL what is left of the traverse's process group (only when the test failed before it ended)."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+
+
+def _interrupt_when(proc: subprocess.Popen, err_path: Path, pattern: str, timeout: float) -> int:
+    """SIGINT to the traverse's process group once `pattern` shows on its stderr; its exit code."""
+    try:
+        wait_for(lambda: proc.poll() is not None or re.search(pattern, err_path.read_text()), timeout, interval=0.1,
+                 message=f"{pattern!r} on the traverse's stderr")
+        assert proc.poll() is None, err_path.read_text()[-3000:]
+        os.killpg(proc.pid, signal.SIGINT)
+        return proc.wait(timeout=90)
+    finally:
+        _stop(proc)
+
+
+# --- R2: Ctrl-C after the plan, and in process ----------------------------------------------------------------
+@pytest.mark.reliability("shutdown", "SIGINT to `snake traverse --no-ros --compare random` during the baselines (the "
+                                     "plan done): exit 1, one line, no traceback; summary.json (interrupted during the "
+                                     "baselines, the gait baseline kept) and plan.json written")
+def test_sigint_during_the_baselines_writes_a_summary_saying_where(tmp_path):
+    proc, err_path = _start_traverse(tmp_path, None, "--no-ros", "--terrain", "rubble", "--seed", "11", "--depth", "6",
+                                     "--tier", "3", "--beam", "3", "--workers", "1", "--compare", "random", "--no-render")
+    code = _interrupt_when(proc, err_path, r"baseline: the same search with a random ranker", 300)
+    err = err_path.read_text()
+    assert "Traceback" not in err, err[-3000:]
+    assert code == 1, err[-3000:]
+    assert "interrupted during the baselines" in err, err[-2000:]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["interrupted"] == "baselines" and "interrupted" in summary["reason"], summary["reason"]
+    assert summary["state"] == "done" and summary["actions_executed"] == 6   # the plan itself had ended
+    assert "gait" in summary["baselines"] and "random" not in summary["baselines"]   # what was done, kept
+    plan = json.loads((tmp_path / "run" / "plan.json").read_text())
+    assert plan["state"] == "done" and len(plan["executed"]) == 6
+
+
+@pytest.mark.reliability("shutdown", "SIGINT to `snake traverse --no-ros` mid-plan: the plan cancelled (not exit 2 "
+                                     "without a summary), exit 1, no traceback, summary.json cancelled / interrupted")
+def test_sigint_to_an_in_process_traverse_leaves_a_partial_summary(tmp_path):
+    proc, err_path = _start_traverse(tmp_path, None, "--no-ros", "--terrain", "rubble", "--seed", "11", "--depth", "60",
+                                     "--tier", "3", "--beam", "3", "--workers", "1", "--no-render")
+    code = _interrupt_when(proc, err_path, r"\] tier \d+/\d+  actions [1-9]", 300)
+    err = err_path.read_text()
+    assert "Traceback" not in err, err[-3000:]
+    assert code == 1, err[-3000:]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["state"] == "cancelled" and "interrupted" in summary["reason"], summary
+    assert summary["actions_executed"] < 60
+    assert (tmp_path / "run" / "plan.json").is_file()
+
+
+# --- R3: the client's spin --------------------------------------------------------------------------------------
+@pytest.mark.reliability("shutdown", "no module spins with rclpy.spin / rclpy.spin_once itself: every spin goes through "
+                                     "ros_interface.spin, which maps the pybind11 'Unable to convert call argument' "
+                                     "race of a signal to a clean stop (the traverse client used spin_once)")
+def test_no_module_spins_around_the_guarded_helper():
+    found = []
+    for path in sorted(p for pkg in ("snake_sim_node", "snake_planner_node", "snake_bag", "snake_cli")
+                       for p in (REPO / pkg).rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "rclpy"
+                    and node.attr.startswith("spin")):
+                found.append(f"{path.relative_to(REPO)}:{node.lineno} rclpy.{node.attr}")
+            if isinstance(node, ast.ImportFrom) and node.module == "rclpy" and any(a.name.startswith("spin") for a in node.names):
+                found.append(f"{path.relative_to(REPO)}:{node.lineno} from rclpy import spin...")
+    assert not found, "\n".join(found)
+
+
+# --- R4: the nodes' exit codes ------------------------------------------------------------------------------------
+def _children(pid: int) -> dict[str, int]:
+    """{node name: pid} of the traverse's child processes (from /proc, by parent pid)."""
+    out = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) != pid:
+                continue
+            argv = (stat.parent / "cmdline").read_bytes().split(b"\0")
+        except (OSError, IndexError, ValueError):
+            continue
+        names = [a.decode() for a in argv if a.decode().endswith("_node")]
+        if names:
+            out[names[0]] = int(stat.parent.name)
+    return out
+
+
+@pytest.mark.reliability("fault: a node dies during `snake traverse`",
+                         "kill -9 sim_node mid-run: the traverse says so on stderr, summary.json (failed, the reason "
+                         "naming sim_node, `nodes` with its -9) is written, exit 1, no traceback")
+def test_a_node_that_dies_during_a_traverse_fails_it_with_a_summary(tmp_path, ros_env):
+    proc, err_path = _start_traverse(tmp_path, ros_env, "--terrain", "rubble", "--seed", "11", "--depth", "30",
+                                     "--tier", "3", "--beam", "3", "--ranker", "random", "--workers", "1", "--no-render")
+    try:
+        wait_for(lambda: proc.poll() is not None or re.search(r"\] tier \d+/\d+  actions [1-9]", err_path.read_text()),
+                 START * 3, interval=0.2, message="the traverse executing")
+        assert proc.poll() is None, err_path.read_text()[-3000:]
+        sim = _children(proc.pid)["sim_node"]
+        os.kill(sim, signal.SIGKILL)
+        code = proc.wait(timeout=120)
+    finally:
+        _stop(proc)
+    err = err_path.read_text()
+    assert "Traceback" not in err, err[-3000:]
+    assert code == 1, err[-3000:]
+    assert "did not exit 0: sim_node -9" in err, err[-2000:]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["state"] == "failed" and "sim_node" in summary["reason"], summary["reason"]
+    assert summary["nodes"]["sim_node"] == -9
+    assert all(summary["nodes"][n] == 0 for n in ("executor_node", "planner_node", "recorder_node")), summary["nodes"]
+
+
+# --- R7: no plan against a sim it could not pause -------------------------------------------------------------------
+def _plan_end(probe, after: int, timeout: float) -> dict:
+    """The first plan payload after the `after`-th that has ended."""
+    return wait_for(lambda: next((p for p in [json.loads(m.data) for m in probe.received("plan")][after:]
+                                  if p["state"] in ("done", "failed", "cancelled")), None), timeout, message="the plan's end")
+
+
+@pytest.mark.reliability("fault: sim/pause missing",
+                         "no sim: the plan fails naming sim/pause after snapshot_timeout (not a silent search "
+                         "against a moving sim); a sim started 3 s after the request is waited for and paused; "
+                         "pause_sim false (a robot without it) plans without asking")
+def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
+    from ros_probe import Probe
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from snake_sim_node.ros import ros_interface as ri
+
+    processes = Processes(ros_env)
+    probe = Probe(ros_env)
+    try:
+        planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
+                                  "-p", "algorithm:=greedy", "-p", "candidates:=[3,4]", "-p", "depth:=1",
+                                  "-p", "snapshot_timeout:=3.0", "-p", "action_timeout:=60.0")
+        for topic, kind in (("plan", String), ("/clock", Clock)):
+            probe.subscribe(topic, kind, ri.QOS[topic])
+        # No sim: the plan fails after the wait, naming sim/pause (it used to search on without pausing).
+        assert probe.call("planner/plan", Trigger, timeout=START).success
+        asked = time.monotonic()
+        failed = _plan_end(probe, 0, 30)
+        assert failed["state"] == "failed" and "sim/pause is not available after 3 s" in failed["reason"], failed
+        assert "(is sim_node running?)" in failed["reason"] and "pause_sim" in failed["reason"]
+        assert time.monotonic() - asked > 2.5
+
+        # A sim that comes up while the plan waits (snapshot_timeout 60 s): paused, and it stays paused while the plan
+        # waits for an executor that is not there (the clock stands still).
+        request = SetParameters.Request(parameters=[Parameter(name="snapshot_timeout", value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=60.0))])
+        assert all(r.successful for r in probe.call("planner_node/set_parameters", SetParameters, request=request).results)
+        n = len(probe.received("plan"))
+        assert probe.call("planner/plan", Trigger, timeout=START).success
+        time.sleep(3.0)
+        processes.snake("sim_node")
+        wait_for(lambda: any(json.loads(m.data)["state"] == "executing" for m in probe.received("plan")[n:]), START,
+                 message="the plan executing (waiting for an executor)")
+        time.sleep(1.0)
+        frozen = ri.from_time(probe.received("/clock")[-1].clock)
+        time.sleep(2.0)
+        assert ri.from_time(probe.received("/clock")[-1].clock) == pytest.approx(frozen, abs=1e-6)
+        assert probe.call("planner/cancel", Trigger, timeout=START).success
+        _plan_end(probe, n, 30)
+
+        # pause_sim false (a robot without sim/pause): the plan does not ask, the sim runs on while it waits.
+        request = SetParameters.Request(parameters=[Parameter(name="pause_sim", value=ParameterValue(
+            type=ParameterType.PARAMETER_BOOL, bool_value=False))])
+        assert all(r.successful for r in probe.call("planner_node/set_parameters", SetParameters, request=request).results)
+        n = len(probe.received("plan"))
+        wait_for(lambda: probe.call("planner/plan", Trigger, timeout=START).success, 30, interval=0.5,
+                 message="a new plan accepted")
+        wait_for(lambda: any(json.loads(m.data)["state"] == "executing" for m in probe.received("plan")[n:]), START,
+                 message="the plan executing (waiting for an executor)")
+        running = ri.from_time(probe.received("/clock")[-1].clock)
+        wait_for(lambda: ri.from_time(probe.received("/clock")[-1].clock) > running + 0.5, 10, message="the sim running on")
+        assert probe.call("planner/cancel", Trigger, timeout=START).success
+        _plan_end(probe, n, 30)
+        assert planner.poll() is None
+    finally:
+        probe.close()
+        processes.stop_all()
