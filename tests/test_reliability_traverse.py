@@ -159,7 +159,6 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
     from ros_probe import Probe
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
-    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
@@ -171,8 +170,12 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
         planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
                                   "-p", "algorithm:=greedy", "-p", "candidates:=[3,4]", "-p", "depth:=1",
                                   "-p", "snapshot_timeout:=3.0", "-p", "action_timeout:=60.0")
-        for topic, kind in (("plan", String), ("/clock", Clock)):
+        for topic, kind in (("plan", String), ("joint_states", ri.JointState)):
             probe.subscribe(topic, kind, ri.QOS[topic])
+
+        def sim_time() -> float:   # the stamp of the latest joint state (a paused sim re-publishes its frozen one)
+            states = probe.received("joint_states")
+            return ri.from_time(states[-1].header.stamp) if states else -1.0
         # No sim: the plan fails after the wait, naming sim/pause (it used to search on without pausing).
         assert probe.call("planner/plan", Trigger, timeout=START).success
         asked = time.monotonic()
@@ -182,7 +185,7 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
         assert time.monotonic() - asked > 2.5
 
         # A sim that comes up while the plan waits (snapshot_timeout 60 s): paused, and it stays paused while the plan
-        # waits for an executor that is not there (the clock stands still).
+        # waits for an executor that is not there (its joint states' stamp stands still).
         request = SetParameters.Request(parameters=[Parameter(name="snapshot_timeout", value=ParameterValue(
             type=ParameterType.PARAMETER_DOUBLE, double_value=60.0))])
         assert all(r.successful for r in probe.call("planner_node/set_parameters", SetParameters, request=request).results)
@@ -192,10 +195,10 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
         processes.snake("sim_node")
         wait_for(lambda: any(json.loads(m.data)["state"] == "executing" for m in probe.received("plan")[n:]), START,
                  message="the plan executing (waiting for an executor)")
-        time.sleep(1.0)
-        frozen = ri.from_time(probe.received("/clock")[-1].clock)
+        wait_for(lambda: sim_time() >= 0.0, START, message="joint states")
+        frozen, heard = sim_time(), len(probe.received("joint_states"))
         time.sleep(2.0)
-        assert ri.from_time(probe.received("/clock")[-1].clock) == pytest.approx(frozen, abs=1e-6)
+        assert len(probe.received("joint_states")) > heard and sim_time() == pytest.approx(frozen, abs=1e-6)
         assert probe.call("planner/cancel", Trigger, timeout=START).success
         _plan_end(probe, n, 30)
 
@@ -208,8 +211,8 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
                  message="a new plan accepted")
         wait_for(lambda: any(json.loads(m.data)["state"] == "executing" for m in probe.received("plan")[n:]), START,
                  message="the plan executing (waiting for an executor)")
-        running = ri.from_time(probe.received("/clock")[-1].clock)
-        wait_for(lambda: ri.from_time(probe.received("/clock")[-1].clock) > running + 0.5, 10, message="the sim running on")
+        running = sim_time()
+        wait_for(lambda: sim_time() > running + 0.5, 10, message="the sim running on")
         assert probe.call("planner/cancel", Trigger, timeout=START).success
         _plan_end(probe, n, 30)
         assert planner.poll() is None
