@@ -136,6 +136,33 @@ class Outcome:
         return {name: code for name, code in self.nodes.items() if code != 0}
 
 
+class Interrupt:
+    """While entered, Ctrl-C and SIGTERM set `event` instead of raising: the work in progress (a search, an
+    action, a baseline, a picture) checks it and stops cleanly, and nothing is cut in the middle (a
+    KeyboardInterrupt inside PyBullet's client constructor left a traceback from its __del__). `at` is the
+    `stage` the first signal came in; `message` is written on stderr then."""
+
+    def __init__(self, message: str = "") -> None:
+        self.event, self.message = threading.Event(), message
+        self.stage: str | None = None
+        self.at: str | None = None
+
+    def __enter__(self) -> "Interrupt":
+        self.previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        if not self.event.is_set():
+            self.at = self.stage
+            if self.message:
+                sys.stderr.write(self.message)
+        self.event.set()
+
+
 def run_traverse(args: argparse.Namespace) -> int:
     """`snake traverse`: 0 when the plan is done and every node exited 0; 1 otherwise (interrupted included)."""
     if args.seed is None:
@@ -190,24 +217,25 @@ def _announce(args: argparse.Namespace, settings: SearchSettings, out: Path, est
 
 def _after_the_plan(args: argparse.Namespace, out: Path, spec: WorldSpec, settings: SearchSettings,
                     outcome: Outcome) -> float:
-    """The baselines, then the pictures, into `outcome`; a Ctrl-C (or SIGTERM) stops them and is noted in
-    `outcome.interrupted`. Returns the seconds the baselines took (not part of the traversal's wall time)."""
-    ri.interrupt_on_signals()   # again: a Ctrl-C that cancelled the plan disarmed it for the graph's stop
-    stage, baseline_start, baseline_s = "baselines", time.monotonic(), None
-    try:
-        measure_baselines(spec, settings, outcome.plan, not args.open_loop, args.compare, outcome.baselines)
+    """The baselines, then the pictures, into `outcome`; a Ctrl-C (or SIGTERM) stops them after the step in
+    progress and is noted in `outcome.interrupted`. Returns the seconds the baselines took (not part of the
+    traversal's wall time)."""
+    baseline_start = time.monotonic()
+    with Interrupt() as stop:   # (a Ctrl-C that cancelled the plan has been dealt with: this one is new)
+        stop.stage = "baselines"
+        measure_baselines(spec, settings, outcome.plan, not args.open_loop, args.compare, outcome.baselines,
+                          cancel=stop.event)
         baseline_s = time.monotonic() - baseline_start
-        stage = "rendering"
-        if not args.no_render:
+        if not args.no_render and not stop.event.is_set():
+            stop.stage = "rendering"
             outcome.files = _render(out, outcome.bag, outcome.recording, spec, outcome.plan, settings.tier,
-                                    outcome.baselines)
-    except KeyboardInterrupt:   # one line; what is done is written (the handler ignores a second signal)
-        outcome.interrupted = stage
-        sys.stderr.write(f"\nsnake traverse: interrupted during the {stage}: writing what is done\n")
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)    # summary.json and plan.json are written whole
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    return baseline_s if baseline_s is not None else time.monotonic() - baseline_start
+                                    outcome.baselines, cancel=stop.event)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # summary.json and plan.json are written whole
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    if stop.at is not None:   # one line; what is done is written
+        outcome.interrupted = stop.at
+        sys.stderr.write(f"\nsnake traverse: interrupted during the {stop.at}: writing what is done\n")
+    return baseline_s
 
 
 def _summary(args: argparse.Namespace, outcome: Outcome, wall_time_s: float) -> dict[str, Any]:
@@ -297,12 +325,15 @@ GAIT_LABEL = "open-loop sidewinding gait"
 RANDOM_LABEL = "beam, random ranker"
 
 
-def gait_baseline(spec: WorldSpec, actions: int) -> dict[str, Any]:
+def gait_baseline(spec: WorldSpec, actions: int, cancel: threading.Event | None = None) -> dict[str, Any] | None:
     """The open-loop sidewinding gait (search/gait.run_gait, as bench/learning.py's scoreboard runs it) on
-    `spec` for the simulated time of `actions` atomic actions, in both directions; the better one."""
+    `spec` for the simulated time of `actions` atomic actions, in both directions; the better one (None when
+    `cancel` is set before both ran)."""
     gait = SearchSettings.from_config(search="gait", depth=actions, n_actions=len(spec.actions))
     runs = {}
     for direction in (-1, 1):
+        if cancel is not None and cancel.is_set():
+            return None
         extra = {**gait.extra, "gait_baseline": {**gait.extra["gait_baseline"], "direction": direction}}
         runs[direction] = search_plan(spec, dataclasses.replace(gait, extra=extra))
     best = max(runs, key=lambda d: runs[d].y_min)
@@ -313,13 +344,17 @@ def gait_baseline(spec: WorldSpec, actions: int) -> dict[str, Any]:
             "wall_time_s": sum(x.wall_time_s for x in runs.values()), "evaluations": 0, "steps": r.steps}
 
 
-def random_baseline(spec: WorldSpec, settings: SearchSettings, receding: bool) -> dict[str, Any]:
+def random_baseline(spec: WorldSpec, settings: SearchSettings, receding: bool,
+                    cancel: threading.Event | None = None) -> dict[str, Any] | None:
     """The same search with the random ranker (settings.ranker_seed), planned and executed in process
-    (the clone is exact, so this is what the graph would execute, within millimetres)."""
+    (the clone is exact, so this is what the graph would execute, within millimetres); None when `cancel`
+    stopped it."""
     start = time.monotonic()
     random_settings = dataclasses.replace(settings, ranker="random", model=None)
     with Planner.for_settings(random_settings) as planner:
-        plan, recording = traverse_in_process(spec, random_settings, planner, receding)
+        plan, recording = traverse_in_process(spec, random_settings, planner, receding, cancel=cancel)
+    if plan.state == "cancelled":
+        return None
     steps = [{"y_min": e.metrics.y_min, "reward": e.metrics.reward, "c_pairwise": e.metrics.c_pairwise}
              for e in plan.executed]
     last = steps[-1] if steps else {"y_min": 0.0, "reward": 0.0, "c_pairwise": 0.0}
@@ -330,19 +365,25 @@ def random_baseline(spec: WorldSpec, settings: SearchSettings, receding: bool) -
 
 
 def measure_baselines(spec: WorldSpec, settings: SearchSettings, plan: dict[str, Any], receding: bool,
-                      compare: list[str], into: dict[str, Any] | None = None) -> dict[str, Any]:
-    """summary.json `baselines` (added to `into` one by one, so that a Ctrl-C keeps those done): the gait for
-    the simulated time the planner executed; with --compare random the random-ranked search when the
-    traversal ran to its end (skipped after Ctrl-C, with a note)."""
+                      compare: list[str], into: dict[str, Any] | None = None,
+                      cancel: threading.Event | None = None) -> dict[str, Any]:
+    """summary.json `baselines` (added to `into` one by one; a set `cancel` stops them, keeping those done):
+    the gait for the simulated time the planner executed; with --compare random the random-ranked search
+    when the traversal ran to its end (skipped after Ctrl-C, with a note)."""
     executed = len(plan.get("executed", []))
     out: dict[str, Any] = into if into is not None else {}
+    stopped = (lambda: cancel.is_set()) if cancel is not None else (lambda: False)
     if executed:
         sys.stderr.write(f"snake traverse: baseline: the {GAIT_LABEL} for {executed} actions' time, both directions\n")
-        out["gait"] = gait_baseline(spec, executed)
-    if "random" in compare:
+        gait = gait_baseline(spec, executed, cancel)
+        if gait is not None:
+            out["gait"] = gait
+    if "random" in compare and not stopped():
         if plan.get("state") == "done" and executed == settings.depth and settings.ranker != "random":
             sys.stderr.write("snake traverse: baseline: the same search with a random ranker (in process)\n")
-            out["random"] = random_baseline(spec, settings, receding)
+            random = random_baseline(spec, settings, receding, cancel)
+            if random is not None:
+                out["random"] = random
         else:
             why = "the planner already ranks at random" if settings.ranker == "random" else "the traversal did not finish"
             out["random"] = {"label": RANDOM_LABEL, "skipped": why}
@@ -354,21 +395,10 @@ def _in_process(spec: WorldSpec, settings: SearchSettings, receding: bool, line:
                 outcome: Outcome) -> None:
     """Plan and execute in this process into `outcome`; Ctrl-C (or SIGTERM) cancels the plan (the driver
     ends it `cancelled` within an action or a search's cancel check) and keeps what was executed."""
-    cancel = threading.Event()
-
-    def on_signal(signum: int, frame: object) -> None:
-        if not cancel.is_set():
-            sys.stderr.write("\nsnake traverse: interrupted: cancelling the plan\n")
-        cancel.set()
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
+    with Interrupt("\nsnake traverse: interrupted: cancelling the plan\n") as stop:
         with Planner.for_settings(settings) as planner:
             plan, recording = traverse_in_process(spec, settings, planner, receding, progress=line.update,
-                                                  cancel=cancel, cancel_reason=INTERRUPTED)
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+                                                  cancel=stop.event, cancel_reason=INTERRUPTED)
     outcome.plan = plan.to_dict()   # the plan's JSON, as the graph publishes it
     outcome.start_mean_y = float(np.mean(recording.positions[0][:, 1]))
     outcome.recording = recording
@@ -456,9 +486,10 @@ def _drive(procs: list[tuple[str, subprocess.Popen]], timeout: float, line: Prog
 
 # --- pictures -------------------------------------------------------------------------------------------
 def _render(out: Path, bag: Path | None, recording: Recording | None, spec: WorldSpec, plan: dict[str, Any], tier: int,
-            baselines: dict[str, Any]) -> list[str]:
+            baselines: dict[str, Any], cancel: threading.Event | None = None) -> list[str]:
     """run.gif, frames.png (Fig. 2 style strip) and plot.png (with the tier starts and the baselines), from
-    the bag or the in-process recording."""
+    the bag or the in-process recording; a set `cancel` stops after the picture in progress (those made
+    are returned)."""
     try:
         if bag is not None:
             run = load_run(bag)
@@ -474,7 +505,13 @@ def _render(out: Path, bag: Path | None, recording: Recording | None, spec: Worl
         return []
     # At most MAX_FRAMES frames in the GIF, whatever the run's length, at a rate a viewer can follow.
     fps = float(min(10.0, MAX_FRAMES / max(run.times[-1], 1e-9)))
-    render_animation(run, out / "run.gif", fps=max(fps, 0.1))
-    render_strip(run, out / "frames.png")
-    render_plot(run, out / "plot.png", tier=tier, baselines=baseline_lines(baselines))
-    return [str(out / name) for name in ("run.gif", "frames.png", "plot.png")]
+    pictures = [("run.gif", lambda path: render_animation(run, path, fps=max(fps, 0.1))),
+                ("frames.png", lambda path: render_strip(run, path)),
+                ("plot.png", lambda path: render_plot(run, path, tier=tier, baselines=baseline_lines(baselines)))]
+    made = []
+    for name, render in pictures:
+        if cancel is not None and cancel.is_set():
+            break
+        render(out / name)
+        made.append(str(out / name))
+    return made

@@ -50,13 +50,15 @@ def _interrupt_when(proc: subprocess.Popen, err_path: Path, pattern: str, timeou
 
 
 # --- R2: Ctrl-C after the plan, and in process ----------------------------------------------------------------
-@pytest.mark.reliability("shutdown", "SIGINT to `snake traverse --no-ros --compare random` during the baselines (the "
-                                     "plan done): exit 1, one line, no traceback; summary.json (interrupted during the "
-                                     "baselines, the gait baseline kept) and plan.json written")
-def test_sigint_during_the_baselines_writes_a_summary_saying_where(tmp_path):
-    proc, err_path = _start_traverse(tmp_path, None, "--no-ros", "--terrain", "rubble", "--seed", "11", "--depth", "6",
+@pytest.mark.reliability("shutdown", "SIGINT to `snake traverse --compare random` (through the graph and --no-ros) "
+                                     "during the baselines (the plan done): exit 1, one line, no traceback; summary.json "
+                                     "(interrupted during the baselines, the gait baseline kept) and plan.json written")
+@pytest.mark.parametrize("mode", ["--no-ros", "graph"])
+def test_sigint_during_the_baselines_writes_a_summary_saying_where(tmp_path, ros_env, mode):
+    extra = ["--no-ros"] if mode == "--no-ros" else []
+    proc, err_path = _start_traverse(tmp_path, ros_env, *extra, "--terrain", "rubble", "--seed", "11", "--depth", "6",
                                      "--tier", "3", "--beam", "3", "--workers", "1", "--compare", "random", "--no-render")
-    code = _interrupt_when(proc, err_path, r"baseline: the same search with a random ranker", 300)
+    code = _interrupt_when(proc, err_path, r"baseline: the same search with a random ranker", 400)
     err = err_path.read_text()
     assert "Traceback" not in err, err[-3000:]
     assert code == 1, err[-3000:]
