@@ -49,6 +49,14 @@ def _interrupt_when(proc: subprocess.Popen, err_path: Path, pattern: str, timeou
         _stop(proc)
 
 
+def _ended_in_one_line(tmp_path: Path, err_path: Path, code: int) -> tuple[str, dict]:
+    """A traverse that did not finish: no traceback, exit 1, a summary.json. (its stderr, the summary)"""
+    err = err_path.read_text()
+    assert "Traceback" not in err, err[-3000:]
+    assert code == 1, err[-3000:]
+    return err, json.loads((tmp_path / "run" / "summary.json").read_text())
+
+
 # --- R2: Ctrl-C after the plan, and in process ----------------------------------------------------------------
 @pytest.mark.reliability("shutdown", "SIGINT to `snake traverse --compare random` (through the graph and --no-ros) "
                                      "during the baselines (the plan done): exit 1, one line, no traceback; summary.json "
@@ -58,12 +66,9 @@ def test_sigint_during_the_baselines_writes_a_summary_saying_where(tmp_path, ros
     extra = ["--no-ros"] if mode == "--no-ros" else []
     proc, err_path = _start_traverse(tmp_path, ros_env, *extra, "--terrain", "rubble", "--seed", "11", "--depth", "6",
                                      "--tier", "3", "--beam", "3", "--workers", "1", "--compare", "random", "--no-render")
-    code = _interrupt_when(proc, err_path, r"baseline: the same search with a random ranker", 400)
-    err = err_path.read_text()
-    assert "Traceback" not in err, err[-3000:]
-    assert code == 1, err[-3000:]
+    err, summary = _ended_in_one_line(tmp_path, err_path, _interrupt_when(
+        proc, err_path, r"baseline: the same search with a random ranker", 400))
     assert "interrupted during the baselines" in err, err[-2000:]
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["interrupted"] == "baselines" and "interrupted" in summary["reason"], summary["reason"]
     assert summary["state"] == "done" and summary["actions_executed"] == 6   # the plan itself had ended
     assert "gait" in summary["baselines"] and "random" not in summary["baselines"]   # what was done, kept
@@ -76,11 +81,7 @@ def test_sigint_during_the_baselines_writes_a_summary_saying_where(tmp_path, ros
 def test_sigint_to_an_in_process_traverse_leaves_a_partial_summary(tmp_path):
     proc, err_path = _start_traverse(tmp_path, None, "--no-ros", "--terrain", "rubble", "--seed", "11", "--depth", "60",
                                      "--tier", "3", "--beam", "3", "--workers", "1", "--no-render")
-    code = _interrupt_when(proc, err_path, r"\] tier \d+/\d+  actions [1-9]", 300)
-    err = err_path.read_text()
-    assert "Traceback" not in err, err[-3000:]
-    assert code == 1, err[-3000:]
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    _, summary = _ended_in_one_line(tmp_path, err_path, _interrupt_when(proc, err_path, r"\] tier \d+/\d+  actions [1-9]", 300))
     assert summary["state"] == "cancelled" and "interrupted" in summary["reason"], summary
     assert summary["actions_executed"] < 60
     assert (tmp_path / "run" / "plan.json").is_file()
@@ -136,11 +137,8 @@ def test_a_node_that_dies_during_a_traverse_fails_it_with_a_summary(tmp_path, ro
         code = proc.wait(timeout=120)
     finally:
         _stop(proc)
-    err = err_path.read_text()
-    assert "Traceback" not in err, err[-3000:]
-    assert code == 1, err[-3000:]
+    err, summary = _ended_in_one_line(tmp_path, err_path, code)
     assert "did not exit 0: sim_node -9" in err, err[-2000:]
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["state"] == "failed" and "sim_node" in summary["reason"], summary["reason"]
     assert summary["nodes"]["sim_node"] == -9
     assert all(summary["nodes"][n] == 0 for n in ("executor_node", "planner_node", "recorder_node")), summary["nodes"]
