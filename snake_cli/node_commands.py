@@ -171,8 +171,9 @@ def child_options() -> dict:
     return options
 
 
-def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float) -> dict[str, int]:
-    """SIGINT each process by pid (planner first, recorder last), wait, then SIGKILL; their exit codes."""
+def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float, who: str = "snake launch") -> dict[str, int]:
+    """SIGINT each process by pid (planner first, recorder last), wait, then SIGKILL; their exit codes.
+    `who` starts the line that names a process that had to be killed."""
     for _, proc in reversed(procs):
         if proc.poll() is None:
             try:
@@ -185,7 +186,7 @@ def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float) ->
         try:
             proc.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            sys.stderr.write(f"snake launch: {name} (pid {proc.pid}) did not stop in {timeout:g} s: killing it\n")
+            sys.stderr.write(f"{who}: {name} (pid {proc.pid}) did not stop in {timeout:g} s: killing it\n")
             proc.kill()
             proc.wait(timeout=5)
         codes[name] = proc.returncode
@@ -224,6 +225,10 @@ def run_launch(args: argparse.Namespace) -> int:
         codes = stop_processes(procs, args.stop_timeout)
         for s, handler in previous.items():
             signal.signal(s, handler)
-    bad = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT)}
+    # Every node handles SIGINT and exits 0: one that died of it (-2) printed a KeyboardInterrupt traceback.
+    bad = {n: c for n, c in codes.items() if c != 0}
     sys.stderr.write("snake launch: stopped " + ", ".join(f"{n} ({c})" for n, c in codes.items()) + "\n")
+    if bad:
+        sys.stderr.write("snake launch: error: node(s) did not exit 0: "
+                         + ", ".join(f"{n} ({c})" for n, c in bad.items()) + " (see their output above)\n")
     return 0 if interrupted and not bad else 1

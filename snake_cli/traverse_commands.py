@@ -449,7 +449,7 @@ def _through_graph(args: argparse.Namespace, settings: SearchSettings, out: Path
         outcome.plan = {"state": "cancelled", "reason": f"{INTERRUPTED} before the plan started", "executed": [],
                         "actions": []}
     finally:
-        outcome.nodes = stop_processes(procs, 15.0)
+        outcome.nodes = stop_processes(procs, 15.0, who="snake traverse")
         for log in logs:
             log.close()
     line.close()   # the live line ends before anything else is written on stderr

@@ -262,7 +262,8 @@ def test_cancel_stops_the_search_within_a_second_and_errors_are_clear(processes,
     # No simulator: a clear failure, and the node stays up.
     assert probe.call("planner/plan", Trigger, timeout=START).success
     failed = final_plan(probe, 30)
-    assert failed["state"] == "failed" and "sim/snapshot" in failed["reason"]
+    # the first service the plan needs (sim/pause, then sim/snapshot) is named, with what to check
+    assert failed["state"] == "failed" and "sim/pause" in failed["reason"] and "is sim_node running?" in failed["reason"], failed["reason"]
     wait_for(lambda: "nothing to cancel" in probe.call("planner/cancel", Trigger).message, 5, message="planner idle")
 
     processes.snake("sim_node")
@@ -281,6 +282,8 @@ def test_cancel_stops_the_search_within_a_second_and_errors_are_clear(processes,
     stop_ok(planner)
 
 
+@pytest.mark.reliability("shutdown", "`snake launch`, then Ctrl-C: every node exits 0 with no traceback, and launch exits 0 "
+                         "(a node with any other exit code, a death by SIGINT included, is named and launch exits 1)")
 def test_snake_launch_starts_the_graph_and_ctrl_c_stops_every_node_with_exit_code_0(ros_env, probe, tmp_path):
     params = tmp_path / "params.yaml"
     params.write_text((REPO / "config" / "snake_params.yaml").read_text().replace("ranker: svm", "ranker: all"))
@@ -299,6 +302,7 @@ def test_snake_launch_starts_the_graph_and_ctrl_c_stops_every_node_with_exit_cod
         launch.stderr.close()
         for node in ("sim_node", "executor_node", "planner_node"):
             assert f"{node} (0)" in err, err[-3000:]
+        assert "Traceback" not in err and "did not exit 0" not in err, err[-3000:]
         if "recorder_node" in err:
             assert "recorder_node (0)" in err and (tmp_path / "bag" / "metadata.yaml").exists()
     finally:

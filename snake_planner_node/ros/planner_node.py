@@ -438,15 +438,9 @@ class GraphRobot:
 
 def main(args: list[str] | None = None) -> int:
     """planner_node's entry point: spin until SIGINT/SIGTERM, exit 0."""
-    try:
-        ri.init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
-        node = PlannerNode()
-    except ri.STARTUP_ERRORS as exc:
-        rclpy.try_shutdown()
-        return ri.startup_error("planner_node", exc)
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
+    node = ri.start_node(PlannerNode, "planner_node", args)
+    if isinstance(node, int):   # it could not start: the exit code
+        return node
     try:
         ri.spin(node)   # the plan thread's service calls are answered here
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -174,15 +174,9 @@ class ExecutorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run executor_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
-    try:
-        ri.init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
-        node = ExecutorNode()
-    except ri.STARTUP_ERRORS as exc:
-        rclpy.try_shutdown()
-        return ri.startup_error("executor_node", exc)
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
+    node = ri.start_node(ExecutorNode, "executor_node", args)
+    if isinstance(node, int):   # it could not start: the exit code
+        return node
     try:
         ri.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -22,6 +22,7 @@ import array
 import math
 import signal
 import sys
+from typing import Any, Callable
 
 import numpy as np
 import rclpy
@@ -177,6 +178,21 @@ def startup_error(name: str, exc: Exception) -> int:
     """Write `<node>: error: <exc>` to stderr; the exit code 2."""
     sys.stderr.write(f"{name}: error: {exc}\n")
     return 2
+
+
+def start_node(make_node: Callable[[], Any], name: str, args: list[str] | None) -> Any:
+    """The first half of a node's main(): rclpy started (`init`) and the node made. When it cannot start,
+    rclpy is shut down and the exit code comes back instead of a node: 2 with one line on stderr for a bad
+    parameter or config, 0 for a Ctrl-C / SIGTERM during start-up."""
+    try:
+        init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
+        return make_node()
+    except STARTUP_ERRORS as exc:
+        rclpy.try_shutdown()
+        return startup_error(name, exc)
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return 0
 
 
 # --- time -----------------------------------------------------------------------------------------------

@@ -284,15 +284,9 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run sim_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
-    try:
-        ri.init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
-        node = SimNode()
-    except ri.STARTUP_ERRORS as exc:
-        rclpy.try_shutdown()
-        return ri.startup_error("sim_node", exc)
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
+    node = ri.start_node(SimNode, "sim_node", args)
+    if isinstance(node, int):   # it could not start: the exit code
+        return node
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
