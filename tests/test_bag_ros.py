@@ -420,16 +420,24 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
                              "--topics", "/snake/body_poses", "/snake/markers", "/snake/terrain_markers")
     assert player.wait(timeout=90) == 0, player.stderr.read()
     late.wait(timeout=60)
-    from rosbags.typesys import Stores, get_typestore
-    store = get_typestore(Stores.ROS2_JAZZY)
-    result = json.loads((scripts / "markers.json").read_text())
-    spaces = {t: [[m.ns for m in store.deserialize_cdr(bytes.fromhex(d), "visualization_msgs/msg/MarkerArray").markers]
-                  for topic, _, d in result["messages"] if topic == t]
-              for t in ("/snake/markers", "/snake/terrain_markers")}
+    result, spaces = _marker_namespaces(scripts / "markers.json")
     assert len(spaces["/snake/terrain_markers"]) == 1 and set(spaces["/snake/terrain_markers"][0]) == {"terrain"}
     assert spaces["/snake/markers"] and all(ns == ["bodies"] * 10 for ns in spaces["/snake/markers"])
     assert result["graph"]["/snake/terrain_markers"][2:] == [1, 1], "transient local, one publisher at replay"
     assert result["graph"]["/snake/markers"][3] == 1, "one publisher at replay"
+
+
+def _marker_namespaces(path: Path) -> tuple[dict, dict[str, list[list[str]]]]:
+    """What the late subscriber wrote to `path`, and the namespaces of each MarkerArray it got, per marker topic."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    result = json.loads(path.read_text())
+    spaces = {t: [[m.ns for m in store.deserialize_cdr(bytes.fromhex(d), "visualization_msgs/msg/MarkerArray").markers]
+                  for topic, _, d in result["messages"] if topic == t]
+              for t in ("/snake/markers", "/snake/terrain_markers")}
+    return result, spaces
+
 
 def test_a_bag_recorded_before_the_terrain_topic_replays_its_terrain_on_it(scripts, processes):
     """The pre-split layout (terrain once and bodies at 10 Hz, both on /snake/markers from two latched
@@ -461,12 +469,7 @@ def test_a_bag_recorded_before_the_terrain_topic_replays_its_terrain_on_it(scrip
     player = processes.snake("replay", str(bag), "--delay", "20", "--wait-for-subscribers")
     assert player.wait(timeout=90) == 0, player.stderr.read()
     late.wait(timeout=60)
-    from rosbags.typesys import Stores, get_typestore
-    store = get_typestore(Stores.ROS2_JAZZY)
-    result = json.loads((scripts / "pre_split.json").read_text())
-    spaces = {t: [[m.ns for m in store.deserialize_cdr(bytes.fromhex(d), "visualization_msgs/msg/MarkerArray").markers]
-                  for topic, _, d in result["messages"] if topic == t]
-              for t in ("/snake/markers", "/snake/terrain_markers")}
+    result, spaces = _marker_namespaces(scripts / "pre_split.json")
     assert spaces["/snake/terrain_markers"] == [["terrain"] * (1 + len(spec.terrain.rocks))]   # once, joined late
     assert spaces["/snake/markers"] and all(ns == ["bodies"] * 10 for ns in spaces["/snake/markers"])
     assert result["graph"]["/snake/terrain_markers"][2:] == [1, 1], "transient local, one publisher"

@@ -142,19 +142,13 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
             previous = chosen
         final = world.metrics()
     columns = make_columns(len(rows))
-    for i, (f, joints, prev, a, r0, r1, ym, cp, pruned, node, depth) in enumerate(rows):
-        columns["features"][i] = f
-        columns["joint_angles"][i] = joints
-        columns["tier_best"][i] = r1
-        columns["previous_action"][i] = prev
-        columns["action"][i] = a
-        columns["node_reward"][i] = r0
-        columns["reward_after"][i] = r1
-        columns["y_min_after"][i] = ym
-        columns["c_pairwise_after"][i] = cp
-        columns["pruned"][i] = pruned
-        columns["node"][i] = node
-        columns["depth"][i] = depth
+    # a row's fields, in order; one action deep, the best reward within the tier is the reward after it
+    names = ("features", "joint_angles", "previous_action", "action", "node_reward", "reward_after", "y_min_after",
+             "c_pairwise_after", "pruned", "node", "depth")
+    for i, row in enumerate(rows):
+        for name, value in zip(names, row):
+            columns[name][i] = value
+        columns["tier_best"][i] = columns["reward_after"][i]
     columns["remaining"][:] = 1            # one action deep: every row is its own tier's last action
     columns["field_seed"][:] = field_seed
     info = {"rows": len(rows), "nodes": len(path) + (1 if stop != "depth reached" else 0), "evaluations": evaluations,
