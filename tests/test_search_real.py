@@ -168,8 +168,10 @@ def test_snake_plan_no_prune_gives_the_formula():
     (["--search", "beam", "--depth", "1", "--tier", "1", "--ranker", "svm", "--model", "/nonexistent/m.npz"], "does not exist"),
     (["--search", "greedy", "--depth", "0"], "expected a positive integer"),
     # Ray is an extra (`make test EXTRAS=ray`): without it the same command says what to install
-    (["--backend", "ray", "--ray-address", "127.0.0.1:9"],
-     "cannot reach Ray" if importlib.util.find_spec("ray") else "the ray backend needs Ray: pip install"),
+    # (a fixed id: the case list in docs/reliability.md is the same with and without the extra)
+    pytest.param(["--backend", "ray", "--ray-address", "127.0.0.1:9"],
+                 "cannot reach Ray" if importlib.util.find_spec("ray") else "the ray backend needs Ray: pip install",
+                 id="args5-ray backend: unreachable, or the extra missing"),
     (["--terrain", "nowhere"], "nowhere"),
 ])
 def test_snake_plan_bad_settings(tmp_path, args, message):
