@@ -89,7 +89,7 @@ from ros_probe import Probe  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from snake_sim_node.ros import ros_interface as ri  # noqa: E402
 
@@ -278,7 +278,11 @@ def test_bad_snapshot_payloads_fail_the_plan_with_the_reason(processes, probe):
     def fake_snapshot(request, response):   # a broken simulator
         response.success, response.message = True, next(answers)
         return response
+    def fake_pause(request, response):      # its pause works (the planner pauses the sim before a snapshot)
+        response.success, response.message = True, "paused" if request.data else "running"
+        return response
     probe.node.create_service(Trigger, "sim/snapshot", fake_snapshot)
+    probe.node.create_service(SetBool, "sim/pause", fake_pause)
     planner = processes.snake(*planner_cmd())
     probe.subscribe("plan", String, ri.QOS["plan"])
     for reason in reasons:
