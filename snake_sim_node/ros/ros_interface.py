@@ -107,6 +107,17 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _skip_half_built_rclpy_futures(unraisable: Any) -> None:
+    """sys.unraisablehook: a Ctrl-C's KeyboardInterrupt can land inside rclpy's Task.__init__ (the executor
+    wrapping a callback); the half-built Task's __del__ then fails on a missing attribute at garbage collection
+    ("Exception ignored in Future.__del__ ... no attribute '_exception'"), after the node has shut down cleanly.
+    That one is skipped; every other unraisable exception is reported as before."""
+    where = getattr(unraisable.object, "__qualname__", "")
+    if where == "Future.__del__" and isinstance(unraisable.exc_value, AttributeError):
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def init(args: list[str] | None = None) -> None:
     """rclpy.init without rclpy's signal handlers; SIGINT and SIGTERM raise KeyboardInterrupt (once) in the
     main thread. Raises StartupError (one line) when rclpy refuses its arguments (e.g. a --params-file that
@@ -119,6 +130,7 @@ def init(args: list[str] | None = None) -> None:
             raise
         first = next((line.strip() for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
         raise StartupError(f"bad ROS arguments: {first.split(', at ')[0]}") from None
+    sys.unraisablehook = _skip_half_built_rclpy_futures
     interrupt_on_signals()
 
 
