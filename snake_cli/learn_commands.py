@@ -15,7 +15,7 @@ from snake_sim_node.core.config import ConfigError
 
 from snake_planner_node.core.collect import MODES as COLLECT_MODES
 from snake_planner_node.core.collect import CollectSettings, collect, field_seeds, load_learning_config
-from snake_planner_node.core.dataset import Dataset, DataError, code_version, concatenate, load_dataset
+from snake_planner_node.core.dataset import Dataset, DataError, code_version, concatenate, data_reward, load_dataset
 from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
 from snake_planner_node.core.features import FEATURE_SETS
 from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS
@@ -173,6 +173,10 @@ def load_data(folders: list[str]) -> Any:
     seeds = [s for p in parts for s in p.field_seeds]
     if len(seeds) != len(set(seeds)):
         raise CommandError("the data folders share field seeds (the same field twice)")
+    rewards = {json.dumps(data_reward(p.provenance), sort_keys=True) for p in parts}
+    if len(rewards) > 1:
+        raise CommandError(f"the data folders were labelled with different rewards ({', '.join(sorted(rewards))}): "
+                           f"their labels do not mix")
     provenance = {"folders": [str(Path(f).resolve()) for f in folders], "parts": [p.provenance for p in parts]}
     data = Dataset(concatenate(p.columns for p in parts), provenance)
     if len(data) == 0 or not np.isfinite(data.columns["reward_after"]).all():
@@ -195,6 +199,7 @@ def run_train(args: argparse.Namespace) -> int:
         data = data.subset(np.isin(data.columns["field_seed"], args.field_seeds))
     start = time.monotonic()
     record = {"step": "data", "folders": data.provenance["folders"], "field_seeds": data.field_seeds,
+              "reward": data_reward(data.provenance["parts"][0]),
               "rows": len(data), "collect_settings": [p.get("settings") for p in data.provenance["parts"]],
               "code_version": [p.get("code_version") for p in data.provenance["parts"]],
               "collect_wall_time_s": round(sum(float(p.get("wall_time_s", 0.0)) for p in data.provenance["parts"]), 3)}

@@ -3,6 +3,7 @@ mcap + mcap_ros2) with every message, QoS and schema; damaged and foreign files 
 bag is recovered; the player keeps the schedule; render makes a GIF of a real simulated run."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import threading
 import time
@@ -334,7 +335,12 @@ def test_render_metrics_match_the_reward_functions(tmp_path, pre_split):
     bag = tmp_path / "sim"
     simulated_bag(bag, [15], pre_split=pre_split)
     run = load_run(bag)
-    m = run_metrics(run, c_des=3.0)
+    settings = dataclasses.replace(rw.RewardSettings.load(), form="paper", c_des=3.0)
+    m = run_metrics(run, settings)
+    y_at = np.interp(m["t_joints"], m["t"], m["y_min"])
+    assert m["reward"] == pytest.approx([rw.reward(y, c, 3.0, "paper") for y, c in zip(y_at, m["c_pairwise"])])
+    hinge = run_metrics(run, dataclasses.replace(settings, form="hinge", c_des=7.0))["reward"]
+    assert hinge == pytest.approx([rw.reward(y, c, 7.0, "hinge") for y, c in zip(y_at, m["c_pairwise"])])
     assert m["y_min"] == pytest.approx([rw.y_min(p, run.positions[0]) for p in run.positions])
     assert m["y_min"][0] == 0.0 and np.any(m["y_min"] != 0.0)
     assert m["c_pairwise"][-1] == pytest.approx(rw.c_pairwise(run.joint_angles[-1]))

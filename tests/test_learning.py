@@ -10,12 +10,13 @@ import pytest
 
 from conftest import REPO, run_snake
 from snake_planner_node.core.collect import CollectSettings, collect, load_learning_config, rollout_field
-from snake_planner_node.core.dataset import (DataError, check_columns, load_dataset, load_shard, make_columns,
+from snake_planner_node.core.dataset import (DataError, check_columns, data_reward, load_dataset, load_shard, make_columns,
                                         save_shard)
 from snake_planner_node.core.features import FEATURE_COUNT, FEATURE_NAMES, state_features
 from snake_planner_node.core.models import MODEL_VERSION, ActionModels, ModelError
 from snake_planner_node.core.training import TrainSettings, fit, fit_dataset, fit_prior, node_relative
 from snake_planner_node.core.svm_ranker import SvmRanker
+from snake_sim_node.core.reward import RewardSettings
 
 N_ACTIONS = 35
 
@@ -323,6 +324,33 @@ def test_learning_config_seeds_are_disjoint():
 
 
 # --- the commands -------------------------------------------------------------------------------------
+
+def test_the_reward_of_the_labels_is_recorded_and_two_rewards_never_mix(tmp_path):
+    """Every label is a reward: the collection records which one, a resume under another reward is refused, and
+    `snake train` refuses data folders labelled with different rewards."""
+    settings = CollectSettings(mode="rollout", depth=1, epsilon=0.5)
+    hinge, paper = tmp_path / "hinge", tmp_path / "paper"
+    collect(hinge, settings, [1000], workers=1)
+    recorded = json.loads((hinge / "provenance.json").read_text())["reward"]
+    assert recorded == data_reward({"reward": RewardSettings.load().to_dict()})
+    other = {"form": "paper" if recorded["form"] == "hinge" else "hinge", "c_des": recorded["c_des"]}
+    before = (hinge / "provenance.json").read_text()
+    provenance = json.loads(before)
+    provenance["reward"] = other
+    (hinge / "provenance.json").write_text(json.dumps(provenance))
+    with pytest.raises(DataError, match="labelled with another reward"):
+        collect(hinge, settings, [1000, 1001], workers=1)
+    assert not (hinge / "field_1001.npz").exists()
+    (hinge / "provenance.json").write_text(before)
+    collect(paper, settings, [1001], workers=1)
+    provenance = json.loads((paper / "provenance.json").read_text())
+    provenance["reward"] = other
+    (paper / "provenance.json").write_text(json.dumps(provenance))
+    r = run_snake("train", "--data", str(hinge), "--data", str(paper), "--out", str(tmp_path / "m.npz"))
+    assert r.returncode == 2 and "labelled with different rewards" in r.stderr
+    assert not (tmp_path / "m.npz").exists()
+    assert data_reward({}) == {"form": "paper", "c_des": 3.0}      # data from before the reward was recorded
+
 
 def test_collect_and_train_commands(tmp_path):
     data = tmp_path / "data"

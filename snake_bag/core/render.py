@@ -289,10 +289,10 @@ def render_strip(run: Run, out: Path, stills: int = 6) -> int:
     return len(picks)
 
 
-def run_metrics(run: Run, c_des: float | None = None) -> dict[str, np.ndarray]:
-    """y_min (per pose), c_pairwise and reward (per joint state, with y_min at that time) over time."""
-    if c_des is None:
-        c_des = rw.RewardSettings.load().c_des
+def run_metrics(run: Run, settings: rw.RewardSettings | None = None) -> dict[str, np.ndarray]:
+    """y_min (per pose), c_pairwise and reward (per joint state, with y_min at that time) over time; the reward
+    of `settings` (default: config/reward.yaml)."""
+    settings = settings or rw.RewardSettings.load()
     start = run.positions[0]
     # the smallest lateral displacement over the bodies, from their first recorded positions (as World.metrics)
     ymin = np.array([rw.y_min(p, start) for p in run.positions])
@@ -301,7 +301,7 @@ def run_metrics(run: Run, c_des: float | None = None) -> dict[str, np.ndarray]:
         cost = np.array([rw.c_pairwise(a) for a in run.joint_angles])
         y_at = np.interp(run.joint_times, run.times, ymin)
         out.update(t_joints=run.joint_times, c_pairwise=cost,
-                   reward=np.array([rw.reward(y, c, c_des) for y, c in zip(y_at, cost)]))
+                   reward=np.array([rw.reward(y, c, settings.c_des, settings.form) for y, c in zip(y_at, cost)]))
     return out
 
 
@@ -309,7 +309,8 @@ def render_plot(run: Run, out: Path, tier: int | None = None, baselines: dict[st
     """Three panels over simulated time: y_min, reward R, c_pairwise. `tier`: a dotted line at the start
     of every tier of `tier` executed actions. `baselines`: label -> {"step_s": seconds per step, "y_min":
     [...], "reward": [...], "c_pairwise": [...]} (after each step), drawn from the first action's start."""
-    m = run_metrics(run)
+    reward = rw.RewardSettings.load()
+    m = run_metrics(run, reward)
     fig = Figure(figsize=(8, 7.5), dpi=90)
     FigureCanvasAgg(fig)
     axes = fig.subplots(3, 1, sharex=True)
@@ -323,7 +324,8 @@ def render_plot(run: Run, out: Path, tier: int | None = None, baselines: dict[st
     else:
         for ax in axes[1:]:
             ax.text(0.5, 0.5, f"no {JOINTS_TOPIC} in the bag", ha="center", va="center", transform=ax.transAxes)
-    axes[1].set_title("reward R = y_min exp(-(c_pairwise - c_des)), the search's objective")
+    excess = "max(0, c_pairwise - c_des)" if reward.form == "hinge" else "(c_pairwise - c_des)"
+    axes[1].set_title(f"reward R = y_min exp(-{excess}), c_des {reward.c_des:g}: the search's objective")
     axes[1].set_ylabel("reward R")
     axes[2].set_title("c_pairwise: sum of |pitch| + |yaw| over the joints (rad), the bending cost")
     axes[2].set_ylabel("c_pairwise (rad)"); axes[2].set_xlabel("simulated time (s)")

@@ -28,11 +28,12 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 
 from snake_sim_node.core.clone import snapshot
+from snake_sim_node.core.reward import RewardSettings
 from snake_sim_node.core.config import ConfigError, config_file, load_config
 from snake_sim_node.core.spec import WorldSpec
 from snake_sim_node.core.world import PhysicsBlowup, World
 
-from snake_planner_node.core.dataset import (DATA_SCHEMA, DataError, check_columns, code_version, concatenate, make_columns,
+from snake_planner_node.core.dataset import (DATA_SCHEMA, DataError, check_columns, code_version, concatenate, data_reward, make_columns,
                                              read_provenance, save_shard, shard_path, write_json)
 from snake_planner_node.core.features import state_features
 from snake_planner_node.core.search import SearchSettings, plan
@@ -260,17 +261,21 @@ def plan_provenance(folder: Path, settings: CollectSettings, seeds: Sequence[int
     """The provenance of a new collection, or that of the interrupted one in `folder` if it matches."""
     existing = read_provenance(folder)
     wanted = settings.to_dict()
+    reward = data_reward({"reward": RewardSettings.load().to_dict()})   # every label is a reward: two rewards' data do not mix
     if existing is not None:
         if existing.get("settings") != wanted:
             raise DataError(f"{folder} holds data collected with other settings ({existing.get('settings')}); "
                             f"use another --out folder")
+        if data_reward(existing) != reward:
+            raise DataError(f"{folder} holds data labelled with another reward ({data_reward(existing)}) than "
+                            f"config/reward.yaml's ({reward}); use another --out folder")
         missing = [s for s in existing.get("fields_done", []) if not shard_path(folder, s).exists()]
         if missing:
             raise DataError(f"{folder}: provenance lists fields {missing} as done but their shards are missing")
         existing["field_seeds"] = sorted(set(existing.get("field_seeds", [])) | set(int(s) for s in seeds))
         existing.setdefault("commands", []).append(list(command))
         return existing
-    return {"schema": DATA_SCHEMA, "settings": wanted, "field_seeds": sorted(int(s) for s in seeds),
+    return {"schema": DATA_SCHEMA, "settings": wanted, "reward": reward, "field_seeds": sorted(int(s) for s in seeds),
             "fields_done": [], "fields": {}, "code_version": code_version(), "commands": [list(command)],
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "rows": 0, "wall_time_s": 0.0}
 

@@ -22,9 +22,21 @@ def y_min(positions: np.ndarray, start_positions: np.ndarray) -> float:
     return float(np.min(np.asarray(positions)[:, 1] - np.asarray(start_positions)[:, 1]))
 
 
-def reward(y_minimum: float, cost: float, c_des: float) -> float:
-    """Eq. 2: R = y_min * exp(-(c_pairwise - c_des))."""
-    return float(y_minimum * np.exp(-(cost - c_des)))
+REWARD_FORMS = ("paper", "hinge")
+
+
+def reward(y_minimum: float, cost: float, c_des: float, form: str = "paper") -> float:
+    """Eq. 2: R = y_min * exp(-(c_pairwise - c_des)); form "hinge" charges only the cost above c_des.
+
+    The paper's form makes c_des a constant factor (it never changes which state is better), so a straight snake
+    always beats a sidewinding one of nearly the same y_min; the hinge reads c_des as the bend that costs nothing.
+    """
+    excess = cost - c_des
+    if form == "hinge":
+        excess = max(excess, 0.0)
+    elif form != "paper":
+        raise ValueError(f"reward form must be one of {', '.join(REWARD_FORMS)}, not {form!r}")
+    return float(y_minimum * np.exp(-excess))
 
 
 @dataclass(frozen=True)
@@ -35,13 +47,15 @@ class RewardSettings:
     backtrack_distance: float
     coil_distance: float
     coil_min_separation: int
+    form: str = "paper"
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str = "reward") -> "RewardSettings":
         """The settings of a reward.yaml mapping (or a snapshot's copy); ConfigError naming the key otherwise."""
         pruning = check_config(data, "reward", where)["pruning"]   # config/schemas/reward.schema.json
         return cls(c_des=float(data["c_des"]), backtrack_distance=float(pruning["backtrack_distance"]),
-                   coil_distance=float(pruning["coil_distance"]), coil_min_separation=pruning["coil_min_separation"])
+                   coil_distance=float(pruning["coil_distance"]), coil_min_separation=pruning["coil_min_separation"],
+                   form=data.get("form", "paper"))
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "RewardSettings":
@@ -51,7 +65,7 @@ class RewardSettings:
 
     def to_dict(self) -> dict[str, Any]:
         """The reward.yaml form of these settings (what a snapshot carries; from_dict reads it back)."""
-        return {"schema": "snake_atomic/reward@1", "c_des": self.c_des,
+        return {"schema": "snake_atomic/reward@1", "form": self.form, "c_des": self.c_des,
                 "pruning": {"backtrack_distance": self.backtrack_distance, "coil_distance": self.coil_distance,
                             "coil_min_separation": self.coil_min_separation}}
 
@@ -74,7 +88,7 @@ def measure(positions: np.ndarray, start_positions: np.ndarray, angles: np.ndarr
     """The metrics of a state: y_min from the start positions, c_pairwise of the joint angles, Eq. 2's reward."""
     ym = y_min(positions, start_positions)
     cost = c_pairwise(angles)
-    return Metrics(y_min=ym, c_pairwise=cost, reward=reward(ym, cost, settings.c_des),
+    return Metrics(y_min=ym, c_pairwise=cost, reward=reward(ym, cost, settings.c_des, settings.form),
                    mean_y=float(np.mean(np.asarray(positions)[:, 1])))
 
 
