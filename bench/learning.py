@@ -159,6 +159,23 @@ def scoreboard_markdown(board: dict) -> str:
     return table(lines, header)
 
 
+def rank_board(heldout: str, models: list[tuple[str, str]]) -> dict:
+    """Offline: at every fully expanded node of `heldout`, the rank each model gives the truly best action
+    (tier value: the best reward within the rest of the tier), side by side (snake evaluate's rank analysis)."""
+    from snake_planner_node.core.dataset import load_dataset
+    from snake_planner_node.core.evaluate import rank_analysis
+    from snake_planner_node.core.models import ActionModels
+
+    data = load_dataset(heldout)
+    rows = {}
+    for label, path in models:
+        r = rank_analysis(ActionModels.load(path), data, target="tier_value")
+        rows[label] = {"model": path, **{k: r[k] for k in ("nodes", "top_1", "top_5", "top_10", "median_rank")}}
+        rows.setdefault("random ranker (expected)", {"model": None, "nodes": r["nodes"], **r["random_ranker"],
+                                                     "median_rank": None})
+    return {"heldout": heldout, "field_seeds": data.field_seeds, "rows": rows}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes (a smoke run, minutes not tens)")
@@ -181,7 +198,25 @@ def main() -> None:
                              "instead of the held-out ones: for choosing between models, not for reporting")
     parser.add_argument("--ranker-seed-offset", type=int, default=0, metavar="N",
                         help="scoreboard: seed each field's ranker with the field seed + N (another random draw)")
+    parser.add_argument("--rank", default=None, metavar="HELDOUT",
+                        help="offline top-k of --rank-model models on this held-out data folder (section rank)")
+    parser.add_argument("--rank-model", action="append", default=[], metavar="LABEL=PATH",
+                        help="--rank: a model to rank with (repeat it)")
     args = parser.parse_args()
+    if args.rank:
+        models = [tuple(m.split("=", 1)) for m in args.rank_model]
+        board = rank_board(args.rank, models)
+        command = f"bench/learning.py --rank {args.rank}" + "".join(f" --rank-model '{m}'" for m in args.rank_model)
+        lines = [[label, r["nodes"], f"{r['top_1']:.2f}", f"{r['top_5']:.2f}", f"{r['top_10']:.2f}",
+                  "-" if r["median_rank"] is None else f"{r['median_rank']:g}"] for label, r in board["rows"].items()]
+        md = [f"### Rank analysis (`{command}`)", "",
+              f"Held-out nodes: every fully expanded node of `{args.rank}` (fields {', '.join(map(str, board['field_seeds']))}, "
+              "never trained on). top-k: the share of nodes whose truly best action - the best reward within the rest "
+              "of its tier (tier value) - is among the ranker's first k.", "",
+              table(lines, ["ranker", "nodes", "top-1", "top-5", "top-10", "median rank of the best"])]
+        write_section("rank", "\n".join(md), board, doc=RESULTS_DOC)
+        print("\n".join(md))
+        return
     if args.full or args.scoreboard:
         count = len(SCOREBOARD_FIELDS) if args.full else args.scoreboard
         chosen = args.validation or args.field_seeds

@@ -5,8 +5,9 @@ search:
   depth: 6              # actions in the plan (d)
   tier: 3               # d_tier of tiered and beam search; d must be a multiple of it
   beam: 5               # n_reduced of beam search: actions the ranker lets through at each expanded node
-  explore: 2            # beam: slots per node given to seeded random picks (the ranker fills beam - explore);
-                        # 2 won on the validation fields (docs/results.md, "Diversity in the beam")
+  explore: 0            # beam: slots per node given to seeded random picks (the ranker fills beam - explore);
+                        # 0 with the hinge-reward model: on validation field 1190 its five best went 4.43 m,
+                        # with 2 random picks 3.51 m (docs/results.md; 2 helped the paper-reward model)
   explore_pool: 0       # beam: explore picks come from the ranker's top explore_pool (0: from all candidates)
   root_beam: null       # beam: actions kept at each tier root's first level (null: beam)
   by_category: false    # beam: the ranker's best action of each action category first, then the second ...

@@ -27,7 +27,7 @@
     depth: 6                 # actions per plan
     tier: 3                  # tier depth of tiered search (and replanning period in receding-horizon mode)
     beam: 5                  # actions kept per node by the ranker (beam search)
-    explore: 2               # beam slots per node given to seeded random picks (as config/planner.yaml's search)
+    explore: 0               # beam slots per node given to seeded random picks (as config/planner.yaml's search)
     ranker: svm              # all | random | oracle | svm (svm: the model below)
     model: ""                # "" = the shipped models/default.npz
     workers: 0               # search worker processes, each with a clone of the simulator (0 = one per core)

@@ -27,6 +27,9 @@ MARKER = "results"
 # Sections measured before this time ran on the capsule model (the physics issue, commit 6d3f3d7): their
 # distances contain the capsule's free sideways drift (docs/performance.md says the same).
 CAPSULE_UNTIL = "2026-12-15 14:51"
+# Sections measured before this time searched with the paper's form of the reward (config/reward.yaml `form`,
+# commit ed55843), under which every tier ends in a relax: their distances and rewards are not today's.
+PAPER_REWARD_UNTIL = "2026-12-21 17:40"
 NOT_MEASURED = "*not measured in this checkout*"
 
 
@@ -110,6 +113,7 @@ class Row:
     goal: str
     command: str | None = None    # None: the command in the section's heading
     met: Callable[[dict], bool] | None = None   # the goal met? (appended to the goal cell)
+    reward: bool = False          # its figures depend on the reward (distances a search reached, labels)
 
 
 PERF, RES = "docs/performance.md", "docs/results.md"
@@ -120,26 +124,18 @@ SCOREBOARD_CELL = per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to
 ROWS: list[Row] = [
     Row("beam search on held-out fields: mean y_min per ranker / baseline (the scoreboard)", "scoreboard", RES,
         SCOREBOARD_CELL,
-        "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction"),
-    Row("beam with explore slots (random picks in the beam) on held-out fields: mean y_min per row",
-        "scoreboard_explore", RES,
-        SCOREBOARD_CELL,
-        "goal: beam-SVM ≥ 2 × beam-random"),
-    Row("the same, the other six held-out fields (the new default: models/default.npz with explore 2)",
-        "scoreboard_heldout_rest", RES,
-        SCOREBOARD_CELL,
-        "goal: beam-SVM ≥ 2 × beam-random (the 10-field mean: the goals table of docs/results.md)"),
+        "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True),
     Row("validation fields (training seeds no data round used): the choice of the beam's explore slots",
-        "scoreboard_validation", RES,
+        "scoreboard_validation_hinge", RES,
         SCOREBOARD_CELL,
-        "for choosing, not for the report"),
+        "for choosing, not for the report", reward=True),
     Row("ablation: beam plans per model, mean y_min over the ablation's beam fields", "ablation", RES,
         per_label("rows", mean_beam_y_min, "{:.3f} m", ratio_to="random ranker (beam only)"),
-        "goal: 2 × random", command="python bench/ablation.py ..."),
+        "goal: 2 × random", command="python bench/ablation.py ...", reward=True),
     Row("best action in the learned top 5, held-out nodes (tier value)", "ablation", RES,
         per_label("rows", lambda e: e.get("tier_value", {}).get("top_5"), "{:.2f}", top=3,
                   keep=("prior", "paper")),
-        "goal ≥ 0.80 and ≥ the state-blind prior + 5 points", command="python bench/ablation.py ..."),
+        "goal ≥ 0.80 and ≥ the state-blind prior + 5 points", command="python bench/ablation.py ...", reward=True),
     Row("raw `stepSimulation`, one snake; a whole atomic action through `World.run_action`", "physics", PERF,
         fmt("{t0} / {t1}: {r0:,.0f} / {r1:,.0f} steps/s; an atomic action ({n} steps) {a0:.1f} / {a1:.1f} ms",
             t0="worlds/0/terrain", t1="worlds/1/terrain", r0="worlds/0/raw_steps_per_s",
@@ -161,7 +157,7 @@ ROWS: list[Row] = [
         fmt("flat {ft:+.3f} m vs {fg:+.3f} m; rubble {rt:+.3f} m vs {rg:+.3f} m",
             ft="lateral/flat_0/tiered/y_min", fg="lateral/flat_0/gait/y_min",
             rt="lateral/rubble_1/tiered/y_min", rg="lateral/rubble_1/gait/y_min"),
-        "—", command="python bench/search.py"),
+        "—", command="python bench/search.py", reward=True),
     Row("predicted vs executed reward, a d = 60 plan through the graph", "graph", PERF,
         fmt("{ol:.2%} open loop, {rh:.2%} receding horizon", ol="open_loop/relative_error",
             rh="receding_horizon/relative_error"),
@@ -250,6 +246,8 @@ def render(results: Path = RESULTS, repo: Path = REPO) -> str:
         what = row.what
         if section and section.measured_on and section.measured_on < CAPSULE_UNTIL:
             what += " *(capsule)*"
+        elif row.reward and section and section.measured_on and section.measured_on < PAPER_REWARD_UNTIL:
+            what += " *(paper reward)*"
         command = row.command or (heading_command(section.heading) if section else None)
         if section:
             stamp = f" ({section.measured_on})" if section.measured_on else ""
