@@ -70,6 +70,7 @@ def main() -> None:
     parser.add_argument("--save-dir", default=None, help="keep every variant's model file here")
     parser.add_argument("--no-legacy", action="store_true", help="no beam plans for the model shipped before")
     parser.add_argument("--rounds-beam", action="store_true", help="beam plans for the earlier rounds' models too")
+    parser.add_argument("--section", default="ablation", help="the docs/results.md section to write")
     args = parser.parse_args()
     start = time.perf_counter()
     heldout = load([args.heldout])
@@ -137,7 +138,8 @@ def main() -> None:
               "top-5 (one step)", f"beam d={args.depth} mean y_min (m)"]
     nodes = prior_rank["nodes"]
     md = [f"### Ablation (`bench/ablation.py {' '.join('--data ' + d for d in args.data)} --heldout {args.heldout}"
-          + (f" --beam-fields {args.beam_fields}" if beam_fields else "") + "`)", "",
+          + (f" --C {args.C}" if args.C != 0.01 else "") + (f" --beam-fields {args.beam_fields}" if beam_fields else "")
+          + ("" if args.section == "ablation" else f" --section {args.section}") + "`)", "",
           f"Held-out nodes: {nodes} fully expanded nodes of `{args.heldout}` (never trained on). \"top-k (tier value)\": "
           "share of nodes whose truly best action - the one leading to the best reward within the rest of its tier - "
           "is among the ranker's first k; \"one step\": the same for the best next reward. A random ranker's top-5 "
@@ -149,7 +151,7 @@ def main() -> None:
                table(rounds_rows, ["rounds", "data", "training rows", "top-5 (tier value)",
                                    f"beam d={args.depth} mean y_min (m)"] + [str(f) for f in beam_fields]), ""]
     md += [f"_Measured in {time.perf_counter() - start:.0f} s._"]
-    write_section("ablation", "\n".join(md), {"rows": raw}, doc=RESULTS_DOC)
+    write_section(args.section, "\n".join(md), {"rows": raw}, doc=RESULTS_DOC)
     print("\n".join(md))
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import tempfile
 import time
@@ -141,8 +142,50 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                 r = planner.plan(spec, settings)
                 rows.setdefault("tiered d_tier 2, unranked", {})[seed] = {
                     "y_min": r.y_min, "evaluations": r.evaluations, "wall_time_s": round(r.wall_time_s, 2)}
-                print(f"field {seed} tiered: y_min {r.y_min:+.3f} m, {r.evaluations} simulations", file=sys.stderr)
+                print(f"field {seed} tiered d_tier 2, unranked: y_min {r.y_min:+.3f} m, {r.evaluations} simulations, "
+                      f"{r.wall_time_s:.0f} s", file=sys.stderr)
     return {"fields": fields, "depth": depth, "workers": workers, "rows": rows}
+
+
+def gait_rows(fields: list[int], depth: int) -> dict[int, dict]:
+    """The gait baseline, the better of its two directions, on each field (no search: seconds)."""
+    import dataclasses
+
+    from snake_planner_node.core.search import Planner, SearchSettings
+    from snake_sim_node.core.spec import WorldSpec
+
+    rows = {}
+    gait = SearchSettings.from_config(search="gait", depth=depth)
+    with Planner("local", 1) as planner:
+        for seed in fields:
+            spec = WorldSpec.load("rubble", seed)
+            for direction in (-1, 1):
+                extra = {**gait.extra, "gait_baseline": {**gait.extra["gait_baseline"], "direction": direction}}
+                r = planner.plan(spec, dataclasses.replace(gait, extra=extra))
+                if seed not in rows or r.y_min > rows[seed]["y_min"]:
+                    rows[seed] = {"y_min": r.y_min, "evaluations": 0, "wall_time_s": round(r.wall_time_s, 2),
+                                  "direction": direction}
+    return rows
+
+
+LOG_LINE = re.compile(r"^field (\d+) (.+): y_min ([-+]?[\d.]+) m, (\d+) simulations(?:, ([\d.]+) s)?$")
+
+
+def board_from_log(log: str, depth: int, workers: int, gait: bool) -> dict:
+    """The scoreboard of a run stopped before its end, from the per-plan lines it wrote to stderr (every
+    finished plan prints one), plus the gait rows (recomputed: no search, deterministic)."""
+    rows: dict[str, dict[int, dict]] = {}
+    for line in Path(log).read_text().splitlines():
+        if m := LOG_LINE.match(line.strip()):
+            rows.setdefault(m.group(2), {})[int(m.group(1))] = {
+                "y_min": float(m.group(3)), "evaluations": int(m.group(4)),
+                "wall_time_s": float(m.group(5)) if m.group(5) else 0.0, "stopped": None}
+    if not rows:
+        raise SystemExit(f"{log}: no finished plan in it")
+    fields = sorted({f for per in rows.values() for f in per})
+    if gait:
+        rows["gait (best direction)"] = gait_rows(fields, depth)
+    return {"fields": fields, "depth": depth, "workers": workers, "rows": rows, "from_log": log}
 
 
 def scoreboard_markdown(board: dict) -> str:
@@ -198,6 +241,9 @@ def main() -> None:
                              "instead of the held-out ones: for choosing between models, not for reporting")
     parser.add_argument("--ranker-seed-offset", type=int, default=0, metavar="N",
                         help="scoreboard: seed each field's ranker with the field seed + N (another random draw)")
+    parser.add_argument("--from-log", default=None, metavar="LOG",
+                        help="scoreboard: the section of a run stopped early, from the per-plan lines of its stderr "
+                             "LOG (repeat the stopped run's other options)")
     parser.add_argument("--rank", default=None, metavar="HELDOUT",
                         help="offline top-k of --rank-model models on this held-out data folder (section rank)")
     parser.add_argument("--rank-model", action="append", default=[], metavar="LABEL=PATH",
@@ -221,8 +267,11 @@ def main() -> None:
         count = len(SCOREBOARD_FIELDS) if args.full else args.scoreboard
         chosen = args.validation or args.field_seeds
         fields = [int(f) for f in chosen.split(",")][:count] if chosen else SCOREBOARD_FIELDS[:count]
-        board = scoreboard(fields, args.tiered_fields, args.depth, args.workers, args.row or RANKED,
-                           not args.no_gait, validation=bool(args.validation), seed_offset=args.ranker_seed_offset)
+        if args.from_log:
+            board = board_from_log(args.from_log, args.depth, args.workers, not args.no_gait)
+        else:
+            board = scoreboard(fields, args.tiered_fields, args.depth, args.workers, args.row or RANKED,
+                               not args.no_gait, validation=bool(args.validation), seed_offset=args.ranker_seed_offset)
         command = "bench/learning.py " + ("--full" if args.full else f"--scoreboard {count}") + \
             (f" --validation {args.validation}" if args.validation else "") + \
             (f" --field-seeds {args.field_seeds}" if args.field_seeds else "") + \
@@ -238,7 +287,10 @@ def main() -> None:
               + f", d = {args.depth}, d_tier = 3, beam 5, {args.workers} workers; y_min after the "
               "plan, per field and mean"
               + (f"; rankers seeded with the field seed + {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
-              + ".", "", scoreboard_markdown(board)]
+              + "."
+              + (f" **Stopped before its end** (the session's time): {len(board['fields'])} of {count} fields, the rows "
+                 f"of every plan it finished, read from its log (`--from-log {args.from_log}`); the gait rows "
+                 "recomputed (no search)." if args.from_log else ""), "", scoreboard_markdown(board)]
         write_section(args.section, "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
         return

@@ -6,8 +6,9 @@ search:
   tier: 3               # d_tier of tiered and beam search; d must be a multiple of it
   beam: 5               # n_reduced of beam search: actions the ranker lets through at each expanded node
   explore: 0            # beam: slots per node given to seeded random picks (the ranker fills beam - explore);
-                        # 0 with the hinge-reward model: on validation field 1190 its five best went 4.43 m,
-                        # with 2 random picks 3.51 m (docs/results.md; 2 helped the paper-reward model)
+                        # 0 with the hinge-reward model: on validation fields 1190 / 1191 its five best went
+                        # 4.43 / 4.11 m, with 2 random picks 3.51 / 5.12 m, a wash; 0 keeps the beam the model's
+                        # (docs/results.md; 2 helped the paper-reward model)
   explore_pool: 0       # beam: explore picks come from the ranker's top explore_pool (0: from all candidates)
   root_beam: null       # beam: actions kept at each tier root's first level (null: beam)
   by_category: false    # beam: the ranker's best action of each action category first, then the second ...
