@@ -5,7 +5,9 @@ Prints one JSON object. Modes:
   plan       `snake plan`'s search on a local pool: wall time, search time (without the per-plan world
              set-up), simulations, plan;
   breakdown  the same search in process (inline), every stepSimulation timed and the other costs of a
-             simulation measured per call: where a search's time goes.
+             simulation measured per call: where a search's time goes. CPU seconds by part: stepSimulation,
+             the rest of run_action (expansion, command, metrics), save, restore, the ranker (features,
+             scores, no-op test), and everything else (health, pruning, the tree's bookkeeping).
 """
 from __future__ import annotations
 
@@ -65,10 +67,11 @@ def main() -> int:
     if args.mode == "plan":
         with Planner("local", args.workers) as planner:
             planner.plan(spec, SearchSettings.from_config(search="greedy", depth=1, candidates=(0,)))   # warm-up: start-up out
-            before = children_cpu()
+            before, own = children_cpu(), time.process_time()
             start = time.perf_counter()
             result = planner.plan(spec, settings)
             wall = time.perf_counter() - start
+            out["coordinator_cpu_s"] = time.process_time() - own   # the scheduling and IPC of this process
         out["workers_cpu_s"] = children_cpu() - before   # the workers have exited: their CPU is counted
     else:
         world_box: dict = {}
@@ -92,6 +95,25 @@ def main() -> int:
                 world_box["world"] = world
                 return world
         batches: list[list[int]] = []   # simulations (tree + replays) of every task, one list per backend.run
+        parts: dict = {}                # part -> [CPU s, calls]
+
+        def timed_method(owner, name: str, part: str) -> None:
+            raw = getattr(owner, name)
+
+            def wrapper(*a, **kw):
+                c = time.process_time()
+                try:
+                    return raw(*a, **kw)
+                finally:
+                    entry = parts.setdefault(part, [0.0, 0])
+                    entry[0] += time.process_time() - c
+                    entry[1] += 1
+            setattr(owner, name, wrapper)
+        from snake_sim_node.core.world import World
+        from snake_planner_node.core.search.tree import WorkerCore
+        for owner, name, part in ((World, "run_action", "run_action"), (World, "save", "save"),
+                                  (World, "restore", "restore"), (WorkerCore, "_rank", "rank")):
+            timed_method(owner, name, part)
 
         with Planner("inline") as planner:
             run = planner.backend.run
@@ -107,7 +129,7 @@ def main() -> int:
             wall = time.perf_counter() - start
             cpu = time.process_time() - cpu
         out.update(step_time_s=step_time[0], steps=step_time[1], step_cpu_s=step_time[2], cpu_s=cpu, task_batches=batches,
-                   granularity_bound_2=granularity_bound(batches, 2))
+                   granularity_bound_2=granularity_bound(batches, 2), parts={k: v for k, v in parts.items()})
     out.update(wall_s=wall, search_s=result.wall_time_s - result.setup_time_s, setup_s=result.setup_time_s,
                evaluations=result.evaluations, replay_evaluations=result.replay_evaluations,
                actions=result.actions, reward=result.reward, y_min=result.y_min, stopped=result.stopped)

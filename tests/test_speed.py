@@ -191,3 +191,152 @@ def test_terrain_height_equals_the_rock_by_rock_reference():
         assert terrain.height(edges_x, edges_y).max() > 0, "no point on a rock: the comparison saw only ground"
     flat = WorldSpec.load("flat", 0).terrain
     assert flat.height(np.ones(4), np.ones(4)).tobytes() == np.zeros(4).tobytes()
+
+
+# --- a beam tier split below its first level (NodeTask / BranchTask) -------------------------------------
+
+def _whole_subtrees(monkeypatch) -> None:
+    """Make the coordinator use the whole-subtree tasks of before (the workers run either kind)."""
+    import snake_planner_node.core.search.planner as planner_module
+    monkeypatch.setattr(planner_module, "split_below_first_level", lambda settings: False)
+
+
+def _same(a, b) -> None:
+    assert a.actions == b.actions and a.steps == b.steps
+    assert (a.evaluations, a.pruned, a.ranker_evaluations, a.tiers_done, a.stopped) == \
+        (b.evaluations, b.pruned, b.ranker_evaluations, b.tiers_done, b.stopped)
+
+
+@pytest.mark.parametrize("case", [
+    dict(n=6, depth=6, tier=3, beam=2),                                   # a plain beam
+    dict(n=6, depth=4, tier=2, beam=2, prune_ids=(0, 1, 2)),              # every level falls back past pruned ids
+    dict(n=7, depth=8, tier=4, beam=3, prune_mod=3),                      # deeper tiers, scattered pruning
+    dict(n=6, depth=6, tier=3, beam=2, root_beam=5, prune_mod=4),         # a wide first level
+    dict(n=6, depth=6, tier=3, beam=3, explore=1, prune_mod=5),           # explore picks (seeded, state-pure)
+    dict(n=5, depth=3, tier=3, beam=2, prune_all_at=2),                   # every second-level node pruned
+])
+def test_a_split_beam_tier_simulates_the_same_nodes_as_whole_subtrees(monkeypatch, case):
+    """Fake worlds that log every simulation: the split tier simulates exactly the nodes of the
+    whole-subtree tasks (the same multiset of paths, replays included) and gives the same plan and counts."""
+    from test_search import FakeRoot, ModRanker, settings_for
+    from snake_planner_node.core.search import Planner
+    import snake_planner_node.core.search.planner as planner_module
+    import snake_planner_node.core.search.tree as tree
+
+    case = dict(case)
+    n = case.pop("n")
+    prune_ids, prune_mod, prune_all_at = case.pop("prune_ids", ()), case.pop("prune_mod", 0), case.pop("prune_all_at", 0)
+
+    def rules(path):
+        if path[-1] in prune_ids or (prune_mod and sum(path) % prune_mod == 0 and len(path) > 1):
+            return "backtrack"
+        return "coiled" if prune_all_at and len(path) == prune_all_at else None
+    ranker = ModRanker(n)   # (explore > 0: the planner wraps it in a seeded ExploringRanker)
+    monkeypatch.setattr(planner_module, "make_ranker", lambda *a, **kw: ranker)
+    kinds = []
+    run = tree.WorkerCore.run
+    monkeypatch.setattr(tree.WorkerCore, "run", lambda self, task: kinds.append(type(task).__name__) or run(self, task))
+
+    def search():
+        root = FakeRoot(n, prune=rules)
+        with Planner("inline") as planner:
+            result = planner.plan(root, settings_for(root, search="beam", **({"explore": 0} | case)))
+        return result, sorted(root.log)
+    split, split_log = search()
+    assert "BranchTask" in kinds and "SubtreeTask" not in kinds
+    kinds.clear()
+    with monkeypatch.context() as m:
+        _whole_subtrees(m)
+        whole, whole_log = search()
+    assert "SubtreeTask" in kinds and "BranchTask" not in kinds
+    _same(split, whole)
+    assert split.replay_evaluations == whole.replay_evaluations and split_log == whole_log
+    assert split.evaluations > 0
+
+
+def test_the_schedule_keeps_branches_on_the_worker_that_holds_their_parent():
+    """A worker takes a branch of a first-level node it simulated, then work that needs no state, and only
+    then replays a node: the one with the most branches waiting."""
+    from snake_planner_node.core.search.backends import _Schedule
+    from snake_planner_node.core.search.tree import BranchTask, NodeTask, TaskResult
+
+    step = (0.0, 0.0, 0.0)
+    tasks = [NodeTask((), 1, 3), NodeTask((), 2, 3), NodeTask((), 3, 3)]
+    branches = {1: [BranchTask((), 1, b, 3, step) for b in (4, 5, 6)], 2: [BranchTask((), 2, b, 3, step) for b in (4, 5)]}
+    schedule = _Schedule(tasks, lambda i, task, result: branches.get(getattr(task, "action", None), []))
+    w1, w2 = object(), object()
+    assert schedule.take(w1) == 0 and schedule.take(w2) == 1            # first-level nodes in order
+    schedule.done(0, TaskResult())
+    schedule.done(1, TaskResult())
+    picks = [schedule.tasks[schedule.take(w2)] for _ in range(2)]
+    assert [(t.parent, t.action) for t in picks] == [(2, 4), (2, 5)]    # its own node's branches first
+    assert schedule.tasks[schedule.take(w2)] == tasks[2]                # then a node that needs no state
+    assert [schedule.tasks[schedule.take(w1)].action for _ in range(2)] == [4, 5]
+    stolen = schedule.tasks[schedule.take(w2)]                          # nothing of its own: replay node 1
+    assert (stolen.parent, stolen.action) == (1, 6) and not schedule.pending
+
+
+def test_a_replayed_first_level_node_gives_its_branches_bit_for_bit(ranker):
+    """Real simulator: the branch below a first-level node, run by the worker that simulated the node and
+    by a worker that replays it, finds the same nodes with the same rewards to the last bit."""
+    from snake_planner_node.core.search import SearchSettings
+    from snake_planner_node.core.search.root import search_root
+    from snake_planner_node.core.search.tree import BranchTask, Job, NodeTask, RankTask, WorkerCore
+
+    spec = WorldSpec.load("rubble", 9051)
+    settings = SearchSettings.from_config(search="beam", depth=3, tier=3, beam=2, ranker="svm", model=str(MODEL),
+                                          backend="inline", explore=0)
+    job = Job(root=search_root(spec), ranker=ranker, settings=settings)
+    keeper, replayer = WorkerCore(), WorkerCore()
+    try:
+        keeper.setup(job)
+        replayer.setup(job)
+        first = keeper.run(RankTask((), 3)).ranking[0]
+        node = keeper.run(NodeTask((), first, 3))
+        assert node.survived and node.ranking
+        for k, child in enumerate(node.ranking[:2]):
+            task = BranchTask((), first, child, 3, node.step)
+            kept, replayed = keeper.run(task), replayer.run(task)
+            # the replayer simulates the first-level node once, then keeps it for the next branch
+            assert kept.replay_evaluations == 0 and replayed.replay_evaluations == (1 if k == 0 else 0)
+            assert replayed.best.steps == kept.best.steps and replayed.best.path == kept.best.path
+            assert (replayed.evaluations, replayed.pruned, replayed.survived) == (kept.evaluations, kept.pruned, kept.survived)
+    finally:
+        keeper.close()
+        replayer.close()
+
+
+def test_a_split_beam_search_on_2_workers_equals_the_whole_subtree_search_in_process(monkeypatch):
+    """Real simulator, SVM ranker: beam 3, d 6, d_tier 3 on a held-out field, split tiers on a 2-worker
+    pool against whole-subtree tasks in process: the same plan, rewards, counts and prune reasons."""
+    if not MODEL.is_file():
+        pytest.skip("models/default.npz is not in this tree")
+    from snake_planner_node.core.search import Planner, SearchSettings
+
+    spec = WorldSpec.load("rubble", 9052)
+    settings = SearchSettings.from_config(search="beam", depth=6, tier=3, beam=3, ranker="svm", model=str(MODEL),
+                                          explore=0, workers=2)
+    with Planner("local", 2) as planner:
+        split = planner.plan(spec, settings)
+    with monkeypatch.context() as m:
+        _whole_subtrees(m)
+        with Planner("inline") as planner:
+            whole = planner.plan(spec, settings)
+    _same(split, whole)
+    assert len(split.actions) == 6 and split.evaluations >= 2 * (3 + 9 + 27) - 5
+
+
+def test_ray_runs_a_split_beam_search_like_the_local_pool():
+    pytest.importorskip("ray")
+    if not MODEL.is_file():
+        pytest.skip("models/default.npz is not in this tree")
+    from snake_planner_node.core.search import Planner, SearchSettings
+
+    spec = WorldSpec.load("rubble", 9050)
+    settings = SearchSettings.from_config(search="beam", depth=3, tier=3, beam=3, ranker="svm", model=str(MODEL),
+                                          explore=0, workers=2)
+    with Planner("local", 2) as planner:
+        local = planner.plan(spec, settings)
+    with Planner("ray", 2) as planner:
+        ray = planner.plan(spec, settings)
+    _same(ray, local)

@@ -19,10 +19,53 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from snake_planner_node.core.search.settings import SearchError
-from snake_planner_node.core.search.tree import Job, RankTask, SubtreeTask, TaskResult, WorkerCore
+from snake_planner_node.core.search.tree import (BranchTask, GotoTask, Job, NodeTask, RankTask, SubtreeTask,
+                                                TaskResult, WorkerCore)
 
-Task = SubtreeTask | RankTask
+Task = SubtreeTask | RankTask | NodeTask | BranchTask | GotoTask
 OnResult = Callable[[int, TaskResult], None]
+More = Callable[[int, Task, TaskResult], Sequence[Task]]   # the tasks a result makes necessary (a beam tier's next level)
+
+
+class _Schedule:
+    """The tasks of one Backend.run: handed out in order, except that a worker takes first a task whose
+    node state it keeps (a BranchTask below a first-level node it simulated), then a task that needs no
+    state, and only then one that makes it replay a node (the node with the most tasks still waiting, so
+    the replay serves several). `more` appends the tasks a result makes necessary. Results are kept in
+    the order the tasks were made; which worker runs what changes no result (a replay is bit-identical)."""
+
+    def __init__(self, tasks: Sequence[Task], more: More | None):
+        self.tasks: list[Task] = list(tasks)
+        self.results: list[TaskResult | None] = [None] * len(self.tasks)
+        self.pending: list[int] = list(range(len(self.tasks)))
+        self.more = more
+        self._held: dict[int, set] = {}   # id(worker) -> the first-level nodes it simulated or replayed
+
+    def take(self, worker: Any) -> int:
+        """The index of the next task for `worker` (pending must not be empty), removed from pending."""
+        held = self._held.setdefault(id(worker), set())
+        needs = [getattr(self.tasks[i], "needs", None) for i in self.pending]
+        pick = next((k for k, n in enumerate(needs) if n is not None and n in held), None)
+        if pick is None:
+            pick = next((k for k, n in enumerate(needs) if n is None), None)
+        if pick is None:
+            waiting = {n: needs.count(n) for n in needs}
+            pick = max(range(len(needs)), key=lambda k: (waiting[needs[k]], -k))
+        i = self.pending.pop(pick)
+        task = self.tasks[i]
+        key = getattr(task, "provides", None) or getattr(task, "needs", None)
+        if key is not None:
+            held.add(key)
+        return i
+
+    def done(self, i: int, result: TaskResult) -> None:
+        """Record task i's result and append the tasks it makes necessary."""
+        self.results[i] = result
+        if self.more is not None:
+            for task in self.more(i, self.tasks[i], result):
+                self.tasks.append(task)
+                self.results.append(None)
+                self.pending.append(len(self.tasks) - 1)
 
 
 class Cancelled(Exception):
@@ -40,8 +83,9 @@ class Backend:
         raise NotImplementedError
 
     def run(self, tasks: Sequence[Task], cancel: threading.Event | None = None,
-            on_result: OnResult | None = None) -> list[TaskResult]:
-        """Run the tasks; results in task order, `on_result(i, result)` as each arrives; Cancelled on `cancel`."""
+            on_result: OnResult | None = None, more: More | None = None) -> list[TaskResult]:
+        """Run the tasks; results in task order, `on_result(i, result)` as each arrives; Cancelled on `cancel`.
+        `more(i, task, result)`, if given, returns tasks to run too (appended: results in the order made)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -69,21 +113,22 @@ class InlineBackend(Backend):
         self.core.setup(job)
 
     def run(self, tasks: Sequence[Task], cancel: threading.Event | None = None,
-            on_result: OnResult | None = None) -> list[TaskResult]:
+            on_result: OnResult | None = None, more: More | None = None) -> list[TaskResult]:
         """Backend.run: the tasks one after the other in this process."""
-        results = []
-        for i, task in enumerate(tasks):
+        schedule = _Schedule(tasks, more)
+        while schedule.pending:
             if cancel is not None and cancel.is_set():
                 raise Cancelled()
+            i = schedule.take(0)
             # The caller's event is the one checked between node simulations.
             self.core.cancel_flag = cancel
-            result = self.core.run(task)
+            result = self.core.run(schedule.tasks[i])
             if result.cancelled:
                 raise Cancelled()
-            results.append(result)
+            schedule.done(i, result)
             if on_result:
                 on_result(i, result)
-        return results
+        return schedule.results  # type: ignore[return-value]
 
     def close(self) -> None:
         """Close the in-process worker's world."""
@@ -204,19 +249,18 @@ class LocalPool(Backend):
             self._recv(conn)
 
     def run(self, tasks: Sequence[Task], cancel: threading.Event | None = None,
-            on_result: OnResult | None = None) -> list[TaskResult]:
+            on_result: OnResult | None = None, more: More | None = None) -> list[TaskResult]:
         """Backend.run: tasks handed to idle worker processes as they free up."""
-        results: list[TaskResult | None] = [None] * len(tasks)
-        pending = list(range(len(tasks)))[::-1]
+        schedule = _Schedule(tasks, more)
         idle = list(self._conns)
         busy: dict[Any, int] = {}
         cancelled = False
         try:
-            while pending or busy:
-                while idle and pending and not cancelled:
+            while schedule.pending or busy:
+                while idle and schedule.pending and not cancelled:
                     conn = idle.pop(0)
-                    i = pending.pop()
-                    self._send(conn, ("task", i, tasks[i]))
+                    i = schedule.take(conn)
+                    self._send(conn, ("task", i, schedule.tasks[i]))
                     busy[conn] = i
                 if not busy:
                     break
@@ -227,7 +271,8 @@ class LocalPool(Backend):
                     if result.cancelled:
                         cancelled = True
                         continue
-                    results[index] = result
+                    if not cancelled:
+                        schedule.done(index, result)
                     if on_result and not cancelled:
                         on_result(index, result)
                 if cancel is not None and cancel.is_set() and not cancelled:
@@ -247,7 +292,7 @@ class LocalPool(Backend):
             self._cancel.clear()
         if cancelled:
             raise Cancelled()
-        return results  # type: ignore[return-value]
+        return schedule.results  # type: ignore[return-value]
 
     def close(self) -> None:
         """Stop every worker: a stop message, then terminate by process object if it does not exit."""
@@ -339,32 +384,32 @@ class RayPool(Backend):
             raise SearchError(f"a Ray worker failed to set up: {str(exc).splitlines()[0]}") from None
 
     def run(self, tasks: Sequence[Task], cancel: threading.Event | None = None,
-            on_result: OnResult | None = None) -> list[TaskResult]:
+            on_result: OnResult | None = None, more: More | None = None) -> list[TaskResult]:
         """Backend.run: tasks handed to idle Ray actors as they free up."""
         ray = self._ray
-        results: list[TaskResult | None] = [None] * len(tasks)
-        pending = list(range(len(tasks)))[::-1]
+        schedule = _Schedule(tasks, more)
         idle = list(self._actors)
         busy: dict[Any, tuple[Any, int]] = {}
-        while pending or busy:
+        while schedule.pending or busy:
             if cancel is not None and cancel.is_set():
                 # Running units finish on their actors; their results are dropped.
                 raise Cancelled()
-            while idle and pending:
+            while idle and schedule.pending:
                 actor = idle.pop(0)
-                i = pending.pop()
-                busy[actor.run.remote(tasks[i])] = (actor, i)
+                i = schedule.take(actor)
+                busy[actor.run.remote(schedule.tasks[i])] = (actor, i)
             done, _ = ray.wait(list(busy), num_returns=1, timeout=0.1)
             for ref in done:
                 actor, i = busy.pop(ref)
                 idle.append(actor)
                 try:
-                    results[i] = ray.get(ref)
+                    result = ray.get(ref)
                 except ray.exceptions.RayError as exc:
                     raise SearchError(f"a Ray worker failed: {str(exc).splitlines()[0]}") from None
+                schedule.done(i, result)
                 if on_result:
-                    on_result(i, results[i])
-        return results  # type: ignore[return-value]
+                    on_result(i, result)
+        return schedule.results  # type: ignore[return-value]
 
     def close(self) -> None:
         """Kill the Ray actors, and shut down the local Ray instance if this pool started it."""

@@ -34,7 +34,8 @@ from snake_planner_node.core.search.gait import run_gait
 from snake_planner_node.core.search.result import PRUNE_REASONS, SearchResult
 from snake_planner_node.core.search.root import SearchRoot, search_root
 from snake_planner_node.core.search.settings import SearchError, SearchSettings, load_planner_config
-from snake_planner_node.core.search.tree import Job, RankTask, SubtreeTask, TaskResult, columnar, split_tier
+from snake_planner_node.core.search.tree import (BranchTask, GotoTask, Job, NodeTask, RankTask, SubtreeTask,
+                                                TaskResult, columnar, split_tier)
 
 Progress = Callable[[float, int, int], None]   # (fraction done, tier index, evaluations so far)
 
@@ -90,33 +91,9 @@ class Planner:
         tiers, cancelled, stopped, done = settings.tiers, False, None, 0
         try:
             for index in range(tiers):   # (tier: the depth of each; index: which one)
-                order: list[int] = list(settings.candidates)
                 width = settings.root_beam or settings.beam   # the tier root's first level (a wide beam: more)
-                if width < len(settings.candidates):
-                    ranked = self.backend.run([RankTask(prefix, settings.tier)], cancel)[0]
-                    total.merge(ranked)
-                    order = ranked.ranking or []
-                # The beam's first level, like every node below it, keeps the best-ranked `beam` actions that
-                # survive pruning: the top `beam`, then as many next-ranked ones as were pruned, and so on.
-                tier_total = TaskResult()
-                offset = 0
-                while offset < len(order) and tier_total.kept_first < width:
-                    first = order[offset:offset + width - tier_total.kept_first]
-                    offset += len(first)
-                    tasks = [SubtreeTask(prefix, chunk, settings.tier)
-                             for chunk in split_tier(first, settings.tier, settings.leaf_batch)]
-                    finished, running = 0, total.evaluations + tier_total.evaluations
-
-                    def report(i: int, result: TaskResult) -> None:
-                        nonlocal finished, running
-                        finished += 1
-                        running += result.evaluations
-                        if progress:
-                            progress((index + finished / len(tasks)) / tiers, index, running)
-
-                    results = self.backend.run(tasks, cancel, report)
-                    for result in results:          # task order: deterministic whatever the arrival order
-                        tier_total.merge(result)
+                tier_search = self._beam_tier if split_below_first_level(settings) else self._subtree_tier
+                tier_total = tier_search(prefix, settings, width, index, total.evaluations, progress, cancel)
                 best = tier_total.best
                 tier_total.best = None
                 total.merge(tier_total)
@@ -139,6 +116,101 @@ class Planner:
             wall_time_s=time.perf_counter() - start, setup_time_s=setup_time, sim_time_s=total.sim_time,
             settings=settings, workers=self.workers, tiers_done=done, cancelled=cancelled, stopped=stopped,
             samples=columnar(total.samples))
+
+    def _subtree_tier(self, prefix: tuple[int, ...], settings: SearchSettings, width: int, index: int,
+                      evaluations: int, progress: Progress | None, cancel: threading.Event | None) -> TaskResult:
+        """One tier as whole-subtree tasks (a subtree per first-level action, or leaf batches), after the
+        tier root's ranking when the first level is reduced."""
+        tiers = settings.tiers
+        tier_total = TaskResult()
+        order: list[int] = list(settings.candidates)
+        if width < len(settings.candidates):
+            ranked = self.backend.run([RankTask(prefix, settings.tier)], cancel)[0]
+            tier_total.merge(ranked)
+            order = ranked.ranking or []
+        # The beam's first level, like every node below it, keeps the best-ranked `beam` actions that
+        # survive pruning: the top `beam`, then as many next-ranked ones as were pruned, and so on.
+        offset = 0
+        while offset < len(order) and tier_total.kept_first < width:
+            first = order[offset:offset + width - tier_total.kept_first]
+            offset += len(first)
+            tasks = [SubtreeTask(prefix, chunk, settings.tier)
+                     for chunk in split_tier(first, settings.tier, settings.leaf_batch)]
+            finished, running = 0, evaluations + tier_total.evaluations
+
+            def report(i: int, result: TaskResult) -> None:
+                nonlocal finished, running
+                finished += 1
+                running += result.evaluations
+                if progress:
+                    progress((index + finished / len(tasks)) / tiers, index, running)
+
+            results = self.backend.run(tasks, cancel, report)
+            for result in results:          # task order: deterministic whatever the arrival order
+                tier_total.merge(result)
+        return tier_total
+
+    def _beam_tier(self, prefix: tuple[int, ...], settings: SearchSettings, width: int, index: int,
+                   evaluations: int, progress: Progress | None, cancel: threading.Event | None) -> TaskResult:
+        """One beam tier split below its first level (split_below_first_level): the tier root ranked (the
+        other workers move to the root meanwhile), each first-level node a NodeTask, each second-level
+        subtree a BranchTask, handed out as the results before them arrive. A node's children are simulated
+        in ranked order until `beam` survived, as in the whole-subtree tasks: a pruned child's result brings
+        in the next-ranked one. The same nodes as the whole-subtree path, hence the same result."""
+        tier, beam = settings.tier, settings.beam
+        first = {"order": list(settings.candidates), "next": 0}
+        nodes: dict[int, dict[str, Any]] = {}   # first-level action -> its ranking and next child to hand out
+
+        def first_level(count: int) -> list[NodeTask]:
+            start = first["next"]
+            first["next"] = min(len(first["order"]), start + count)
+            return [NodeTask(prefix, a, tier) for a in first["order"][start:first["next"]]]
+
+        def more(i: int, task: Any, result: TaskResult) -> list[Any]:
+            if isinstance(task, RankTask):
+                first["order"] = list(result.ranking or [])
+                return first_level(width)
+            if isinstance(task, NodeTask):
+                if not result.survived:
+                    return first_level(1)          # a pruned first-level node: the next-ranked one instead
+                ranking = list(result.ranking or [])
+                nodes[task.action] = {"ranking": ranking, "next": min(beam, len(ranking)), "step": result.step}
+                return [BranchTask(prefix, task.action, b, tier, result.step) for b in ranking[:beam]]
+            if isinstance(task, BranchTask) and not result.survived:
+                node = nodes[task.parent]
+                if node["next"] < len(node["ranking"]):
+                    node["next"] += 1
+                    return [BranchTask(prefix, task.parent, node["ranking"][node["next"] - 1], tier, node["step"])]
+            return []
+
+        if width < len(settings.candidates):
+            tasks: list[Any] = [RankTask(prefix, tier)] + [GotoTask(prefix)] * (self.workers - 1)
+        else:
+            tasks = first_level(width)
+        expected = 1 + width * (1 + beam)   # tasks of a tier without pruning (progress only)
+        seen = {"finished": 0, "evaluations": evaluations, "fraction": 0.0}
+
+        def report(i: int, result: TaskResult) -> None:
+            seen["finished"] += 1
+            seen["evaluations"] += result.evaluations
+            seen["fraction"] = max(seen["fraction"], min(0.99, seen["finished"] / expected))
+            if progress:
+                progress((index + seen["fraction"]) / settings.tiers, index, seen["evaluations"])
+
+        tier_total = TaskResult()
+        for result in self.backend.run(tasks, cancel, report, more):
+            tier_total.merge(result)
+        if progress:
+            progress((index + 1) / settings.tiers, index, seen["evaluations"])
+        return tier_total
+
+
+def split_below_first_level(settings: SearchSettings) -> bool:
+    """True when a tier is searched as NodeTasks and BranchTasks (Planner._beam_tier): a ranker-reduced tier
+    at least 2 deep whose samples are not recorded (the rows of recorded samples keep the whole-subtree
+    tasks' order). Its few first-level subtrees (5 for beam 5) would otherwise be the work units, which
+    bounds 2 workers at 1.66x."""
+    return settings.reduced and settings.tier >= 2 and not settings.record_samples
 
 
 def _ranker(settings: SearchSettings) -> Ranker:

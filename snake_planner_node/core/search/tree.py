@@ -7,6 +7,19 @@ the root of the current tier as a saved state, and answers two kinds of work uni
   the subtrees under each first-level action in `first`, down to `depth` actions below the tier root.
 - `RankTask(prefix)`: rank the candidates at the tier root (beam search with a ranker).
 
+A beam tier (a ranker-reduced tier of depth >= 2, samples not recorded) is split finer, so that its few
+first-level subtrees do not bound what 2 workers gain (5 subtrees on 2 workers: 3 rounds; issue 13):
+
+- `NodeTask(prefix, action, depth)`: simulate one first-level node; when it survives, keep its state in
+  the worker and rank its children (the children the coordinator hands out next);
+- `BranchTask(prefix, parent, action, depth, ...)`: the subtree below the first-level node `parent`
+  whose first action is `action`, from the parent's kept state (or, on a worker that did not simulate
+  the parent, from the parent replayed once: counted in `replay_evaluations`);
+- `GotoTask(prefix)`: only move to the tier root (the other workers replay it while one ranks there).
+
+The same nodes are simulated, in the same operations from the same states, as the whole-subtree tasks:
+the search's results are bit for bit the same (tests/test_speed.py).
+
 Every node is simulated exactly once, from its parent's saved state (`World.save()/restore()`): a node
 is one `run_action`, counted in `evaluations`. Only nodes that will be expanded are saved. A pruned node
 is counted and not expanded. Reaching a new tier root replays the newly chosen actions once in each
@@ -68,6 +81,46 @@ class RankTask:
     remaining: int | None = None    # actions in the tier below this root (the ranker may use it)
 
 
+@dataclass(frozen=True)
+class NodeTask:
+    """A worker's task: simulate the first-level node `prefix + (action,)` of a tier `depth` deep; keep its
+    state and rank its children when it survives and the tier goes deeper."""
+
+    prefix: tuple[int, ...]
+    action: int
+    depth: int
+
+    @property
+    def provides(self) -> tuple[int, ...]:
+        """The node whose state the worker keeps (a BranchTask's `needs`)."""
+        return self.prefix + (self.action,)
+
+
+@dataclass(frozen=True)
+class BranchTask:
+    """A worker's task: the subtree below the first-level node `prefix + (parent,)` whose first action is
+    `action`, down to `depth` actions below the tier root; `parent_step` is the parent's (reward, y_min,
+    c_pairwise), `parent_reward` its reward (what a Best's steps and the ranker need of it)."""
+
+    prefix: tuple[int, ...]
+    parent: int
+    action: int
+    depth: int
+    parent_step: tuple[float, float, float]
+
+    @property
+    def needs(self) -> tuple[int, ...]:
+        """The first-level node this branch starts from (a worker that kept its state needs no replay)."""
+        return self.prefix + (self.parent,)
+
+
+@dataclass(frozen=True)
+class GotoTask:
+    """A worker's task: move to the tier root `prefix` (replaying what the worker has not seen), nothing else."""
+
+    prefix: tuple[int, ...]
+
+
 @dataclass
 class Best:
     """The best node found: deepest first, then highest reward, then the lowest id sequence."""
@@ -100,6 +153,8 @@ class TaskResult:
     samples: dict[str, list] | None = None
     ranking: list[int] | None = None
     kept_first: int = 0            # first-level actions of the task's subtrees that survived pruning
+    survived: bool = False         # NodeTask / BranchTask: its node survived pruning (not merged)
+    step: tuple[float, float, float] | None = None   # NodeTask: (reward, y_min, c_pairwise) after its node
     cancelled: bool = False
 
     def merge(self, other: "TaskResult") -> None:
@@ -137,6 +192,7 @@ class WorkerCore:
         self._root_prefix: tuple[int, ...] | None = None
         self._root_saved: Any = None
         self._root_metrics: Any = None
+        self._kept: dict[tuple[int, ...], Any] = {}   # first-level nodes' saved states (NodeTask), this tier only
 
     # --- set-up -------------------------------------------------------------------------------------------
     def setup(self, job: Job) -> bool:
@@ -161,7 +217,13 @@ class WorkerCore:
             self.world.close()
         self.world, self._key, self._base = None, None, None
 
+    def _release_kept(self) -> None:
+        for saved in self._kept.values():
+            saved.release()
+        self._kept = {}
+
     def _release_root(self) -> None:
+        self._release_kept()
         if self._root_saved is not None and self._root_saved is not self._base:
             self._root_saved.release()
         self._root_prefix, self._root_saved, self._root_metrics = None, None, None
@@ -172,6 +234,7 @@ class WorkerCore:
         if self._root_prefix == prefix:
             world.restore(self._root_saved)
             return
+        self._release_kept()
         if self._root_prefix is not None and prefix[:len(self._root_prefix)] == self._root_prefix:
             world.restore(self._root_saved)
             todo = prefix[len(self._root_prefix):]
@@ -186,7 +249,7 @@ class WorkerCore:
         self._root_prefix, self._root_saved, self._root_metrics = prefix, saved, world.metrics()
 
     # --- work units ------------------------------------------------------------------------------------
-    def run(self, task: SubtreeTask | RankTask) -> TaskResult:
+    def run(self, task: "SubtreeTask | RankTask | NodeTask | BranchTask | GotoTask") -> TaskResult:
         """Run one task on the worker's world (set up by setup()) and return what it found."""
         if self.job is None:
             raise RuntimeError("worker has no job (setup() first)")
@@ -199,7 +262,12 @@ class WorkerCore:
                 previous = task.prefix[-1] if task.prefix else self.job.root_previous
                 result.ranking = self._rank(None if previous < 0 else previous, result, task.remaining)
                 return result
-            self._subtree(task, result)
+            if isinstance(task, NodeTask):
+                self._node(task, result)
+            elif isinstance(task, BranchTask):
+                self._branch(task, result)
+            elif isinstance(task, SubtreeTask):
+                self._subtree(task, result)
         except _Cancelled:
             result.cancelled = True
         return result
@@ -229,6 +297,63 @@ class WorkerCore:
             world.restore(root_saved)
             result.kept_first += self._visit((action,), previous, root_metrics.reward, features, task.depth - 1,
                                              root_metrics.mean_y, trail, result) is not None
+
+    def _simulate(self, action: int, root_mean_y: float, result: TaskResult) -> tuple[Any, str | None]:
+        """Run `action` from the current state: its metrics and why it is pruned (None: it survives); the
+        same calls in the same order as _visit's."""
+        world = self.world
+        start = world.sim_time
+        metrics = world.run_action(action)
+        result.evaluations += 1
+        result.sim_time += world.sim_time - start
+        reason = self._health(world)
+        if reason is None and self.job.settings.prune:
+            reason = world.prune_reason(root_mean_y)
+        return metrics, reason
+
+    def _node(self, task: NodeTask, result: TaskResult) -> None:
+        """NodeTask: the first-level node, as _visit simulates it; kept (saved) and ranked when it survives."""
+        if self.cancel_flag is not None and self.cancel_flag.is_set():
+            raise _Cancelled()
+        world = self.world
+        world.restore(self._root_saved)
+        metrics, reason = self._simulate(task.action, self._root_metrics.mean_y, result)
+        if reason is not None:
+            result.pruned[reason] = result.pruned.get(reason, 0) + 1
+            return
+        result.survived, result.kept_first = True, 1
+        result.step = (metrics.reward, metrics.y_min, metrics.c_pairwise)
+        result.best = Best((task.action,), metrics.reward, [result.step])
+        if task.depth > 1:
+            self._keep(task.provides, world.save())
+            result.ranking = self._rank(task.action, result, task.depth - 1)
+
+    def _keep(self, path: tuple[int, ...], saved: Any) -> None:
+        old = self._kept.pop(path, None)
+        if old is not None:
+            old.release()
+        self._kept[path] = saved
+
+    def _branch(self, task: BranchTask, result: TaskResult) -> None:
+        """BranchTask: _visit of the second-level node below the kept first-level node (replayed if not kept)."""
+        world = self.world
+        saved = self._kept.get(task.needs)
+        if saved is None:
+            # The parent was simulated by another worker: the same operations as its NodeTask (restore the
+            # root, simulate, read health and pruning, save), so the state restored below is the same.
+            world.restore(self._root_saved)
+            world.run_action(task.parent)
+            result.replay_evaluations += 1
+            self._health(world)
+            if self.job.settings.prune:
+                world.prune_reason(self._root_metrics.mean_y)
+            saved = world.save()
+            self._keep(task.needs, saved)
+        world.restore(saved)
+        trail = [tuple(task.parent_step)]
+        below = self._visit((task.parent, task.action), task.parent, task.parent_step[0], None, task.depth - 2,
+                            self._root_metrics.mean_y, trail, result)
+        result.survived = below is not None
 
     def _visit(self, path: tuple[int, ...], previous: int, parent_reward: float, parent_features: Any,
                depth_left: int, root_mean_y: float, trail: list, result: TaskResult) -> float | None:
