@@ -75,7 +75,7 @@ def main() -> int:
         out["workers_cpu_s"] = children_cpu() - before   # the workers have exited: their CPU is counted
     else:
         world_box: dict = {}
-        step_time = [0.0, 0, 0.0]   # wall s, calls, CPU s of stepSimulation
+        step_time = [0.0, 0, 0.0]   # wall s, steps, CPU s of World.step (the stepSimulation calls)
 
         class Root:
             n_actions = len(spec.actions)
@@ -83,15 +83,17 @@ def main() -> int:
             def __call__(self):
                 from snake_sim_node.core.world import World
                 world = World(spec)
-                raw, clock, cpu_clock = world.client.stepSimulation, time.perf_counter, time.process_time
+                raw, clock, cpu_clock = world.step, time.perf_counter, time.process_time
 
-                def timed() -> None:
+                # World.step(n) timed as a whole (a control tick's 4 stepSimulation calls): one pair of clock
+                # reads per tick, not per step (a CPU-clock read is a system call, ~1 µs: it counted as not physics)
+                def timed(n: int = 1) -> None:
                     t, c = clock(), cpu_clock()
-                    raw()
+                    raw(n)
                     step_time[0] += clock() - t
                     step_time[2] += cpu_clock() - c
-                    step_time[1] += 1
-                world.client.stepSimulation = timed
+                    step_time[1] += n
+                world.step = timed
                 world_box["world"] = world
                 return world
         batches: list[list[int]] = []   # simulations (tree + replays) of every task, one list per backend.run
@@ -118,8 +120,8 @@ def main() -> int:
         with Planner("inline") as planner:
             run = planner.backend.run
 
-            def recorded(tasks, cancel=None, on_result=None):
-                results = run(tasks, cancel, on_result)
+            def recorded(tasks, cancel=None, on_result=None, more=None):
+                results = run(tasks, cancel, on_result, more) if more is not None else run(tasks, cancel, on_result)
                 batches.append([r.evaluations + r.replay_evaluations + r.ranker_evaluations for r in results])
                 return results
             planner.backend.run = recorded

@@ -176,14 +176,15 @@ def run_speed(baseline: str | None, seeds: list[int], quick: bool,
         partial.parent.mkdir(parents=True, exist_ok=True)   # kept if what follows fails or is stopped
         partial.write_text(json.dumps(out, indent=1))
     out["scaling"] = json.loads(Path(scaling_json).read_text()) if scaling_json else {}
-    # 2 / 1 workers on this tree: beam 5, d 12 (SVM), alternating, the best of each
+    # 2 / 1 workers on each tree: beam 5, d 12 (SVM), alternating, the best of each
     for repeat in range(scaling_repeats):
-        for workers in (1, 2):
-            r = plan_run(trees["new"], mode="plan", seed=seeds[0], depth=12, workers=workers)
-            key = f"workers_{workers}"
-            log(f"scaling x{workers}: {r['search_s']:.1f} s, load {r['load_average']:.1f}")
-            if key not in out["scaling"] or r["search_s"] < out["scaling"][key]["search_s"]:
-                out["scaling"][key] = r
+        for name, src in trees.items():
+            for workers in (1, 2):
+                r = plan_run(src, mode="plan", seed=seeds[0], depth=12, workers=workers)
+                key = f"workers_{workers}" if name == "new" else f"{name}_workers_{workers}"
+                log(f"scaling {name} x{workers}: {r['search_s']:.1f} s, load {r['load_average']:.1f}")
+                if key not in out["scaling"] or r["search_s"] < out["scaling"][key]["search_s"]:
+                    out["scaling"][key] = r
     partial.unlink(missing_ok=True)
     return out, speed_markdown(out, depth, seeds)
 
@@ -239,9 +240,32 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
              f"({','.join(map(str, next(iter(b.values()))['actions']))}).",
              ]
     g = b["new"]["granularity_bound_2"]
-    parts.append(f"Task granularity: with every simulation the same cost, this search's work units (a rank task, "
-                 f"then a tier of 5 subtrees of 31 simulations each) allow at most **{g:.2f}x** on 2 workers "
-                 "(bench/_plan_run.py `granularity_bound`): 5 equal subtrees on 2 workers take 3 rounds.")
+    bounds = ", ".join(f"{name} {r['granularity_bound_2']:.2f}x" for name, r in b.items())
+    parts.append(f"Task granularity: with every simulation the same cost, the work units of this search (one list per "
+                 f"tier, in order, handed to whichever worker is free first, dependencies ignored) allow at most "
+                 f"**{bounds}** on 2 workers (bench/_plan_run.py `granularity_bound`). Whole-subtree tasks: a tier "
+                 "is a rank task and 5 subtrees of 31 simulations (3 rounds on 2 workers); split below the first "
+                 "level: 5 first-level nodes and 25 second-level subtrees of 6 simulations, handed out as the "
+                 "results before them arrive.")
+    prows = []
+    for name, r in b.items():
+        if "parts" not in r:
+            continue
+        sims = r["evaluations"] + r["replay_evaluations"]
+        p = {k: v[0] for k, v in r["parts"].items()}
+        calls = {k: v[1] for k, v in r["parts"].items()}
+        action_rest = p.get("run_action", 0.0) - r["step_cpu_s"]
+        other = r["cpu_s"] - p.get("run_action", 0.0) - p.get("save", 0.0) - p.get("restore", 0.0) - p.get("rank", 0.0)
+        prows.append([name, f"{1e3 * r['step_cpu_s'] / sims:.2f}", f"{1e3 * action_rest / sims:.2f}",
+                      f"{1e3 * p.get('save', 0.0) / sims:.2f} ({1e3 * p.get('save', 0.0) / max(1, calls.get('save', 1)):.2f} per save)",
+                      f"{1e3 * p.get('restore', 0.0) / sims:.2f}",
+                      f"{1e3 * p.get('rank', 0.0) / sims:.2f} ({1e3 * p.get('rank', 0.0) / max(1, calls.get('rank', 1)):.2f} per ranked node)",
+                      f"{1e3 * other / sims:.2f}", f"{r['replay_evaluations']}", f"{1e3 * r['cpu_s'] / sims:.2f}"])
+    if prows:
+        parts.append("CPU per simulation by part (ms; simulations = tree + replays), the same runs:")
+        parts.append(table(prows, ["code", "stepSimulation", "rest of run_action (expand, command, metrics)", "save",
+                                   "restore", "ranker (features, scores, no-op test)",
+                                   "other (health, pruning, tree, tasks)", "replays", "all"]))
     prow = []
     for seed in seeds:
         for name in out["trees"]:
@@ -249,12 +273,13 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
             if r is None:
                 continue
             prow.append([seed, name, f"{r['search_s']:.1f}", f"{r['workers_cpu_s']:.1f}", r["evaluations"],
+                         r.get("replay_evaluations", "-"),
                          f"{1e3 * r['workers_cpu_s'] / (r['evaluations'] + r.get('replay_evaluations', 0)):.1f}",
                          f"{r['y_min']:+.3f}" if "y_min" in r else "-", "met" if r["search_s"] <= 30 else "not met",
                          f"{r['load_average']:.1f}"])
     parts += [f"**d = {depth} beam-5 SVM plan, 2 workers** (local pool, held-out fields; search time without the "
               "pool start-up and per-plan world set-up; workers' CPU = the two workers' user + system seconds):",
-              table(prow, ["field", "code", "search wall (s)", "workers' CPU (s)", "simulations",
+              table(prow, ["field", "code", "search wall (s)", "workers' CPU (s)", "simulations", "replays",
                            "CPU per simulation (ms)", "y_min (m)", "≤ 30 s", "load"])]
     for seed in seeds:
         if f"old_{seed}" in out["plans"]:
@@ -264,11 +289,23 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
             parts.append(f"Field {seed}: new ÷ old wall {n['search_s'] / o['search_s']:.2f}, workers' CPU "
                          f"{n['workers_cpu_s'] / o['workers_cpu_s']:.2f}; {same}.")
     sc = out["scaling"]
-    s1, s2 = sc["workers_1"], sc["workers_2"]
-    parts.append(f"**2 ÷ 1 workers** (this tree, beam 5, d = 12, SVM, field {seeds[0]}, best of alternating runs): "
-                 f"{s1['search_s'] / s2['search_s']:.2f} ({s1['search_s']:.1f} s vs {s2['search_s']:.1f} s; load "
-                 f"{s1['load_average']:.1f} / {s2['load_average']:.1f}); goal ≥ 1.8; the task split allows "
-                 f"{g:.2f}.")
+    srows = []
+    for name in out["trees"]:
+        key = "workers_{}" if name == "new" else name + "_workers_{}"
+        if key.format(1) not in sc or key.format(2) not in sc:
+            continue
+        s1, s2 = sc[key.format(1)], sc[key.format(2)]
+        srows.append([name, f"{s1['search_s']:.1f}", f"{s2['search_s']:.1f}", f"**{s1['search_s'] / s2['search_s']:.2f}**",
+                      f"{s1['workers_cpu_s']:.1f}", f"{s2['workers_cpu_s']:.1f}",
+                      f"{s2.get('replay_evaluations', 0)}", f"{s2.get('coordinator_cpu_s', float('nan')):.2f}",
+                      f"{b[name]['granularity_bound_2']:.2f}" if name in b else "-",
+                      f"{s1['load_average']:.1f} / {s2['load_average']:.1f}"])
+    parts.append(f"**2 ÷ 1 workers** (local pool, beam 5, d = 12, SVM, field {seeds[0]}, search wall time, the best of "
+                 "alternating runs; goal ≥ 1.8). The machine is shared: a 2-worker run gets 2 cores only when "
+                 "nothing else runs, so the workers' CPU seconds (the work done, replays and IPC included) are "
+                 "given beside the wall times:")
+    parts.append(table(srows, ["code", "1 worker (s)", "2 workers (s)", "2 ÷ 1", "1 worker CPU (s)", "2 workers CPU (s)",
+                               "replays (2 workers)", "coordinator CPU (s, 2 workers)", "split allows", "load"]))
     return "\n\n".join(parts)
 
 
