@@ -189,11 +189,14 @@ class World:
         quats = np.array([base_orn] + [s[1] for s in states])
         velocities = np.array([c.getBaseVelocity(self.snake)[0]] + [s[6] for s in states])
         physics = self.spec.physics
-        if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(quats)) and np.all(np.isfinite(velocities))):
+        # (array methods, not the np.* wrappers: this runs every sim-node tick and every search simulation)
+        if not (np.isfinite(positions).all() and np.isfinite(quats).all() and np.isfinite(velocities).all()):
             raise PhysicsBlowup("non-finite body pose or velocity")
-        if np.max(np.abs(positions)) > physics.blowup_max_abs_position:
-            raise PhysicsBlowup(f"a body left the field (|position| {np.max(np.abs(positions)):.1f} m)")
-        speed = float(np.max(np.linalg.norm(velocities, axis=1)))
+        farthest = np.abs(positions).max()
+        if farthest > physics.blowup_max_abs_position:
+            raise PhysicsBlowup(f"a body left the field (|position| {farthest:.1f} m)")
+        # the largest body speed: np.linalg.norm(velocities, axis=1)'s arithmetic, without its checks
+        speed = float(np.sqrt((velocities * velocities).sum(axis=1)).max())
         if speed > physics.blowup_max_speed:
             raise PhysicsBlowup(f"a body moves at {speed:.1f} m/s")
         return positions, quats
