@@ -183,32 +183,39 @@ def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, ti
 def node_tick(src: Path, terrain: str, seed: int, windows: int, ticks: int, extra: list[str] | None = None) -> dict:
     """bench/_node_tick.py on the package in `src`, in a fresh process with its own DDS domain."""
     command = [sys.executable, str(REPO / "bench" / "_node_tick.py"), "--src", str(src), "--terrain", terrain,
-               "--seed", str(seed), "--windows", str(windows), "--ticks", str(ticks)]
+               "--seed", str(seed), "--windows", str(windows), "--ticks", str(ticks)] + list(extra or [])
     done = subprocess.run(command, cwd=src, env=fresh_ros_env(), capture_output=True, text=True, timeout=1800)
     if done.returncode != 0:
         raise SystemExit(f"bench/_node_tick.py failed on {src}: {done.stderr.strip().splitlines()[-1:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def speed(baseline: str | None, quick: bool) -> tuple[str, dict]:
+def speed(baseline: str | None, quick: bool, label: str | None = None) -> tuple[str, dict]:
     """Issue 13: the sim node's own cost per tick and its free-running RTF, this tree beside `baseline`."""
     trees = {"new": REPO} | ({"old": Path(baseline).resolve()} if baseline else {})
     windows, ticks, seconds = (2, 120, 4.0) if quick else (8, 300, 15.0)
     results: dict = {"trees": {k: str(v) for k, v in trees.items()}, "load_average_at_start": os.getloadavg()[0],
                      "tick": {}, "free": {}}
+    # at rest (a free-running sim with no command), sidewinding (a commanded sim), and sidewinding with the
+    # viewer topics at 10 Hz (body_pose_rate, marker_rate: parameters of config/snake_params.yaml)
+    variants = {"at rest": [], "moving": ["--moving"],
+                "moving, poses 10 Hz": ["--moving", "--param", "body_pose_rate=10"]}
     for terrain, seed in (("flat", 0), ("rubble", 1)):
-        for name, src in trees.items():
-            r = node_tick(src, terrain, seed, windows, ticks)
-            results["tick"][f"{name}_{terrain}"] = r
-            print(name, terrain, r, flush=True)
+        for variant, extra in variants.items():
+            for name, src in trees.items():
+                if name != "new" and variant == "moving, poses 10 Hz":
+                    continue
+                r = node_tick(src, terrain, seed, windows, ticks, extra)
+                key = f"{name}_{terrain}" if variant == "at rest" else f"{name}_{terrain}_{variant}"
+                results["tick"][key] = r | {"variant": variant, "code": name, "terrain": terrain}
+                print(name, terrain, variant, r, flush=True)
         for name, src in trees.items():
             r = free_running(terrain, seed, seconds, src) | {"load_average": os.getloadavg()[0]}
             results["free"][f"{name}_{terrain}"] = r
             print(name, terrain, r, flush=True)
     rows = []
     for key, r in results["tick"].items():
-        name, terrain = key.split("_")
-        rows.append([terrain, name, f"{r['bare_cpu_us_per_tick']:.0f}", f"{r['node_cpu_us_per_tick']:.0f}",
+        rows.append([r["terrain"], r["variant"], r["code"], f"{r['bare_cpu_us_per_tick']:.0f}", f"{r['node_cpu_us_per_tick']:.0f}",
                      f"{r['node_cpu_us_per_tick'] - r['bare_cpu_us_per_tick']:+.0f}",
                      f"{r['node_cpu_us_per_tick'] / r['bare_cpu_us_per_tick']:.2f}",
                      f"{r['bare_rtf_cpu']:.1f}x", f"{r['node_rtf_cpu']:.1f}x", f"{r['load_average']:.1f}"])
@@ -217,13 +224,15 @@ def speed(baseline: str | None, quick: bool) -> tuple[str, dict]:
              for key, r in results["free"].items()]
     md = "\n\n".join([
         f"## Sim node speed (issue 13, `bench/graph.py --speed{' --baseline DIR' if baseline else ''}`)",
-        "`new` is this tree, `old` the code before issue 13 (`--baseline`), measured alternately in one run. "
+        f"`new` is this tree, `old` {label or 'the code before issue 13'} (`--baseline`), measured alternately in one run. "
         f"Shared machine: load average {results['load_average_at_start']:.1f} on {os.cpu_count()} cores at the start.",
         f"**The node's own cost per tick** (in process, no DDS subscriber; SimNode.tick with the default rates of "
         "config/snake_params.yaml - /clock, joint_states and body_poses every tick, markers at 10 Hz - against the "
         f"bare World.tick of the same world in alternating windows, {windows} x {ticks} ticks each; CPU time; "
-        "the snake lies straight at rest, as a free-running sim with no command does):",
-        table(rows, ["terrain", "code", "bare tick CPU (µs)", "node tick CPU (µs)", "node - bare (µs)", "node ÷ bare",
+        "`at rest`: the snake lies straight, as a free-running sim with no command does (36 contact points); "
+        "`moving`: both follow the same endless sidewinding, as a commanded sim does; `poses 10 Hz`: "
+        "body_pose_rate:=10 (a viewer's rate; the default is every tick)):",
+        table(rows, ["terrain", "state", "code", "bare tick CPU (µs)", "node tick CPU (µs)", "node - bare (µs)", "node ÷ bare",
                      "bare RTF (CPU)", "node RTF (CPU)", "load"]),
         f"**Free-running over DDS** (`real_time_factor:=0.0`, every topic subscribed by a probe process, {seconds:g} s; "
         "wall-clock RTF, so it moves with the machine's load):",
@@ -237,9 +246,10 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="short runs, a 12-action plan over 6 candidates")
     parser.add_argument("--speed", action="store_true", help="only issue 13's sim node measurements (section graph_speed)")
     parser.add_argument("--baseline", default=None, help="with --speed: a source tree of the old code")
+    parser.add_argument("--baseline-label", default=None, help="with --speed: what the baseline tree is (for the report)")
     args = parser.parse_args()
     if args.speed:
-        md, results = speed(args.baseline, args.quick)
+        md, results = speed(args.baseline, args.quick, args.baseline_label)
         write_section("graph_speed", md, results)
         print(md)
         return

@@ -208,13 +208,16 @@ def physics_speed(quick: bool) -> tuple[str, dict]:
         top5 = sum(int(top(g, 5) == top(f, 5)) for g, f in zip(got, ref))
         overlap = np.mean([len(top(g, 5) & top(f, 5)) / 5 for g, f in zip(got, ref)])
         # What a plan loses by the setting's choice: the reference reward of the setting's best action below the
-        # reference's best, in units of the case's reward spread (the reference's best - median over 35 actions)
-        regret = np.mean([(f.max() - f[int(np.argmax(g))]) / max(1e-12, f.max() - np.median(f)) for g, f in zip(got, ref)])
+        # reference's best, in units of the case's reward range (reference best - worst of the 35 actions; the
+        # median is no unit: in most cases all but one or two actions are within 0.01 of each other)
+        regret = np.mean([(f.max() - f[int(np.argmax(g))]) / max(1e-12, f.max() - f.min()) for g, f in zip(got, ref)])
+        worst = max(float(f.max() - f[int(np.argmax(g))]) for g, f in zip(got, ref))
         rho = np.mean([np.corrcoef(np.argsort(np.argsort(g)), np.argsort(np.argsort(f)))[0, 1] for g, f in zip(got, ref)])
-        r.update(best_agree=best, top5_agree=top5, top5_overlap=float(overlap), regret=float(regret), spearman=float(rho))
+        r.update(best_agree=best, top5_agree=top5, top5_overlap=float(overlap), regret=float(regret), spearman=float(rho),
+                 worst_regret=worst)
         ts, it = key.split("_")
         rows.append([ts, it, "reference" if key.startswith("1/480") else ("today (config/physics.yaml)" if key == today else ""),
-                     f"{best} / {len(cases)}", f"{top5} / {len(cases)}", f"{overlap:.2f}", f"{regret:.3f}", f"{rho:.3f}",
+                     f"{best} / {len(cases)}", f"{top5} / {len(cases)}", f"{overlap:.2f}", f"{regret:.4f}", f"{worst:.4f}", f"{rho:.3f}",
                      f"{1e3 * r['cpu_s'] / (35 * len(cases)):.1f}",
                      f"{results[today]['cpu_s'] / r['cpu_s']:.2f}"])
     # step cost against contacts, today's settings, over every simulated action of the cases
@@ -244,14 +247,16 @@ def physics_speed(quick: bool) -> tuple[str, dict]:
         "as a snapshot): the reward after each of the 35 actions under a setting, against the fine reference. "
         "best = the same best action, top-5 = the same set of 5 best:",
         table(rows, ["time step (s)", "solver iterations", "", "best agrees", "top-5 set agrees", "top-5 overlap",
-                     "regret of the best (÷ spread)", "rank correlation", "CPU per action (ms)", "speed vs today"]),
+                     "regret of the best (÷ range)", "worst regret (reward)", "rank correlation", "CPU per action (ms)",
+                     "speed vs today"]),
         "regret: the reference reward of the action the setting ranks best, below the reference's best, divided by "
-        "the case's spread (reference best - median of the 35), mean over cases (0: always the best action); rank "
-        "correlation: Spearman's over the 35 actions, mean over cases.",
+        "the case's range (reference best - worst of the 35), mean over cases (0: always the best action); worst "
+        "regret: the largest such loss in reward units over the cases; rank correlation: Spearman's over the 35 "
+        "actions, mean over cases.",
         "A setting is acceptable only if it agrees with the reference at least as often as today's; the lead "
         "decides (the learned models are trained on today's physics).",
     ])
-    return md, {"cases": [{k: v for k, v in c.items() if k != "snapshot"} for c in cases], "rest": rest,
+    return md, {"cases": [{k: v for k, v in c.items() if k != "snapshot"} for c in cases], "rest": rest, "contact_rows": crow,
                 "settings": {k: {kk: vv for kk, vv in v.items() if kk != "costs"} for k, v in results.items()}}
 
 

@@ -112,6 +112,35 @@ class Row:
     met: Callable[[dict], bool] | None = None   # the goal met? (appended to the goal cell)
 
 
+def plan_walls(data: dict) -> str:
+    """The speed section's d = 60 plans of this tree: search wall time per field, with the load it ran at."""
+    plans = {k.removeprefix("new_"): v for k, v in get(data, "plans").items() if k.startswith("new_")}
+    if not plans:
+        raise Missing("plans/new_*")
+    return "; ".join(f"{seed}: {p['search_s']:,.0f} s ({p['evaluations']:,} simulations, {p['workers_cpu_s']:,.0f} s "
+                     f"workers' CPU, load {p['load_average']:.1f})" for seed, p in plans.items())
+
+
+def scaling_ratio(data: dict) -> float:
+    """The speed section's 2 ÷ 1 workers of this tree (search wall times)."""
+    return get(data, "scaling/workers_1/search_s") / get(data, "scaling/workers_2/search_s")
+
+
+def beam_scaling(data: dict) -> str:
+    """2 ÷ 1 workers with the loads and the bound the task split gives."""
+    return (f"{scaling_ratio(data):.2f} at load {get(data, 'scaling/workers_1/load_average'):.1f} / "
+            f"{get(data, 'scaling/workers_2/load_average'):.1f} (the task split allows "
+            f"{get(data, 'breakdown/new/granularity_bound_2'):.2f})")
+
+
+def node_over_bare(data: dict) -> str:
+    """The graph_speed section's node ÷ bare CPU per tick and the node's CPU-time RTF, flat and rubble."""
+    ticks = {t: get(data, f"tick/new_{t}") for t in ("flat", "rubble")}
+    return "; ".join(f"{t} {r['node_cpu_us_per_tick'] / r['bare_cpu_us_per_tick']:.2f} "
+                     f"({r['node_cpu_us_per_tick'] - r['bare_cpu_us_per_tick']:+.0f} µs; node {r['node_rtf_cpu']:.1f}× "
+                     f"real time of CPU, bare {r['bare_rtf_cpu']:.1f}×)" for t, r in ticks.items())
+
+
 PERF, RES = "docs/performance.md", "docs/results.md"
 # every scoreboard section (bench/learning.py) reads the same way: each row label's mean y_min, and its ratio to random
 SCOREBOARD_CELL = per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
@@ -173,6 +202,14 @@ ROWS: list[Row] = [
             cf="free_running_flat/core_rtf", cr="free_running_rubble/core_rtf"),
         "goal ≥ 20×", command="python bench/graph.py",
         met=lambda d: min(get(d, "free_running_flat/rtf"), get(d, "free_running_rubble/rtf")) >= 20),
+    Row("d = 60 beam-5 SVM plan on held-out fields, 2 workers: search wall time", "speed", PERF,
+        plan_walls, "goal ≤ 30 s",
+        met=lambda d: max(v["search_s"] for k, v in get(d, "plans").items() if k.startswith("new_")) <= 30),
+    Row("beam search (beam 5, d = 12, SVM), 2 workers ÷ 1 worker, local pool", "speed", PERF,
+        beam_scaling, "goal ≥ 1.8", met=lambda d: scaling_ratio(d) >= 1.8),
+    Row("sim node's own CPU per tick (everything published) ÷ the bare World.tick, snake at rest", "graph_speed", PERF,
+        node_over_bare, "goal: little more than the bare loop; ≥ 20× real time",
+        met=lambda d: min(get(d, f"tick/new_{t}/node_rtf_cpu") for t in ("flat", "rubble")) >= 20),
     Row("replay timing error (median), bag `paced`", "bag", PERF,
         fmt("{send:.3f} ms at the player, {spacing:.2f} ms spacing at a subscriber",
             send="replay/0/send_error_median_ms", spacing="replay/0/spacing_error_median_ms"),
