@@ -1,7 +1,9 @@
 """Issue 13's optimisations change no result: the vectorised expansion, the batched make_feasible and the
 SVM ranker's no-op test give bit for bit what the straightforward code gave (tests/reference_impl.py, the
 code they replaced), on random joint vectors and on states of the real simulator; a beam search with the
-SVM ranker plans the same actions with the same rewards through either path."""
+SVM ranker plans the same actions with the same rewards through either path. A beam tier split below its
+first level (NodeTask / BranchTask) simulates the same nodes as whole-subtree tasks and plans the same on
+any pool (in process, 2 local workers, Ray)."""
 from __future__ import annotations
 
 import sys
@@ -306,16 +308,21 @@ def test_a_replayed_first_level_node_gives_its_branches_bit_for_bit(ranker):
         replayer.close()
 
 
+def _svm_beam(seed: int, depth: int):
+    """A held-out rubble field and a beam-3 SVM search of `depth` (d_tier 3) on 2 workers."""
+    if not MODEL.is_file():
+        pytest.skip("models/default.npz is not in this tree")
+    from snake_planner_node.core.search import SearchSettings
+    return WorldSpec.load("rubble", seed), SearchSettings.from_config(
+        search="beam", depth=depth, tier=3, beam=3, ranker="svm", model=str(MODEL), explore=0, workers=2)
+
+
 def test_a_split_beam_search_on_2_workers_equals_the_whole_subtree_search_in_process(monkeypatch):
     """Real simulator, SVM ranker: beam 3, d 6, d_tier 3 on a held-out field, split tiers on a 2-worker
     pool against whole-subtree tasks in process: the same plan, rewards, counts and prune reasons."""
-    if not MODEL.is_file():
-        pytest.skip("models/default.npz is not in this tree")
-    from snake_planner_node.core.search import Planner, SearchSettings
+    from snake_planner_node.core.search import Planner
 
-    spec = WorldSpec.load("rubble", 9052)
-    settings = SearchSettings.from_config(search="beam", depth=6, tier=3, beam=3, ranker="svm", model=str(MODEL),
-                                          explore=0, workers=2)
+    spec, settings = _svm_beam(9052, 6)
     with Planner("local", 2) as planner:
         split = planner.plan(spec, settings)
     with monkeypatch.context() as m:
@@ -327,14 +334,11 @@ def test_a_split_beam_search_on_2_workers_equals_the_whole_subtree_search_in_pro
 
 
 def test_ray_runs_a_split_beam_search_like_the_local_pool():
+    """The split tier on Ray actors (the same schedule) gives the local pool's result."""
     pytest.importorskip("ray")
-    if not MODEL.is_file():
-        pytest.skip("models/default.npz is not in this tree")
-    from snake_planner_node.core.search import Planner, SearchSettings
+    from snake_planner_node.core.search import Planner
 
-    spec = WorldSpec.load("rubble", 9050)
-    settings = SearchSettings.from_config(search="beam", depth=3, tier=3, beam=3, ranker="svm", model=str(MODEL),
-                                          explore=0, workers=2)
+    spec, settings = _svm_beam(9050, 3)
     with Planner("local", 2) as planner:
         local = planner.plan(spec, settings)
     with Planner("ray", 2) as planner:
