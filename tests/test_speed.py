@@ -344,3 +344,20 @@ def test_ray_runs_a_split_beam_search_like_the_local_pool():
     with Planner("ray", 2) as planner:
         ray = planner.plan(spec, settings)
     _same(ray, local)
+
+
+def test_a_split_beam_tier_stops_on_cancel_and_leaves_the_pool_clean():
+    """Cancel during a split tier (at its first result, on a 2-worker pool): the search reports cancelled
+    with less than a tier done, and the same pool then runs the next search to the end."""
+    import threading
+
+    from snake_planner_node.core.search import Planner
+
+    spec, settings = _svm_beam(9051, 6)
+    cancel = threading.Event()
+    with Planner("local", 2) as planner:
+        result = planner.plan(spec, settings, progress=lambda *_: cancel.set(), cancel=cancel)
+        assert result.cancelled and result.actions == [] and result.evaluations < 3 + 9 + 27
+        spec, short = _svm_beam(9051, 3)
+        after = planner.plan(spec, short)
+    assert not after.cancelled and len(after.actions) == 3
