@@ -111,3 +111,13 @@ def terrain_height(terrain: Any, x: np.ndarray | float, y: np.ndarray | float) -
         inside = (np.abs(u) <= rock.size_x / 2) & (np.abs(v) <= rock.size_y / 2)
         h = np.where(inside, np.maximum(h, rock.height), h)
     return h
+
+
+def rate_limited(targets: np.ndarray, wanted: np.ndarray, max_step: float) -> np.ndarray:
+    """World.command's servo rate limit as it was (np.clip)."""
+    return targets + np.clip(np.asarray(wanted, dtype=float) - targets, -max_step, max_step)
+
+
+def health_speed(velocities: np.ndarray) -> float:
+    """World.check_health's largest body speed as it was (np.linalg.norm)."""
+    return float(np.max(np.linalg.norm(velocities, axis=1)))

@@ -361,3 +361,56 @@ def test_a_split_beam_tier_stops_on_cancel_and_leaves_the_pool_clean():
         spec, short = _svm_beam(9051, 3)
         after = planner.plan(spec, short)
     assert not after.cancelled and len(after.actions) == 3
+
+
+def test_the_rate_limit_and_the_health_speed_equal_the_reference_bit_for_bit():
+    """World.command's rate limit and check_health's body speed, written without numpy's Python wrappers,
+    give np.clip's and np.linalg.norm's values (NaN, infinities, signed zeros, every magnitude)."""
+    rng = np.random.default_rng(21)
+    step = 0.05
+    for k in range(3000):
+        held = rng.normal(0.0, [1e-6, 0.01, 0.3, 3.0][k % 4], 18)
+        wanted = held + rng.normal(0.0, [1e-6, 0.02, 0.1, 10.0][k % 4], 18)
+        if k % 7 == 0:
+            wanted[k % 18] = [np.nan, np.inf, -np.inf, -0.0, 0.0, step, -step][k // 7 % 7]
+            held[(k + 3) % 18] = -0.0
+        new = held + np.minimum(np.maximum(wanted - held, -step), step)
+        assert new.tobytes() == ref.rate_limited(held, wanted, step).tobytes()
+        v = rng.normal(0.0, 10.0 ** rng.integers(-8, 3), (10, 3))
+        if k % 13 == 0:
+            v[k % 10, k % 3] = [np.nan, np.inf, -0.0][k % 3]
+        new_speed = float(np.sqrt((v * v).sum(axis=1)).max())
+        old_speed = ref.health_speed(v)
+        assert new_speed == old_speed or (np.isnan(new_speed) and np.isnan(old_speed))
+
+
+def test_a_world_reads_and_commands_through_its_bound_calls_what_the_client_gives():
+    """The per-tick PyBullet calls bound once per world read and set the same as the client's own calls, and a
+    run of actions (a new world each way) ends in the same state bit for bit as one stepped by the reference
+    rate limit."""
+    import pybullet as pb
+
+    with World(WorldSpec.load("rubble", 2)) as world:
+        for action in (15, 16, 27):
+            world.run_action(action)
+            c = world.client
+            states = c.getJointStates(world.snake, world.joint_ids)
+            q, v = world.joint_state()
+            assert q.tobytes() == np.array([s[0] for s in states]).tobytes()
+            assert v.tobytes() == np.array([s[1] for s in states]).tobytes()
+            base, orn = c.getBasePositionAndOrientation(world.snake)
+            links = c.getLinkStates(world.snake, world.body_links[1:], computeForwardKinematics=1)
+            positions, quats = world.body_poses()
+            assert positions.tobytes() == np.array([base] + [s[0] for s in links]).tobytes()
+            assert quats.tobytes() == np.array([orn] + [s[1] for s in links]).tobytes()
+        first = world.body_positions()
+    with World(WorldSpec.load("rubble", 2)) as world:
+        def command(targets):   # the reference rate limit, sent through the client
+            world.targets = ref.rate_limited(world.targets, targets, world._max_step)
+            world.client.setJointMotorControlArray(world.snake, world.joint_ids, pb.POSITION_CONTROL,
+                                                   targetPositions=world.targets.tolist(), forces=world._forces,
+                                                   positionGains=world._kp, velocityGains=world._kd)
+        world.command = command
+        for action in (15, 16, 27):
+            world.run_action(action)
+        assert world.body_positions().tobytes() == first.tobytes()

@@ -6,6 +6,7 @@ PyBullet's saved state leaves out the motor targets (bullet3 #4364), so the worl
 and re-sends them after every restore; sleeping is off because it breaks restores (#3993)."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import tempfile
@@ -72,6 +73,14 @@ class World:
             self.client = BulletClient(connection_mode=pb.DIRECT)
         self.connected = True
         c = self.client
+        # The calls of every tick bound to this client once: BulletClient builds a functools.partial on each
+        # attribute access (a few µs; a sim-node tick makes five such calls, a simulated action 30). The
+        # same C functions with the same client id. stepSimulation stays looked up on the client (the
+        # benchmarks time it there).
+        bound = functools.partial(functools.partial, physicsClientId=c._client)
+        self._set_motors, self._joint_states = bound(pb.setJointMotorControlArray), bound(pb.getJointStates)
+        self._link_states, self._base_pose = bound(pb.getLinkStates), bound(pb.getBasePositionAndOrientation)
+        self._base_velocity = bound(pb.getBaseVelocity)
         c.setPhysicsEngineParameter(fixedTimeStep=physics.time_step, numSolverIterations=physics.solver_iterations,
                                     deterministicOverlappingPairs=int(physics.deterministic_overlapping_pairs),
                                     enableFileCaching=0)
@@ -143,23 +152,22 @@ class World:
     # --- state ----------------------------------------------------------------------------------------
     def joint_angles(self) -> np.ndarray:
         """Current joint angles (rad), in joint order."""
-        return np.array([s[0] for s in self.client.getJointStates(self.snake, self.joint_ids)])
+        return np.array([s[0] for s in self._joint_states(self.snake, self.joint_ids)])
 
     def joint_velocities(self) -> np.ndarray:
         """Current joint velocities (rad/s), in joint order."""
-        return np.array([s[1] for s in self.client.getJointStates(self.snake, self.joint_ids)])
+        return np.array([s[1] for s in self._joint_states(self.snake, self.joint_ids)])
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(joint_angles(), joint_velocities()) from one PyBullet call (the sim node's every tick)."""
-        states = self.client.getJointStates(self.snake, self.joint_ids)
+        states = self._joint_states(self.snake, self.joint_ids)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(positions (10, 3), quaternions (10, 4) as x, y, z, w) of the body centres."""
-        c = self.client
-        base_pos, base_orn = c.getBasePositionAndOrientation(self.snake)
+        base_pos, base_orn = self._base_pose(self.snake)
         # computeForwardKinematics: link frames are stale right after a restore until the next step
-        states = c.getLinkStates(self.snake, self.body_links[1:], computeForwardKinematics=1)
+        states = self._link_states(self.snake, self.body_links[1:], computeForwardKinematics=1)
         positions = np.array([base_pos] + [s[0] for s in states])
         quats = np.array([base_orn] + [s[1] for s in states])
         return positions, quats
@@ -182,12 +190,11 @@ class World:
         """Raise PhysicsBlowup when a pose or velocity is non-finite or beyond the configured bounds; else
         return the body poses it read, equal to body_poses() (one getLinkStates call gives poses and
         velocities: the sim node checks and publishes every tick from the same reading)."""
-        c = self.client
-        base_pos, base_orn = c.getBasePositionAndOrientation(self.snake)
-        states = c.getLinkStates(self.snake, self.body_links[1:], computeLinkVelocity=1, computeForwardKinematics=1)
+        base_pos, base_orn = self._base_pose(self.snake)
+        states = self._link_states(self.snake, self.body_links[1:], computeLinkVelocity=1, computeForwardKinematics=1)
         positions = np.array([base_pos] + [s[0] for s in states])
         quats = np.array([base_orn] + [s[1] for s in states])
-        velocities = np.array([c.getBaseVelocity(self.snake)[0]] + [s[6] for s in states])
+        velocities = np.array([self._base_velocity(self.snake)[0]] + [s[6] for s in states])
         physics = self.spec.physics
         # (array methods, not the np.* wrappers: this runs every sim-node tick and every search simulation)
         if not (np.isfinite(positions).all() and np.isfinite(quats).all() and np.isfinite(velocities).all()):
@@ -204,14 +211,14 @@ class World:
     # --- stepping -------------------------------------------------------------------------------------
     def apply_targets(self) -> None:
         """Send the held targets to PyBullet's motors (needed again after every restore)."""
-        self.client.setJointMotorControlArray(self.snake, self.joint_ids, pb.POSITION_CONTROL,
-                                              targetPositions=self.targets.tolist(), forces=self._forces,
-                                              positionGains=self._kp, velocityGains=self._kd)
+        self._set_motors(self.snake, self.joint_ids, pb.POSITION_CONTROL, targetPositions=self.targets.tolist(),
+                         forces=self._forces, positionGains=self._kp, velocityGains=self._kd)
 
     def command(self, targets: np.ndarray) -> None:
         """Set joint targets for the next control tick, rate-limited like a servo (max_velocity)."""
         wanted = np.asarray(targets, dtype=float)
-        self.targets = self.targets + np.clip(wanted - self.targets, -self._max_step, self._max_step)
+        # np.clip's arithmetic (the clip ufunc: max, then min, NaN kept) without its Python wrapper
+        self.targets = self.targets + np.minimum(np.maximum(wanted - self.targets, -self._max_step), self._max_step)
         self.apply_targets()
 
     def step(self, n: int = 1) -> None:
