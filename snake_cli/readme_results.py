@@ -128,9 +128,13 @@ def scaling_ratio(data: dict) -> float:
 
 def beam_scaling(data: dict) -> str:
     """2 ÷ 1 workers with the loads and the bound the task split gives."""
-    return (f"{scaling_ratio(data):.2f} at load {get(data, 'scaling/workers_1/load_average'):.1f} / "
-            f"{get(data, 'scaling/workers_2/load_average'):.1f} (the task split allows "
-            f"{get(data, 'breakdown/new/granularity_bound_2'):.2f})")
+    try:
+        before = f"; {get(data, 'breakdown/old/granularity_bound_2'):.2f} for the --baseline tree"
+    except Missing:
+        before = ""
+    return (f"{scaling_ratio(data):.2f} of wall time at load {get(data, 'scaling/workers_1/load_average'):.1f} / "
+            f"{get(data, 'scaling/workers_2/load_average'):.1f} (on a shared machine a ratio of CPU shares); "
+            f"the task split allows {get(data, 'breakdown/new/granularity_bound_2'):.2f}{before}")
 
 
 def node_over_bare(data: dict) -> str:
