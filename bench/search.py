@@ -232,7 +232,7 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
              "each run's own load in the table. Wall times under load are inflated for both alike; CPU seconds "
              "are the load-independent cost.",
              f"**Where a beam search's time goes** (beam 5, d = 12, d_tier 3, SVM ranker models/default.npz, "
-             f"field {seeds[0]}, in process, every stepSimulation call timed):",
+             f"field {seeds[0]}, in process, the stepSimulation calls timed per control tick):",
              table(rows, ["code", "search wall (s)", "search CPU (s)", "stepSimulation CPU (s)",
                           "physics ÷ all, CPU (goal ≥ 0.9)", "physics ÷ all, wall", "not physics per simulation, CPU (ms)",
                           "physics per simulation, CPU (ms)", "simulations", "load"]),
