@@ -1,12 +1,24 @@
 """Entry point of the `snake` command (and of the per-node console scripts)."""
 from __future__ import annotations
 
-import importlib
+import os
 import sys
 
-from snake_sim_node.core.config import ConfigError
+# First, before the imports below (0.2 s) and a command's own (rclpy, PyBullet: seconds): a Ctrl-C or SIGTERM
+# during them sets a flag instead of a KeyboardInterrupt traceback (issue 15, R5). Standard library only.
+from snake_sim_node.ros import shutdown
 
-from .common import CommandError, Parser, USAGE_ERROR
+# The long-running nodes keep the flag (they stop on it, and exit 0 before they start when it is set already);
+# every other command gets Python's own handling back once it is parsed (a KeyboardInterrupt: exit 130).
+NODE_COMMANDS = ("sim_node", "executor_node", "planner_node", "recorder_node", "replay_node", "foxglove_node")
+if __name__ == "__main__" or os.path.basename(sys.argv[0]) in ("snake", *NODE_COMMANDS):
+    shutdown.install()
+
+import importlib  # noqa: E402
+
+from snake_sim_node.core.config import ConfigError  # noqa: E402
+
+from .common import CommandError, Parser, USAGE_ERROR  # noqa: E402
 
 # Which module registers each subcommand (`register(sub)`), in the order `snake --help` lists them. A command
 # imports only its own module, with everything that module needs at its top: `snake plan` does not pay for
@@ -45,6 +57,11 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"snake: error: {exc}\n")
         return USAGE_ERROR
     args = parser.parse_args(argv)
+    if args.command not in NODE_COMMANDS and shutdown.installed():
+        if shutdown.requested():   # Ctrl-C / SIGTERM while the command was loading: nothing has started
+            sys.stderr.write(f"snake {args.command}: interrupted\n")
+            return 130
+        shutdown.restore()
     try:
         return int(args.run(args) or 0)
     except CommandError as exc:

@@ -36,7 +36,7 @@ from snake_planner_node.ros.traverse_client import TraverseClient, TraverseError
 from snake_sim_node.core.config import ConfigError
 from snake_sim_node.core.node_params import node_parameters
 from snake_sim_node.core.spec import WorldSpec
-from snake_sim_node.ros import ros_interface as ri
+from snake_sim_node.ros import shutdown
 
 from .common import (CommandError, default_model, duration, emit_json, non_negative_float, non_negative_int,
                      positive_float, positive_int)
@@ -434,9 +434,10 @@ def _through_graph(args: argparse.Namespace, settings: SearchSettings, out: Path
     procs: list[tuple[str, subprocess.Popen]] = []
     logs = []
     outcome.plan = {"state": "failed", "reason": "the graph did not start", "executed": [], "actions": []}
-    ri.interrupt_on_signals()   # Ctrl-C / SIGTERM: one KeyboardInterrupt, then a clean stop and a partial summary
+    shutdown.install()   # Ctrl-C / SIGTERM: the stop flag, seen between two steps; a clean stop and a partial summary
     try:
         for name, argv in launch_commands(launch):
+            shutdown.check()
             log = open(out / f"{name}.log", "w")
             logs.append(log)
             procs.append((name, subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, **child_options())))
@@ -444,7 +445,7 @@ def _through_graph(args: argparse.Namespace, settings: SearchSettings, out: Path
                 sys.stderr.write(f"snake traverse: live view on ws://127.0.0.1:{launch.foxglove_port} "
                                  "(Foxglove: Open connection > Foxglove WebSocket; layout docs/foxglove_layout.json)\n")
         _drive(procs, args.timeout, line, outcome)
-    except KeyboardInterrupt:
+    except shutdown.Interrupted:
         sys.stderr.write("\nsnake traverse: interrupted while the graph started: stopping it\n")
         outcome.plan = {"state": "cancelled", "reason": f"{INTERRUPTED} before the plan started", "executed": [],
                         "actions": []}
@@ -473,7 +474,7 @@ def _drive(procs: list[tuple[str, subprocess.Popen]], timeout: float, line: Prog
         with TraverseClient(procs, line.update) as client:
             try:
                 outcome.plan, outcome.start_mean_y = client.run(timeout)
-            except KeyboardInterrupt:   # Ctrl-C or SIGTERM (once; later ones are ignored while we stop)
+            except shutdown.Interrupted:   # Ctrl-C or SIGTERM, seen by the client between two waits
                 sys.stderr.write("\nsnake traverse: interrupted: cancelling the plan and stopping the graph\n")
                 outcome.plan, outcome.start_mean_y = client.cancel(), client.start_mean_y
             except TraverseError as exc:

@@ -1,18 +1,18 @@
 """How snake_bag's long-running nodes (recorder_node, foxglove_node) start and stop: one place.
 
 As every node of the package: rclpy started by ros_interface.init (parameter files bounded and checked,
-SIGINT and SIGTERM one KeyboardInterrupt in the main thread, the context valid until the end), the node
-spun in short waits, then closed (its own ending: the bag finished, the server stopped) while rclpy still
+SIGINT and SIGTERM a stop flag, never an exception, the context valid until the end), the node spun in
+short waits until the flag, then closed (its own ending: the bag finished, the server stopped) while rclpy still
 runs, destroyed, and rclpy shut down. Exit 0 on a signal, no traceback."""
 from __future__ import annotations
 
 from typing import Callable, TypeVar
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 
 import snake_msgs_json
 from snake_sim_node.ros import ros_interface as ri
+from snake_sim_node.ros import shutdown
 
 N = TypeVar("N")
 
@@ -29,10 +29,9 @@ def run_node(make_node: Callable[[], N], args: list[str] | None) -> N | None:
     ri.init(args)
     node = None
     try:
-        node = make_node()
-        ri.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        if not shutdown.requested():   # a signal during the imports or rclpy's start: the node is not made
+            node = make_node()
+            ri.spin(node)   # until SIGINT / SIGTERM (the stop flag)
     finally:
         try:
             if node is not None:

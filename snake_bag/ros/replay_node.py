@@ -10,7 +10,6 @@ import time
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -23,6 +22,7 @@ from snake_bag.core.reader import BagReader
 from snake_bag.core.select import TopicFilter
 from snake_bag.ros.ros_types import declare_parameters, message_class, replay_profile
 from snake_sim_node.ros import ros_interface as ri
+from snake_sim_node.ros import shutdown
 
 NAME = "replay_node"
 _ARRAYS = {"topics": "play only these topics; empty = all", "exclude": "topics not to play"}
@@ -114,10 +114,9 @@ def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | N
     node = None
     summary: dict = {}
     try:
-        node = ReplayNode(parameter_overrides)
-        ri.spin(node, until=node.done.is_set)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        if not shutdown.requested():   # a signal during the imports or rclpy's start: nothing is played
+            node = ReplayNode(parameter_overrides)
+            ri.spin(node, until=node.done.is_set)   # the bag's end, or SIGINT / SIGTERM
     finally:
         if node is not None:
             node.close()

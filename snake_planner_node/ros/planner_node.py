@@ -18,7 +18,6 @@ import numpy as np
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Int32, String
@@ -68,6 +67,7 @@ class PlannerNode(Node):
         self.create_service(Trigger, "planner/cancel", self.on_cancel)
 
         self.cancel = threading.Event()
+        self.closing = False   # the node winds down (a signal): a resume of the simulator is tried briefly
         # action_status events, joint states and poses, and the execution protocol's waits on them
         self.monitor = ExecutionMonitor(self.cancel)
         self.lock = self.monitor.lock
@@ -251,7 +251,7 @@ class PlannerNode(Node):
         """A service call answered within `timeout`, sent again (up to CALL_ATTEMPTS times) when it is not: a
         restarted sim_node's service is discovered beside its killed predecessor's until that one's DDS lease
         ends, and a request that went to the dead server is never answered."""
-        for attempt in range(self.CALL_ATTEMPTS):
+        for attempt in range(1 if self.closing else self.CALL_ATTEMPTS):
             future = client.call_async(request)
             deadline = time.monotonic() + timeout
             while not future.done():
@@ -383,12 +383,27 @@ class PlannerNode(Node):
         finally:
             if self.sim_paused:   # never leave the simulator frozen
                 try:
-                    self.pause_sim(False, snap_timeout)
+                    # Winding down after a signal: briefly (a sim stopped with us is gone; its lease ends anyway).
+                    self.pause_sim(False, min(snap_timeout, 1.0) if self.closing else snap_timeout)
                 except PlanFailed as exc:
-                    log.error(f"could not resume the simulator: {exc}")
+                    (log.info if self.closing else log.error)(f"could not resume the simulator: {exc}")
+
+    WIND_DOWN_S = 10.0   # s: the plan thread's last calls (the simulator's resume) after a signal
+
+    def wind_down(self) -> None:
+        """After SIGINT / SIGTERM: cancel the plan and keep serving callbacks until its thread has ended
+        (it resumes the simulator through this executor), WIND_DOWN_S at most."""
+        self.closing = True
+        self.cancel.set()
+        self.monitor.wake()
+        worker = self.worker
+        if worker is not None and worker.is_alive():
+            deadline = time.monotonic() + self.WIND_DOWN_S
+            ri.spin(self, until=lambda: not worker.is_alive() or time.monotonic() > deadline, stoppable=False)
 
     def destroy_node(self) -> None:
         """Cancel the plan, wait for its thread and close the search pool."""
+        self.closing = True
         self.cancel.set()
         self._pool_ready.join(timeout=30.0)
         if self.worker is not None:
@@ -442,9 +457,8 @@ def main(args: list[str] | None = None) -> int:
     if isinstance(node, int):   # it could not start: the exit code
         return node
     try:
-        ri.spin(node)   # the plan thread's service calls are answered here
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        ri.spin(node)   # the plan thread's service calls are answered here, until SIGINT / SIGTERM
+        node.wind_down()
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

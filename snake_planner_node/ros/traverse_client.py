@@ -17,6 +17,7 @@ from std_srvs.srv import Trigger
 
 import snake_msgs_json
 from snake_sim_node.ros import ros_interface as ri
+from snake_sim_node.ros import shutdown
 
 RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node
 RECORDED_TOPICS = ["/snake/atomic_action", "/snake/action_status", "/snake/joint_commands", "/snake/joint_states",
@@ -36,7 +37,8 @@ class TraverseClient:
 
     def __init__(self, processes: Sequence[tuple[str, Any]], on_plan: Callable[[dict[str, Any], str], None]) -> None:
         self.processes, self.on_plan = processes, on_plan
-        rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)   # Ctrl-C: ri.interrupt_on_signals
+        shutdown.install()   # Ctrl-C / SIGTERM: the stop flag; the loops below raise Interrupted when they see it
+        rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
         try:
             self.node = Node("traverse", namespace=ri.NAMESPACE)
         except BaseException:
@@ -49,12 +51,12 @@ class TraverseClient:
         self.plan_client = self.node.create_client(Trigger, "planner/plan")
         self.cancel_client = self.node.create_client(Trigger, "planner/cancel")
         self.snapshot_client = self.node.create_client(Trigger, "sim/snapshot")
-        # Its own executor, spun through ri.spin (as the nodes are): a signal landing inside rclpy's C++ take
-        # (pybind11's "Unable to convert call argument") is a KeyboardInterrupt there, never a traceback.
+        # Its own executor, spun through ri.spin in short waits (as the nodes are).
         self.executor = SingleThreadedExecutor(context=self.node.context)
         self.executor.add_node(self.node)
         self.start_mean_y = 0.0
         self.started = time.monotonic()
+        self.interruptible = True   # the loops stop on a signal (Interrupted); not while cancel() winds down
 
     def __enter__(self) -> "TraverseClient":
         return self
@@ -74,12 +76,17 @@ class TraverseClient:
         return on_message
 
     def spin(self) -> None:
-        """Take what arrived (one short wait, through the nodes' guarded ri.spin)."""
+        """Take what arrived (one short wait, through ri.spin); shutdown.Interrupted when SIGINT / SIGTERM
+        asked to stop (checked here, between two waits: never raised inside rclpy)."""
         passes = iter((False, True))
-        ri.spin(self.node, self.executor, until=lambda: next(passes))
+        ri.spin(self.node, self.executor, until=lambda: next(passes), stoppable=False)
+        if self.interruptible:
+            shutdown.check()
 
     def check_alive(self) -> None:
-        """TraverseError when a process of the graph has exited."""
+        """TraverseError when a process of the graph has exited (shutdown.Interrupted on a signal)."""
+        if self.interruptible:
+            shutdown.check()
         for name, proc in self.processes:
             if proc.poll() is not None:
                 raise TraverseError(f"{name} exited with code {proc.returncode} (see its log in the run folder)")
@@ -162,6 +169,7 @@ class TraverseClient:
 
     def cancel(self) -> dict[str, Any]:
         """After Ctrl-C: cancel the plan (planner/cancel, 3 s at most) and return the partial plan, cancelled."""
+        self.interruptible = False   # the signal that brought us here must not stop the cancel itself
         try:
             self.call(self.cancel_client, "planner/cancel", wait=3.0)
             self._wait_for_plan_state("cancelled", 3.0)
@@ -176,8 +184,8 @@ class TraverseClient:
         return plan
 
     def run(self, timeout: float) -> tuple[dict[str, Any], float]:
-        """The whole traversal: (the plan's last payload, the start mean y). A KeyboardInterrupt (Ctrl-C)
-        propagates: the caller says so and calls cancel()."""
+        """The whole traversal: (the plan's last payload, the start mean y). shutdown.Interrupted (Ctrl-C,
+        SIGTERM) propagates: the caller says so and calls cancel()."""
         self.started = time.monotonic()
         self.read_start()
         self.wait_for_recorder()   # "everything is logged": the first id too

@@ -12,7 +12,6 @@ import time
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Int32, String
@@ -178,9 +177,7 @@ def main(args: list[str] | None = None) -> int:
     if isinstance(node, int):   # it could not start: the exit code
         return node
     try:
-        ri.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        ri.spin(node)   # until SIGINT / SIGTERM (the stop flag)
     finally:
         sys.stderr.write(f"executor_node: {node.core.fates()}\n")   # (stderr: /rosout may be gone after a signal)
         node.destroy_node()

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import array
 import math
-import signal
 import sys
 from typing import Any, Callable
 
@@ -40,6 +39,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from snake_msgs_json import PayloadError, read_yaml_file
 from snake_sim_node.core.config import ConfigError
 from snake_sim_node.core.node_params import IMPLICIT, node_parameters
+from snake_sim_node.ros import shutdown
 
 NAMESPACE = "snake"
 SIM_DIAGNOSTIC_NAME = "snake/sim_node"   # its /diagnostics status: blow-ups, and every reset (values: event=reset)
@@ -92,36 +92,17 @@ def declare_parameters(node, name: str) -> None:
 # --- start-up and shutdown -----------------------------------------------------------------------------
 # rclpy's own signal handler shuts the context down from its signal thread, at any moment: a timer, a
 # background thread or the sim's run loop then publishes on an invalid context (RCLError tracebacks, exit 1,
-# "Failed to publish log message to rosout"). Our nodes instead turn SIGINT and SIGTERM into one
-# KeyboardInterrupt in the main thread; the context stays valid until main() has destroyed the node (which
-# stops its threads first) and called rclpy.try_shutdown(): the Jazzy idiom, with a deterministic order.
-
-_interrupted = False
-
-
-def _interrupt(signum: int, frame: object) -> None:
-    global _interrupted
-    for s in (signal.SIGINT, signal.SIGTERM):   # once: the clean-up that follows runs undisturbed
-        signal.signal(s, signal.SIG_IGN)
-    _interrupted = True
-    raise KeyboardInterrupt
-
-
-def _skip_half_built_rclpy_futures(unraisable: Any) -> None:
-    """sys.unraisablehook: a Ctrl-C's KeyboardInterrupt can land inside rclpy's Task.__init__ (the executor
-    wrapping a callback); the half-built Task's __del__ then fails on a missing attribute at garbage collection
-    ("Exception ignored in Future.__del__ ... no attribute '_exception'"), after the node has shut down cleanly.
-    That one is skipped; every other unraisable exception is reported as before."""
-    where = getattr(unraisable.object, "__qualname__", "")
-    if where == "Future.__del__" and isinstance(unraisable.exc_value, AttributeError):
-        return
-    sys.__unraisablehook__(unraisable)
+# "Failed to publish log message to rosout"). Our nodes instead start rclpy without its handlers and let
+# SIGINT and SIGTERM set a flag (snake_sim_node.ros.shutdown: nothing is ever raised asynchronously); spin()
+# and the run loops look at it between two short waits, and main() destroys the node (which stops its
+# threads first) and calls rclpy.try_shutdown(): a deterministic order, the context valid until the end.
 
 
 def init(args: list[str] | None = None) -> None:
-    """rclpy.init without rclpy's signal handlers; SIGINT and SIGTERM raise KeyboardInterrupt (once) in the
-    main thread. Raises StartupError (one line) when rclpy refuses its arguments (e.g. a --params-file that
-    is not valid YAML)."""
+    """rclpy.init without rclpy's signal handlers; SIGINT and SIGTERM set shutdown.requested() (a signal
+    received before, during the imports, stays recorded). Raises StartupError (one line) when rclpy refuses
+    its arguments (e.g. a --params-file that is not valid YAML)."""
+    shutdown.install()
     check_params_files(args)   # before rcl, which logs its own multi-line parse error first
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -130,8 +111,6 @@ def init(args: list[str] | None = None) -> None:
             raise
         first = next((line.strip() for line in str(exc).splitlines() if line.strip()), type(exc).__name__)
         raise StartupError(f"bad ROS arguments: {first.split(', at ')[0]}") from None
-    sys.unraisablehook = _skip_half_built_rclpy_futures
-    interrupt_on_signals()
 
 
 def check_params_files(args: list[str] | None) -> None:
@@ -154,28 +133,15 @@ def check_params_files(args: list[str] | None) -> None:
             raise StartupError(f"parameter file {path} must be a YAML mapping of node names to ros__parameters")
 
 
-def interrupt_on_signals() -> None:
-    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread, once (later ones are ignored)."""
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, _interrupt)
-
-
-def spin(node, executor=None, until=None) -> None:
-    """Spin until the context shuts down or until() is true; short waits, so that a signal's
-    KeyboardInterrupt (raised between two waits) ends it within 0.1 s."""
+def spin(node, executor=None, until=None, stoppable: bool = True) -> None:
+    """Spin in short waits until the context shuts down, until() is true or (when `stoppable`) SIGINT /
+    SIGTERM asked to stop (shutdown.requested(): at most 0.1 s later). `stoppable` False serves the
+    callbacks a wind-down still needs (a resume call, a cancel) after the signal."""
     if executor is None:
         executor = rclpy.get_global_executor()
         executor.add_node(node)
-    while node.context.ok() and not (until is not None and until()):
-        try:
-            executor.spin_once(timeout_sec=0.1)
-        except RuntimeError:
-            # The signal's KeyboardInterrupt can fire inside rclpy's C++ take (it calls back into Python to
-            # build the message); pybind11 then reports "Unable to convert call argument" instead. Measured:
-            # 1 in ~20 SIGTERMs to an idle planner_node on a loaded machine.
-            if _interrupted:
-                raise KeyboardInterrupt from None
-            raise
+    while node.context.ok() and not (stoppable and shutdown.requested()) and not (until is not None and until()):
+        executor.spin_once(timeout_sec=0.1)
 
 
 class StartupError(Exception):
@@ -195,16 +161,16 @@ def startup_error(name: str, exc: Exception) -> int:
 def start_node(make_node: Callable[[], Any], name: str, args: list[str] | None) -> Any:
     """The first half of a node's main(): rclpy started (`init`) and the node made. When it cannot start,
     rclpy is shut down and the exit code comes back instead of a node: 2 with one line on stderr for a bad
-    parameter or config, 0 for a Ctrl-C / SIGTERM during start-up."""
+    parameter or config, 0 for a Ctrl-C / SIGTERM before the node was to be made."""
     try:
-        init(args)   # SIGINT / SIGTERM: KeyboardInterrupt here, the context valid until try_shutdown
-        return make_node()
+        init(args)   # SIGINT / SIGTERM from here (or since snake_cli.main's start): the stop flag
+        if shutdown.requested():   # during the imports or rclpy's start: the node is not made
+            rclpy.try_shutdown()
+            return 0
+        return make_node()   # (a signal while it is made: main()'s spin returns at once, the node is destroyed)
     except STARTUP_ERRORS as exc:
         rclpy.try_shutdown()
         return startup_error(name, exc)
-    except KeyboardInterrupt:
-        rclpy.try_shutdown()
-        return 0
 
 
 # --- time -----------------------------------------------------------------------------------------------

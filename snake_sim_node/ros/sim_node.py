@@ -22,6 +22,7 @@ from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from snake_sim_node.ros import ros_interface as ri
+from snake_sim_node.ros import shutdown
 from snake_sim_node.core.clone import snapshot
 from snake_sim_node.core.limits import make_feasible
 from snake_sim_node.core.spec import WorldSpec
@@ -251,7 +252,7 @@ class SimNode(Node):
         period = self.dt / self.rtf if self.rtf > 0 else 0.0
         next_tick = time.monotonic()
         try:
-            while rclpy.ok():
+            while rclpy.ok() and not shutdown.requested():   # SIGINT / SIGTERM: this loop's end, then main()'s clean-up
                 if period:
                     wait = next_tick - time.monotonic()
                     if wait > 0:
@@ -291,8 +292,6 @@ def main(args: list[str] | None = None) -> int:
     executor.add_node(node)
     try:
         node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     finally:
         executor.shutdown(timeout_sec=0)
         node.destroy_node()

@@ -1,0 +1,75 @@
+"""How every process of snake_atomic stops on SIGINT and SIGTERM: the signal sets a flag, it never raises.
+
+rclpy's default handler shuts the context down from its signal thread at any moment (a timer, a thread or
+the sim's run loop then publishes on an invalid context), and a handler that raises KeyboardInterrupt in the
+main thread lands wherever that thread is, inside rclpy too (once in rclpy's Task.__init__: a half-built
+Future whose __del__ failed at exit; once in its C++ take: pybind11's "Unable to convert call argument").
+So a signal only sets `requested()`; ros_interface.spin, the sim's run loop, the planner's wind-down and the
+traverse client look at it between two short waits and stop in order, the context valid until the end.
+
+Standard library only: `snake_cli.main` installs it before its own imports (0.2 s; rclpy's take longer), so
+that a Ctrl-C during a node's start-up is recorded too and the node exits 0 before it starts (issue 15, R5)."""
+from __future__ import annotations
+
+import signal
+import threading
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_requested = threading.Event()
+_received: list[int] = []   # the signals received, in order (the first names the stop in a log line)
+
+
+class Interrupted(Exception):
+    """Raised, synchronously, by a loop that found a stop requested (`check()`): the caller winds down."""
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    # Only a flag (and an Event for threads that wait on it): nothing is raised where the main thread is.
+    _received.append(signum)
+    _requested.set()
+
+
+def install() -> None:
+    """SIGINT and SIGTERM set the stop flag from now on (idempotent; an earlier signal stays recorded)."""
+    for s in SIGNALS:
+        signal.signal(s, _on_signal)
+
+
+def installed() -> bool:
+    """Whether SIGINT is handled by this module now."""
+    return signal.getsignal(signal.SIGINT) is _on_signal
+
+
+def restore() -> None:
+    """Python's own handling again: SIGINT raises KeyboardInterrupt, SIGTERM ends the process (for commands
+    that are not long-running nodes; the stop flag is cleared)."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    clear()
+
+
+def requested() -> bool:
+    """Whether SIGINT or SIGTERM arrived since install() (or the last clear())."""
+    return _requested.is_set()
+
+
+def event() -> threading.Event:
+    """The stop flag as an Event (a thread can wait on it)."""
+    return _requested
+
+
+def signal_name() -> str:
+    """The first signal received ('SIGINT', 'SIGTERM'), or '' when none."""
+    return signal.Signals(_received[0]).name if _received else ""
+
+
+def check() -> None:
+    """Interrupted when a stop is requested."""
+    if _requested.is_set():
+        raise Interrupted(signal_name())
+
+
+def clear() -> None:
+    """Forget the signals received so far."""
+    _requested.clear()
+    _received.clear()
