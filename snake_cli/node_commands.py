@@ -17,6 +17,7 @@ import snake_msgs_json
 from snake_bag.ros.foxglove_node import FoxgloveError, import_foxglove
 from snake_bag.ros.recorder_node import IO_NODE
 from snake_sim_node.core.config import data_path
+from snake_sim_node.ros import shutdown
 
 from .common import CommandError
 
@@ -151,24 +152,27 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
 
 def child_options() -> dict:
     """Popen options of a graph node: its own session (a terminal's Ctrl-C reaches only the launcher, which
-    stops the nodes in order) and SIGTERM when the launcher dies (SIGKILL, the OOM killer, a closed terminal):
-    the nodes stop as on Ctrl-C (the recorder closes its bag) instead of living on as orphans. Linux only
-    (prctl PR_SET_PDEATHSIG); elsewhere just the new session."""
-    options: dict = {"start_new_session": True}
-    if not sys.platform.startswith("linux"):
-        return options
-    try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return options
+    stops the nodes in order); SIGINT and SIGTERM blocked until the node's own handler is in (its first
+    statement, snake_sim_node.ros.shutdown.install, unblocks them: a signal in Python's own start-up is then
+    held, not a KeyboardInterrupt traceback from `site`); and SIGTERM when the launcher dies (SIGKILL, the
+    OOM killer, a closed terminal): the nodes stop as on Ctrl-C (the recorder closes its bag) instead of
+    living on as orphans (Linux only: prctl PR_SET_PDEATHSIG)."""
+    prctl = None
+    if sys.platform.startswith("linux"):
+        try:
+            prctl = ctypes.CDLL(None, use_errno=True).prctl
+        except (OSError, AttributeError):
+            prctl = None
     parent = os.getpid()
 
-    def die_with_parent() -> None:   # runs in the child between fork and exec
+    def in_child() -> None:   # runs in the child between fork and exec (the signal mask survives the exec)
+        signal.pthread_sigmask(signal.SIG_BLOCK, shutdown.SIGNALS)
+        if prctl is None:
+            return
         prctl(1, int(signal.SIGTERM), 0, 0, 0)   # PR_SET_PDEATHSIG
         if os.getppid() != parent:          # the launcher died before prctl: we are already orphaned
-            os.kill(os.getpid(), signal.SIGTERM)
-    options["preexec_fn"] = die_with_parent
-    return options
+            os.kill(os.getpid(), signal.SIGTERM)   # (held until the node's handler is in)
+    return {"start_new_session": True, "preexec_fn": in_child}
 
 
 def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float, who: str = "snake launch") -> dict[str, int]:

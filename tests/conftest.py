@@ -71,8 +71,9 @@ class Processes:
         self.started: list[subprocess.Popen] = []
 
     def start(self, *args: str, cwd: Path = REPO, **kwargs) -> subprocess.Popen:
+        kwargs.setdefault("start_new_session", True)
         proc = subprocess.Popen(list(args), cwd=cwd, env=kwargs.pop("env", self.env), stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, start_new_session=True, **kwargs)
+                                stderr=subprocess.PIPE, text=True, **kwargs)
         self.started.append(proc)
         return proc
 

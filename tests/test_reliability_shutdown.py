@@ -151,3 +151,35 @@ def test_search_workers_starting_ignore_a_ctrl_c_to_their_group(tmp_path: Path) 
     assert "Traceback" not in out and "KeyboardInterrupt" not in out, out[-3000:]
     assert "alive [True, True]" in out, out[-3000:]
     assert proc.returncode == 0, out[-3000:]
+
+
+# (how started, seconds after the start): as `snake launch` / `snake traverse` start a node (SIGINT and SIGTERM
+# blocked until its handler is in: child_options), from the very start; by hand, after Python's own start-up
+# (its `site`, with the ROS wheels' .pth, takes 0.05-0.15 s on this machine before any code of ours runs).
+EARLY = [("launcher", 0.0), ("launcher", 0.1), ("launcher", 0.2), ("launcher", 0.3), ("launcher", 0.8),
+         ("by hand", 0.3), ("by hand", 0.8)]
+
+
+@pytest.mark.reliability("shutdown", "SIGINT / SIGTERM during a node's imports, before it could handle a signal (0-0.3 s "
+                                     "after a launcher started it, 0.3 s after a start by hand) and during its start-up "
+                                     "(0.8 s): exit 0, no traceback, for each node")
+@pytest.mark.parametrize("name", ["sim_node", "executor_node", "planner_node", "recorder_node", "replay_node"])
+def test_a_signal_during_the_imports_exits_0_without_traceback(processes, tmp_path, name):
+    from snake_cli.node_commands import child_options
+
+    bag = tmp_path / "replay_bag"
+    if name == "replay_node":
+        _bag_for_replay(bag, seconds=30.0)
+    bad = []
+    for k, (how, delay) in enumerate(EARLY):
+        extra = {"recorder_node": ["--ros-args", "-p", f"bag:={tmp_path / f'recorded_{k}'}"],
+                 "replay_node": ["--ros-args", "-p", f"bag:={bag}"],
+                 "planner_node": ["--ros-args", "-p", "workers:=1", "-p", "backend:=local"]}.get(name, [])
+        signum = (signal.SIGINT, signal.SIGTERM)[k % 2]
+        proc = processes.snake(name, *extra, **(child_options() if how == "launcher" else {}))
+        time.sleep(delay)
+        _signal(proc, signum, group=True)   # (its own group: a terminal's Ctrl-C)
+        code, out = _finish(name, proc)
+        if code != 0 or "Traceback" in out or "KeyboardInterrupt" in out:
+            bad.append(f"--- {signal.Signals(signum).name} {delay} s after a start {how}: exit {code}\n{out[-2000:]}")
+    assert not bad, "\n".join(bad)

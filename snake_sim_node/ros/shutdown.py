@@ -30,9 +30,12 @@ def _on_signal(signum: int, frame: object) -> None:
 
 
 def install() -> None:
-    """SIGINT and SIGTERM set the stop flag from now on (idempotent; an earlier signal stays recorded)."""
+    """SIGINT and SIGTERM set the stop flag from now on (idempotent; an earlier signal stays recorded), and
+    are unblocked: a launcher starts its nodes with them blocked (snake_cli.node_commands.child_options), so
+    that one sent during Python's own start-up waits for this handler."""
     for s in SIGNALS:
         signal.signal(s, _on_signal)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
 
 
 def installed() -> bool:
