@@ -341,7 +341,8 @@ def _read_line(proc, text: str, timeout: float) -> None:
 
 @pytest.mark.reliability("load: 10,000 ids/s at the executor",
                          "every id sent has one counted fate: sent = done + dropped + rejected + lost (ids overwritten "
-                         "in DDS, counted from the publisher's sequence numbers, on action_status); queue bounded "
+                         "in DDS, counted from the publisher's sequence numbers, on action_status) + the numbers before "
+                         "the first id taken (counted apart, in the exit line), exactly; queue bounded "
                          "(<= queue_size), RSS grows < 50 MB, executor/stop answered throughout: p90 within 5 x (at "
                          "least 250 ms) its p90 beside the same flood on a topic it does not take, every call < 1 s")
 def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe, tmp_path):
@@ -396,7 +397,10 @@ def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe
     assert sent["sent"] >= 0.9 * rate * seconds
     # Every id sent has exactly one counted fate (issue 15 item 14: 86 % used to vanish in DDS, uncounted).
     assert fates["waiting"] == 0
-    assert sent["sent"] == fates["done"] + fates["dropped"] + fates["rejected"] + fates["lost"], figures
+    # (one publisher: nothing taken while several were matched; its numbers before the first id taken, if any,
+    # are counted apart: sent before the executor's side matched it, or overwritten before the first take)
+    assert fates["unattributed"] == 0, figures
+    assert sent["sent"] == fates["done"] + fates["dropped"] + fates["rejected"] + fates["lost"] + fates["before_first"], figures
     assert fates["dropped"] > 0 and fates["rejected"] > 0   # the queue overflows; every 36th id is out of range
     if heard_all:   # and so on action_status (when the counter heard every event: seq without a gap)
         assert sent["sent"] == c.get("done", 0) + c.get("dropped", 0) + c.get("rejected", 0) + c.get("lost", 0), figures
@@ -412,11 +416,13 @@ def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe
 
 
 def _fates(stderr: str) -> dict[str, int]:
-    """The executor's last 'ids: N done, N dropped, N rejected, N lost ..., N waiting or running' line."""
+    """The executor's last 'ids: N done, N dropped, N rejected, N lost ..., N waiting or running ...; not
+    counted: N numbered before the first id taken from a publisher, N taken while several ...' line."""
     import re
-    m = re.findall(r"ids: (\d+) done, (\d+) dropped, (\d+) rejected, (\d+) lost before they were taken, (\d+) waiting", stderr)
+    m = re.findall(r"ids: (\d+) done, (\d+) dropped, (\d+) rejected, (\d+) lost before they were taken, (\d+) waiting"
+                   r".*; not counted: (\d+) numbered before the first id taken from a publisher, (\d+) taken while", stderr)
     assert m, stderr[-2000:]
-    return dict(zip(["done", "dropped", "rejected", "lost", "waiting"], map(int, m[-1])))
+    return dict(zip(["done", "dropped", "rejected", "lost", "waiting", "before_first", "unattributed"], map(int, m[-1])))
 
 
 @pytest.mark.reliability("load: plans in a row",

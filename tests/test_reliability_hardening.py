@@ -226,9 +226,19 @@ def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
     os.kill(planner.pid, signal.SIGINT)
     assert planner.wait(timeout=30) == 0
     err = planner.stderr.read()
-    assert "plan 2 started: greedy depth 4" in err and "plan 2 round 1 from step 0:" in err, err[-3000:]
-    assert "plan 2 done: 4 of 4 actions executed, executed reward" in err, err[-3000:]
-    assert "plan 1 cancelled" in err and "Traceback" not in err
+    assert "plan 2 started: greedy depth 4" in err, err[-3000:]
+    # Every round at INFO, in order, from the step the previous ones reached, with the actions the plan holds.
+    rounds = [(int(k), int(start), [int(a) for a in re.findall(r"-?\d+", ids)]) for k, start, ids in
+              re.findall(r"\[INFO\] .*plan 2 round (\d+) from step (\d+): \d+ simulations in [\d.]+ s -> actions \[([^\]]*)\]", err)]
+    assert [k for k, _, _ in rounds] == list(range(1, end["replans"] + 2)), err[-3000:]
+    assert [start for _, start, _ in rounds] == [sum(len(a) for _, _, a in rounds[:i]) for i in range(len(rounds))]
+    assert [a for _, _, ids in rounds for a in ids] == end["actions"], (rounds, end["actions"])
+    # The end at INFO with the result line: the plan's own figures.
+    final = end["final"]
+    assert (f"plan 2 done: 4 of 4 actions executed, executed reward {final['executed_reward']:+.4f} vs predicted "
+            f"{final['predicted_reward']:+.4f}, {end['evaluations']} simulations, {end['replans']} replans") in err, err[-3000:]
+    assert re.search(r"\[INFO\] .*plan 2 done: ", err) and re.search(r"\[INFO\] .*plan 1 cancelled", err), err[-3000:]
+    assert "Traceback" not in err
 
 
 # --- children die with their launcher (item 18) -----------------------------------------------------------
@@ -534,7 +544,9 @@ def test_node_parameter_and_config_files_nested_deep_are_one_line(tmp_path, ros_
 # --- the executor's status events and its count of lost ids (item 14), in the core -----------------------
 @pytest.mark.reliability("load: executor queue", "ids overwritten before the executor took them are counted from "
                                                  "the publisher's sequence numbers (one publisher), not guessed with "
-                                                 "several; every event kind the core emits is a valid action_status")
+                                                 "several; what cannot be counted (numbers before a publisher's first "
+                                                 "id taken, ids taken while several publishers were matched) is counted "
+                                                 "apart and said; every event kind the core emits is a valid action_status")
 def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
     import numpy as np
 
@@ -546,12 +558,23 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
     gaps = SequenceGaps()
     assert [gaps.gap(s, 1) for s in (1, 2, 3, 10, 11, 50)] == [0, 0, 0, 6, 0, 38] and gaps.total == 44
     assert gaps.gap(1, 1) == 0 and gaps.gap(5, 1) == 3          # a new publisher (numbers start again)
-    assert gaps.gap(9, 2) == 0 and gaps.gap(20, 2) == 0 and gaps.uncounted   # two publishers: not attributed
+    assert gaps.before_first == 0 and gaps.note == ""
+    assert gaps.gap(5, 1) == 0 and gaps.gap(8, 1) == 2          # another, whose first id taken is its 5th:
+    assert gaps.before_first == 4                                # 1..4 not taken here, counted apart, said
+    gaps.gap(3, 1)
+    assert "its number 3: its 2 earlier id(s) were not taken here" in gaps.note and gaps.before_first == 6
+    assert not gaps.uncounted
+    assert gaps.gap(9, 2) == 0 and "2 publishers" in gaps.note   # two publishers: not attributed, said once
+    assert gaps.gap(20, 2) == 0 and gaps.note == "" and gaps.uncounted and gaps.unattributed == 2
     assert gaps.gap(30, 1) == 0 and gaps.gap(32, 1) == 1         # one again: counting restarts from its next id
     assert gaps.gap(40, 0) == 7                                  # the publisher left: its last ids still count
     assert gaps.gap(None, 1) == 0
+    assert (gaps.total, gaps.before_first, gaps.unattributed) == (57, 6, 2)
+    assert gaps.summary() == ("not counted: 6 numbered before the first id taken from a publisher, 2 taken while "
+                              "several publishers were matched")
     late = SequenceGaps()   # the first id taken is a publisher's 22nd: the 21 before it may have gone to an
-    assert late.gap(22, 1) == 0 and late.gap(24, 1) == 1   # executor that ran before this one: not counted
+    assert late.gap(22, 1) == 0 and late.gap(24, 1) == 1   # executor that ran before this one: not lost, said apart
+    assert (late.total, late.before_first) == (1, 21)
 
     robot = RobotModel.load(None)
     ex = ActionExecutor(robot, ActionSet.load(None, robot.pair_count), 60.0, queue_size=1)

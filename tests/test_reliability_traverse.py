@@ -219,3 +219,46 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
     finally:
         probe.close()
         processes.stop_all()
+
+
+# --- SIGTERM to a running traverse (systemd, Docker, a CI runner's cancel) ------------------------------------
+def _running(pid: int) -> bool:
+    """Whether process `pid` is alive (an exited one waiting to be reaped, a zombie, is not)."""
+    try:
+        state = Path(f"/proc/{pid}/status").read_text().split("State:")[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.reliability("shutdown", "SIGTERM to a running `snake traverse` mid-plan, to its process or its process "
+                                     "group: the plan cancelled, summary.json and plan.json written (partial), exit 1 "
+                                     "(as README says), every node exited 0 and none left running, no traceback")
+@pytest.mark.parametrize("target", ["process", "group"])
+def test_sigterm_to_a_running_traverse_leaves_a_partial_summary_and_no_node(tmp_path, ros_env, target):
+    proc, err_path = _start_traverse(tmp_path, ros_env, "--terrain", "rubble", "--seed", "11", "--depth", "30",
+                                     "--tier", "3", "--beam", "3", "--ranker", "random", "--workers", "1", "--no-render")
+    try:
+        def mid_run() -> bool:
+            done = [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
+            return bool(done) and 1 <= done[-1] <= 15
+        wait_for(lambda: proc.poll() is not None or mid_run(), START * 3, interval=0.2, message="the traverse executing")
+        assert proc.poll() is None, err_path.read_text()[-3000:]
+        nodes = _children(proc.pid)
+        assert set(nodes) == {"sim_node", "executor_node", "planner_node", "recorder_node"}, nodes
+        (os.killpg if target == "group" else os.kill)(proc.pid, signal.SIGTERM)
+        code = proc.wait(timeout=90)
+    finally:
+        _stop(proc)
+    err, summary = _ended_in_one_line(tmp_path, err_path, code)
+    assert "interrupted: cancelling the plan" in err, err[-2000:]
+    assert summary["state"] == "cancelled" and "interrupted" in summary["reason"], summary["reason"]
+    assert 1 <= summary["actions_executed"] < 30
+    assert summary["nodes"] == {"sim_node": 0, "executor_node": 0, "planner_node": 0, "recorder_node": 0}, summary["nodes"]
+    plan = json.loads((tmp_path / "run" / "plan.json").read_text())
+    assert plan["state"] == "cancelled" and len(plan["executed"]) == summary["actions_executed"]
+    left = {name: pid for name, pid in nodes.items() if _running(pid)}
+    assert not left, f"still running after the traverse exited: {left}"
+    for log in (tmp_path / "run").glob("*.log"):
+        text = log.read_text()
+        assert "Traceback" not in text and "context is invalid" not in text, f"{log.name}:\n{text[-3000:]}"

@@ -170,20 +170,55 @@ class SequenceGaps:
 
     Counted while the topic has at most one publisher (none: the last one left, its ids still waiting):
     several writers' numbers interleave and the message does not say which writer sent it. The first id of
-    a new publisher (its number not above the last one seen, or after a time with several) starts the
-    count again: what it sent before the subscription matched it was never sent to the executor."""
+    a new publisher (its number not above the last one seen) starts the count again. What cannot be counted
+    as lost is counted apart and said (`note`, for the status event of the id that shows it; `summary()`, in
+    the executor's exit line), so that sent = done + dropped + rejected + lost + before_first holds for one
+    publisher, exactly:
+    - `before_first`: the numbers below the first one taken from a publisher (1 .. n-1): sent before this
+      subscription matched it (to an executor that ran before this one, say), or overwritten before the first
+      take; which, the numbers do not tell, so they are not `lost` events (a planner fails its plan on one);
+    - `unattributed`: ids taken while several publishers were matched (their losses in the queue unknown)."""
 
     last: int | None = None
     total: int = 0
-    uncounted: bool = False   # ids arrived while several publishers were matched (their losses not counted)
+    before_first: int = 0
+    unattributed: int = 0
+    mixed: bool = False   # the last id came while several publishers were matched
+    note: str = ""        # what the last gap() could not count, for that id's status event ("" when nothing)
+
+    @property
+    def uncounted(self) -> bool:
+        """Whether some ids' fates could not be counted (several publishers at once)."""
+        return self.unattributed > 0
 
     def gap(self, sequence: int | None, publishers: int) -> int:
         """The number of ids missing just before the one numbered `sequence` (0 when none or not known)."""
-        if sequence is None or sequence <= 0 or publishers > 1:
-            self.uncounted |= sequence is not None and publishers > 1
+        self.note = ""
+        if sequence is None or sequence <= 0:
             self.last = None
             return 0
-        missing = sequence - self.last - 1 if self.last is not None and sequence > self.last else 0
+        if publishers > 1:
+            if not self.mixed:
+                self.note = (f"taken while {publishers} publishers were matched: ids overwritten before they were "
+                             "taken are not counted from here on (their sequence numbers interleave)")
+            self.mixed, self.last = True, None
+            self.unattributed += 1
+            return 0
+        if self.last is not None and sequence > self.last:
+            missing = sequence - self.last - 1
+        else:
+            missing = 0
+            if not self.mixed and sequence > 1:   # a new publisher whose first numbers were not taken here
+                self.before_first += sequence - 1
+                self.note = (f"the first id taken from this publisher is its number {sequence}: its {sequence - 1} "
+                             "earlier id(s) were not taken here (sent before this subscription matched it, or "
+                             "overwritten before the first take); not counted as lost")
+        self.mixed = False
         self.last = sequence
         self.total += missing
         return missing
+
+    def summary(self) -> str:
+        """The exit line's part for what was not counted as lost."""
+        return (f"not counted: {self.before_first} numbered before the first id taken from a publisher, "
+                f"{self.unattributed} taken while several publishers were matched")

@@ -116,7 +116,11 @@ class ExecutorNode(Node):
                                                       f"DDS queue (keep last {self.action_sub.qos_profile.depth}) before "
                                                       f"the executor took them (publisher sequence numbers "
                                                       f"{sequence - missing}..{sequence - 1})")
-            events += self.core.submit(int(data), now)
+            taken = self.core.submit(int(data), now)
+            if self.gaps.note:   # what the numbers cannot count, said on this id's own event (and logged once)
+                taken[0]["reason"] = f"{taken[0]['reason']}; {self.gaps.note}" if taken[0]["reason"] else self.gaps.note
+                self.get_logger().warning(f"atomic_action: {self.gaps.note}")
+            events += taken
         self.publish_events(events)
 
     def _waiting_ids(self, limit: int) -> list[tuple[int, int | None]]:
@@ -179,7 +183,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         ri.spin(node)   # until SIGINT / SIGTERM (the stop flag)
     finally:
-        sys.stderr.write(f"executor_node: {node.core.fates()}\n")   # (stderr: /rosout may be gone after a signal)
+        sys.stderr.write(f"executor_node: {node.core.fates()}; {node.gaps.summary()}\n")   # (stderr: /rosout may be gone after a signal)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -10,7 +10,7 @@ message <-> numpy conversions. Imported by nodes only; the core never imports rc
 | `terrain_markers` | visualization_msgs/MarkerArray | reliable, keep last 1, transient local | the terrain, published once: latched, one publisher |
 | `robot_description` | std_msgs/String | reliable, keep last 1, transient local | the ROS convention (robot_state_publisher) |
 | `joint_commands` | trajectory_msgs/JointTrajectory | reliable, keep last 10 | no set-point may be lost silently |
-| `atomic_action` | std_msgs/Int32 | reliable, keep last 100 | the executor queues what it takes; a burst of more than 100 ids between two spins loses the oldest in DDS, uncounted (issue 15, item 14) |
+| `atomic_action` | std_msgs/Int32 | reliable, keep last 100 | the executor takes every waiting id each callback and queues them; what a burst overwrites in DDS before that is counted from the publisher's sequence numbers (`lost` on action_status; issue 15, item 14) |
 | `action_status` | std_msgs/String | reliable, keep last 100 | every event counts (the planner waits for `done`) |
 | `plan` | std_msgs/String | reliable, keep last 1, transient local | a late subscriber gets the current plan |
 | `planner_status` | std_msgs/String | reliable, keep last 10 | progress |
