@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(REPO), str(REPO / "tests"), str(REPO / "bench")]
+sys.path[:0] = [str(REPO), str(REPO / "bench")]
 
 from _report import table, write_section  # noqa: E402
 from bag import Probe, cpu_seconds, ros_env, snake, stop  # noqa: E402  (the recorder benchmark's helpers)
-from foxglove_client import FoxgloveClient, free_port  # noqa: E402  (the tests' Foxglove WebSocket client)
+from snake_bag.core.foxglove_client import FoxgloveClient, free_port  # noqa: E402  (shared with the tests)
 
 NO_CLIENT, STALLED, READING = "no client", "one client stalled", "one client reading"
 

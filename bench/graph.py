@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(REPO), str(REPO / "tests"), str(REPO / "bench")]
+sys.path[:0] = [str(REPO), str(REPO / "bench")]
 
 from _report import table, write_section  # noqa: E402
-from conftest import fresh_ros_env  # noqa: E402  (isolated DDS domain, localhost-only discovery)
+from snake_cli.common import isolated_ros_env as fresh_ros_env  # noqa: E402  (own DDS domain, localhost only)
 
 
 class Graph:
@@ -81,7 +81,7 @@ def core_rtf(terrain: str, seed: int, seconds: float) -> float:
 
 def free_running(terrain: str, seed: int, seconds: float, src: Path = REPO) -> dict:
     from rosgraph_msgs.msg import Clock
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from snake_sim_node.ros import ros_interface as ri
 
     env = fresh_ros_env()
@@ -111,7 +111,7 @@ def free_running(terrain: str, seed: int, seconds: float, src: Path = REPO) -> d
 
 
 def paced(seconds: float) -> dict:
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from snake_sim_node.ros import ros_interface as ri
 
     env = fresh_ros_env()
@@ -140,7 +140,7 @@ def paced(seconds: float) -> dict:
 def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, timeout: float, pause: bool = True) -> dict:
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from snake_sim_node.ros import ros_interface as ri
 
     env = fresh_ros_env()

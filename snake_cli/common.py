@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import random
 import sys
+import time
 from typing import Any, Iterable, Iterator, TypeVar
 
 from tqdm import tqdm
@@ -124,3 +127,20 @@ def duration(seconds: float) -> str:
     if seconds < 172800:
         return f"{seconds / 3600:.1f} h"
     return f"{seconds / 86400:,.1f} days"
+
+
+def isolated_ros_env(used: set[int] | None = None) -> dict[str, str]:
+    """os.environ plus an unused ROS_DOMAIN_ID (1..100; not in `used`, which gets it) and localhost-only
+    discovery: a graph that sees no other one on this machine or network (the tests' and the benchmarks')."""
+    used = used if used is not None else set()
+    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
+    while True:
+        domain = rng.randint(1, 100)
+        if domain not in used:
+            used.add(domain)
+            break
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               RMW_IMPLEMENTATION="rmw_fastrtps_cpp", PYTHONUNBUFFERED="1")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    return env

@@ -40,27 +40,19 @@ def run_snake(*args: str, timeout: float = 120, env: dict | None = None) -> subp
 # Every test that starts a ROS graph gets its own DDS domain and localhost-only discovery, so two test
 # runs (or two tests) on one machine never see each other; every process it starts is stopped by its id.
 
-import random
 import signal
 import time
 from typing import Iterator
+
+from snake_cli.common import isolated_ros_env
 
 _used_domains: set[int] = set()
 
 
 def fresh_ros_env() -> dict[str, str]:
-    """os.environ plus an unused ROS_DOMAIN_ID (1..100) and localhost-only discovery."""
-    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
-    while True:
-        domain = rng.randint(1, 100)
-        if domain not in _used_domains:
-            _used_domains.add(domain)
-            break
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               RMW_IMPLEMENTATION="rmw_fastrtps_cpp", PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
+    """os.environ plus an unused ROS_DOMAIN_ID (1..100, none twice in a session) and localhost-only discovery
+    (snake_cli.common.isolated_ros_env: the benchmarks use it too)."""
+    return isolated_ros_env(_used_domains)
 
 
 class Processes:

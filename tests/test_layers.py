@@ -23,8 +23,9 @@ PACKAGES = ("snake_sim_node", "snake_planner_node", "snake_bag", "snake_msgs_jso
 CORE, ROS, CLI = 0, 1, 2
 LAYER_NAMES = {CORE: "core", ROS: "ROS shell", CLI: "CLI"}
 # Optional dependencies (extras of setup.py, or a codec imageio loads only for MP4): imported where used, so
-# that the package runs without them and says which extra is missing.
-OPTIONAL = {"ray", "foxglove", "imageio_ffmpeg"}
+# that the package runs without them and says which extra is missing. (websockets: the test extra's, for the
+# Foxglove client the tests and benchmarks share, snake_bag.core.foxglove_client.)
+OPTIONAL = {"ray", "foxglove", "imageio_ffmpeg", "websockets"}
 
 
 def module_name(path: Path) -> str:
@@ -190,3 +191,29 @@ def test_an_offline_command_does_not_import_ros() -> None:
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
+
+
+def _top_level_names(folder: Path) -> set[str]:
+    """The module names a script of `folder` could import from it (its files and packages)."""
+    return {p.stem for p in folder.glob("*.py")} | {p.name for p in folder.iterdir() if (p / "__init__.py").exists()}
+
+
+def test_bench_and_tests_never_import_each_other() -> None:
+    """DESIGN: bench and tests use the package, never each other (no import of the other's modules, no
+    sys.path entry to the other's folder); what both need lives in the package."""
+    wrong = []
+    for here, other in (("bench", "tests"), ("tests", "bench")):
+        theirs = _top_level_names(REPO / other) - {"__init__"}
+        for path in sorted((REPO / here).glob("*.py")):
+            source = path.read_text()
+            for node in ast.walk(ast.parse(source)):
+                names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                         else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+                for name in names:
+                    top = name.split(".")[0]
+                    if top == other or (top in theirs and top not in _top_level_names(REPO / here)):
+                        wrong.append(f"{here}/{path.name}:{node.lineno} imports {name} ({other}/)")
+                if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div) and isinstance(node.right, ast.Constant) \
+                        and node.right.value == other and "sys.path" in source:   # REPO / "tests" on sys.path
+                    wrong.append(f"{here}/{path.name}:{node.lineno} puts {other}/ on sys.path")
+    assert not wrong, "\n".join(wrong)

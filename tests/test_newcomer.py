@@ -183,7 +183,7 @@ def test_launch_domain_id_puts_the_graph_on_that_domain(processes, ros_env):
     a probe on the shell's domain does not."""
     from sensor_msgs.msg import JointState
 
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from snake_sim_node.ros import ros_interface as ri
 
     shell_domain = int(ros_env["ROS_DOMAIN_ID"])

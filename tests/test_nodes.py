@@ -16,7 +16,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from conftest import REPO, Processes, wait_for  # noqa: E402
-from ros_probe import Probe  # noqa: E402
+from snake_sim_node.ros.probe import Probe  # noqa: E402
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402

@@ -19,7 +19,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from conftest import Processes, fresh_ros_env, wait_for  # noqa: E402
-from ros_probe import Probe  # noqa: E402
+from snake_sim_node.ros.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402

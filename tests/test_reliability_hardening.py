@@ -41,7 +41,7 @@ def test_brackets_inside_strings_do_not_count_as_nesting():
 
 @pytest.mark.reliability("payload: JSON", "'[' * 100000 on /snake/action_status: planner_node logs it and keeps serving")
 def test_planner_survives_deeply_nested_json_on_action_status(processes, ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
@@ -99,7 +99,7 @@ def test_traverse_options_checked_before_anything_starts(tmp_path, args):
                                      "arrive on /snake/planner_status and /snake/plan: no traceback, a partial "
                                      "summary.json (cancelled), every node log free of tracebacks and context errors")
 def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
 
     from snake_sim_node.ros import ros_interface as ri
@@ -152,7 +152,7 @@ def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env
 def test_planner_parameters_rejected_at_set_time(processes, ros_env):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParameters
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
 
     def value(kind: str, v) -> ParameterValue:
         if kind == "string":
@@ -187,7 +187,7 @@ def test_planner_parameters_rejected_at_set_time(processes, ros_env):
 @pytest.mark.reliability("services", "plan, cancel after 1.5 s, plan again: accepted at once (not 'already planning'), "
                                      "plan 2 runs to its end; the planner logs start, each round and the end at INFO")
 def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
@@ -303,7 +303,7 @@ def _rss_mb(pid: int) -> float:
                                                  "line with the size), joint_states gaps < 1 s, sim RSS + < 150 MB")
 def test_oversize_trajectory_refused_before_decoding(processes, ros_env):
     import numpy as np
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
 
     from snake_sim_node.ros import ros_interface as ri
 
@@ -361,7 +361,7 @@ def test_render_bad_arguments_write_nothing(tmp_path, extra, fragment):
                                      "simulator reported world reset'), never done; a plan it interrupts ends failed "
                                      "with that reason")
 def test_reset_during_an_action_is_reported_interrupted(processes, ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import Int32, String
     from std_srvs.srv import Trigger
 
@@ -600,7 +600,7 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
                                  "(discovery_period 15 s, as a recorder whose discovery lags under load), a plan asked for the moment planner/plan exists: the bag "
                                  "holds every id sent, from the first (the planner waits for recorder_node_io)")
 def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_path):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 

@@ -85,7 +85,7 @@ def test_bad_start_up_parameters_say_why_and_exit_2(tmp_path, node, args, match)
 
 # --- the running graph -----------------------------------------------------------------------------------
 rclpy = pytest.importorskip("rclpy")
-from ros_probe import Probe  # noqa: E402
+from snake_sim_node.ros.probe import Probe  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402

@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from conftest import REPO, Processes, wait_for  # noqa: E402
-from ros_probe import Probe  # noqa: E402
+from snake_sim_node.ros.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402

@@ -156,7 +156,7 @@ def _plan_end(probe, after: int, timeout: float) -> dict:
                          "against a moving sim); a sim started 3 s after the request is waited for and paused; "
                          "pause_sim false (a robot without it) plans without asking")
 def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from std_msgs.msg import String

@@ -1,5 +1,5 @@
 """Issue 13's optimisations change no result: the vectorised expansion, the batched make_feasible and the
-SVM ranker's no-op test give bit for bit what the straightforward code gave (tests/reference_impl.py, the
+SVM ranker's no-op test give bit for bit what the straightforward code gave (snake_sim_node/core/reference_impl.py, the
 code they replaced), on random joint vectors and on states of the real simulator; a beam search with the
 SVM ranker plans the same actions with the same rewards through either path."""
 from __future__ import annotations
@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import reference_impl as ref  # noqa: E402
+from snake_sim_node.core import reference_impl as ref  # noqa: E402
 
 from snake_sim_node.core.expansion import expand  # noqa: E402
 from snake_sim_node.core.limits import make_feasible  # noqa: E402

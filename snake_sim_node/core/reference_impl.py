@@ -1,6 +1,7 @@
 """The straightforward code that issue 13's optimisations replaced, frozen verbatim (commit 8924ac2), as the
 reference the optimised paths must equal bit for bit (tests/test_speed.py) and the "old path" that
-bench/search.py times beside the new one in the same run. Not used by the package."""
+bench/physics.py times beside the new one in the same run. Not used by the package's own code: it lives here
+so that the tests and the benchmarks share it without importing each other."""
 from __future__ import annotations
 
 from typing import Any, Sequence

@@ -1,5 +1,6 @@
-"""A test-side ROS 2 participant: an rclpy node in its own context on the test's DDS domain, spun in a
-background thread, that records what it hears and calls services with a timeout."""
+"""A probe ROS 2 participant: an rclpy node in its own context on a given DDS domain, spun in a background
+thread, that records what it hears and calls services with a timeout. The tests and the benchmarks drive
+graphs with it (here, in the package, so that neither imports the other)."""
 from __future__ import annotations
 
 import json
@@ -45,23 +46,28 @@ class Probe:
                 raise
 
     def subscribe(self, topic: str, msg_type: type, qos) -> None:
+        """Record every message on `topic` (with its arrival time)."""
         def record(msg: Any) -> None:
             with self.lock:
                 self.messages[topic].append((time.monotonic(), msg))
         self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, record, qos)
 
     def received(self, topic: str) -> list[Any]:
+        """The messages heard on `topic` so far."""
         with self.lock:
             return [m for _, m in self.messages[topic]]
 
     def timed(self, topic: str) -> list[tuple[float, Any]]:
+        """(arrival time.monotonic(), message) of each heard on `topic`."""
         with self.lock:
             return list(self.messages[topic])
 
     def statuses(self) -> list[dict[str, Any]]:
+        """The action_status events heard, decoded."""
         return [json.loads(m.data) for m in self.received("action_status")]
 
     def publish(self, topic: str, msg: Any, qos) -> None:
+        """Publish `msg` on `topic` (its publisher made on first use)."""
         if topic not in self._publishers:
             self._publishers[topic] = self.node.create_publisher(type(msg), topic, qos)
         self._publishers[topic].publish(msg)
@@ -75,6 +81,7 @@ class Probe:
             time.sleep(0.05)
 
     def wait_for_subscriber(self, topic: str, timeout: float = 20.0) -> None:
+        """Until this probe's publisher on `topic` has a subscriber (AssertionError after `timeout`)."""
         deadline = time.monotonic() + timeout
         while self._publishers[topic].get_subscription_count() == 0:
             if time.monotonic() > deadline:
@@ -82,6 +89,7 @@ class Probe:
             time.sleep(0.05)
 
     def call(self, service: str, srv_type: type, timeout: float = 20.0, request: Any = None) -> Any:
+        """Call `service` once it is there; its answer (AssertionError after `timeout`)."""
         client = self.node.create_client(srv_type, service)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
@@ -97,6 +105,7 @@ class Probe:
             self.node.destroy_client(client)
 
     def close(self) -> None:
+        """Stop spinning, destroy the node and shut its context down."""
         try:
             self.executor.shutdown(timeout_sec=1.0)
             self.node.destroy_node()

@@ -1,7 +1,8 @@
 """A minimal Foxglove WebSocket protocol client (the `websockets` package), as a viewer speaks it: the
 subprotocol handshake, serverInfo / advertise (JSON), subscribe, and the binary Message Data (opcode 1:
 subscription id u32, log time u64, payload) and Time (opcode 2: u64) frames. Used by the tests and the
-benchmark; it runs its own asyncio loop in a thread so that blocking tests can drive it."""
+benchmark (here, in the package, so that neither imports the other); it runs its own asyncio loop in a thread
+so that blocking callers can drive it. `websockets` is the test extra's (imported when a client is made)."""
 from __future__ import annotations
 
 import asyncio
@@ -16,6 +17,8 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]   # foxglove-sdk 0.3
 
 
 class FoxgloveClient:
+    """One viewer's connection to a Foxglove WebSocket server: the channels it advertises, what it sends."""
+
     def __init__(self, url: str, connect_timeout: float = 20.0, small_buffer: bool = False):
         import websockets
 
@@ -89,12 +92,14 @@ class FoxgloveClient:
             elif op == 2:
                 self.times.append(struct.unpack_from("<Q", frame, 1)[0])
 
-    # --- the test's side ------------------------------------------------------------------------------
+    # --- the caller's side ------------------------------------------------------------------------------
     def topics(self) -> dict[str, dict[str, Any]]:
+        """The advertised channels by topic."""
         with self.lock:
             return {ch["topic"]: ch for ch in self.channels.values()}
 
     def subscribe(self, *topics: str) -> None:
+        """Subscribe to advertised topics."""
         subs = []
         with self.lock:
             by_topic = {ch["topic"]: cid for cid, ch in self.channels.items()}
@@ -105,6 +110,7 @@ class FoxgloveClient:
         self._call(self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs})), 10)
 
     def received(self, topic: str) -> list[tuple[float, int, bytes]]:
+        """(arrival time, log time, payload) of each message received on `topic`."""
         with self.lock:
             return [(t, stamp, data) for t, name, stamp, data in self.messages if name == topic]
 
@@ -114,6 +120,7 @@ class FoxgloveClient:
         self.loop.call_soon_threadsafe(self.ws.transport.pause_reading)
 
     def close(self) -> None:
+        """Close the connection (abort it when stalled) and stop the client's loop."""
         async def shut() -> None:
             if self.ws is not None:
                 if self.stalled:
@@ -133,6 +140,7 @@ class FoxgloveClient:
 
 
 def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
