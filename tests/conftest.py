@@ -114,6 +114,15 @@ def processes(ros_env) -> Iterator[Processes]:
         procs.stop_all()
 
 
+def process_gone(pid: int) -> bool:
+    """Whether process `pid` has exited (a zombie, waiting for its parent to reap it, has)."""
+    try:
+        state = open(f"/proc/{pid}/status").read().split("State:")[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return True
+    return state in ("Z", "X")
+
+
 def wait_for(predicate, timeout: float, interval: float = 0.05, message: str = "condition"):
     """Poll predicate() until it returns a truthy value or `timeout` seconds pass (then AssertionError)."""
     deadline = time.monotonic() + timeout

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import REPO, run_snake, wait_for
+from conftest import REPO, process_gone, run_snake, wait_for
 
 pytestmark = pytest.mark.timeout(300)
 START = 90.0
@@ -242,14 +242,6 @@ def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
 
 
 # --- children die with their launcher (item 18) -----------------------------------------------------------
-def _gone(pid: int) -> bool:
-    try:
-        state = open(f"/proc/{pid}/status").read().split("State:")[1].split()[0]
-    except (FileNotFoundError, IndexError):
-        return True
-    return state in ("Z", "X")   # exited (a zombie waits for its new parent to reap it)
-
-
 @pytest.mark.reliability("shutdown", "`snake launch` SIGKILLed: every node (and search worker) stops within 30 s, "
                                      "the recorder's bag is readable")
 def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
@@ -273,11 +265,11 @@ def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
         workers = [int(p) for p in os.listdir("/proc") if p.isdigit() and _parent(int(p)) == pids["planner_node"]]
         os.kill(launcher.pid, signal.SIGKILL)
         launcher.wait(timeout=10)
-        wait_for(lambda: all(_gone(pid) for pid in [*pids.values(), *workers]), 30, interval=0.2,
+        wait_for(lambda: all(process_gone(pid) for pid in [*pids.values(), *workers]), 30, interval=0.2,
                  message=f"every node gone after the launcher's SIGKILL ({pids}, workers {workers})")
     finally:
         for pid in pids.values():   # by pid, whatever happened
-            if not _gone(pid):
+            if not process_gone(pid):
                 os.kill(pid, signal.SIGKILL)
     from snake_bag.core.reader import BagReader
     with BagReader(bag) as reader:

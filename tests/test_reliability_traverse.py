@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, Processes, wait_for
+from conftest import REPO, Processes, process_gone, wait_for
 
 pytestmark = pytest.mark.timeout(400)
 START = 90.0   # s: bound on a node process or a traverse's start on a busy 2-core machine
@@ -89,8 +89,8 @@ def test_sigint_to_an_in_process_traverse_leaves_a_partial_summary(tmp_path):
 
 # --- R3: the client's spin --------------------------------------------------------------------------------------
 @pytest.mark.reliability("shutdown", "no module spins with rclpy.spin / rclpy.spin_once itself: every spin goes through "
-                                     "ros_interface.spin, which maps the pybind11 'Unable to convert call argument' "
-                                     "race of a signal to a clean stop (the traverse client used spin_once)")
+                                     "ros_interface.spin, which stops on the signal flag between two short waits (the "
+                                     "traverse client used spin_once)")
 def test_no_module_spins_around_the_guarded_helper():
     found = []
     for path in sorted(p for pkg in ("snake_sim_node", "snake_planner_node", "snake_bag", "snake_cli")
@@ -222,15 +222,6 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
 
 
 # --- SIGTERM to a running traverse (systemd, Docker, a CI runner's cancel) ------------------------------------
-def _running(pid: int) -> bool:
-    """Whether process `pid` is alive (an exited one waiting to be reaped, a zombie, is not)."""
-    try:
-        state = Path(f"/proc/{pid}/status").read_text().split("State:")[1].split()[0]
-    except (FileNotFoundError, IndexError):
-        return False
-    return state not in ("Z", "X")
-
-
 @pytest.mark.reliability("shutdown", "SIGTERM to a running `snake traverse` mid-plan, to its process or its process "
                                      "group: the plan cancelled, summary.json and plan.json written (partial), exit 1 "
                                      "(as README says), every node exited 0 and none left running, no traceback")
@@ -257,7 +248,7 @@ def test_sigterm_to_a_running_traverse_leaves_a_partial_summary_and_no_node(tmp_
     assert summary["nodes"] == {"sim_node": 0, "executor_node": 0, "planner_node": 0, "recorder_node": 0}, summary["nodes"]
     plan = json.loads((tmp_path / "run" / "plan.json").read_text())
     assert plan["state"] == "cancelled" and len(plan["executed"]) == summary["actions_executed"]
-    left = {name: pid for name, pid in nodes.items() if _running(pid)}
+    left = {name: pid for name, pid in nodes.items() if not process_gone(pid)}
     assert not left, f"still running after the traverse exited: {left}"
     for log in (tmp_path / "run").glob("*.log"):
         text = log.read_text()
