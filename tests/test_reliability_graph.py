@@ -80,11 +80,20 @@ def plan_ok(probe: Probe, timeout: float = 60.0) -> dict:
 def try_call(probe: Probe, service: str):
     """A Trigger answer with success, or None. Short timeouts, retried by the caller: the endpoints of a node
     killed with -9 stay in the DDS discovery data until its participant lease expires (Fast DDS: 20 s), so a
-    request may go to the dead node while the restarted one is not matched yet."""
-    try:
-        answer = probe.call(service, Trigger, timeout=5.0)
-    except AssertionError:
+    request may go to the dead node while the restarted one is not matched yet. One client per service, kept:
+    a new client for each try met the same race every time (its request sent before the restarted server had
+    matched it: 60 s without an answer under load, run 1 of 5)."""
+    client = probe.client(Trigger, service)
+    if not client.wait_for_service(timeout_sec=1.0):
         return None
+    future = client.call_async(Trigger.Request())
+    deadline = time.monotonic() + 5.0
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    if not future.done():
+        client.remove_pending_request(future)
+        return None
+    answer = future.result()
     return answer if answer.success else None
 
 
@@ -242,9 +251,11 @@ def test_kill_9_executor_during_a_plan_the_sim_runs_on_and_a_restarted_executor_
     assert alive(sim, plan_node)
     record("executor_kill_plan_failed_after_s", round(failed_after, 3))
 
-    processes.snake("executor_node")
+    restarted = processes.snake("executor_node")
     # The dead executor's subscription stays discovered until its DDS lease ends: wait for the new one to answer.
-    wait_for(lambda: try_call(probe, "executor/stop"), START, interval=0.2, message="the restarted executor")
+    wait_for(lambda: restarted.poll() is not None or try_call(probe, "executor/stop"), START, interval=0.2,
+             message="the restarted executor")
+    assert restarted.poll() is None, restarted.stderr.read()[-3000:]
     plan = plan_ok(probe)
     assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
     record("executor_kill_messages_checked", assert_sane(probe))

@@ -183,3 +183,36 @@ def test_a_signal_during_the_imports_exits_0_without_traceback(processes, tmp_pa
         if code != 0 or "Traceback" in out or "KeyboardInterrupt" in out:
             bad.append(f"--- {signal.Signals(signum).name} {delay} s after a start {how}: exit {code}\n{out[-2000:]}")
     assert not bad, "\n".join(bad)
+
+
+@pytest.mark.reliability("shutdown", "no exception is raised asynchronously on a signal: no module of the package raises "
+                                     "KeyboardInterrupt, replaces sys.unraisablehook or starts rclpy with its own signal "
+                                     "handlers; every signal.signal handler of a node's is the stop flag's")
+def test_signals_only_set_the_stop_flag():
+    import ast
+
+    from snake_sim_node.ros import shutdown
+
+    found = []
+    for path in sorted(p for pkg in ("snake_sim_node", "snake_planner_node", "snake_bag", "snake_cli", "snake_msgs_json")
+                       for p in (REPO / pkg).rglob("*.py")):
+        where = path.relative_to(REPO)
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Raise) and isinstance(node.exc, (ast.Name, ast.Call)) and \
+                    "KeyboardInterrupt" in ast.unparse(node.exc):
+                found.append(f"{where}:{node.lineno} raises KeyboardInterrupt")
+            if isinstance(node, ast.Assign) and any(ast.unparse(t) == "sys.unraisablehook" for t in node.targets):
+                found.append(f"{where}:{node.lineno} replaces sys.unraisablehook")
+            if isinstance(node, ast.Call) and ast.unparse(node.func) == "rclpy.init" and not any(
+                    k.arg == "signal_handler_options" and ast.unparse(k.value) == "SignalHandlerOptions.NO"
+                    for k in node.keywords):
+                found.append(f"{where}:{node.lineno} rclpy.init with rclpy's signal handlers")
+    assert not found, "\n".join(found)
+    # the handler itself: a flag, nothing raised (as a signal would call it)
+    shutdown.clear()
+    shutdown._on_signal(signal.SIGTERM, None)
+    assert shutdown.requested() and shutdown.signal_name() == "SIGTERM"
+    with pytest.raises(shutdown.Interrupted):
+        shutdown.check()
+    shutdown.clear()
+    assert not shutdown.requested()

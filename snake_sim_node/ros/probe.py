@@ -14,6 +14,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 class Probe:
@@ -25,7 +26,8 @@ class Probe:
             os.environ[key] = env[key]
         os.environ.pop("ROS_LOCALHOST_ONLY", None)
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]))
+        # (not rclpy's signal handlers: the host process, a test run or a benchmark, keeps its own Ctrl-C)
+        rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]), signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node(name, namespace="snake", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -33,6 +35,7 @@ class Probe:
         self.lock = threading.Lock()
         self._publishers: dict[str, Any] = {}
         self._subscriptions: dict[str, Any] = {}
+        self._clients: dict[tuple[type, str], Any] = {}
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
@@ -103,6 +106,14 @@ class Probe:
             return future.result()
         finally:
             self.node.destroy_client(client)
+
+    def client(self, srv_type: type, service: str) -> Any:
+        """This probe's client of `service`, made once and kept (a kept client's matching with a restarted
+        server completes once; a new one per call races it every time)."""
+        key = (srv_type, service)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(srv_type, service)
+        return self._clients[key]
 
     def close(self) -> None:
         """Stop spinning, destroy the node and shut its context down."""
