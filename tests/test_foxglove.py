@@ -134,7 +134,8 @@ def test_stalled_client_does_not_hold_up_the_others(processes):
         # 10 s later the healthy client still receives at the sim's rate (60 Hz joint states, paced).
         n0, t0 = len(healthy.received("/snake/joint_states")), time.monotonic()
         time.sleep(10.0)
-        rate = (len(healthy.received("/snake/joint_states")) - n0) / (time.monotonic() - t0)
+        window = len(healthy.received("/snake/joint_states")) - n0   # what the node forwarded in 10 s, on one topic
+        rate = window / (time.monotonic() - t0)
         assert rate > 30, f"healthy client got {rate:.1f} joint states/s while another client stalled"
         assert fox.poll() is None
     finally:
@@ -154,8 +155,10 @@ def test_stalled_client_does_not_hold_up_the_others(processes):
     dropped = summary.split("messages dropped per client (not sent while it did not read): ")[1]
     m = re.fullmatch(r"(127\.0\.0\.1:\d+) (\d+)", dropped)
     assert m and m.group(1) == stalled_clients, summary
-    # 10 s of a paced graph: joint states and body poses at 60 Hz alone are > 1,000 messages
-    assert int(m.group(2)) > 1000, summary
+    # The stalled client missed at least what the healthy one got on joint states alone in the 10 s (it is
+    # subscribed to every topic). Not a fixed 1,000 (joint states and poses at 60 Hz): under a CPU burner the
+    # node itself forwarded less (run 2 of 5: 758 dropped, the node behind DDS), the same for both clients.
+    assert int(m.group(2)) >= window, (window, summary)
     assert re.search(rf"{re.escape(stalled_clients)}: (\d+) messages? dropped|{re.escape(stalled_clients)} \d+", err)
 
 
