@@ -5,7 +5,9 @@ Every topic of the graph (or a selection, topics that appear later included) is 
 recorder does (snake_bag.ros.raw_topics), and served as a Foxglove channel with message encoding `cdr` and
 its `ros2msg` schema, the same definition text the bags carry (snake_bag.core.msgdefs). The CDR bytes are
 never deserialised; only /clock is read, to send Foxglove the sim time (its timeline follows it) and to
-stamp the messages with it.
+stamp the messages with it (0, the sim's start, for those taken before its first value when the graph has a
+/clock publisher: a client's log times never jump from the epoch back to sim time; the wall clock, only in
+a graph without /clock).
 
 Latched topics (transient local: robot description, terrain markers, plan) reach a client that subscribes
 late: the node subscribes once more as a late ROS subscriber would, and sends what DDS retained (each
@@ -216,6 +218,7 @@ class FoxgloveNode(Node):
         self.replayed = 0
         self.late: list[tuple[float, int, RawTopic, Any, int]] = []   # latched replays under way
         self.sim_ns: int | None = None
+        self.clock_pending = False   # a /clock publisher is on the graph, its first value not taken yet
         self.started = time.monotonic()
         self.unsent: dict[str, int] = {}        # client -> bytes unsent at the last look
         self.stalled: dict[str, int] = {}       # client -> bytes unsent, for clients not reading (at the last look)
@@ -279,10 +282,12 @@ class FoxgloveNode(Node):
     def drain(self) -> int:
         """Forward every waiting message to the subscribed clients; then the latched ones to new subscribers."""
         batch = self.raw.take()
+        # (asked once a batch, and only until the first /clock value: a graph query per message would cost)
+        self.clock_pending = self.sim_ns is None and self.count_publishers(CLOCK) > 0
         for received, topic, data, info in batch:
             if topic.name == CLOCK:
                 self._on_clock(data)
-            self._send(topic, data, self.sim_ns if self.sim_ns is not None else received)
+            self._send(topic, data, self._stamp(received))
             self.forwarded[topic.name] += 1
             self._count_lost(topic, info.get("publication_sequence_number"))
         self._replay()
@@ -322,7 +327,7 @@ class FoxgloveNode(Node):
         for deadline, client_id, topic, sub, since_ns in self.late:
             for received, data, info in take_all(sub):
                 if (info.get("source_timestamp") or received) <= since_ns:
-                    stamp = self.sim_ns if self.sim_ns is not None else received
+                    stamp = self._stamp(received)
                     topic.extra["channel"].log(data, log_time=stamp, sink_id=client_id)
                     self.replayed += 1
             if time.monotonic() < deadline:
@@ -356,6 +361,14 @@ class FoxgloveNode(Node):
         if last is not None and sequence > last + 1:
             self.lost[topic.name] += sequence - last - 1
         topic.extra["sequence"] = sequence
+
+    def _stamp(self, received: int) -> int:
+        """A message's log time: the sim time; before its first value, 0 in a graph with a /clock publisher
+        (under load the sim's first joint states came before its first /clock was taken, stamped with the
+        epoch, and the next ones with sim time: a client's timeline went back), else the reception time."""
+        if self.sim_ns is not None:
+            return self.sim_ns
+        return 0 if self.clock_pending else received
 
     def _on_clock(self, data: bytes) -> None:
         clock = deserialize_message(data, Clock).clock
