@@ -77,6 +77,9 @@ def plan_ok(probe: Probe, timeout: float = 60.0) -> dict:
     return plan_end(probe, n, timeout)
 
 
+_misses: dict[tuple[int, str], int] = {}
+
+
 def try_call(probe: Probe, service: str):
     """A Trigger answer with success, or None. Short timeouts, retried by the caller: the endpoints of a node
     killed with -9 stay in the DDS discovery data until its participant lease expires (Fast DDS: 20 s), so a
@@ -92,6 +95,10 @@ def try_call(probe: Probe, service: str):
         time.sleep(0.01)
     if not future.done():
         client.remove_pending_request(future)
+        misses = _misses[(id(client), service)] = _misses.get((id(client), service), 0) + 1
+        if misses >= 3:   # (run 4 of 5, beside a burner: a kept client unanswered for 60 s) a fresh one then
+            del _misses[(id(client), service)]
+            probe.drop_client(Trigger, service)
         return None
     answer = future.result()
     return answer if answer.success else None
@@ -181,7 +188,10 @@ def test_kill_9_planner_while_the_sim_is_paused_the_lease_expires(processes, pro
     assert alive(sim, executor)
     record("pause_lease_resume_after_planner_kill_s", round(resumed_after, 3))
 
-    processes.snake(*planner_args_small())
+    restarted = processes.snake(*planner_args_small())
+    wait_for(lambda: restarted.poll() is not None or try_call(probe, "planner/cancel"), START, interval=0.2,
+             message="the restarted planner")
+    assert restarted.poll() is None, restarted.stderr.read()[-3000:]
     plan = plan_ok(probe)
     assert plan["state"] == "done" and len(plan["executed"]) == 1, plan["reason"]
     record("planner_kill_messages_checked", assert_sane(probe))

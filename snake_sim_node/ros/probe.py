@@ -115,6 +115,12 @@ class Probe:
             self._clients[key] = self.node.create_client(srv_type, service)
         return self._clients[key]
 
+    def drop_client(self, srv_type: type, service: str) -> None:
+        """Destroy the kept client of `service` (the next client() makes a new one)."""
+        client = self._clients.pop((srv_type, service), None)
+        if client is not None:
+            self.node.destroy_client(client)
+
     def close(self) -> None:
         """Stop spinning, destroy the node and shut its context down."""
         try:
