@@ -40,27 +40,19 @@ def run_snake(*args: str, timeout: float = 120, env: dict | None = None) -> subp
 # Every test that starts a ROS graph gets its own DDS domain and localhost-only discovery, so two test
 # runs (or two tests) on one machine never see each other; every process it starts is stopped by its id.
 
-import random
 import signal
 import time
 from typing import Iterator
+
+from snake_cli.common import isolated_ros_env
 
 _used_domains: set[int] = set()
 
 
 def fresh_ros_env() -> dict[str, str]:
-    """os.environ plus an unused ROS_DOMAIN_ID (1..100) and localhost-only discovery."""
-    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
-    while True:
-        domain = rng.randint(1, 100)
-        if domain not in _used_domains:
-            _used_domains.add(domain)
-            break
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               RMW_IMPLEMENTATION="rmw_fastrtps_cpp", PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
+    """os.environ plus an unused ROS_DOMAIN_ID (1..100, none twice in a session) and localhost-only discovery
+    (snake_cli.common.isolated_ros_env: the benchmarks use it too)."""
+    return isolated_ros_env(_used_domains)
 
 
 class Processes:
@@ -71,8 +63,9 @@ class Processes:
         self.started: list[subprocess.Popen] = []
 
     def start(self, *args: str, cwd: Path = REPO, **kwargs) -> subprocess.Popen:
+        kwargs.setdefault("start_new_session", True)
         proc = subprocess.Popen(list(args), cwd=cwd, env=kwargs.pop("env", self.env), stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, start_new_session=True, **kwargs)
+                                stderr=subprocess.PIPE, text=True, **kwargs)
         self.started.append(proc)
         return proc
 
@@ -119,6 +112,15 @@ def processes(ros_env) -> Iterator[Processes]:
         yield procs
     finally:
         procs.stop_all()
+
+
+def process_gone(pid: int) -> bool:
+    """Whether process `pid` has exited (a zombie, waiting for its parent to reap it, has)."""
+    try:
+        state = open(f"/proc/{pid}/status").read().split("State:")[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return True
+    return state in ("Z", "X")
 
 
 def wait_for(predicate, timeout: float, interval: float = 0.05, message: str = "condition"):

@@ -19,7 +19,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from conftest import Processes, fresh_ros_env, wait_for  # noqa: E402
-from ros_probe import Probe  # noqa: E402
+from snake_sim_node.ros.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -77,14 +77,30 @@ def plan_ok(probe: Probe, timeout: float = 60.0) -> dict:
     return plan_end(probe, n, timeout)
 
 
+_misses: dict[tuple[int, str], int] = {}
+
+
 def try_call(probe: Probe, service: str):
     """A Trigger answer with success, or None. Short timeouts, retried by the caller: the endpoints of a node
     killed with -9 stay in the DDS discovery data until its participant lease expires (Fast DDS: 20 s), so a
-    request may go to the dead node while the restarted one is not matched yet."""
-    try:
-        answer = probe.call(service, Trigger, timeout=5.0)
-    except AssertionError:
+    request may go to the dead node while the restarted one is not matched yet. One client per service, kept:
+    a new client for each try met the same race every time (its request sent before the restarted server had
+    matched it: 60 s without an answer under load, run 1 of 5)."""
+    client = probe.client(Trigger, service)
+    if not client.wait_for_service(timeout_sec=1.0):
         return None
+    future = client.call_async(Trigger.Request())
+    deadline = time.monotonic() + 5.0
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    if not future.done():
+        client.remove_pending_request(future)
+        misses = _misses[(id(client), service)] = _misses.get((id(client), service), 0) + 1
+        if misses >= 3:   # (run 4 of 5, beside a burner: a kept client unanswered for 60 s) a fresh one then
+            del _misses[(id(client), service)]
+            probe.drop_client(Trigger, service)
+        return None
+    answer = future.result()
     return answer if answer.success else None
 
 
@@ -172,7 +188,10 @@ def test_kill_9_planner_while_the_sim_is_paused_the_lease_expires(processes, pro
     assert alive(sim, executor)
     record("pause_lease_resume_after_planner_kill_s", round(resumed_after, 3))
 
-    processes.snake(*planner_args_small())
+    restarted = processes.snake(*planner_args_small())
+    wait_for(lambda: restarted.poll() is not None or try_call(probe, "planner/cancel"), START, interval=0.2,
+             message="the restarted planner")
+    assert restarted.poll() is None, restarted.stderr.read()[-3000:]
     plan = plan_ok(probe)
     assert plan["state"] == "done" and len(plan["executed"]) == 1, plan["reason"]
     record("planner_kill_messages_checked", assert_sane(probe))
@@ -242,9 +261,11 @@ def test_kill_9_executor_during_a_plan_the_sim_runs_on_and_a_restarted_executor_
     assert alive(sim, plan_node)
     record("executor_kill_plan_failed_after_s", round(failed_after, 3))
 
-    processes.snake("executor_node")
+    restarted = processes.snake("executor_node")
     # The dead executor's subscription stays discovered until its DDS lease ends: wait for the new one to answer.
-    wait_for(lambda: try_call(probe, "executor/stop"), START, interval=0.2, message="the restarted executor")
+    wait_for(lambda: restarted.poll() is not None or try_call(probe, "executor/stop"), START, interval=0.2,
+             message="the restarted executor")
+    assert restarted.poll() is None, restarted.stderr.read()[-3000:]
     plan = plan_ok(probe)
     assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
     record("executor_kill_messages_checked", assert_sane(probe))
@@ -341,7 +362,8 @@ def _read_line(proc, text: str, timeout: float) -> None:
 
 @pytest.mark.reliability("load: 10,000 ids/s at the executor",
                          "every id sent has one counted fate: sent = done + dropped + rejected + lost (ids overwritten "
-                         "in DDS, counted from the publisher's sequence numbers, on action_status); queue bounded "
+                         "in DDS, counted from the publisher's sequence numbers, on action_status) + the numbers before "
+                         "the first id taken (counted apart, in the exit line), exactly; queue bounded "
                          "(<= queue_size), RSS grows < 50 MB, executor/stop answered throughout: p90 within 5 x (at "
                          "least 250 ms) its p90 beside the same flood on a topic it does not take, every call < 1 s")
 def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe, tmp_path):
@@ -396,7 +418,10 @@ def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe
     assert sent["sent"] >= 0.9 * rate * seconds
     # Every id sent has exactly one counted fate (issue 15 item 14: 86 % used to vanish in DDS, uncounted).
     assert fates["waiting"] == 0
-    assert sent["sent"] == fates["done"] + fates["dropped"] + fates["rejected"] + fates["lost"], figures
+    # (one publisher: nothing taken while several were matched; its numbers before the first id taken, if any,
+    # are counted apart: sent before the executor's side matched it, or overwritten before the first take)
+    assert fates["unattributed"] == 0, figures
+    assert sent["sent"] == fates["done"] + fates["dropped"] + fates["rejected"] + fates["lost"] + fates["before_first"], figures
     assert fates["dropped"] > 0 and fates["rejected"] > 0   # the queue overflows; every 36th id is out of range
     if heard_all:   # and so on action_status (when the counter heard every event: seq without a gap)
         assert sent["sent"] == c.get("done", 0) + c.get("dropped", 0) + c.get("rejected", 0) + c.get("lost", 0), figures
@@ -412,11 +437,13 @@ def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe
 
 
 def _fates(stderr: str) -> dict[str, int]:
-    """The executor's last 'ids: N done, N dropped, N rejected, N lost ..., N waiting or running' line."""
+    """The executor's last 'ids: N done, N dropped, N rejected, N lost ..., N waiting or running ...; not
+    counted: N numbered before the first id taken from a publisher, N taken while several ...' line."""
     import re
-    m = re.findall(r"ids: (\d+) done, (\d+) dropped, (\d+) rejected, (\d+) lost before they were taken, (\d+) waiting", stderr)
+    m = re.findall(r"ids: (\d+) done, (\d+) dropped, (\d+) rejected, (\d+) lost before they were taken, (\d+) waiting"
+                   r".*; not counted: (\d+) numbered before the first id taken from a publisher, (\d+) taken while", stderr)
     assert m, stderr[-2000:]
-    return dict(zip(["done", "dropped", "rejected", "lost", "waiting"], map(int, m[-1])))
+    return dict(zip(["done", "dropped", "rejected", "lost", "waiting", "before_first", "unattributed"], map(int, m[-1])))
 
 
 @pytest.mark.reliability("load: plans in a row",

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import REPO, run_snake, wait_for
+from conftest import REPO, process_gone, run_snake, wait_for
 
 pytestmark = pytest.mark.timeout(300)
 START = 90.0
@@ -41,7 +41,7 @@ def test_brackets_inside_strings_do_not_count_as_nesting():
 
 @pytest.mark.reliability("payload: JSON", "'[' * 100000 on /snake/action_status: planner_node logs it and keeps serving")
 def test_planner_survives_deeply_nested_json_on_action_status(processes, ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
@@ -99,7 +99,7 @@ def test_traverse_options_checked_before_anything_starts(tmp_path, args):
                                      "arrive on /snake/planner_status and /snake/plan: no traceback, a partial "
                                      "summary.json (cancelled), every node log free of tracebacks and context errors")
 def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
 
     from snake_sim_node.ros import ros_interface as ri
@@ -152,7 +152,7 @@ def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env
 def test_planner_parameters_rejected_at_set_time(processes, ros_env):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParameters
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
 
     def value(kind: str, v) -> ParameterValue:
         if kind == "string":
@@ -187,7 +187,7 @@ def test_planner_parameters_rejected_at_set_time(processes, ros_env):
 @pytest.mark.reliability("services", "plan, cancel after 1.5 s, plan again: accepted at once (not 'already planning'), "
                                      "plan 2 runs to its end; the planner logs start, each round and the end at INFO")
 def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
@@ -226,20 +226,22 @@ def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
     os.kill(planner.pid, signal.SIGINT)
     assert planner.wait(timeout=30) == 0
     err = planner.stderr.read()
-    assert "plan 2 started: greedy depth 4" in err and "plan 2 round 1 from step 0:" in err, err[-3000:]
-    assert "plan 2 done: 4 of 4 actions executed, executed reward" in err, err[-3000:]
-    assert "plan 1 cancelled" in err and "Traceback" not in err
+    assert "plan 2 started: greedy depth 4" in err, err[-3000:]
+    # Every round at INFO, in order, from the step the previous ones reached, with the actions the plan holds.
+    rounds = [(int(k), int(start), [int(a) for a in re.findall(r"-?\d+", ids)]) for k, start, ids in
+              re.findall(r"\[INFO\] .*plan 2 round (\d+) from step (\d+): \d+ simulations in [\d.]+ s -> actions \[([^\]]*)\]", err)]
+    assert [k for k, _, _ in rounds] == list(range(1, end["replans"] + 2)), err[-3000:]
+    assert [start for _, start, _ in rounds] == [sum(len(a) for _, _, a in rounds[:i]) for i in range(len(rounds))]
+    assert [a for _, _, ids in rounds for a in ids] == end["actions"], (rounds, end["actions"])
+    # The end at INFO with the result line: the plan's own figures.
+    final = end["final"]
+    assert (f"plan 2 done: 4 of 4 actions executed, executed reward {final['executed_reward']:+.4f} vs predicted "
+            f"{final['predicted_reward']:+.4f}, {end['evaluations']} simulations, {end['replans']} replans") in err, err[-3000:]
+    assert re.search(r"\[INFO\] .*plan 2 done: ", err) and re.search(r"\[INFO\] .*plan 1 cancelled", err), err[-3000:]
+    assert "Traceback" not in err
 
 
 # --- children die with their launcher (item 18) -----------------------------------------------------------
-def _gone(pid: int) -> bool:
-    try:
-        state = open(f"/proc/{pid}/status").read().split("State:")[1].split()[0]
-    except (FileNotFoundError, IndexError):
-        return True
-    return state in ("Z", "X")   # exited (a zombie waits for its new parent to reap it)
-
-
 @pytest.mark.reliability("shutdown", "`snake launch` SIGKILLed: every node (and search worker) stops within 30 s, "
                                      "the recorder's bag is readable")
 def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
@@ -263,11 +265,11 @@ def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
         workers = [int(p) for p in os.listdir("/proc") if p.isdigit() and _parent(int(p)) == pids["planner_node"]]
         os.kill(launcher.pid, signal.SIGKILL)
         launcher.wait(timeout=10)
-        wait_for(lambda: all(_gone(pid) for pid in [*pids.values(), *workers]), 30, interval=0.2,
+        wait_for(lambda: all(process_gone(pid) for pid in [*pids.values(), *workers]), 30, interval=0.2,
                  message=f"every node gone after the launcher's SIGKILL ({pids}, workers {workers})")
     finally:
         for pid in pids.values():   # by pid, whatever happened
-            if not _gone(pid):
+            if not process_gone(pid):
                 os.kill(pid, signal.SIGKILL)
     from snake_bag.core.reader import BagReader
     with BagReader(bag) as reader:
@@ -293,7 +295,7 @@ def _rss_mb(pid: int) -> float:
                                                  "line with the size), joint_states gaps < 1 s, sim RSS + < 150 MB")
 def test_oversize_trajectory_refused_before_decoding(processes, ros_env):
     import numpy as np
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
 
     from snake_sim_node.ros import ros_interface as ri
 
@@ -351,7 +353,7 @@ def test_render_bad_arguments_write_nothing(tmp_path, extra, fragment):
                                      "simulator reported world reset'), never done; a plan it interrupts ends failed "
                                      "with that reason")
 def test_reset_during_an_action_is_reported_interrupted(processes, ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import Int32, String
     from std_srvs.srv import Trigger
 
@@ -534,7 +536,9 @@ def test_node_parameter_and_config_files_nested_deep_are_one_line(tmp_path, ros_
 # --- the executor's status events and its count of lost ids (item 14), in the core -----------------------
 @pytest.mark.reliability("load: executor queue", "ids overwritten before the executor took them are counted from "
                                                  "the publisher's sequence numbers (one publisher), not guessed with "
-                                                 "several; every event kind the core emits is a valid action_status")
+                                                 "several; what cannot be counted (numbers before a publisher's first "
+                                                 "id taken, ids taken while several publishers were matched) is counted "
+                                                 "apart and said; every event kind the core emits is a valid action_status")
 def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
     import numpy as np
 
@@ -546,12 +550,23 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
     gaps = SequenceGaps()
     assert [gaps.gap(s, 1) for s in (1, 2, 3, 10, 11, 50)] == [0, 0, 0, 6, 0, 38] and gaps.total == 44
     assert gaps.gap(1, 1) == 0 and gaps.gap(5, 1) == 3          # a new publisher (numbers start again)
-    assert gaps.gap(9, 2) == 0 and gaps.gap(20, 2) == 0 and gaps.uncounted   # two publishers: not attributed
+    assert gaps.before_first == 0 and gaps.note == ""
+    assert gaps.gap(5, 1) == 0 and gaps.gap(8, 1) == 2          # another, whose first id taken is its 5th:
+    assert gaps.before_first == 4                                # 1..4 not taken here, counted apart, said
+    gaps.gap(3, 1)
+    assert "its number 3: its 2 earlier id(s) were not taken here" in gaps.note and gaps.before_first == 6
+    assert not gaps.uncounted
+    assert gaps.gap(9, 2) == 0 and "2 publishers" in gaps.note   # two publishers: not attributed, said once
+    assert gaps.gap(20, 2) == 0 and gaps.note == "" and gaps.uncounted and gaps.unattributed == 2
     assert gaps.gap(30, 1) == 0 and gaps.gap(32, 1) == 1         # one again: counting restarts from its next id
     assert gaps.gap(40, 0) == 7                                  # the publisher left: its last ids still count
     assert gaps.gap(None, 1) == 0
+    assert (gaps.total, gaps.before_first, gaps.unattributed) == (57, 6, 2)
+    assert gaps.summary() == ("not counted: 6 numbered before the first id taken from a publisher, 2 taken while "
+                              "several publishers were matched")
     late = SequenceGaps()   # the first id taken is a publisher's 22nd: the 21 before it may have gone to an
-    assert late.gap(22, 1) == 0 and late.gap(24, 1) == 1   # executor that ran before this one: not counted
+    assert late.gap(22, 1) == 0 and late.gap(24, 1) == 1   # executor that ran before this one: not lost, said apart
+    assert (late.total, late.before_first) == (1, 21)
 
     robot = RobotModel.load(None)
     ex = ActionExecutor(robot, ActionSet.load(None, robot.pair_count), 60.0, queue_size=1)
@@ -577,7 +592,7 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
                                  "(discovery_period 15 s, as a recorder whose discovery lags under load), a plan asked for the moment planner/plan exists: the bag "
                                  "holds every id sent, from the first (the planner waits for recorder_node_io)")
 def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_path):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, Processes, wait_for
+from conftest import REPO, Processes, process_gone, wait_for
 
 pytestmark = pytest.mark.timeout(400)
 START = 90.0   # s: bound on a node process or a traverse's start on a busy 2-core machine
@@ -89,8 +89,8 @@ def test_sigint_to_an_in_process_traverse_leaves_a_partial_summary(tmp_path):
 
 # --- R3: the client's spin --------------------------------------------------------------------------------------
 @pytest.mark.reliability("shutdown", "no module spins with rclpy.spin / rclpy.spin_once itself: every spin goes through "
-                                     "ros_interface.spin, which maps the pybind11 'Unable to convert call argument' "
-                                     "race of a signal to a clean stop (the traverse client used spin_once)")
+                                     "ros_interface.spin, which stops on the signal flag between two short waits (the "
+                                     "traverse client used spin_once)")
 def test_no_module_spins_around_the_guarded_helper():
     found = []
     for path in sorted(p for pkg in ("snake_sim_node", "snake_planner_node", "snake_bag", "snake_cli")
@@ -156,7 +156,7 @@ def _plan_end(probe, after: int, timeout: float) -> dict:
                          "against a moving sim); a sim started 3 s after the request is waited for and paused; "
                          "pause_sim false (a robot without it) plans without asking")
 def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
-    from ros_probe import Probe
+    from snake_sim_node.ros.probe import Probe
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from std_msgs.msg import String
@@ -219,3 +219,37 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
     finally:
         probe.close()
         processes.stop_all()
+
+
+# --- SIGTERM to a running traverse (systemd, Docker, a CI runner's cancel) ------------------------------------
+@pytest.mark.reliability("shutdown", "SIGTERM to a running `snake traverse` mid-plan, to its process or its process "
+                                     "group: the plan cancelled, summary.json and plan.json written (partial), exit 1 "
+                                     "(as README says), every node exited 0 and none left running, no traceback")
+@pytest.mark.parametrize("target", ["process", "group"])
+def test_sigterm_to_a_running_traverse_leaves_a_partial_summary_and_no_node(tmp_path, ros_env, target):
+    proc, err_path = _start_traverse(tmp_path, ros_env, "--terrain", "rubble", "--seed", "11", "--depth", "30",
+                                     "--tier", "3", "--beam", "3", "--ranker", "random", "--workers", "1", "--no-render")
+    try:
+        def mid_run() -> bool:
+            done = [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
+            return bool(done) and 1 <= done[-1] <= 15
+        wait_for(lambda: proc.poll() is not None or mid_run(), START * 3, interval=0.2, message="the traverse executing")
+        assert proc.poll() is None, err_path.read_text()[-3000:]
+        nodes = _children(proc.pid)
+        assert set(nodes) == {"sim_node", "executor_node", "planner_node", "recorder_node"}, nodes
+        (os.killpg if target == "group" else os.kill)(proc.pid, signal.SIGTERM)
+        code = proc.wait(timeout=90)
+    finally:
+        _stop(proc)
+    err, summary = _ended_in_one_line(tmp_path, err_path, code)
+    assert "interrupted: cancelling the plan" in err, err[-2000:]
+    assert summary["state"] == "cancelled" and "interrupted" in summary["reason"], summary["reason"]
+    assert 1 <= summary["actions_executed"] < 30
+    assert summary["nodes"] == {"sim_node": 0, "executor_node": 0, "planner_node": 0, "recorder_node": 0}, summary["nodes"]
+    plan = json.loads((tmp_path / "run" / "plan.json").read_text())
+    assert plan["state"] == "cancelled" and len(plan["executed"]) == summary["actions_executed"]
+    left = {name: pid for name, pid in nodes.items() if not process_gone(pid)}
+    assert not left, f"still running after the traverse exited: {left}"
+    for log in (tmp_path / "run").glob("*.log"):
+        text = log.read_text()
+        assert "Traceback" not in text and "context is invalid" not in text, f"{log.name}:\n{text[-3000:]}"
