@@ -374,7 +374,12 @@ class PlannerNode(Node):
                          f"{' (' + plan.reason + ')' if plan.reason else ''}")
             else:
                 self.publish_status(plan.state, reason=plan.reason, step=len(plan.executed), total=total)
-                (log.info if plan.state == "cancelled" else log.error)(f"plan {plan_id} {plan.state}: {plan.reason}")
+                # one call site per severity: rclpy refuses a call site whose severity changes between calls
+                # ("Logger severity cannot be changed between calls": a failed plan, then a cancelled one)
+                if plan.state == "cancelled":
+                    log.info(f"plan {plan_id} {plan.state}: {plan.reason}")
+                else:
+                    log.error(f"plan {plan_id} {plan.state}: {plan.reason}")
         except Exception as exc:   # the node must survive whatever the search does; say what happened
             plan.end("failed", f"{type(exc).__name__}: {exc}")
             self.publish_plan(plan)
@@ -386,7 +391,10 @@ class PlannerNode(Node):
                     # Winding down after a signal: briefly (a sim stopped with us is gone; its lease ends anyway).
                     self.pause_sim(False, min(snap_timeout, 1.0) if self.closing else snap_timeout)
                 except PlanFailed as exc:
-                    (log.info if self.closing else log.error)(f"could not resume the simulator: {exc}")
+                    if self.closing:   # one call site per severity (rclpy refuses a changing one)
+                        log.info(f"could not resume the simulator: {exc}")
+                    else:
+                        log.error(f"could not resume the simulator: {exc}")
 
     WIND_DOWN_S = 10.0   # s: the plan thread's last calls (the simulator's resume) after a signal
 
