@@ -288,8 +288,8 @@ def main() -> None:
               "plan, per field and mean"
               + (f"; rankers seeded with the field seed + {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
               + "."
-              + (f" **Stopped before its end** (the session's time): {len(board['fields'])} of {count} fields, the rows "
-                 f"of every plan it finished, read from its log (`--from-log {args.from_log}`); the gait rows "
+              + (f" Rows read from the per-plan lines the runs wrote to stderr (`--from-log {args.from_log}`; a run stopped "
+                 f"early keeps every plan it finished): {len(board['fields'])} of {count} fields; the gait rows "
                  "recomputed (no search)." if args.from_log else ""), "", scoreboard_markdown(board)]
         write_section(args.section, "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
