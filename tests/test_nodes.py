@@ -214,7 +214,9 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     # Half real time: 33 ms per tick for each command to reach the sim, on a busy 2-core machine.
     processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.5")
     processes.snake("executor_node")
-    planner = processes.snake(*planner_args("-p", "algorithm:=greedy", "-p", "depth:=4",
+    # Tiered, 2 tiers of 2 (78 simulations): on the hinge reward a greedy step never starts a gait (the first
+    # quarter-period lowers y_min) and turns the head back and forth; two steps deep it sidewinds.
+    planner = processes.snake(*planner_args("-p", "algorithm:=tiered", "-p", "depth:=4", "-p", "tier:=2",
                                             "-p", "candidates:=[3,4,15,16,17,18]"))
     probe.subscribe("plan", String, ri.QOS["plan"])
     probe.subscribe("planner_status", String, ri.QOS["planner_status"])
@@ -236,12 +238,14 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     states = {json.loads(m.data)["state"] for m in probe.received("planner_status")}
     assert {"snapshot", "searching", "executing", "done"} <= states
 
-    # Receding horizon, set at run time: one search per action from a fresh snapshot, from where it got.
+    # Receding horizon, set at run time: one search per tier (of 1: per action) from a fresh snapshot, from where
+    # it got.
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     request = SetParameters.Request(parameters=[
         Parameter(name="receding_horizon", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True)),
-        Parameter(name="depth", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2))])
+        Parameter(name="depth", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2)),
+        Parameter(name="tier", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=1))])
     answer = probe.call("planner_node/set_parameters", SetParameters, request=request)
     assert all(r.successful for r in answer.results)
     n = len(plan_payloads(probe))
