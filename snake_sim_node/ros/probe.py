@@ -91,20 +91,33 @@ class Probe:
                 raise AssertionError(f"no subscriber on {topic} after {timeout} s")
             time.sleep(0.05)
 
-    def call(self, service: str, srv_type: type, timeout: float = 20.0, request: Any = None) -> Any:
-        """Call `service` once it is there; its answer (AssertionError after `timeout`)."""
+    def call(self, service: str, srv_type: type, timeout: float = 20.0, request: Any = None,
+             resend_after: float = 5.0) -> Any:
+        """Call `service` once it is there; its answer (AssertionError after `timeout`). A request unanswered
+        for `resend_after` s is sent again, and the first answer to any of them is returned: Fast DDS drops a
+        response when the server has not matched the client's response reader within 100 ms ("failed to
+        send response (timeout)", a warning on the server), which a just-created client on a loaded machine
+        meets (60 s without an answer from a just-started sim_node, beside a CPU burner)."""
         client = self.node.create_client(srv_type, service)
+        futures: list[Any] = []
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise AssertionError(f"service {service} not available after {timeout} s")
-            future = client.call_async(request or srv_type.Request())
             deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise AssertionError(f"service {service} did not answer in {timeout} s")
-                time.sleep(0.01)
-            return future.result()
+            while True:
+                futures.append(client.call_async(request or srv_type.Request()))
+                resend = min(deadline, time.monotonic() + resend_after)
+                while time.monotonic() < resend:
+                    done = next((f for f in futures if f.done()), None)
+                    if done is not None:
+                        return done.result()
+                    time.sleep(0.01)
+                if time.monotonic() >= deadline:
+                    raise AssertionError(f"service {service} did not answer in {timeout} s ({len(futures)} requests)")
         finally:
+            for future in futures:
+                if not future.done():
+                    client.remove_pending_request(future)
             self.node.destroy_client(client)
 
     def client(self, srv_type: type, service: str) -> Any:
