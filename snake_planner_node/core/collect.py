@@ -36,7 +36,7 @@ from snake_sim_node.core.world import PhysicsBlowup, World
 from snake_planner_node.core.dataset import (DATA_SCHEMA, DataError, check_columns, code_version, concatenate, data_reward, make_columns,
                                              read_provenance, save_shard, shard_path, write_json)
 from snake_planner_node.core.features import state_features
-from snake_planner_node.core.search import SearchSettings, plan
+from snake_planner_node.core.search import Planner, SearchSettings, plan
 
 MODES = ("tiered", "rollout", "planner")
 
@@ -201,12 +201,21 @@ def planner_field(field_seed: int, settings: CollectSettings, workers: int = 1, 
     by a full tiered expansion of depth `tier` from a clone of that state."""
     start = time.monotonic()
     spec = WorldSpec.load(settings.terrain, int(field_seed))
-    common = {"workers": workers, "backend": backend, "ray_address": ray_address, "n_actions": len(spec.actions)}
     beam = SearchSettings.from_config(search="beam", depth=settings.depth, tier=3, beam=settings.beam,
                                       ranker="svm" if settings.model else "random", model=settings.model,
                                       explore=settings.explore, ranker_seed=int(field_seed), prune=settings.prune,
-                                      **common)
-    planned = plan(spec, beam)
+                                      workers=workers, backend=backend, ray_address=ray_address,
+                                      n_actions=len(spec.actions))
+    # one pool for the field: the plan and every label's search (a pool per search spawned its workers 12 times)
+    with Planner.for_settings(beam) as planner:
+        return _label_path(planner, spec, field_seed, settings, beam, start)
+
+
+def _label_path(planner: Planner, spec: WorldSpec, field_seed: int, settings: CollectSettings, beam: SearchSettings,
+                start: float) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """planner_field's work on one pool: the beam's path, then the labels of every label_every-th state."""
+    common = {"workers": beam.workers, "backend": beam.backend, "ray_address": beam.ray_address, "n_actions": len(spec.actions)}
+    planned = planner.plan(spec, beam)
     path = list(planned.actions)
     if settings.label_beam:
         label = dataclasses.replace(beam, depth=settings.tier, tier=settings.tier, beam=settings.label_beam,
@@ -219,7 +228,7 @@ def planner_field(field_seed: int, settings: CollectSettings, workers: int = 1, 
         for step in range(0, len(path) + 1, settings.label_every):
             world.run_sequence(path[done:step])
             done = step
-            result = plan(snapshot(world), label)
+            result = planner.plan(snapshot(world), label)
             evaluations += result.evaluations
             columns = _search_columns(result.samples)
             # a clone's search starts without a previous action: its first level was reached by path[step - 1]
