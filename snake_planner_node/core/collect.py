@@ -33,7 +33,7 @@ from snake_sim_node.core.config import ConfigError, config_file, load_config
 from snake_sim_node.core.spec import WorldSpec
 from snake_sim_node.core.world import PhysicsBlowup, World
 
-from snake_planner_node.core.dataset import (DATA_SCHEMA, DataError, check_columns, code_version, concatenate, data_reward, make_columns,
+from snake_planner_node.core.dataset import (DATA_SCHEMA, DataError, check_columns, code_version, concatenate, data_reward, label_reward, make_columns,
                                              read_provenance, save_shard, shard_path, write_json)
 from snake_planner_node.core.features import state_features
 from snake_planner_node.core.search import Planner, SearchSettings, plan
@@ -270,7 +270,7 @@ def plan_provenance(folder: Path, settings: CollectSettings, seeds: Sequence[int
     """The provenance of a new collection, or that of the interrupted one in `folder` if it matches."""
     existing = read_provenance(folder)
     wanted = settings.to_dict()
-    reward = data_reward({"reward": RewardSettings.load().to_dict()})   # every label is a reward: two rewards' data do not mix
+    reward = label_reward(RewardSettings.load().to_dict())   # every label is a reward: two rewards' data do not mix
     if existing is not None:
         if existing.get("settings") != wanted:
             raise DataError(f"{folder} holds data collected with other settings ({existing.get('settings')}); "

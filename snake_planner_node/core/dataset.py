@@ -208,11 +208,15 @@ def concatenate(parts: Iterable[dict[str, np.ndarray]]) -> dict[str, np.ndarray]
     return {name: np.concatenate([p[name] for p in parts]) for name in COLUMNS}
 
 
-def data_reward(provenance: dict[str, Any]) -> dict[str, Any]:
-    """The reward a collection's labels were computed with: its form and c_des (data collected before the
-    reward was recorded: the paper's form, c_des 3.0, the only reward of that code)."""
-    reward = provenance.get("reward") or {"form": "paper", "c_des": 3.0}
+def label_reward(reward: dict[str, Any]) -> dict[str, Any]:
+    """What of a reward's settings (config/reward.yaml as a dict) a label depends on: its form and c_des."""
     return {"form": reward.get("form", "paper"), "c_des": float(reward["c_des"])}
+
+
+def data_reward(provenance: dict[str, Any]) -> dict[str, Any]:
+    """The reward a collection's labels were computed with (data collected before the reward was recorded:
+    the paper's form, c_des 3.0, the only reward of that code)."""
+    return label_reward(provenance.get("reward") or {"form": "paper", "c_des": 3.0})
 
 
 def load_dataset(folder: str | Path) -> Dataset:
