@@ -19,10 +19,11 @@ collect:
 train:
   # classify: the sign of the reward improvement; regress: the reward change. The shipped ranker
   # (models/default.npz) is a regressor of the tier value, ranked within each node, on the tier-aware
-  # extended features, trained on all rows of three data rounds (tiered d 4 / d_tier 2, then states visited
-  # by the beam planner with the previous round's model): in the ablation of docs/results.md its beam went
-  # furthest. Table I and the ROC of `snake evaluate` always use the paper's one-step target and 94
-  # features, as the paper defines them.
+  # extended features, trained on every row of two data rounds labelled with the hinge reward: tiered
+  # d 6 / d_tier 2 on fields 1000-1004, then the states the beam planner visits with the round-0 model
+  # (models/hinge_round0.npz) on fields 1005-1011 (dataset aggregation; docs/results.md "Current results").
+  # Table I and the ROC of `snake evaluate` always use the paper's one-step target and 94 features, as the
+  # paper defines them.
   kind: regress
   # target one_step: the reward change after the action (the paper's); tier_value: the best reward in the
   # action's subtree within the rest of its tier minus the node's reward (needs tiered data).
@@ -36,8 +37,9 @@ train:
   target_scaling: node_rank
   samples_per_action: 1000   # the paper's "1000 samples per action"; 0 = the full set
   normalise: true        # per action, zero mean / unit variance
-  C: 0.1                # node_rank regressor, validation inside the training seeds (fit 1000..1004, test 1005..1006):
-                        # C 0.01 / 0.1 gave top-5 shares 0.66 / 0.75 (tier value; global scaling: 0.63 / 0.63)
+  C: 1.0                # node_rank regressor. On the planner-visited states of fields 1005-1011 (each left out in
+                        # turn, 1,656 nodes), every row: C 0.1 / 1.0 gave top-5 shares 0.441 / 0.457 (1000 rows
+                        # per action: 0.427 / 0.434); the paper-reward rounds had chosen 0.1 (0.75 vs 0.66 for 0.01)
   fp_penalty: 1.0        # class weight of the negatives (cost of a false positive)
   fn_penalty: 1.0        # class weight of the positives (cost of a false negative)
   improvement_margin: 0.0   # an action improves when reward_after - node_reward > margin
