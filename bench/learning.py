@@ -10,8 +10,8 @@
 
 With --full (or --scoreboard N for the first N of them), the learning issue's scoreboard instead: on the
 held-out fields 9090..9099, d = 60, d_tier = 3, beam 5, every row side by side in one run - beam with the
-new default model, beam with the model shipped before it (models/paper_reward.npz: trained on the paper's
-reward form, with its explore 2), beam with a random ranker, beam with the state-blind per-action prior
+new default model, beam with the model shipped before it (models/hinge_round0.npz: round 0 of the hinge
+reward's data, without the planner's own states), beam with a random ranker, beam with the state-blind per-action prior
 (models/prior.npz), the sidewinding gait in both
 directions (best of the two), and on the first --tiered-fields of them the unranked tiered search at
 d_tier = 2 (37,800 simulations) - written to the "scoreboard" section of docs/results.md.
@@ -76,7 +76,7 @@ def beam60(model: str, depth: int, seed: int, workers: int) -> dict:
 SCOREBOARD_FIELDS = list(range(9090, 9100))
 # (label, ranker, model, explore, by_category, explore_pool): SearchSettings' beam options (None: the config's)
 RANKED = [("beam-SVM (new default)", "svm", "models/default.npz", None, None, None),
-          ("beam-SVM (shipped before: paper reward, explore 2)", "svm", "models/paper_reward.npz", 2, False, 0),
+          ("beam-SVM (shipped before: round 0)", "svm", "models/hinge_round0.npz", 0, False, 0),
           ("beam-random", "random", None, 0, False, 0),
           ("beam-prior (state-blind)", "svm", "models/prior.npz", 0, False, 0)]
 
