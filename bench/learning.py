@@ -233,7 +233,8 @@ def main() -> None:
                         help="scoreboard: a ranked row instead of the default ones, LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]] "
                              "(repeat it)")
     parser.add_argument("--no-gait", action="store_true", help="scoreboard: without the gait rows")
-    parser.add_argument("--section", default="scoreboard", help="scoreboard: the docs/results.md section to write")
+    parser.add_argument("--section", default=None,
+                        help="the docs/results.md section to write (default: scoreboard, or rank with --rank)")
     parser.add_argument("--field-seeds", default=None, metavar="SEEDS",
                         help="scoreboard on these held-out seeds (comma-separated) instead of the first N of 9090..9099")
     parser.add_argument("--validation", default=None, metavar="SEEDS",
@@ -252,7 +253,8 @@ def main() -> None:
     if args.rank:
         models = [tuple(m.split("=", 1)) for m in args.rank_model]
         board = rank_board(args.rank, models)
-        command = f"bench/learning.py --rank {args.rank}" + "".join(f" --rank-model '{m}'" for m in args.rank_model)
+        command = f"bench/learning.py --rank {args.rank}" + "".join(f" --rank-model '{m}'" for m in args.rank_model) + \
+            (f" --section {args.section}" if args.section else "")
         lines = [[label, r["nodes"], f"{r['top_1']:.2f}", f"{r['top_5']:.2f}", f"{r['top_10']:.2f}",
                   "-" if r["median_rank"] is None else f"{r['median_rank']:g}"] for label, r in board["rows"].items()]
         md = [f"### Rank analysis (`{command}`)", "",
@@ -260,7 +262,7 @@ def main() -> None:
               "never trained on). top-k: the share of nodes whose truly best action - the best reward within the rest "
               "of its tier (tier value) - is among the ranker's first k.", "",
               table(lines, ["ranker", "nodes", "top-1", "top-5", "top-10", "median rank of the best"])]
-        write_section("rank", "\n".join(md), board, doc=RESULTS_DOC)
+        write_section(args.section or "rank", "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
         return
     if args.full or args.scoreboard:
@@ -279,7 +281,7 @@ def main() -> None:
             "".join(f" --row '{label}={ranker}{':' + model if model else ''}{'+categories' if c else ''}"
                     f"{f'+explore={e}' if e else ''}{f'/{pool}' if pool else ''}'"
                     for label, ranker, model, e, c, pool in args.row) + (" --no-gait" if args.no_gait else "") + \
-            ("" if args.section == "scoreboard" else f" --section {args.section}") + \
+            (f" --section {args.section}" if args.section else "") + \
             (f" --ranker-seed-offset {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
         md = [f"### Scoreboard (`{command}`)", "",
               ("Validation fields (training seeds no data round used: for choosing a model, not for the report)"
@@ -291,7 +293,7 @@ def main() -> None:
               + (f" Rows read from the per-plan lines the runs wrote to stderr (`--from-log {args.from_log}`; a run stopped "
                  f"early keeps every plan it finished): {len(board['fields'])} of {count} fields; the gait rows "
                  "recomputed (no search)." if args.from_log else ""), "", scoreboard_markdown(board)]
-        write_section(args.section, "\n".join(md), board, doc=RESULTS_DOC)
+        write_section(args.section or "scoreboard", "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
         return
     fields, depth = (2, 3) if args.quick else (35, 30)

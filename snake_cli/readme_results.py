@@ -66,12 +66,6 @@ def mean(values: list[float]) -> float:
     return sum(values) / len(values)
 
 
-def mean_y_min_over_fields(entry: dict) -> float | None:
-    """A scoreboard row ({field: {"y_min": ...}}): its mean y_min over the fields it ran on."""
-    ys = [v["y_min"] for v in entry.values() if isinstance(v, dict) and "y_min" in v]
-    return mean(ys) if ys else None
-
-
 def mean_beam_y_min(entry: dict) -> float | None:
     """An ablation row: the mean y_min of its beam plans (None: the row ran no beam)."""
     beams = entry.get("beam") or []
@@ -151,8 +145,28 @@ def node_over_bare(data: dict) -> str:
 
 PERF, RES = "docs/performance.md", "docs/results.md"
 # every scoreboard section (bench/learning.py) reads the same way: each row label's mean y_min, and its ratio to random
-SCOREBOARD_CELL = per_label("rows", mean_y_min_over_fields, "{:.3f} m", ratio_to="beam-random",
-                            head=fmt("fields {f}, d = {d}: ", f="fields", d="depth"))
+def scoreboard_cell(data: dict, base: str = "beam-random") -> str:
+    """Every row's mean y_min, and its ratio to the `base` row's mean on the same fields (a row run on fewer
+    fields, the unranked tiered search, is compared on its own fields and says how many)."""
+    rows = get(data, "rows")
+    y = {label: {f: v["y_min"] for f, v in entry.items() if isinstance(v, dict) and "y_min" in v}
+         for label, entry in rows.items()}
+    y = {label: per for label, per in y.items() if per}
+    if not y:
+        raise Missing("rows")
+    fields = set().union(*(per.keys() for per in y.values()))
+    parts = []
+    for label, per in y.items():
+        text = f"{label}: {mean(list(per.values())):.3f} m" + ("" if per.keys() == fields else f" ({len(per)} fields)")
+        common = [f for f in per if f in y.get(base, {})]
+        if label != base and common:
+            ratio = mean([per[f] for f in common]) / mean([y[base][f] for f in common])
+            text += f" ({ratio:.2f} × {base}" + ("" if len(common) == len(fields) else " on the same fields") + ")"
+        parts.append(text)
+    return fmt("fields {f}, d = {d}: ", f="fields", d="depth")(data) + "; ".join(parts)
+
+
+SCOREBOARD_CELL = scoreboard_cell
 
 ROWS: list[Row] = [
     Row("beam search on held-out fields: mean y_min per ranker / baseline (the scoreboard)", "scoreboard", RES,
@@ -160,6 +174,9 @@ ROWS: list[Row] = [
         "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True),
     Row("validation fields (training seeds no data round used): the choice of the data rounds",
         "scoreboard_validation_h1", RES,
+        SCOREBOARD_CELL,
+        "for choosing, not for the report", reward=True),
+    Row("the same choice on six more validation fields", "scoreboard_validation_more", RES,
         SCOREBOARD_CELL,
         "for choosing, not for the report", reward=True),
     Row("best action in the learned top 5, held-out nodes (tier value), the shipped model beside the prior",
