@@ -157,7 +157,7 @@ def scoreboard_cell(data: dict, base: str = "beam-random") -> str:
     fields = set().union(*(per.keys() for per in y.values()))
     parts = []
     for label, per in y.items():
-        text = f"{label}: {mean(list(per.values())):.3f} m" + ("" if per.keys() == fields else f" ({len(per)} fields)")
+        text = f"{label}: {mean(list(per.values())):.3f} m" + ("" if per.keys() == fields else f" ({len(per)} field{'s' if len(per) != 1 else ''})")
         common = [f for f in per if f in y.get(base, {})]
         if label != base and common:
             ratio = mean([per[f] for f in common]) / mean([y[base][f] for f in common])

@@ -106,12 +106,17 @@ def test_results_rows_follow_the_json(readme_results, tmp_path):
     results = tmp_path / "results"
     shutil.copytree(readme_results.RESULTS, results)
     board = json.loads((results / "scoreboard.json").read_text())
-    random = sum(v["y_min"] for v in board["rows"]["beam-random"].values()) / len(board["rows"]["beam-random"])
-    board["rows"]["beam-new-row"] = {"9090": {"y_min": 2 * random}}     # a row added to the section flows through
+    random = board["rows"]["beam-random"]
+    mean_random = sum(v["y_min"] for v in random.values()) / len(random)
+    # a row added to the section flows through, with its ratio to random on the same fields
+    board["rows"]["beam-new-row"] = {f: {"y_min": 2 * v["y_min"]} for f, v in random.items()}
+    board["rows"]["beam-one-field"] = {"9090": {"y_min": 3 * random["9090"]["y_min"]}}
     (results / "scoreboard.json").write_text(json.dumps(board))
     (results / "physics.json").unlink()
     table = readme_results.render(results)
-    assert f"beam-new-row: {2 * random:.3f} m (2.00 × beam-random)" in table
+    assert f"beam-new-row: {2 * mean_random:.3f} m (2.00 × beam-random)" in table
+    # (not 3 x random's 9090 divided by random's mean over all fields)
+    assert f"beam-one-field: {3 * random['9090']['y_min']:.3f} m (1 field) (3.00 × beam-random on the same fields)" in table
     physics = next(line for line in table.splitlines() if "stepSimulation" in line)
     assert readme_results.NOT_MEASURED in physics and "steps/s" not in physics   # no stale number kept
     empty = readme_results.render(tmp_path / "none")
