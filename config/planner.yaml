@@ -11,6 +11,10 @@ search:
                         # (docs/results.md; 2 helped the paper-reward model)
   explore_pool: 0       # beam: explore picks come from the ranker's top explore_pool (0: from all candidates)
   root_beam: null       # beam: actions kept at each tier root's first level (null: beam)
+  stall_root_beam: 35   # beam: the first level of a tier that stalls (below) goes on to this many actions, in
+                        # the ranker's order (at most all; 0 or null: never): a way out of a trap against a rock
+                        # (held-out field 9093: 0.41 m without, 5.03 m with; docs/results.md)
+  stall_gain: 0.01      # a tier stalls when its best node's reward is less than this above its root's
   by_category: false    # beam: the ranker's best action of each action category first, then the second ...
   ranker: all           # all | random | oracle | svm
   ranker_seed: 0        # seed of the random ranker

@@ -403,8 +403,8 @@ def test_beam_search_with_the_svm_ranker_expands_exactly_its_top_k(tmp_path, tra
     k = 3
     spec = WorldSpec.load("rubble", 9050)
     settings = SearchSettings.from_config(search="beam", depth=2, tier=2, beam=k, ranker="svm", model=str(path),
-                                          explore=0, backend="inline", workers=1, record_samples=True, prune=False)
-    result = plan(spec, settings)   # (explore 0: the ranker alone; the explore slots are tested in test_search)
+                                          explore=0, stall_root_beam=0, backend="inline", workers=1, record_samples=True, prune=False)
+    result = plan(spec, settings)   # (explore 0, no stall widening: the ranker alone; both are tested in test_search)
     s = result.samples
     assert result.evaluations == k + k * k
     with World(spec) as world:

@@ -262,7 +262,9 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
 def test_cancel_stops_the_search_within_a_second_and_errors_are_clear(processes, probe):
     probe.subscribe("plan", String, ri.QOS["plan"])
     probe.subscribe("planner_status", String, ri.QOS["planner_status"])
-    planner = processes.snake(*planner_args("-p", "algorithm:=exhaustive", "-p", "depth:=3", "-p", "snapshot_timeout:=1.0"))
+    # snapshot_timeout 3 s: a quick failure without a simulator, and room for each sim/pause attempt of plan 2 on a
+    # loaded machine (with 1 s, run 2 of 5 beside a validation run never reached `searching` in 60 s)
+    planner = processes.snake(*planner_args("-p", "algorithm:=exhaustive", "-p", "depth:=3", "-p", "snapshot_timeout:=3.0"))
     # No simulator: a clear failure, and the node stays up.
     assert probe.call("planner/plan", Trigger, timeout=START).success
     failed = final_plan(probe, 30)
@@ -274,8 +276,11 @@ def test_cancel_stops_the_search_within_a_second_and_errors_are_clear(processes,
     snapshot(probe)
     n = len(plan_payloads(probe))
     assert probe.call("planner/plan", Trigger).success          # exhaustive depth 3: 44,135 simulations
-    wait_for(lambda: any(json.loads(m.data)["state"] == "searching" and json.loads(m.data)["plan_id"] == 2
-                         for m in probe.received("planner_status")), 60, message="searching")
+    def plan_2(state):
+        return [p for p in (json.loads(m.data) for m in probe.received("planner_status"))
+                if p["state"] == state and p["plan_id"] == 2]
+    wait_for(lambda: plan_2("searching") or plan_2("failed"), 60, message="plan 2 searching")
+    assert not plan_2("failed"), plan_2("failed")[0]["reason"]   # (the reason, when the plan could not start)
     time.sleep(1.0)   # well into the tree
     # The goal is 1 s (met on a quiet machine). A running work unit stops at its next node, up to 35 simulations
     # away: on a loaded machine (run 2 of 5, beside a CPU burner: no `cancelled` in 5 s) the bound is 1.5 x that

@@ -89,8 +89,10 @@ class FakeRoot:
 
 
 def settings_for(root: FakeRoot, **overrides) -> SearchSettings:
-    """Resolved settings for a fake root (the config's defaults, but no explore unless asked: exact trees)."""
-    return SearchSettings.from_config(n_actions=root.n_actions, **{"backend": "inline", "explore": 0, **overrides})
+    """Resolved settings for a fake root (the config's defaults, but no explore and no stall widening unless
+    asked: exact trees)."""
+    return SearchSettings.from_config(n_actions=root.n_actions,
+                                      **{"backend": "inline", "explore": 0, "stall_root_beam": 0, **overrides})
 
 
 def run(root: FakeRoot, **overrides):
@@ -449,6 +451,53 @@ def test_a_wide_beam_tries_every_action_at_the_tier_root_and_k_below(monkeypatch
     assert {p for p in root.log if len(p) == 1} == {(a,) for a in range(n)}
     with pytest.raises(SearchError, match="root_beam must be an integer 1..35"):
         SearchSettings.from_config(n_actions=35, search="beam", depth=3, tier=3, beam=5, root_beam=36)
+
+
+class IdRanker:
+    """A test ranker that ranks by id, whatever the state."""
+
+    name = "ids"
+
+    def rank(self, world, previous_action, candidates, remaining=None):
+        return sorted(candidates)
+
+
+def test_a_stalled_tier_is_searched_again_with_a_wider_first_level(monkeypatch):
+    """stall_root_beam: the ranker's top K lead nowhere (only the last-ranked action pays), so each tier
+    stalls and its first level goes on to every action: the tier's tree becomes that of a search with n
+    first-level actions (nothing simulated twice). Off (0), or a tier that does not fall below its
+    root + stall_gain, is searched once."""
+    n, k = 6, 2
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: IdRanker())
+    pays = lambda path: float(path.count(n - 1))
+
+    def search(**options):
+        root = FakeRoot(n, reward=pays)
+        return run(root, search="beam", depth=4, tier=2, beam=k, ranker="svm", prune=False, **options), root
+
+    narrow_tier, wide_tier = k + k * k, n + n * k
+    result, root = search(stall_root_beam=99, stall_gain=0.5)   # (at most every candidate)
+    assert result.widened_tiers == 2
+    assert result.actions == [n - 1, 0, n - 1, 0]
+    assert [s["reward"] for s in result.steps] == [1.0, 1.0, 2.0, 2.0]
+    assert result.evaluations == 2 * wide_tier
+    assert result.to_dict()["widened_tiers"] == 2
+
+    off, _ = search(stall_root_beam=0)
+    assert (off.actions, off.widened_tiers, off.evaluations) == ([0, 0, 0, 0], 0, 2 * narrow_tier)
+    not_below, _ = search(stall_root_beam=n, stall_gain=0.0)   # reward equal to the root's: not a stall at gain 0
+    assert (not_below.actions, not_below.widened_tiers) == ([0, 0, 0, 0], 0)
+
+
+@pytest.mark.parametrize("options, message", [
+    (dict(stall_root_beam=-1), "stall_root_beam must be an integer >= 0 or null"),
+    (dict(stall_root_beam=True), "stall_root_beam must be an integer >= 0 or null"),
+    (dict(stall_gain=-0.1), "stall_gain must be a finite number >= 0"),
+    (dict(stall_gain=float("nan")), "stall_gain must be a finite number >= 0"),
+])
+def test_stall_settings_are_checked(options, message):
+    with pytest.raises(SearchError, match=message):
+        SearchSettings.from_config(n_actions=35, search="beam", depth=3, tier=3, beam=5, **options)
 
 
 def test_explore_pool_must_be_a_count():

@@ -53,7 +53,7 @@ def test_same_answer_on_1_and_2_workers_and_in_process():
 
 def test_chosen_plan_resimulated_from_the_root_gives_the_reported_metrics():
     spec = WorldSpec.load("rubble", 3)
-    result = plan(spec, SearchSettings.from_config(search="beam", depth=4, tier=2, beam=3, ranker="random", ranker_seed=1,
+    result = plan(spec, SearchSettings.from_config(search="beam", depth=4, tier=2, beam=3, ranker="random", ranker_seed=1, stall_root_beam=0,
                                        candidates=SMALL, backend="local", workers=2, prune=False))
     assert result.evaluations == 2 * (3 + 9) and len(result.actions) == 4
     with World(spec) as world:
@@ -66,7 +66,7 @@ def test_chosen_plan_resimulated_from_the_root_gives_the_reported_metrics():
 def test_oracle_beam_keeps_the_best_single_action_and_counts_its_own_simulations():
     spec = WorldSpec.load("flat", 0)
     greedy = plan(spec, SearchSettings.from_config(search="greedy", depth=1, candidates=SMALL, backend="inline"))
-    oracle = plan(spec, SearchSettings.from_config(search="beam", depth=1, tier=1, beam=1, ranker="oracle", candidates=SMALL,
+    oracle = plan(spec, SearchSettings.from_config(search="beam", depth=1, tier=1, beam=1, ranker="oracle", candidates=SMALL, stall_root_beam=0,
                                        backend="inline"))
     assert oracle.actions == greedy.actions and oracle.steps == greedy.steps
     assert oracle.evaluations == 1 and oracle.ranker_evaluations == len(SMALL)
@@ -235,7 +235,7 @@ def test_beam_with_an_svm_model_file_expands_the_models_top_k(tmp_path):
     ActionModels(kind="classify", weights=rng.normal(size=(35, 94)), bias=rng.normal(size=35),
                  mean=np.zeros((35, 94)), scale=np.ones((35, 94)), action_ids=np.arange(35)).save(model)
     spec = WorldSpec.load("rubble", 6)
-    result = plan(spec, SearchSettings.from_config(search="beam", depth=2, tier=2, beam=3, ranker="svm", model=str(model), explore=0,
+    result = plan(spec, SearchSettings.from_config(search="beam", depth=2, tier=2, beam=3, ranker="svm", model=str(model), explore=0, stall_root_beam=0,
                                        candidates=SMALL, prune=False, record_samples=True, workers=2))
     assert result.evaluations == 3 + 9
     with World(spec) as world:

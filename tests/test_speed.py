@@ -204,8 +204,8 @@ def _whole_subtrees(monkeypatch) -> None:
 
 def _same(a, b) -> None:
     assert a.actions == b.actions and a.steps == b.steps
-    assert (a.evaluations, a.pruned, a.ranker_evaluations, a.tiers_done, a.stopped) == \
-        (b.evaluations, b.pruned, b.ranker_evaluations, b.tiers_done, b.stopped)
+    assert (a.evaluations, a.pruned, a.ranker_evaluations, a.tiers_done, a.stopped, a.widened_tiers) == \
+        (b.evaluations, b.pruned, b.ranker_evaluations, b.tiers_done, b.stopped, b.widened_tiers)
 
 
 @pytest.mark.parametrize("case", [
@@ -215,6 +215,7 @@ def _same(a, b) -> None:
     dict(n=6, depth=6, tier=3, beam=2, root_beam=5, prune_mod=4),         # a wide first level
     dict(n=6, depth=6, tier=3, beam=3, explore=1, prune_mod=5),           # explore picks (seeded, state-pure)
     dict(n=5, depth=3, tier=3, beam=2, prune_all_at=2),                   # every second-level node pruned
+    dict(n=6, depth=9, tier=3, beam=2, stall_root_beam=6, stall_gain=0.3, prune_mod=4),   # stalled tiers widened
 ])
 def test_a_split_beam_tier_simulates_the_same_nodes_as_whole_subtrees(monkeypatch, case):
     """Fake worlds that log every simulation: the split tier simulates exactly the nodes of the
@@ -253,6 +254,7 @@ def test_a_split_beam_tier_simulates_the_same_nodes_as_whole_subtrees(monkeypatc
     _same(split, whole)
     assert split.replay_evaluations == whole.replay_evaluations and split_log == whole_log
     assert split.evaluations > 0
+    assert split.widened_tiers > 0 or not case.get("stall_root_beam"), "the case meant to widen a tier did not"
 
 
 def test_the_schedule_keeps_branches_on_the_worker_that_holds_their_parent():

@@ -204,6 +204,8 @@ def planner_field(field_seed: int, settings: CollectSettings, workers: int = 1, 
     beam = SearchSettings.from_config(search="beam", depth=settings.depth, tier=3, beam=settings.beam,
                                       ranker="svm" if settings.model else "random", model=settings.model,
                                       explore=settings.explore, ranker_seed=int(field_seed), prune=settings.prune,
+                                      # the data rounds of models/default.npz followed the beam without stall widening
+                                      stall_root_beam=0,
                                       workers=workers, backend=backend, ray_address=ray_address,
                                       n_actions=len(spec.actions))
     # one pool for the field: the plan and every label's search (a pool per search spawned its workers 12 times)

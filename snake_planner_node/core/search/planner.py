@@ -115,7 +115,7 @@ class Planner:
             pruned={reason: total.pruned.get(reason, 0) for reason in PRUNE_REASONS},
             wall_time_s=time.perf_counter() - start, setup_time_s=setup_time, sim_time_s=total.sim_time,
             settings=settings, workers=self.workers, tiers_done=done, cancelled=cancelled, stopped=stopped,
-            samples=columnar(total.samples))
+            widened_tiers=total.widened_tiers, samples=columnar(total.samples))
 
     def _subtree_tier(self, prefix: tuple[int, ...], settings: SearchSettings, width: int, index: int,
                       evaluations: int, progress: Progress | None, cancel: threading.Event | None) -> TaskResult:
@@ -130,25 +130,29 @@ class Planner:
             order = ranked.ranking or []
         # The beam's first level, like every node below it, keeps the best-ranked `beam` actions that
         # survive pruning: the top `beam`, then as many next-ranked ones as were pruned, and so on.
-        offset = 0
-        while offset < len(order) and tier_total.kept_first < width:
-            first = order[offset:offset + width - tier_total.kept_first]
-            offset += len(first)
-            tasks = [SubtreeTask(prefix, chunk, settings.tier)
-                     for chunk in split_tier(first, settings.tier, settings.leaf_batch)]
-            finished, running = 0, evaluations + tier_total.evaluations
+        offset, wide = 0, _stall_width(settings, width)
+        while True:
+            while offset < len(order) and tier_total.kept_first < width:
+                first = order[offset:offset + width - tier_total.kept_first]
+                offset += len(first)
+                tasks = [SubtreeTask(prefix, chunk, settings.tier)
+                         for chunk in split_tier(first, settings.tier, settings.leaf_batch)]
+                finished, running = 0, evaluations + tier_total.evaluations
 
-            def report(i: int, result: TaskResult) -> None:
-                nonlocal finished, running
-                finished += 1
-                running += result.evaluations
-                if progress:
-                    progress((index + finished / len(tasks)) / tiers, index, running)
+                def report(i: int, result: TaskResult) -> None:
+                    nonlocal finished, running
+                    finished += 1
+                    running += result.evaluations
+                    if progress:
+                        progress((index + finished / len(tasks)) / tiers, index, running)
 
-            results = self.backend.run(tasks, cancel, report)
-            for result in results:          # task order: deterministic whatever the arrival order
-                tier_total.merge(result)
-        return tier_total
+                results = self.backend.run(tasks, cancel, report)
+                for result in results:          # task order: deterministic whatever the arrival order
+                    tier_total.merge(result)
+            if wide is None or offset >= len(order) or not _stalled(tier_total, settings.stall_gain):
+                return tier_total
+            width, wide = wide, None            # a stalled tier: its first level goes on to `wide` actions
+            tier_total.widened_tiers += 1
 
     def _beam_tier(self, prefix: tuple[int, ...], settings: SearchSettings, width: int, index: int,
                    evaluations: int, progress: Progress | None, cancel: threading.Event | None) -> TaskResult:
@@ -200,9 +204,38 @@ class Planner:
         tier_total = TaskResult()
         for result in self.backend.run(tasks, cancel, report, more):
             tier_total.merge(result)
+        wide = _stall_width(settings, width)
+        if wide is not None and _stalled(tier_total, settings.stall_gain):
+            extra = first_level(wide - width)   # a stalled tier: its first level goes on to `wide` actions
+            if extra:
+                tier_total.widened_tiers += 1
+                expected += len(extra) * (1 + beam)
+                for result in self.backend.run(extra, cancel, report, more):
+                    tier_total.merge(result)
         if progress:
             progress((index + 1) / settings.tiers, index, seen["evaluations"])
         return tier_total
+
+
+def _stall_width(settings: SearchSettings, width: int) -> int | None:
+    """The first-level width a stalled tier goes on to (settings.stall_root_beam, at most every candidate),
+    None when that is not wider.
+
+    A tier stalls in a trap: the snake against a rock, every kept branch pruned as backtracking or no
+    better than the root. Trying the next-ranked first actions before settling for a move in place costs
+    only the new subtrees: the tier's tree grows by them, so its result is that of a search with that many
+    first-level actions from the start."""
+    if not settings.stall_root_beam or not settings.reduced:
+        return None
+    wide = min(settings.stall_root_beam, len(settings.candidates))
+    return wide if wide > width else None
+
+
+def _stalled(tier: TaskResult, gain: float) -> bool:
+    """True when a tier's best node is missing or its reward is less than `gain` above the tier root's."""
+    if tier.best is None:
+        return True
+    return tier.root_reward is not None and tier.best.reward < tier.root_reward + gain
 
 
 def split_below_first_level(settings: SearchSettings) -> bool:

@@ -34,6 +34,7 @@ class SearchResult:
     tiers_done: int = 0
     cancelled: bool = False
     stopped: str | None = None             # why the search ended early, if it did
+    widened_tiers: int = 0                 # tiers searched again, wider, because they stalled (stall_root_beam)
     samples: dict[str, np.ndarray] | None = field(default=None, repr=False)
     extra: dict[str, Any] = field(default_factory=dict)   # e.g. the gait baseline's parameters
 
@@ -58,6 +59,6 @@ class SearchResult:
             "evaluations": self.evaluations, "ranker_evaluations": self.ranker_evaluations,
             "replay_evaluations": self.replay_evaluations, "pruned": dict(self.pruned),
             "wall_time_s": self.wall_time_s, "setup_time_s": self.setup_time_s, "sim_time_s": self.sim_time_s,
-            "tiers_done": self.tiers_done, "cancelled": self.cancelled, "stopped": self.stopped,
+            "tiers_done": self.tiers_done, "widened_tiers": self.widened_tiers, "cancelled": self.cancelled, "stopped": self.stopped,
             "workers": self.workers, "settings": s.to_dict(), **self.extra,
         }

@@ -13,6 +13,7 @@ inconsistent object cannot exist.
 from __future__ import annotations
 
 import functools
+import math
 import os
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -59,6 +60,8 @@ class SearchSettings:
     explore: int                   # beam slots per node given to seeded random picks (the ranker's best keeps one)
     explore_pool: int              # explore picks come from the ranker's top explore_pool (0: from all candidates)
     root_beam: int | None          # beam: actions kept at each tier root's first level (None: beam)
+    stall_root_beam: int | None    # beam: a stalled tier's first level goes on to this many actions (at most all; 0 or None: never)
+    stall_gain: float              # a tier stalls when its best node's reward exceeds its root's by less than this
     by_category: bool              # beam: the ranker's best action of each category first, then the second ...
     ranker: str
     ranker_seed: int
@@ -75,8 +78,8 @@ class SearchSettings:
     extra: dict[str, Any] = field(default_factory=dict, compare=False)   # ray / gait_baseline sections
 
     # Options that planner.yaml's `search` section may set (the others are per call).
-    CONFIG_KEYS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "by_category",
-                   "ranker", "ranker_seed", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
+    CONFIG_KEYS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "stall_root_beam",
+                   "stall_gain", "by_category", "ranker", "ranker_seed", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
 
     @classmethod
     def from_config(cls, path: str | Path | None = None, *, n_actions: int | None = None,
@@ -139,6 +142,11 @@ class SearchSettings:
         if self.root_beam is not None and (isinstance(self.root_beam, bool) or not isinstance(self.root_beam, int)
                                            or not 1 <= self.root_beam <= n):
             raise SearchError(f"root_beam must be an integer 1..{n} or null, got {self.root_beam!r}")
+        if self.stall_root_beam is not None:
+            _count(self.stall_root_beam, "stall_root_beam", 0, " or null")
+        if (isinstance(self.stall_gain, bool) or not isinstance(self.stall_gain, (int, float))
+                or not math.isfinite(self.stall_gain) or self.stall_gain < 0):
+            raise SearchError(f"stall_gain must be a finite number >= 0, got {self.stall_gain!r}")
         for name in ("by_category", "prune", "record_samples"):
             if not isinstance(getattr(self, name), bool):
                 raise SearchError(f"{name} must be true or false, got {getattr(self, name)!r}")

@@ -155,6 +155,8 @@ class TaskResult:
     kept_first: int = 0            # first-level actions of the task's subtrees that survived pruning
     survived: bool = False         # NodeTask / BranchTask: its node survived pruning (not merged)
     step: tuple[float, float, float] | None = None   # NodeTask: (reward, y_min, c_pairwise) after its node
+    root_reward: float | None = None   # the reward at the task's tier root (a stalled tier is one that beats it by little)
+    widened_tiers: int = 0         # coordinator: tiers whose first level went on because they stalled
     cancelled: bool = False
 
     def merge(self, other: "TaskResult") -> None:
@@ -163,7 +165,10 @@ class TaskResult:
         self.ranker_evaluations += other.ranker_evaluations
         self.replay_evaluations += other.replay_evaluations
         self.kept_first += other.kept_first
+        self.widened_tiers += other.widened_tiers
         self.sim_time += other.sim_time
+        if self.root_reward is None:
+            self.root_reward = other.root_reward
         for reason, count in other.pruned.items():
             self.pruned[reason] = self.pruned.get(reason, 0) + count
         if other.best is not None and other.best.beats(self.best):
@@ -258,6 +263,7 @@ class WorkerCore:
             result.samples = {c: [] for c in SAMPLE_COLUMNS}
         try:
             self._go_to_root(task.prefix, result)
+            result.root_reward = float(self._root_metrics.reward)
             if isinstance(task, RankTask):
                 previous = task.prefix[-1] if task.prefix else self.job.root_previous
                 result.ranking = self._rank(None if previous < 0 else previous, result, task.remaining)
