@@ -291,8 +291,9 @@ def main() -> None:
               + (f"; rankers seeded with the field seed + {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
               + "."
               + (f" Rows read from the per-plan lines the runs wrote to stderr (`--from-log {args.from_log}`; a run stopped "
-                 f"early keeps every plan it finished): {len(board['fields'])} of {count} fields; the gait rows "
-                 "recomputed (no search)." if args.from_log else ""), "", scoreboard_markdown(board)]
+                 f"early keeps every plan it finished): {len(board['fields'])} of {count} fields"
+                 + ("; the gait rows recomputed (no search)." if not args.no_gait else ".") if args.from_log else ""),
+              "", scoreboard_markdown(board)]
         write_section(args.section or "scoreboard", "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
         return

@@ -142,6 +142,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ranker", choices=RANKER_NAMES, default=None, help="ranker of beam search (default from planner.yaml)")
     p.add_argument("--explore", type=non_negative_int, default=None,
                    help="beam: slots per node given to seeded random picks instead of the ranker's next best")
+    p.add_argument("--stall-root-beam", type=non_negative_int, default=None,
+                   help="beam: first-level actions a stalled tier goes on to (0: never; default from planner.yaml)")
     p.add_argument("--model", default=None, help="SVM model file (ranker svm; default: the shipped models/default.npz)")
     p.add_argument("--ranker-seed", type=non_negative_int, default=None, help="seed of the random ranker")
     p.add_argument("--candidates", type=id_list, default=None, help="restrict the actions searched, e.g. 0,15,16")
@@ -183,8 +185,8 @@ def run_plan(args: argparse.Namespace) -> int:
         settings = SearchSettings.from_config(
             args.planner_config, n_actions=len(spec.actions), search=args.search, depth=args.depth, tier=args.tier,
             beam=args.beam, ranker=args.ranker, model=args.model, ranker_seed=args.ranker_seed,
-            explore=args.explore, workers=args.workers, backend=args.backend, ray_address=args.ray_address,
-            prune=False if args.no_prune else None, candidates=args.candidates)
+            explore=args.explore, stall_root_beam=args.stall_root_beam, workers=args.workers, backend=args.backend,
+            ray_address=args.ray_address, prune=False if args.no_prune else None, candidates=args.candidates)
         settings = dataclasses.replace(settings, model=default_model(settings.model, settings.ranker))
     except (ConfigError, SearchError, TypeError) as exc:
         raise CommandError(str(exc)) from None
@@ -229,6 +231,8 @@ def run_plan(args: argparse.Namespace) -> int:
     pruned = ", ".join(f"{k} {v}" for k, v in result.pruned.items() if v) or "none"
     print(f"evaluations {result.evaluations} (pruned: {pruned}), sim time {result.sim_time_s:.1f} s, "
           f"wall time {result.wall_time_s:.2f} s")
+    if result.widened_tiers:
+        print(f"widened {result.widened_tiers} stalled tier(s) to {settings.stall_root_beam} first-level actions")
     if result.stopped:
         print(f"stopped early: {result.stopped}")
     return 0

@@ -112,9 +112,12 @@ def test_states_flow_at_the_configured_rate_and_latched_topics_reach_a_late_subs
     js, bp = probe.received("joint_states"), probe.received("body_poses")
     assert (len(js) - n_js) / wall == pytest.approx(60.0, rel=0.2)   # paced: 60 Hz of sim time = wall time
     assert (len(bp) - n_bp) / wall == pytest.approx(30.0, rel=0.2)
-    stamps = np.array([ri.from_time(m.header.stamp) for m in js])
-    assert np.allclose(np.diff(stamps), 1 / 60, atol=1e-6)          # every tick, none lost (reliable)
-    assert np.allclose(np.diff([ri.from_time(m.header.stamp) for m in bp]), 1 / 30, atol=1e-6)
+    # Every tick, none lost (reliable), in the 3 s window once the subscription is up: in the first moments of a
+    # subscription on a loaded machine a stalled reader lost 6 states (0.1 s) to the keep-last-10 history (run 2 of
+    # 5 beside a scoreboard run).
+    stamps = np.array([ri.from_time(m.header.stamp) for m in js[max(n_js - 1, 0):]])
+    assert np.allclose(np.diff(stamps), 1 / 60, atol=1e-6)
+    assert np.allclose(np.diff([ri.from_time(m.header.stamp) for m in bp[max(n_bp - 1, 0):]]), 1 / 30, atol=1e-6)
     m = js[-1]
     assert len(m.name) == len(m.position) == len(m.velocity) == 18 and np.all(np.isfinite(m.position))
     assert bp[-1].header.frame_id == "world" and len(bp[-1].poses) == 10

@@ -113,9 +113,11 @@ def test_the_cli_choices_are_the_cores_constants():
 def test_snake_plan_defaults_are_planner_yaml():
     """`snake plan` leaves every search option unset; the settings then take planner.yaml's values."""
     args = _parsed("plan")
-    assert all(getattr(args, k) is None for k in ("search", "depth", "tier", "beam", "ranker", "explore", "workers", "backend"))
+    assert all(getattr(args, k) is None for k in ("search", "depth", "tier", "beam", "ranker", "explore", "stall_root_beam",
+                                                  "workers", "backend"))
     s = SearchSettings.from_config()
-    for key in ("search", "depth", "tier", "explore", "ranker", "workers", "backend", "prune", "leaf_batch"):
+    for key in ("search", "depth", "tier", "explore", "stall_root_beam", "stall_gain", "ranker", "workers", "backend",
+                "prune", "leaf_batch"):
         assert getattr(s, key) == PLANNER_YAML[key], key
 
 
