@@ -168,21 +168,21 @@ def scoreboard_cell(data: dict, base: str = "beam-random") -> str:
 
 SCOREBOARD_CELL = scoreboard_cell
 
+
+def validation_row(label: str, section: str) -> Row:
+    """A README row of a validation scoreboard (for choosing a model or a search rule, not for the report)."""
+    return Row(label, section, RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True)
+
+
 ROWS: list[Row] = [
     Row("beam search on held-out fields: mean y_min per ranker / baseline (the scoreboard)", "scoreboard", RES,
         SCOREBOARD_CELL,
         "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True),
-    Row("validation fields (training seeds no data round used): the choice of the data rounds",
-        "scoreboard_validation_h1", RES,
-        SCOREBOARD_CELL,
-        "for choosing, not for the report", reward=True),
-    Row("the same choice on six more validation fields", "scoreboard_validation_more", RES,
-        SCOREBOARD_CELL,
-        "for choosing, not for the report", reward=True),
-    Row("validation fields: the beam with and without the widening of a stalled tier (stall_root_beam)",
-        "scoreboard_validation_stall", RES,
-        SCOREBOARD_CELL,
-        "for choosing, not for the report", reward=True),
+    validation_row("validation fields (training seeds no data round used): the choice of the data rounds",
+                   "scoreboard_validation_h1"),
+    validation_row("the same choice on six more validation fields", "scoreboard_validation_more"),
+    validation_row("validation fields: the beam with and without the widening of a stalled tier (stall_root_beam)",
+                   "scoreboard_validation_stall"),
     Row("best action in the learned top 5, held-out nodes (tier value), the shipped model beside the prior",
         "rank", RES,
         per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),

@@ -462,7 +462,7 @@ class IdRanker:
         return sorted(candidates)
 
 
-def test_a_stalled_tier_is_searched_again_with_a_wider_first_level(monkeypatch):
+def test_a_stalled_tier_goes_on_to_a_wider_first_level(monkeypatch):
     """stall_root_beam: the ranker's top K lead nowhere (only the last-ranked action pays), so each tier
     stalls and its first level goes on to every action: the tier's tree becomes that of a search with n
     first-level actions (nothing simulated twice). Off (0), or a tier that does not fall below its

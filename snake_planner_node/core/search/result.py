@@ -34,7 +34,7 @@ class SearchResult:
     tiers_done: int = 0
     cancelled: bool = False
     stopped: str | None = None             # why the search ended early, if it did
-    widened_tiers: int = 0                 # tiers searched again, wider, because they stalled (stall_root_beam)
+    widened_tiers: int = 0                 # tiers whose first level went on to stall_root_beam actions (they stalled)
     samples: dict[str, np.ndarray] | None = field(default=None, repr=False)
     extra: dict[str, Any] = field(default_factory=dict)   # e.g. the gait baseline's parameters
 
