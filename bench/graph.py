@@ -245,12 +245,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="short runs, a 12-action plan over 6 candidates")
     parser.add_argument("--speed", action="store_true", help="only issue 13's sim node measurements (section graph_speed)")
+    parser.add_argument("--section", default="graph_speed", help="with --speed: the docs/performance.md section to write")
     parser.add_argument("--baseline", default=None, help="with --speed: a source tree of the old code")
     parser.add_argument("--baseline-label", default=None, help="with --speed: what the baseline tree is (for the report)")
     args = parser.parse_args()
     if args.speed:
         md, results = speed(args.baseline, args.quick, args.baseline_label)
-        write_section("graph_speed", md, results)
+        if args.section != "graph_speed":
+            md = md.replace("`bench/graph.py --speed", f"`bench/graph.py --speed --section {args.section}", 1)
+        write_section(args.section, md, results)
         print(md)
         return
     q = args.quick

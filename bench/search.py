@@ -324,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reuse-partial", action="store_true",
                         help="with --speed: take the breakdown and plans of an interrupted run (bench/results/speed_partial.json)")
     parser.add_argument("--baseline-seeds", default=None, help="with --speed: the fields the baseline plans too (default: all)")
+    parser.add_argument("--section", default="speed", help="with --speed: the docs/performance.md section to write")
     args = parser.parse_args(argv)
     cores = os.cpu_count() or 1
     if args.speed:
@@ -331,8 +332,10 @@ def main(argv: list[str] | None = None) -> int:
         baseline_seeds = [int(s) for s in args.baseline_seeds.split(",")] if args.baseline_seeds else None
         results, markdown = run_speed(args.baseline, seeds, args.quick, baseline_seeds, args.baseline_label,
                                       args.scaling_repeats, args.reuse_partial, args.scaling_json)
-        write_section("speed", markdown, results)
-        log("wrote the speed section of docs/performance.md")
+        if args.section != "speed":
+            markdown = markdown.replace("`bench/search.py --speed", f"`bench/search.py --speed --section {args.section}", 1)
+        write_section(args.section, markdown, results)
+        log(f"wrote the {args.section} section of docs/performance.md")
         return 0
     load = os.getloadavg()[0]
     # (a), (b): exhaustive d = 2 over all 35 actions (1,260 simulations), or 8 actions in quick mode.
@@ -368,7 +371,8 @@ def main(argv: list[str] | None = None) -> int:
         f"mode {results['mode']}. Tree of (a) and (b): exhaustive d = 2 over {n} actions without pruning "
         f"({tree_size(n, 2, 2)} simulations) on rubble seed 1; every backend returned the same plan. Search time "
         "excludes worker start-up and the per-plan world set-up (reported in bench/results/search.json). "
-        f"The machine is shared (load average {load:.1f} on {cores} cores at the start): ratios are noisy.",
+        (f"The machine was otherwise idle (load average {load:.1f} on {cores} cores at the start)." if load < 1.0 else
+         f"The machine is shared (load average {load:.1f} on {cores} cores at the start): ratios are noisy."),
         table(rows, ["measure", "value", "goal", "detail"]),
         f"(d) Lateral distance y_min (m) after 6 actions (3 s simulated): tiered greedy search, d = 6, "
         f"d_tier = {lateral_tier}, all {cores} cores, pruning on, vs the open-loop sidewinding gait "

@@ -67,6 +67,53 @@ def test_planner_survives_deeply_nested_json_on_action_status(processes, ros_env
     assert "levels deep" in err
 
 
+@pytest.mark.reliability("services: hostile answer", "a sim/snapshot answer nested 100,000 levels deep: the plan fails "
+                                                   "with 'bad snapshot ... levels deep', the planner stays up, plans "
+                                                   "again, exits 0 on SIGINT, no traceback")
+def test_planner_survives_a_deeply_nested_snapshot_answer(processes, ros_env):
+
+    from snake_sim_node.ros.probe import Probe
+    from std_msgs.msg import String
+    from std_srvs.srv import SetBool, Trigger
+
+    from snake_sim_node.ros import ros_interface as ri
+
+    probe = Probe(ros_env)
+    calls = {"sim/snapshot": 0}
+
+    def hostile_snapshot(request, response):   # a foreign or broken simulator's answer
+        calls["sim/snapshot"] += 1
+        response.success, response.message = True, "[" * 100_000
+        return response
+
+    def pause(request, response):
+        response.success, response.message = True, "paused" if request.data else "running"
+        return response
+    probe.node.create_service(Trigger, "sim/snapshot", hostile_snapshot)
+    probe.node.create_service(SetBool, "sim/pause", pause)
+    probe.subscribe("planner_status", String, ri.QOS["planner_status"])
+    planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
+                              "-p", "algorithm:=greedy", "-p", "depth:=1")
+    try:
+        assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
+        for attempt in (1, 2):
+            answer = probe.call("planner/plan", Trigger, timeout=START)
+            assert answer.success, answer.message
+
+            def failed() -> list[dict]:
+                return [d for m in probe.received("planner_status") if (d := json.loads(m.data))["state"] == "failed"]
+            wait_for(lambda: len(failed()) >= attempt, START, message=f"plan {attempt} failed")
+            reason = failed()[-1]["reason"]
+            assert "bad snapshot" in reason and "levels deep" in reason, reason
+        assert calls["sim/snapshot"] >= 2 and planner.poll() is None
+    finally:
+        probe.close()
+    os.kill(planner.pid, signal.SIGINT)
+    assert planner.wait(timeout=30) == 0
+    err = planner.stderr.read()
+    assert "Traceback" not in err and "RecursionError" not in err, err[-3000:]
+
+
 # --- node parameter files (item 9) ------------------------------------------------------------------------
 @pytest.mark.reliability("node start-up", "--params file that is not valid YAML: one line on stderr, exit 2, no traceback")
 @pytest.mark.parametrize("node", ["sim_node", "executor_node", "planner_node"])
@@ -243,7 +290,7 @@ def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
 
 # --- children die with their launcher (item 18) -----------------------------------------------------------
 @pytest.mark.reliability("shutdown", "`snake launch` SIGKILLed: every node (and search worker) stops within 30 s, "
-                                     "the recorder's bag is readable")
+                                     "`snake bag recover` makes the recorder's bag readable, with joint states")
 def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
     import re
 
@@ -271,9 +318,12 @@ def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
         for pid in pids.values():   # by pid, whatever happened
             if not process_gone(pid):
                 os.kill(pid, signal.SIGKILL)
+    result = subprocess.run([sys.executable, "-m", "snake_cli.main", "bag", "recover", str(bag), "--json"],
+                            cwd=REPO, env=processes.env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
     from snake_bag.core.reader import BagReader
     with BagReader(bag) as reader:
-        assert "/clock" in reader.topics or reader.topics
+        assert reader.topics["/snake/joint_states"].count > 0, reader.topics
 
 
 def _parent(pid: int) -> int:

@@ -17,6 +17,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from conftest import REPO, Processes, wait_for  # noqa: E402
+from snake_bag.core.foxglove_client import FoxgloveClient, free_port  # noqa: E402
 from snake_sim_node.ros.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
@@ -44,7 +45,7 @@ def _bag_for_replay(folder: Path, seconds: float = 120.0) -> None:
             w.write("/chatter", serialize_message(String(data=f"chatter {i}")), t)
 
 
-def _start_graph(processes: Processes, bag: Path, out_bag: Path) -> dict:
+def _start_graph(processes: Processes, bag: Path, out_bag: Path, fox_port: int) -> dict:
     procs = {
         "sim_node": processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=1.0"),
         "executor_node": processes.snake("executor_node"),
@@ -54,6 +55,7 @@ def _start_graph(processes: Processes, bag: Path, out_bag: Path) -> dict:
                                         "-p", "receding_horizon:=true"),
         "recorder_node": processes.snake("recorder_node", "--ros-args", "-p", f"bag:={out_bag}"),
         "replay_node": processes.snake("replay_node", "--ros-args", "-p", f"bag:={bag}", "-p", "delay:=0.0"),
+        "foxglove_node": processes.snake("foxglove_node", "--port", str(fox_port)),
     }
     return procs
 
@@ -73,7 +75,7 @@ def _finish(name: str, proc) -> tuple[int, str]:
 
 
 @pytest.mark.reliability("shutdown", "SIGINT / SIGTERM to each node (sim, executor, planner with a search worker, "
-                                     "recorder, replay), idle and busy, to the pid or the process group: exit 0, no "
+                                     "recorder, replay, foxglove_node with a viewer streaming), idle and busy, to the pid or the process group: exit 0, no "
                                      "traceback, no 'context is invalid', the bag readable")
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 @pytest.mark.parametrize("busy", [False, True], ids=["idle", "busy"])
@@ -82,17 +84,24 @@ def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_
     _bag_for_replay(bag)
     out_bag = tmp_path / "recorded"
     probe = Probe(ros_env)
+    viewer = None
     try:
         for topic, kind in (("/clock", Clock), ("planner_status", String), ("action_status", String)):
             probe.subscribe(topic, kind, ri.QOS[topic])
         probe.subscribe("/chatter", String, 10)
-        procs = _start_graph(processes, bag, out_bag)
+        port = free_port()
+        procs = _start_graph(processes, bag, out_bag, port)
         wait_for(lambda: probe.received("/clock"), START, message="the simulator's /clock")
         wait_for(lambda: probe.received("/chatter"), START, message="the replay")
         probe.call("planner/cancel", Trigger, timeout=START)   # the planner is up
         probe.call("executor/stop", Trigger, timeout=START)
         wait_for(lambda: out_bag.exists(), START, message="the recorder's bag")
         if busy:
+            # a live viewer: foxglove_node streams the joint states to a connected client
+            viewer = wait_for(lambda: _connect(port), START, interval=0.5, message=f"foxglove_node on port {port}")
+            wait_for(lambda: "/snake/joint_states" in viewer.topics(), START, message="foxglove_node's channels")
+            viewer.subscribe("/snake/joint_states")
+            wait_for(lambda: viewer.received("/snake/joint_states"), START, message="joint states in the viewer")
             time.sleep(3.0)   # the planner's worker process comes up
             answer = probe.call("planner/plan", Trigger, timeout=START)
             assert answer.success, answer.message
@@ -104,17 +113,27 @@ def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_
         for name, proc in procs.items():
             assert proc.poll() is None, f"{name} exited early with {proc.returncode}"
         # The planner and sim by process group (a terminal's Ctrl-C), the others by pid.
-        for name in ("planner_node", "executor_node", "sim_node", "replay_node", "recorder_node"):
+        for name in ("planner_node", "executor_node", "sim_node", "replay_node", "foxglove_node", "recorder_node"):
             _signal(procs[name], signum, group=name in ("planner_node", "sim_node"))
         results = {name: _finish(name, proc) for name, proc in procs.items()}
     finally:
         probe.close()
+        if viewer is not None:
+            viewer.close()
     bad = {n: (c, o[-3000:]) for n, (c, o) in results.items()
            if c != 0 or "Traceback" in o or "context is invalid" in o or "Failed to publish" in o}
     assert not bad, "\n\n".join(f"--- {n} exit {c}\n{o}" for n, (c, o) in bad.items())
     from snake_bag.core.reader import BagReader
     with BagReader(out_bag) as reader:
         assert reader.topics, "the recorder closed its bag"
+
+
+def _connect(port: int):
+    """A Foxglove client of foxglove_node on `port`, or None while the server is not up."""
+    try:
+        return FoxgloveClient(f"ws://127.0.0.1:{port}", connect_timeout=10)
+    except Exception:   # noqa: BLE001 - not listening yet
+        return None
 
 
 POOL_UNDER_SIGINT = """

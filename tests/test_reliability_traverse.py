@@ -253,3 +253,56 @@ def test_sigterm_to_a_running_traverse_leaves_a_partial_summary_and_no_node(tmp_
     for log in (tmp_path / "run").glob("*.log"):
         text = log.read_text()
         assert "Traceback" not in text and "context is invalid" not in text, f"{log.name}:\n{text[-3000:]}"
+
+
+# --- item 18 for `snake traverse`: its nodes die with it, and the bag is recoverable -----------------------------
+@pytest.mark.reliability("shutdown", "`snake traverse` SIGKILLed mid-plan: every node and search worker stops within "
+                                     "30 s (none left as an orphan), and `snake bag recover` makes the run's bag "
+                                     "readable, with the ids executed before the kill")
+def test_nodes_die_with_a_sigkilled_traverse_and_the_bag_is_recoverable(tmp_path, ros_env):
+    from snake_bag.core.reader import BagReader
+
+    proc, err_path = _start_traverse(tmp_path, ros_env, "--terrain", "rubble", "--seed", "11", "--depth", "30",
+                                     "--tier", "3", "--beam", "3", "--ranker", "random", "--workers", "1", "--no-render")
+    nodes: dict[str, int] = {}
+    workers: list[int] = []
+    try:
+        def mid_run() -> bool:
+            done = [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
+            return bool(done) and 1 <= done[-1] <= 15
+        wait_for(lambda: proc.poll() is not None or mid_run(), START * 3, interval=0.2, message="the traverse executing")
+        assert proc.poll() is None, err_path.read_text()[-3000:]
+        nodes = _children(proc.pid)
+        assert set(nodes) == {"sim_node", "executor_node", "planner_node", "recorder_node"}, nodes
+        workers = list(_all_children(nodes["planner_node"]))
+        assert workers, "the planner's search worker is running"
+        proc.kill()
+        proc.wait(timeout=10)
+        wait_for(lambda: all(process_gone(pid) for pid in [*nodes.values(), *workers]), 30, interval=0.2,
+                 message=f"every node gone after the traverse's SIGKILL ({nodes}, workers {workers})")
+    finally:
+        for pid in [*nodes.values(), *workers]:   # by pid, whatever happened
+            if not process_gone(pid):
+                os.kill(pid, signal.SIGKILL)
+        _stop(proc)
+    bag = tmp_path / "run" / "bag"
+    result = subprocess.run([sys.executable, "-m", "snake_cli.main", "bag", "recover", str(bag), "--json"],
+                            cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["messages"] > 0
+    with BagReader(bag) as reader:
+        ids = list(reader.messages(["/snake/atomic_action"]))
+    executed = max(int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text()))
+    assert len(ids) >= executed >= 1, f"{len(ids)} ids in the bag, {executed} actions reported executed"
+
+
+def _all_children(pid: int) -> set[int]:
+    """The pids whose parent is `pid` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.add(int(stat.parent.name))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
