@@ -224,8 +224,9 @@ def speed(baseline: str | None, quick: bool, label: str | None = None) -> tuple[
              for key, r in results["free"].items()]
     md = "\n\n".join([
         f"## Sim node speed (issue 13, `bench/graph.py --speed{' --baseline DIR' if baseline else ''}`)",
-        f"`new` is this tree, `old` {label or 'the code before issue 13'} (`--baseline`), measured alternately in one run. "
-        f"Shared machine: load average {results['load_average_at_start']:.1f} on {os.cpu_count()} cores at the start.",
+        (f"`new` is this tree, `old` {label or 'the code before issue 13'} (`--baseline`), measured alternately in one run. "
+         if baseline else "`new` is this tree (no --baseline: nothing beside it). ") +
+        f"Load average {results['load_average_at_start']:.1f} on {os.cpu_count()} cores at the start.",
         f"**The node's own cost per tick** (in process, no DDS subscriber; SimNode.tick with the default rates of "
         "config/snake_params.yaml - /clock, joint_states and body_poses every tick, markers at 10 Hz - against the "
         f"bare World.tick of the same world in alternating windows, {windows} x {ticks} ticks each; CPU time; "

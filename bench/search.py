@@ -226,17 +226,18 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
                      "", "", f"{(b['new']['cpu_s'] - b['new']['step_cpu_s']) / (b['old']['cpu_s'] - b['old']['step_cpu_s']):.2f}",
                      "", "", ""])
     parts = [f"## Speed (issue 13, `bench/search.py --speed{' --baseline DIR' if 'old' in out['trees'] else ''}`)",
-             f"`new` is this tree; `old` is {out.get('baseline_label') or 'the --baseline tree'}, run alternately "
-             "in the same benchmark run, each in a fresh process. The machine was "
-             f"shared: load average {out['load_average_at_start']:.1f} on {os.cpu_count()} cores at the start, "
-             "each run's own load in the table. Wall times under load are inflated for both alike; CPU seconds "
-             "are the load-independent cost.",
+             (f"`new` is this tree; `old` is {out.get('baseline_label') or 'the --baseline tree'}, run alternately "
+              "in the same benchmark run, each in a fresh process. " if "old" in out["trees"] else
+              "`new` is this tree (no --baseline: nothing beside it), each run in a fresh process. ") +
+             f"Load average {out['load_average_at_start']:.1f} on {os.cpu_count()} cores at the start, "
+             "each run's own load in the table (a 2-worker run's own workers make a load of 2). Wall times under "
+             "another job's load are inflated; CPU seconds are the load-independent cost.",
              f"**Where a beam search's time goes** (beam 5, d = 12, d_tier 3, SVM ranker models/default.npz, "
              f"field {seeds[0]}, in process, the stepSimulation calls timed per control tick):",
              table(rows, ["code", "search wall (s)", "search CPU (s)", "stepSimulation CPU (s)",
                           "physics ÷ all, CPU (goal ≥ 0.9)", "physics ÷ all, wall", "not physics per simulation, CPU (ms)",
                           "physics per simulation, CPU (ms)", "simulations", "load"]),
-             f"Both trees planned {'the same' if same else 'DIFFERENT'} actions "
+             (f"Both trees planned {'the same' if same else 'DIFFERENT'} actions " if len(b) > 1 else "The plan: ") +
              f"({','.join(map(str, next(iter(b.values()))['actions']))}).",
              ]
     g = b["new"]["granularity_bound_2"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import re
+import statistics
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -143,7 +144,17 @@ def node_over_bare(data: dict) -> str:
                      f"real time of CPU, bare {r['bare_rtf_cpu']:.1f}×)" for t, r in ticks.items())
 
 
+def recording_overhead(data: dict) -> str:
+    """The bag section's recording overhead: throughput, the sim's CPU per tick, the recorder's own share."""
+    o = get(data, "overhead")
+    return (f"{o['overhead_percent']:+.1f} % of its ticks per second (sim CPU per tick {o['sim_cpu_us_per_tick_without']:,.0f}"
+            f" → {o['sim_cpu_us_per_tick_with']:,.0f} µs; the recorder {statistics.median(o['recorder_cpu_percent']):.1f} % "
+            f"of a core for {statistics.median(o['recorded_msgs_per_s']):,.0f} messages/s)")
+
+
 PERF, RES = "docs/performance.md", "docs/results.md"
+# the README shows issue 13's runs on an idle machine (22 Dec); the side-by-side old/new runs stay in "speed", "graph_speed"
+SPEED, GRAPH_SPEED = "speed_idle", "graph_speed_idle"
 # every scoreboard section (bench/learning.py) reads the same way: each row label's mean y_min, and its ratio to random
 def scoreboard_cell(data: dict, base: str = "beam-random") -> str:
     """Every row's mean y_min, and its ratio to the `base` row's mean on the same fields (a row run on fewer
@@ -231,14 +242,17 @@ ROWS: list[Row] = [
             cf="free_running_flat/core_rtf", cr="free_running_rubble/core_rtf"),
         "goal ≥ 20×", command="python bench/graph.py",
         met=lambda d: min(get(d, "free_running_flat/rtf"), get(d, "free_running_rubble/rtf")) >= 20),
-    Row("d = 60 beam-5 SVM plan on held-out fields, 2 workers: search wall time", "speed", PERF,
+    Row("d = 60 beam-5 SVM plan on held-out fields, 2 workers: search wall time", SPEED, PERF,
         plan_walls, "goal ≤ 30 s",
         met=lambda d: max(v["search_s"] for k, v in get(d, "plans").items() if k.startswith("new_")) <= 30),
-    Row("beam search (beam 5, d = 12, SVM), 2 workers ÷ 1 worker, local pool", "speed", PERF,
+    Row("beam search (beam 5, d = 12, SVM), 2 workers ÷ 1 worker, local pool", SPEED, PERF,
         beam_scaling, "goal ≥ 1.8", met=lambda d: scaling_ratio(d) >= 1.8),
-    Row("sim node's own CPU per tick (everything published) ÷ the bare World.tick, snake at rest", "graph_speed", PERF,
+    Row("sim node's own CPU per tick (everything published) ÷ the bare World.tick, snake at rest", GRAPH_SPEED, PERF,
         node_over_bare, "goal: little more than the bare loop; ≥ 20× real time",
         met=lambda d: min(get(d, f"tick/new_{t}/node_rtf_cpu") for t in ("flat", "rubble")) >= 20),
+    Row("recording overhead: the free-running sim node's throughput with `snake record` on every topic", "bag", PERF,
+        recording_overhead,
+        "goal ≤ 5 %", command="python bench/bag.py", met=lambda d: get(d, "overhead/overhead_percent") <= 5),
     Row("replay timing error (median), bag `paced`", "bag", PERF,
         fmt("{send:.3f} ms at the player, {spacing:.2f} ms spacing at a subscriber",
             send="replay/0/send_error_median_ms", spacing="replay/0/spacing_error_median_ms"),

@@ -222,21 +222,34 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
 
 
 # --- SIGTERM to a running traverse (systemd, Docker, a CI runner's cancel) ------------------------------------
+# A 30-action traverse whose plan runs long enough to be signalled while it executes.
+MID_RUN_TRAVERSE = ("--terrain", "rubble", "--seed", "11", "--depth", "30", "--tier", "3", "--beam", "3",
+                    "--ranker", "random", "--workers", "1", "--no-render")
+
+
+def _actions_done(err_path: Path) -> list[int]:
+    """The traverse's progress lines so far: actions executed of 30."""
+    return [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
+
+
+def _executing(proc: subprocess.Popen, err_path: Path) -> dict[str, int]:
+    """Wait until the traverse of MID_RUN_TRAVERSE is executing (1-15 actions done); its four nodes' pids."""
+    wait_for(lambda: proc.poll() is not None or (done := _actions_done(err_path)) and 1 <= done[-1] <= 15,
+             START * 3, interval=0.2, message="the traverse executing")
+    assert proc.poll() is None, err_path.read_text()[-3000:]
+    nodes = _children(proc.pid)
+    assert set(nodes) == {"sim_node", "executor_node", "planner_node", "recorder_node"}, nodes
+    return nodes
+
+
 @pytest.mark.reliability("shutdown", "SIGTERM to a running `snake traverse` mid-plan, to its process or its process "
                                      "group: the plan cancelled, summary.json and plan.json written (partial), exit 1 "
                                      "(as README says), every node exited 0 and none left running, no traceback")
 @pytest.mark.parametrize("target", ["process", "group"])
 def test_sigterm_to_a_running_traverse_leaves_a_partial_summary_and_no_node(tmp_path, ros_env, target):
-    proc, err_path = _start_traverse(tmp_path, ros_env, "--terrain", "rubble", "--seed", "11", "--depth", "30",
-                                     "--tier", "3", "--beam", "3", "--ranker", "random", "--workers", "1", "--no-render")
+    proc, err_path = _start_traverse(tmp_path, ros_env, *MID_RUN_TRAVERSE)
     try:
-        def mid_run() -> bool:
-            done = [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
-            return bool(done) and 1 <= done[-1] <= 15
-        wait_for(lambda: proc.poll() is not None or mid_run(), START * 3, interval=0.2, message="the traverse executing")
-        assert proc.poll() is None, err_path.read_text()[-3000:]
-        nodes = _children(proc.pid)
-        assert set(nodes) == {"sim_node", "executor_node", "planner_node", "recorder_node"}, nodes
+        nodes = _executing(proc, err_path)
         (os.killpg if target == "group" else os.kill)(proc.pid, signal.SIGTERM)
         code = proc.wait(timeout=90)
     finally:
@@ -262,18 +275,11 @@ def test_sigterm_to_a_running_traverse_leaves_a_partial_summary_and_no_node(tmp_
 def test_nodes_die_with_a_sigkilled_traverse_and_the_bag_is_recoverable(tmp_path, ros_env):
     from snake_bag.core.reader import BagReader
 
-    proc, err_path = _start_traverse(tmp_path, ros_env, "--terrain", "rubble", "--seed", "11", "--depth", "30",
-                                     "--tier", "3", "--beam", "3", "--ranker", "random", "--workers", "1", "--no-render")
+    proc, err_path = _start_traverse(tmp_path, ros_env, *MID_RUN_TRAVERSE)
     nodes: dict[str, int] = {}
     workers: list[int] = []
     try:
-        def mid_run() -> bool:
-            done = [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
-            return bool(done) and 1 <= done[-1] <= 15
-        wait_for(lambda: proc.poll() is not None or mid_run(), START * 3, interval=0.2, message="the traverse executing")
-        assert proc.poll() is None, err_path.read_text()[-3000:]
-        nodes = _children(proc.pid)
-        assert set(nodes) == {"sim_node", "executor_node", "planner_node", "recorder_node"}, nodes
+        nodes = _executing(proc, err_path)
         workers = list(_all_children(nodes["planner_node"]))
         assert workers, "the planner's search worker is running"
         proc.kill()
@@ -292,7 +298,7 @@ def test_nodes_die_with_a_sigkilled_traverse_and_the_bag_is_recoverable(tmp_path
     assert json.loads(result.stdout)["messages"] > 0
     with BagReader(bag) as reader:
         ids = list(reader.messages(["/snake/atomic_action"]))
-    executed = max(int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text()))
+    executed = max(_actions_done(err_path))
     assert len(ids) >= executed >= 1, f"{len(ids)} ids in the bag, {executed} actions reported executed"
 
 
