@@ -120,6 +120,12 @@ def plan_walls(data: dict) -> str:
                      f"workers' CPU, load {p['load_average']:.1f})" for seed, p in plans.items())
 
 
+def physics_share(data: dict) -> str:
+    """The speed section's breakdown: stepSimulation's share of the search's CPU (this tree)."""
+    b = get(data, "breakdown/new")
+    return f"{b['step_cpu_s'] / b['cpu_s']:.3f} ({b['step_cpu_s']:.1f} of {b['cpu_s']:.1f} s CPU, {b['evaluations']:,} simulations)"
+
+
 def scaling_ratio(data: dict) -> float:
     """The speed section's 2 ÷ 1 workers of this tree (search wall times)."""
     return get(data, "scaling/workers_1/search_s") / get(data, "scaling/workers_2/search_s")
@@ -245,6 +251,8 @@ ROWS: list[Row] = [
     Row("d = 60 beam-5 SVM plan on held-out fields, 2 workers: search wall time", SPEED, PERF,
         plan_walls, "goal ≤ 30 s",
         met=lambda d: max(v["search_s"] for k, v in get(d, "plans").items() if k.startswith("new_")) <= 30),
+    Row("beam search (beam 5, d = 12, SVM ranker), in process: stepSimulation's share of the search's CPU", SPEED, PERF,
+        physics_share, "goal ≥ 0.9", met=lambda d: get(d, "breakdown/new/step_cpu_s") / get(d, "breakdown/new/cpu_s") >= 0.9),
     Row("beam search (beam 5, d = 12, SVM), 2 workers ÷ 1 worker, local pool", SPEED, PERF,
         beam_scaling, "goal ≥ 1.8", met=lambda d: scaling_ratio(d) >= 1.8),
     Row("sim node's own CPU per tick (everything published) ÷ the bare World.tick, snake at rest", GRAPH_SPEED, PERF,

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -65,11 +66,14 @@ def _signal(proc, signum: int, group: bool) -> None:
         (os.killpg if group else os.kill)(proc.pid, signum)
 
 
-def _finish(name: str, proc) -> tuple[int, str]:
+def _finish(name: str, proc) -> tuple[int | None, str]:
+    """Its exit code (None: still running STOP s after the signal, then killed) and its output."""
     try:
         code = proc.wait(timeout=STOP)
-    except Exception:   # noqa: BLE001 - reported as a failure below; the fixture kills it
+    except subprocess.TimeoutExpired:   # reported as a failure below; killed first, so its pipes close
         code = None
+        proc.kill()
+        proc.wait(timeout=10)
     out = (proc.stdout.read() if proc.stdout else "") + (proc.stderr.read() if proc.stderr else "")
     return code, out
 
@@ -235,3 +239,38 @@ def test_signals_only_set_the_stop_flag():
         shutdown.check()
     shutdown.clear()
     assert not shutdown.requested()
+
+
+STUCK_AFTER_SIGTERM = """
+import os, signal, sys, threading, time
+from snake_sim_node.ros import shutdown
+shutdown.install()
+shutdown.exit_within(1.0, "stuck_node")
+print("ready", flush=True)
+while not shutdown.requested():
+    time.sleep(0.01)
+threading.Event().wait()     # a library call that never returns (the main thread never gets out)
+"""
+
+
+@pytest.mark.reliability("shutdown", "a node stuck in a library call after SIGTERM (foxglove_node once was, 30 s under "
+                                     "load): it still exits 0 within its bound, saying so with every thread's stack")
+def test_a_node_stuck_after_its_signal_still_exits_within_its_bound(tmp_path: Path) -> None:
+    script = tmp_path / "stuck.py"
+    script.write_text(STUCK_AFTER_SIGTERM)
+    proc = subprocess.Popen([sys.executable, str(script)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        os.kill(proc.pid, signal.SIGTERM)
+        start = time.monotonic()
+        code = proc.wait(timeout=STOP)
+        took = time.monotonic() - start
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    err = proc.stderr.read()
+    assert code == 0 and 1.0 <= took < STOP, (code, took, err[-2000:])
+    assert "stuck_node: still stopping 1 s after SIGTERM: exiting with code 0" in err, err[-2000:]
+    assert "stuck.py" in err and "Traceback" not in err, err[-2000:]   # the stack says where it was stuck

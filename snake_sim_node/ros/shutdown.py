@@ -11,8 +11,12 @@ Standard library only: `snake_cli.main` installs it before its own imports (0.2 
 that a Ctrl-C during a node's start-up is recorded too and the node exits 0 before it starts (issue 15, R5)."""
 from __future__ import annotations
 
+import faulthandler
+import os
 import signal
+import sys
 import threading
+import time
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _requested = threading.Event()
@@ -76,3 +80,21 @@ def clear() -> None:
     """Forget the signals received so far."""
     _requested.clear()
     _received.clear()
+
+
+def exit_within(seconds: float, name: str, code: int = 0) -> threading.Thread:
+    """From the first SIGINT / SIGTERM on, give the process `seconds` to stop by itself, then end it: a library
+    call that never returns (a DDS entity's destruction, a server's stop) must not keep a stopped node alive
+    (issue 15: foxglove_node once outlived a SIGTERM by 30 s under load). Says so on stderr, with every
+    thread's stack for the bug report, and exits with `code`. A watcher thread (daemon) that only waits."""
+    def watch() -> None:
+        _requested.wait()
+        time.sleep(seconds)
+        sys.stderr.write(f"{name}: still stopping {seconds:g} s after {signal_name() or 'the stop'}: exiting with "
+                         f"code {code}; where each thread was:\n")
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        sys.stderr.flush()
+        os._exit(code)
+    watcher = threading.Thread(target=watch, name=f"{name} exit-within", daemon=True)
+    watcher.start()
+    return watcher
