@@ -123,6 +123,24 @@ def process_gone(pid: int) -> bool:
     return state in ("Z", "X")
 
 
+def still_running(pids: list[int]) -> str:
+    """What a test reports about processes that should have exited: each one's state, kernel wait channel,
+    threads and command line (from /proc), for the failure message."""
+    out = []
+    for pid in pids:
+        if process_gone(pid):
+            continue
+        try:
+            status = dict(line.split(":", 1) for line in open(f"/proc/{pid}/status").read().splitlines() if ":" in line)
+            wchan = open(f"/proc/{pid}/wchan").read().strip() or "-"
+            cmd = open(f"/proc/{pid}/cmdline", "rb").read().replace(b"\0", b" ").decode(errors="replace")[:160]
+        except OSError:
+            continue
+        out.append(f"pid {pid} state {status.get('State', '?').strip()} wchan {wchan} threads "
+                   f"{status.get('Threads', '?').strip()}: {cmd}")
+    return "; ".join(out) or "none"
+
+
 def wait_for(predicate, timeout: float, interval: float = 0.05, message: str = "condition"):
     """Poll predicate() until it returns a truthy value or `timeout` seconds pass (then AssertionError)."""
     deadline = time.monotonic() + timeout

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import REPO, process_gone, run_snake, wait_for
+from conftest import REPO, process_gone, run_snake, still_running, wait_for
 
 pytestmark = pytest.mark.timeout(300)
 START = 90.0
@@ -312,8 +312,11 @@ def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
         workers = [int(p) for p in os.listdir("/proc") if p.isdigit() and _parent(int(p)) == pids["planner_node"]]
         os.kill(launcher.pid, signal.SIGKILL)
         launcher.wait(timeout=10)
-        wait_for(lambda: all(process_gone(pid) for pid in [*pids.values(), *workers]), 30, interval=0.2,
-                 message=f"every node gone after the launcher's SIGKILL ({pids}, workers {workers})")
+        try:
+            wait_for(lambda: all(process_gone(pid) for pid in [*pids.values(), *workers]), 30, interval=0.2,
+                     message=f"every node gone after the launcher's SIGKILL ({pids}, workers {workers})")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}; still running: {still_running([*pids.values(), *workers])}") from None
     finally:
         for pid in pids.values():   # by pid, whatever happened
             if not process_gone(pid):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, Processes, process_gone, wait_for
+from conftest import REPO, Processes, process_gone, still_running, wait_for
 
 pytestmark = pytest.mark.timeout(400)
 START = 90.0   # s: bound on a node process or a traverse's start on a busy 2-core machine
@@ -284,8 +284,11 @@ def test_nodes_die_with_a_sigkilled_traverse_and_the_bag_is_recoverable(tmp_path
         assert workers, "the planner's search worker is running"
         proc.kill()
         proc.wait(timeout=10)
-        wait_for(lambda: all(process_gone(pid) for pid in [*nodes.values(), *workers]), 30, interval=0.2,
-                 message=f"every node gone after the traverse's SIGKILL ({nodes}, workers {workers})")
+        try:
+            wait_for(lambda: all(process_gone(pid) for pid in [*nodes.values(), *workers]), 30, interval=0.2,
+                     message=f"every node gone after the traverse's SIGKILL ({nodes}, workers {workers})")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}; still running: {still_running([*nodes.values(), *workers])}") from None
     finally:
         for pid in [*nodes.values(), *workers]:   # by pid, whatever happened
             if not process_gone(pid):
