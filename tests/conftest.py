@@ -123,28 +123,7 @@ def process_gone(pid: int) -> bool:
     return state in ("Z", "X")
 
 
-def child_pids(pid: int) -> list[int]:
-    """The processes whose parent is `pid` (from /proc)."""
-    out = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(stat.parent.name))
-        except (OSError, IndexError, ValueError):
-            continue
-    return out
-
-
-def wait_until_gone(pids: list[int], timeout: float, what: str) -> None:
-    """Wait until every process of `pids` has exited; else AssertionError naming what still runs (state, kernel
-    wait channel, threads, command line)."""
-    try:
-        wait_for(lambda: all(process_gone(pid) for pid in pids), timeout, interval=0.2, message=what)
-    except AssertionError as exc:
-        raise AssertionError(f"{exc}; still running: {_still_running(pids)}") from None
-
-
-def _still_running(pids: list[int]) -> str:
+def still_running(pids: list[int]) -> str:
     """What a test reports about processes that should have exited: each one's state, kernel wait channel,
     threads and command line (from /proc), for the failure message."""
     out = []
@@ -171,20 +150,6 @@ def wait_for(predicate, timeout: float, interval: float = 0.05, message: str = "
             return value
         time.sleep(interval)
     raise AssertionError(f"timed out after {timeout:.1f} s waiting for {message}")
-
-
-def connect_foxglove(port: int, processes: "Processes", timeout: float = 90.0, small_buffer: bool = False):
-    """A Foxglove client of the foxglove_node on `port`, once it listens (every started process still alive)."""
-    from snake_bag.core.foxglove_client import FoxgloveClient
-
-    def attempt():
-        for proc in processes.started:
-            assert proc.poll() is None, f"a node exited early ({proc.returncode}): {proc.stderr.read()[-2000:]}"
-        try:
-            return FoxgloveClient(f"ws://127.0.0.1:{port}", connect_timeout=10, small_buffer=small_buffer)
-        except Exception:   # noqa: BLE001 - not listening yet
-            return None
-    return wait_for(attempt, timeout, interval=0.5, message=f"foxglove_node on port {port}")
 
 
 # --- docs/reliability.md: the reliability cases, from the tests themselves ---------------------------------

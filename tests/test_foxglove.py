@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import REPO, connect_foxglove, run_snake, wait_for
+from conftest import REPO, run_snake, wait_for
 from snake_bag.core.foxglove_client import FoxgloveClient, free_port
 
 pytestmark = pytest.mark.timeout(300)
@@ -36,7 +36,14 @@ def start_graph(processes, port: int, *extra: str):
 
 
 def connect(port: int, processes, timeout: float = START, small_buffer: bool = False) -> FoxgloveClient:
-    return connect_foxglove(port, processes, timeout, small_buffer)
+    def attempt():
+        for proc in processes.started:
+            assert proc.poll() is None, f"a node exited early ({proc.returncode}): {proc.stderr.read()[-2000:]}"
+        try:
+            return FoxgloveClient(f"ws://127.0.0.1:{port}", connect_timeout=10, small_buffer=small_buffer)
+        except Exception:   # noqa: BLE001 - not listening yet
+            return None
+    return wait_for(attempt, timeout, interval=0.5, message=f"foxglove_node on port {port}")
 
 
 def decode(data: bytes, type_name: str):

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import REPO, child_pids, process_gone, run_snake, wait_for, wait_until_gone
+from conftest import REPO, process_gone, run_snake, still_running, wait_for
 
 pytestmark = pytest.mark.timeout(300)
 START = 90.0
@@ -71,6 +71,7 @@ def test_planner_survives_deeply_nested_json_on_action_status(processes, ros_env
                                                    "with 'bad snapshot ... levels deep', the planner stays up, plans "
                                                    "again, exits 0 on SIGINT, no traceback")
 def test_planner_survives_a_deeply_nested_snapshot_answer(processes, ros_env):
+
     from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import SetBool, Trigger
@@ -308,19 +309,31 @@ def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
         wait_for(started, START, message="the four nodes started")
         wait_for(lambda: (bag / "metadata.yaml").exists() or any(bag.glob("*.mcap")), START, message="the bag")
         time.sleep(5.0)   # the nodes are up (the planner's worker too)
-        workers = child_pids(pids["planner_node"])
+        workers = [int(p) for p in os.listdir("/proc") if p.isdigit() and _parent(int(p)) == pids["planner_node"]]
         os.kill(launcher.pid, signal.SIGKILL)
         launcher.wait(timeout=10)
-        wait_until_gone([*pids.values(), *workers], 30, f"every node gone after the launcher's SIGKILL ({pids}, workers {workers})")
+        try:
+            wait_for(lambda: all(process_gone(pid) for pid in [*pids.values(), *workers]), 30, interval=0.2,
+                     message=f"every node gone after the launcher's SIGKILL ({pids}, workers {workers})")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}; still running: {still_running([*pids.values(), *workers])}") from None
     finally:
         for pid in pids.values():   # by pid, whatever happened
             if not process_gone(pid):
                 os.kill(pid, signal.SIGKILL)
-    result = run_snake("bag", "recover", str(bag), "--json", env=processes.env)
+    result = subprocess.run([sys.executable, "-m", "snake_cli.main", "bag", "recover", str(bag), "--json"],
+                            cwd=REPO, env=processes.env, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     from snake_bag.core.reader import BagReader
     with BagReader(bag) as reader:
         assert reader.topics["/snake/joint_states"].count > 0, reader.topics
+
+
+def _parent(pid: int) -> int:
+    try:
+        return int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])
+    except (FileNotFoundError, IndexError, ValueError):
+        return -1
 
 
 # --- oversize JointTrajectory (item 6) --------------------------------------------------------------------

@@ -17,8 +17,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from conftest import REPO, Processes, connect_foxglove, wait_for  # noqa: E402
-from snake_bag.core.foxglove_client import free_port  # noqa: E402
+from conftest import REPO, Processes, wait_for  # noqa: E402
+from snake_bag.core.foxglove_client import FoxgloveClient, free_port  # noqa: E402
 from snake_sim_node.ros.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
@@ -102,7 +102,7 @@ def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_
         wait_for(lambda: out_bag.exists(), START, message="the recorder's bag")
         if busy:
             # a live viewer: foxglove_node streams the joint states to a connected client
-            viewer = connect_foxglove(port, processes, START)
+            viewer = wait_for(lambda: _connect(port), START, interval=0.5, message=f"foxglove_node on port {port}")
             wait_for(lambda: "/snake/joint_states" in viewer.topics(), START, message="foxglove_node's channels")
             viewer.subscribe("/snake/joint_states")
             wait_for(lambda: viewer.received("/snake/joint_states"), START, message="joint states in the viewer")
@@ -130,6 +130,14 @@ def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_
     from snake_bag.core.reader import BagReader
     with BagReader(out_bag) as reader:
         assert reader.topics, "the recorder closed its bag"
+
+
+def _connect(port: int):
+    """A Foxglove client of foxglove_node on `port`, or None while the server is not up."""
+    try:
+        return FoxgloveClient(f"ws://127.0.0.1:{port}", connect_timeout=10)
+    except Exception:   # noqa: BLE001 - not listening yet
+        return None
 
 
 POOL_UNDER_SIGINT = """

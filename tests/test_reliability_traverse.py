@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, Processes, child_pids, process_gone, run_snake, wait_for, wait_until_gone
+from conftest import REPO, Processes, process_gone, still_running, wait_for
 
 pytestmark = pytest.mark.timeout(400)
 START = 90.0   # s: bound on a node process or a traverse's start on a busy 2-core machine
@@ -108,14 +108,17 @@ def test_no_module_spins_around_the_guarded_helper():
 def _children(pid: int) -> dict[str, int]:
     """{node name: pid} of the traverse's child processes (from /proc, by parent pid)."""
     out = {}
-    for child in child_pids(pid):
+    for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
-            argv = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
-        except OSError:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) != pid:
+                continue
+            argv = (stat.parent / "cmdline").read_bytes().split(b"\0")
+        except (OSError, IndexError, ValueError):
             continue
         names = [a.decode() for a in argv if a.decode().endswith("_node")]
         if names:
-            out[names[0]] = child
+            out[names[0]] = int(stat.parent.name)
     return out
 
 
@@ -277,18 +280,23 @@ def test_nodes_die_with_a_sigkilled_traverse_and_the_bag_is_recoverable(tmp_path
     workers: list[int] = []
     try:
         nodes = _executing(proc, err_path)
-        workers = child_pids(nodes["planner_node"])
+        workers = list(_all_children(nodes["planner_node"]))
         assert workers, "the planner's search worker is running"
         proc.kill()
         proc.wait(timeout=10)
-        wait_until_gone([*nodes.values(), *workers], 30, f"every node gone after the traverse's SIGKILL ({nodes}, workers {workers})")
+        try:
+            wait_for(lambda: all(process_gone(pid) for pid in [*nodes.values(), *workers]), 30, interval=0.2,
+                     message=f"every node gone after the traverse's SIGKILL ({nodes}, workers {workers})")
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}; still running: {still_running([*nodes.values(), *workers])}") from None
     finally:
         for pid in [*nodes.values(), *workers]:   # by pid, whatever happened
             if not process_gone(pid):
                 os.kill(pid, signal.SIGKILL)
         _stop(proc)
     bag = tmp_path / "run" / "bag"
-    result = run_snake("bag", "recover", str(bag), "--json")
+    result = subprocess.run([sys.executable, "-m", "snake_cli.main", "bag", "recover", str(bag), "--json"],
+                            cwd=REPO, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["messages"] > 0
     with BagReader(bag) as reader:
@@ -296,3 +304,14 @@ def test_nodes_die_with_a_sigkilled_traverse_and_the_bag_is_recoverable(tmp_path
     executed = max(_actions_done(err_path))
     assert len(ids) >= executed >= 1, f"{len(ids)} ids in the bag, {executed} actions reported executed"
 
+
+def _all_children(pid: int) -> set[int]:
+    """The pids whose parent is `pid` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.add(int(stat.parent.name))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
