@@ -54,7 +54,6 @@ from snake_sim_node.ros import shutdown
 NAME = "foxglove_node"
 CLOCK = "/clock"
 STALL_CHECK_S = 1.0     # s between looks at the clients' TCP send queues
-STOP_BOUND_S = 10.0     # s: a signalled node still running this long is stuck in a library call: it exits
 STALL_BYTES = 32768     # a send queue at least this full and not shrinking: the client stopped reading
 REPLAY_WINDOW_S = 3.0   # how long a late client's extra reader of a latched topic waits for the retained messages
 EXTRA_HINT = "pip install 'snake_atomic[foxglove]' (the foxglove-sdk package)"
@@ -412,8 +411,8 @@ class FoxgloveNode(Node):
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
     """Run the node until Ctrl-C / SIGTERM; FoxgloveError (missing extra, port in use, a bad parameter or ROS
     argument) in one line, the extra checked before any ROS work. Its own process: a signal ends it within
-    STOP_BOUND_S whatever the SDK or DDS does (shutdown.exit_within)."""
-    shutdown.exit_within(STOP_BOUND_S, NAME)
+    shutdown.STOP_BOUND_S whatever the SDK or DDS does (shutdown.exit_within)."""
+    shutdown.exit_within(shutdown.STOP_BOUND_S, NAME)
     foxglove = import_foxglove()
 
     def make() -> FoxgloveNode:

@@ -25,6 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 
 import snake_msgs_json
 from snake_sim_node.ros import ros_interface as ri
+from snake_sim_node.ros import shutdown
 from snake_sim_node.core.actions import ActionSet
 from snake_sim_node.core.clone import SnapshotError, spec_from_dict
 from snake_sim_node.core.config import ConfigError, data_path
@@ -461,7 +462,8 @@ class GraphRobot:
 
 def main(args: list[str] | None = None) -> int:
     """planner_node's entry point: spin until SIGINT/SIGTERM, exit 0."""
-    node = ri.start_node(PlannerNode, "planner_node", args)
+    # its own wind-down (the simulator resumed, the pool closed) may take WIND_DOWN_S before the usual bound
+    node = ri.start_node(PlannerNode, "planner_node", args, stop_bound=PlannerNode.WIND_DOWN_S + shutdown.STOP_BOUND_S)
     if isinstance(node, int):   # it could not start: the exit code
         return node
     try:

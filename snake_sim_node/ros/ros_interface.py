@@ -158,10 +158,13 @@ def startup_error(name: str, exc: Exception) -> int:
     return 2
 
 
-def start_node(make_node: Callable[[], Any], name: str, args: list[str] | None) -> Any:
+def start_node(make_node: Callable[[], Any], name: str, args: list[str] | None,
+               stop_bound: float = shutdown.STOP_BOUND_S) -> Any:
     """The first half of a node's main(): rclpy started (`init`) and the node made. When it cannot start,
     rclpy is shut down and the exit code comes back instead of a node: 2 with one line on stderr for a bad
-    parameter or config, 0 for a Ctrl-C / SIGTERM before the node was to be made."""
+    parameter or config, 0 for a Ctrl-C / SIGTERM before the node was to be made. From a signal on, the
+    process has `stop_bound` s to stop (shutdown.exit_within): a stuck DDS call never keeps a node alive."""
+    shutdown.exit_within(stop_bound, name)
     try:
         init(args)   # SIGINT / SIGTERM from here (or since snake_cli.main's start): the stop flag
         if shutdown.requested():   # during the imports or rclpy's start: the node is not made

@@ -19,6 +19,9 @@ import threading
 import time
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# s: a signalled node still running this long is stuck in a library call (a DDS entity's destruction, a
+# server's stop) and exits anyway (exit_within); a node whose own wind-down may take longer says so
+STOP_BOUND_S = 10.0
 _requested = threading.Event()
 _received: list[int] = []   # the signals received, in order (the first names the stop in a log line)
 
