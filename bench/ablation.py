@@ -39,16 +39,35 @@ def variants(rounds: int) -> list[tuple[str, dict, int]]:
            ("(4) classification margins (tier-value sign), extended", {**both, "kind": "classify"}, 1),
            ("(5) node-relative target (rank within the node)", {**base, "target_scaling": "node_rank"}, 1),
            ("(6) tier position features (extended_tier)", {**base, "features": "extended_tier"}, 1),
+           ("(7) terrain ahead features (extended_terrain)", {**base, "features": "extended_terrain"}, 1),
            ("(1)+(2) tier value + extended, round 0", both, 1),
            ("(1)+(2)+(5) + node-relative, round 0", ranked, 1),
-           ("(1)+(2)+(5)+(6) + tier position, round 0", {**ranked, "features": "extended_tier"}, 1)]
+           ("(1)+(2)+(5)+(6) + tier position, round 0", {**ranked, "features": "extended_tier"}, 1),
+           ("(1)+(2)+(5)+(6)+(7) + terrain ahead, round 0", {**ranked, "features": "extended_terrain"}, 1)]
     if rounds > 1:
         last = f"rounds 0..{rounds - 1}"
         out.insert(3, (f"(3) + planner-visited data ({last}), one-step, 94", base, rounds))
         out.append((f"(1)+(2)+(3) tier value + extended, {last}", both, rounds))
         out.append((f"(1)+(2)+(3)+(5) + node-relative, {last}", ranked, rounds))
+        out.append((f"(1)+(2)+(3)+(5)+(6)+(7) all + terrain ahead, {last}", {**ranked, "features": "extended_terrain"},
+                    rounds))
+        # the recipe of models/default.npz last: the rounds table below follows it
         out.append((f"(1)+(2)+(3)+(5)+(6) all, {last}", {**ranked, "features": "extended_tier"}, rounds))
     return out
+
+
+def leave_one_field_out(data: Dataset, held: Dataset, settings: TrainSettings) -> dict:
+    """Top-k of the tier value at the nodes of each field of `held` (the last round's: the planner's own
+    states), by a model fit on every row of `data` but that field's; the shares over all those nodes."""
+    ranks = {"nodes": 0, "top_1": 0.0, "top_5": 0.0, "top_10": 0.0}
+    seeds = data.columns["field_seed"]
+    for seed in held.field_seeds:
+        model = fit_dataset(data.subset(seeds != seed), settings)
+        fold = rank_analysis(model, held.subset(held.columns["field_seed"] == seed), target="tier_value")
+        for k in ("top_1", "top_5", "top_10"):
+            ranks[k] += fold[k] * fold["nodes"]
+        ranks["nodes"] += fold["nodes"]
+    return {k: (v / ranks["nodes"] if k != "nodes" and ranks["nodes"] else v) for k, v in ranks.items()}
 
 
 def load(folders: list[str]) -> Dataset:
@@ -71,6 +90,8 @@ def main() -> None:
     parser.add_argument("--no-legacy", action="store_true", help="no beam plans for the model shipped before")
     parser.add_argument("--rounds-beam", action="store_true", help="beam plans for the earlier rounds' models too")
     parser.add_argument("--section", default="ablation", help="the docs/results.md section to write")
+    parser.add_argument("--lofo", action="store_true", help="also the top-k at the last round's own nodes, each of "
+                        "its fields left out of the training in turn (for the variants that use every round)")
     args = parser.parse_args()
     start = time.perf_counter()
     heldout = load([args.heldout])
@@ -95,6 +116,8 @@ def main() -> None:
         tier = rank_analysis(model, heldout, target="tier_value")
         step = rank_analysis(model, heldout, target="one_step")
         entry = {"model": str(path), "rows": len(rounds[used - 1]), "tier_value": tier, "one_step": step}
+        if args.lofo and settings_dict is not None and used == len(rounds) > 1:
+            entry["lofo"] = leave_one_field_out(rounds[-1], load([args.data[-1]]), settings)
         wanted = [v for v in args.beam_variants.split(";") if v]
         if beam_fields and settings_dict is not None and settings_dict.get("kind") != "classify" and \
                 (not wanted or any(label.startswith(v) for v in wanted)):
@@ -102,8 +125,9 @@ def main() -> None:
         raw[label] = entry
         beam = entry.get("beam")
         rows.append([label, f"{len(rounds[used - 1]):,}", f"{tier['top_1']:.2f}", f"{tier['top_5']:.2f}",
-                     f"{tier['top_10']:.2f}", f"{step['top_5']:.2f}",
-                     f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}" if beam else "-"])
+                     f"{tier['top_10']:.2f}", f"{step['top_5']:.2f}"]
+                    + ([f"{entry['lofo']['top_5']:.2f}" if "lofo" in entry else "-"] if args.lofo else [])
+                    + [f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}" if beam else "-"])
         print(rows[-1], file=sys.stderr)
     rounds_rows = []
     if len(rounds) > 1:
@@ -133,13 +157,15 @@ def main() -> None:
         for label, model in extra:
             beam = beam_runs(model, beam_fields, args.depth, args.workers)
             raw[label] = {"beam": beam}
-            rows.append([label, "-", "-", "-", "-", "-", f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}"])
+            rows.append([label, "-", "-", "-", "-", "-"] + (["-"] if args.lofo else [])
+                        + [f"{sum(b['y_min'] for b in beam) / len(beam):+.3f}"])
     header = ["ranker", "training rows", "top-1 (tier value)", "top-5 (tier value)", "top-10 (tier value)",
-              "top-5 (one step)", f"beam d={args.depth} mean y_min (m)"]
+              "top-5 (one step)"] + ([f"top-5 (tier value), {args.data[-1]} nodes, its field left out"] if args.lofo else []) \
+        + [f"beam d={args.depth} mean y_min (m)"]
     nodes = prior_rank["nodes"]
     md = [f"### Ablation (`bench/ablation.py {' '.join('--data ' + d for d in args.data)} --heldout {args.heldout}"
           + (f" --C {args.C}" if args.C != 0.01 else "") + (f" --beam-fields {args.beam_fields}" if beam_fields else "")
-          + ("" if args.section == "ablation" else f" --section {args.section}") + "`)", "",
+          + (" --lofo" if args.lofo else "") + ("" if args.section == "ablation" else f" --section {args.section}") + "`)", "",
           f"Held-out nodes: {nodes} fully expanded nodes of `{args.heldout}` (never trained on). \"top-k (tier value)\": "
           "share of nodes whose truly best action - the one leading to the best reward within the rest of its tier - "
           "is among the ranker's first k; \"one step\": the same for the best next reward. A random ranker's top-5 "

@@ -126,7 +126,7 @@ def test_the_extended_feature_set_is_named_and_deterministic(flat_world):
     assert names[:94] == FEATURE_NAMES and len(names) == 94 + 18 + 18 + 35 == len(set(names))
     assert names[94] == "joint_1_pitch" and names[112] == "abs_joint_1_pitch" and names[129] == "abs_joint_9_yaw"
     assert names[130] == "previous_action_0" and names[-1] == "previous_action_34"
-    assert set(FEATURE_SETS) == {"paper", "extended", "extended_tier", "extended_tier3"}
+    assert set(FEATURE_SETS) == {"paper", "extended", "extended_tier", "extended_tier3", "extended_terrain"}
     with pytest.raises(FeatureSetError, match="unknown feature set 'fancy'"):
         feature_names("fancy")
     flat_world.run_action(3)                      # head turned left: a joint is off zero
@@ -177,3 +177,55 @@ def test_the_tier3_features_also_say_whether_the_action_is_a_deep_tiers_first(fl
                           "extended_tier3", np.array([1, 2, 3, 4]))
     assert rows.shape == (4, 169) and rows[:, 165].tolist() == [1, 0, 0, 0] and rows[:, 167].tolist() == [0, 0, 1, 1]
     assert world_features(flat_world, 3, "extended_tier3")[165:].tolist() == [0.0, 0.0, 0.0, 0.0]   # unknown
+
+
+def test_the_terrain_features_see_the_highest_rock_in_each_band_ahead():
+    """terrain_ahead against a hand-placed rock: per body, the highest ground 5-15 and 15-35 cm ahead (+y)
+    above its underside; bodies beside the rock, and the band the rock is not in, read 0."""
+    from snake_planner_node.core.features import TERRAIN_AHEAD_NAMES, terrain_ahead_from_poses
+
+    assert len(TERRAIN_AHEAD_NAMES) == 20 == len(set(TERRAIN_AHEAD_NAMES))
+    assert TERRAIN_AHEAD_NAMES[:3] == ["body_0_rise_near", "body_0_rise_far", "body_1_rise_near"]
+    pos, _ = straight()
+    # a 4 cm rock 20-40 cm ahead of the bodies with |x| <= 0.10 (the smallest rock of a rubble field is 4 cm)
+    rock = Terrain("rock", 0, (Rock(x=0.0, y=0.30, size_x=0.20, size_y=0.20, height=0.04),))
+    rise = terrain_ahead_from_poses(pos, rock, ROBOT).reshape(10, 2)
+    under = np.abs(pos[:, 0]) <= 0.10
+    assert 0 < under.sum() < 10
+    np.testing.assert_allclose(rise[under, 1], 0.04, atol=1e-12)   # the far band reaches it
+    np.testing.assert_allclose(rise[~under], 0.0, atol=1e-12)      # bodies beside it see open ground
+    np.testing.assert_allclose(rise[:, 0], 0.0, atol=1e-12)        # the near band (5-15 cm) is clear
+    # the snake moved up to 10 cm from the rock: now the near band sees it too; a body lifted 1 cm reads 1 cm less
+    closer = pos.copy()
+    closer[:, 1] = 0.10
+    closer[0, 2] += 0.01
+    rise = terrain_ahead_from_poses(closer, rock, ROBOT).reshape(10, 2)
+    np.testing.assert_allclose(rise[under, 0], 0.04 - 0.01 * (np.arange(10)[under] == 0), atol=1e-12)
+    # a rock only 2 cm deep in y between two samples of 1 cm spacing is still seen
+    thin = Terrain("thin", 0, (Rock(x=0.0, y=0.255, size_x=0.20, size_y=0.02, height=0.03),))
+    np.testing.assert_allclose(terrain_ahead_from_poses(pos, thin, ROBOT).reshape(10, 2)[under, 1], 0.03, atol=1e-12)
+    with pytest.raises(ValueError, match="expected finite body positions"):
+        terrain_ahead_from_poses(pos[:9], rock, ROBOT)
+
+
+def test_the_terrain_feature_set_on_the_simulator(flat_world):
+    """extended_terrain = extended_tier + terrain_ahead of the world; on flat ground the ground ahead is level
+    with the bodies' undersides; rows without the terrain column are refused, not filled in."""
+    from snake_planner_node.core.features import (FeatureSetError, feature_matrix, feature_names, terrain_ahead,
+                                                  world_features)
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
+
+    names = feature_names("extended_terrain")
+    assert names[:167] == feature_names("extended_tier") and len(names) == 187 == len(set(names))
+    flat_world.run_action(3)
+    f = world_features(flat_world, 3, "extended_terrain", remaining=1)
+    np.testing.assert_array_equal(f[:167], world_features(flat_world, 3, "extended_tier", remaining=1))
+    np.testing.assert_array_equal(f[167:], terrain_ahead(flat_world))
+    np.testing.assert_allclose(f[167:], 0.0, atol=0.005)
+    with World(WorldSpec.load("big_rock", 0)) as world:     # a 6 cm rock 20-40 cm ahead of the middle bodies
+        rise = terrain_ahead(world).reshape(10, 2)
+        assert np.all(rise[:, 0] < 0.005) and rise[:, 1].max() > 0.05 and rise[0, 1] < 0.005
+    with pytest.raises(FeatureSetError, match="terrain_ahead"):
+        feature_matrix(f[None, :94], f[None, 94:112], np.array([3]), "extended_terrain", 1,
+                       np.full((1, 20), np.nan))

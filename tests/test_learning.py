@@ -12,7 +12,7 @@ from conftest import REPO, run_snake
 from snake_planner_node.core.collect import CollectSettings, collect, load_learning_config, rollout_field
 from snake_planner_node.core.dataset import (DataError, check_columns, data_reward, load_dataset, load_shard, make_columns,
                                         save_shard)
-from snake_planner_node.core.features import FEATURE_COUNT, FEATURE_NAMES, state_features
+from snake_planner_node.core.features import FEATURE_COUNT, FEATURE_NAMES, FeatureSetError, state_features
 from snake_planner_node.core.models import MODEL_VERSION, ActionModels, ModelError
 from snake_planner_node.core.training import TrainSettings, fit, fit_dataset, fit_prior, node_relative
 from snake_planner_node.core.svm_ranker import SvmRanker
@@ -71,13 +71,17 @@ def test_shards_from_before_the_remaining_column_get_it_from_the_collection_sett
 
     columns = synthetic_columns(20)
     columns["depth"][:] = np.arange(20) % 3 + 1
-    old = {k: v for k, v in columns.items() if k != "remaining"}
+    old = {k: v for k, v in columns.items() if k not in ("remaining", "terrain_ahead")}
     np.savez(tmp_path / "field_42.npz", schema=np.array("snake_atomic/training_data@1"), **old)
     write_json(tmp_path / "provenance.json", {"schema": "snake_atomic/training_data@1", "fields_done": [42],
                                               "settings": {"mode": "tiered", "tier": 3}})
     data = load_dataset(tmp_path)
     np.testing.assert_array_equal(data.columns["remaining"], 3 - columns["depth"] + 1)
     assert data.feature_matrix("extended_tier")[:, 165].tolist() == (columns["depth"] == 3).astype(float).tolist()
+    # nor the terrain ahead: that one cannot be derived, so the feature set that needs it refuses the rows
+    assert np.all(np.isnan(data.columns["terrain_ahead"]))
+    with pytest.raises(FeatureSetError, match="collect it again"):
+        data.feature_matrix("extended_terrain")
 
 
 def test_collect_resumes_after_interruption(tmp_path):
@@ -127,6 +131,14 @@ def test_tiered_collection_records_every_expansion(tmp_path):
     assert sorted(set(data.columns["node"].tolist())) == [0, 1]
     second = data.columns["node"] == 1
     assert np.all(data.columns["previous_action"][second] == info["path"][0])
+    # the terrain ahead of the start node is the start state's, as a fresh world computes it
+    from snake_planner_node.core.features import terrain_ahead
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
+    with World(WorldSpec.load("rubble", 1002)) as world:
+        np.testing.assert_allclose(data.columns["terrain_ahead"][~second], np.tile(terrain_ahead(world), (N_ACTIONS, 1)),
+                                   atol=1e-12)
+    assert np.all(np.isfinite(data.columns["terrain_ahead"])) and data.feature_matrix("extended_terrain").shape[1] == 187
     assert provenance["settings"] == {"mode": "tiered", "terrain": "rubble", "depth": 2, "tier": 1, "prune": True, "seed": 0}
 
 

@@ -35,7 +35,7 @@ from snake_sim_node.core.world import PhysicsBlowup, World
 
 from snake_planner_node.core.dataset import (DATA_SCHEMA, DataError, check_columns, code_version, concatenate, data_reward, label_reward, make_columns,
                                              read_provenance, save_shard, shard_path, write_json)
-from snake_planner_node.core.features import state_features
+from snake_planner_node.core.features import state_features, terrain_ahead
 from snake_planner_node.core.search import Planner, SearchSettings, plan
 
 MODES = ("tiered", "rollout", "planner")
@@ -112,6 +112,7 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
             try:
                 f = state_features(world)
                 joints = world.joint_angles()
+                ahead = terrain_ahead(world)
                 m0 = world.metrics()
                 outcomes = []
                 for a in ids:
@@ -125,7 +126,7 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
                         blowups += 1
                         m, reason = m0, "blowup"     # recorded as a pruned non-improvement
                     outcomes.append((a, m, reason))
-                    rows.append((f, joints, previous, a, m0.reward, m.reward, m.y_min, m.c_pairwise, reason is not None, d, d + 1))
+                    rows.append((f, joints, ahead, previous, a, m0.reward, m.reward, m.y_min, m.c_pairwise, reason is not None, d, d + 1))
                 alive = [(a, m) for a, m, reason in outcomes if reason is None]
                 if not alive:
                     stop = f"every action pruned at depth {d}"
@@ -144,7 +145,7 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
         final = world.metrics()
     columns = make_columns(len(rows))
     # a row's fields, in order; one action deep, the best reward within the tier is the reward after it
-    names = ("features", "joint_angles", "previous_action", "action", "node_reward", "reward_after", "y_min_after",
+    names = ("features", "joint_angles", "terrain_ahead", "previous_action", "action", "node_reward", "reward_after", "y_min_after",
              "c_pairwise_after", "pruned", "node", "depth")
     for i, row in enumerate(rows):
         for name, value in zip(names, row):
@@ -191,6 +192,7 @@ def _search_columns(samples: dict[str, np.ndarray] | None) -> dict[str, np.ndarr
     if n:
         columns["features"][:] = s["features"]
         columns["joint_angles"][:] = s["joint_angles"]
+        columns["terrain_ahead"][:] = s["terrain_ahead"]
     columns["pruned"][:] = np.asarray(s.get("pruned", []), dtype=str) != ""      # the search gives the reason
     return columns
 

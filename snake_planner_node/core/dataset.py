@@ -21,7 +21,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from snake_planner_node.core.features import FEATURE_COUNT, JOINT_COUNT, feature_matrix
+from snake_planner_node.core.features import FEATURE_COUNT, JOINT_COUNT, TERRAIN_AHEAD_COUNT, feature_matrix
 
 DATA_SCHEMA = "snake_atomic/training_data@1"
 PROVENANCE = "provenance.json"
@@ -46,6 +46,9 @@ COLUMNS: dict[str, tuple[str, tuple[int, ...]]] = {
     # actions left in the row's tier counting its own (1: the tier's last action); 0 in shards written before
     # the column existed, filled in by load_dataset from the collection's settings (tier - depth + 1)
     "remaining": ("int16", ()),
+    # the rocks ahead of the expanded node (features.terrain_ahead, the extended_terrain set); NaN in shards
+    # written before the column existed: a feature set that needs it then refuses them
+    "terrain_ahead": ("float64", (TERRAIN_AHEAD_COUNT,)),
 }
 REQUIRED = ("features", "previous_action", "action", "node_reward", "reward_after", "y_min_after",
             "c_pairwise_after", "pruned")
@@ -88,7 +91,7 @@ def check_columns(columns: dict[str, np.ndarray], where: str = "samples") -> dic
             if name == "tier_best":      # one action deep: the row's own result
                 out[name] = np.asarray(columns["reward_after"], dtype=dtype)
                 continue
-            default = -1 if name in ("node", "field_seed") else 0
+            default = -1 if name in ("node", "field_seed") else np.nan if name == "terrain_ahead" else 0
             out[name] = np.full((n, *shape), default, dtype=dtype)
             continue
         array = np.asarray(columns[name])
@@ -174,7 +177,8 @@ class Dataset:
     def feature_matrix(self, feature_set: str) -> np.ndarray:
         """The rows' features in a named feature set (features.FEATURE_SETS)."""
         c = self.columns
-        return feature_matrix(c["features"], c["joint_angles"], c["previous_action"], feature_set, c["remaining"])
+        return feature_matrix(c["features"], c["joint_angles"], c["previous_action"], feature_set, c["remaining"],
+                              c["terrain_ahead"])
 
     def target(self, name: str) -> np.ndarray:
         """one_step: reward_after - node_reward; tier_value: tier_best - node_reward (models.TARGETS)."""

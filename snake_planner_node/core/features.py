@@ -30,6 +30,13 @@ Two named feature sets (FEATURE_SETS), a model file says which one it was fit on
             beam's tier root, whose label needs two more actions: labels of wide-beam collections):
             167       tier_root: 1 when 3 or more actions are left in the tier counting the scored one;
             168       tier_root_x_bend: tier_root times the sum of the joint magnitudes (rad).
+  extended_terrain  the extended_tier 167, then the rocks ahead of the snake (the paper's 94 see the ground
+            under each body and one body width ahead; a rock 10-30 cm ahead decides whether a gait phase
+            started now will climb it), a data column of its own (`terrain_ahead`, TERRAIN_AHEAD_NAMES):
+            167..186  body_<i>_rise_<near|far>: for body i, the highest ground in a band ahead of its centre
+                      in +y (near: 5-15 cm, far: 15-35 cm, sampled every cm) above the body's underside,
+                      h - (z - radius) (m): a rock the body would have to climb reads positive, open ground
+                      about 0, ground below a body that is up on a rock negative.
 """
 from __future__ import annotations
 
@@ -63,8 +70,16 @@ FEATURE_SETS: dict[str, list[str]] = {
 }
 FEATURE_SETS["extended_tier"] = FEATURE_SETS["extended"] + ["tier_last", "tier_last_x_bend"]
 FEATURE_SETS["extended_tier3"] = FEATURE_SETS["extended_tier"] + ["tier_root", "tier_root_x_bend"]
+# the bands ahead of a body's centre, in +y (m, inclusive), where terrain_ahead looks for the highest ground
+TERRAIN_BANDS: dict[str, tuple[float, float]] = {"near": (0.05, 0.15), "far": (0.15, 0.35)}
+TERRAIN_STEP = 0.01     # sample spacing along a band (m): the smallest rock (4 cm) is always hit
+TERRAIN_AHEAD_NAMES = [f"body_{i}_rise_{band}" for i in range(BODY_COUNT) for band in TERRAIN_BANDS]
+TERRAIN_AHEAD_COUNT = len(TERRAIN_AHEAD_NAMES)
+FEATURE_SETS["extended_terrain"] = FEATURE_SETS["extended_tier"] + TERRAIN_AHEAD_NAMES
 # the feature sets whose value depends on the actions left in the tier (`remaining`), not only on the state
-TIER_AWARE = frozenset({"extended_tier", "extended_tier3"})
+TIER_AWARE = frozenset({"extended_tier", "extended_tier3", "extended_terrain"})
+# the feature sets that need the terrain_ahead column (data collected before it cannot give them)
+TERRAIN_AWARE = frozenset({"extended_terrain"})
 
 
 class FeatureSetError(ValueError):
@@ -80,10 +95,12 @@ def feature_names(feature_set: str) -> list[str]:
 
 
 def feature_matrix(paper: np.ndarray, joint_angles: np.ndarray, previous_action: np.ndarray,
-                   feature_set: str, remaining: np.ndarray | int | None = None) -> np.ndarray:
+                   feature_set: str, remaining: np.ndarray | int | None = None,
+                   terrain_ahead: np.ndarray | None = None) -> np.ndarray:
     """Rows of a feature set from the paper's 94 (N, 94), joint angles (N, 18), previous actions (N,)
-    (-1: none) and, for a TIER_AWARE set, the actions left in the tier counting the scored one (N,) (1: the
-    tier's last; None: unknown, read as not the last). Works on one row too (1-D inputs give a 1-D result)."""
+    (-1: none), for a TIER_AWARE set the actions left in the tier counting the scored one (N,) (1: the
+    tier's last; None: unknown, read as not the last), and for a TERRAIN_AWARE set the terrain_ahead
+    columns (N, 20). Works on one row too (1-D inputs give a 1-D result)."""
     feature_names(feature_set)
     paper = np.asarray(paper, dtype=float)
     single = paper.ndim == 1
@@ -106,6 +123,13 @@ def feature_matrix(paper: np.ndarray, joint_angles: np.ndarray, previous_action:
         for k in flags:
             on = np.zeros(len(paper)) if left is None else (left == 1 if k == 1 else left >= k).astype(float)
             out = np.hstack([out, on[:, None], (on * bend)[:, None]])
+    if feature_set in TERRAIN_AWARE:
+        ahead = None if terrain_ahead is None else np.atleast_2d(np.asarray(terrain_ahead, dtype=float))
+        if ahead is None or ahead.shape != (len(paper), TERRAIN_AHEAD_COUNT) or not np.all(np.isfinite(ahead)):
+            raise FeatureSetError(f"feature set {feature_set!r} needs the terrain ahead of every row "
+                                  f"({len(paper)}, {TERRAIN_AHEAD_COUNT}): data collected before the terrain_ahead "
+                                  f"column was recorded cannot give it (collect it again)")
+        out = np.hstack([out, ahead])
     return out[0] if single else out
 
 
@@ -167,6 +191,29 @@ def features_from_poses(positions: np.ndarray, quats: np.ndarray, terrain: Any, 
     return out
 
 
+def terrain_ahead_from_poses(positions: np.ndarray, terrain: Any, robot: Any) -> np.ndarray:
+    """The terrain_ahead columns (20,) from body positions (10, 3): per body (head first), the highest ground
+    of each TERRAIN_BANDS band ahead of its centre in +y, minus the body's underside z - radius (m)."""
+    positions = np.asarray(positions, dtype=float)
+    if positions.shape != (BODY_COUNT, 3) or not np.all(np.isfinite(positions)):
+        raise ValueError(f"expected finite body positions (10, 3), got shape {positions.shape}")
+    x, y, z = positions.T
+    underside = z - float(robot.body_half_width)
+    out = np.empty((BODY_COUNT, len(TERRAIN_BANDS)))
+    for k, (near, far) in enumerate(TERRAIN_BANDS.values()):
+        offsets = np.arange(near, far + TERRAIN_STEP / 2, TERRAIN_STEP)
+        heights = terrain.height(x[:, None], y[:, None] + offsets[None, :])   # (10, samples)
+        out[:, k] = heights.max(axis=1) - underside
+    out = out.ravel()
+    out[np.abs(out) < 1e-15] = 0.0
+    return out
+
+
+def terrain_ahead(world: Any) -> np.ndarray:
+    """The terrain_ahead columns (20,) of a World's current state."""
+    return terrain_ahead_from_poses(world.body_positions(), world.spec.terrain, world.spec.robot)
+
+
 def state_features(world: Any) -> np.ndarray:
     """The 94 features of a World's current state (float64, shape (94,))."""
     positions, quats = world.body_poses()
@@ -182,4 +229,5 @@ def world_features(world: Any, previous_action: int | None, feature_set: str,
         feature_names(feature_set)
         return paper
     previous = -1 if previous_action is None else int(previous_action)
-    return feature_matrix(paper, world.joint_angles(), np.array([previous]), feature_set, remaining)
+    ahead = terrain_ahead(world) if feature_set in TERRAIN_AWARE else None
+    return feature_matrix(paper, world.joint_angles(), np.array([previous]), feature_set, remaining, ahead)

@@ -35,13 +35,13 @@ import numpy as np
 
 from snake_sim_node.core.world import PhysicsBlowup
 
-from snake_planner_node.core.features import state_features
+from snake_planner_node.core.features import state_features, terrain_ahead
 from snake_planner_node.core.rankers import Ranker
 from snake_planner_node.core.search.root import SearchRoot
 from snake_planner_node.core.search.settings import SearchSettings
 
 SAMPLE_COLUMNS = ("features", "joint_angles", "previous_action", "action", "node_reward", "reward_after",
-                  "y_min_after", "c_pairwise_after", "pruned", "depth", "tier_best", "remaining")
+                  "y_min_after", "c_pairwise_after", "pruned", "depth", "tier_best", "remaining", "terrain_ahead")
 # tier_best: the best reward reached in the row's subtree within the rest of its tier (its own reward
 # included; a pruned row's own reward). tier_best - node_reward is the tier-value label of the learning.
 BLOWUP = "blowup"   # the simulation became unphysical: never expanded, even without pruning
@@ -382,6 +382,7 @@ class WorkerCore:
             row = len(s["action"])
             s["features"].append(np.asarray(parent_features[0], dtype=np.float64))
             s["joint_angles"].append(np.asarray(parent_features[1], dtype=np.float64))
+            s["terrain_ahead"].append(np.asarray(parent_features[2], dtype=np.float64))
             s["tier_best"].append(metrics.reward)
             s["previous_action"].append(previous)
             s["action"].append(action)
@@ -424,9 +425,9 @@ class WorkerCore:
         finally:
             trail.pop()
 
-    def _node_state(self, world: Any) -> tuple[np.ndarray, np.ndarray]:
-        """What a sample records of an expanded node: its features and its joint angles."""
-        return self.job.featurizer(world), np.asarray(world.joint_angles(), dtype=np.float64)
+    def _node_state(self, world: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What a sample records of an expanded node: its features, its joint angles and the terrain ahead."""
+        return self.job.featurizer(world), np.asarray(world.joint_angles(), dtype=np.float64), terrain_ahead(world)
 
     @staticmethod
     def _health(world: Any) -> str | None:
@@ -444,9 +445,11 @@ def columnar(samples: dict[str, list] | None) -> dict[str, np.ndarray] | None:
     n = len(samples["action"])
     width = len(samples["features"][0]) if n else 0
     joints = len(samples["joint_angles"][0]) if n else 0
+    ahead = len(samples["terrain_ahead"][0]) if n else 0
     return {
         "features": np.array(samples["features"], dtype=np.float64).reshape(n, width),
         "joint_angles": np.array(samples["joint_angles"], dtype=np.float64).reshape(n, joints),
+        "terrain_ahead": np.array(samples["terrain_ahead"], dtype=np.float64).reshape(n, ahead),
         "tier_best": np.array(samples["tier_best"], dtype=np.float64),
         "previous_action": np.array(samples["previous_action"], dtype=np.int64),
         "action": np.array(samples["action"], dtype=np.int64),
