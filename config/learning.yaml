@@ -40,6 +40,10 @@ train:
   C: 1.0                # node_rank regressor. On the planner-visited states of fields 1005-1011 (each left out in
                         # turn, 1,656 nodes), every row: C 0.1 / 1.0 gave top-5 shares 0.441 / 0.457 (1000 rows
                         # per action: 0.427 / 0.434); the paper-reward rounds had chosen 0.1 (0.75 vs 0.66 for 0.01)
+  # random Fourier features of the features under each action's linear SVM (an approximate RBF-kernel SVM whose
+  # map is stored in the model file; snake_planner_node/core/basis.py); 0: the features themselves
+  basis_components: 0
+  basis_gamma: 0.002     # the kernel's gamma on features standardised over the training rows
   fp_penalty: 1.0        # class weight of the negatives (cost of a false positive)
   fn_penalty: 1.0        # class weight of the positives (cost of a false negative)
   improvement_margin: 0.0   # an action improves when reward_after - node_reward > margin

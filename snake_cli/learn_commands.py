@@ -74,6 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fp-penalty", type=positive_float, default=None, help="weight of a false positive")
     p.add_argument("--fn-penalty", type=positive_float, default=None, help="weight of a false negative")
     p.add_argument("--no-normalise", action="store_true", help="skip the per-action zero-mean / unit-variance scaling")
+    p.add_argument("--basis-components", type=non_negative_int, default=None,
+                   help="random Fourier features of the features under the linear SVMs (an approximate RBF-kernel "
+                        "SVM; 0: none)")
+    p.add_argument("--basis-gamma", type=positive_float, default=None,
+                   help="the RBF kernel's gamma of --basis-components, on standardised features")
     p.add_argument("--config", default=None)
     p.add_argument("--json", action="store_true")
     p.set_defaults(run=run_train)
@@ -154,7 +159,8 @@ def train_settings(config: dict[str, Any], args: argparse.Namespace) -> TrainSet
     values = dict(config["train"])
     overrides = {"kind": args.kind, "target": args.target, "features": args.features,
                  "target_scaling": args.target_scaling, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
-                 "fp_penalty": args.fp_penalty, "fn_penalty": args.fn_penalty}
+                 "fp_penalty": args.fp_penalty, "fn_penalty": args.fn_penalty,
+                 "basis_components": args.basis_components, "basis_gamma": args.basis_gamma}
     values.update({k: v for k, v in overrides.items() if v is not None})
     if args.no_normalise:
         values["normalise"] = False

@@ -253,9 +253,67 @@ def test_model_round_trip(tmp_path, trained):
     # an independent reader: plain arrays, no pickles
     with np.load(path, allow_pickle=False) as data:
         assert data["weights"].shape == (N_ACTIONS, FEATURE_COUNT) and data["bias"].shape == (N_ACTIONS,)
-        assert list(data["feature_names"]) == FEATURE_NAMES and int(data["version"]) == 2 and str(data["feature_set"]) == "paper"
+        assert list(data["feature_names"]) == FEATURE_NAMES and int(data["version"]) == MODEL_VERSION and str(data["feature_set"]) == "paper"
         assert all(isinstance(json.loads(p), dict) for p in data["provenance"])
     assert SvmRanker.from_file(path).order(X[0], [3, 1, 2]) == SvmRanker(clf).order(X[0], [3, 1, 2])
+
+
+def test_a_fourier_basis_ranks_an_interaction_a_linear_model_cannot(tmp_path):
+    """Which half of the actions is better depends on the sign of f0 * f1 (an interaction, like "phase 2 after
+    phase 1"): the per-action linear SVMs rank at chance; on the basis's random Fourier features (an approximate
+    RBF-kernel SVM, still one linear SVM per action) they rank it; the basis is kept in the file as plain arrays."""
+    from sklearn.kernel_approximation import RBFSampler
+
+    from snake_planner_node.core.basis import BasisError, FourierBasis
+
+    rng = np.random.default_rng(11)
+
+    def states(n: int) -> tuple[np.ndarray, np.ndarray]:
+        X = np.zeros((n, FEATURE_COUNT))
+        X[:, :2] = rng.uniform(-1, 1, size=(n, 2))
+        sign = np.where(np.arange(N_ACTIONS) % 2 == 0, 1.0, -1.0)
+        return X, np.outer(X[:, 0] * X[:, 1], sign)       # even actions win where f0 * f1 > 0
+    X, truth = states(300)
+    rows, actions, value = as_rows(X, truth, -1.0)
+    plain = TrainSettings(kind="regress", samples_per_action=0, C=1.0, target_scaling="node_rank")
+    rich = TrainSettings(**{**plain.to_dict(), "basis_components": 300, "basis_gamma": 0.5})
+    linear, kernel = fit(rows, actions, value, plain), fit(rows, actions, value, rich)
+    X_new, truth_new = states(200)
+
+    def right(models: ActionModels) -> float:
+        ranker = SvmRanker(models)
+        firsts = np.array([ranker.order(x, range(N_ACTIONS))[0] for x in X_new])
+        return float(np.mean(truth_new[np.arange(len(X_new)), firsts] > 0))
+    assert right(linear) < 0.7 and right(kernel) > 0.9, (right(linear), right(kernel))
+    assert kernel.basis.outputs == FEATURE_COUNT + 300 and kernel.weights.shape == (N_ACTIONS, FEATURE_COUNT + 300)
+    # phi is scikit-learn's RBFSampler map (the features first), applied at scoring time with numpy only
+    b = kernel.basis
+    sampler = RBFSampler(gamma=0.5, n_components=300, random_state=0).fit((rows - b.center) / b.spread)
+    np.testing.assert_allclose(b.transform(X_new)[:, FEATURE_COUNT:], sampler.transform((X_new - b.center) / b.spread),
+                               atol=1e-12)
+    np.testing.assert_array_equal(b.transform(X_new)[:, :FEATURE_COUNT], X_new)
+    # the file holds it; scores, decision_function and the ranker agree after a round trip
+    path = tmp_path / "kernel.npz"
+    kernel.save(path)
+    back = ActionModels.load(path)
+    np.testing.assert_array_equal(back.basis.weights, b.weights)
+    np.testing.assert_allclose(back.scores(X_new[:5]), kernel.scores(X_new[:5]))
+    np.testing.assert_allclose(back.decision_function(X_new[:5], np.arange(5)),
+                               kernel.scores(X_new[:5])[np.arange(5), np.arange(5)])
+    assert SvmRanker.from_file(path).order(X_new[0], range(N_ACTIONS)) == SvmRanker(kernel).order(X_new[0], range(N_ACTIONS))
+    with np.load(path, allow_pickle=False) as data:
+        assert data["basis_weights"].shape == (FEATURE_COUNT, 300) and data["basis_offset"].shape == (300,)
+    with pytest.raises(ModelError, match="a partial basis"):
+        ActionModels.load(_rewrite(path, tmp_path / "partial.npz", basis_offset=None))
+    with pytest.raises(ModelError, match="basis arrays do not fit"):
+        ActionModels.load(_rewrite(path, tmp_path / "misfit.npz", basis_offset=np.zeros(299)))
+    with pytest.raises(ModelError, match="weights has shape"):
+        ActionModels.load(_rewrite(path, tmp_path / "nobasis.npz", basis_center=None, basis_spread=None,
+                                   basis_weights=None, basis_offset=None))
+    with pytest.raises(BasisError, match="components must be positive"):
+        FourierBasis.fit(X, 0, 0.5, 0)
+    with pytest.raises(ValueError, match="basis_gamma must be a positive"):
+        TrainSettings(basis_components=10, basis_gamma=0.0)
 
 
 def _rewrite(src: Path, dst: Path, **changes) -> Path:
@@ -318,7 +376,8 @@ def test_svm_ranker_on_the_simulator(tmp_path, trained, flat_world):
     assert sorted(ranker.rank(flat_world, 3, [5, 9, 2])) == [2, 5, 9]
     copy = pickle.loads(pickle.dumps(ranker))
     assert copy.rank(flat_world, None, range(N_ACTIONS)) == ranker.rank(flat_world, None, range(N_ACTIONS))
-    assert all(isinstance(v, (np.ndarray, str)) for v in vars(ranker).values())
+    assert all(isinstance(v, (np.ndarray, str)) or (isinstance(v, tuple) and all(isinstance(a, np.ndarray) for a in v))
+               for v in vars(ranker).values())     # plain arrays only (the basis: a tuple of them, empty here)
     # a model of a few actions only: the others come last, by id
     few = ActionModels(kind="classify", weights=np.zeros((2, FEATURE_COUNT)), bias=np.array([0.5, 1.0]),
                        mean=np.zeros((2, FEATURE_COUNT)), scale=np.ones((2, FEATURE_COUNT)), action_ids=np.array([7, 4]))

@@ -20,6 +20,9 @@ target_scaling (regression): "global" fits the target in units of its spread ove
   that order and is taken out. Ranks also make a few huge reward changes count no more than small ones.
 features: a named feature set of snake_planner_node.core.features ("paper": the 94; "extended": 165;
   "extended_tier": 167, the extended set and whether the scored action is its tier's last).
+basis (optional): a fixed map phi of the features (snake_planner_node.core.basis: the features, then random
+  Fourier features of them) that every action's linear SVM sees instead of the features; the model file holds
+  its arrays (basis_center, basis_spread, basis_weights, basis_offset). Without one, phi is the identity.
 
 A model file is an .npz of plain arrays (see `save`), loaded with allow_pickle=False and checked before
 use: a truncated file, a pickle, wrong shapes, other features or a newer version are refused.
@@ -35,10 +38,11 @@ from typing import Any
 
 import numpy as np
 
+from snake_planner_node.core.basis import BasisError, FourierBasis
 from snake_planner_node.core.features import FEATURE_SETS, FeatureSetError, feature_names
 
 MODEL_SCHEMA = "snake_atomic/svm_model"
-MODEL_VERSION = 2           # 2: the feature_set array (version-1 files are the "paper" set and still load)
+MODEL_VERSION = 3           # 3: the optional basis arrays; 2: the feature_set array (versions 1-2 still load)
 ACTION_ID_LIMIT = 1024      # an id beyond any action set: refused before it sizes an array (ids are 0..34)
 KINDS = ("classify", "regress")
 TARGETS = ("one_step", "tier_value")
@@ -48,6 +52,7 @@ TARGETS = ("one_step", "tier_value")
 TARGET_SCALINGS = ("global", "node_z", "node_rank")
 ARRAYS = ("schema", "version", "kind", "normalised", "weights", "bias", "mean", "scale", "action_ids",
           "feature_names", "provenance")      # and "feature_set" (absent in version-1 files: "paper")
+BASIS_ARRAYS = ("basis_center", "basis_spread", "basis_weights", "basis_offset")   # all or none (version 3)
 
 
 class ModelError(ValueError):
@@ -56,7 +61,8 @@ class ModelError(ValueError):
 
 @dataclass
 class ActionModels:
-    """The 35 per-action models as arrays: score(a, f) = w_a . (f - mean_a) / scale_a + b_a."""
+    """The 35 per-action models as arrays: score(a, f) = w_a . (phi(f) - mean_a) / scale_a + b_a, phi the
+    basis (the identity without one)."""
 
     kind: str
     weights: np.ndarray        # (A, F)
@@ -67,6 +73,7 @@ class ActionModels:
     normalised: bool = True
     provenance: list[str] = field(default_factory=list)   # JSON strings, oldest first
     feature_set: str = "paper"
+    basis: FourierBasis | None = None
 
     def __post_init__(self) -> None:
         self.weights = np.asarray(self.weights, dtype=float)
@@ -86,6 +93,10 @@ class ActionModels:
             width = len(feature_names(self.feature_set))
         except FeatureSetError as exc:
             raise ModelError(str(exc)) from None
+        if self.basis is not None:
+            if self.basis.inputs != width:
+                raise ModelError(f"the basis takes {self.basis.inputs} features, the {self.feature_set!r} set has {width}")
+            width = self.basis.outputs
         if self.kind not in KINDS:
             raise ModelError(f"model kind {self.kind!r} unknown (expected {', '.join(KINDS)})")
         if self.action_ids.ndim != 1 or a == 0:
@@ -105,14 +116,18 @@ class ActionModels:
             raise ModelError("scale must be positive")
 
     # --- scoring ------------------------------------------------------------------------------------
+    def inputs(self, features: np.ndarray) -> np.ndarray:
+        """What the linear models see of a feature vector (F,) or rows (N, F): phi(features)."""
+        f = np.asarray(features, dtype=float)
+        return f if self.basis is None else self.basis.transform(f)
+
     def scores(self, features: np.ndarray) -> np.ndarray:
         """Scores of every action (in action_ids order) for one feature vector (F,), or (N, A) for (N, F)."""
-        f = np.asarray(features, dtype=float)
-        return f @ self._w.T + self._b
+        return self.inputs(features) @ self._w.T + self._b
 
     def decision_function(self, X: np.ndarray, actions: np.ndarray | int) -> np.ndarray:
         """The score of action actions[i] for row X[i] (like scikit-learn's, one model per action)."""
-        X = np.atleast_2d(np.asarray(X, dtype=float))
+        X = self.inputs(np.atleast_2d(np.asarray(X, dtype=float)))
         actions = np.broadcast_to(np.asarray(actions), (len(X),))
         try:
             rows = np.array([self._row[int(a)] for a in actions], dtype=np.int64)
@@ -132,12 +147,15 @@ class ActionModels:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp.npz", dir=path.parent)
         os.close(fd)
+        basis = {} if self.basis is None else {
+            "basis_center": self.basis.center, "basis_spread": self.basis.spread,
+            "basis_weights": self.basis.weights, "basis_offset": self.basis.offset}
         try:
             np.savez(tmp, schema=np.array(MODEL_SCHEMA), version=np.array(MODEL_VERSION), kind=np.array(self.kind),
                      normalised=np.array(bool(self.normalised)), weights=self.weights, bias=self.bias,
                      mean=self.mean, scale=self.scale, action_ids=self.action_ids,
                      feature_names=np.array(feature_names(self.feature_set)), feature_set=np.array(self.feature_set),
-                     provenance=np.array(self.provenance, dtype=str))
+                     provenance=np.array(self.provenance, dtype=str), **basis)
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):
@@ -164,6 +182,11 @@ class ActionModels:
                     raise ModelError(f"{path}: not a snake_atomic model (missing {', '.join(missing)})")
                 arrays = {k: data[k] for k in ARRAYS}
                 arrays["feature_set"] = data["feature_set"] if "feature_set" in data.files else np.array("paper")
+                present = [k for k in BASIS_ARRAYS if k in data.files]
+                if present and len(present) != len(BASIS_ARRAYS):
+                    raise ModelError(f"{path}: a partial basis ({', '.join(present)}; a basis has "
+                                     f"{', '.join(BASIS_ARRAYS)})")
+                basis_arrays = {k: data[k] for k in present}
         except ModelError:
             raise
         except ValueError as exc:
@@ -194,10 +217,14 @@ class ActionModels:
             raise ModelError(f"{path}: the model's {len(names)} features are not this code's {len(expected)} "
                              f"{feature_set!r} features (feature order differs)")
         try:
+            basis = None if not basis_arrays else FourierBasis(
+                center=basis_arrays["basis_center"], spread=basis_arrays["basis_spread"],
+                weights=basis_arrays["basis_weights"], offset=basis_arrays["basis_offset"])
             return cls(kind=str(arrays["kind"]), weights=arrays["weights"], bias=arrays["bias"], mean=arrays["mean"],
                        scale=arrays["scale"], action_ids=arrays["action_ids"], normalised=bool(arrays["normalised"]),
-                       provenance=[str(p) for p in np.atleast_1d(arrays["provenance"])], feature_set=feature_set)
-        except ModelError as exc:
+                       provenance=[str(p) for p in np.atleast_1d(arrays["provenance"])], feature_set=feature_set,
+                       basis=basis)
+        except (ModelError, BasisError) as exc:
             raise ModelError(f"{path}: {exc}") from None
         except (TypeError, ValueError) as exc:
             raise ModelError(f"{path}: malformed arrays ({exc})") from None

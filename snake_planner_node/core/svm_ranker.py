@@ -19,6 +19,7 @@ import numpy as np
 
 from snake_sim_node.core.expansion import expand
 
+from snake_planner_node.core.basis import fourier_features
 from snake_planner_node.core.features import world_features
 from snake_planner_node.core.models import ActionModels
 
@@ -27,13 +28,16 @@ NO_OP_TOLERANCE = 5e-3   # rad: an expansion that moves no joint target further 
 
 
 class SvmRanker:
-    """Ranks actions by w_a . (f - mean_a) / scale_a + b_a (higher is better); unknown actions last."""
+    """Ranks actions by w_a . (phi(f) - mean_a) / scale_a + b_a (higher is better; phi: the model's basis, or
+    the identity); unknown actions last."""
 
     name = "svm"
 
     def __init__(self, models: ActionModels):
         self.kind = models.kind
         self.feature_set = models.feature_set
+        # phi, what the linear models see of the features: the basis's arrays (none: the features themselves)
+        self.basis = () if models.basis is None else models.basis.arrays()
         # the folded linear form: score = W f + b, one row per action id (plain arrays only)
         size = int(models.action_ids.max()) + 1
         self.known = np.zeros(size, dtype=bool)
@@ -51,7 +55,8 @@ class SvmRanker:
 
     def scores(self, features: np.ndarray) -> np.ndarray:
         """Scores of every action id 0..max for one feature vector; -inf for ids the model lacks."""
-        out = self.W @ np.asarray(features, dtype=float) + self.b
+        f = np.asarray(features, dtype=float)
+        out = self.W @ (fourier_features(f, *self.basis) if self.basis else f) + self.b
         out[~self.known] = -np.inf
         return out
 

@@ -15,6 +15,7 @@ from scipy.stats import rankdata
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.svm import LinearSVC, LinearSVR
 
+from snake_planner_node.core.basis import FourierBasis
 from snake_planner_node.core.features import FEATURE_SETS, TIER_AWARE, feature_names
 from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS, ActionModels
 
@@ -35,6 +36,8 @@ class TrainSettings:
     target: str = "one_step"
     features: str = "paper"
     target_scaling: str = "global"
+    basis_components: int = 0          # random Fourier features under the linear SVMs (0: none; basis.py)
+    basis_gamma: float = 0.002         # their RBF kernel's gamma, on standardised features
 
     def __post_init__(self) -> None:
         """The invariants every TrainSettings keeps (ValueError names the value that breaks one)."""
@@ -49,6 +52,10 @@ class TrainSettings:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        if self.basis_components < 0:
+            raise ValueError(f"basis_components must be >= 0, got {self.basis_components}")
+        if not (np.isfinite(self.basis_gamma) and self.basis_gamma > 0):
+            raise ValueError(f"basis_gamma must be a positive number, got {self.basis_gamma!r}")
         if self.max_iter <= 0:
             raise ValueError(f"max_iter must be positive, got {self.max_iter}")
 
@@ -61,7 +68,7 @@ class TrainSettings:
             raise ValueError(f"unknown train settings: {', '.join(unknown)}")
         types = {"kind": str, "samples_per_action": int, "normalise": bool, "C": float, "fp_penalty": float,
                  "fn_penalty": float, "improvement_margin": float, "max_iter": int, "seed": int, "target": str,
-                 "features": str, "target_scaling": str}
+                 "features": str, "target_scaling": str, "basis_components": int, "basis_gamma": float}
         return cls(**{k: types[k](v) for k, v in known.items()})
 
     def to_dict(self) -> dict[str, Any]:
@@ -93,6 +100,11 @@ def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainS
     if X.ndim != 2 or X.shape[1] != width or len(actions) != len(X) or len(target) != len(X):
         raise ValueError(f"X must be (N, {width}) with N actions and targets; got {X.shape}, {actions.shape}, {target.shape}")
     ids = sorted(int(a) for a in (np.unique(actions) if action_ids is None else action_ids))
+    basis = None
+    if settings.basis_components:
+        basis = FourierBasis.fit(X, settings.basis_components, settings.basis_gamma, settings.seed)
+        X = basis.transform(X)
+        width = basis.outputs
     rng = np.random.Generator(np.random.PCG64(settings.seed))
     A = len(ids)
     weights, bias = np.zeros((A, width)), np.zeros(A)
@@ -140,7 +152,7 @@ def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainS
     provenance = [json.dumps(p, sort_keys=True) for p in provenance] + [json.dumps(record, sort_keys=True)]
     return ActionModels(kind=settings.kind, weights=weights, bias=bias, mean=mean, scale=scale,
                         action_ids=np.array(ids), normalised=settings.normalise, provenance=provenance,
-                        feature_set=settings.features)
+                        feature_set=settings.features, basis=basis)
 
 
 def fit_prior(dataset: Any, settings: TrainSettings, action_ids: Sequence[int] | None = None) -> ActionModels:
