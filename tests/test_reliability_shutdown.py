@@ -253,6 +253,42 @@ threading.Event().wait()     # a library call that never returns (the main threa
 """
 
 
+STUCK_IN_C = """
+import ctypes, sys
+from snake_sim_node.ros import shutdown
+shutdown.install()
+shutdown.exit_within(1.0, "stuck_in_c")
+libc = ctypes.CDLL(None)
+mutex = ctypes.create_string_buffer(64)      # zeroed: PTHREAD_MUTEX_INITIALIZER (glibc), a default mutex
+libc.pthread_mutex_lock(mutex)
+print("ready", flush=True)
+libc.pthread_mutex_lock(mutex)   # locked again: the main thread never comes back to run the signal's handler
+"""
+
+
+@pytest.mark.reliability("shutdown", "a node whose main thread is stuck in C when its SIGTERM comes (a recorder_node once "
+                                     "outlived its SIGKILLed traverse by 30 s so): the bound still holds, exit 0")
+def test_a_node_stuck_in_c_when_its_signal_comes_still_exits_within_its_bound(tmp_path: Path) -> None:
+    script = tmp_path / "stuck_in_c.py"
+    script.write_text(STUCK_IN_C)
+    proc = subprocess.Popen([sys.executable, str(script)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        os.kill(proc.pid, signal.SIGTERM)
+        start = time.monotonic()
+        code = proc.wait(timeout=STOP)
+        took = time.monotonic() - start
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    err = proc.stderr.read()
+    assert code == 0 and 1.0 <= took < STOP, (code, took, err[-2000:])
+    assert "stuck_in_c: still stopping 1 s after SIGTERM: exiting with code 0" in err, err[-2000:]
+    assert "stuck_in_c.py" in err and "Traceback" not in err, err[-2000:]
+
+
 @pytest.mark.reliability("shutdown", "a node stuck in a library call after SIGTERM (foxglove_node once was, 30 s under "
                                      "load): it still exits 0 within its bound, saying so with every thread's stack")
 def test_a_node_stuck_after_its_signal_still_exits_within_its_bound(tmp_path: Path) -> None:

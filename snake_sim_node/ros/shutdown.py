@@ -88,13 +88,34 @@ def clear() -> None:
 def exit_within(seconds: float, name: str, code: int = 0) -> threading.Thread:
     """From the first SIGINT / SIGTERM on, give the process `seconds` to stop by itself, then end it: a library
     call that never returns (a DDS entity's destruction, a server's stop) must not keep a stopped node alive
-    (issue 15: foxglove_node once outlived a SIGTERM by 30 s under load). Says so on stderr, with every
-    thread's stack for the bug report, and exits with `code`. A watcher thread (daemon) that only waits."""
+    (issue 15: foxglove_node once outlived a SIGTERM by 30 s under load; a recorder_node once outlived its
+    SIGKILLed `snake traverse` by 30 s, its main thread never back in Python to run the signal's handler). Says
+    so on stderr, with every thread's stack for the bug report, and exits with `code`. A watcher thread
+    (daemon) that only waits: on the signal's byte on the interpreter's wakeup fd (written by the C-level
+    handler the moment the signal arrives, whatever the main thread is doing; main thread only), else on the
+    stop flag."""
+    wakeup = None
+    if threading.current_thread() is threading.main_thread():
+        wakeup, write_end = os.pipe()
+        os.set_blocking(write_end, False)
+        signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+
+    def signalled() -> str:
+        """The name of the first SIGINT / SIGTERM, once it came."""
+        if wakeup is None:
+            _requested.wait()
+            return signal_name()
+        while True:
+            for byte in os.read(wakeup, 64):
+                if byte in SIGNALS:
+                    return signal.Signals(byte).name
+            # another signal with a Python handler (none today): keep waiting
+
     def watch() -> None:
-        _requested.wait()
+        which = signalled()
         time.sleep(seconds)
-        sys.stderr.write(f"{name}: still stopping {seconds:g} s after {signal_name() or 'the stop'}: exiting with "
-                         f"code {code}; where each thread was:\n")
+        sys.stderr.write(f"{name}: still stopping {seconds:g} s after {which}: exiting with code {code}; "
+                         f"where each thread was:\n")
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         sys.stderr.flush()
         os._exit(code)
