@@ -1,8 +1,9 @@
 """The learning issue's ablation, measured side by side in one run (section "ablation" of docs/results.md):
 each change to the ranker alone, then together - the tier-value target (1), the extended features (2),
 the planner-visited training data of dataset aggregation (3), and a regression target whose scores are
-comparable across the per-action models versus classification margins (4) - against the paper's one-step,
-94-feature model, on held-out data (rank of the truly best action at every fully expanded node) and, for
+comparable across the per-action models versus classification margins (4), the node-relative target (5), the
+tier position (6), the terrain ahead of the snake (7) and a random Fourier basis under the linear SVMs (8) -
+against the paper's one-step, 94-feature model, on held-out data (rank of the truly best action at every fully expanded node) and, for
 the variants named in --beam, on d = 60 beam plans of held-out fields.
 
     .venv/bin/python bench/ablation.py --data runs/learning/r0 [--data runs/learning/r1 ...]
@@ -28,6 +29,10 @@ RESULTS_DOC = REPO / "docs" / "results.md"
 LEGACY = str(REPO / "models" / "legacy_one_step_paper.npz")   # the model shipped before the learning issue
 
 
+# (8): 500 random Fourier features of the standardised features under each action's linear SVM (basis.py)
+FOURIER = {"basis_components": 500, "basis_gamma": 0.002}
+
+
 def variants(rounds: int) -> list[tuple[str, dict, int]]:
     """(label, train settings, data rounds used): the paper's model, each change alone, then together."""
     base = {"kind": "regress", "target": "one_step", "features": "paper"}
@@ -43,7 +48,8 @@ def variants(rounds: int) -> list[tuple[str, dict, int]]:
            ("(1)+(2) tier value + extended, round 0", both, 1),
            ("(1)+(2)+(5) + node-relative, round 0", ranked, 1),
            ("(1)+(2)+(5)+(6) + tier position, round 0", {**ranked, "features": "extended_tier"}, 1),
-           ("(1)+(2)+(5)+(6)+(7) + terrain ahead, round 0", {**ranked, "features": "extended_terrain"}, 1)]
+           ("(1)+(2)+(5)+(6)+(7) + terrain ahead, round 0", {**ranked, "features": "extended_terrain"}, 1),
+           ("(1)+(2)+(5)+(6)+(8) + Fourier basis, round 0", {**ranked, "features": "extended_tier", **FOURIER}, 1)]
     if rounds > 1:
         last = f"rounds 0..{rounds - 1}"
         out.insert(3, (f"(3) + planner-visited data ({last}), one-step, 94", base, rounds))
@@ -51,6 +57,8 @@ def variants(rounds: int) -> list[tuple[str, dict, int]]:
         out.append((f"(1)+(2)+(3)+(5) + node-relative, {last}", ranked, rounds))
         out.append((f"(1)+(2)+(3)+(5)+(6)+(7) all + terrain ahead, {last}", {**ranked, "features": "extended_terrain"},
                     rounds))
+        out.append((f"(1)+(2)+(3)+(5)+(6)+(8) all + Fourier basis, {last}",
+                    {**ranked, "features": "extended_tier", **FOURIER}, rounds))
         # the recipe of models/default.npz last: the rounds table below follows it
         out.append((f"(1)+(2)+(3)+(5)+(6) all, {last}", {**ranked, "features": "extended_tier"}, rounds))
     return out

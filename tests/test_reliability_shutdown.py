@@ -241,16 +241,6 @@ def test_signals_only_set_the_stop_flag():
     assert not shutdown.requested()
 
 
-STUCK_AFTER_SIGTERM = """
-import os, signal, sys, threading, time
-from snake_sim_node.ros import shutdown
-shutdown.install()
-shutdown.exit_within(1.0, "stuck_node")
-print("ready", flush=True)
-while not shutdown.requested():
-    time.sleep(0.01)
-threading.Event().wait()     # a library call that never returns (the main thread never gets out)
-"""
 
 
 STUCK_IN_C = """
@@ -266,12 +256,12 @@ libc.pthread_mutex_lock(mutex)   # locked again: the main thread never comes bac
 """
 
 
-@pytest.mark.reliability("shutdown", "a node whose main thread is stuck in C when its SIGTERM comes (a recorder_node once "
-                                     "outlived its SIGKILLed traverse by 30 s so): the bound still holds, exit 0")
-def test_a_node_stuck_in_c_when_its_signal_comes_still_exits_within_its_bound(tmp_path: Path) -> None:
-    script = tmp_path / "stuck_in_c.py"
-    script.write_text(STUCK_IN_C)
-    proc = subprocess.Popen([sys.executable, str(script)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+def _exits_within_its_bound(tmp_path: Path, script: str, name: str) -> None:
+    """Run `script` (it prints "ready" when stuck as it means to be), SIGTERM it: it exits 0 in its 1 s bound,
+    saying so with the stack of the file it was stuck in, no traceback."""
+    path = tmp_path / f"{name}.py"
+    path.write_text(script)
+    proc = subprocess.Popen([sys.executable, str(path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     try:
         assert proc.stdout.readline().strip() == "ready"
@@ -285,28 +275,29 @@ def test_a_node_stuck_in_c_when_its_signal_comes_still_exits_within_its_bound(tm
             proc.wait(timeout=10)
     err = proc.stderr.read()
     assert code == 0 and 1.0 <= took < STOP, (code, took, err[-2000:])
-    assert "stuck_in_c: still stopping 1 s after SIGTERM: exiting with code 0" in err, err[-2000:]
-    assert "stuck_in_c.py" in err and "Traceback" not in err, err[-2000:]
+    assert f"{name}: still stopping 1 s after SIGTERM: exiting with code 0" in err, err[-2000:]
+    assert f"{name}.py" in err and "Traceback" not in err, err[-2000:]   # the stack says where it was stuck
+
+
+@pytest.mark.reliability("shutdown", "a node whose main thread is stuck in C when its SIGTERM comes (a recorder_node once "
+                                     "outlived its SIGKILLed traverse by 30 s so): the bound still holds, exit 0")
+def test_a_node_stuck_in_c_when_its_signal_comes_still_exits_within_its_bound(tmp_path: Path) -> None:
+    _exits_within_its_bound(tmp_path, STUCK_IN_C, "stuck_in_c")
+
+
+STUCK_AFTER_SIGTERM = """
+import os, signal, sys, threading, time
+from snake_sim_node.ros import shutdown
+shutdown.install()
+shutdown.exit_within(1.0, "stuck_node")
+print("ready", flush=True)
+while not shutdown.requested():
+    time.sleep(0.01)
+threading.Event().wait()     # a library call that never returns (the main thread never gets out)
+"""
 
 
 @pytest.mark.reliability("shutdown", "a node stuck in a library call after SIGTERM (foxglove_node once was, 30 s under "
                                      "load): it still exits 0 within its bound, saying so with every thread's stack")
 def test_a_node_stuck_after_its_signal_still_exits_within_its_bound(tmp_path: Path) -> None:
-    script = tmp_path / "stuck.py"
-    script.write_text(STUCK_AFTER_SIGTERM)
-    proc = subprocess.Popen([sys.executable, str(script)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
-    try:
-        assert proc.stdout.readline().strip() == "ready"
-        os.kill(proc.pid, signal.SIGTERM)
-        start = time.monotonic()
-        code = proc.wait(timeout=STOP)
-        took = time.monotonic() - start
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
-    err = proc.stderr.read()
-    assert code == 0 and 1.0 <= took < STOP, (code, took, err[-2000:])
-    assert "stuck_node: still stopping 1 s after SIGTERM: exiting with code 0" in err, err[-2000:]
-    assert "stuck.py" in err and "Traceback" not in err, err[-2000:]   # the stack says where it was stuck
+    _exits_within_its_bound(tmp_path, STUCK_AFTER_SIGTERM, "stuck_node")
