@@ -264,7 +264,8 @@ def test_a_fourier_basis_ranks_an_interaction_a_linear_model_cannot(tmp_path):
     RBF-kernel SVM, still one linear SVM per action) they rank it; the basis is kept in the file as plain arrays."""
     from sklearn.kernel_approximation import RBFSampler
 
-    from snake_planner_node.core.basis import BasisError, FourierBasis
+    from snake_planner_node.core.basis import BasisError
+    from snake_planner_node.core.training import fit_fourier_basis
 
     rng = np.random.default_rng(11)
 
@@ -311,7 +312,7 @@ def test_a_fourier_basis_ranks_an_interaction_a_linear_model_cannot(tmp_path):
         ActionModels.load(_rewrite(path, tmp_path / "nobasis.npz", basis_center=None, basis_spread=None,
                                    basis_weights=None, basis_offset=None))
     with pytest.raises(BasisError, match="components must be positive"):
-        FourierBasis.fit(X, 0, 0.5, 0)
+        fit_fourier_basis(X, 0, 0.5, 0)
     with pytest.raises(ValueError, match="basis_gamma must be a positive"):
         TrainSettings(basis_components=10, basis_gamma=0.0)
 

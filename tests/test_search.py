@@ -22,6 +22,11 @@ def fake_reward(path: tuple[int, ...]) -> float:
     return int.from_bytes(digest[:4], "little") / 2**32 - 0.5
 
 
+def fake_terrain(world: "FakeWorld") -> np.ndarray:
+    """What a fake world "sees" ahead of its node (a real World's is features.terrain_ahead)."""
+    return np.array([float(len(world.path)), -1.0])
+
+
 class _Saved:
     def __init__(self, world: "FakeWorld", path: tuple[int, ...]):
         self.world, self.path, self.released = world, path, False
@@ -232,7 +237,7 @@ def test_record_samples_gives_one_row_per_evaluated_action_of_an_expanded_node()
     featurizer = lambda world: np.array([len(world.path), sum(world.path), 7.0])
     settings = settings_for(root, search="tiered", depth=4, tier=2, record_samples=True)
     with Planner("inline") as planner:
-        result = planner.plan(root, settings, featurizer=featurizer)
+        result = planner.plan(root, settings, featurizer=featurizer, terrain=fake_terrain)
     s = result.samples
     assert s["features"].shape == (result.evaluations, 3) and s["features"].dtype == np.float64
     assert len(s["action"]) == result.evaluations == 2 * (3 + 9)
@@ -240,10 +245,12 @@ def test_record_samples_gives_one_row_per_evaluated_action_of_an_expanded_node()
     top = first & (s["depth"] == 1)
     assert list(s["action"][top]) == [0, 1, 2] and np.all(s["previous_action"][top] == -1)
     assert np.all(s["features"][top] == [0.0, 0.0, 7.0]) and np.all(s["node_reward"][top] == fake_reward(()))
+    assert s["terrain_ahead"].shape == (result.evaluations, 2) and np.all(s["terrain_ahead"][top] == [0.0, -1.0])
     assert np.allclose(s["reward_after"][top], [fake_reward((a,)) for a in range(3)])
     assert list(s["pruned"]).count("coiled") == result.pruned["coiled"] >= 1
     below = first & (s["depth"] == 2) & (s["previous_action"] == 1)   # the children of node (1,)
     assert list(s["action"][below]) == [0, 1, 2] and np.all(s["features"][below] == [1.0, 1.0, 7.0])
+    assert np.all(s["terrain_ahead"][below] == [1.0, -1.0])        # the node's own terrain, not its root's
     assert list(s["pruned"][below]) == ["", "", "coiled"]
     second = ~first & (s["depth"] == 1)                             # the second tier starts after the first's best
     a, b = result.actions[:2]
@@ -262,7 +269,7 @@ def test_the_tier_value_label_is_the_best_reward_in_the_rows_subtree(monkeypatch
     extra = {"beam": beam} if beam else {}
     settings = settings_for(root, search=search, depth=3, tier=3, record_samples=True, **extra)
     with Planner("inline") as planner:
-        result = planner.plan(root, settings, featurizer=featurizer)
+        result = planner.plan(root, settings, featurizer=featurizer, terrain=fake_terrain)
     s = result.samples
     simulated = set(root.log)
     assert len(s["action"]) == len(simulated) == result.evaluations
@@ -294,7 +301,7 @@ def test_the_action_that_led_to_the_root_reaches_the_ranker_and_the_samples(monk
     settings = settings_for(FakeRoot(4), search="beam", depth=2, tier=2, beam=2, record_samples=True,
                             previous_action=7)
     with Planner("inline") as planner:
-        result = planner.plan(FakeRoot(4), settings, featurizer=lambda w: np.zeros(1))
+        result = planner.plan(FakeRoot(4), settings, featurizer=lambda w: np.zeros(1), terrain=fake_terrain)
     assert seen[0] == (0, 7)                                   # the tier root's ranking
     assert all(prev != 7 for depth, prev in seen[1:]) and all(depth == 1 for depth, _ in seen[1:])
     top = result.samples["depth"] == 1
@@ -314,7 +321,7 @@ def test_the_ranker_is_told_how_many_actions_are_left_in_the_tier(monkeypatch):
     monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: Recording(4))
     settings = settings_for(FakeRoot(4), search="beam", depth=6, tier=3, beam=2, record_samples=True)
     with Planner("inline") as planner:
-        result = planner.plan(FakeRoot(4), settings, featurizer=lambda w: np.zeros(1))
+        result = planner.plan(FakeRoot(4), settings, featurizer=lambda w: np.zeros(1), terrain=fake_terrain)
     by_depth = {}
     for depth, remaining in seen:
         by_depth.setdefault(depth % 3, set()).add(remaining)

@@ -10,7 +10,8 @@ linear SVM over plain arrays:
     phi(f) = [f, sqrt(2 / n) cos(z(f) @ weights + offset)]   (the features themselves, then n cosines)
 
 `weights` (F, n) and `offset` (n,) are drawn once when a model is fit (scikit-learn's RBFSampler: weights
-~ N(0, 2 gamma), offset ~ U(0, 2 pi)) and stored in the model file. Numpy only: a search worker imports it.
+~ N(0, 2 gamma), offset ~ U(0, 2 pi); training.fit_fourier_basis) and stored in the model file. Numpy only: a
+search worker imports it, and the fit lives with the training code.
 """
 from __future__ import annotations
 
@@ -75,19 +76,3 @@ class FourierBasis:
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(center, spread, weights, offset): what fourier_features takes."""
         return self.center, self.spread, self.weights, self.offset
-
-    @classmethod
-    def fit(cls, X: np.ndarray, components: int, gamma: float, seed: int) -> "FourierBasis":
-        """The basis of `components` cosines for the rows X (N, F): standardised over X, the frequencies
-        drawn by scikit-learn's RBFSampler with `gamma` and `seed` (imported here: fitting only)."""
-        from sklearn.kernel_approximation import RBFSampler
-
-        X = np.asarray(X, dtype=float)
-        if components <= 0 or not (np.isfinite(gamma) and gamma > 0):
-            raise BasisError(f"components must be positive and gamma a positive number, got {components}, {gamma}")
-        center = X.mean(axis=0)
-        spread = X.std(axis=0)
-        spread = np.where(spread > 1e-12, spread, 1.0)   # constant features (e.g. the tail's own pose)
-        sampler = RBFSampler(gamma=gamma, n_components=int(components), random_state=int(seed))
-        sampler.fit((X - center) / spread)
-        return cls(center=center, spread=spread, weights=sampler.random_weights_, offset=sampler.random_offset_)

@@ -13,9 +13,10 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.stats import rankdata
 from sklearn.exceptions import ConvergenceWarning
+from sklearn.kernel_approximation import RBFSampler
 from sklearn.svm import LinearSVC, LinearSVR
 
-from snake_planner_node.core.basis import FourierBasis
+from snake_planner_node.core.basis import BasisError, FourierBasis
 from snake_planner_node.core.features import FEATURE_SETS, TIER_AWARE, feature_names
 from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS, ActionModels
 
@@ -90,6 +91,20 @@ def sample_rows(actions: np.ndarray, action: int, limit: int, rng: np.random.Gen
     return rows
 
 
+def fit_fourier_basis(X: np.ndarray, components: int, gamma: float, seed: int) -> FourierBasis:
+    """The basis of `components` cosines for the rows X (N, F): standardised over X, the frequencies drawn by
+    scikit-learn's RBFSampler with `gamma` and `seed`."""
+    X = np.asarray(X, dtype=float)
+    if components <= 0 or not (np.isfinite(gamma) and gamma > 0):
+        raise BasisError(f"components must be positive and gamma a positive number, got {components}, {gamma}")
+    center = X.mean(axis=0)
+    spread = X.std(axis=0)
+    spread = np.where(spread > 1e-12, spread, 1.0)   # constant features (e.g. the tail's own pose)
+    sampler = RBFSampler(gamma=gamma, n_components=int(components), random_state=int(seed))
+    sampler.fit((X - center) / spread)
+    return FourierBasis(center=center, spread=spread, weights=sampler.random_weights_, offset=sampler.random_offset_)
+
+
 def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainSettings,
         action_ids: Sequence[int] | None = None, provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
     """Fit one scaler + linear SVM per action. `target`: booleans (classify) or reward changes (regress)."""
@@ -102,7 +117,7 @@ def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainS
     ids = sorted(int(a) for a in (np.unique(actions) if action_ids is None else action_ids))
     basis = None
     if settings.basis_components:
-        basis = FourierBasis.fit(X, settings.basis_components, settings.basis_gamma, settings.seed)
+        basis = fit_fourier_basis(X, settings.basis_components, settings.basis_gamma, settings.seed)
         X = basis.transform(X)
         width = basis.outputs
     rng = np.random.Generator(np.random.PCG64(settings.seed))

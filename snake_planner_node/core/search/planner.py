@@ -74,15 +74,17 @@ class Planner:
         self.close()
 
     def plan(self, root: SearchRoot | Any, settings: SearchSettings, progress: Progress | None = None,
-             cancel: threading.Event | None = None, featurizer: Callable | None = None) -> SearchResult:
+             cancel: threading.Event | None = None, featurizer: Callable | None = None,
+             terrain: Callable | None = None) -> SearchResult:
         """Search from `root` (a SearchRoot, or what search_root() takes: a WorldSpec, a snapshot dict, a
-        world factory with `n_actions`) with resolved `settings` (SearchSettings.from_config)."""
+        world factory with `n_actions`) with resolved `settings` (SearchSettings.from_config); `featurizer` and
+        `terrain` say what a recorded sample keeps of a node (default: state_features, terrain_ahead of a World)."""
         start = time.perf_counter()
         root = _checked_root(root, settings)
         if settings.search == "gait":
             return run_gait(root, settings, progress)
         ranker = _ranker(settings)
-        job = Job(root=root, ranker=ranker, settings=settings, featurizer=featurizer)
+        job = Job(root=root, ranker=ranker, settings=settings, featurizer=featurizer, terrain=terrain)
         self.backend.setup(job)
         setup_time = time.perf_counter() - start
         total = TaskResult()
@@ -272,9 +274,10 @@ def _checked_root(root: SearchRoot | Any, settings: SearchSettings) -> SearchRoo
 
 
 def plan(root: SearchRoot | Any, settings: SearchSettings, progress: Progress | None = None,
-         cancel: threading.Event | None = None, featurizer: Callable | None = None) -> SearchResult:
+         cancel: threading.Event | None = None, featurizer: Callable | None = None,
+         terrain: Callable | None = None) -> SearchResult:
     """One search on a pool started for it and closed after (use Planner to keep a pool across plans)."""
     if settings.search == "gait":
         return run_gait(_checked_root(root, settings), settings, progress)
     with Planner.for_settings(settings) as planner:
-        return planner.plan(root, settings, progress, cancel, featurizer)
+        return planner.plan(root, settings, progress, cancel, featurizer, terrain)

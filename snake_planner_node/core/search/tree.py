@@ -56,6 +56,7 @@ class Job:
     ranker: Ranker
     settings: SearchSettings
     featurizer: Callable[[Any], np.ndarray] | None = None   # default: snake_planner_node.core.features.state_features
+    terrain: Callable[[Any], np.ndarray] | None = None      # default: snake_planner_node.core.features.terrain_ahead
 
     @property
     def root_previous(self) -> int:
@@ -211,8 +212,9 @@ class WorkerCore:
             rebuilt = True
         self._release_root()
         self.job = job
-        if job.settings.record_samples and job.featurizer is None:
-            self.job = Job(**{**job.__dict__, "featurizer": state_features})
+        if job.settings.record_samples and (job.featurizer is None or job.terrain is None):
+            self.job = Job(**{**job.__dict__, "featurizer": job.featurizer or state_features,
+                              "terrain": job.terrain or terrain_ahead})
         return rebuilt
 
     def close(self) -> None:
@@ -427,7 +429,7 @@ class WorkerCore:
 
     def _node_state(self, world: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """What a sample records of an expanded node: its features, its joint angles and the terrain ahead."""
-        return self.job.featurizer(world), np.asarray(world.joint_angles(), dtype=np.float64), terrain_ahead(world)
+        return self.job.featurizer(world), np.asarray(world.joint_angles(), dtype=np.float64), self.job.terrain(world)
 
     @staticmethod
     def _health(world: Any) -> str | None:
