@@ -67,6 +67,29 @@ def test_planner_survives_deeply_nested_json_on_action_status(processes, ros_env
     assert "levels deep" in err
 
 
+def fake_simulator(node, snapshot_success: bool, snapshot_message: str, resume_s: float = 0.0) -> dict[str, list]:
+    """sim/snapshot (always this answer) and sim/pause (its resume answered `resume_s` late) on `node`; the
+    calls each received, as (time.monotonic(), request data)."""
+    from std_srvs.srv import SetBool, Trigger
+
+    calls: dict[str, list] = {"sim/snapshot": [], "sim/pause": []}
+
+    def snapshot(request, response):
+        calls["sim/snapshot"].append((time.monotonic(), None))
+        response.success, response.message = snapshot_success, snapshot_message
+        return response
+
+    def pause(request, response):
+        calls["sim/pause"].append((time.monotonic(), request.data))
+        if not request.data:
+            time.sleep(resume_s)
+        response.success, response.message = True, "paused" if request.data else "running"
+        return response
+    node.create_service(Trigger, "sim/snapshot", snapshot)
+    node.create_service(SetBool, "sim/pause", pause)
+    return calls
+
+
 @pytest.mark.reliability("services: hostile answer", "a sim/snapshot answer nested 100,000 levels deep: the plan fails "
                                                    "with 'bad snapshot ... levels deep', the planner stays up, plans "
                                                    "again, exits 0 on SIGINT, no traceback")
@@ -74,23 +97,12 @@ def test_planner_survives_a_deeply_nested_snapshot_answer(processes, ros_env):
 
     from snake_sim_node.ros.probe import Probe
     from std_msgs.msg import String
-    from std_srvs.srv import SetBool, Trigger
+    from std_srvs.srv import Trigger
 
     from snake_sim_node.ros import ros_interface as ri
 
     probe = Probe(ros_env)
-    calls = {"sim/snapshot": 0}
-
-    def hostile_snapshot(request, response):   # a foreign or broken simulator's answer
-        calls["sim/snapshot"] += 1
-        response.success, response.message = True, "[" * 100_000
-        return response
-
-    def pause(request, response):
-        response.success, response.message = True, "paused" if request.data else "running"
-        return response
-    probe.node.create_service(Trigger, "sim/snapshot", hostile_snapshot)
-    probe.node.create_service(SetBool, "sim/pause", pause)
+    calls = fake_simulator(probe.node, True, "[" * 100_000)   # a foreign or broken simulator's answer
     probe.subscribe("planner_status", String, ri.QOS["planner_status"])
     planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
                               "-p", "algorithm:=greedy", "-p", "depth:=1")
@@ -105,7 +117,7 @@ def test_planner_survives_a_deeply_nested_snapshot_answer(processes, ros_env):
             wait_for(lambda: len(failed()) >= attempt, START, message=f"plan {attempt} failed")
             reason = failed()[-1]["reason"]
             assert "bad snapshot" in reason and "levels deep" in reason, reason
-        assert calls["sim/snapshot"] >= 2 and planner.poll() is None
+        assert len(calls["sim/snapshot"]) >= 2 and planner.poll() is None
     finally:
         probe.close()
     os.kill(planner.pid, signal.SIGINT)
@@ -286,6 +298,47 @@ def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
             f"{final['predicted_reward']:+.4f}, {end['evaluations']} simulations, {end['replans']} replans") in err, err[-3000:]
     assert re.search(r"\[INFO\] .*plan 2 done: ", err) and re.search(r"\[INFO\] .*plan 1 cancelled", err), err[-3000:]
     assert "Traceback" not in err
+
+
+@pytest.mark.reliability("services", "a plan that has published its end (failed) while its thread still resumes a slow "
+                                     "simulator: planner/plan at once is accepted (not 'already planning') and starts "
+                                     "after that resume; exit 0 on SIGINT, no traceback")
+def test_plan_accepted_as_soon_as_the_previous_one_has_said_it_ended(processes, ros_env):
+    from snake_sim_node.ros.probe import Probe
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from snake_sim_node.ros import ros_interface as ri
+
+    resume_s = 3.0   # the fake simulator's resume answers this late: the plan thread outlives its "failed"
+    sim, probe = Probe(ros_env, name="fake_sim"), Probe(ros_env)   # own executors: a slow answer blocks only sim
+    pauses = fake_simulator(sim.node, False, "no clone here", resume_s)["sim/pause"]
+    probe.subscribe("planner_status", String, ri.QOS["planner_status"])
+    planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
+                              "-p", "algorithm:=greedy", "-p", "depth:=1", "-p", f"snapshot_timeout:={resume_s + 10}")
+    try:
+        assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
+        assert probe.call("planner/plan", Trigger, timeout=START).success
+        ended = lambda plan_id: [d for m in probe.received("planner_status")   # noqa: E731
+                                 if (d := json.loads(m.data))["plan_id"] == plan_id and d["state"] == "failed"]
+        wait_for(lambda: ended(1), START, message="plan 1 failed", interval=0.01)
+        seen = time.monotonic()
+        second = probe.call("planner/plan", Trigger, timeout=START)
+        assert second.success and "plan 2 started" in second.message, second.message
+        wait_for(lambda: ended(2), START, message="plan 2 failed")
+        resumes = [t for t, paused in pauses if not paused]
+        # The race is real: plan 2 was asked for while plan 1's resume was still being answered.
+        assert resumes and seen < resumes[0] + resume_s, (seen, resumes)
+        # And plan 2 began (its first status) only once plan 1's resume was answered: it waited for the thread.
+        began = min(t for t, m in probe.timed("planner_status") if json.loads(m.data)["plan_id"] == 2)
+        assert began >= resumes[0] + resume_s, (began, resumes)
+        assert "no clone here" in ended(2)[0]["reason"] and planner.poll() is None
+    finally:
+        probe.close()
+        sim.close()
+    os.kill(planner.pid, signal.SIGINT)
+    assert planner.wait(timeout=30) == 0
+    assert "Traceback" not in planner.stderr.read()
 
 
 # --- children die with their launcher (item 18) -----------------------------------------------------------

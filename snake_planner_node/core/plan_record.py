@@ -13,6 +13,7 @@ from snake_planner_node.core.search import SearchResult
 
 PLAN_SCHEMA = "snake_atomic/plan@1"
 PLAN_STATES = ("planned", "executing", "done", "cancelled", "failed")
+ENDED_STATES = ("done", "cancelled", "failed")   # a plan in one of these has ended for good
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from snake_sim_node.core.config import ConfigError, data_path
 from snake_sim_node.core.reward import Metrics
 
 from snake_planner_node.core.execution import ExecutionMonitor
-from snake_planner_node.core.plan_record import Plan
+from snake_planner_node.core.plan_record import ENDED_STATES, Plan
 from snake_planner_node.core.receding import EXECUTED, EXECUTING, ROUND, PlanCancelled, PlanFailed, drive
 from snake_planner_node.core.search import Planner, SearchError, SearchResult, SearchSettings
 
@@ -76,6 +76,7 @@ class PlannerNode(Node):
         self.waiting_plan: int | None = None   # a plan that waits for the cancelled one before it to end
         self.local = threading.local()          # plan_id of the plan a thread runs (its status messages carry it)
         self.cancelled_upto = 0   # plans up to this id were cancelled (a queued plan checks it before it starts)
+        self.ended_upto = 0       # plans up to this id have published their end (done / failed / cancelled)
         self.worker: threading.Thread | None = None
         self.planner: Planner | None = None
         self.plan_id = 0
@@ -117,10 +118,12 @@ class PlannerNode(Node):
             self.monitor.add_poses(ri.from_time(msg.header.stamp), positions)
 
     def on_plan(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """planner/plan: start a plan in a background thread (refused while one runs and is not cancelled)."""
+        """planner/plan: start a plan in a background thread (refused while one runs, not cancelled and not
+        ended; a plan thread that has said how its plan ended may still be resuming the simulator)."""
         # Never wait here for the plan thread: it needs this executor to finish (its sim/pause call).
         previous = self.worker if self.worker is not None and self.worker.is_alive() else None
-        if previous is not None and (not self.cancel.is_set() or self.waiting_plan is not None):
+        ended = self.cancel.is_set() or self.ended_upto >= self.plan_id
+        if previous is not None and (not ended or self.waiting_plan is not None):
             response.success, response.message = False, f"already planning (plan {self.plan_id}); call planner/cancel first"
             return response
         try:
@@ -198,7 +201,11 @@ class PlannerNode(Node):
     # --- outputs ------------------------------------------------------------------------------------
     def publish_status(self, state: str, reason: str = "", **extra: Any) -> None:
         """Publish planner_status (the plan id of the calling thread's plan)."""
-        payload = {"schema": STATUS_SCHEMA, "state": state, "plan_id": getattr(self.local, "plan_id", self.plan_id), "reason": reason,
+        plan_id = getattr(self.local, "plan_id", self.plan_id)
+        if state in ENDED_STATES:   # before it is sent: a client that sees the end may plan again at once
+            with self.lock:
+                self.ended_upto = max(self.ended_upto, plan_id)
+        payload = {"schema": STATUS_SCHEMA, "state": state, "plan_id": plan_id, "reason": reason,
                    "stamp": self.get_clock().now().nanoseconds * 1e-9, **extra}
         self.status_pub.publish(String(data=snake_msgs_json.encode(payload, "planner_status")))
 

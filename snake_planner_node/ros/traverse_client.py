@@ -18,11 +18,11 @@ from std_srvs.srv import Trigger
 import snake_msgs_json
 from snake_sim_node.ros import ros_interface as ri
 from snake_sim_node.ros import shutdown
+from snake_planner_node.core.plan_record import ENDED_STATES
 
 RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node
 RECORDED_TOPICS = ["/snake/atomic_action", "/snake/action_status", "/snake/joint_commands", "/snake/joint_states",
                    "/snake/body_poses", "/snake/plan", "/snake/planner_status", "/clock"]
-ENDED = ("done", "failed", "cancelled")
 
 
 class TraverseError(Exception):
@@ -160,7 +160,7 @@ class TraverseClient:
                 plan_id = status["plan_id"]
             if plan and plan.get("plan_id") == plan_id:
                 self.on_plan(plan, status["state"] if status else "")
-            if status and status.get("plan_id") == plan_id and status["state"] in ENDED:
+            if status and status.get("plan_id") == plan_id and status["state"] in ENDED_STATES:
                 self._wait_for_plan_state(status["state"], 5.0)
                 return self.latest["plan"] or {"state": status["state"], "reason": status.get("reason", ""),
                                                "executed": [], "actions": []}
