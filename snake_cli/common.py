@@ -129,16 +129,40 @@ def duration(seconds: float) -> str:
     return f"{seconds / 86400:,.1f} days"
 
 
+# RTPS well-known ports: a DDS participant of domain d binds UDP ports PB + DG * d + (offsets below DG)
+DDS_PORT_BASE, DDS_DOMAIN_GAIN = 7400, 250
+ISOLATED_DOMAINS = range(1, 101)
+
+
+def bound_udp_ports() -> set[int]:
+    """The local UDP ports bound on this machine, any process's (Linux /proc/net; empty where it is missing)."""
+    ports: set[int] = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            lines = open(table).read().splitlines()[1:]
+        except OSError:
+            continue
+        ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in lines if line.strip())
+    return ports
+
+
+def domains_in_use(ports: set[int] | None = None) -> set[int]:
+    """The DDS domains with a participant on this machine now (one bound UDP port of theirs is enough)."""
+    ports = bound_udp_ports() if ports is None else ports
+    return {(port - DDS_PORT_BASE) // DDS_DOMAIN_GAIN for port in ports if port >= DDS_PORT_BASE}
+
+
 def isolated_ros_env(used: set[int] | None = None) -> dict[str, str]:
-    """os.environ plus an unused ROS_DOMAIN_ID (1..100; not in `used`, which gets it) and localhost-only
-    discovery: a graph that sees no other one on this machine or network (the tests' and the benchmarks')."""
+    """os.environ plus a ROS_DOMAIN_ID of 1..100 that no participant on this machine uses now and that is not
+    in `used` (which gets it), and localhost-only discovery: a graph that sees no other one on this machine or
+    network (the tests' and the benchmarks'; two test runs side by side once shared a random domain)."""
     used = used if used is not None else set()
-    rng = random.Random(os.getpid() * 7919 + time.monotonic_ns())
-    while True:
-        domain = rng.randint(1, 100)
-        if domain not in used:
-            used.add(domain)
-            break
+    free = sorted(set(ISOLATED_DOMAINS) - used - domains_in_use())
+    if not free:
+        raise RuntimeError(f"no free ROS domain in {ISOLATED_DOMAINS.start}..{ISOLATED_DOMAINS.stop - 1}: "
+                           f"{len(used)} used by this process, the rest by DDS participants on this machine")
+    domain = random.Random(os.getpid() * 7919 + time.monotonic_ns()).choice(free)
+    used.add(domain)
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                RMW_IMPLEMENTATION="rmw_fastrtps_cpp", PYTHONUNBUFFERED="1")

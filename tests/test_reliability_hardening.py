@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -67,9 +68,22 @@ def test_planner_survives_deeply_nested_json_on_action_status(processes, ros_env
     assert "levels deep" in err
 
 
-def fake_simulator(node, snapshot_success: bool, snapshot_message: str, resume_s: float = 0.0) -> dict[str, list]:
-    """sim/snapshot (always this answer) and sim/pause (its resume answered `resume_s` late) on `node`; the
-    calls each received, as (time.monotonic(), request data)."""
+def start_plan(probe, plan_id: int, timeout: float = START) -> str:
+    """planner/plan, answered as plan `plan_id` started; its answer. The probe sends a request again when an
+    answer is late (Fast DDS drops some to a just-made client on a loaded machine): the repeat of a request that
+    did start the plan reads "already planning (plan <plan_id>)", which is the same start."""
+    from std_srvs.srv import Trigger
+
+    message = probe.call("planner/plan", Trigger, timeout=timeout).message
+    assert f"plan {plan_id} started" in message or f"already planning (plan {plan_id})" in message, message
+    return message
+
+
+def fake_simulator(node, snapshot_success: bool, snapshot_message: str, resume_s: float = 0.0,
+                   release: threading.Event | None = None) -> dict[str, list]:
+    """sim/snapshot (always this answer) and sim/pause (its resume answered `resume_s` late, or when `release`
+    is set) on `node`; the calls each received, as (time.monotonic(), request data)."""
+    release = release or threading.Event()
     from std_srvs.srv import SetBool, Trigger
 
     calls: dict[str, list] = {"sim/snapshot": [], "sim/pause": []}
@@ -82,7 +96,7 @@ def fake_simulator(node, snapshot_success: bool, snapshot_message: str, resume_s
     def pause(request, response):
         calls["sim/pause"].append((time.monotonic(), request.data))
         if not request.data:
-            time.sleep(resume_s)
+            release.wait(resume_s)
         response.success, response.message = True, "paused" if request.data else "running"
         return response
     node.create_service(Trigger, "sim/snapshot", snapshot)
@@ -109,8 +123,7 @@ def test_planner_survives_a_deeply_nested_snapshot_answer(processes, ros_env):
     try:
         assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
         for attempt in (1, 2):
-            answer = probe.call("planner/plan", Trigger, timeout=START)
-            assert answer.success, answer.message
+            start_plan(probe, attempt)
 
             def failed() -> list[dict]:
                 return [d for m in probe.received("planner_status") if (d := json.loads(m.data))["state"] == "failed"]
@@ -318,13 +331,12 @@ def test_plan_accepted_as_soon_as_the_previous_one_has_said_it_ended(processes, 
                               "-p", "algorithm:=greedy", "-p", "depth:=1", "-p", f"snapshot_timeout:={resume_s + 10}")
     try:
         assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
-        assert probe.call("planner/plan", Trigger, timeout=START).success
+        start_plan(probe, 1)
         ended = lambda plan_id: [d for m in probe.received("planner_status")   # noqa: E731
                                  if (d := json.loads(m.data))["plan_id"] == plan_id and d["state"] == "failed"]
         wait_for(lambda: ended(1), START, message="plan 1 failed", interval=0.01)
         seen = time.monotonic()
-        second = probe.call("planner/plan", Trigger, timeout=START)
-        assert second.success and "plan 2 started" in second.message, second.message
+        start_plan(probe, 2)
         wait_for(lambda: ended(2), START, message="plan 2 failed")
         resumes = [t for t, paused in pauses if not paused]
         # The race is real: plan 2 was asked for while plan 1's resume was still being answered.
@@ -339,6 +351,36 @@ def test_plan_accepted_as_soon_as_the_previous_one_has_said_it_ended(processes, 
     os.kill(planner.pid, signal.SIGINT)
     assert planner.wait(timeout=30) == 0
     assert "Traceback" not in planner.stderr.read()
+
+
+@pytest.mark.reliability("shutdown", "SIGINT while the plan thread waits for a simulator's resume that never comes: "
+                                     "exit 0 within 8 s (it took the 10 s wind-down and a 5 s join, then destroyed the "
+                                     "node under the waiting thread: once a SIGSEGV), no traceback")
+def test_planner_signalled_while_its_resume_hangs_exits_promptly(processes, ros_env):
+    from snake_sim_node.ros.probe import Probe
+    from std_srvs.srv import Trigger
+
+    sim, probe = Probe(ros_env, name="fake_sim"), Probe(ros_env)
+    release = threading.Event()   # the fake simulator's resume answers only at the end of the test
+    pauses = fake_simulator(sim.node, False, "no clone here", 300.0, release)["sim/pause"]
+    planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
+                              "-p", "algorithm:=greedy", "-p", "depth:=1", "-p", "snapshot_timeout:=10.0")
+    try:
+        assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
+        start_plan(probe, 1)
+        wait_for(lambda: any(not paused for _, paused in pauses), START, message="the resume asked for")
+        time.sleep(0.5)   # the plan thread is inside the call
+        signalled = time.monotonic()
+        os.kill(planner.pid, signal.SIGINT)
+        code = planner.wait(timeout=60)
+        took = time.monotonic() - signalled
+    finally:
+        release.set()
+        probe.close()
+        sim.close()
+    err = planner.stderr.read()
+    assert code == 0 and "Traceback" not in err and "Fatal Python error" not in err, (code, err[-3000:])
+    assert took < 8.0, f"planner_node took {took:.1f} s to stop: {err[-2000:]}"
 
 
 # --- children die with their launcher (item 18) -----------------------------------------------------------
@@ -735,3 +777,42 @@ def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_pa
                     for c, _, raw in reader.messages([c for c in reader.connections if c.topic == "/snake/action_status"])]
     assert sent == end["actions"], (sent, end["actions"])
     assert [s["id"] for s in statuses if s["event"] == "queued"] == end["actions"]
+
+
+# --- a test graph never shares a domain with a running one ------------------------------------------------
+@pytest.mark.reliability("isolation", "ROS domains of tests and benchmarks: one with a live DDS participant on the machine "
+                                      "(another test run's, a benchmark's) is never chosen; a clear error when none is free")
+def test_an_isolated_domain_is_one_no_participant_uses(ros_env):
+    import socket
+
+    from snake_cli.common import DDS_DOMAIN_GAIN, DDS_PORT_BASE, ISOLATED_DOMAINS, domains_in_use, isolated_ros_env
+    from snake_sim_node.ros.probe import Probe
+
+    # A real participant (Fast DDS, localhost discovery) makes its domain in use, and only while it lives.
+    domain = int(ros_env["ROS_DOMAIN_ID"])
+    probe = Probe(ros_env)
+    try:
+        wait_for(lambda: domain in domains_in_use(), 20, message=f"domain {domain} seen in use")
+    finally:
+        probe.close()
+    wait_for(lambda: domain not in domains_in_use(), 20, message=f"domain {domain} free again")
+
+    # Every domain but one taken by a bound port (a participant's): that one is chosen, every time.
+    spare, sockets = ISOLATED_DOMAINS[-1], []
+    try:
+        for d in ISOLATED_DOMAINS[:-1]:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                sock.bind(("127.0.0.1", DDS_PORT_BASE + DDS_DOMAIN_GAIN * d + 10))
+            except OSError:   # bound already: a participant of another run has it, in use all the same
+                sock.close()
+                continue
+            sockets.append(sock)
+        if spare in domains_in_use():
+            pytest.skip(f"domain {spare} is in use on this machine")
+        assert {isolated_ros_env()["ROS_DOMAIN_ID"] for _ in range(20)} == {str(spare)}
+        with pytest.raises(RuntimeError, match=r"no free ROS domain in 1\.\.100: 1 used by this process"):
+            isolated_ros_env({spare})
+    finally:
+        for sock in sockets:
+            sock.close()

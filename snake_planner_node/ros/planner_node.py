@@ -69,6 +69,7 @@ class PlannerNode(Node):
 
         self.cancel = threading.Event()
         self.closing = False   # the node winds down (a signal): a resume of the simulator is tried briefly
+        self.closing_at = 0.0   # time.monotonic() when it began to
         # action_status events, joint states and poses, and the execution protocol's waits on them
         self.monitor = ExecutionMonitor(self.cancel)
         self.lock = self.monitor.lock
@@ -248,10 +249,24 @@ class PlannerNode(Node):
         while not client.service_is_ready():
             if cancellable and self.cancel.is_set():
                 raise PlanCancelled()
-            if time.monotonic() >= deadline or not self.context.ok():
+            if time.monotonic() >= self._closing_deadline(deadline) or not self.context.ok():
                 return False
             time.sleep(0.05)
         return True
+
+    CLOSING_CALL_S = 1.0   # s: what a service wait or call still gets once the node winds down
+
+    def _closing_deadline(self, deadline: float) -> float:
+        """`deadline`, cut to CLOSING_CALL_S after the wind-down began: a call that was waiting for a dead
+        simulator when the signal came must not outlive the wind-down (the node is destroyed after it)."""
+        return min(deadline, self.closing_at + self.CLOSING_CALL_S) if self.closing else deadline
+
+    def begin_closing(self) -> None:
+        """The node winds down: cancel the plan; service calls in flight get CLOSING_CALL_S more."""
+        if not self.closing:
+            self.closing_at = time.monotonic()
+            self.closing = True
+        self.cancel.set()
 
     CALL_ATTEMPTS = 3
 
@@ -259,20 +274,23 @@ class PlannerNode(Node):
         """A service call answered within `timeout`, sent again (up to CALL_ATTEMPTS times) when it is not: a
         restarted sim_node's service is discovered beside its killed predecessor's until that one's DDS lease
         ends, and a request that went to the dead server is never answered."""
-        for attempt in range(1 if self.closing else self.CALL_ATTEMPTS):
+        for attempt in range(self.CALL_ATTEMPTS):
+            if attempt and self.closing:
+                break
             future = client.call_async(request)
             deadline = time.monotonic() + timeout
             while not future.done():
                 if cancellable and self.cancel.is_set():
                     client.remove_pending_request(future)
                     raise PlanCancelled()
-                if time.monotonic() > deadline:
+                if time.monotonic() > self._closing_deadline(deadline):
                     break
                 time.sleep(0.005)
             if future.done():
                 return future.result()
             client.remove_pending_request(future)
-        raise PlanFailed(f"{name} did not answer in {self.CALL_ATTEMPTS} x {timeout:g} s (is sim_node running?)")
+        waited = "before the node wound down" if self.closing else f"in {self.CALL_ATTEMPTS} x {timeout:g} s"
+        raise PlanFailed(f"{name} did not answer {waited} (is sim_node running?)")
 
     def renew_pause(self) -> None:
         """Keep the simulator's pause lease while paused (a dead planner's pause expires by itself)."""
@@ -409,8 +427,7 @@ class PlannerNode(Node):
     def wind_down(self) -> None:
         """After SIGINT / SIGTERM: cancel the plan and keep serving callbacks until its thread has ended
         (it resumes the simulator through this executor), WIND_DOWN_S at most."""
-        self.closing = True
-        self.cancel.set()
+        self.begin_closing()
         self.monitor.wake()
         worker = self.worker
         if worker is not None and worker.is_alive():
@@ -419,13 +436,17 @@ class PlannerNode(Node):
 
     def destroy_node(self) -> None:
         """Cancel the plan, wait for its thread and close the search pool."""
-        self.closing = True
-        self.cancel.set()
+        self.begin_closing()
         self._pool_ready.join(timeout=30.0)
         if self.worker is not None:
             self.worker.join(timeout=5.0)
         if self.planner is not None:
             self.planner.close()
+        if self.worker is not None and self.worker.is_alive():
+            # Destroying the rclpy node under a thread still inside one of its calls is a use-after-free
+            # (planner_node once died of SIGSEGV so). Leave it to the process's exit.
+            self.get_logger().warning("the plan thread is still running: the node is left to the process's exit")
+            return
         super().destroy_node()
 
 

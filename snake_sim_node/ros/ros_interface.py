@@ -19,6 +19,7 @@ message <-> numpy conversions. Imported by nodes only; the core never imports rc
 from __future__ import annotations
 
 import array
+import faulthandler
 import math
 import sys
 from typing import Any, Callable
@@ -165,6 +166,7 @@ def start_node(make_node: Callable[[], Any], name: str, args: list[str] | None,
     parameter or config, 0 for a Ctrl-C / SIGTERM before the node was to be made. From a signal on, the
     process has `stop_bound` s to stop (shutdown.exit_within): a stuck DDS call never keeps a node alive."""
     shutdown.exit_within(stop_bound, name)
+    faulthandler.enable(all_threads=True)   # a crash inside a C library (SIGSEGV) leaves every thread's stack in the log
     try:
         init(args)   # SIGINT / SIGTERM from here (or since snake_cli.main's start): the stop flag
         if shutdown.requested():   # during the imports or rclpy's start: the node is not made
