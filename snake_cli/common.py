@@ -139,17 +139,17 @@ def bound_udp_ports() -> set[int]:
     ports: set[int] = set()
     for table in ("/proc/net/udp", "/proc/net/udp6"):
         try:
-            lines = open(table).read().splitlines()[1:]
+            with open(table) as f:
+                lines = f.read().splitlines()[1:]
         except OSError:
             continue
         ports.update(int(line.split()[1].rsplit(":", 1)[1], 16) for line in lines if line.strip())
     return ports
 
 
-def domains_in_use(ports: set[int] | None = None) -> set[int]:
+def domains_in_use() -> set[int]:
     """The DDS domains with a participant on this machine now (one bound UDP port of theirs is enough)."""
-    ports = bound_udp_ports() if ports is None else ports
-    return {(port - DDS_PORT_BASE) // DDS_DOMAIN_GAIN for port in ports if port >= DDS_PORT_BASE}
+    return {(port - DDS_PORT_BASE) // DDS_DOMAIN_GAIN for port in bound_udp_ports() if port >= DDS_PORT_BASE}
 
 
 def isolated_ros_env(used: set[int] | None = None) -> dict[str, str]:

@@ -83,9 +83,9 @@ def fake_simulator(node, snapshot_success: bool, snapshot_message: str, resume_s
                    release: threading.Event | None = None) -> dict[str, list]:
     """sim/snapshot (always this answer) and sim/pause (its resume answered `resume_s` late, or when `release`
     is set) on `node`; the calls each received, as (time.monotonic(), request data)."""
-    release = release or threading.Event()
     from std_srvs.srv import SetBool, Trigger
 
+    release = release or threading.Event()
     calls: dict[str, list] = {"sim/snapshot": [], "sim/pause": []}
 
     def snapshot(request, response):

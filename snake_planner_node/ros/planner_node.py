@@ -68,8 +68,7 @@ class PlannerNode(Node):
         self.create_service(Trigger, "planner/cancel", self.on_cancel)
 
         self.cancel = threading.Event()
-        self.closing = False   # the node winds down (a signal): a resume of the simulator is tried briefly
-        self.closing_at = 0.0   # time.monotonic() when it began to
+        self.closing_at: float | None = None   # time.monotonic() when the node began to wind down (a signal)
         # action_status events, joint states and poses, and the execution protocol's waits on them
         self.monitor = ExecutionMonitor(self.cancel)
         self.lock = self.monitor.lock
@@ -256,16 +255,20 @@ class PlannerNode(Node):
 
     CLOSING_CALL_S = 1.0   # s: what a service wait or call still gets once the node winds down
 
+    @property
+    def closing(self) -> bool:
+        """The node winds down (a signal): a resume of the simulator is tried briefly."""
+        return self.closing_at is not None
+
     def _closing_deadline(self, deadline: float) -> float:
         """`deadline`, cut to CLOSING_CALL_S after the wind-down began: a call that was waiting for a dead
         simulator when the signal came must not outlive the wind-down (the node is destroyed after it)."""
-        return min(deadline, self.closing_at + self.CLOSING_CALL_S) if self.closing else deadline
+        return deadline if self.closing_at is None else min(deadline, self.closing_at + self.CLOSING_CALL_S)
 
     def begin_closing(self) -> None:
         """The node winds down: cancel the plan; service calls in flight get CLOSING_CALL_S more."""
-        if not self.closing:
+        if self.closing_at is None:
             self.closing_at = time.monotonic()
-            self.closing = True
         self.cancel.set()
 
     CALL_ATTEMPTS = 3
