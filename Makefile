@@ -11,7 +11,7 @@ comma  := ,
 RUNTIME_STAMP := $(VENV)/.runtime
 # The name helpers and CI know: the venv with the test extra.
 STAMP  := $(VENV)/.installed
-SOURCES := setup.py setup.cfg package.xml $(shell find snake_sim_node snake_planner_node snake_msgs_json snake_cli snake_bag config resource launch models -type f -not -name '*.pyc' 2>/dev/null)
+SOURCES := setup.py setup.cfg package.xml $(shell find snake_config snake_ros snake_sim_node snake_planner_node snake_msgs_json snake_cli snake_bag config resource launch models -type f -not -name '*.pyc' 2>/dev/null)
 
 # The demo's ROS 2 graph stays on this machine unless the caller says otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
@@ -41,7 +41,7 @@ bench: $(STAMP)
 	$(PY) bench/physics.py
 
 docs: $(STAMP)
-	$(PY) -m snake_cli.main docs
+	$(PY) -m tools.docs
 	SNAKE_RELIABILITY_DOC=docs/reliability.md $(PY) -m pytest --collect-only -q -p no:cacheprovider > /dev/null
 
 clean:

@@ -4,7 +4,7 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "snake_atomic"
-NODES = ["sim_node", "executor_node", "planner_node", "recorder_node", "replay_node", "foxglove_node"]
+NODES = ["sim_node", "executor_node", "planner_node", "twin_node", "recorder_node", "replay_node", "foxglove_node"]
 HERE = Path(__file__).parent
 
 
@@ -20,7 +20,7 @@ setup(
     long_description_content_type="text/markdown",
     license="Apache-2.0",
     python_requires=">=3.10",
-    packages=find_packages(include=["snake_sim_node*", "snake_planner_node*", "snake_msgs_json*", "snake_cli*", "snake_bag*"]),
+    packages=find_packages(include=["snake_config*", "snake_ros*", "snake_sim_node*", "snake_planner_node*", "snake_msgs_json*", "snake_cli*", "snake_bag*"]),
     package_data={"snake_msgs_json": ["schemas/*.json"]},
     data_files=[
         # The ament index marker and package manifest: `ros2 run` and ament_index find the package.

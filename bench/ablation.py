@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench._report import REPO, table, write_section  # noqa: E402
 from snake_planner_node.core.dataset import Dataset, concatenate, load_dataset  # noqa: E402
-from snake_planner_node.core.evaluate import rank_analysis  # noqa: E402
+from snake_planner_node.core.ranking_metrics import rank_analysis  # noqa: E402
 from snake_planner_node.core.training import TrainSettings, fit_dataset, fit_prior  # noqa: E402
 
 RESULTS_DOC = REPO / "docs" / "results.md"

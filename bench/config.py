@@ -24,7 +24,7 @@ import json, time
 from snake_sim_node.core.clone import snapshot, spec_from_dict, spec_to_dict, world_from_snapshot
 from snake_sim_node.core.spec import WorldSpec
 from snake_sim_node.core.world import World
-from snake_planner_node.core.collect import load_learning_config
+from snake_planner_node.core.collect_settings import load_learning_config
 from snake_planner_node.core.search.settings import SearchSettings
 
 spec = WorldSpec.load("rubble", 3)

@@ -29,7 +29,7 @@ sys.path[:0] = [str(REPO), str(REPO / "bench")]
 
 from _report import table, write_section  # noqa: E402
 from bag import Probe, cpu_seconds, ros_env, snake, stop  # noqa: E402  (the recorder benchmark's helpers)
-from snake_bag.core.foxglove_client import FoxgloveClient, free_port  # noqa: E402  (shared with the tests)
+from tools.foxglove_client import FoxgloveClient, free_port  # noqa: E402  (shared with the tests)
 
 NO_CLIENT, STALLED, READING = "no client", "one client stalled", "one client reading"
 

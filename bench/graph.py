@@ -81,24 +81,27 @@ def core_rtf(terrain: str, seed: int, seconds: float) -> float:
 
 def free_running(terrain: str, seed: int, seconds: float, src: Path = REPO) -> dict:
     from rosgraph_msgs.msg import Clock
-    from snake_sim_node.ros.probe import Probe
-    from snake_sim_node.ros import ros_interface as ri
+    from tools.probe import Probe
+    from snake_ros import graph_names, messages
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import MarkerArray
+    from geometry_msgs.msg import PoseArray
 
     env = fresh_ros_env()
     graph, probe = Graph(env, src), Probe(env, "bench_probe")
     try:
         graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.0", "-p", f"terrain:={terrain}", "-p", f"seed:={seed}")
-        for topic, kind, qos in (("joint_states", ri.JointState, ri.QOS["joint_states"]),
-                                 ("body_poses", ri.PoseArray, ri.QOS["body_poses"]),
-                                 ("markers", ri.MarkerArray, ri.QOS["markers"]),
-                                 ("/clock", Clock, ri.QOS["/clock"])):
+        for topic, kind, qos in (("joint_states", JointState, graph_names.QOS["joint_states"]),
+                                 ("body_poses", PoseArray, graph_names.QOS["body_poses"]),
+                                 ("markers", MarkerArray, graph_names.QOS["markers"]),
+                                 ("/clock", Clock, graph_names.QOS["/clock"])):
             probe.subscribe(topic, kind, qos)
         wait(lambda: len(probe.received("joint_states")) > 100, 60, "joint states")
         time.sleep(1.0)
         a = probe.timed("joint_states")[-1]
         time.sleep(seconds)
         b = probe.timed("joint_states")[-1]
-        sim = ri.from_time(b[1].header.stamp) - ri.from_time(a[1].header.stamp)
+        sim = messages.from_time(b[1].header.stamp) - messages.from_time(a[1].header.stamp)
         rtf = sim / (b[0] - a[0])
         received = len([1 for t, _ in probe.timed("joint_states") if a[0] < t <= b[0]])
         return {"rtf": rtf, "joint_states_received_per_s": received / (b[0] - a[0]),
@@ -111,20 +114,21 @@ def free_running(terrain: str, seed: int, seconds: float, src: Path = REPO) -> d
 
 
 def paced(seconds: float) -> dict:
-    from snake_sim_node.ros.probe import Probe
-    from snake_sim_node.ros import ros_interface as ri
+    from tools.probe import Probe
+    from snake_ros import graph_names, messages
+    from sensor_msgs.msg import JointState
 
     env = fresh_ros_env()
     graph, probe = Graph(env), Probe(env, "bench_probe")
     try:
         graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=1.0")
-        probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
+        probe.subscribe("joint_states", JointState, graph_names.QOS["joint_states"])
         wait(lambda: len(probe.received("joint_states")) > 30, 60, "joint states")
         time.sleep(1.0)
         t0 = time.monotonic()
         time.sleep(seconds)
         arrivals = np.array([t for t, _ in probe.timed("joint_states") if t >= t0])
-        stamps = np.array([ri.from_time(m.header.stamp) for t, m in probe.timed("joint_states") if t >= t0])
+        stamps = np.array([messages.from_time(m.header.stamp) for t, m in probe.timed("joint_states") if t >= t0])
         gaps = np.diff(arrivals)
         return {"rate_hz": (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]),
                 "sim_per_wall": (stamps[-1] - stamps[0]) / (arrivals[-1] - arrivals[0]),
@@ -140,19 +144,19 @@ def paced(seconds: float) -> dict:
 def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, timeout: float, pause: bool = True) -> dict:
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
-    from snake_sim_node.ros.probe import Probe
-    from snake_sim_node.ros import ros_interface as ri
+    from tools.probe import Probe
+    from snake_ros import graph_names
 
     env = fresh_ros_env()
     graph, probe = Graph(env), Probe(env, "bench_probe")
     try:
         graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=1.0")
         graph.snake("executor_node", "--ros-args", "-p", "mode:=trajectory")
-        graph.snake("planner_node", "--ros-args", "-p", "algorithm:=greedy", "-p", f"depth:={depth}", "-p", "ranker:=all",
+        graph.snake("planner_node", "--ros-args", "-p", "search:=greedy", "-p", f"depth:={depth}", "-p", "ranker:=all",
                     "-p", f"candidates:=[{','.join(map(str, candidates))}]", "-p", "backend:=local",
                     "-p", f"workers:={workers}", "-p", f"receding_horizon:={'true' if receding else 'false'}",
                     "-p", f"pause_sim:={'true' if pause else 'false'}")
-        probe.subscribe("plan", String, ri.QOS["plan"])
+        probe.subscribe("plan", String, graph_names.QOS["plan"])
         t0 = time.monotonic()
         answer = probe.call("planner/plan", Trigger, timeout=60)
         assert answer.success, answer.message

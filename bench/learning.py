@@ -95,15 +95,13 @@ def parse_row(text: str) -> tuple[str, str, str | None, int, bool, int]:
 
 def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                ranked: list[tuple] = RANKED, gait_rows: bool = True,
-               validation: bool = False, seed_offset: int = 0) -> dict:
+               validation: bool = False, seed_offset: int = 0, terrain: str = "rubble") -> dict:
     """Every row of the scoreboard on every field, in one run (see the module docstring). `validation`:
     fields may be training seeds no data round used (model selection there, the report on held-out ones).
     A ranker's random stream (random ranker, explore picks) is seeded with the field's seed + `seed_offset`:
     another offset is another draw of the same rows (how much of a result is the luck of one draw)."""
-    import dataclasses
-
-    from snake_planner_node.core.collect import load_learning_config
-    from snake_planner_node.core.search import Planner, SearchSettings
+    from snake_planner_node.core.collect_settings import load_learning_config
+    from snake_planner_node.core.search import Planner, SearchSettings, best_direction_gait
     from snake_sim_node.core.spec import WorldSpec
 
     config = load_learning_config()
@@ -116,7 +114,7 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
     rows: dict[str, dict[int, dict]] = {}
     with Planner("local", workers) as planner:
         for k, seed in enumerate(fields):
-            spec = WorldSpec.load("rubble", seed)
+            spec = WorldSpec.load(terrain, seed)
             for label, ranker, model, explore, by_category, pool in ranked:
                 settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=5, ranker=ranker,
                                                       model=model, explore=explore, by_category=by_category,
@@ -128,15 +126,10 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                       f"{r.wall_time_s:.0f} s", file=sys.stderr)
             if not gait_rows:
                 continue
-            gait = SearchSettings.from_config(search="gait", depth=depth)
-            best = None
-            for direction in (-1, 1):
-                extra = {**gait.extra, "gait_baseline": {**gait.extra["gait_baseline"], "direction": direction}}
-                r = planner.plan(spec, dataclasses.replace(gait, extra=extra))
-                if best is None or r.y_min > best["y_min"]:
-                    best = {"y_min": r.y_min, "evaluations": 0, "wall_time_s": round(r.wall_time_s, 2),
-                            "direction": direction}
-            rows.setdefault("gait (best direction)", {})[seed] = best
+            direction, runs = best_direction_gait(spec, depth)
+            rows.setdefault("gait (best direction)", {})[seed] = {
+                "y_min": runs[direction].y_min, "evaluations": 0, "wall_time_s": round(runs[direction].wall_time_s, 2),
+                "direction": direction}
             if k < tiered_fields:
                 settings = SearchSettings.from_config(search="tiered", depth=depth, tier=2, workers=workers)
                 r = planner.plan(spec, settings)
@@ -144,27 +137,19 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                     "y_min": r.y_min, "evaluations": r.evaluations, "wall_time_s": round(r.wall_time_s, 2)}
                 print(f"field {seed} tiered d_tier 2, unranked: y_min {r.y_min:+.3f} m, {r.evaluations} simulations, "
                       f"{r.wall_time_s:.0f} s", file=sys.stderr)
-    return {"fields": fields, "depth": depth, "workers": workers, "rows": rows}
+    return {"fields": fields, "depth": depth, "workers": workers, "rows": rows, "terrain": terrain}
 
 
 def gait_rows(fields: list[int], depth: int) -> dict[int, dict]:
     """The gait baseline, the better of its two directions, on each field (no search: seconds)."""
-    import dataclasses
-
-    from snake_planner_node.core.search import Planner, SearchSettings
+    from snake_planner_node.core.search.gait import best_direction_gait
     from snake_sim_node.core.spec import WorldSpec
 
     rows = {}
-    gait = SearchSettings.from_config(search="gait", depth=depth)
-    with Planner("local", 1) as planner:
-        for seed in fields:
-            spec = WorldSpec.load("rubble", seed)
-            for direction in (-1, 1):
-                extra = {**gait.extra, "gait_baseline": {**gait.extra["gait_baseline"], "direction": direction}}
-                r = planner.plan(spec, dataclasses.replace(gait, extra=extra))
-                if seed not in rows or r.y_min > rows[seed]["y_min"]:
-                    rows[seed] = {"y_min": r.y_min, "evaluations": 0, "wall_time_s": round(r.wall_time_s, 2),
-                                  "direction": direction}
+    for seed in fields:
+        direction, runs = best_direction_gait(WorldSpec.load("rubble", seed), depth)
+        rows[seed] = {"y_min": runs[direction].y_min, "evaluations": 0,
+                      "wall_time_s": round(runs[direction].wall_time_s, 2), "direction": direction}
     return rows
 
 
@@ -206,7 +191,7 @@ def rank_board(heldout: str, models: list[tuple[str, str]]) -> dict:
     """Offline: at every fully expanded node of `heldout`, the rank each model gives the truly best action
     (tier value: the best reward within the rest of the tier), side by side (snake evaluate's rank analysis)."""
     from snake_planner_node.core.dataset import load_dataset
-    from snake_planner_node.core.evaluate import rank_analysis
+    from snake_planner_node.core.ranking_metrics import rank_analysis
     from snake_planner_node.core.models import ActionModels
 
     data = load_dataset(heldout)
@@ -226,6 +211,7 @@ def main() -> None:
     parser.add_argument("--scoreboard", type=int, default=None, metavar="N", help="the scoreboard on the first N of them")
     parser.add_argument("--tiered-fields", type=int, default=4, help="scoreboard: fields that also get the unranked tiered search")
     parser.add_argument("--depth", type=int, default=60, help="scoreboard: plan depth")
+    parser.add_argument("--terrain", default="rubble", help="scoreboard: the terrain of the fields (rubble_long: rubble all the way)")
     parser.add_argument("--model", default="models/default.npz")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--fields", type=int, default=None, help="pipeline fields (default 35; quick 2)")
@@ -273,7 +259,8 @@ def main() -> None:
             board = board_from_log(args.from_log, args.depth, args.workers, not args.no_gait)
         else:
             board = scoreboard(fields, args.tiered_fields, args.depth, args.workers, args.row or RANKED,
-                               not args.no_gait, validation=bool(args.validation), seed_offset=args.ranker_seed_offset)
+                               not args.no_gait, validation=bool(args.validation), seed_offset=args.ranker_seed_offset,
+                               terrain=args.terrain)
         command = "bench/learning.py " + ("--full" if args.full else f"--scoreboard {count}") + \
             (f" --validation {args.validation}" if args.validation else "") + \
             (f" --field-seeds {args.field_seeds}" if args.field_seeds else "") + \
@@ -282,10 +269,11 @@ def main() -> None:
                     f"{f'+explore={e}' if e else ''}{f'/{pool}' if pool else ''}'"
                     for label, ranker, model, e, c, pool in args.row) + (" --no-gait" if args.no_gait else "") + \
             (f" --section {args.section}" if args.section else "") + \
+            ("" if args.terrain == "rubble" else f" --terrain {args.terrain}") + \
             (f" --ranker-seed-offset {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
         md = [f"### Scoreboard (`{command}`)", "",
               ("Validation fields (training seeds no data round used: for choosing a model, not for the report)"
-               if args.validation else "Held-out rubble fields")
+               if args.validation else f"Held-out {args.terrain} fields")
               + f", d = {args.depth}, d_tier = 3, beam 5, {args.workers} workers; y_min after the "
               "plan, per field and mean"
               + (f"; rankers seeded with the field seed + {args.ranker_seed_offset}" if args.ranker_seed_offset else "")

@@ -262,8 +262,8 @@ def physics_speed(quick: bool) -> tuple[str, dict]:
 
 def per_call_costs(repeats: int) -> tuple[str, dict]:
     """CPU µs of every call a search node or a sim tick makes, in a state a search meets (rubble 9050 after
-    three sidewinding quarters), with the code issue 13 replaced (snake_sim_node/core/reference_impl.py) beside the new."""
-    from snake_sim_node.core import reference_impl as ref
+    three sidewinding quarters), with the code issue 13 replaced (tools/reference_impl.py) beside the new."""
+    from tools import reference_impl as ref
     from snake_planner_node.core.svm_ranker import SvmRanker, no_op_actions
     from snake_sim_node.core.expansion import expand
 
@@ -316,7 +316,7 @@ def per_call_costs(repeats: int) -> tuple[str, dict]:
     md = "\n\n".join([
         "## Per-call costs (issue 13, `bench/physics.py --calls`)",
         "CPU µs per call (process time, the least of 5 batch means) on rubble 9050 after three sidewinding "
-        "quarters, a state a search meets; `old` is the code issue 13 replaced (snake_sim_node/core/reference_impl.py), timed "
+        "quarters, a state a search meets; `old` is the code issue 13 replaced (tools/reference_impl.py), timed "
         f"beside the new in the same run. One whole simulated action (restore + run_action) costs {action / 1e3:.1f} ms. "
         f"Shared machine: load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores.",
         table(table_rows, ["paid", "call", "new (µs)", "old (µs)", "old ÷ new"]),

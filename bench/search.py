@@ -372,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
         f"mode {results['mode']}. Tree of (a) and (b): exhaustive d = 2 over {n} actions without pruning "
         f"({tree_size(n, 2, 2)} simulations) on rubble seed 1; every backend returned the same plan. Search time "
         "excludes worker start-up and the per-plan world set-up (reported in bench/results/search.json). "
-        (f"The machine was otherwise idle (load average {load:.1f} on {cores} cores at the start)." if load < 1.0 else
+        + (f"The machine was otherwise idle (load average {load:.1f} on {cores} cores at the start)." if load < 1.0 else
          f"The machine is shared (load average {load:.1f} on {cores} cores at the start): ratios are noisy."),
         table(rows, ["measure", "value", "goal", "detail"]),
         f"(d) Lateral distance y_min (m) after 6 actions (3 s simulated): tiered greedy search, d = 6, "

@@ -39,10 +39,12 @@ gait_baseline:
   phase_offset: 0.7853981633974483
   direction: -1         # the sign of the travelling wave that moves the snake toward +y (measured)
 # What `snake plan` and `snake traverse` print and refuse before a search (snake_cli.common.check_cost):
-# the tree size without pruning, an estimated time at simulations_per_second per worker, and a refusal
-# above max_simulations unless --force. When stderr is not a terminal the progress line is written every
+# a true upper bound on the simulations (every pruned child replaced by the next-ranked one, a stalled
+# tier widened, the oracle ranker's own; planner.simulation_bound), the tree size without pruning, an
+# estimated time of that at simulations_per_second per worker, and a refusal when the bound is above
+# max_simulations unless --force. When stderr is not a terminal the progress line is written every
 # progress_interval_s seconds (a terminal gets one line rewritten in place).
 cost_guard:
-  max_simulations: 200000          # about 1.4 h on 2 workers at 20/s; exhaustive d 4 (1.5 million) is refused
+  max_simulations: 300000          # the bound's worst case, about 2 h on 2 workers at 20/s: the README's beam d 60 with --compare random (295,400 at worst) runs; exhaustive d 4 (1.5 million) is refused
   simulations_per_second: 20.0     # per worker: the README demo planned 3,185 simulations in 84.7 s on 2 workers (loaded)
   progress_interval_s: 10.0

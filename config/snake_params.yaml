@@ -23,12 +23,18 @@
 /snake/planner_node:
   ros__parameters:
     use_sim_time: true
-    algorithm: beam          # exhaustive | greedy | tiered | beam | gait (snake_planner_node.core.search)
+    search: beam             # exhaustive | greedy | tiered | beam | gait (snake_planner_node.core.search)
     depth: 6                 # actions per plan
     tier: 3                  # tier depth of tiered search (and replanning period in receding-horizon mode)
     beam: 5                  # actions kept per node by the ranker (beam search)
     explore: 0               # beam slots per node given to seeded random picks (as config/planner.yaml's search)
+    explore_pool: 0          # beam: the explore picks come from the ranker's top explore_pool (0: all candidates)
+    root_beam: 0             # beam: actions kept at each tier root's first level (0: beam)
+    stall_root_beam: 35      # beam: a tier that stalls widens its first level to this many actions (0: never)
+    stall_gain: 0.01         # a tier stalls when its best node's reward is less than this above its root's
+    by_category: false       # beam: the ranker's best of each action category first
     ranker: svm              # all | random | oracle | svm (svm: the model below)
+    ranker_seed: 0           # seed of the random ranker and of the explore picks
     model: ""                # "" = the shipped models/default.npz
     workers: 0               # search worker processes, each with a clone of the simulator (0 = one per core)
     candidates: [-1]         # candidate action ids ([-1] = all 35)
@@ -38,7 +44,20 @@
     lookahead: true          # queue the next id when the previous starts: back to back, as the search simulated
     pause_sim: true          # freeze the sim (sim/pause) from the snapshot until the first action starts
     snapshot_timeout: 10.0   # s to wait for sim/snapshot
+    snapshot_service: sim/snapshot  # the clone service of the round's root: sim/snapshot (the robot's simulator, exact)
+                             # or twin/snapshot (twin_node: the package's model at the robot's measured state)
+    plan_while_moving: 0.0   # m; > 0 (receding horizon): search round k+1 from round k's predicted end while round k
+                             # runs, run it when the measured bodies end within this of the prediction (0 = off)
     action_timeout: 30.0     # s of wall time to wait for an action's `done`
     wait_for_node: ""        # a node that must subscribe to the planner's topics before a plan starts ("" = none;
                              # snake launch / traverse set recorder_node_io: the bag holds every id from the first)
     wait_for_node_timeout: 60.0  # s of wall time a plan waits for it before failing
+/snake/twin_node:
+  ros__parameters:
+    use_sim_time: true       # stamps and staleness on the simulator's /clock (false on a physical robot: wall time)
+    config_dir: ""           # the planner's model: "" = the package's config/ folder (never the robot's gap overlay)
+    terrain: flat            # the field the planner knows (a name of config/terrains.yaml)
+    seed: 0                  # terrain seed
+    max_age: 0.5             # s: joint_states or body_poses older than this at the snapshot fail it (stale)
+    tolerance: 0.03          # m: a body farther than this from where the other bodies and the joint angles put it fails it
+    velocities: zero         # zero | estimate (finite differences of the last two measurements; noisy: see docs/ros_graph.md)

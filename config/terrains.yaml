@@ -28,3 +28,13 @@ terrains:
     height_range: [0.01, 0.05]
     min_spacing: 0.05   # minimum centre-to-centre distance between rocks
     max_tries: 2000     # rejection-sampling budget
+  rubble_long:
+    description: Rubble over the whole run (issue 30) - the rubble terrain's density and rocks, to y = 7 m, past where a 60-action plan ends (about 5 m), so that no part of a distance is flat ground.
+    kind: rubble
+    count: 115          # the rubble terrain's density (40 rocks over 2.4 m of y) over 6.9 m
+    x_range: [-0.8, 0.8]
+    y_range: [0.12, 7.0]
+    size_range: [0.04, 0.18]
+    height_range: [0.01, 0.05]   # up to the body's height (2 x half_width = 0.05 m)
+    min_spacing: 0.05
+    max_tries: 6000

@@ -49,7 +49,12 @@ def run_recover(args: argparse.Namespace) -> int:
         emit_json(report.to_dict())
         return 0
     for f in report.files:
-        state = "intact" if f.intact else f"recovered (scan stopped: {f.error or 'end of file'})"
+        if f.intact:
+            state = "intact"
+        elif f.lost is not None:   # a finished file with damaged chunks: every chunk that passes its CRC kept
+            state = f"salvaged, {f.lost} lost; {f.error}"
+        else:
+            state = f"recovered (scan stopped: {f.error or 'end of file'})"
         backup = f"; damaged original kept as {f.backup}" if f.backup else ""
         print(f"{f.path}: {f.messages} messages, {state}{backup}")
     print(f"{report.folder}: metadata.yaml rebuilt, {report.messages} messages")

@@ -4,16 +4,18 @@ the search package: the search-cost guard and the live progress line are in sear
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import os
 import random
 import sys
 import time
+from pathlib import Path
 from typing import Any, Iterable, Iterator, TypeVar
 
 from tqdm import tqdm
 
-from snake_sim_node.core.config import ConfigError, data_path
+from snake_config.loader import ConfigError, data_path
 
 T = TypeVar("T")
 USAGE_ERROR = 2
@@ -153,14 +155,23 @@ def domains_in_use() -> set[int]:
 
 
 def isolated_ros_env(used: set[int] | None = None) -> dict[str, str]:
-    """os.environ plus a ROS_DOMAIN_ID of 1..100 that no participant on this machine uses now and that is not
-    in `used` (which gets it), and localhost-only discovery: a graph that sees no other one on this machine or
-    network (the tests' and the benchmarks'; two test runs side by side once shared a random domain)."""
+    """os.environ plus a ROS_DOMAIN_ID of 1..100 that no participant on this machine uses now, and
+    localhost-only discovery: a graph that sees no other one on this machine or network (the tests' and the
+    benchmarks'; two test runs side by side once shared a random domain).
+
+    `used` holds the domains this process gave out before (it gets the new one): they are avoided while any
+    other domain is free, so a just-stopped graph's late packets never reach the next one. Once every free
+    domain has been given out (a session of more than 100 graphs), the record starts over among the domains
+    no participant uses now - the suite once failed its 101st graph here."""
     used = used if used is not None else set()
-    free = sorted(set(ISOLATED_DOMAINS) - used - domains_in_use())
+    in_use = domains_in_use()
+    free = sorted(set(ISOLATED_DOMAINS) - used - in_use)
     if not free:
-        raise RuntimeError(f"no free ROS domain in {ISOLATED_DOMAINS.start}..{ISOLATED_DOMAINS.stop - 1}: "
-                           f"{len(used)} used by this process, the rest by DDS participants on this machine")
+        free = sorted(set(ISOLATED_DOMAINS) - in_use)
+        if not free:
+            raise RuntimeError(f"no free ROS domain in {ISOLATED_DOMAINS.start}..{ISOLATED_DOMAINS.stop - 1}: "
+                               f"every one has a DDS participant on this machine")
+        used.clear()
     domain = random.Random(os.getpid() * 7919 + time.monotonic_ns()).choice(free)
     used.add(domain)
     env = dict(os.environ)
@@ -168,3 +179,44 @@ def isolated_ros_env(used: set[int] | None = None) -> dict[str, str]:
                RMW_IMPLEMENTATION="rmw_fastrtps_cpp", PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)
     return env
+
+
+RUN_LOCK = ".snake_run.lock"
+
+
+class RunFolder:
+    """A run folder claimed by this process for as long as it is open: created if missing, refused when it
+    holds anything but the lock or another process holds the lock (two runs into one --out each thought the
+    folder theirs and one run's files were lost). The lock is an flock(2): the kernel drops it when the
+    process ends, however it ends; close() removes the lock file."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        if self.path.exists() and not self.path.is_dir():
+            raise CommandError(f"run folder {self.path} is a file")
+        self.path.mkdir(parents=True, exist_ok=True)
+        self._fd = os.open(self.path / RUN_LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(self._fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(self._fd)
+            raise CommandError(f"run folder {self.path} is in use by another run (pid {owner})") from None
+        others = [p.name for p in self.path.iterdir() if p.name != RUN_LOCK]
+        if others:
+            self.close(remove=False)
+            raise CommandError(f"run folder {self.path} exists and is not empty ({len(others)} entries)")
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, f"{os.getpid()}\n".encode(), 0)
+
+    def close(self, remove: bool = True) -> None:
+        """Release the folder (the lock file removed first, while still held)."""
+        if self._fd is None:
+            return
+        if remove:
+            try:
+                (self.path / RUN_LOCK).unlink()
+            except FileNotFoundError:
+                pass
+        os.close(self._fd)
+        self._fd = None

@@ -2,28 +2,29 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from snake_sim_node.core.actions import ActionSet
+from snake_config.loader import ConfigError
 
-from snake_sim_node.core.config import ConfigError
-
-from snake_planner_node.core.collect import MODES as COLLECT_MODES
-from snake_planner_node.core.collect import CollectSettings, collect, field_seeds, load_learning_config
-from snake_planner_node.core.dataset import Dataset, DataError, code_version, concatenate, data_reward, load_dataset
-from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
+from snake_planner_node.core.collect import collect
+from snake_planner_node.core.collect_field import field_cost
+from snake_planner_node.core.collect_settings import MODES as COLLECT_MODES
+from snake_planner_node.core.collect_settings import CollectSettings, field_seeds, load_learning_config
+from snake_planner_node.core.dataset import DataError
 from snake_planner_node.core.features import FEATURE_SETS
 from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS
 from snake_planner_node.core.names import REMOTE_BACKENDS
-from snake_planner_node.core.training import TrainSettings, fit_dataset
+from snake_planner_node.core.search.settings import SearchError, check_workers
+from snake_planner_node.core.search.planner import BOUND_CAP
 
-from .common import (CommandError, default_model, emit_json, fraction, id_list, non_negative_int, positive_float,
+from .common import (CommandError, emit_json, fraction, id_list, non_negative_int, positive_float,
                      positive_int, progress)
+from .search_commands import check_simulations
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -53,6 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="data folder (an interrupted run resumes there)")
     p.add_argument("--config", default=None, help="learning.yaml to use (default: config/learning.yaml)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--force", action="store_true",
+                   help="collect above config/planner.yaml cost_guard.max_simulations (refused otherwise)")
     p.set_defaults(run=run_collect)
 
     p = sub.add_parser("train", help="fit the 35 per-action SVMs on a data folder; write a model file")
@@ -81,7 +84,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the RBF kernel's gamma of --basis-components, on standardised features")
     p.add_argument("--config", default=None)
     p.add_argument("--json", action="store_true")
-    p.set_defaults(run=run_train)
+    p.set_defaults(run="snake_cli.learn_run:run_train")   # scikit-learn, scipy: imported once the arguments are good
 
     p = sub.add_parser("evaluate", help="the paper's analyses of a model on held-out fields")
     p.add_argument("--model", default=None, help="model file from `snake train` (default: the shipped models/default.npz)")
@@ -102,7 +105,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="folder for the JSON and PNG results")
     p.add_argument("--config", default=None)
     p.add_argument("--json", action="store_true")
-    p.set_defaults(run=run_evaluate)
+    p.set_defaults(run="snake_cli.learn_run:run_evaluate")   # (matplotlib too)
 
 
 def _config(path: str | None) -> dict[str, Any]:
@@ -112,7 +115,11 @@ def _config(path: str | None) -> dict[str, Any]:
         raise CommandError(str(exc)) from None
 
 
-def _workers(n: int) -> int:
+def _workers(n: int, backend: str = "local", ray_address: str | None = None) -> int:
+    try:
+        check_workers(n, backend, ray_address)
+    except SearchError as exc:
+        raise CommandError(f"--{exc}") from None
     return n if n > 0 else max(1, os.cpu_count() or 1)
 
 
@@ -133,7 +140,13 @@ def run_collect(args: argparse.Namespace) -> int:
         seeds = field_seeds(config, "held_out" if args.held_out else "training", args.fields, args.seed)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
-    workers = _workers(args.workers)
+    workers = _workers(args.workers, args.backend, args.ray_address)
+    per_field, typical = field_cost(settings, len(ActionSet.load()))
+    fields = len(seeds)
+    check_simulations("collect", f"{fields} field(s) of {settings.mode} mode, depth {settings.depth}"
+                      + (f" tier {settings.tier}" if settings.mode != "rollout" else ""),
+                      min(BOUND_CAP, fields * per_field), min(BOUND_CAP, fields * typical),
+                      workers if settings.mode != "rollout" else min(workers, fields), args.force)
     command = ["snake", *sys.argv[1:]] if Path(sys.argv[0]).name in ("snake", "main.py") else ["snake", "collect", "..."]
     start = time.monotonic()
     bar = lambda it, total: progress(it, total, f"collect ({settings.mode})", not args.json)  # noqa: E731
@@ -151,105 +164,4 @@ def run_collect(args: argparse.Namespace) -> int:
     else:
         print(f"{result['rows']} rows from {len(result['fields_done'])} fields in {args.out} "
               f"({result['evaluations']} action simulations, {result['wall_time_s']:.1f} s this run)")
-    return 0
-
-
-def train_settings(config: dict[str, Any], args: argparse.Namespace) -> TrainSettings:
-    """learning.yaml's `train` section with the command line's overrides."""
-    values = dict(config["train"])
-    overrides = {"kind": args.kind, "target": args.target, "features": args.features,
-                 "target_scaling": args.target_scaling, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
-                 "fp_penalty": args.fp_penalty, "fn_penalty": args.fn_penalty,
-                 "basis_components": args.basis_components, "basis_gamma": args.basis_gamma}
-    values.update({k: v for k, v in overrides.items() if v is not None})
-    if args.no_normalise:
-        values["normalise"] = False
-    try:
-        return TrainSettings.from_dict(values)
-    except (TypeError, ValueError) as exc:
-        raise CommandError(f"train settings: {exc}") from None
-
-
-def load_data(folders: list[str]) -> Any:
-    """One Dataset from one or more data folders (provenance: the list of them)."""
-    try:
-        parts = [load_dataset(f) for f in folders]
-    except DataError as exc:
-        raise CommandError(str(exc)) from None
-    seeds = [s for p in parts for s in p.field_seeds]
-    if len(seeds) != len(set(seeds)):
-        raise CommandError("the data folders share field seeds (the same field twice)")
-    rewards = {json.dumps(data_reward(p.provenance), sort_keys=True) for p in parts}
-    if len(rewards) > 1:
-        raise CommandError(f"the data folders were labelled with different rewards ({', '.join(sorted(rewards))}): "
-                           f"their labels do not mix")
-    provenance = {"folders": [str(Path(f).resolve()) for f in folders], "parts": [p.provenance for p in parts]}
-    data = Dataset(concatenate(p.columns for p in parts), provenance)
-    if len(data) == 0 or not np.isfinite(data.columns["reward_after"]).all():
-        raise CommandError("the training data is empty or holds non-finite rewards")
-    return data
-
-
-def run_train(args: argparse.Namespace) -> int:
-    """`snake train`: fit the per-action SVMs on the data folders and write the model file."""
-    config = _config(args.config)
-    settings = train_settings(config, args)
-    out = Path(args.out)
-    if out.suffix != ".npz":
-        raise CommandError(f"--out must be an .npz file, got {args.out!r}")
-    data = load_data(args.data)
-    if args.field_seeds:
-        missing = sorted(set(args.field_seeds) - set(data.field_seeds))
-        if missing:
-            raise CommandError(f"--field-seeds {missing} are not in the data")
-        data = data.subset(np.isin(data.columns["field_seed"], args.field_seeds))
-    start = time.monotonic()
-    record = {"step": "data", "folders": data.provenance["folders"], "field_seeds": data.field_seeds,
-              "reward": data_reward(data.provenance["parts"][0]),
-              "rows": len(data), "collect_settings": [p.get("settings") for p in data.provenance["parts"]],
-              "code_version": [p.get("code_version") for p in data.provenance["parts"]],
-              "collect_wall_time_s": round(sum(float(p.get("wall_time_s", 0.0)) for p in data.provenance["parts"]), 3)}
-    models = fit_dataset(data, settings, provenance=[record])
-    elapsed = time.monotonic() - start
-    train_record = json.loads(models.provenance[-1])
-    train_record["wall_time_s"] = round(elapsed, 3)
-    train_record["code_version"] = code_version()
-    train_record["created"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    models.provenance[-1] = json.dumps(train_record, sort_keys=True)
-    models.save(out)
-    rows = train_record["rows"]
-    result = {"schema": "snake_atomic/train_result@1", "out": str(out), "kind": settings.kind,
-              "settings": settings.to_dict(), "rows": len(data), "field_seeds": data.field_seeds,
-              "rows_per_action_min": min(rows.values()), "rows_per_action_max": max(rows.values()),
-              "not_converged": [a for a, ok in train_record["converged"].items() if not ok],
-              "wall_time_s": round(elapsed, 3)}
-    if args.json:
-        emit_json(result)
-    else:
-        print(f"{out}: {len(models.action_ids)} per-action {settings.kind} SVMs from {len(data)} rows "
-              f"({result['rows_per_action_min']}..{result['rows_per_action_max']} per action) in {elapsed:.1f} s")
-    return 0
-
-
-def run_evaluate(args: argparse.Namespace) -> int:
-    """`snake evaluate`: the paper's analyses of a model on held-out fields, written to --out."""
-    config = _config(args.config)
-    model = default_model(args.model, "svm")
-    if not Path(model).is_file():
-        raise CommandError(f"--model {model}: no such model file")
-    options = EvaluateOptions(
-        model=Path(model), out=Path(args.out), data=Path(args.data) if args.data else None,
-        data_fields=args.data_fields, data_seeds=tuple(args.data_seeds or ()), data_depth=args.data_depth,
-        train_data=tuple(args.train_data or ()), skip=frozenset(args.skip or ()),
-        field_seeds=tuple(args.field_seeds or ()), fields=args.fields, depth=args.depth, tier=args.tier,
-        beam=args.beam, workers=args.workers, command=("snake", *sys.argv[1:]))
-    try:
-        summary = evaluate(options, config, lambda items, total, label: progress(items, total, label, not args.json))
-    except EvaluationError as exc:
-        raise CommandError(str(exc)) from None
-    if args.json:
-        emit_json(summary)
-    else:
-        for line in summary.get("lines", []):
-            print(line)
     return 0

@@ -6,17 +6,17 @@ import sys
 
 # First, before the imports below (0.2 s) and a command's own (rclpy, PyBullet: seconds): a Ctrl-C or SIGTERM
 # during them sets a flag instead of a KeyboardInterrupt traceback (issue 15, R5). Standard library only.
-from snake_sim_node.ros import shutdown
+from snake_ros import shutdown
 
 # The long-running nodes keep the flag (they stop on it, and exit 0 before they start when it is set already);
 # every other command gets Python's own handling back once it is parsed (a KeyboardInterrupt: exit 130).
-NODE_COMMANDS = ("sim_node", "executor_node", "planner_node", "recorder_node", "replay_node", "foxglove_node")
+NODE_COMMANDS = ("sim_node", "executor_node", "planner_node", "twin_node", "recorder_node", "replay_node", "foxglove_node")
 if __name__ == "__main__" or os.path.basename(sys.argv[0]) in ("snake", *NODE_COMMANDS):
     shutdown.install()
 
 import importlib  # noqa: E402
 
-from snake_sim_node.core.config import ConfigError  # noqa: E402
+from snake_config.loader import ConfigError  # noqa: E402
 
 from .common import CommandError, Parser, USAGE_ERROR  # noqa: E402
 
@@ -28,13 +28,13 @@ COMMANDS = {
     "plan": "snake_cli.search_commands",
     "collect": "snake_cli.learn_commands", "train": "snake_cli.learn_commands", "evaluate": "snake_cli.learn_commands",
     "sim_node": "snake_cli.node_commands", "executor_node": "snake_cli.node_commands",
-    "planner_node": "snake_cli.node_commands", "launch": "snake_cli.node_commands",
+    "planner_node": "snake_cli.node_commands", "twin_node": "snake_cli.node_commands",
+    "launch": "snake_cli.node_commands",
     "recorder_node": "snake_cli.record_commands", "record": "snake_cli.record_commands",
     "replay_node": "snake_cli.record_commands", "replay": "snake_cli.record_commands",
     "render": "snake_cli.render_commands", "bag": "snake_cli.bag_commands",
     "foxglove_node": "snake_cli.foxglove_commands",
     "traverse": "snake_cli.traverse_commands",
-    "docs": "snake_cli.docs_commands",
 }
 
 
@@ -62,8 +62,16 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.write(f"snake {args.command}: interrupted\n")
             return 130
         shutdown.restore()
+    run = args.run
     try:
-        return int(args.run(args) or 0)
+        if isinstance(run, str):   # "module:function": a command whose heavy imports wait for good arguments
+            module, _, function = run.partition(":")
+            run = getattr(importlib.import_module(module), function)
+        code = int(run(args) or 0)
+        sys.stdout.flush()   # here, not at exit: a reader that closed the pipe is handled below
+        return code
+    except BrokenPipeError:
+        return _closed_pipe()
     except CommandError as exc:
         sys.stderr.write(f"snake {args.command}: error: {exc}\n")
         return USAGE_ERROR
@@ -72,38 +80,30 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-def _node(name: str) -> int:
-    return main([name, *sys.argv[1:]])
+CLOSED_PIPE = 141   # 128 + SIGPIPE: what a Unix tool whose reader went away (`snake actions | head`) exits with
 
 
-def sim_node() -> int:
-    """The `sim_node` console script: `snake sim_node` with the script's arguments."""
-    return _node("sim_node")
+def _closed_pipe() -> int:
+    """The reader of stdout closed it: stop quietly (no BrokenPipeError traceback, no error at exit)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())   # Python's own flush at exit then writes nowhere
+    except (OSError, ValueError):
+        pass
+    return CLOSED_PIPE
 
 
-def executor_node() -> int:
-    """The `executor_node` console script: `snake executor_node` with the script's arguments."""
-    return _node("executor_node")
+def _console_script(name: str):
+    """The `name` console script: `snake name` with the script's arguments."""
+    def run() -> int:
+        return main([name, *sys.argv[1:]])
+    run.__name__ = run.__qualname__ = name
+    run.__doc__ = f"The `{name}` console script: `snake {name}` with the script's arguments."
+    return run
 
 
-def planner_node() -> int:
-    """The `planner_node` console script: `snake planner_node` with the script's arguments."""
-    return _node("planner_node")
-
-
-def recorder_node() -> int:
-    """The `recorder_node` console script: `snake recorder_node` with the script's arguments."""
-    return _node("recorder_node")
-
-
-def replay_node() -> int:
-    """The `replay_node` console script: `snake replay_node` with the script's arguments."""
-    return _node("replay_node")
-
-
-def foxglove_node() -> int:
-    """The `foxglove_node` console script: `snake foxglove_node` with the script's arguments."""
-    return _node("foxglove_node")
+# the console scripts of setup.py's entry points, one per node
+sim_node, executor_node, planner_node, twin_node, recorder_node, replay_node, foxglove_node = map(_console_script, NODE_COMMANDS)
 
 
 if __name__ == "__main__":

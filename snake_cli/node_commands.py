@@ -9,15 +9,18 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
+import yaml
+
 import snake_msgs_json
 from snake_bag.ros.foxglove_node import FoxgloveError, import_foxglove
 from snake_bag.ros.recorder_node import IO_NODE
-from snake_sim_node.core.config import data_path
-from snake_sim_node.ros import shutdown
+from snake_config.loader import data_path
+from snake_ros import shutdown
 
 from .common import CommandError
 
@@ -25,6 +28,7 @@ NODES = {
     "sim_node": ("snake_sim_node.ros.sim_node", "the simulator: physics, /clock, joint states, body poses, markers, sim/snapshot"),
     "executor_node": ("snake_sim_node.ros.executor_node", "the action executor: atomic_action ids -> joint_commands, action_status"),
     "planner_node": ("snake_planner_node.ros.planner_node", "the planner: snapshot, search, plan, execute (planner/plan, planner/cancel)"),
+    "twin_node": ("snake_sim_node.ros.twin_node", "the twin: the planner's model at the robot's measured state (joint_states, body_poses -> twin/snapshot)"),
 }
 # `snake launch` stops the graph in this order (the recorder last, so it records the end).
 LAUNCH_ORDER = ["sim_node", "executor_node", "planner_node"]
@@ -115,8 +119,30 @@ def check_param_files(argv: list[str]) -> None:
 
 
 # --- snake launch ---------------------------------------------------------------------------------------
-def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
-    """(name, argv) of every process `snake launch` starts, in start order."""
+def shared_parameters(ros_args: list[str], folder: Path) -> list[str]:
+    """The launcher's --ros-args for every node, its `-p NAME:=VALUE` moved into a `/**` section of a parameter
+    file (written once, in `folder`, which the launcher removes when the graph has stopped): a parameter for
+    every node, which a node that does not have it ignores, where a -p to one node is checked (an unknown one
+    stops the node)."""
+    shared, rest, i = {}, [], 0
+    while i < len(ros_args):
+        if ros_args[i] in ("-p", "--param") and i + 1 < len(ros_args) and ":=" in ros_args[i + 1]:
+            name, value = ros_args[i + 1].split(":=", 1)
+            shared[name] = yaml.safe_load(value) if value.strip() else ""
+            i += 2
+            continue
+        rest.append(ros_args[i])
+        i += 1
+    if not shared:
+        return rest
+    path = Path(folder) / "launch_parameters.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": shared}}))
+    return ["--params-file", str(path), *rest]
+
+
+def launch_commands(args: argparse.Namespace, scratch: Path | None = None) -> list[tuple[str, list[str]]]:
+    """(name, argv) of every process `snake launch` starts, in start order; `scratch`: the folder of the
+    shared parameter file when --ros-args has a -p (required then)."""
     params = args.params or default_params()
     if not Path(params).is_file():
         raise CommandError(f"no such parameter file: {params}")
@@ -126,7 +152,12 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     if unknown:
         raise CommandError(f"unknown node(s) {unknown}: choose from {', '.join(NODES)}")
     base = [sys.executable, "-m", "snake_cli.main"]
-    extra = ["--ros-args", *args.ros_args] if args.ros_args else []
+    ros_args = list(args.ros_args or [])
+    if any(a in ("-p", "--param") for a in ros_args):
+        if scratch is None:
+            raise ValueError("launch_commands: a -p for every node needs a scratch folder")
+        ros_args = shared_parameters(ros_args, scratch)
+    extra = ["--ros-args", *ros_args] if ros_args else []
     commands = []
     if not args.no_record:
         bag = args.bag or str(Path("runs") / datetime.now(timezone.utc).strftime("launch_%Y%m%d_%H%M%S"))
@@ -145,7 +176,7 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
         if n == "planner_node" and not args.no_record:
             # "Everything is logged": a plan waits until the recorder subscribes to the planner's topics (the
             # user's --ros-args come after, so -p wait_for_node:='' turns it off).
-            node_extra = ["--ros-args", "-p", f"wait_for_node:={IO_NODE}", *args.ros_args]
+            node_extra = ["--ros-args", "-p", f"wait_for_node:={IO_NODE}", *ros_args]
         commands.append((n, base + [n, "--params", params, *node_extra]))
     return commands
 
@@ -153,7 +184,7 @@ def launch_commands(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
 def child_options() -> dict:
     """Popen options of a graph node: its own session (a terminal's Ctrl-C reaches only the launcher, which
     stops the nodes in order); SIGINT and SIGTERM blocked until the node's own handler is in (its first
-    statement, snake_sim_node.ros.shutdown.install, unblocks them: a signal in Python's own start-up is then
+    statement, snake_ros.shutdown.install, unblocks them: a signal in Python's own start-up is then
     held, not a KeyboardInterrupt traceback from `site`); and SIGTERM when the launcher dies (SIGKILL, the
     OOM killer, a closed terminal): the nodes stop as on Ctrl-C (the recorder closes its bag) instead of
     living on as orphans (Linux only: prctl PR_SET_PDEATHSIG)."""
@@ -199,7 +230,12 @@ def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float, wh
 
 def run_launch(args: argparse.Namespace) -> int:
     """`snake launch`: start the graph's processes, wait for Ctrl-C or a node's exit, stop them all in order."""
-    commands = launch_commands(args)
+    with tempfile.TemporaryDirectory(prefix="snake_launch_") as scratch:   # removed once the graph has stopped
+        return _launch(launch_commands(args, Path(scratch)), args)
+
+
+def _launch(commands: list[tuple[str, list[str]]], args: argparse.Namespace) -> int:
+    """Run `commands` as the graph until Ctrl-C or a node's exit, then stop them all in order."""
     if args.domain_id is not None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)   # inherited by every node started below
     sys.stderr.write(f"snake launch: ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}, discovery "
@@ -211,7 +247,7 @@ def run_launch(args: argparse.Namespace) -> int:
         nonlocal interrupted
         interrupted = True
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, on_signal) for s in shutdown.SIGNALS}   # SIGHUP too: a closed terminal
     try:
         for name, argv in commands:
             # Own process group: a terminal's Ctrl-C reaches only us, and we stop the nodes in order;

@@ -6,42 +6,58 @@ import dataclasses
 import json
 import os
 import sys
-import tempfile
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
-from snake_sim_node.core.config import ConfigError
+from snake_config.files import atomic_write
+from snake_config.loader import ConfigError
 from snake_sim_node.core.spec import WorldSpec
 
 from snake_planner_node.core.names import RANKER_NAMES, REMOTE_BACKENDS, SEARCHES
 from snake_planner_node.core.rankers import RankerError, make_ranker
-from snake_planner_node.core.search import SearchError, SearchSettings, plan, tree_size
+from snake_planner_node.core.search import SearchError, SearchSettings, plan
+from snake_planner_node.core.search.planner import BOUND_CAP, settings_bound, simulation_bound
 from snake_planner_node.core.search.settings import load_planner_config
 
 from .common import CommandError, default_model, duration, emit_json, id_list, non_negative_int, positive_int
+from .search_options import add_beam_options, beam_settings
 
 
 # --- what a search will cost, before it starts (also used by `snake traverse`) ----------------------------------
 def cost_guard_config(path: str | None = None) -> dict[str, float]:
     """`cost_guard` of config/planner.yaml (the one source of these defaults), or of the planner.yaml at `path`."""
     section = load_planner_config(path).get("cost_guard") or {}
-    return {"max_simulations": int(section.get("max_simulations", 200_000)),
+    return {"max_simulations": int(section.get("max_simulations", 300_000)),
             "simulations_per_second": float(section.get("simulations_per_second", 20.0)),
             "progress_interval_s": float(section.get("progress_interval_s", 10.0))}
 
 
 def search_cost(settings: Any, searches: int = 1, config: str | None = None) -> tuple[int, float]:
-    """(simulations without pruning, estimated seconds) of `searches` searches of `settings` (SearchSettings).
-    The estimate uses the configured simulations per second per worker, scaled down by the machine's load
-    when it is above its core count (each worker then gets about cores / load of a core); pruning only
-    lowers the count."""
+    """(a true upper bound on the simulations, estimated seconds) of `searches` searches of `settings`
+    (SearchSettings). The bound (planner.settings_bound) holds whatever is pruned: every pruned child
+    replaced by the next-ranked one, a stalled tier widened, the oracle ranker's own simulations. The
+    estimate is of the tree without pruning (tree_size: what a search typically does, the bound's worst
+    case is rare) at the configured simulations per second per worker, scaled down by the machine's load
+    when it is above its core count (each worker then gets about cores / load of a core). Both computed
+    without big integers (saturating at BOUND_CAP): a depth of 10^30 is answered at once."""
     if settings.search == "gait":
         return 0, 0.0
-    sims = searches * tree_size(len(settings.candidates), settings.depth, settings.tier, settings.beam)
+    sims = min(BOUND_CAP, searches * settings_bound(settings))
     rate = cost_guard_config(config)["simulations_per_second"] * settings.worker_count() * cpu_share()
-    return sims, sims / rate
+    return sims, typical_cost(settings, searches) / rate
+
+
+def typical_cost(settings: Any, searches: int = 1) -> int:
+    """The simulations of the tree without pruning (tree_size, saturating at BOUND_CAP): the estimate's count."""
+    k = settings.beam
+    return min(BOUND_CAP, searches * simulation_bound(k, settings.depth, settings.tier, k, k))
+
+
+def _count_text(sims: int) -> str:
+    """'at most 1,234', or 'more than 1e18' for a saturated bound."""
+    return "more than 1e18" if sims >= BOUND_CAP else f"at most {sims:,}"
 
 
 def cpu_share() -> float:
@@ -56,23 +72,36 @@ def cpu_share() -> float:
 
 def check_cost(command: str, settings: Any, force: bool, searches: int = 1,
                config: str | None = None) -> tuple[int, float]:
-    """Print the tree size and the estimated time on stderr before a search; refuse (CommandError, exit 2,
-    before anything is written) above cost_guard.max_simulations unless `force`."""
+    """Print the bound on the simulations and the estimated time on stderr before a search; refuse
+    (CommandError, exit 2, before anything is written) above cost_guard.max_simulations unless `force`."""
     sims, seconds = search_cost(settings, searches, config)
     if not sims:
         return sims, seconds
+    check_simulations(command, f"{settings.search} search, depth {settings.depth}", sims,
+                      typical_cost(settings, searches), settings.worker_count(), force, config)
+    return sims, seconds
+
+
+def check_simulations(command: str, what: str, sims: int, typical: int, workers: int, force: bool,
+                      config: str | None = None) -> float:
+    """The guard of every command that simulates (plan, traverse, collect): print `what`, the bound on its
+    simulations (`sims`, a true upper bound), the count without pruning (`typical`) and the time that takes
+    on `workers` workers at cost_guard.simulations_per_second each (scaled by the machine's load); refuse
+    (CommandError) when the bound is above cost_guard.max_simulations unless `force`. The estimated seconds."""
     guard = cost_guard_config(config)
     bound, rate = guard["max_simulations"], guard["simulations_per_second"]
     share = cpu_share()
+    seconds = typical / (rate * workers * share)
     loaded = f", machine load {1 / share:.1f}x its cores" if share < 1 else ""
-    what = (f"{settings.search} search, depth {settings.depth}: at most {sims:,} simulations (fewer when pruned), "
-            f"estimated {duration(seconds)} with {settings.worker_count()} worker(s) at {rate * share:.3g} "
+    usual = f" (about {typical:,} without pruning)" if typical < sims else ""
+    text = (f"{what}: {_count_text(sims)} simulations{usual}, "
+            f"estimated {duration(seconds)} with {workers} worker(s) at {rate * share:.3g} "
             f"simulations/s each ({rate:g} on an idle core{loaded})")
     if sims > bound and not force:
-        raise CommandError(f"refused: {what}; above the bound of {bound:,} simulations (config/planner.yaml "
+        raise CommandError(f"refused: {text}; above the bound of {bound:,} simulations (config/planner.yaml "
                            f"cost_guard.max_simulations): use a smaller depth, tier or beam, or --force")
-    sys.stderr.write(f"snake {command}: {what}\n")
-    return sims, seconds
+    sys.stderr.write(f"snake {command}: {text}\n")
+    return seconds
 
 
 class LiveLine:
@@ -142,10 +171,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ranker", choices=RANKER_NAMES, default=None, help="ranker of beam search (default from planner.yaml)")
     p.add_argument("--explore", type=non_negative_int, default=None,
                    help="beam: slots per node given to seeded random picks instead of the ranker's next best")
-    p.add_argument("--stall-root-beam", type=non_negative_int, default=None,
-                   help="beam: first-level actions a stalled tier goes on to (0: never; default from planner.yaml)")
     p.add_argument("--model", default=None, help="SVM model file (ranker svm; default: the shipped models/default.npz)")
-    p.add_argument("--ranker-seed", type=non_negative_int, default=None, help="seed of the random ranker")
+    add_beam_options(p)
     p.add_argument("--candidates", type=id_list, default=None, help="restrict the actions searched, e.g. 0,15,16")
     p.add_argument("--terrain", default="flat", help="terrain name from config/terrains.yaml (default: flat)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="terrain seed (default: 0)")
@@ -162,19 +189,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run_plan)
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    """Temp file in the same folder, then rename: a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def run_plan(args: argparse.Namespace) -> int:
     """`snake plan`: one search from the terrain's start state; the result printed, as JSON or to --out."""
     out = Path(args.out) if args.out else None
@@ -184,8 +198,8 @@ def run_plan(args: argparse.Namespace) -> int:
         spec = WorldSpec.load(args.terrain, args.seed, args.config_dir)
         settings = SearchSettings.from_config(
             args.planner_config, n_actions=len(spec.actions), search=args.search, depth=args.depth, tier=args.tier,
-            beam=args.beam, ranker=args.ranker, model=args.model, ranker_seed=args.ranker_seed,
-            explore=args.explore, stall_root_beam=args.stall_root_beam, workers=args.workers, backend=args.backend,
+            beam=args.beam, ranker=args.ranker, model=args.model, explore=args.explore, **beam_settings(args),
+            workers=args.workers, backend=args.backend,
             ray_address=args.ray_address, prune=False if args.no_prune else None, candidates=args.candidates)
         settings = dataclasses.replace(settings, model=default_model(settings.model, settings.ranker))
     except (ConfigError, SearchError, TypeError) as exc:
@@ -218,7 +232,7 @@ def run_plan(args: argparse.Namespace) -> int:
         line.close()
     payload = {**result.to_dict(), "terrain": args.terrain, "seed": args.seed}
     if out is not None:
-        _write_atomic(out, json.dumps(payload, indent=2, allow_nan=False) + "\n")
+        atomic_write(out, json.dumps(payload, indent=2, allow_nan=False) + "\n")
     if args.json:
         emit_json(payload)
         return 0
@@ -229,8 +243,8 @@ def run_plan(args: argparse.Namespace) -> int:
         last = result.steps[-1]
         print(f"y_min {last['y_min']:+.4f} m   c_pairwise {last['c_pairwise']:.3f} rad   reward {last['reward']:+.5f}")
     pruned = ", ".join(f"{k} {v}" for k, v in result.pruned.items() if v) or "none"
-    print(f"evaluations {result.evaluations} (pruned: {pruned}), sim time {result.sim_time_s:.1f} s, "
-          f"wall time {result.wall_time_s:.2f} s")
+    print(f"evaluations {result.evaluations} (pruned: {pruned}), simulated {result.sim_time_s:.1f} s in all "
+          f"(summed over the {result.evaluations} simulations), wall time {result.wall_time_s:.2f} s")
     if result.widened_tiers:
         print(f"widened {result.widened_tiers} stalled tier(s) to {settings.stall_root_beam} first-level actions")
     if result.stopped:

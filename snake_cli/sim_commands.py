@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from snake_sim_node.core.actions import ActionSet
-from snake_sim_node.core.config import ConfigError
+from snake_config.loader import ConfigError
 from snake_sim_node.core.spec import WorldSpec
 from snake_sim_node.core.terrain import TerrainLibrary
 from snake_sim_node.core.world import World

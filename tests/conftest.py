@@ -40,6 +40,7 @@ def run_snake(*args: str, timeout: float = 120, env: dict | None = None) -> subp
 # Every test that starts a ROS graph gets its own DDS domain and localhost-only discovery, so two test
 # runs (or two tests) on one machine never see each other; every process it starts is stopped by its id.
 
+import json
 import signal
 import time
 from typing import Iterator
@@ -50,7 +51,7 @@ _used_domains: set[int] = set()
 
 
 def fresh_ros_env() -> dict[str, str]:
-    """os.environ plus an unused ROS_DOMAIN_ID (1..100, none twice in a session) and localhost-only discovery
+    """os.environ plus an unused ROS_DOMAIN_ID (1..100, none twice until all 100 were given out) and localhost-only discovery
     (snake_cli.common.isolated_ros_env: the benchmarks use it too)."""
     return isolated_ros_env(_used_domains)
 
@@ -106,6 +107,15 @@ def ros_env() -> dict[str, str]:
 
 
 @pytest.fixture
+def probe(ros_env):
+    """A probe node (tools.probe.Probe) on the test's own domain, closed after the test."""
+    from tools.probe import Probe   # (rclpy only for the tests that start a graph)
+    p = Probe(ros_env)
+    yield p
+    p.close()
+
+
+@pytest.fixture
 def processes(ros_env) -> Iterator[Processes]:
     procs = Processes(ros_env)
     try:
@@ -150,6 +160,52 @@ def wait_for(predicate, timeout: float, interval: float = 0.05, message: str = "
             return value
         time.sleep(interval)
     raise AssertionError(f"timed out after {timeout:.1f} s waiting for {message}")
+
+
+# --- what the tests watch: the planner's plans, a process's children -----------------------------------
+PLAN_ENDS = ("done", "failed", "cancelled")
+
+
+def plans(probe) -> list[dict]:
+    """Every payload the probe received on the planner's `plan` topic, in order."""
+    return [json.loads(m.data) for m in probe.received("plan")]
+
+
+def plan_end(probe, after: int, timeout: float) -> dict:
+    """The first plan payload after the `after`-th that has ended (done / failed / cancelled)."""
+    return wait_for(lambda: next((p for p in plans(probe)[after:] if p["state"] in PLAN_ENDS), None), timeout,
+                    message="the plan's end")
+
+
+def _process_table() -> dict[int, tuple[int, str]]:
+    """{pid: (parent pid, state)} of every process (from /proc)."""
+    table = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            table[int(stat.parent.name)] = (int(fields[1]), fields[0])
+        except (OSError, IndexError, ValueError):
+            continue
+    return table
+
+
+def children(pid: int) -> set[int]:
+    """The pids whose parent is `pid`."""
+    return {p for p, (parent, _) in _process_table().items() if parent == pid}
+
+
+def descendants(pid: int) -> set[int]:
+    """Every live (not zombie) process below `pid`."""
+    below: dict[int, list[int]] = {}
+    for p, (parent, state) in _process_table().items():
+        if state != "Z":
+            below.setdefault(parent, []).append(p)
+    out, todo = set(), [pid]
+    while todo:
+        for child in below.get(todo.pop(), []):
+            out.add(child)
+            todo.append(child)
+    return out
 
 
 # --- docs/reliability.md: the reliability cases, from the tests themselves ---------------------------------

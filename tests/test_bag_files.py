@@ -265,7 +265,7 @@ def simulated_bag(folder: Path, actions: list[int], pre_split: bool = False) -> 
     from snake_sim_node.core.expansion import expand
     from snake_sim_node.core.spec import WorldSpec
     from snake_sim_node.core.world import World
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import messages
 
     spec = WorldSpec.load("rubble", 1)
     terrain_topic = "/snake/markers" if pre_split else "/snake/terrain_markers"
@@ -275,7 +275,7 @@ def simulated_bag(folder: Path, actions: list[int], pre_split: bool = False) -> 
         w.add_topic("/snake/markers", "visualization_msgs/msg/MarkerArray", LATCHED * (2 if pre_split else 1))
         if not pre_split:
             w.add_topic(terrain_topic, "visualization_msgs/msg/MarkerArray", LATCHED)
-        w.write(terrain_topic, serialize(ri.terrain_markers(spec.terrain, 0.0)), 1)
+        w.write(terrain_topic, serialize(messages.terrain_markers(spec.terrain, 0.0)), 1)
         rate = spec.physics.control_rate
         ticks = 0
         for a in actions:
@@ -296,7 +296,7 @@ def simulated_bag(folder: Path, actions: list[int], pre_split: bool = False) -> 
                 w.write("/snake/body_poses", serialize(pa), 10 + ns)
                 w.write("/snake/joint_states", serialize(js), 10 + ns)
                 if ticks % 6 == 0:   # 10 Hz of the 60 Hz control rate
-                    bodies = ri.body_markers(positions, quats, spec.robot.body_length, spec.robot.body_half_width, ns / 1e9)
+                    bodies = messages.body_markers(positions, quats, spec.robot.body_length, spec.robot.body_half_width, ns / 1e9)
                     w.write("/snake/markers", serialize(bodies), 10 + ns)
                 ticks += 1
 
@@ -329,7 +329,8 @@ def test_render_gif_strip_and_plot_of_a_simulated_run(tmp_path):
 
 @pytest.mark.parametrize("pre_split", [False, True], ids=["terrain_markers", "pre-split bag"])
 def test_render_metrics_match_the_reward_functions(tmp_path, pre_split):
-    from snake_bag.core.render import load_run, run_metrics
+    from snake_bag.core.plot import run_metrics
+    from snake_bag.core.run import load_run
     from snake_sim_node.core import reward as rw
 
     bag = tmp_path / "sim"
@@ -423,7 +424,7 @@ def test_topic_filter_selects_like_ros2_bag_record():
 
 def test_frame_sampling_never_asks_for_more_frames_than_poses():
     """A pose stamped far in the future (a wall-clock stamp in a sim-time bag) must not size a huge array."""
-    from snake_bag.core.render import frame_indices
+    from snake_bag.core.animation import frame_indices
 
     times = np.array([0.0, 0.05, 0.1, 1.8e9])
     assert frame_indices(times, 10.0).tolist() == [0, 1, 2, 3]
@@ -441,7 +442,9 @@ def test_rendering_leaves_the_callers_matplotlib_backend_alone(tmp_path):
     code = (
         "import sys; from pathlib import Path; import numpy as np, matplotlib\n"
         "matplotlib.use('svg')\n"
-        "from snake_bag.core.render import ActionSpan, Box, Run, render_animation, render_plot, render_strip\n"
+        "from snake_bag.core.run import ActionSpan, Box, Run\n"
+        "from snake_bag.core.animation import render_animation, render_strip\n"
+        "from snake_bag.core.plot import render_plot\n"
         "pos = np.zeros((6, 10, 3)); pos[:, :, 0] = np.linspace(-0.45, 0.45, 10); pos[:, :, 1] = np.linspace(0, 0.2, 6)[:, None]\n"
         "run = Run(times=np.linspace(0.0, 1.0, 6), positions=pos, boxes=[Box(0.0, 0.5, 0.02, 0.1, 0.1, 0.04, 0.3)],\n"
         "          actions=ActionSpan.sequence([15, 16], ['a', 'b'], [0.5, 0.5]))\n"
@@ -453,3 +456,94 @@ def test_rendering_leaves_the_callers_matplotlib_backend_alone(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["svg", "False", "6", "3"], out.stdout
     assert all((tmp_path / f).stat().st_size > 1000 for f in ("run.gif", "frames.png", "plot.png"))
+
+
+def _damage_every(path: Path, every: int = 50_000, run: int = 256) -> list[int]:
+    """256-byte runs of 0xff every 50 kB through the middle half of a file (the outside pass's damage)."""
+    data = bytearray(path.read_bytes())
+    at = list(range(len(data) // 4, 3 * len(data) // 4, every))
+    for a in at:
+        data[a:a + run] = b"\xff" * run
+    path.write_bytes(bytes(data))
+    return at
+
+
+@pytest.mark.reliability("bags", "a damaged bag (0xff runs mid-file) is called damaged, where and how much is "
+                                 "readable, by info / render / replay / recover; recover salvages the good chunks")
+def test_damaged_bag_is_called_damaged_and_recover_salvages_its_good_chunks(tmp_path):
+    from conftest import fresh_ros_env
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "hit"
+    written = write_bag(bag, n=3000, chunk_size=8192)
+    mcap = next(bag.glob("*.mcap"))
+    assert mcap.stat().st_size > 200_000, "big enough for several 50 kB hits"
+    hits = _damage_every(mcap)
+    assert len(hits) >= 2
+    with pytest.raises(BagError, match=r"damaged \(bytes .*of 6,001 messages are in undamaged chunks"):
+        BagReader(bag)
+    info = run_snake("bag", "info", str(bag))
+    assert info.returncode == 2 and info.stdout == "" and "Traceback" not in info.stderr
+    assert len(info.stderr.strip().splitlines()) == 1 and "damaged" in info.stderr and "snake bag recover" in info.stderr
+    render = run_snake("render", str(bag), "-o", str(tmp_path / "run.gif"))
+    assert render.returncode == 2 and "damaged" in render.stderr and "Traceback" not in render.stderr, render.stderr
+    assert not (tmp_path / "run.gif").exists()
+    replay = run_snake("replay", str(bag), timeout=60, env=fresh_ros_env())
+    assert replay.returncode == 2 and "damaged" in replay.stderr and "Traceback" not in replay.stderr, replay.stderr
+    meta_before = (bag / "metadata.yaml").read_bytes()
+
+    result = run_snake("bag", "recover", str(bag), "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    from snake_msgs_json import validate
+    validate(report, "bag_recover")
+    (f,) = report["files"]
+    assert f["intact"] is False and f["damaged"] and "fails its CRC" in f["error"]
+    assert all(any(d["start"] <= h < d["end"] or d["start"] <= h + 255 < d["end"] for d in f["damaged"])
+               for h in hits if h < f["damaged"][-1]["end"]), "every reported range covers a hit"
+    kept = f["messages"]
+    assert 0 < kept < len(written) and f["lost"] == len(written) - kept
+    assert (bag / (mcap.name + ".damaged")).exists() and (bag / "metadata.yaml").read_bytes() != meta_before
+    with Reader(bag) as r:
+        got = [(c.topic, bytes(raw), t) for c, t, raw in r.messages()]
+    assert len(got) == kept and set(got) <= set(written), "only messages that were written, unaltered"
+    with BagReader(bag) as reader:
+        assert reader.message_count == kept and len(list(reader.messages())) == kept
+    text = run_snake("bag", "recover", str(tmp_path / "nothing"))
+    assert text.returncode == 2
+    again = run_snake("bag", "recover", str(bag))
+    assert again.returncode == 0 and "intact" in again.stdout
+
+
+@pytest.mark.reliability("CLI arguments", "`snake render BAG --plot` (and no -o) writes beside the bag folder, never into it")
+def test_render_defaults_write_beside_the_bag_folder_not_into_it(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    bag = run / "bag"
+    simulated_bag(bag, [15])
+    before = sorted(p.name for p in bag.iterdir())
+    plot = run_snake("render", str(bag), "--plot", "--json", timeout=300)
+    assert plot.returncode == 0, plot.stderr
+    assert json.loads(plot.stdout)["written"] == [str(run / "plot.png")]
+    gif = run_snake("render", str(bag), "--json", timeout=300)
+    assert gif.returncode == 0, gif.stderr
+    assert json.loads(gif.stdout)["written"] == [str(run / "run.gif")]
+    assert sorted(p.name for p in bag.iterdir()) == before, "the bag folder holds only the bag"
+
+
+def test_a_bag_written_without_crcs_is_read_as_intact(tmp_path):
+    """Another writer's MCAP file whose chunks carry no CRC (0, as the MCAP spec allows) is not called damaged."""
+    from mcap.writer import CompressionType, Writer
+
+    bag = tmp_path / "other"
+    bag.mkdir()
+    with (bag / "other_0.mcap").open("wb") as f:
+        w = Writer(f, chunk_size=4096, compression=CompressionType.ZSTD, enable_crcs=False)
+        w.start(profile="ros2", library="another writer")
+        schema = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data")
+        channel = w.register_channel("/chatter", "cdr", schema, {"offered_qos_profiles": ""})
+        for i in range(2000):
+            w.add_message(channel, 1_700_000_000_000_000_000 + i * 1000, b"\x00\x01\x00\x00\x03\x00\x00\x00hi\x00", 0, i)
+        w.finish()
+    with BagReader(bag) as reader:
+        assert reader.message_count == 2000 and len(list(reader.messages())) == 2000

@@ -399,7 +399,7 @@ def test_sim_node_recorded_live_and_rendered(scripts, processes):
     assert {m.ns for m in terrain.markers} == {"terrain"} and len(terrain.markers) > 1
     assert {p.header.frame_id for p in by_mcap["/snake/body_poses"]} == {"world"}
     # The render draws the terrain of the recorded run from /snake/terrain_markers: every rock of rubble seed 1.
-    from snake_bag.core.render import load_run
+    from snake_bag.core.run import load_run
     from snake_sim_node.core.spec import WorldSpec
     assert len(load_run(bag).boxes) == len(WorldSpec.load("rubble", 1).terrain.rocks) > 0
     gif = scripts / "run.gif"
@@ -447,7 +447,7 @@ def test_a_bag_recorded_before_the_terrain_topic_replays_its_terrain_on_it(scrip
 
     from snake_bag.core.writer import BagWriter
     from snake_sim_node.core.spec import WorldSpec
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import messages
 
     bag, spec = scripts / "pre_split", WorldSpec.load("rubble", 1)
     latched = [qos_io.profile(depth=1, durability="transient_local")]
@@ -455,14 +455,14 @@ def test_a_bag_recorded_before_the_terrain_topic_replays_its_terrain_on_it(scrip
     with BagWriter(bag) as w:
         w.add_topic("/snake/markers", "visualization_msgs/msg/MarkerArray", latched * 2)
         w.add_topic("/snake/body_poses", "geometry_msgs/msg/PoseArray", [qos_io.profile()])
-        w.write("/snake/markers", serialize_message(ri.terrain_markers(spec.terrain, 0.0)), t)
+        w.write("/snake/markers", serialize_message(messages.terrain_markers(spec.terrain, 0.0)), t)
         for i in range(180):   # 3 s: body poses at 60 Hz, body markers at 10 Hz
             t += 16_666_667
             positions = np.column_stack([np.zeros(10), 0.001 * i + 0.1 * np.arange(10), np.full(10, 0.02)])
             quats = np.tile([0.0, 0.0, 0.0, 1.0], (10, 1))
-            w.write("/snake/body_poses", serialize_message(ri.pose_array(positions, quats, i / 60)), t)
+            w.write("/snake/body_poses", serialize_message(messages.pose_array(positions, quats, i / 60)), t)
             if i % 6 == 0:
-                w.write("/snake/markers", serialize_message(ri.body_markers(positions, quats, 0.1, 0.02, i / 60)), t)
+                w.write("/snake/markers", serialize_message(messages.body_markers(positions, quats, 0.1, 0.02, i / 60)), t)
     late = processes.start(sys.executable, str(scripts / "subscriber.py"), str(scripts / "pre_split.json"), "1.0", "60",
                            "/snake/body_poses", "/snake/markers,/snake/terrain_markers", "60")
     _read_line(late, "ready", 60)

@@ -2,10 +2,12 @@
 import argparse
 import json
 import shutil
+import subprocess
+import sys
 
 import pytest
 
-from conftest import run_snake
+from conftest import REPO, run_snake
 
 
 def test_help_lists_the_commands():
@@ -63,42 +65,46 @@ def test_bad_arguments_are_a_one_line_error_with_exit_code_2(args, fragment):
 
 
 def test_generated_docs_match_the_config():
-    out = run_snake("docs", "--check")
+    out = subprocess.run([sys.executable, "-m", "tools.docs", "--check"], cwd=REPO, capture_output=True, text=True,
+                         timeout=300)
     assert out.returncode == 0, out.stderr
 
 
-# --- README's results table: generated from bench/results/*.json by snake_cli/readme_results.py (snake docs) --
+# --- the goals tables of docs/results.md and docs/performance.md (once the README's results table): generated
+# from bench/results/*.json by tools/readme_results.py (make docs) --
 
 @pytest.fixture
 def readme_results():
-    from snake_cli import readme_results
+    from tools import readme_results
     return readme_results
 
 
 def test_readme_results_table_is_what_the_bench_data_gives(readme_results):
-    text = readme_results.README.read_text()
-    assert readme_results.difference(text, readme_results.rebuilt(text)) is None
+    for doc in readme_results.DOCS:
+        text = (readme_results.REPO / doc).read_text()
+        assert readme_results.difference(text, readme_results.rebuilt(text, doc)) is None, doc
 
 
 def test_a_retyped_number_fails_the_check_and_the_command_rewrites_it(readme_results, tmp_path, monkeypatch):
-    from snake_cli import docs_commands
+    from tools import docs as docs_commands
 
-    text = readme_results.README.read_text()
+    doc = "docs/performance.md"              # the table with the physics row
+    text = (readme_results.REPO / doc).read_text()
     table = text.split("<!-- results:begin -->")[1].split("<!-- results:end -->")[0]
     cell = next(line for line in table.splitlines() if "steps/s" in line)
     retyped = text.replace(cell, cell.replace("steps/s", "steps/s (retyped 9,999)"))
-    assert "retyped 9,999" in readme_results.difference(retyped, readme_results.rebuilt(retyped))
-    assert readme_results.rebuilt(retyped) == text
-    repo = tmp_path / "repo"          # `snake docs --check` names the row, `snake docs` rewrites it
+    assert "retyped 9,999" in readme_results.difference(retyped, readme_results.rebuilt(retyped, doc))
+    assert readme_results.rebuilt(retyped, doc) == text
+    repo = tmp_path / "repo"          # `--check` names the row, `make docs` rewrites it
     (repo / "docs").mkdir(parents=True)
     for relative in docs_commands.GENERATED:
         (repo / relative).write_text((readme_results.REPO / relative).read_text())
-    (repo / "README.md").write_text(retyped)
+    (repo / doc).write_text(retyped)
     monkeypatch.setattr(docs_commands, "REPO", repo)
-    with pytest.raises(docs_commands.CommandError, match="README.md .*retyped 9,999"):
+    with pytest.raises(docs_commands.DocsError, match=f"{doc} .*retyped 9,999"):
         docs_commands.run_docs(argparse.Namespace(check=True))
     assert docs_commands.run_docs(argparse.Namespace(check=False)) == 0
-    assert (repo / "README.md").read_text() == text
+    assert (repo / doc).read_text() == text
     docs_commands.run_docs(argparse.Namespace(check=True))
 
 

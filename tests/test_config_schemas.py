@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from conftest import REPO
-from snake_sim_node.core.config import ConfigError, check_config, config_schema, load_config, ros_parameters
+from snake_config.loader import ConfigError, check_config, config_schema, load_config, ros_parameters
 
 CONFIG = REPO / "config"
 NAMES = sorted(p.name[: -len(".yaml")] for p in CONFIG.glob("*.yaml"))
@@ -18,7 +18,7 @@ ROS_FILES = {"snake_params": "/snake/sim_node", "bag": "recorder_node", "foxglov
 def test_every_config_file_has_a_schema_and_every_schema_a_file():
     schemas = sorted(p.name[: -len(".schema.json")] for p in (CONFIG / "schemas").glob("*.schema.json"))
     assert schemas == NAMES
-    from snake_cli.docs_commands import CONFIG_FILES
+    from tools.docs import CONFIG_FILES
     assert sorted(CONFIG_FILES) == NAMES   # and docs/config.md documents each
 
 
@@ -55,7 +55,7 @@ def test_every_key_of_every_schema_is_described(name):
 
 def test_schema_enums_are_the_codes_constants():
     """The choices a schema allows are the ones the code knows (a new search, ranker, mode... needs both)."""
-    from snake_planner_node.core import collect, models
+    from snake_planner_node.core import collect_settings, models
     from snake_planner_node.core.features import FEATURE_SETS
     from snake_planner_node.core.rankers import RANKER_NAMES
     from snake_planner_node.core.search.settings import BACKENDS, SEARCHES
@@ -70,11 +70,11 @@ def test_schema_enums_are_the_codes_constants():
     train = learning["properties"]["train"]["properties"]
     actions = config_schema("atomic_actions")
     action = actions["properties"]["actions"]["items"]["properties"]
-    assert tuple(search["search"]["enum"]) == SEARCHES == tuple(node("planner_node")["algorithm"]["enum"])
+    assert tuple(search["search"]["enum"]) == SEARCHES == tuple(node("planner_node")["search"]["enum"])
     assert tuple(search["ranker"]["enum"]) == RANKER_NAMES == tuple(node("planner_node")["ranker"]["enum"])
     assert set(search["backend"]["enum"]) == set(BACKENDS) == set(node("planner_node")["backend"]["enum"])
     assert tuple(node("executor_node")["mode"]["enum"]) == MODES
-    assert tuple(learning["properties"]["collect"]["properties"]["mode"]["enum"]) == collect.MODES
+    assert tuple(learning["properties"]["collect"]["properties"]["mode"]["enum"]) == collect_settings.MODES
     assert tuple(train["kind"]["enum"]) == models.KINDS and tuple(train["target"]["enum"]) == models.TARGETS
     assert tuple(train["target_scaling"]["enum"]) == models.TARGET_SCALINGS
     assert tuple(train["features"]["enum"]) == tuple(FEATURE_SETS)
@@ -104,9 +104,10 @@ def _set(data, dotted, value):
 
 def _load_with_the_files_own_loader(name, path, monkeypatch):
     """The loader the code uses for config/<name>.yaml, given the (bad) file at `path`."""
-    from snake_planner_node.core.collect import load_learning_config
+    from snake_planner_node.core.collect_settings import load_learning_config
     from snake_planner_node.core.search.settings import SearchSettings
     from snake_sim_node.core.actions import ActionSet
+    from snake_sim_node.core.gaps import load_gaps
     from snake_sim_node.core.physics import PhysicsSettings
     from snake_sim_node.core.reward import RewardSettings
     from snake_sim_node.core.robot import RobotModel
@@ -114,7 +115,7 @@ def _load_with_the_files_own_loader(name, path, monkeypatch):
 
     loaders = {"robot": RobotModel.load, "atomic_actions": ActionSet.load, "terrains": TerrainLibrary.load,
                "physics": PhysicsSettings.load, "reward": RewardSettings.load, "planner": SearchSettings.from_config,
-               "learning": load_learning_config}
+               "learning": load_learning_config, "reality_gaps": load_gaps}
     if name in loaders:
         return loaders[name](path)
     # ROS parameter files are read from the share folder (the nodes' defaults): a share with the bad file
@@ -146,7 +147,7 @@ BAD = [   # (file, key, bad value, what the error says after "<file>: ")
     ("planner", "search.beems", 5, "search: Additional properties are not allowed ('beems' was unexpected)"),
     ("planner", "cost_guard.max_simulations", 0, "cost_guard.max_simulations: 0 is less than the minimum of 1"),
     ("planner", "gait_baseline.direction", 2, "gait_baseline.direction: 2 is not one of [1, -1]"),
-    ("learning", "train.kind", "cluster", "train.kind: 'cluster' is not one of ['classify', 'regress']"),
+    ("learning", "train.kind", "cluster", "train.kind: 'cluster' is not one of ['classify', 'regress', 'rank']"),
     ("learning", "held_out_seeds.start", 1100, "training and held-out seeds overlap (1100..1199)"),
     ("learning", "collect", DELETE, "'collect' is a required property"),
     ("learning", "evaluate.roc_C", [0.1, -1], "evaluate.roc_C[1]: -1 is less than or equal to the minimum of 0"),
@@ -159,6 +160,11 @@ BAD = [   # (file, key, bad value, what the error says after "<file>: ")
     ("bag", "replay_node.ros__parameters.rate", "fast", "replay_node.ros__parameters.rate: 'fast' is not of type 'number'"),
     ("foxglove", "foxglove_node.ros__parameters.port", 70000,
      "foxglove_node.ros__parameters.port: 70000 is greater than the maximum of 65535"),
+    ("snake_params", "/snake/twin_node.ros__parameters.velocities", "guess",
+     "/snake/twin_node.ros__parameters.velocities: 'guess' is not one of ['zero', 'estimate']"),
+    ("reality_gaps", "gaps.mass_heavy.mass_scale", 0, "gaps.mass_heavy.mass_scale: 0 is less than or equal to the minimum of 0"),
+    ("reality_gaps", "gaps.latency.latency_ticks", [1], "gaps.latency.latency_ticks: [1] is too short"),
+    ("reality_gaps", "gaps.noise.pose_sigma", 0.005, "gaps.noise: Additional properties are not allowed ('pose_sigma' was unexpected)"),
 ]
 
 
@@ -207,10 +213,10 @@ def test_check_config_names_the_top_level():
 
 
 def test_docs_config_md_is_the_generated_reference():
-    from snake_cli.docs_commands import config_markdown
+    from tools.docs import config_markdown
 
     text = config_markdown()
-    assert (REPO / "docs" / "config.md").read_text() == text, "docs/config.md is stale: run `snake docs`"
+    assert (REPO / "docs" / "config.md").read_text() == text, "docs/config.md is stale: run `make docs`"
     for name in NAMES:   # every file and every key of it
         assert f"## `config/{name}.yaml`" in text
-    assert "| **`bodies.count`** | integer | ≥ 2 | `10` |" in text
+    assert "| **`bodies.count`** | integer | ≥ 2, ≤ 50 | `10` |" in text

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from snake_sim_node.core.actions import ActionSet
-from snake_sim_node.core.config import ConfigError, config_file, load_yaml
+from snake_config.loader import ConfigError, config_file, load_yaml
 from snake_sim_node.core.expansion import expand, tick_count
 from snake_sim_node.core.limits import infeasible_pairs, make_feasible, within_limits
 from snake_sim_node.core.physics import PhysicsSettings

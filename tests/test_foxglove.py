@@ -1,5 +1,5 @@
 """foxglove_node on a real graph (sim_node and executor_node as processes, an isolated DDS domain), seen
-by a real client of the Foxglove WebSocket protocol (snake_bag/core/foxglove_client.py): the advertised channels
+by a real client of the Foxglove WebSocket protocol (tools/foxglove_client.py): the advertised channels
 cover the graph's topics with ros2msg schemas and cdr messages; /snake/joint_states decodes to 18 joints;
 a client that connects late gets the latched robot description and terrain; /clock drives the server
 time; a client that stops reading does not hold up the others; Ctrl-C exits 0; a missing extra is one line."""
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 from conftest import REPO, run_snake, wait_for
-from snake_bag.core.foxglove_client import FoxgloveClient, free_port
+from tools.foxglove_client import FoxgloveClient, free_port
 
 pytestmark = pytest.mark.timeout(300)
 

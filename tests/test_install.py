@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-NODES = ["sim_node", "executor_node", "planner_node", "recorder_node", "replay_node"]
+NODES = ["sim_node", "executor_node", "planner_node", "twin_node", "recorder_node", "replay_node"]
 PREFIX = Path(sys.prefix)
 
 

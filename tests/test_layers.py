@@ -1,7 +1,8 @@
 """The architecture as the folders show it (docs/architecture.md), checked on the source.
 
-Three layers: the functional core (`*/core/` and `snake_msgs_json`: pure Python over numpy, PyBullet,
-scikit-learn, mcap; never rclpy), the ROS shell (`*/ros/`: thin rclpy nodes) and the CLI (`snake_cli`).
+Three layers: the functional core (`*/core/`, `snake_config` and `snake_msgs_json`: pure Python over numpy, PyBullet,
+scikit-learn, mcap; never rclpy), the ROS shell (`snake_ros`, the layer the nodes share, and `*/ros/`: thin rclpy
+nodes) and the CLI (`snake_cli`).
 An import may go down a layer or stay in it, never up; no module imports itself back through others; a
 function-level import is kept for an optional dependency only; every ROS package the code imports is a
 declared dependency in package.xml; every public function and class says in one line what it is for.
@@ -19,12 +20,12 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-PACKAGES = ("snake_sim_node", "snake_planner_node", "snake_bag", "snake_msgs_json", "snake_cli")
+PACKAGES = ("snake_config", "snake_ros", "snake_sim_node", "snake_planner_node", "snake_bag", "snake_msgs_json", "snake_cli")
 CORE, ROS, CLI = 0, 1, 2
 LAYER_NAMES = {CORE: "core", ROS: "ROS shell", CLI: "CLI"}
 # Optional dependencies (extras of setup.py, or a codec imageio loads only for MP4): imported where used, so
 # that the package runs without them and says which extra is missing. (websockets: the test extra's, for the
-# Foxglove client the tests and benchmarks share, snake_bag.core.foxglove_client.)
+# Foxglove client the tests and benchmarks share, tools.foxglove_client.)
 OPTIONAL = {"ray", "foxglove", "imageio_ffmpeg", "websockets"}
 
 
@@ -43,9 +44,9 @@ def layer(module: str) -> int | None:
     parts = module.split(".")
     if parts[0] == "snake_cli":
         return CLI
-    if parts[0] == "snake_msgs_json" or "core" in parts[1:2]:
+    if parts[0] in ("snake_msgs_json", "snake_config") or "core" in parts[1:2]:
         return CORE
-    if "ros" in parts[1:2]:
+    if parts[0] == "snake_ros" or "ros" in parts[1:2]:
         return ROS
     return None
 

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from conftest import REPO, run_snake
-from snake_planner_node.core.collect import CollectSettings, collect, load_learning_config, rollout_field
+from snake_planner_node.core.collect import collect
+from snake_planner_node.core.collect_field import rollout_field
+from snake_planner_node.core.collect_settings import CollectSettings, load_learning_config
 from snake_planner_node.core.dataset import (DataError, check_columns, data_reward, load_dataset, load_shard, make_columns,
                                         save_shard)
 from snake_planner_node.core.features import FEATURE_COUNT, FEATURE_NAMES, FeatureSetError, state_features
@@ -546,7 +548,8 @@ def test_evaluate_command_on_held_out_fields(tmp_path):
 def test_planner_mode_labels_the_states_the_planner_visits_and_resumes(tmp_path):
     """Dataset aggregation: the beam planner's path on a training field, every label_every-th state on it
     labelled by a full expansion from a clone; a second run finds the field done; held-out seeds refused."""
-    from snake_planner_node.core.collect import CollectSettings, collect, field_seeds, load_learning_config
+    from snake_planner_node.core.collect import collect
+    from snake_planner_node.core.collect_settings import CollectSettings, field_seeds, load_learning_config
     from snake_planner_node.core.dataset import load_dataset
 
     settings = CollectSettings(mode="planner", depth=3, tier=1, label_every=3, beam=1)
@@ -587,7 +590,7 @@ def test_node_scaled_regressor_ranks_like_the_truth_on_separable_data():
     """A node-standardised tier-value regressor fit on rows whose shared node offset dwarfs the differences
     between actions still ranks the best action first at held-out nodes."""
     from snake_planner_node.core.dataset import Dataset
-    from snake_planner_node.core.evaluate import rank_analysis
+    from snake_planner_node.core.ranking_metrics import rank_analysis
 
     rng = np.random.default_rng(3)
     nodes, n_act = 1500, 6
@@ -700,7 +703,8 @@ def test_wide_beam_labels_are_the_best_reward_under_each_action_with_the_models_
     """label_beam K: at each labelled state every action is tried and the model's K children below each
     (a deep tier's value for all 35 at a planner-visited state); only the state's own rows are kept, and
     each label equals a brute-force recomputation from a fresh world."""
-    from snake_planner_node.core.collect import CollectSettings, collect, field_seeds, load_learning_config
+    from snake_planner_node.core.collect import collect
+    from snake_planner_node.core.collect_settings import CollectSettings, field_seeds, load_learning_config
     from snake_planner_node.core.dataset import load_dataset
     from snake_planner_node.core.rankers import make_ranker
     from snake_sim_node.core.spec import WorldSpec

@@ -78,7 +78,8 @@ def test_render_plot_goes_where_o_says(tmp_path):
 
 def test_stills_show_the_whole_field_and_name_the_running_action(tmp_path):
     """The top view reaches the far rocks of a rubble field; each still's title names its action."""
-    from snake_bag.core.render import ActionSpan, Box, Run, _Scene, action_at
+    from snake_bag.core.animation import _Scene
+    from snake_bag.core.run import ActionSpan, Box, Run, action_at
     from snake_sim_node.core.spec import WorldSpec
     import numpy as np
 
@@ -183,8 +184,8 @@ def test_launch_domain_id_puts_the_graph_on_that_domain(processes, ros_env):
     a probe on the shell's domain does not."""
     from sensor_msgs.msg import JointState
 
-    from snake_sim_node.ros.probe import Probe
-    from snake_sim_node.ros import ros_interface as ri
+    from tools.probe import Probe
+    from snake_ros import graph_names
 
     shell_domain = int(ros_env["ROS_DOMAIN_ID"])
     domain = shell_domain % 100 + 1
@@ -193,7 +194,7 @@ def test_launch_domain_id_puts_the_graph_on_that_domain(processes, ros_env):
     here = Probe(ros_env, "probe_here")
     try:
         for probe in (there, here):
-            probe.subscribe("joint_states", JointState, ri.QOS["joint_states"])
+            probe.subscribe("joint_states", JointState, graph_names.QOS["joint_states"])
         wait_for(lambda: there.received("joint_states"), 120, message="joint states on the --domain-id domain")
         assert not here.received("joint_states")
         assert launch.poll() is None
@@ -207,8 +208,48 @@ def test_launch_domain_id_puts_the_graph_on_that_domain(processes, ros_env):
 def test_a_message_stamped_before_the_first_clock_does_not_stretch_the_time_axis():
     """The demo's bag had one joint state stamped 0 (before /clock): its wall-clock log time put the plot's
     end 1.8e9 s after its start. Sim stamps win; log times only for a bag without any stamps."""
-    from snake_bag.core.render import stamped
+    from snake_bag.core.run import stamped
 
     wall = 1_797_427_848_043_620_823
     assert stamped([0, 16_666_667, 33_333_333], [wall, wall + 1, wall + 2]) == ([16_666_667, 33_333_333], [1, 2])
     assert stamped([0, 0], [wall, wall + 5]) == ([wall, wall + 5], [0, 1])
+
+
+# --- issue 28, item 1: the README's by-hand snippet, verbatim, under `snake launch` ---------------------------------
+def _readme_snippet() -> str:
+    text = (REPO / "README.md").read_text()
+    start = text.index("```python", text.index("Send an atomic action")) + len("```python")
+    return text[start:text.index("```", start)]
+
+
+@pytest.mark.reliability("README: the by-hand snippet", "run verbatim 20 times under `snake launch` (recorder on): "
+                         "every id queued, started and done")
+def test_the_readme_snippet_sends_an_id_that_is_done_every_time_under_snake_launch(processes, ros_env, tmp_path):
+    """The snippet waited for any subscription: the recorder's matched first, and the id was published before
+    the executor's had (nothing printed in 5 of 8 tries, no count). Now it waits for the executor's."""
+    import subprocess
+    import sys
+
+    from sensor_msgs.msg import JointState
+
+    from snake_ros import graph_names
+    from tools.probe import Probe
+
+    snippet = _readme_snippet()
+    assert "executor_node" in snippet
+    launch = processes.snake("launch", "--bag", str(tmp_path / "bag"))
+    probe = Probe(ros_env, "probe_snippet")
+    try:
+        probe.subscribe("joint_states", JointState, graph_names.QOS["joint_states"])
+        wait_for(lambda: probe.received("joint_states"), 120, message="joint states from the launched graph")
+    finally:
+        probe.close()
+    outcomes = []
+    for attempt in range(20):
+        run = subprocess.run([sys.executable, "-c", snippet], env=ros_env, capture_output=True, text=True, timeout=90)
+        events = [json.loads(line) for line in run.stdout.splitlines() if line.startswith("{")]
+        outcomes.append([e["event"] for e in events if e.get("id") == 15])
+        assert run.returncode == 0, run.stderr[-2000:]
+    assert launch.poll() is None
+    missed = [k for k, seen in enumerate(outcomes) if seen[-3:] != ["queued", "started", "done"]]
+    assert not missed, f"tries without queued, started, done for id 15: {missed} of 20 ({outcomes})"

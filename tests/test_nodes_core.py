@@ -170,7 +170,7 @@ def test_lost_states_halt_once_and_resume(robot, actions):
 @pytest.mark.parametrize("node, args, match", [
     ("sim_node", ["-p", "terrain:=atlantis"], "atlantis"),
     ("sim_node", ["-p", "real_time_factor:=-1.0"], "real_time_factor"),
-    ("executor_node", ["-p", "mode:=teleport"], "mode must be one of"),
+    ("executor_node", ["-p", "mode:=teleport"], "parameter mode: 'teleport' is not one of stream, trajectory"),
     ("executor_node", ["-p", "queue_size:=0"], "queue_size"),
 ])
 @pytest.mark.reliability("parameters at start-up", "unknown terrain / out of range / bad mode: one line, exit 2")
@@ -189,3 +189,21 @@ def test_snake_launch_refuses_a_missing_parameter_file(tmp_path):
 
     out = run_snake("launch", "--params", str(tmp_path / "nope.yaml"), "--no-record", timeout=60)
     assert out.returncode == 2 and "no such parameter file" in out.stderr
+
+
+def test_launch_passes_its_parameters_to_every_node_as_a_wildcard_section(tmp_path):
+    """`snake launch --ros-args -p backend:=local` is for the nodes that have `backend`: the launcher moves its -p
+    into a `/**` section, which a node without the parameter ignores (as in ROS 2), while a -p or a named
+    section for one node is still checked (an unknown one stops that node)."""
+    import yaml
+
+    from snake_cli.node_commands import shared_parameters
+    from snake_ros.parameters import wildcard_only_keys
+
+    args = shared_parameters(["-p", "backend:=local", "-p", "workers:=1", "--log-level", "warn"], tmp_path)
+    assert args[0] == "--params-file" and args[2:] == ["--log-level", "warn"]
+    assert yaml.safe_load(open(args[1])) == {"/**": {"ros__parameters": {"backend": "local", "workers": 1}}}
+    assert wildcard_only_keys(args) == {"backend", "workers"}
+    own = tmp_path / "own.yaml"
+    own.write_text("/snake/sim_node:\n  ros__parameters:\n    workers: 2\n")
+    assert wildcard_only_keys([*args, "--params-file", str(own), "-p", "backend:=ray"]) == set()

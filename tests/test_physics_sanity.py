@@ -10,7 +10,8 @@ from snake_sim_node.core.world import World
 
 # Bounds (docs/physics.md says how each was measured).
 REST_COM_TRAVEL_M = 0.005     # the issue's bound: < 5 mm of COM travel over the last 5 s of 10 s of relax
-ENERGY_FLOOR_J = 1e-6         # solver jitter of a resting snake: <= 8.7e-7 J measured over the 35 actions
+ENERGY_FLOOR_J = 2e-6         # solver jitter of a resting snake: on the physics as configured (issue 31) <= 1.08e-6 J
+                              # over the 55 cases (action 31, its COM still within 6.5 um; the next 2.1e-7 J)
 HELD_ENERGY_FLOOR_J = 1e-4    # a held bent pose jitters (contacts, motors): 1-second means up to 2e-5 J measured
 HELD_ENERGY_GROWTH = 1.1      # ... and one held pose chatters steadily at 1.5e-4 J (+4 % over 4 s; docs/physics.md)
 PUSH_STOP_SPEED = 0.005       # m/s, "stopped", 1 s after a 0.2 m/s lateral push
@@ -142,3 +143,19 @@ def test_the_centre_can_be_lifted_onto_a_big_rock():
         top, near, far = _obstacle(w)
         hits = _continuations_reaching(w, [15, 16, 17, 18, 15], list(range(35)), [arch], top, near, far, {3, 4, 5, 6})
         assert hits >= 1, hits
+
+
+def test_the_physics_benchmark_measures_with_this_code():
+    """bench/physics_sanity.py (the source of docs/physics.md) imports and measures with this tree's code: it failed
+    with an ImportError for a whole layout change unnoticed (issue 29). Its measuring function on one case."""
+    import importlib.util
+
+    from conftest import REPO
+
+    spec = importlib.util.spec_from_file_location("physics_sanity_bench", REPO / "bench" / "physics_sanity.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    assert bench.ENERGY_FLOOR_J == ENERGY_FLOOR_J    # one floor, the test's and the page's
+    assert bench.sequences(3, 2024) == _sequences(3, 2024)
+    with World(bench.spec_for("flat", 0)) as w:
+        assert 0.3 < sanity.lateral_travel(w, bench.LEFT * 2) < 0.8   # 0.494 m measured (2 gait cycles)

@@ -6,6 +6,9 @@ simulator has the same round structure as the driver on the fake world."""
 from __future__ import annotations
 
 import threading
+import time
+
+import numpy as np
 import pytest
 
 import snake_msgs_json
@@ -68,11 +71,13 @@ def search_settings(n_actions: int, **overrides) -> SearchSettings:
     return SearchSettings.from_config(n_actions=n_actions, backend="inline", **{"prune": False, **overrides})
 
 
-def run_driver(robot: FakeRobot, receding: bool = True, cancel=None, progress=None, **overrides) -> Plan:
+def run_driver(robot: FakeRobot, receding: bool = True, cancel=None, progress=None, pipeline_tolerance_m=None,
+               **overrides) -> Plan:
     settings = search_settings(robot.n_actions, **overrides)
     plan = Plan.new(7, settings, receding)
     with robot.planner:
-        return drive(plan, robot, settings, receding, cancel=cancel, progress=progress)
+        return drive(plan, robot, settings, receding, cancel=cancel, progress=progress,
+                     pipeline_tolerance_m=pipeline_tolerance_m)
 
 
 def rounds(plan: Plan) -> list[tuple[int, int, int, int | None]]:
@@ -246,3 +251,103 @@ def test_the_in_process_traversal_has_the_drivers_round_structure(overrides):
     assert [r.settings.previous_action for r in real.rounds] == [None] + [real.actions[r.start - 1] for r in real.rounds[1:]]
     assert set(real.actions) <= set(candidates) and len(recording.times) > 2
     snake_msgs_json.encode(real.to_dict(), "plan")
+
+
+# --- plan while moving (drive's pipeline_tolerance_m) ---------------------------------------------------
+class PredictingRobot(FakeRobot):
+    """A FakeRobot that predicts (receding.PredictingWorld): the model says the bodies move 1 m per action
+    along x; the robot moves 1 m plus `slips[k]` in round k (an error of exactly slips[k] at its end). Every
+    execution and search is timed (`timeline`), and each is slowed (`execute_s` per action, `search_s`)."""
+
+    def __init__(self, slips: list[float], execute_s: float = 0.0, search_s: float = 0.0, **kwargs):
+        super().__init__(**kwargs)
+        self.slips, self.execute_s, self.search_s = slips, execute_s, search_s
+        self.x, self.round = 0.0, 0
+        self.timeline: list[tuple[str, float, float]] = []
+        self.predicted_roots: set[int] = set()
+
+    def take_snapshot(self):
+        root = super().take_snapshot()
+        root.x = self.x
+        return root
+
+    def predict(self, root, actions):
+        ahead = SnapshotRoot(self.n_actions, root.path + tuple(actions), [])
+        ahead.x = root.x + len(actions)
+        self.roots.append(ahead)
+        self.predicted_roots.add(id(ahead))
+        return ahead, self.positions(ahead)
+
+    def positions(self, root):
+        return np.array([[root.x, 0.0, 0.0], [root.x - 0.1, 0.0, 0.0]])
+
+    def search(self, root, settings, tier_offset, cancel):
+        began = time.monotonic()
+        time.sleep(self.search_s)
+        result = super().search(root, settings, tier_offset, cancel)
+        self.timeline.append(("predicted" if id(root) in self.predicted_roots else "measured", began, time.monotonic()))
+        return result
+
+    def execute(self, actions, on_done, cancel):
+        began = time.monotonic()
+        for action in actions:
+            time.sleep(self.execute_s)
+            on_done(self.robot.run_action(action))
+        self.x += len(actions) + self.slips[self.round]
+        self.round += 1
+        self.timeline.append(("execute", began, time.monotonic()))
+
+
+def test_plan_while_moving_replans_exactly_when_the_measurement_leaves_the_tolerance():
+    slips = [0.0, 0.004, 0.02, 0.0099, 0.5, 0.0]     # round ends off by these (m); tolerance 0.01 m
+    robot = PredictingRobot(slips)
+    plan = run_driver(robot, search="tiered", depth=12, tier=2, pipeline_tolerance_m=0.01)
+    assert plan.state == "done" and len(plan.executed) == 12 and len(plan.rounds) == 6
+    assert plan.errors_m == pytest.approx(slips)
+    # round k+1 is the pre-planned one unless round k ended beyond the tolerance: after rounds 2 and 4 (0.02, 0.5 m)
+    assert plan.replanned == 2 and plan.reused == 3
+    sources = [kind for kind, _, _ in robot.timeline if kind != "execute"]
+    # the first search from the measurement; each next one from the prediction, while the round runs; a round
+    # that ended off is searched again from the measurement
+    assert sources == ["measured", "predicted", "predicted", "predicted", "measured", "predicted", "predicted",
+                       "measured"]   # (the last round has no next one to plan ahead)
+    data = plan.to_dict()
+    snake_msgs_json.encode(data, "plan")
+    assert data["prediction"]["worst_error_m"] == pytest.approx(0.5) and data["prediction"]["final_error_m"] == 0.0
+    assert data["prediction"]["reused"] == 3 and data["prediction"]["replanned"] == 2
+    assert [r["start"] for r in data["prediction"]["rounds"]] == [0, 2, 4, 6, 8, 10]
+    assert plan.actions == list(robot.robot.path)   # what ran is what the plan says
+
+
+def test_planning_while_moving_overlaps_the_search_with_the_round_and_cuts_the_idle_time():
+    def idle(pipelined: bool) -> tuple[float, PredictingRobot, Plan]:
+        robot = PredictingRobot([0.0] * 3, execute_s=0.15, search_s=0.25)
+        plan = run_driver(robot, search="tiered", depth=6, tier=2,
+                          pipeline_tolerance_m=0.01 if pipelined else None)
+        assert plan.state == "done" and len(plan.idle_s) == 2
+        return sum(plan.idle_s), robot, plan
+    waiting, _, sequential = idle(False)
+    moving, robot, pipelined = idle(True)
+    assert not sequential.pipelined and pipelined.pipelined and pipelined.reused == 2
+    assert waiting >= 2 * 0.25                     # each round waited for its search
+    assert moving < waiting / 3, (moving, waiting)  # the search ran during the round before
+    executes = [(b, e) for kind, b, e in robot.timeline if kind == "execute"]
+    ahead = [(b, e) for kind, b, e in robot.timeline if kind == "predicted"]
+    for (ex_begin, ex_end), (search_begin, _) in zip(executes, ahead):
+        assert ex_begin <= search_begin < ex_end   # round k+1's search started while round k ran
+
+
+def test_a_world_that_cannot_predict_is_driven_as_before_even_when_asked_to_pipeline():
+    plan = run_driver(FakeRobot(), search="tiered", depth=4, tier=2, pipeline_tolerance_m=0.01)
+    assert plan.state == "done" and not plan.pipelined and plan.errors_m == [] and "prediction" not in plan.to_dict()
+
+
+def test_a_final_measurement_that_fails_leaves_the_plan_done_with_its_last_error_unmeasured():
+    class LastSnapshotFails(PredictingRobot):
+        def take_snapshot(self):
+            if len(self.robot.path) == 4:
+                raise PlanFailed("sim/snapshot did not answer")
+            return super().take_snapshot()
+    plan = run_driver(LastSnapshotFails([0.0, 0.003]), search="tiered", depth=4, tier=2)
+    assert plan.state == "done" and len(plan.executed) == 4 and plan.errors_m == [0.0, None]
+    assert plan.to_dict()["prediction"]["final_error_m"] is None and plan.to_dict()["prediction"]["worst_error_m"] == 0.0

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -18,13 +19,15 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from conftest import Processes, fresh_ros_env, wait_for  # noqa: E402
-from snake_sim_node.ros.probe import Probe  # noqa: E402
+from conftest import Processes, descendants, fresh_ros_env, plan_end, plans, wait_for  # noqa: E402
+from tools.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from snake_sim_node.ros import ros_interface as ri  # noqa: E402
+from snake_ros import graph_names, messages
+from sensor_msgs.msg import JointState
+from geometry_msgs.msg import PoseArray  # noqa: E402
 
 pytestmark = pytest.mark.timeout(240)
 START = 60.0   # s: bound on a node process coming up on a busy 2-core machine
@@ -42,32 +45,22 @@ def probe(ros_env):
 def planner(processes: Processes, *extra: str):
     """A planner searching in its own process (inline): small, fast plans over two candidates."""
     return processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
-                           "-p", "algorithm:=greedy", "-p", "candidates:=[3,4]", "-p", "snapshot_timeout:=2.0", *extra)
+                           "-p", "search:=greedy", "-p", "candidates:=[3,4]", "-p", "snapshot_timeout:=2.0", *extra)
 
 
 def watch(probe: Probe) -> None:
-    for topic, kind in (("/clock", Clock), ("joint_states", ri.JointState), ("body_poses", ri.PoseArray),
+    for topic, kind in (("/clock", Clock), ("joint_states", JointState), ("body_poses", PoseArray),
                         ("action_status", String), ("plan", String), ("planner_status", String)):
-        probe.subscribe(topic, kind, ri.QOS[topic])
+        probe.subscribe(topic, kind, graph_names.QOS[topic])
 
 
 def clock(probe: Probe) -> float:
     msgs = probe.received("/clock")
-    return ri.from_time(msgs[-1].clock) if msgs else -1.0
+    return messages.from_time(msgs[-1].clock) if msgs else -1.0
 
 
 def statuses(probe: Probe, kind: str) -> list[dict]:
     return [s for s in probe.statuses() if s["event"] == kind]
-
-
-def plans(probe: Probe) -> list[dict]:
-    return [json.loads(m.data) for m in probe.received("plan")]
-
-
-def plan_end(probe: Probe, after: int, timeout: float) -> dict:
-    """The first plan payload after the `after`-th that is done / failed / cancelled."""
-    return wait_for(lambda: next((p for p in plans(probe)[after:] if p["state"] in ("done", "failed", "cancelled")), None),
-                    timeout, message="the plan's end")
 
 
 def plan_ok(probe: Probe, timeout: float = 60.0) -> dict:
@@ -112,7 +105,7 @@ def assert_sane(probe: Probe) -> int:
         assert q.size == 18 and np.all(np.isfinite(q)) and np.all(np.abs(q) <= 1.5708 + 0.2), q
         n += 1
     for msg in probe.received("body_poses"):
-        x = ri.pose_array_positions(msg)
+        x = messages.pose_array_positions(msg)
         assert x.shape == (10, 3) and np.all(np.isfinite(x)) and np.all(np.abs(x) < 100.0), x
         n += 1
     assert n > 0
@@ -137,24 +130,6 @@ def rss_mb(pid: int) -> float:
     raise AssertionError("no VmRSS")
 
 
-def descendants(pid: int) -> set[int]:
-    """Every live process below `pid` (from /proc)."""
-    children: dict[int, list[int]] = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z":
-            children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
-    out, todo = set(), [pid]
-    while todo:
-        for c in children.get(todo.pop(), []):
-            out.add(c)
-            todo.append(c)
-    return out
-
-
 def record(name: str, value) -> None:
     FIGURES[name] = value
     print(f"FIGURE {name} = {value}")
@@ -174,7 +149,7 @@ def test_kill_9_planner_while_the_sim_is_paused_the_lease_expires(processes, pro
     executor = processes.snake("executor_node")
     watch(probe)
     first = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
-                            "-p", "algorithm:=exhaustive", "-p", "depth:=3")   # 44,135 simulations: minutes
+                            "-p", "search:=exhaustive", "-p", "depth:=3")   # 44,135 simulations: minutes
     wait_for(lambda: clock(probe) > 0.5, START, message="the sim running")
     assert probe.call("planner/plan", Trigger, timeout=START).success
     wait_for(lambda: any(json.loads(m.data)["state"] == "searching" for m in probe.received("planner_status")), START,
@@ -199,7 +174,7 @@ def test_kill_9_planner_while_the_sim_is_paused_the_lease_expires(processes, pro
 
 
 def planner_args_small() -> list[str]:
-    return ["planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "algorithm:=greedy",
+    return ["planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "search:=greedy",
             "-p", "depth:=1", "-p", "candidates:=[3,4]", "-p", "snapshot_timeout:=2.0"]
 
 
@@ -277,14 +252,16 @@ import json, sys, time
 import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Int32, String
-from snake_sim_node.ros import ros_interface as ri
+from snake_ros import graph_names, messages
+from sensor_msgs.msg import JointState
+from geometry_msgs.msg import PoseArray
 mode, rate, seconds, out = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
 rclpy.init()
 node = Node("flood_" + mode, namespace="snake")
 if mode in ("publish", "noise"):   # `rate` ids per second for `seconds`, every 36th one out of range (35)
     # noise: the same flood on a topic nobody takes (the same load on the machine, none on the executor)
     topic = "atomic_action" if mode == "publish" else "flood_noise"
-    pub = node.create_publisher(Int32, topic, ri.QOS["atomic_action"])
+    pub = node.create_publisher(Int32, topic, graph_names.QOS["atomic_action"])
     deadline = time.monotonic() + 30
     while mode == "publish" and pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -455,8 +432,8 @@ def test_many_plans_in_a_row_leak_no_workers_and_no_memory(processes, probe):
     processes.snake("sim_node")
     processes.snake("executor_node")
     node = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=local", "-p", "workers:=1",
-                           "-p", "algorithm:=greedy", "-p", "depth:=1", "-p", "candidates:=[3,4]")
-    probe.subscribe("plan", String, ri.QOS["plan"])
+                           "-p", "search:=greedy", "-p", "depth:=1", "-p", "candidates:=[3,4]")
+    probe.subscribe("plan", String, graph_names.QOS["plan"])
     t0 = time.monotonic()
     rss, workers = [], []
     for k in range(count):
@@ -490,8 +467,38 @@ def test_two_graphs_on_two_domains_do_not_cross(processes):
         time.sleep(2.0)   # discovery had time to cross, if it could
         names_a = a.node.get_node_names_and_namespaces()
         assert sorted(n for n, ns in names_a if ns == "/snake" and not n.startswith("probe")) == ["sim_node"], names_a
-        a.publish("atomic_action", Int32(data=3), ri.QOS["atomic_action"])
+        a.publish("atomic_action", Int32(data=3), graph_names.QOS["atomic_action"])
         assert a._publishers["atomic_action"].get_subscription_count() == 0   # B's executor is not A's
     finally:
         a.close()
         b.close()
+
+
+@pytest.mark.reliability("containment: ROS graph isolation",
+                         "snake traverse on a domain where another snake graph runs: fails naming it, reports "
+                         "nothing of the other graph's (no executed action, no picture)")
+def test_traverse_on_a_domain_with_another_graph_fails_and_reports_nothing_of_it(processes, tmp_path):
+    """A second `make demo` on a busy domain was refused a plan, yet printed the other graph's plan as its
+    own and drew the other graph's snake."""
+    processes.snake("sim_node", "--ros-args", "-p", "terrain:=flat")
+    processes.snake("planner_node")
+    probe = Probe(processes.env, "probe_other")
+    try:
+        probe.call("sim/snapshot", Trigger, timeout=START)   # the other graph is up
+    finally:
+        probe.close()
+    out = tmp_path / "run"
+    run = processes.snake("traverse", "--terrain", "flat", "--seed", "0", "--depth", "2", "--tier", "1",
+                          "--beam", "1", "--workers", "1", "--out", str(out), "--timeout", "120")
+    try:
+        code = run.wait(timeout=240)
+    except subprocess.TimeoutExpired:
+        processes.stop(run)
+        raise
+    stderr = run.stderr.read()
+    assert code == 1, stderr[-3000:]
+    assert "another snake graph runs on ROS domain" in stderr, stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["state"] == "failed" and "another snake graph" in summary["reason"]
+    assert summary["actions_executed"] == 0
+    assert not (out / "frames.png").exists()

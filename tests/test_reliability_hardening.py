@@ -42,20 +42,20 @@ def test_brackets_inside_strings_do_not_count_as_nesting():
 
 @pytest.mark.reliability("payload: JSON", "'[' * 100000 on /snake/action_status: planner_node logs it and keeps serving")
 def test_planner_survives_deeply_nested_json_on_action_status(processes, ros_env):
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names
 
     planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline")
     probe = Probe(ros_env)
     try:
         assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
-        probe.publish("action_status", String(data="[" * 100_000), ri.QOS["action_status"])
+        probe.publish("action_status", String(data="[" * 100_000), graph_names.QOS["action_status"])
         probe.wait_for_subscriber("action_status")
         for _ in range(3):
-            probe.publish("action_status", String(data="[" * 100_000), ri.QOS["action_status"])
+            probe.publish("action_status", String(data="[" * 100_000), graph_names.QOS["action_status"])
         time.sleep(2.0)
         assert planner.poll() is None, planner.stderr.read()[-3000:]
         assert probe.call("planner/cancel", Trigger, timeout=20).message == "nothing to cancel"
@@ -109,17 +109,17 @@ def fake_simulator(node, snapshot_success: bool, snapshot_message: str, resume_s
                                                    "again, exits 0 on SIGINT, no traceback")
 def test_planner_survives_a_deeply_nested_snapshot_answer(processes, ros_env):
 
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names
 
     probe = Probe(ros_env)
     calls = fake_simulator(probe.node, True, "[" * 100_000)   # a foreign or broken simulator's answer
-    probe.subscribe("planner_status", String, ri.QOS["planner_status"])
+    probe.subscribe("planner_status", String, graph_names.QOS["planner_status"])
     planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
-                              "-p", "algorithm:=greedy", "-p", "depth:=1")
+                              "-p", "search:=greedy", "-p", "depth:=1")
     try:
         assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
         for attempt in (1, 2):
@@ -171,10 +171,10 @@ def test_traverse_options_checked_before_anything_starts(tmp_path, args):
                                      "arrive on /snake/planner_status and /snake/plan: no traceback, a partial "
                                      "summary.json (cancelled), every node log free of tracebacks and context errors")
 def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env):
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from std_msgs.msg import String
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names
 
     out = tmp_path / "run"
     err_path = tmp_path / "traverse.err"
@@ -194,8 +194,8 @@ def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env
         wait_for(lambda: proc.poll() is not None or mid_run(), 240, interval=0.2, message="the traverse running")
         assert proc.poll() is None, err_path.read_text()[-3000:]
         for _ in range(5):   # a client must log and ignore what it cannot parse
-            probe.publish("planner_status", String(data='{"schema": "someone/else@1"}'), ri.QOS["planner_status"])
-            probe.publish("plan", String(data="[" * 10_000), ri.QOS["plan"])
+            probe.publish("planner_status", String(data='{"schema": "someone/else@1"}'), graph_names.QOS["planner_status"])
+            probe.publish("plan", String(data="[" * 10_000), graph_names.QOS["plan"])
             time.sleep(0.2)
         time.sleep(1.0)
         assert proc.poll() is None, err_path.read_text()[-3000:]
@@ -219,12 +219,12 @@ def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env
 
 
 # --- planner parameters at set time (item 11) -------------------------------------------------------------
-@pytest.mark.reliability("parameters: run time", "ros2 param set planner algorithm bogus / candidates [99] / beam 0 / "
+@pytest.mark.reliability("parameters: run time", "ros2 param set planner search bogus / candidates [99] / beam 0 / "
                                                  "model missing: refused at set time with the plan's reason, value unchanged")
 def test_planner_parameters_rejected_at_set_time(processes, ros_env):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParameters
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
 
     def value(kind: str, v) -> ParameterValue:
         if kind == "string":
@@ -239,7 +239,7 @@ def test_planner_parameters_rejected_at_set_time(processes, ros_env):
         def set_one(name: str, kind: str, v):
             request = SetParameters.Request(parameters=[Parameter(name=name, value=value(kind, v))])
             return probe.call("/snake/planner_node/set_parameters", SetParameters, timeout=START, request=request).results[0]
-        for name, kind, v, reason in [("algorithm", "string", "bogus", "unknown search 'bogus'"),
+        for name, kind, v, reason in [("search", "string", "bogus", "unknown search 'bogus'"),
                                       ("candidates", "ints", [99], "candidate actions must be distinct ids 0..34"),
                                       ("ranker", "string", "psychic", "unknown ranker"),
                                       ("model", "string", "/nonexistent.npz", "no such model file")]:
@@ -247,7 +247,7 @@ def test_planner_parameters_rejected_at_set_time(processes, ros_env):
             assert not result.successful and reason in result.reason, (name, result.reason)
         assert set_one("depth", "int", 9).successful
         got = probe.call("/snake/planner_node/get_parameters", GetParameters, timeout=20,
-                         request=GetParameters.Request(names=["algorithm", "candidates", "ranker", "depth"])).values
+                         request=GetParameters.Request(names=["search", "candidates", "ranker", "depth"])).values
         assert got[0].string_value == "beam" and list(got[1].integer_array_value) == [-1]
         assert got[2].string_value == "all" and got[3].integer_value == 9
     finally:
@@ -259,20 +259,20 @@ def test_planner_parameters_rejected_at_set_time(processes, ros_env):
 @pytest.mark.reliability("services", "plan, cancel after 1.5 s, plan again: accepted at once (not 'already planning'), "
                                      "plan 2 runs to its end; the planner logs start, each round and the end at INFO")
 def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names
 
     processes.snake("sim_node")
     processes.snake("executor_node")
     planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
-                              "-p", "algorithm:=greedy", "-p", "depth:=4", "-p", "receding_horizon:=true")
+                              "-p", "search:=greedy", "-p", "depth:=4", "-p", "receding_horizon:=true")
     probe = Probe(ros_env)
     try:
-        probe.subscribe("plan", String, ri.QOS["plan"])
-        probe.subscribe("planner_status", String, ri.QOS["planner_status"])
+        probe.subscribe("plan", String, graph_names.QOS["plan"])
+        probe.subscribe("planner_status", String, graph_names.QOS["planner_status"])
         probe.call("executor/stop", Trigger, timeout=START)
         probe.call("sim/snapshot", Trigger, timeout=START)
         probe.call("planner/cancel", Trigger, timeout=START)
@@ -317,18 +317,18 @@ def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
                                      "simulator: planner/plan at once is accepted (not 'already planning') and starts "
                                      "after that resume; exit 0 on SIGINT, no traceback")
 def test_plan_accepted_as_soon_as_the_previous_one_has_said_it_ended(processes, ros_env):
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names
 
     resume_s = 3.0   # the fake simulator's resume answers this late: the plan thread outlives its "failed"
     sim, probe = Probe(ros_env, name="fake_sim"), Probe(ros_env)   # own executors: a slow answer blocks only sim
     pauses = fake_simulator(sim.node, False, "no clone here", resume_s)["sim/pause"]
-    probe.subscribe("planner_status", String, ri.QOS["planner_status"])
+    probe.subscribe("planner_status", String, graph_names.QOS["planner_status"])
     planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
-                              "-p", "algorithm:=greedy", "-p", "depth:=1", "-p", f"snapshot_timeout:={resume_s + 10}")
+                              "-p", "search:=greedy", "-p", "depth:=1", "-p", f"snapshot_timeout:={resume_s + 10}")
     try:
         assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
         start_plan(probe, 1)
@@ -357,14 +357,14 @@ def test_plan_accepted_as_soon_as_the_previous_one_has_said_it_ended(processes, 
                                      "exit 0 within 8 s (it took the 10 s wind-down and a 5 s join, then destroyed the "
                                      "node under the waiting thread: once a SIGSEGV), no traceback")
 def test_planner_signalled_while_its_resume_hangs_exits_promptly(processes, ros_env):
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from std_srvs.srv import Trigger
 
     sim, probe = Probe(ros_env, name="fake_sim"), Probe(ros_env)
     release = threading.Event()   # the fake simulator's resume answers only at the end of the test
     pauses = fake_simulator(sim.node, False, "no clone here", 300.0, release)["sim/pause"]
     planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
-                              "-p", "algorithm:=greedy", "-p", "depth:=1", "-p", "snapshot_timeout:=10.0")
+                              "-p", "search:=greedy", "-p", "depth:=1", "-p", "snapshot_timeout:=10.0")
     try:
         assert probe.call("planner/cancel", Trigger, timeout=START).message == "nothing to cancel"
         start_plan(probe, 1)
@@ -421,7 +421,8 @@ def test_nodes_die_with_a_sigkilled_launcher(processes, tmp_path):
     assert result.returncode == 0, result.stderr
     from snake_bag.core.reader import BagReader
     with BagReader(bag) as reader:
-        assert reader.topics["/snake/joint_states"].count > 0, reader.topics
+        assert reader.topics.get("/snake/joint_states") and reader.topics["/snake/joint_states"].count > 0, \
+            (result.stdout, reader.topics)
 
 
 def _parent(pid: int) -> int:
@@ -443,20 +444,21 @@ def _rss_mb(pid: int) -> float:
                                                  "line with the size), joint_states gaps < 1 s, sim RSS + < 150 MB")
 def test_oversize_trajectory_refused_before_decoding(processes, ros_env):
     import numpy as np
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names, messages
+    from sensor_msgs.msg import JointState
 
     sim = processes.snake("sim_node")
     probe = Probe(ros_env)
     try:
-        probe.subscribe("joint_states", ri.JointState, ri.QOS["joint_states"])
+        probe.subscribe("joint_states", JointState, graph_names.QOS["joint_states"])
         wait_for(lambda: len(probe.received("joint_states")) > 30, START, message="joint_states")
         names = [f"joint_{i}_{a}" for i in range(1, 10) for a in ("pitch", "yaw")]
         n = 200_000
-        huge = ri.joint_trajectory(names, np.zeros((n, 18)), np.arange(1, n + 1) / 60.0, None)
+        huge = messages.joint_trajectory(names, np.zeros((n, 18)), np.arange(1, n + 1) / 60.0, None)
         rss_before = _rss_mb(sim.pid)
-        probe.publish("joint_commands", huge, ri.QOS["joint_commands"])
+        probe.publish("joint_commands", huge, graph_names.QOS["joint_commands"])
         t0 = time.monotonic()
         time.sleep(8.0)
         rss_after = _rss_mb(sim.pid)
@@ -501,28 +503,28 @@ def test_render_bad_arguments_write_nothing(tmp_path, extra, fragment):
                                      "simulator reported world reset'), never done; a plan it interrupts ends failed "
                                      "with that reason")
 def test_reset_during_an_action_is_reported_interrupted(processes, ros_env):
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from std_msgs.msg import Int32, String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names
 
     processes.snake("sim_node")
     processes.snake("executor_node")
-    processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "algorithm:=greedy",
+    processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "search:=greedy",
                     "-p", "candidates:=[3,4]", "-p", "depth:=6", "-p", "receding_horizon:=true")
     probe = Probe(ros_env)
     try:
-        probe.subscribe("action_status", String, ri.QOS["action_status"])
-        probe.subscribe("plan", String, ri.QOS["plan"])
+        probe.subscribe("action_status", String, graph_names.QOS["action_status"])
+        probe.subscribe("plan", String, graph_names.QOS["plan"])
         probe.call("executor/stop", Trigger, timeout=START)
         probe.call("sim/reset", Trigger, timeout=START)
         probe.call("planner/cancel", Trigger, timeout=START)
         events = lambda: [json.loads(m.data) for m in probe.received("action_status")]   # noqa: E731
         # 1. an id sent by hand
-        probe.publish("atomic_action", Int32(data=3), ri.QOS["atomic_action"])
+        probe.publish("atomic_action", Int32(data=3), graph_names.QOS["atomic_action"])
         probe.wait_for_subscriber("atomic_action")
-        probe.publish("atomic_action", Int32(data=3), ri.QOS["atomic_action"])
+        probe.publish("atomic_action", Int32(data=3), graph_names.QOS["atomic_action"])
         wait_for(lambda: any(e["event"] == "started" for e in events()), 30, message="the action started")
         assert probe.call("sim/reset", Trigger, timeout=20).success
         end = wait_for(lambda: next((e for e in events() if e["event"] in ("done", "dropped")), None), 30,
@@ -740,11 +742,11 @@ def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
                                  "(discovery_period 15 s, as a recorder whose discovery lags under load), a plan asked for the moment planner/plan exists: the bag "
                                  "holds every id sent, from the first (the planner waits for recorder_node_io)")
 def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_path):
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names
 
     params = tmp_path / "params.yaml"
     params.write_text((REPO / "config" / "snake_params.yaml").read_text()
@@ -752,11 +754,11 @@ def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_pa
     bag = tmp_path / "bag"
     burner = subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
     launcher = processes.snake("launch", "--params", str(params), "--bag", str(bag), "--ros-args",
-                               "-p", "ranker:=all", "-p", "backend:=inline", "-p", "algorithm:=greedy",
+                               "-p", "ranker:=all", "-p", "backend:=inline", "-p", "search:=greedy",
                                "-p", "candidates:=[3,4]", "-p", "depth:=4", "-p", "receding_horizon:=true")
     probe = Probe(processes.env)
     try:
-        probe.subscribe("plan", String, ri.QOS["plan"])
+        probe.subscribe("plan", String, graph_names.QOS["plan"])
         answer = probe.call("planner/plan", Trigger, timeout=START)   # at the first moment it exists
         assert answer.success, answer.message
         end = wait_for(lambda: next((json.loads(m.data) for m in probe.received("plan")
@@ -780,13 +782,26 @@ def test_launch_under_cpu_load_records_every_id_from_the_first(processes, tmp_pa
 
 
 # --- a test graph never shares a domain with a running one ------------------------------------------------
+@pytest.mark.reliability("isolation", "a session of more than 100 graphs (the full suite) gets a domain for every one: the "
+                                      "first 100 all differ, then the record of given domains starts over (CI's 101st "
+                                      "graph once failed with 'no free ROS domain')")
+def test_more_graphs_than_domains_each_get_a_free_domain():
+    from snake_cli.common import ISOLATED_DOMAINS, domains_in_use, isolated_ros_env
+
+    given: set[int] = set()
+    free = len(set(ISOLATED_DOMAINS) - domains_in_use())
+    domains = [int(isolated_ros_env(given)["ROS_DOMAIN_ID"]) for _ in range(2 * len(ISOLATED_DOMAINS) + 5)]
+    assert len(set(domains[:free])) == free             # none twice while another is free
+    assert set(domains) <= set(ISOLATED_DOMAINS) and len(domains) == 2 * len(ISOLATED_DOMAINS) + 5
+
+
 @pytest.mark.reliability("isolation", "ROS domains of tests and benchmarks: one with a live DDS participant on the machine "
                                       "(another test run's, a benchmark's) is never chosen; a clear error when none is free")
 def test_an_isolated_domain_is_one_no_participant_uses(ros_env):
     import socket
 
     from snake_cli.common import DDS_DOMAIN_GAIN, DDS_PORT_BASE, ISOLATED_DOMAINS, domains_in_use, isolated_ros_env
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
 
     # A real participant (Fast DDS, localhost discovery) makes its domain in use, and only while it lives.
     domain = int(ros_env["ROS_DOMAIN_ID"])
@@ -811,8 +826,72 @@ def test_an_isolated_domain_is_one_no_participant_uses(ros_env):
         if spare in domains_in_use():
             pytest.skip(f"domain {spare} is in use on this machine")
         assert {isolated_ros_env()["ROS_DOMAIN_ID"] for _ in range(20)} == {str(spare)}
-        with pytest.raises(RuntimeError, match=r"no free ROS domain in 1\.\.100: 1 used by this process"):
-            isolated_ros_env({spare})
+        # Given out before and the only one free: given again (a session of over 100 graphs once failed its
+        # 101st), and the record starts over with it.
+        given = {spare}
+        assert isolated_ros_env(given)["ROS_DOMAIN_ID"] == str(spare) and given == {spare}
+        # Every domain with a participant: a clear error.
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as last:
+            try:
+                last.bind(("127.0.0.1", DDS_PORT_BASE + DDS_DOMAIN_GAIN * spare + 10))
+            except OSError:
+                pytest.skip(f"domain {spare} was taken meanwhile")
+            with pytest.raises(RuntimeError, match=r"no free ROS domain in 1\.\.100: every one has a DDS participant"):
+                isolated_ros_env(set())
     finally:
         for sock in sockets:
             sock.close()
+
+
+@pytest.mark.reliability("services: hostile answer", "planner/cancel after the plan has failed (its thread still resuming "
+                                                     "the simulator): 'nothing to cancel', not 'cancelled'")
+def test_cancel_after_a_failed_plan_says_there_is_nothing_to_cancel(processes, ros_env):
+    from tools.probe import Probe
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from snake_ros import graph_names
+
+    sim, probe = Probe(ros_env, name="fake_sim"), Probe(ros_env)
+    fake_simulator(sim.node, False, "no clone here", resume_s=5.0)
+    probe.subscribe("planner_status", String, graph_names.QOS["planner_status"])
+    processes.snake("planner_node", "--ros-args", "-p", "backend:=inline", "-p", "search:=greedy", "-p", "depth:=1")
+    try:
+        start_plan(probe, 1)
+        wait_for(lambda: [m for m in probe.received("planner_status") if json.loads(m.data)["state"] == "failed"],
+                 START, message="plan 1 failed")
+        answer = probe.call("planner/cancel", Trigger, timeout=START)
+        assert answer.message == "nothing to cancel (plan 1 has ended)", answer.message
+    finally:
+        sim.close()
+        probe.close()
+
+
+@pytest.mark.reliability("services: hostile answer", "a snapshot whose physics.time_step is 1e-8 s (a world that would "
+                                                     "take days to build): the plan fails at once naming the key")
+def test_a_snapshot_with_a_tiny_time_step_fails_the_plan_naming_it(processes, ros_env):
+    from snake_sim_node.core import clone
+    from snake_sim_node.core.spec import WorldSpec
+    from snake_sim_node.core.world import World
+    from tools.probe import Probe
+    from std_msgs.msg import String
+
+    from snake_ros import graph_names
+
+    with World(WorldSpec.load("flat", 0)) as world:
+        data = clone.snapshot(world)
+    data["spec"]["physics"]["time_step"] = 1e-8
+    sim, probe = Probe(ros_env, name="fake_sim"), Probe(ros_env)
+    fake_simulator(sim.node, True, json.dumps(data))
+    probe.subscribe("planner_status", String, graph_names.QOS["planner_status"])
+    processes.snake("planner_node", "--ros-args", "-p", "search:=greedy", "-p", "depth:=1", "-p", "workers:=1")
+    try:
+        start_plan(probe, 1)
+        ended = lambda: [d for m in probe.received("planner_status")   # noqa: E731
+                         if (d := json.loads(m.data))["state"] in ("failed", "done", "cancelled")]
+        wait_for(ended, START, message="plan 1 ended")
+        end = ended()[0]
+        assert end["state"] == "failed" and "time_step" in end["reason"], end
+    finally:
+        sim.close()
+        probe.close()

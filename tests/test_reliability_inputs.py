@@ -7,14 +7,12 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import sys
-import threading
 import time
 
 import numpy as np
 import pytest
 
-from conftest import REPO, fresh_ros_env, run_snake, wait_for
+from conftest import REPO, fresh_ros_env, plan_end, plans, run_snake, wait_for
 
 pytestmark = pytest.mark.timeout(180)
 START = 60.0
@@ -85,13 +83,15 @@ def test_bad_start_up_parameters_say_why_and_exit_2(tmp_path, node, args, match)
 
 # --- the running graph -----------------------------------------------------------------------------------
 rclpy = pytest.importorskip("rclpy")
-from snake_sim_node.ros.probe import Probe  # noqa: E402
+from tools.probe import Probe  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-from snake_sim_node.ros import ros_interface as ri  # noqa: E402
+from snake_ros import graph_names, messages
+from sensor_msgs.msg import JointState
+from geometry_msgs.msg import PoseArray  # noqa: E402
 
 
 @pytest.fixture
@@ -123,12 +123,8 @@ def get_param(probe: Probe, node: str, name: str):
 
 
 def planner_cmd(*extra: str) -> list[str]:
-    return ["planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "algorithm:=greedy",
+    return ["planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "search:=greedy",
             "-p", "depth:=1", "-p", "candidates:=[3,4]", "-p", "snapshot_timeout:=2.0", *extra]
-
-
-def plans(probe: Probe) -> list[dict]:
-    return [json.loads(m.data) for m in probe.received("plan")]
 
 
 def plan_once(probe: Probe, timeout: float = 60.0) -> dict:
@@ -137,8 +133,7 @@ def plan_once(probe: Probe, timeout: float = 60.0) -> dict:
                       or "already planning" not in a.message and a, 10, interval=0.2,
                       message="planner/plan (a failed plan winds down)")
     assert answer is True or answer.success, answer.message
-    return wait_for(lambda: next((p for p in plans(probe)[n:] if p["state"] in ("done", "failed", "cancelled")), None),
-                    timeout, message="the plan's end")
+    return plan_end(probe, n, timeout)
 
 
 def status_events(probe: Probe) -> list[dict]:
@@ -153,12 +148,12 @@ def status_events(probe: Probe) -> list[dict]:
 
 @pytest.mark.reliability("parameters at run time",
                          "set_parameters read-only / out of range / wrong type: rejected with the reason, value unchanged, "
-                         "node runs on; a bad algorithm is refused at set time, and a good one set at run time plans")
+                         "node runs on; a bad search is refused at set time, and a good one set at run time plans")
 def test_set_parameters_on_running_nodes_is_refused_with_a_reason(processes, probe):
     sim = processes.snake("sim_node")
     executor = processes.snake("executor_node")
     planner = processes.snake(*planner_cmd())
-    probe.subscribe("plan", String, ri.QOS["plan"])
+    probe.subscribe("plan", String, graph_names.QOS["plan"])
     cases = [("sim_node", "real_time_factor", 5.0, "read-only"), ("executor_node", "queue_size", 5, "read-only"),
              ("planner_node", "depth", 0, "out of range"), ("planner_node", "depth", "six", "type"),
              ("planner_node", "snapshot_timeout", 1e9, "out of range"), ("planner_node", "workers", 4, "read-only")]
@@ -168,10 +163,10 @@ def test_set_parameters_on_running_nodes_is_refused_with_a_reason(processes, pro
         assert not result.successful and reason in result.reason.lower() + " " + result.reason, (node, name, result.reason)
         assert get_param(probe, node, name) == before
     # A bad search setting is refused at set time (issue 15 item 11), with the reason planner/plan would give.
-    result = set_param(probe, "planner_node", "algorithm", "teleport")
+    result = set_param(probe, "planner_node", "search", "teleport")
     assert not result.successful and "bad planner parameters" in result.reason and "teleport" in result.reason
-    assert get_param(probe, "planner_node", "algorithm") == "greedy"
-    assert set_param(probe, "planner_node", "algorithm", "greedy").successful
+    assert get_param(probe, "planner_node", "search") == "greedy"
+    assert set_param(probe, "planner_node", "search", "greedy").successful
     plan = plan_once(probe)
     assert plan["state"] == "done" and len(plan["executed"]) == 1, plan["reason"]
     assert all(p.poll() is None for p in (sim, executor, planner))
@@ -185,16 +180,16 @@ def test_bad_topics_and_ill_timed_services_change_nothing(processes, probe):
     sim = processes.snake("sim_node")
     executor = processes.snake("executor_node")
     planner = processes.snake(*planner_cmd())
-    for topic, kind in (("joint_states", ri.JointState), ("body_poses", ri.PoseArray), ("action_status", String),
+    for topic, kind in (("joint_states", JointState), ("body_poses", PoseArray), ("action_status", String),
                         ("plan", String)):
-        probe.subscribe(topic, kind, ri.QOS[topic])
+        probe.subscribe(topic, kind, graph_names.QOS[topic])
     assert probe.call("sim/snapshot", Trigger, timeout=START).success
 
     # An id of the wrong type (from another participant: one cannot hold two types on one topic): DDS does
     # not match a String publisher with the executor's Int32 subscription, so the executor never sees it.
     other = Probe(processes.env, "wrong_type")
     try:
-        wrong = other.node.create_publisher(String, "atomic_action", ri.QOS["atomic_action"])
+        wrong = other.node.create_publisher(String, "atomic_action", graph_names.QOS["atomic_action"])
         time.sleep(2.0)
         assert wrong.get_subscription_count() == 0
         for _ in range(20):
@@ -203,7 +198,7 @@ def test_bad_topics_and_ill_timed_services_change_nothing(processes, probe):
     finally:
         other.close()
     assert status_events(probe) == []
-    right = probe.node.create_publisher(Int32, "atomic_action", ri.QOS["atomic_action"])
+    right = probe.node.create_publisher(Int32, "atomic_action", graph_names.QOS["atomic_action"])
     wait_for(lambda: right.get_subscription_count() > 0, START, message="the executor's Int32 subscription")
     right.publish(Int32(data=3))
     wait_for(lambda: any(e["event"] == "done" and e["id"] == 3 for e in status_events(probe)), 30, message="id 3 done")
@@ -211,13 +206,13 @@ def test_bad_topics_and_ill_timed_services_change_nothing(processes, probe):
     # Huge and non-finite trajectories: rejected whole; the sim keeps stepping and never publishes NaN.
     names = [f"joint_{i}_{a}" for i in range(1, 10) for a in ("pitch", "yaw")]
     n = 100_001
-    huge = ri.joint_trajectory(names, np.zeros((n, 18)), np.arange(1, n + 1) / 60.0, None)
+    huge = messages.joint_trajectory(names, np.zeros((n, 18)), np.arange(1, n + 1) / 60.0, None)
     nan = np.zeros((30, 18))
     nan[17, 4] = np.nan
-    bad = [huge, ri.joint_trajectory(names, nan, np.arange(1, 31) / 60.0, None),
-           ri.joint_trajectory(names, np.full((1, 18), np.inf), np.zeros(1), None)]
+    bad = [huge, messages.joint_trajectory(names, nan, np.arange(1, 31) / 60.0, None),
+           messages.joint_trajectory(names, np.full((1, 18), np.inf), np.zeros(1), None)]
     for msg in bad:
-        probe.publish("joint_commands", msg, ri.QOS["joint_commands"])
+        probe.publish("joint_commands", msg, graph_names.QOS["joint_commands"])
     count = len(probe.received("joint_states"))
     wait_for(lambda: len(probe.received("joint_states")) > count + 120, 30, message="the sim stepping on")
 
@@ -225,7 +220,7 @@ def test_bad_topics_and_ill_timed_services_change_nothing(processes, probe):
     garbage = ["{not json", "x" * (4 * 1024 * 1024 + 10), '{"schema": "snake_atomic/action_status@2"}',
                '{"schema": "snake_atomic/action_status@1", "event": "done", "id": "three"}', "NaN"]
     for text in garbage:
-        probe.publish("action_status", String(data=text), ri.QOS["action_status"])
+        probe.publish("action_status", String(data=text), graph_names.QOS["action_status"])
 
     # Services at the wrong time.
     assert probe.call("planner/cancel", Trigger).message == "nothing to cancel"
@@ -258,7 +253,7 @@ def test_bad_topics_and_ill_timed_services_change_nothing(processes, probe):
     for msg in probe.received("joint_states"):
         assert np.all(np.isfinite(np.asarray(msg.position))) and np.all(np.isfinite(np.asarray(msg.velocity)))
     for msg in probe.received("body_poses"):
-        assert np.all(np.isfinite(ri.pose_array_positions(msg)))
+        assert np.all(np.isfinite(messages.pose_array_positions(msg)))
     from conftest import Processes
     Processes.stop(sim)
     Processes.stop(planner)
@@ -284,7 +279,7 @@ def test_bad_snapshot_payloads_fail_the_plan_with_the_reason(processes, probe):
     probe.node.create_service(Trigger, "sim/snapshot", fake_snapshot)
     probe.node.create_service(SetBool, "sim/pause", fake_pause)
     planner = processes.snake(*planner_cmd())
-    probe.subscribe("plan", String, ri.QOS["plan"])
+    probe.subscribe("plan", String, graph_names.QOS["plan"])
     for reason in reasons:
         plan = plan_once(probe, 30)
         assert plan["state"] == "failed" and plan["reason"].startswith("bad snapshot:") and reason in plan["reason"], plan

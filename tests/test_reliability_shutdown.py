@@ -18,13 +18,14 @@ import pytest
 pytest.importorskip("rclpy")
 
 from conftest import REPO, Processes, wait_for  # noqa: E402
-from snake_bag.core.foxglove_client import FoxgloveClient, free_port  # noqa: E402
-from snake_sim_node.ros.probe import Probe  # noqa: E402
+from tools.foxglove_client import FoxgloveClient, free_port  # noqa: E402
+from tools.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from snake_sim_node.ros import ros_interface as ri  # noqa: E402
+from snake_ros import graph_names  # noqa: E402
+from snake_ros import shutdown  # noqa: E402
 
 pytestmark = pytest.mark.timeout(300)
 START = 90.0    # s: a node coming up on a busy 2-core machine
@@ -52,7 +53,7 @@ def _start_graph(processes: Processes, bag: Path, out_bag: Path, fox_port: int) 
         "executor_node": processes.snake("executor_node"),
         # local backend with one worker process: the workers are in the planner's process group
         "planner_node": processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=local",
-                                        "-p", "workers:=1", "-p", "algorithm:=greedy", "-p", "depth:=20",
+                                        "-p", "workers:=1", "-p", "search:=greedy", "-p", "depth:=20",
                                         "-p", "receding_horizon:=true"),
         "recorder_node": processes.snake("recorder_node", "--ros-args", "-p", f"bag:={out_bag}"),
         "replay_node": processes.snake("replay_node", "--ros-args", "-p", f"bag:={bag}", "-p", "delay:=0.0"),
@@ -78,10 +79,10 @@ def _finish(name: str, proc) -> tuple[int | None, str]:
     return code, out
 
 
-@pytest.mark.reliability("shutdown", "SIGINT / SIGTERM to each node (sim, executor, planner with a search worker, "
+@pytest.mark.reliability("shutdown", "SIGINT / SIGTERM / SIGHUP (a closed terminal) to each node (sim, executor, planner with a search worker, "
                                      "recorder, replay, foxglove_node with a viewer streaming), idle and busy, to the pid or the process group: exit 0, no "
                                      "traceback, no 'context is invalid', the bag readable")
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"])
 @pytest.mark.parametrize("busy", [False, True], ids=["idle", "busy"])
 def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_path, signum, busy):
     bag = tmp_path / "replay_bag"
@@ -91,7 +92,7 @@ def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_
     viewer = None
     try:
         for topic, kind in (("/clock", Clock), ("planner_status", String), ("action_status", String)):
-            probe.subscribe(topic, kind, ri.QOS[topic])
+            probe.subscribe(topic, kind, graph_names.QOS[topic])
         probe.subscribe("/chatter", String, 10)
         port = free_port()
         procs = _start_graph(processes, bag, out_bag, port)
@@ -142,7 +143,7 @@ def _connect(port: int):
 
 POOL_UNDER_SIGINT = """
 import os, signal, sys, time
-from snake_planner_node.core.search.backends import LocalPool
+from snake_planner_node.core.search.local_pool import LocalPool
 if __name__ == "__main__":
     signal.signal(signal.SIGINT, lambda *a: None)    # the owner handles its own Ctrl-C (as the planner node does)
     pool = LocalPool(2)
@@ -214,7 +215,7 @@ def test_a_signal_during_the_imports_exits_0_without_traceback(processes, tmp_pa
 def test_signals_only_set_the_stop_flag():
     import ast
 
-    from snake_sim_node.ros import shutdown
+    from snake_ros import shutdown
 
     found = []
     for path in sorted(p for pkg in ("snake_sim_node", "snake_planner_node", "snake_bag", "snake_cli", "snake_msgs_json")
@@ -245,7 +246,7 @@ def test_signals_only_set_the_stop_flag():
 
 STUCK_IN_C = """
 import ctypes, sys
-from snake_sim_node.ros import shutdown
+from snake_ros import shutdown
 shutdown.install()
 shutdown.exit_within(1.0, "stuck_in_c")
 libc = ctypes.CDLL(None)
@@ -257,8 +258,9 @@ libc.pthread_mutex_lock(mutex)   # locked again: the main thread never comes bac
 
 
 def _exits_within_its_bound(tmp_path: Path, script: str, name: str) -> None:
-    """Run `script` (it prints "ready" when stuck as it means to be), SIGTERM it: it exits 0 in its 1 s bound,
-    saying so with the stack of the file it was stuck in, no traceback."""
+    """Run `script` (it prints "ready" when stuck as it means to be), SIGTERM it: it is forced out in its 1 s
+    bound with exit code 124 (not 0: it did not stop by itself), saying so with the stack of the file it was
+    stuck in, no traceback."""
     path = tmp_path / f"{name}.py"
     path.write_text(script)
     proc = subprocess.Popen([sys.executable, str(path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -274,20 +276,20 @@ def _exits_within_its_bound(tmp_path: Path, script: str, name: str) -> None:
             proc.kill()
             proc.wait(timeout=10)
     err = proc.stderr.read()
-    assert code == 0 and 1.0 <= took < STOP, (code, took, err[-2000:])
-    assert f"{name}: still stopping 1 s after SIGTERM: exiting with code 0" in err, err[-2000:]
+    assert code == shutdown.FORCED_EXIT_CODE == 124 and 1.0 <= took < STOP, (code, took, err[-2000:])
+    assert f"{name}: still stopping 1 s after SIGTERM: exiting with code 124" in err, err[-2000:]
     assert f"{name}.py" in err and "Traceback" not in err, err[-2000:]   # the stack says where it was stuck
 
 
 @pytest.mark.reliability("shutdown", "a node whose main thread is stuck in C when its SIGTERM comes (a recorder_node once "
-                                     "outlived its SIGKILLed traverse by 30 s so): the bound still holds, exit 0")
+                                     "outlived its SIGKILLed traverse by 30 s so): the bound still holds, exit 124 (forced)")
 def test_a_node_stuck_in_c_when_its_signal_comes_still_exits_within_its_bound(tmp_path: Path) -> None:
     _exits_within_its_bound(tmp_path, STUCK_IN_C, "stuck_in_c")
 
 
 STUCK_AFTER_SIGTERM = """
 import os, signal, sys, threading, time
-from snake_sim_node.ros import shutdown
+from snake_ros import shutdown
 shutdown.install()
 shutdown.exit_within(1.0, "stuck_node")
 print("ready", flush=True)
@@ -298,6 +300,6 @@ threading.Event().wait()     # a library call that never returns (the main threa
 
 
 @pytest.mark.reliability("shutdown", "a node stuck in a library call after SIGTERM (foxglove_node once was, 30 s under "
-                                     "load): it still exits 0 within its bound, saying so with every thread's stack")
+                                     "load): it is still forced out within its bound (exit 124), saying so with every thread's stack")
 def test_a_node_stuck_after_its_signal_still_exits_within_its_bound(tmp_path: Path) -> None:
     _exits_within_its_bound(tmp_path, STUCK_AFTER_SIGTERM, "stuck_node")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, Processes, process_gone, still_running, wait_for
+from conftest import REPO, Processes, children, plan_end, process_gone, still_running, wait_for
 
 pytestmark = pytest.mark.timeout(400)
 START = 90.0   # s: bound on a node process or a traverse's start on a busy 2-core machine
@@ -83,13 +83,14 @@ def test_sigint_to_an_in_process_traverse_leaves_a_partial_summary(tmp_path):
                                      "--tier", "3", "--beam", "3", "--workers", "1", "--no-render")
     _, summary = _ended_in_one_line(tmp_path, err_path, _interrupt_when(proc, err_path, r"\] tier \d+/\d+  actions [1-9]", 300))
     assert summary["state"] == "cancelled" and "interrupted" in summary["reason"], summary
+    assert summary["interrupted"] == "plan", summary["interrupted"]   # was null (issue 28, item 7)
     assert summary["actions_executed"] < 60
     assert (tmp_path / "run" / "plan.json").is_file()
 
 
 # --- R3: the client's spin --------------------------------------------------------------------------------------
 @pytest.mark.reliability("shutdown", "no module spins with rclpy.spin / rclpy.spin_once itself: every spin goes through "
-                                     "ros_interface.spin, which stops on the signal flag between two short waits (the "
+                                     "snake_ros.node_runner.spin, which stops on the signal flag between two short waits (the "
                                      "traverse client used spin_once)")
 def test_no_module_spins_around_the_guarded_helper():
     found = []
@@ -145,41 +146,36 @@ def test_a_node_that_dies_during_a_traverse_fails_it_with_a_summary(tmp_path, ro
 
 
 # --- R7: no plan against a sim it could not pause -------------------------------------------------------------------
-def _plan_end(probe, after: int, timeout: float) -> dict:
-    """The first plan payload after the `after`-th that has ended."""
-    return wait_for(lambda: next((p for p in [json.loads(m.data) for m in probe.received("plan")][after:]
-                                  if p["state"] in ("done", "failed", "cancelled")), None), timeout, message="the plan's end")
-
-
 @pytest.mark.reliability("fault: sim/pause missing",
                          "no sim: the plan fails naming sim/pause after snapshot_timeout (not a silent search "
                          "against a moving sim); a sim started 3 s after the request is waited for and paused; "
                          "pause_sim false (a robot without it) plans without asking")
 def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
-    from snake_sim_node.ros.probe import Probe
+    from tools.probe import Probe
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import graph_names, messages
+    from sensor_msgs.msg import JointState
 
     processes = Processes(ros_env)
     probe = Probe(ros_env)
     try:
         planner = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
-                                  "-p", "algorithm:=greedy", "-p", "candidates:=[3,4]", "-p", "depth:=1",
+                                  "-p", "search:=greedy", "-p", "candidates:=[3,4]", "-p", "depth:=1",
                                   "-p", "snapshot_timeout:=3.0", "-p", "action_timeout:=60.0")
-        for topic, kind in (("plan", String), ("joint_states", ri.JointState)):
-            probe.subscribe(topic, kind, ri.QOS[topic])
+        for topic, kind in (("plan", String), ("joint_states", JointState)):
+            probe.subscribe(topic, kind, graph_names.QOS[topic])
 
         def sim_time() -> float:   # the stamp of the latest joint state (a paused sim re-publishes its frozen one)
             states = probe.received("joint_states")
-            return ri.from_time(states[-1].header.stamp) if states else -1.0
+            return messages.from_time(states[-1].header.stamp) if states else -1.0
         # No sim: the plan fails after the wait, naming sim/pause (it used to search on without pausing).
         assert probe.call("planner/plan", Trigger, timeout=START).success
         asked = time.monotonic()
-        failed = _plan_end(probe, 0, 30)
+        failed = plan_end(probe, 0, 30)
         assert failed["state"] == "failed" and "sim/pause is not available after 3 s" in failed["reason"], failed
         assert "(is sim_node running?)" in failed["reason"] and "pause_sim" in failed["reason"]
         assert time.monotonic() - asked > 2.5
@@ -200,7 +196,7 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
         time.sleep(2.0)
         assert len(probe.received("joint_states")) > heard and sim_time() == pytest.approx(frozen, abs=1e-6)
         assert probe.call("planner/cancel", Trigger, timeout=START).success
-        _plan_end(probe, n, 30)
+        plan_end(probe, n, 30)
 
         # pause_sim false (a robot without sim/pause): the plan does not ask, the sim runs on while it waits.
         request = SetParameters.Request(parameters=[Parameter(name="pause_sim", value=ParameterValue(
@@ -214,7 +210,7 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
         running = sim_time()
         wait_for(lambda: sim_time() > running + 0.5, 10, message="the sim running on")
         assert probe.call("planner/cancel", Trigger, timeout=START).success
-        _plan_end(probe, n, 30)
+        plan_end(probe, n, 30)
         assert planner.poll() is None
     finally:
         probe.close()
@@ -243,20 +239,23 @@ def _executing(proc: subprocess.Popen, err_path: Path) -> dict[str, int]:
 
 
 @pytest.mark.reliability("shutdown", "SIGTERM to a running `snake traverse` mid-plan, to its process or its process "
-                                     "group: the plan cancelled, summary.json and plan.json written (partial), exit 1 "
-                                     "(as README says), every node exited 0 and none left running, no traceback")
-@pytest.mark.parametrize("target", ["process", "group"])
+                                     "group, or SIGHUP (its terminal closed): the plan cancelled, summary.json and "
+                                     "plan.json written (partial), exit 1 (as docs/usage.md says), every node exited 0 "
+                                     "and none left running, no traceback")
+@pytest.mark.parametrize("target", ["process", "group", "process-SIGHUP"])
 def test_sigterm_to_a_running_traverse_leaves_a_partial_summary_and_no_node(tmp_path, ros_env, target):
     proc, err_path = _start_traverse(tmp_path, ros_env, *MID_RUN_TRAVERSE)
     try:
         nodes = _executing(proc, err_path)
-        (os.killpg if target == "group" else os.kill)(proc.pid, signal.SIGTERM)
+        signum = signal.SIGHUP if target.endswith("SIGHUP") else signal.SIGTERM
+        (os.killpg if target == "group" else os.kill)(proc.pid, signum)
         code = proc.wait(timeout=90)
     finally:
         _stop(proc)
     err, summary = _ended_in_one_line(tmp_path, err_path, code)
     assert "interrupted: cancelling the plan" in err, err[-2000:]
     assert summary["state"] == "cancelled" and "interrupted" in summary["reason"], summary["reason"]
+    assert summary["interrupted"] == "plan", summary["interrupted"]   # was null (issue 28, item 7)
     assert 1 <= summary["actions_executed"] < 30
     assert summary["nodes"] == {"sim_node": 0, "executor_node": 0, "planner_node": 0, "recorder_node": 0}, summary["nodes"]
     plan = json.loads((tmp_path / "run" / "plan.json").read_text())
@@ -280,7 +279,7 @@ def test_nodes_die_with_a_sigkilled_traverse_and_the_bag_is_recoverable(tmp_path
     workers: list[int] = []
     try:
         nodes = _executing(proc, err_path)
-        workers = list(_all_children(nodes["planner_node"]))
+        workers = list(children(nodes["planner_node"]))
         assert workers, "the planner's search worker is running"
         proc.kill()
         proc.wait(timeout=10)
@@ -303,15 +302,3 @@ def test_nodes_die_with_a_sigkilled_traverse_and_the_bag_is_recoverable(tmp_path
         ids = list(reader.messages(["/snake/atomic_action"]))
     executed = max(_actions_done(err_path))
     assert len(ids) >= executed >= 1, f"{len(ids)} ids in the bag, {executed} actions reported executed"
-
-
-def _all_children(pid: int) -> set[int]:
-    """The pids whose parent is `pid` (from /proc)."""
-    out = set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                out.add(int(stat.parent.name))
-        except (OSError, IndexError, ValueError):
-            continue
-    return out

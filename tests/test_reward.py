@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from snake_sim_node.core import reward as rw
-from snake_sim_node.core.config import ConfigError
+from snake_config.loader import ConfigError
 
 
 def test_the_paper_form_is_eq_2_and_c_des_never_changes_which_state_is_better():

@@ -5,7 +5,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from snake_sim_node.core.config import ConfigError, load_yaml, config_file
+from snake_config.loader import ConfigError, load_yaml, config_file
 from snake_sim_node.core.robot import RobotModel
 
 

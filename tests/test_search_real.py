@@ -99,7 +99,8 @@ def test_pruning_matches_the_rules_evaluated_independently():
             if reason:
                 expected[reason] += 1
     assert result.pruned == expected
-    assert expected["coiled"] > 0 and expected["backtrack"] > 0 and result.evaluations == 35
+    # (on the physics as configured no action backtracks from this root: 22 coil, 0 backtrack; before issue 31 both)
+    assert expected["coiled"] > 0 and result.evaluations == 35
     unpruned = plan(root, SearchSettings.from_config(search="greedy", depth=1, backend="inline", prune=False))
     assert sum(unpruned.pruned.values()) == 0
 
@@ -134,7 +135,9 @@ def test_gait_baseline_moves_toward_plus_y_for_the_simulated_time_of_d_actions()
     result = plan(WorldSpec.load("flat", 0), SearchSettings.from_config(search="gait", depth=6))
     assert result.sim_time_s == pytest.approx(6 * 0.5)
     assert len(result.steps) == 6 and result.evaluations == 0
-    assert result.y_min > 0.2                                  # every body moved at least 20 cm toward +y
+    # every body moved toward +y: 0.115 m on the physics as configured (over 0.2 m before issue 31, with nine bodies
+    # at friction 0.5 and no anchors)
+    assert result.y_min > 0.08
     assert result.to_dict()["gait"]["temporal_frequency"] == 5.0
     validate(result.to_dict(), "search_result")
 
@@ -306,3 +309,86 @@ def test_the_category_ranker_gives_the_beam_one_move_of_each_kind_and_no_ops_las
     assert moving[:kinds] == sorted(moving[:kinds])                     # each the kind's best by the base (id order)
     first_of = {k: min(c for c in moving if spec.actions.get(c).category == k) for k in set(categories)}
     assert sorted(moving[:kinds]) == sorted(first_of.values())
+
+
+def _slow_spec() -> WorldSpec:
+    """A world the schemas still allow that takes long to build: 10 s of settling at 1e-4 s steps (100,000
+    physics steps in the world's constructor, where no cancel flag is looked at)."""
+    spec = WorldSpec.load("flat", 0)
+    return dataclasses.replace(spec, physics=dataclasses.replace(spec.physics, time_step=1e-4, control_rate=100.0,
+                                                                 settle_time=10.0))
+
+
+@pytest.mark.reliability("search pool", "cancel while the workers build a slow world: the search ends cancelled "
+                                        "within the grace (workers killed, replaced for the next search)")
+def test_cancel_while_workers_build_a_slow_world_stops_them():
+    """A snapshot whose world took minutes to build sat at 0 evaluations; planner/cancel said 'cancelled' and
+    nothing stopped (the workers never looked at the flag)."""
+    import threading
+    import time
+
+    from snake_planner_node.core.search.local_pool import CANCEL_GRACE_S
+
+    cancel = threading.Event()
+    with Planner("local", 1) as planner:
+        stuck = planner.backend._procs[0]
+        threading.Timer(1.0, cancel.set).start()
+        start = time.monotonic()
+        result = planner.plan(_slow_spec(), SearchSettings.from_config(search="greedy", depth=1, candidates=SMALL),
+                              cancel=cancel)
+        elapsed = time.monotonic() - start
+        assert result.cancelled and result.evaluations == 0
+        assert elapsed < 1.0 + CANCEL_GRACE_S + 5.0, elapsed
+        assert not stuck.is_alive()
+        after = planner.plan(WorldSpec.load("flat", 0), SearchSettings.from_config(search="greedy", depth=1, candidates=SMALL))
+        assert after.evaluations == len(SMALL) and planner.backend._procs[0].pid != stuck.pid
+
+
+ORPHAN_OWNER = """
+import dataclasses, sys
+from snake_sim_node.core.spec import WorldSpec
+from snake_planner_node.core.search import Planner, SearchSettings
+if __name__ == "__main__":   # (spawn imports this file again in the worker)
+    spec = WorldSpec.load("flat", 0)
+    spec = dataclasses.replace(spec, physics=dataclasses.replace(spec.physics, time_step=1e-4, control_rate=100.0,
+                                                                 settle_time=10.0))
+    with Planner("local", 1) as planner:
+        print(planner.backend._procs[0].pid, flush=True)
+        planner.plan(spec, SearchSettings.from_config(search="greedy", depth=1, candidates=(0, 15)))
+"""
+
+
+@pytest.mark.reliability("search pool", "owner SIGKILLed while its worker is inside one long call: the worker "
+                                        "exits within seconds (it was left under PID 1, burning a core)")
+def test_a_worker_in_a_long_call_never_outlives_its_owner(processes, tmp_path):
+    import os
+    import signal
+    import sys
+    import time
+
+    from conftest import process_gone
+
+    script = tmp_path / "owner.py"
+    script.write_text(ORPHAN_OWNER)
+    owner = processes.start(sys.executable, str(script))
+    worker = int(owner.stdout.readline())
+    time.sleep(2.0)                       # the worker is building the slow world
+    assert not process_gone(worker)
+    os.kill(owner.pid, signal.SIGKILL)
+    owner.wait(timeout=30)
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and not process_gone(worker):
+        time.sleep(0.1)
+    gone = process_gone(worker)
+    if not gone:
+        os.kill(worker, signal.SIGKILL)
+    assert gone, "the worker outlived its owner by 10 s"
+
+
+@pytest.mark.reliability("CLI arguments", "snake plan names its summed simulated time as a sum over simulations "
+                                          "(it printed 'sim time 173.5 s' for a plan of 3 s)")
+def test_snake_plan_says_its_simulated_time_is_summed_over_the_simulations():
+    out = run_snake("plan", "--search", "greedy", "--depth", "1", "--terrain", "flat", "--workers", "1", timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "sim time" not in out.stdout
+    assert "(summed over the 35 simulations)" in out.stdout, out.stdout

@@ -12,12 +12,12 @@ import yaml
 
 from conftest import REPO
 
-from snake_planner_node.core.collect import MODES as COLLECT_MODES
+from snake_planner_node.core.collect_settings import MODES as COLLECT_MODES
 from snake_planner_node.core.names import BACKENDS, RANKER_NAMES, REMOTE_BACKENDS, SEARCHES, TREE_SEARCHES
 from snake_planner_node.core.search import SearchError, SearchSettings, plan, search_root
 from snake_planner_node.core.search.root import FactoryRoot, SnapshotRoot, SpecRoot
 from snake_sim_node.core.executor import MODES
-from snake_sim_node.core.node_params import node_parameters
+from snake_config.node_params import node_parameters
 
 NODES = {"sim_node": "snake_sim_node/ros/sim_node.py", "executor_node": "snake_sim_node/ros/executor_node.py",
          "planner_node": "snake_planner_node/ros/planner_node.py"}
@@ -27,21 +27,30 @@ PLANNER_YAML = yaml.safe_load((REPO / "config" / "planner.yaml").read_text())["s
 
 
 class Declared:
-    """Stands in for an rclpy Node: records what snake_sim_node.ros.ros_interface.declare_parameters declares."""
+    """Stands in for an rclpy Node: records what snake_sim_node.ros.snake_ros.parameters.declare_parameters declares."""
 
     def __init__(self) -> None:
         self.params: dict = {}
+
+    _parameter_overrides: dict = {}   # nothing given on a command line
 
     def declare_parameter(self, name, value, descriptor):
         assert name not in self.params, f"{name} declared twice"
         self.params[name] = (value, descriptor)
 
+    def get_parameter(self, name):
+        from types import SimpleNamespace
+        return SimpleNamespace(value=self.params[name][0])
+
+    def has_parameter(self, name) -> bool:
+        return name in self.params
+
 
 def declared(node: str) -> dict:
-    from snake_sim_node.ros import ros_interface as ri
+    from snake_ros import parameters
 
     fake = Declared()
-    ri.declare_parameters(fake, node)
+    parameters.declare_parameters(fake, node)
     return fake.params
 
 
@@ -67,14 +76,14 @@ def test_no_node_writes_a_default_or_descriptor_in_code(node, path):
     """Every parameter a node has is declared from the config files: the node calls declare_parameters
     and never declare_parameter itself."""
     text = (REPO / path).read_text()
-    assert f'ri.declare_parameters(self, "{node}")' in text
+    assert f'parameters.declare_parameters(self, "{node}")' in text
     assert not re.search(r"\bdeclare_parameter\(", text) and "ParameterDescriptor(" not in text
 
 
 def test_the_schemas_choices_are_the_cores_constants():
     planner = SCHEMA["properties"]["/snake/planner_node"]["properties"]["ros__parameters"]["properties"]
     executor = SCHEMA["properties"]["/snake/executor_node"]["properties"]["ros__parameters"]["properties"]
-    assert tuple(planner["algorithm"]["enum"]) == SEARCHES
+    assert tuple(planner["search"]["enum"]) == SEARCHES
     assert tuple(planner["ranker"]["enum"]) == RANKER_NAMES
     assert tuple(planner["backend"]["enum"]) == BACKENDS
     assert tuple(executor["mode"]["enum"]) == MODES
@@ -98,7 +107,7 @@ def test_snake_traverse_defaults_are_the_planner_nodes_parameters():
     node = {name: spec.default for name, spec in node_parameters("planner_node").items()}
     args = _parsed("traverse")
     assert (args.search, args.tier, args.beam, args.ranker, args.explore, args.workers, args.backend) == (
-        node["algorithm"], node["tier"], node["beam"], node["ranker"], node["explore"], node["workers"], node["backend"])
+        node["search"], node["tier"], node["beam"], node["ranker"], node["explore"], node["workers"], node["backend"])
     assert args.real_time_factor == YAML["/snake/sim_node"]["ros__parameters"]["real_time_factor"]
 
 
@@ -180,4 +189,37 @@ def test_what_a_node_reads_once_at_start_up_is_read_only():
         assert all(descriptor.read_only for _, descriptor in declared(node).values()), node
     planner = declared("planner_node")
     assert planner["workers"][1].read_only and planner["backend"][1].read_only
-    assert not planner["algorithm"][1].read_only and not planner["depth"][1].read_only   # set per plan
+    assert not planner["search"][1].read_only and not planner["depth"][1].read_only   # set per plan
+
+
+SEARCH_SETTINGS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "stall_root_beam",
+                   "stall_gain", "by_category", "ranker", "ranker_seed", "model", "workers", "backend")
+
+
+def test_every_search_setting_has_one_name_in_snake_plan_snake_traverse_and_the_planner_node():
+    """Issue 29, item 4: a search setting a user sets is reachable the same way from `snake plan`, `snake
+    traverse` and the planner node, under one name - SearchSettings' own (stall_root_beam could once be set
+    by `snake plan` only; the node's `algorithm` was the others' `search`)."""
+    from snake_cli.main import build_parser
+
+    fields = {f.name for f in dataclasses.fields(SearchSettings)}
+    node = set(node_parameters("planner_node"))
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    for name in SEARCH_SETTINGS:
+        assert name in fields and name in node, name
+        for command in ("plan", "traverse"):
+            assert name in {a.dest for a in sub.choices[command]._actions}, (command, name)
+
+
+def test_the_planner_nodes_beam_parameters_reach_its_search_settings():
+    """The node's parameters become the plan's SearchSettings (a stand-in for get_parameter, the node's own
+    settings() code): every one of them, with root_beam 0 meaning the beam."""
+    from snake_planner_node.ros.planner_node import PlannerNode
+
+    values = {name: spec.default for name, spec in node_parameters("planner_node").items()}
+    values.update(search="beam", ranker="random", explore=1, explore_pool=7, root_beam=0, stall_root_beam=9,
+                  stall_gain=0.25, by_category=True, ranker_seed=42, backend="inline")
+    stand_in = type("Node", (), {"n_actions": 35, "get_parameter": lambda self, name: type("P", (), {"value": values[name]})()})()
+    settings, _ = PlannerNode.settings(stand_in)
+    assert (settings.explore_pool, settings.root_beam, settings.stall_root_beam, settings.stall_gain,
+            settings.by_category, settings.ranker_seed) == (7, None, 9, 0.25, True, 42)

@@ -1,5 +1,5 @@
 """Issue 13's optimisations change no result: the vectorised expansion, the batched make_feasible and the
-SVM ranker's no-op test give bit for bit what the straightforward code gave (snake_sim_node/core/reference_impl.py, the
+SVM ranker's no-op test give bit for bit what the straightforward code gave (tools/reference_impl.py, the
 code they replaced), on random joint vectors and on states of the real simulator; a beam search with the
 SVM ranker plans the same actions with the same rewards through either path. A beam tier split below its
 first level (NodeTask / BranchTask) simulates the same nodes as whole-subtree tasks and plans the same on
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from snake_sim_node.core import reference_impl as ref  # noqa: E402
+from tools import reference_impl as ref  # noqa: E402
 
 from snake_sim_node.core.expansion import expand  # noqa: E402
 from snake_sim_node.core.limits import make_feasible  # noqa: E402
@@ -260,8 +260,8 @@ def test_a_split_beam_tier_simulates_the_same_nodes_as_whole_subtrees(monkeypatc
 def test_the_schedule_keeps_branches_on_the_worker_that_holds_their_parent():
     """A worker takes a branch of a first-level node it simulated, then work that needs no state, and only
     then replays a node: the one with the most branches waiting."""
-    from snake_planner_node.core.search.backends import _Schedule
-    from snake_planner_node.core.search.tree import BranchTask, NodeTask, TaskResult
+    from snake_planner_node.core.search.backend import _Schedule
+    from snake_planner_node.core.search.tasks import BranchTask, NodeTask, TaskResult
 
     step = (0.0, 0.0, 0.0)
     tasks = [NodeTask((), 1, 3), NodeTask((), 2, 3), NodeTask((), 3, 3)]
@@ -284,7 +284,8 @@ def test_a_replayed_first_level_node_gives_its_branches_bit_for_bit(ranker):
     by a worker that replays it, finds the same nodes with the same rewards to the last bit."""
     from snake_planner_node.core.search import SearchSettings
     from snake_planner_node.core.search.root import search_root
-    from snake_planner_node.core.search.tree import BranchTask, Job, NodeTask, RankTask, WorkerCore
+    from snake_planner_node.core.search.tasks import BranchTask, Job, NodeTask, RankTask
+    from snake_planner_node.core.search.tree import WorkerCore
 
     spec = WorldSpec.load("rubble", 9051)
     settings = SearchSettings.from_config(search="beam", depth=3, tier=3, beam=2, ranker="svm", model=str(MODEL),
@@ -294,8 +295,12 @@ def test_a_replayed_first_level_node_gives_its_branches_bit_for_bit(ranker):
     try:
         keeper.setup(job)
         replayer.setup(job)
-        first = keeper.run(RankTask((), 3)).ranking[0]
-        node = keeper.run(NodeTask((), first, 3))
+        # the ranker's best first action that survives pruning (on the physics as configured the very first
+        # one backtracks on this field)
+        for first in keeper.run(RankTask((), 3)).ranking:
+            node = keeper.run(NodeTask((), first, 3))
+            if node.survived:
+                break
         assert node.survived and node.ranking
         for k, child in enumerate(node.ranking[:2]):
             task = BranchTask((), first, child, 3, node.step)

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from snake_sim_node.core.config import ConfigError
+from snake_config.loader import ConfigError
 from snake_sim_node.core.terrain import TerrainLibrary
 
 from conftest import REPO
@@ -70,3 +70,17 @@ def test_step_height_profile():
 def test_bad_terrain_or_seed(name, seed, message):
     with pytest.raises(ConfigError, match=message):
         TerrainLibrary.load().make(name, seed)
+
+
+def test_rubble_long_is_rubble_all_the_way():
+    """Issue 30's board: rocks in every half metre of y up to 6.5 m (a 60-action plan ends near 5 m), none
+    taller than the body, the same field for the same seed."""
+    from snake_sim_node.core.spec import WorldSpec
+
+    spec = WorldSpec.load("rubble_long", 9000)
+    rocks = spec.terrain.rocks
+    ys = np.array([r.y for r in rocks])
+    for start in np.arange(0.5, 6.5, 0.5):
+        assert np.count_nonzero((ys >= start) & (ys < start + 0.5)) >= 3, f"no rubble in y {start:.1f}..{start + 0.5:.1f}"
+    assert max(r.height for r in rocks) <= 2 * spec.robot.body_half_width + 1e-12
+    assert [(r.x, r.y) for r in WorldSpec.load("rubble_long", 9000).terrain.rocks] == [(r.x, r.y) for r in rocks]

@@ -93,3 +93,30 @@ def test_traverse_bad_settings(tmp_path, args, fragment):
     assert result.returncode == 2
     assert fragment in result.stderr
     assert not out.exists()
+
+
+@pytest.mark.reliability("CLI arguments", "two `snake traverse --no-ros` into one --out at once: one runs, the other is "
+                                          "refused (in use / not empty), exit 2; no run is lost silently")
+def test_two_traversals_into_one_run_folder_one_is_refused(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "snake_cli.main", "traverse", "--no-ros", "--no-render", "--terrain", "flat",
+            "--seed", "0", "--depth", "2", "--tier", "1", "--beam", "1", "--workers", "1", "--out", str(out), "--json"]
+    runs = [subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = []
+    for run in runs:
+        try:
+            stdout, stderr = run.communicate(timeout=300)
+        except subprocess.TimeoutExpired:
+            run.kill()
+            raise
+        results.append((run.returncode, stdout, stderr))
+    codes = sorted(code for code, _, _ in results)
+    assert codes == [0, 2], [(c, e[-800:]) for c, _, e in results]
+    refused = next(e for c, _, e in results if c == 2)
+    assert f"run folder {out}" in refused and ("in use by another run" in refused or "not empty" in refused), refused
+    winner = json.loads(next(o for c, o, _ in results if c == 0))
+    assert json.loads((out / "summary.json").read_text()) == winner
+    assert not (out / ".snake_run.lock").exists()

@@ -5,24 +5,21 @@ from __future__ import annotations
 
 import heapq
 import os
-import re
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
-import yaml
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Header, Schema
 from mcap_ros2.decoder import DecoderFactory
 
-import snake_msgs_json
-
 from snake_bag import BagError
 from snake_bag.core import qos as qos_io
 from snake_bag.core.writer import TopicInfo
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
+from snake_bag.core.bag_folder import find_files
+from snake_bag.core.integrity import check_file
 
 
 @dataclass(frozen=True)
@@ -36,81 +33,12 @@ class BagMessage:
     sequence: int = 0
 
 
-def check_mcap(path: Path) -> None:
-    """Raise BagError unless `path` starts like an MCAP file."""
-    try:
-        with path.open("rb") as handle:
-            magic = handle.read(len(MCAP_MAGIC))
-    except OSError as exc:
-        raise BagError(f"{path}: cannot read: {exc.strerror}") from None
-    if magic != MCAP_MAGIC:
-        raise BagError(f"{path}: not an MCAP file (bad magic bytes)")
-
-
-def find_files(path: Path) -> tuple[Path, list[Path], dict | None]:
-    """(bag folder, its MCAP files in order, metadata mapping or None) for a folder or an .mcap path."""
-    if not path.exists():
-        raise BagError(f"{path}: no such bag (folder or .mcap file)")
-    if path.is_file():
-        check_mcap(path)
-        folder = path.parent
-        meta = read_metadata(folder) if (folder / "metadata.yaml").exists() else None
-        return folder, [path], meta
-    meta_path = path / "metadata.yaml"
-    if meta_path.exists():
-        meta = read_metadata(path)
-        names = meta.get("relative_file_paths") or []
-        files = [path / Path(str(name)).name for name in names]
-        missing = [str(p) for p in files if not p.exists()]
-        if missing:
-            raise BagError(f"{path}: metadata.yaml lists missing file(s) {', '.join(missing)}")
-        if meta.get("storage_identifier") != "mcap":
-            raise BagError(f"{path}: storage {meta.get('storage_identifier')!r} is not supported (only mcap)")
-        if not files:
-            files = sorted_mcaps(path)
-    else:
-        meta = None
-        files = sorted_mcaps(path)
-        if not files:
-            raise BagError(f"{path}: not a bag (no metadata.yaml and no .mcap file)")
-    for f in files:
-        check_mcap(f)
-    return path, files, meta
-
-
-def sorted_mcaps(folder: Path) -> list[Path]:
-    """The .mcap files of a folder in split order (name_0, name_1, ... name_10)."""
-    def key(p: Path) -> tuple[int, str]:
-        m = re.search(r"_(\d+)\.mcap$", p.name)
-        return (int(m.group(1)) if m else -1, p.name)
-    return sorted(folder.glob("*.mcap"), key=key)
-
-
-def read_metadata(folder: Path) -> dict[str, Any]:
-    """The `rosbag2_bagfile_information` mapping of folder/metadata.yaml, checked."""
-    path = folder / "metadata.yaml"
-    try:   # someone else's file: size and nesting bounded before yaml (which recurses) parses it
-        data = snake_msgs_json.read_yaml_file(path)
-    except OSError as exc:
-        raise BagError(f"{path}: cannot read: {exc.strerror}") from None
-    except snake_msgs_json.PayloadError as exc:
-        raise BagError(str(exc)) from None
-    except yaml.YAMLError as exc:
-        raise BagError(f"{path}: not valid YAML: {exc}") from None
-    info = data.get("rosbag2_bagfile_information") if isinstance(data, dict) else None
-    if not isinstance(info, dict):
-        raise BagError(f"{path}: not rosbag2 metadata (no rosbag2_bagfile_information)")
-    version = info.get("version")
-    if not isinstance(version, int) or not 4 <= version <= 9:
-        raise BagError(f"{path}: rosbag2 metadata version {version!r} is not supported (4..9)")
-    return info
-
-
 class BagReader:
     """A finished bag, read with its summary (indexes): fast topic info, messages in log-time order."""
 
-    def __init__(self, path: str | os.PathLike[str]):
+    def __init__(self, path: str | os.PathLike[str], check: bool = True):
         self.path = Path(path)
+        self.check = check    # the files' CRCs checked at open (a damaged bag refused, saying where and how much is readable)
         self.folder, self.files, self.metadata = find_files(self.path)
         self._streams = []
         self._readers = []
@@ -138,11 +66,11 @@ class BagReader:
     def _open(self, path: Path) -> None:
         stream = path.open("rb")
         self._streams.append(stream)
-        reader = make_reader(stream)
+        reader = make_reader(stream, validate_crcs=True)
         try:
             header: Header = reader.get_header()
             summary = reader.get_summary()
-        except (McapError, ValueError, EOFError, OSError, KeyError) as exc:
+        except (McapError, ValueError, EOFError, OSError, KeyError, struct.error) as exc:
             raise BagError(f"{path}: damaged or unfinished MCAP file ({exc}); "
                            f"run `snake bag recover {self.folder}` to repair it") from None
         if header.profile != "ros2":
@@ -150,6 +78,10 @@ class BagReader:
         if summary is None or summary.statistics is None:
             raise BagError(f"{path}: MCAP file has no summary (recording was interrupted); "
                            f"run `snake bag recover {self.folder}` to repair it")
+        if self.check:
+            checked = check_file(path, stream, summary)
+            if not checked.intact:
+                raise BagError(f"{path}: {checked.describe()}; run `snake bag recover {self.folder}` to salvage them")
         self.library = header.library
         self._readers.append(reader)
         stats = summary.statistics
@@ -191,12 +123,15 @@ class BagReader:
         iters = [self._iter_file(r, wanted, start_ns, end_ns) for r in self._readers]
         yield from heapq.merge(*iters, key=lambda m: m.log_time) if len(iters) > 1 else (iters[0] if iters else ())
 
-    @staticmethod
-    def _iter_file(reader, topics, start_ns, end_ns) -> Iterator[BagMessage]:
-        for _schema, channel, message in reader.iter_messages(topics=topics, start_time=start_ns, log_time_order=True):
-            if end_ns is not None and message.log_time >= end_ns:   # end is exclusive
-                return
-            yield BagMessage(channel.topic, message.data, message.log_time, message.publish_time, message.sequence)
+    def _iter_file(self, reader, topics, start_ns, end_ns) -> Iterator[BagMessage]:
+        try:
+            for _schema, channel, message in reader.iter_messages(topics=topics, start_time=start_ns, log_time_order=True):
+                if end_ns is not None and message.log_time >= end_ns:   # end is exclusive
+                    return
+                yield BagMessage(channel.topic, message.data, message.log_time, message.publish_time, message.sequence)
+        except (McapError, ValueError, EOFError, KeyError, struct.error) as exc:   # damage the CRCs did not cover
+            raise BagError(f"{self.folder}: damaged MCAP data ({type(exc).__name__}: {exc}); "
+                           f"run `snake bag recover {self.folder}` to salvage what is readable") from None
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[tuple[BagMessage, Any]]:
         """(message, decoded object) pairs, decoded from the bag's own schemas (mcap_ros2)."""

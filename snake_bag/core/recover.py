@@ -1,6 +1,8 @@
-"""Repair a bag whose recorder died (kill -9, power loss): scan each MCAP file record by record, keep every
-complete record up to the first damaged or missing one, rewrite a finished MCAP file (summary, indexes,
-statistics) from them and rebuild metadata.yaml from what was recovered."""
+"""Repair a bag whose recorder died (kill -9, power loss) or whose file was damaged: an unfinished MCAP file
+(no summary, or a damaged one) is scanned record by record and every complete record up to the first damaged
+or missing one is kept; a finished file whose CRCs fail (integrity.check_file) keeps the messages of every chunk
+that passes its CRC. Either way a finished MCAP file (summary, indexes, statistics) is rewritten from them
+and metadata.yaml rebuilt from what was recovered."""
 from __future__ import annotations
 
 import os
@@ -8,14 +10,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-from mcap.records import Channel, Header, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.data_stream import ReadDataStream
+from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, Header, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer as McapWriter
 
 from snake_bag import BagError
 from snake_bag.core import qos as qos_io
-from snake_bag.core.reader import BagReader, check_mcap, read_metadata, sorted_mcaps
+from snake_bag.core.bag_folder import check_mcap, read_metadata, sorted_mcaps
+from snake_bag.core.integrity import FileCheck, check_file
+from snake_bag.core.reader import BagReader
 from snake_bag.core.writer import LIBRARY, TopicInfo, bag_metadata, write_metadata
 
 
@@ -28,8 +33,10 @@ class FileReport:
     messages: int
     first_ns: int = 0
     last_ns: int = 0
-    error: str = ""            # why the scan stopped ('' when the file was complete)
+    error: str = ""            # why the scan stopped, or where the file is damaged ('' when it was complete)
     backup: str = ""           # where the damaged original was kept
+    lost: int | None = None    # messages the damaged file's summary counts that could not be kept (None: unknown)
+    damaged: list[dict[str, Any]] = field(default_factory=list)   # the damaged byte ranges (start, end, what)
 
 
 @dataclass
@@ -62,6 +69,76 @@ def _is_finished(path: Path) -> bool:
         return False
 
 
+def _finish(writer: McapWriter, dst: Any) -> None:
+    """Close the rewritten MCAP file (summary, indexes) and get it to disk."""
+    writer.finish()
+    dst.flush()
+    os.fsync(dst.fileno())
+
+
+def _replace(path: Path, tmp: Path, report: FileReport, keep_backup: bool) -> None:
+    """The rewritten file in place of the damaged one (kept as *.mcap.damaged when `keep_backup`)."""
+    if keep_backup:
+        backup = path.with_name(path.name + ".damaged")
+        os.replace(path, backup)
+        report.backup = backup.name
+    os.replace(tmp, path)
+
+
+def _finished_check(path: Path) -> tuple[FileCheck | None, Any]:
+    """(the CRC check, the summary) of a file whose summary reads and passes its CRC, else (None, None)."""
+    try:
+        with path.open("rb") as stream:
+            summary = make_reader(stream, validate_crcs=True).get_summary()
+            if summary is None or summary.statistics is None:
+                return None, None
+            checked = check_file(path, stream, summary)
+    except Exception:  # noqa: BLE001 - an unreadable summary: the record-by-record scan decides
+        return None, None
+    return (checked, summary) if checked.readable is not None else (None, None)
+
+
+def salvage_file(path: Path, checked: FileCheck, summary: Any, keep_backup: bool = True) -> tuple[FileReport, dict[str, TopicInfo]]:
+    """Rewrite a finished but damaged MCAP file from the chunks that pass their CRC (all channels kept)."""
+    tmp = path.with_name(path.name + ".recovering")
+    topics: dict[str, TopicInfo] = {}
+    out_channel: dict[int, int] = {}
+    out_schema: dict[int, int] = {}
+    report = FileReport(path=path.name, intact=False, messages=0, error=checked.describe(),
+                        damaged=[d.to_dict() for d in checked.damage])
+    with path.open("rb") as src, tmp.open("wb") as dst:
+        header = make_reader(src).get_header()
+        writer = McapWriter(dst, compression=CompressionType.ZSTD, enable_data_crcs=True)
+        writer.start(profile="ros2", library=header.library or LIBRARY)
+        for cid, channel in sorted(summary.channels.items()):
+            schema = summary.schemas.get(channel.schema_id)
+            if schema is None:
+                continue
+            if schema.id not in out_schema:
+                out_schema[schema.id] = writer.register_schema(schema.name, schema.encoding, schema.data)
+            out_channel[cid] = writer.register_channel(channel.topic, channel.message_encoding, out_schema[schema.id],
+                                                       dict(channel.metadata))
+            topics[channel.topic] = TopicInfo(
+                name=channel.topic, type=schema.name, qos=qos_io.parse(channel.metadata.get("offered_qos_profiles")),
+                type_hash=channel.metadata.get("topic_type_hash", ""), definition=schema.data.decode("utf-8"))
+        names = {cid: c.topic for cid, c in summary.channels.items()}
+        for index in checked.good_chunks:
+            src.seek(index.chunk_start_offset + 9)   # past the record's opcode and length
+            chunk = Chunk.read(ReadDataStream(src))
+            for record in breakup_chunk(chunk, validate_crc=True):
+                if isinstance(record, Message) and record.channel_id in out_channel:
+                    writer.add_message(out_channel[record.channel_id], record.log_time, record.data,
+                                       record.publish_time, record.sequence)
+                    topics[names[record.channel_id]].count += 1
+                    report.messages += 1
+                    report.first_ns = record.log_time if report.messages == 1 else min(report.first_ns, record.log_time)
+                    report.last_ns = max(report.last_ns, record.log_time)
+        _finish(writer, dst)
+    report.lost = max(0, checked.messages - report.messages)
+    _replace(path, tmp, report, keep_backup)
+    return report, topics
+
+
 def recover_file(path: Path, keep_backup: bool = True) -> tuple[FileReport, dict[str, TopicInfo]]:
     """Rewrite one damaged MCAP file from its readable prefix; returns the report and its topics."""
     check_mcap(path)
@@ -73,7 +150,7 @@ def recover_file(path: Path, keep_backup: bool = True) -> tuple[FileReport, dict
     out_channel: dict[int, int] = {}
     report = FileReport(path=path.name, intact=False, messages=0)
     with path.open("rb") as src, tmp.open("wb") as dst:
-        writer = McapWriter(dst, compression=CompressionType.ZSTD)
+        writer = McapWriter(dst, compression=CompressionType.ZSTD, enable_data_crcs=True)
         records = StreamReader(src, validate_crcs=True).records
         started = False
         while True:
@@ -132,14 +209,8 @@ def recover_file(path: Path, keep_backup: bool = True) -> tuple[FileReport, dict
                 topics.setdefault(channel.topic, TopicInfo(
                     name=channel.topic, type=schema.name, qos=qos_io.parse(channel.metadata.get("offered_qos_profiles")),
                     type_hash=channel.metadata.get("topic_type_hash", ""), definition=schema.data.decode("utf-8")))
-        writer.finish()
-        dst.flush()
-        os.fsync(dst.fileno())
-    if keep_backup:
-        backup = path.with_name(path.name + ".damaged")
-        os.replace(path, backup)
-        report.backup = backup.name
-    os.replace(tmp, path)
+        _finish(writer, dst)
+    _replace(path, tmp, report, keep_backup)
     return report, topics
 
 
@@ -168,7 +239,11 @@ def recover(path: str | os.PathLike[str], keep_backup: bool = True) -> RecoverRe
                 rep = FileReport(path=f.name, intact=True, messages=reader.message_count,
                                  first_ns=reader.start_ns or 0, last_ns=reader.end_ns or 0)
         else:
-            rep, found = recover_file(f, keep_backup)
+            checked, summary = _finished_check(f)
+            if checked is not None and not checked.intact:
+                rep, found = salvage_file(f, checked, summary, keep_backup)
+            else:
+                rep, found = recover_file(f, keep_backup)
         report.files.append(rep)
         for name, t in found.items():
             if name in topics:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from snake_sim_node.core.config import ros_parameters
+from snake_config.loader import ros_parameters
 
 
 def node_defaults(node: str) -> dict[str, Any]:

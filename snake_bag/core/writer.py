@@ -8,7 +8,7 @@ reindex`: ros2/rosbag2#791, #1619). A recorder that is killed (kill -9, a crash,
 MCAP file without a summary and no metadata.yaml: not a bag. BagWriter instead writes
 metadata.yaml when the bag is opened and rewrites it as the bag grows: on every new topic, every file split,
 every flush (`poll()` flushes the open chunk once its oldest message is `flush_interval` s old) and at close,
-each time atomically (metadata.yaml.tmp, then os.replace: no reader and no kill ever sees half a file). So a
+each time atomically (snake_config.files.atomic_write: no reader and no kill ever sees half a file). So a
 killed recorder leaves a bag folder whose metadata.yaml is current as of the last flush (topics, files,
 counts, custom_data) and whose MCAP records are complete up to that flush, losing about the last `flush_interval`
 s of messages; `snake bag recover` (recover.py) turns it into a finished bag. Neither the chunk flush nor
@@ -25,6 +25,7 @@ from typing import Any
 import yaml
 from mcap.writer import CompressionType, Writer as McapWriter
 
+from snake_config.files import atomic_write
 from snake_bag import BagError
 from snake_bag.core import qos as qos_io
 from snake_bag.core.msgdefs import full_definition
@@ -86,9 +87,7 @@ def bag_metadata(topics: list[TopicInfo], files: list[dict[str, Any]], custom: d
 
 def write_metadata(folder: Path, metadata: dict) -> None:
     """Write metadata.yaml atomically (a reader never sees half a file)."""
-    tmp = folder / "metadata.yaml.tmp"
-    tmp.write_text(yaml.safe_dump(metadata, sort_keys=False, default_flow_style=False), encoding="utf-8")
-    os.replace(tmp, folder / "metadata.yaml")
+    atomic_write(folder / "metadata.yaml", yaml.safe_dump(metadata, sort_keys=False, default_flow_style=False))
 
 
 class BagWriter:
@@ -123,7 +122,8 @@ class BagWriter:
         index = len(self.closed_files)
         path = self.folder / f"{self.folder.name}_{index}.mcap"
         stream = path.open("xb")
-        writer = McapWriter(stream, chunk_size=self.chunk_size, compression=self.compression)
+        writer = McapWriter(stream, chunk_size=self.chunk_size, compression=self.compression,
+                             enable_data_crcs=True)   # the data section's CRC: `BagReader` checks a bag in one pass
         writer.start(profile="ros2", library=LIBRARY)
         self._file = _File(path=path, writer=writer, stream=stream)
         for topic in self.topics.values():

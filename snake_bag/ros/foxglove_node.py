@@ -26,11 +26,8 @@ sequence numbers and logged with the other counts."""
 from __future__ import annotations
 
 import collections
-import logging
 import queue
-import re
 import sys
-import threading
 import time
 from typing import Any
 
@@ -44,12 +41,12 @@ from rosgraph_msgs.msg import Clock
 from snake_bag.core import qos as qos_io
 from snake_bag.core.msgdefs import full_definition
 from snake_bag.core.select import TopicFilter
-from snake_bag.ros.node_main import run_node
 from snake_bag.ros.raw_topics import RawTopic, RawTopics, take_all
-from snake_bag.ros.ros_types import parameter_values
-from snake_sim_node.core.config import ros_parameters
-from snake_sim_node.ros import ros_interface as ri
-from snake_sim_node.ros import shutdown
+from snake_bag.ros.ros_types import check_parameters, parameter_values
+from snake_config.loader import ros_parameters
+from snake_ros import node_runner
+from snake_bag.ros.foxglove_clients import _ClientAddresses, _Listener, unsent_bytes
+
 
 NAME = "foxglove_node"
 CLOCK = "/clock"
@@ -81,122 +78,6 @@ def import_foxglove():
 def node_defaults() -> dict[str, Any]:
     """The ros__parameters of foxglove_node in config/foxglove.yaml."""
     return ros_parameters("foxglove.yaml", NAME)   # checked against config/schemas/foxglove.schema.json
-
-
-def unsent_bytes(port: int) -> dict[str, int]:
-    """Bytes the kernel still holds for each client of the server's TCP port (Linux /proc/net/tcp*: the
-    tx_queue of the established connections), by the client's 'ip:port'; {} where /proc is not there.
-    A client that stopped reading keeps a full send queue: the SDK's queue behind it fills and drops."""
-    out: dict[str, int] = {}
-    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
-        try:
-            with open(name, encoding="ascii") as handle:
-                lines = handle.read().splitlines()[1:]
-        except OSError:
-            continue
-        for line in lines:
-            fields = line.split()
-            if len(fields) < 5 or fields[3] != "01":          # 01: ESTABLISHED
-                continue
-            local, remote, queues = fields[1], fields[2], fields[4]
-            if int(local.rsplit(":", 1)[1], 16) != port:
-                continue
-            ip_hex, port_hex = remote.rsplit(":", 1)
-            if len(ip_hex) == 8:
-                ip = ".".join(str(b) for b in reversed(bytes.fromhex(ip_hex)))
-            else:
-                ip = "[" + ip_hex + "]"
-            out[f"{ip}:{int(port_hex, 16)}"] = int(queues.split(":")[0], 16)
-    return out
-
-
-_SUBSCRIBED = re.compile(r"Client (\S+) subscribed to channel (\d+)")
-
-
-class _ClientAddresses(logging.Handler):
-    """Reads the SDK's own debug record 'Client <ip:port> subscribed to channel <id> ...', logged (through
-    Python logging) on the SDK thread that calls on_subscribe just after: the client's address, which the
-    SDK's Client object does not carry."""
-
-    LOGGER = "foxglove.websocket.connected_client"
-
-    def __init__(self):
-        super().__init__(level=logging.DEBUG)
-        # By OS thread id, not threading.local: the SDK's threads are not Python's, and their Python thread
-        # state (with its locals) is made anew each time they take the GIL.
-        self.last: dict[int, tuple[str, int]] = {}
-
-    def emit(self, record: logging.LogRecord) -> None:
-        m = _SUBSCRIBED.match(record.getMessage())
-        if m:
-            self.last[threading.get_ident()] = (m.group(1), int(m.group(2)))
-
-    def install(self, foxglove) -> None:
-        """Before the server starts. The SDK's records reach Python logging once set_log_level is called
-        (its first call counts); the others keep the root's level (WARNING: to stderr, as Python does)."""
-        if not logging.getLogger().handlers:
-            logging.basicConfig(level=logging.WARNING, format="foxglove-sdk %(levelname)s %(name)s: %(message)s")
-        logger = logging.getLogger(self.LOGGER)
-        logger.setLevel(logging.DEBUG)   # only this logger: its records are per connection, not per message
-        logger.propagate = False
-        logger.addHandler(self)
-        foxglove.set_log_level(logging.DEBUG)
-
-    def remove(self) -> None:
-        logging.getLogger(self.LOGGER).removeHandler(self)
-
-    def address_of(self, channel_id: int) -> str | None:
-        """The address of the client whose subscription to `channel_id` this thread just logged."""
-        address, channel = self.last.pop(threading.get_ident(), (None, None))
-        return address if channel == channel_id else None
-
-
-class _Listener:
-    """The SDK's callbacks (its threads): which client subscribed to what, and its address; latched replays
-    are queued for the node's own thread, which owns the latched messages."""
-
-    def __init__(self, addresses: _ClientAddresses):
-        self.lock = threading.Lock()
-        self.subscriptions: dict[int, set[int]] = collections.defaultdict(set)
-        self.addresses = addresses
-        self.address: dict[int, str] = {}       # client id -> "ip:port" (kept after it leaves: its counts)
-        self.replays: queue.SimpleQueue[tuple[int, int, int]] = queue.SimpleQueue()
-        self.connected_ever = 0
-
-    def on_subscribe(self, client, channel) -> None:
-        address = self.addresses.address_of(channel.id)
-        with self.lock:
-            if client.id not in self.subscriptions:
-                self.connected_ever += 1
-            self.subscriptions[client.id].add(channel.id)
-            if address is not None:
-                self.address.setdefault(client.id, address)
-        self.replays.put((client.id, channel.id, time.time_ns()))
-
-    def on_unsubscribe(self, client, channel) -> None:
-        with self.lock:
-            channels = self.subscriptions.get(client.id)
-            if channels is not None:
-                channels.discard(channel.id)
-                if not channels:
-                    del self.subscriptions[client.id]
-
-    def clients(self) -> int:
-        with self.lock:
-            return len(self.subscriptions)
-
-    def subscribers(self, channel_id: int) -> list[int]:
-        with self.lock:
-            return [c for c, channels in self.subscriptions.items() if channel_id in channels]
-
-    def ids_at(self, addresses: set[str]) -> set[int]:
-        """The subscribed clients at these addresses."""
-        with self.lock:
-            return {c for c in self.subscriptions if self.address.get(c) in addresses}
-
-    def name(self, client_id: int) -> str:
-        with self.lock:
-            return self.address.get(client_id, f"client {client_id}")
 
 
 class FoxgloveNode(Node):
@@ -257,7 +138,9 @@ class FoxgloveNode(Node):
             self.declare_parameter(key, value, d)
         for key, text in _ARRAYS.items():
             self.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
-        return parameter_values(self, list(defaults) + list(_ARRAYS))
+        values = parameter_values(self, list(defaults) + list(_ARRAYS))
+        check_parameters(self, "foxglove.yaml", NAME, values)
+        return values
 
     # --- topics and channels --------------------------------------------------------------------------
     def _depth(self, topic: RawTopic) -> int:
@@ -412,7 +295,6 @@ def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | N
     """Run the node until Ctrl-C / SIGTERM; FoxgloveError (missing extra, port in use, a bad parameter or ROS
     argument) in one line, the extra checked before any ROS work. Its own process: a signal ends it within
     shutdown.STOP_BOUND_S whatever the SDK or DDS does (shutdown.exit_within)."""
-    shutdown.exit_within(shutdown.STOP_BOUND_S, NAME)
     foxglove = import_foxglove()
 
     def make() -> FoxgloveNode:
@@ -420,11 +302,7 @@ def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | N
             return FoxgloveNode(foxglove, parameter_overrides)
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             raise FoxgloveError(f"bad parameter: {exc}") from None
-    try:
-        run_node(make, args)
-    except ri.StartupError as exc:
-        raise FoxgloveError(str(exc)) from None
-    return 0
+    return node_runner.run_node(make, NAME, args, wind_down=FoxgloveNode.close, reraise=(FoxgloveError,))
 
 
 __all__ = ["FoxgloveNode", "FoxgloveError", "main", "import_foxglove"]

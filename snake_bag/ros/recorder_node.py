@@ -18,11 +18,10 @@ from rclpy.parameter import Parameter
 from snake_bag.core import qos as qos_io
 from snake_bag.core.select import TopicFilter
 from snake_bag.core.writer import BagWriter
-from snake_bag.ros.node_main import run_node
 from snake_bag.ros.raw_topics import RawTopic, RawTopics
 from snake_bag.ros.ros_types import declare_parameters
-from snake_sim_node.ros import ros_interface as ri
-from snake_sim_node.ros import shutdown
+from snake_bag import BagError
+from snake_ros import node_runner
 
 NAME = "recorder_node"
 IO_NODE = RawTopics.io_name(NAME)   # the node that holds the recorder's subscriptions (a launcher waits for them)
@@ -91,9 +90,5 @@ class RecorderNode(Node):
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
     """Record until Ctrl-C / SIGTERM (both finish the bag); 2 with one line when ROS refuses the arguments.
     A signal ends it within shutdown.STOP_BOUND_S whatever DDS does (a bag left open: `snake bag recover`)."""
-    shutdown.exit_within(shutdown.STOP_BOUND_S, NAME)
-    try:
-        run_node(lambda: RecorderNode(parameter_overrides), args)
-    except ri.StartupError as exc:
-        return ri.startup_error(NAME, exc)
-    return 0
+    return node_runner.run_node(lambda: RecorderNode(parameter_overrides), NAME, args, wind_down=RecorderNode.close,
+                                reraise=(BagError,))

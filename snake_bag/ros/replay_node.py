@@ -21,8 +21,8 @@ from snake_bag.core.player import Player, PlayStats
 from snake_bag.core.reader import BagReader
 from snake_bag.core.select import TopicFilter
 from snake_bag.ros.ros_types import declare_parameters, message_class, replay_profile
-from snake_sim_node.ros import ros_interface as ri
-from snake_sim_node.ros import shutdown
+from snake_ros import node_runner
+from snake_ros import shutdown
 
 NAME = "replay_node"
 _ARRAYS = {"topics": "play only these topics; empty = all", "exclude": "topics not to play"}
@@ -108,15 +108,18 @@ class ReplayNode(Node):
 def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> dict:
     """Play the bag until its end (or Ctrl-C, SIGTERM); returns the playback summary."""
     try:
-        ri.init(args)   # the context stays valid until the report below is logged
-    except ri.StartupError as exc:
+        node_runner.init(args)   # the context stays valid until the report below is logged
+    except node_runner.StartupError as exc:
         raise BagError(str(exc)) from None
     node = None
     summary: dict = {}
     try:
         if not shutdown.requested():   # a signal during the imports or rclpy's start: nothing is played
-            node = ReplayNode(parameter_overrides)
-            ri.spin(node, until=node.done.is_set)   # the bag's end, or SIGINT / SIGTERM
+            try:
+                node = ReplayNode(parameter_overrides)
+            except node_runner.StartupError as exc:   # an unknown parameter or a bad value: one line, exit 2
+                raise BagError(str(exc)) from None
+            node_runner.spin(node, until=node.done.is_set)   # the bag's end, or SIGINT / SIGTERM
     finally:
         if node is not None:
             node.close()

@@ -6,7 +6,7 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
@@ -14,6 +14,8 @@ from snake_bag import BagError
 from snake_bag.core import qos as qos_io
 from snake_bag.core.msgdefs import split_type
 from snake_bag.core.settings import node_defaults
+from snake_config.loader import ConfigError, check_ros_parameters
+from snake_ros import node_runner, parameters
 
 
 def message_class(type_name: str) -> type:
@@ -80,8 +82,23 @@ def declare_parameters(node, name: str, arrays: dict[str, str]) -> dict[str, Any
     """Declare a node's parameters (read-only): those of config/bag.yaml with their defaults, plus string
     arrays that default to empty (`arrays`: name -> description); return all their values."""
     defaults = node_defaults(name)
-    for key, value in defaults.items():
-        node.declare_parameter(key, value, ParameterDescriptor(description=f"see config/bag.yaml ({key})", read_only=True))
-    for key, text in arrays.items():
-        node.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
-    return parameter_values(node, list(defaults) + list(arrays))
+    try:
+        for key, value in defaults.items():
+            node.declare_parameter(key, value, ParameterDescriptor(description=f"see config/bag.yaml ({key})", read_only=True))
+        for key, text in arrays.items():
+            node.declare_parameter(key, Parameter.Type.STRING_ARRAY, ParameterDescriptor(description=text, read_only=True))
+    except ParameterException as exc:   # a value of the wrong type: one line, exit 2 (as every node)
+        raise node_runner.StartupError(str(exc)) from None
+    values = parameter_values(node, list(defaults) + list(arrays))
+    check_parameters(node, "bag.yaml", name, values)
+    return values
+
+
+def check_parameters(node, file: str, name: str, values: dict[str, Any]) -> None:
+    """StartupError (exit 2, one line) for a parameter the node does not declare, or a value its config
+    schema (config/<file>) refuses: a negative timer period, a depth below 1 (issue 28: one rule for every node)."""
+    parameters.check_overrides(node)
+    try:
+        check_ros_parameters(file, name, values)
+    except ConfigError as exc:
+        raise node_runner.StartupError(str(exc)) from None

@@ -11,9 +11,7 @@ shard exists; the provenance is rewritten after every field.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
-import tempfile
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -21,6 +19,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from snake_config.files import atomic_path, atomic_write
 from snake_planner_node.core.features import FEATURE_COUNT, JOINT_COUNT, TERRAIN_AHEAD_COUNT, feature_matrix
 
 DATA_SCHEMA = "snake_atomic/training_data@1"
@@ -106,15 +105,8 @@ def check_columns(columns: dict[str, np.ndarray], where: str = "samples") -> dic
 def save_shard(path: Path, columns: dict[str, np.ndarray]) -> None:
     """Write one shard atomically."""
     columns = check_columns(columns, str(path))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp.npz", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".tmp.npz") as tmp:
         np.savez_compressed(tmp, schema=np.array(DATA_SCHEMA), **columns)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def load_shard(path: Path) -> dict[str, np.ndarray]:
@@ -139,10 +131,7 @@ def shard_path(folder: Path, seed: int) -> Path:
 
 def write_json(path: Path, payload: dict[str, Any]) -> None:
     """Atomic JSON write (no NaN)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n")
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(payload, indent=2, allow_nan=False) + "\n")
 
 
 def read_provenance(folder: Path) -> dict[str, Any] | None:

@@ -7,6 +7,8 @@ kind "classify": LinearSVC on the sign of the reward improvement (reward_after -
   with separate class weights for false positives (negatives' weight) and false negatives (positives').
 kind "regress": LinearSVR on the reward change reward_after - node_reward (within one node this ranks the
   actions exactly as the predicted reward after would, since the node's reward is shared).
+kind "rank": the 35 scorers fit jointly as one pairwise ranking SVM on the order of the actions inside each
+  node (training.fit_ranking); a score is comparable only with the other actions' scores at the same state.
 
 target "one_step" (the paper's): the change after the action. target "tier_value": the best reward reached
   in the action's subtree within the rest of its tier, minus the node's reward (dataset column tier_best) -
@@ -30,21 +32,20 @@ use: a truncated file, a pickle, wrong shapes, other features or a newer version
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from snake_config.files import atomic_path
 from snake_planner_node.core.basis import BasisError, FourierBasis
 from snake_planner_node.core.features import FEATURE_SETS, FeatureSetError, feature_names
 
 MODEL_SCHEMA = "snake_atomic/svm_model"
 MODEL_VERSION = 3           # 3: the optional basis arrays; 2: the feature_set array (versions 1-2 still load)
 ACTION_ID_LIMIT = 1024      # an id beyond any action set: refused before it sizes an array (ids are 0..34)
-KINDS = ("classify", "regress")
+KINDS = ("classify", "regress", "rank")
 TARGETS = ("one_step", "tier_value")
 # How a regression target is put in one unit before the fit: "global" divides by its spread over all rows;
 # "node_z" standardises it among the actions tried from the same state (subtract the node's mean, divide by
@@ -143,23 +144,15 @@ class ActionModels:
     # --- files --------------------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
         """Write the model as an .npz of plain arrays, atomically."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp.npz", dir=path.parent)
-        os.close(fd)
         basis = {} if self.basis is None else {
             "basis_center": self.basis.center, "basis_spread": self.basis.spread,
             "basis_weights": self.basis.weights, "basis_offset": self.basis.offset}
-        try:
+        with atomic_path(path, suffix=".tmp.npz") as tmp:
             np.savez(tmp, schema=np.array(MODEL_SCHEMA), version=np.array(MODEL_VERSION), kind=np.array(self.kind),
                      normalised=np.array(bool(self.normalised)), weights=self.weights, bias=self.bias,
                      mean=self.mean, scale=self.scale, action_ids=self.action_ids,
                      feature_names=np.array(feature_names(self.feature_set)), feature_set=np.array(self.feature_set),
                      provenance=np.array(self.provenance, dtype=str), **basis)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
 
     @classmethod
     def load(cls, path: str | Path, expect_features: str | None = None) -> "ActionModels":

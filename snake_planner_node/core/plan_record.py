@@ -58,6 +58,13 @@ class Plan:
     reason: str = ""
     rounds: list[Round] = field(default_factory=list)
     executed: list[ExecutedAction] = field(default_factory=list)
+    # Measured by a driver whose world can predict (receding.PredictingWorld); empty otherwise, and then the
+    # JSON has none of it.
+    errors_m: list[float | None] = field(default_factory=list)   # per round: measured vs predicted bodies at its end
+    idle_s: list[float] = field(default_factory=list)            # per round after the first: robot idle before it
+    reused: int = 0         # rounds searched while the one before ran, from its predicted end, and run as planned
+    replanned: int = 0      # rounds searched again from the measured state (the prediction was off)
+    pipelined: bool = False
 
     @classmethod
     def new(cls, plan_id: int, settings: SearchSettings, receding: bool) -> "Plan":
@@ -143,4 +150,19 @@ class Plan:
         final = self.final()
         if final is not None:
             data["final"] = final
+        if self.errors_m or self.idle_s or self.pipelined:
+            data["prediction"] = self.prediction()
         return data
+
+    def prediction(self) -> dict[str, Any]:
+        """How well the model predicted the robot, round by round (`error_m`: the largest distance between a
+        measured body and the model's prediction of it at the round's end), the robot's idle time between
+        rounds, and the rounds reused (planned while the one before ran) or searched again."""
+        errors = [e for e in self.errors_m if e is not None]
+        return {"pipelined": self.pipelined,
+                "rounds": [{"start": r.start, "actions": list(r.actions),
+                            "error_m": self.errors_m[i] if i < len(self.errors_m) else None,
+                            "idle_before_s": self.idle_s[i - 1] if 0 < i <= len(self.idle_s) else None}
+                           for i, r in enumerate(self.rounds)],
+                "worst_error_m": max(errors) if errors else None, "final_error_m": self.errors_m[-1] if self.errors_m else None,
+                "idle_s": sum(self.idle_s), "reused": self.reused, "replanned": self.replanned}

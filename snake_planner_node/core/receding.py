@@ -9,7 +9,10 @@ shrinks to the actions still to go, and each round's ranker is told the action t
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any, Callable, Protocol, Sequence
+
+import numpy as np
 
 from snake_sim_node.core.reward import Metrics
 
@@ -59,26 +62,50 @@ def round_settings(settings: SearchSettings, receding: bool, executed: int,
     return settings.limited_to(per_round).limited_to(settings.depth - executed).after(previous_action)
 
 
+class PredictingWorld(RecedingWorld, Protocol):
+    """A RecedingWorld that can also say where the model expects the robot after a round (the driver then
+    measures every round's prediction error, and can plan the next round while this one runs)."""
+
+    def predict(self, root: Any, actions: Sequence[int]) -> tuple[Any, np.ndarray]:
+        """(the root after `actions` as the model simulates them from `root`, its body positions (n, 3))."""
+
+    def positions(self, root: Any) -> np.ndarray:
+        """The body positions (n, 3) of a root (of a measured one: what was measured)."""
+
+
+def prediction_error(measured: np.ndarray, predicted: np.ndarray) -> float:
+    """The largest distance (m) between a measured body and the model's prediction of it."""
+    return float(np.linalg.norm(np.asarray(measured, dtype=float) - np.asarray(predicted, dtype=float), axis=1).max())
+
+
 def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: bool,
           cancel: threading.Event | None = None, progress: Progress | None = None,
-          cancel_reason: str = "cancelled") -> Plan:
+          cancel_reason: str = "cancelled", pipeline_tolerance_m: float | None = None) -> Plan:
     """Plan and execute `settings.depth` actions on `world` into `plan` (changed in place and returned, with
     state done, cancelled or failed and the reason). `progress(plan, event)` is called after each round's
     search (ROUND), before its actions run (EXECUTING) and after each executed action (EXECUTED). Only
-    PlanFailed is caught: any other exception propagates with the plan left as it was."""
+    PlanFailed is caught: any other exception propagates with the plan left as it was.
+
+    A world that predicts (PredictingWorld) has every round's prediction error measured (plan.errors_m: a
+    measurement after the round against the model's prediction from the round's measured start) and the
+    robot's idle time between rounds (plan.idle_s). `pipeline_tolerance_m` (receding horizon, such a world):
+    plan while moving - round k+1 is searched from the predicted end of round k while round k runs; at its
+    end, a measurement within the tolerance (m, of any body) runs the pre-planned round at once (reused),
+    one beyond it has the round searched again from the measurement (replanned)."""
     cancel = cancel if cancel is not None else threading.Event()
     total = settings.depth
     notify = progress or (lambda plan, event: None)
+    predicting = callable(getattr(world, "predict", None)) and callable(getattr(world, "positions", None))
+    pipelined = pipeline_tolerance_m is not None and receding and predicting
+    plan.pipelined = pipelined
     try:
-        while len(plan.executed) < total:
-            if cancel.is_set():
-                raise PlanCancelled()
-            root = world.take_snapshot()
+        if cancel.is_set():
+            raise PlanCancelled()
+        root = world.take_snapshot()
+        result, this = _search(world, settings, receding, root, cancel, 0, None)
+        ended_at: float | None = None   # time.monotonic() the robot finished the round before
+        while True:
             start = len(plan.executed)
-            this = round_settings(settings, receding, start, plan.last_executed_action)
-            result = world.search(root, this, start, cancel)
-            if result.cancelled or cancel.is_set():
-                raise PlanCancelled()
             plan.add_round(Round.from_result(start, this, result, [world.action_name(a) for a in result.actions]))
             plan.state = "executing"
             notify(plan, ROUND)
@@ -87,15 +114,40 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
                     raise PlanFailed(f"the search found no action ({result.stopped or 'every branch pruned'})")
                 plan.reason = f"the search from step {start} found no action ({result.stopped})"
                 break
+            predicted = world.predict(root, result.actions) if predicting else None   # type: ignore[attr-defined]
+            after = start + len(result.actions)
+            more = receding and after < total
             notify(plan, EXECUTING)
+            if ended_at is not None and predicting:
+                plan.idle_s.append(time.monotonic() - ended_at)
             pending = iter(result.actions)
 
             def on_done(metrics: Metrics) -> None:
                 plan.add_executed(next(pending), metrics)
                 notify(plan, EXECUTED)
-            world.execute(result.actions, on_done, cancel)
-            if not receding and len(plan.executed) < total:
-                break   # the search stopped early (pruned): that is the whole plan
+            ahead = None
+            if pipelined and more:
+                ahead = _search_while(world, settings, predicted[0], result.actions, after, on_done, cancel)  # type: ignore[index]
+            else:
+                world.execute(result.actions, on_done, cancel)
+            ended_at = time.monotonic()
+            if not more:   # the last round (open loop: the one search, maybe stopped early by pruning)
+                try:
+                    _measure(world, plan, predicted)
+                except PlanFailed:   # (cancelled too) the actions ran: the plan is done, its last error unmeasured
+                    plan.errors_m.append(None)
+                break
+            if cancel.is_set():
+                raise PlanCancelled()
+            root = world.take_snapshot()
+            error = _measure(world, plan, predicted, root)
+            if ahead is not None and error is not None and error <= pipeline_tolerance_m:
+                result, this = ahead
+                plan.reused += 1
+            else:
+                if ahead is not None:
+                    plan.replanned += 1
+                result, this = _search(world, settings, receding, root, cancel, after, plan.last_executed_action)
         plan.end("done", plan.reason or ("" if len(plan.executed) >= total
                                          else "the search ended early (deeper branches pruned)"))
     except PlanCancelled:
@@ -103,3 +155,48 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
     except PlanFailed as exc:
         plan.end("failed", str(exc))
     return plan
+
+
+def _search(world: RecedingWorld, settings: SearchSettings, receding: bool, root: Any, cancel: threading.Event,
+            start: int, previous: int | None) -> tuple[SearchResult, SearchSettings]:
+    """The search of the round that starts from `root` after `start` actions, the last one `previous`."""
+    this = round_settings(settings, receding, start, previous)
+    result = world.search(root, this, start, cancel)
+    if result.cancelled or cancel.is_set():
+        raise PlanCancelled()
+    return result, this
+
+
+def _search_while(world: RecedingWorld, settings: SearchSettings, predicted_root: Any, actions: Sequence[int],
+                  after: int, on_done: Callable[[Metrics], None],
+                  cancel: threading.Event) -> tuple[SearchResult, SearchSettings]:
+    """Run `actions` on the robot in a thread while the next round is searched here from `predicted_root`;
+    the search's (result, settings) once both are over (the execution's PlanFailed / PlanCancelled first)."""
+    failure: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            world.execute(actions, on_done, cancel)
+        except BaseException as exc:   # handed to the driver's thread
+            failure.append(exc)
+    runner = threading.Thread(target=run, name="receding_execute", daemon=True)
+    runner.start()
+    try:
+        ahead = _search(world, settings, True, predicted_root, cancel, after, int(actions[-1]))
+    finally:
+        runner.join()
+    if failure:
+        raise failure[0]
+    return ahead
+
+
+def _measure(world: RecedingWorld, plan: Plan, predicted: tuple[Any, np.ndarray] | None,
+             root: Any | None = None) -> float | None:
+    """The round's prediction error against a measurement (`root`, or a new snapshot), recorded in the plan;
+    None when the world does not predict."""
+    if predicted is None:
+        return None
+    measured = root if root is not None else world.take_snapshot()
+    error = prediction_error(world.positions(measured), predicted[1])   # type: ignore[attr-defined]
+    plan.errors_m.append(error)
+    return error

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
+from scipy import sparse
 from scipy.stats import rankdata
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.kernel_approximation import RBFSampler
@@ -39,6 +40,8 @@ class TrainSettings:
     target_scaling: str = "global"
     basis_components: int = 0          # random Fourier features under the linear SVMs (0: none; basis.py)
     basis_gamma: float = 0.002         # their RBF kernel's gamma, on standardised features
+    rank_top: int = 5                  # kind rank: the node's best `rank_top` actions are paired with the rest
+    pairs_per_node: int = 60           # kind rank: pairs sampled per node (0: every such pair)
 
     def __post_init__(self) -> None:
         """The invariants every TrainSettings keeps (ValueError names the value that breaks one)."""
@@ -57,6 +60,8 @@ class TrainSettings:
             raise ValueError(f"basis_components must be >= 0, got {self.basis_components}")
         if not (np.isfinite(self.basis_gamma) and self.basis_gamma > 0):
             raise ValueError(f"basis_gamma must be a positive number, got {self.basis_gamma!r}")
+        if self.rank_top < 1 or self.pairs_per_node < 0:
+            raise ValueError(f"rank_top must be >= 1 and pairs_per_node >= 0, got {self.rank_top}, {self.pairs_per_node}")
         if self.max_iter <= 0:
             raise ValueError(f"max_iter must be positive, got {self.max_iter}")
 
@@ -69,7 +74,8 @@ class TrainSettings:
             raise ValueError(f"unknown train settings: {', '.join(unknown)}")
         types = {"kind": str, "samples_per_action": int, "normalise": bool, "C": float, "fp_penalty": float,
                  "fn_penalty": float, "improvement_margin": float, "max_iter": int, "seed": int, "target": str,
-                 "features": str, "target_scaling": str, "basis_components": int, "basis_gamma": float}
+                 "features": str, "target_scaling": str, "basis_components": int, "basis_gamma": float,
+                 "rank_top": int, "pairs_per_node": int}
         return cls(**{k: types[k](v) for k, v in known.items()})
 
     def to_dict(self) -> dict[str, Any]:
@@ -105,9 +111,10 @@ def fit_fourier_basis(X: np.ndarray, components: int, gamma: float, seed: int) -
     return FourierBasis(center=center, spread=spread, weights=sampler.random_weights_, offset=sampler.random_offset_)
 
 
-def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainSettings,
-        action_ids: Sequence[int] | None = None, provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
-    """Fit one scaler + linear SVM per action. `target`: booleans (classify) or reward changes (regress)."""
+def _inputs(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainSettings,
+            action_ids: Sequence[int] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[int], FourierBasis | None]:
+    """The fit's checked inputs: (X through the settings' basis, actions, target, the sorted action ids, the
+    basis or None); ValueError when the shapes do not fit the feature set."""
     X = np.asarray(X, dtype=float)
     actions = np.asarray(actions)
     target = np.asarray(target)
@@ -119,7 +126,14 @@ def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainS
     if settings.basis_components:
         basis = fit_fourier_basis(X, settings.basis_components, settings.basis_gamma, settings.seed)
         X = basis.transform(X)
-        width = basis.outputs
+    return X, actions, target, ids, basis
+
+
+def fit(X: np.ndarray, actions: np.ndarray, target: np.ndarray, settings: TrainSettings,
+        action_ids: Sequence[int] | None = None, provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
+    """Fit one scaler + linear SVM per action. `target`: booleans (classify) or reward changes (regress)."""
+    X, actions, target, ids, basis = _inputs(X, actions, target, settings, action_ids)
+    width = X.shape[1]
     rng = np.random.Generator(np.random.PCG64(settings.seed))
     A = len(ids)
     weights, bias = np.zeros((A, width)), np.zeros(A)
@@ -231,10 +245,95 @@ def node_relative(target: np.ndarray, groups: Sequence[np.ndarray], scaling: str
     return out
 
 
+def ranking_pairs(target: np.ndarray, groups: Sequence[np.ndarray], top: int, per_node: int,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(better, worse) row indices of the pairs a beam's decision rests on: in each node, each of its `top` best
+    rows by `target` with each row outside them that is worse (ties give no pair), at most `per_node` of them
+    drawn at random per node (0: all)."""
+    better, worse = [], []
+    for rows in groups:
+        rows = np.asarray(rows)
+        if len(rows) < 2:
+            continue
+        order = rows[np.argsort(-target[rows], kind="stable")]
+        lead, rest = order[:top], order[top:]
+        if len(rest) == 0:   # a node with at most `top` rows: every strictly ordered pair
+            lead, rest = order[:-1], order[1:]
+        b, w = np.meshgrid(lead, rest, indexing="ij")
+        b, w = b.ravel(), w.ravel()
+        keep = target[b] > target[w] + 1e-12
+        b, w = b[keep], w[keep]
+        if per_node and len(b) > per_node:
+            pick = rng.choice(len(b), size=per_node, replace=False)
+            b, w = b[pick], w[pick]
+        better.append(b)
+        worse.append(w)
+    if not better:
+        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+    return np.concatenate(better).astype(int), np.concatenate(worse).astype(int)
+
+
+def fit_ranking(X: np.ndarray, actions: np.ndarray, target: np.ndarray, groups: Sequence[np.ndarray],
+                settings: TrainSettings, action_ids: Sequence[int] | None = None,
+                provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
+    """The 35 per-action linear scorers fit jointly as one pairwise ranking SVM (Herbrich et al.; for search
+    guidance Garrett, Kaelbling & Lozano-Perez, IJCAI 2016): for each pair of ranking_pairs, action a's row
+    better than action b's, the hinge on w_a.z_i + b_a - (w_b.z_j + b_b) >= 1 - the order inside a node, which
+    is all a beam uses, and nothing of the node's shared offset. One scaler for all actions (so the scores are
+    comparable); the same file format as the per-action models (kind "rank": higher is better)."""
+    X, actions, target, ids, basis = _inputs(X, actions, target.astype(float), settings, action_ids)
+    width = X.shape[1]
+    rng = np.random.Generator(np.random.PCG64(settings.seed))
+    mean, scale = np.zeros(width), np.ones(width)
+    if settings.normalise:
+        mean = X.mean(axis=0)
+        std = X.std(axis=0)
+        scale = np.where(std > 1e-12, std, 1.0)
+    Z = np.hstack([(X - mean) / scale, np.ones((len(X), 1))])   # the last column: each action's bias
+    slot = {a: i for i, a in enumerate(ids)}
+    block = np.array([slot.get(int(a), -1) for a in actions])
+    better, worse = ranking_pairs(target, groups, settings.rank_top, settings.pairs_per_node, rng)
+    known = (block[better] >= 0) & (block[worse] >= 0)
+    better, worse = better[known], worse[known]
+    A, F = len(ids), width + 1
+    weights, bias = np.zeros((A, width)), np.zeros(A)
+    report: dict[str, Any] = {"pairs": int(len(better)), "nodes": int(len(groups)),
+                              "rows": {a: int(np.count_nonzero(actions == a)) for a in ids},
+                              "converged": {a: True for a in ids}}   # no pairs: nothing to fit, zero scores
+    if len(better):
+        # each pair's difference vector phi(z_i, a) - phi(z_j, b), sparse (2F of A*F entries); half the pairs
+        # flipped so that the SVM sees two classes, fit without an intercept (a shift cancels in a pair)
+        sign = np.where(rng.random(len(better)) < 0.5, 1.0, -1.0)
+        n = len(better)
+        cols = np.concatenate([block[better][:, None] * F + np.arange(F), block[worse][:, None] * F + np.arange(F)], axis=1)
+        vals = np.concatenate([Z[better] * sign[:, None], -Z[worse] * sign[:, None]], axis=1)
+        D = sparse.csr_matrix((vals.ravel(), (np.repeat(np.arange(n), 2 * F), cols.ravel())), shape=(n, A * F))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", ConvergenceWarning)
+            svm = LinearSVC(C=settings.C, fit_intercept=False, dual="auto", max_iter=settings.max_iter,
+                            random_state=settings.seed)
+            svm.fit(D, sign > 0)
+        W = svm.coef_.reshape(A, F)
+        weights, bias = W[:, :width].copy(), W[:, width].copy()
+        converged = not any(issubclass(w.category, ConvergenceWarning) for w in caught)
+        report["converged"] = {a: converged for a in ids}   # one joint fit, recorded per action as the other kinds
+        report["pair_accuracy"] = float(np.mean((svm.decision_function(D) > 0) == (sign > 0)))
+    record = {"step": "train", "settings": settings.to_dict(), "rows_total": int(len(X)), **report}
+    provenance = [json.dumps(p, sort_keys=True) for p in provenance] + [json.dumps(record, sort_keys=True)]
+    return ActionModels(kind="rank", weights=weights, bias=bias, mean=np.tile(mean, (A, 1)),
+                        scale=np.tile(scale, (A, 1)), action_ids=np.array(ids), normalised=settings.normalise,
+                        provenance=provenance, feature_set=settings.features, basis=basis)
+
+
 def fit_dataset(dataset: Any, settings: TrainSettings, action_ids: Sequence[int] | None = None,
                 provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
     """Fit on a dataset.Dataset with the target the settings name."""
     c = dataset.columns
+    if settings.kind == "rank":   # the order inside each node: no scaling of the target needed
+        improvement = dataset.target(settings.target)
+        target = np.where(c["pruned"], np.minimum(improvement, 0.0), improvement)
+        return fit_ranking(dataset.feature_matrix(settings.features), c["action"], target, dataset.node_groups(),
+                           settings, action_ids, provenance)
     if settings.kind == "classify":
         target = labels(dataset.target(settings.target), c["pruned"], settings.improvement_margin)
     else:

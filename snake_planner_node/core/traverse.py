@@ -4,6 +4,7 @@ roots. Produces the same plan record as planner_node (snake_msgs_json schema `pl
 run for the pictures, and the run summary shared with the ROS 2 traversal (`summarize`)."""
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from dataclasses import dataclass, field
@@ -11,13 +12,16 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from snake_sim_node.core.clone import snapshot
+from snake_sim_node.core.clone import predict_from_snapshot, snapshot, snapshot_positions
+from snake_sim_node.core.expansion import expand
+from snake_sim_node.core.gaps import NO_GAP, GapNoise, RealityGap, noisy_measurement
 from snake_sim_node.core.reward import Metrics
 from snake_sim_node.core.spec import WorldSpec
+from snake_sim_node.core.twin import MeasurementError, TwinSettings, twin_snapshot
 from snake_sim_node.core.world import World
 
 from snake_planner_node.core.plan_record import Plan
-from snake_planner_node.core.receding import EXECUTED, PlanCancelled, drive
+from snake_planner_node.core.receding import EXECUTED, PlanCancelled, PlanFailed, drive
 from snake_planner_node.core.search import Planner, SearchResult, SearchSettings
 
 SUMMARY_SCHEMA = "snake_atomic/traverse_summary@1"
@@ -39,15 +43,75 @@ class Recording:
         self.joint_angles.append(world.joint_angles())
 
 
-class InProcessRobot:
-    """The driver's world in process (RecedingWorld): the robot is a World, a round's root its snapshot."""
+@dataclass(frozen=True)
+class RobotSetup:
+    """Which robot a traversal drives and where the planner's roots come from: the robot is the model
+    (`spec`) with `gap` applied (and, with `config_dir`, built from that folder's files); `twin` set: every
+    root is a twin of the (gap-noisy) measured state on the planner's model, otherwise the robot's own exact
+    snapshot (which carries the robot's spec: the planner then searches on the robot's model)."""
 
-    def __init__(self, robot: World, spec: WorldSpec, planner: Planner, on_tick: Callable[[World], None]) -> None:
+    gap: RealityGap = field(default_factory=lambda: RealityGap(NO_GAP))
+    config_dir: str | None = None
+    twin: TwinSettings | None = None
+
+    def robot_spec(self, model: WorldSpec) -> WorldSpec:
+        """The robot's spec for the field of `model`."""
+        base = (WorldSpec.load(model.terrain.name, model.terrain.seed, self.config_dir) if self.config_dir
+                else model)
+        return self.gap.apply(base)
+
+    def to_dict(self) -> dict[str, Any]:
+        """summary.json's `robot`: which model the robot ran and where the planner's snapshots came from."""
+        model = f"config_dir {self.config_dir}" if self.config_dir else "the package's config/"
+        return {"model": model if self.gap.name == NO_GAP else f"{model} + gap {self.gap.name}",
+                "config_dir": self.config_dir, "gap": self.gap.to_dict(),
+                "snapshots": ("measured: a twin of the package's model at the robot's measured state" if self.twin
+                              else "exact: the robot's own simulator state"),
+                "twin": dataclasses.asdict(self.twin) if self.twin else None}
+
+
+def run_late(world: World, action_id: int, late_ticks: int, on_tick: Callable[[World], None] | None = None) -> Metrics:
+    """World.run_action with its command `late_ticks` control ticks late: those ticks hold the previous
+    targets and the trajectory goes on from its (k + 1)-th point, as sim_node follows a late trajectory."""
+    action = world.spec.actions.get(action_id)
+    stream = expand(world.joint_angles(), action, world.robot, world.spec.actions, world.spec.physics.control_rate)
+    for k, row in enumerate(stream):
+        world.tick(world.targets if k < late_ticks else row)
+        if on_tick is not None:
+            on_tick(world)
+    return world.metrics()
+
+
+class InProcessRobot:
+    """The driver's world in process (RecedingWorld): the robot is a World, a round's root its snapshot (or,
+    with a twin, a twin of its measured state on the model `spec`)."""
+
+    def __init__(self, robot: World, spec: WorldSpec, planner: Planner, on_tick: Callable[[World], None],
+                 setup: RobotSetup | None = None, real_time_factor: float = 0.0) -> None:
         self.robot, self.spec, self.planner, self.on_tick = robot, spec, planner, on_tick
+        self.real_time_factor = real_time_factor   # > 0: each control tick paced to wall time, as sim_node does
+        self.setup = setup or RobotSetup()
+        self.noise = GapNoise(self.setup.gap)
+        # the twin's episode start: the first measurement (noisy, as a twin_node's would be)
+        self.start = np.asarray(noisy_measurement(robot, self.noise).poses.positions) if self.setup.twin else None
 
     def take_snapshot(self) -> dict[str, Any]:
-        """The robot's world as a snapshot (the round's search root)."""
-        return snapshot(self.robot)
+        """The round's search root: the robot's world as a snapshot, or the twin of its measured state."""
+        if self.setup.twin is None:
+            return snapshot(self.robot)
+        try:
+            return twin_snapshot(self.spec, noisy_measurement(self.robot, self.noise), self.robot.sim_time,
+                                 self.setup.twin, start_positions=self.start)
+        except MeasurementError as exc:
+            raise PlanFailed(f"twin: {exc}") from None
+
+    def predict(self, root: dict[str, Any], actions: Sequence[int]) -> tuple[dict[str, Any], np.ndarray]:
+        """The model's prediction (PredictingWorld): `root`'s world runs `actions`; its snapshot and bodies."""
+        return predict_from_snapshot(root, list(actions))
+
+    def positions(self, root: dict[str, Any]) -> np.ndarray:
+        """The body positions a root was taken at (a twin's: its fit of the measured bodies)."""
+        return snapshot_positions(root)
 
     def search(self, root: Any, settings: SearchSettings, tier_offset: int, cancel: threading.Event) -> SearchResult:
         """One search from `root` with the traversal's planner."""
@@ -59,18 +123,39 @@ class InProcessRobot:
 
     def execute(self, actions: Sequence[int], on_done: Callable[[Metrics], None], cancel: threading.Event) -> None:
         """Run the actions on the robot's world, the cancel event checked before each."""
+        on_tick = self.on_tick
+        if self.real_time_factor > 0:
+            period = 1.0 / (self.robot.spec.physics.control_rate * self.real_time_factor)
+            began, ticks = time.monotonic(), 0
+
+            def on_tick(world: World) -> None:
+                nonlocal ticks
+                ticks += 1
+                self.on_tick(world)
+                wait = began + ticks * period - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
         for action_id in actions:
             if cancel.is_set():
                 raise PlanCancelled()
-            on_done(self.robot.run_action(action_id, self.on_tick))
+            late = self.noise.latency()
+            on_done(run_late(self.robot, action_id, late, on_tick) if late
+                    else self.robot.run_action(action_id, on_tick))
 
 
 def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Planner, receding: bool = True,
                         progress: Progress | None = None, cancel: threading.Event | None = None,
-                        record_every: int = 6, cancel_reason: str = "cancelled") -> tuple[Plan, Recording]:
+                        record_every: int = 6, cancel_reason: str = "cancelled",
+                        setup: RobotSetup | None = None,
+                        pipeline_tolerance_m: float | None = None,
+                        real_time_factor: float = 0.0) -> tuple[Plan, Recording]:
     """Plan and execute `settings.depth` actions on a world of `spec` (the receding-horizon driver);
     returns (plan record, recording). `progress` gets the plan's JSON after each executed action; a set
-    `cancel` ends the plan `cancelled` with `cancel_reason`."""
+    `cancel` ends the plan `cancelled` with `cancel_reason`. `setup`: a robot that is not the model
+    (RobotSetup: a gap, another config folder, a twin as the planner's roots). Every round's prediction
+    error is measured (the robot predicts: receding.PredictingWorld); `pipeline_tolerance_m` plans while
+    moving (receding.drive). `real_time_factor` > 0 paces the robot's control ticks to wall time (the
+    robot's idle time between rounds then compares with its motion time as on a real robot)."""
     plan = Plan.new(1, settings, receding)
     recording = Recording()
     ticks = 0
@@ -85,21 +170,29 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
         if event == EXECUTED and progress is not None:
             progress(plan.to_dict())
 
-    with World(spec) as robot:
+    setup = setup or RobotSetup()
+    with World(setup.robot_spec(spec)) as robot:
         recording.sample(robot)
-        drive(plan, InProcessRobot(robot, spec, planner, on_tick), settings, receding,
-              cancel=cancel, progress=on_progress, cancel_reason=cancel_reason)
+        drive(plan, InProcessRobot(robot, spec, planner, on_tick, setup, real_time_factor), settings, receding,
+              cancel=cancel, progress=on_progress, cancel_reason=cancel_reason,
+              pipeline_tolerance_m=pipeline_tolerance_m)
         recording.sample(robot)
     return plan, recording
 
 
 def summarize(plan: dict[str, Any], terrain: str, seed: int, start_mean_y: float, wall_time_s: float,
-              bag: str | None, files: list[str], mode: str) -> dict[str, Any]:
-    """summary.json of a traversal (ROS 2 graph or in process) from its plan record."""
+              bag: str | None, files: list[str], mode: str, robot: RobotSetup | None = None) -> dict[str, Any]:
+    """summary.json of a traversal (ROS 2 graph or in process) from its plan record; `robot`: which robot it
+    drove and where the planner's snapshots came from (default: the model itself, exact snapshots)."""
     executed = plan.get("executed", [])
     last = executed[-1] if executed else {"y_min": 0.0, "reward": 0.0, "c_pairwise": 0.0, "mean_y": 0.0}
     predicted = plan.get("predicted", [])[: len(executed)]
     errors = [abs(e["reward"] - p["reward"]) / max(abs(p["reward"]), 1e-9) for p, e in zip(predicted, executed)]
+    prediction = plan.get("prediction")
+    if prediction is not None:   # each round's reward error too, at its last executed action
+        prediction = {**prediction, "rounds": [
+            {**r, "relative_error": errors[min(r["start"] + len(r["actions"]), len(errors)) - 1]
+             if r["start"] < len(errors) else None} for r in prediction["rounds"]]}
     return {
         "schema": SUMMARY_SCHEMA,
         "mode": mode, "terrain": terrain, "seed": seed, "state": plan.get("state", "unknown"),
@@ -118,6 +211,8 @@ def summarize(plan: dict[str, Any], terrain: str, seed: int, start_mean_y: float
         "executed_reward": last["reward"] if executed else None,
         "fidelity": {"final_relative_error": errors[-1] if errors else None,
                      "max_relative_error": max(errors) if errors else None},
+        "robot": (robot or RobotSetup()).to_dict(),
+        "prediction": prediction,
         "bag": bag, "files": files,
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }

@@ -4,7 +4,9 @@ follows planner_status and plan until the plan ends; after Ctrl-C, `cancel()` ca
 planner/cancel and gives back what was executed so far. Foreign payloads are logged and ignored."""
 from __future__ import annotations
 
+import os
 import time
+from collections import Counter
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -16,13 +18,15 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 import snake_msgs_json
-from snake_sim_node.ros import ros_interface as ri
-from snake_sim_node.ros import shutdown
+from snake_ros import graph_names, node_runner
+from snake_ros import shutdown
 from snake_planner_node.core.plan_record import ENDED_STATES
 
 RECORDER_IO_NODE = "recorder_node_io"   # the recorder's subscriptions live on this helper node
 RECORDED_TOPICS = ["/snake/atomic_action", "/snake/action_status", "/snake/joint_commands", "/snake/joint_states",
                    "/snake/body_poses", "/snake/plan", "/snake/planner_status", "/clock"]
+# The nodes of a traversal's graph: one of each on a domain, or another graph answers this one's services.
+GRAPH_NODES = ("sim_node", "executor_node", "planner_node")
 
 
 class TraverseError(Exception):
@@ -40,23 +44,24 @@ class TraverseClient:
         shutdown.install()   # Ctrl-C / SIGTERM: the stop flag; the loops below raise Interrupted when they see it
         rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
         try:
-            self.node = Node("traverse", namespace=ri.NAMESPACE)
+            self.node = Node("traverse", namespace=graph_names.NAMESPACE)
         except BaseException:
             rclpy.try_shutdown()
             raise
         self.latest: dict[str, Any] = {"plan": None, "status": None}
-        self.node.create_subscription(String, "plan", self._keep("plan", "plan"), ri.QOS["plan"])
+        self.node.create_subscription(String, "plan", self._keep("plan", "plan"), graph_names.QOS["plan"])
         self.node.create_subscription(String, "planner_status", self._keep("status", "planner_status"),
-                                      ri.QOS["planner_status"])
+                                      graph_names.QOS["planner_status"])
         self.plan_client = self.node.create_client(Trigger, "planner/plan")
         self.cancel_client = self.node.create_client(Trigger, "planner/cancel")
         self.snapshot_client = self.node.create_client(Trigger, "sim/snapshot")
-        # Its own executor, spun through ri.spin in short waits (as the nodes are).
+        # Its own executor, spun through node_runner.spin in short waits (as the nodes are).
         self.executor = SingleThreadedExecutor(context=self.node.context)
         self.executor.add_node(self.node)
         self.start_mean_y = 0.0
         self.started = time.monotonic()
         self.interruptible = True   # the loops stop on a signal (Interrupted); not while cancel() winds down
+        self.plan_started = False   # planner/plan accepted this run's request: plan payloads are its own
 
     def __enter__(self) -> "TraverseClient":
         return self
@@ -76,20 +81,33 @@ class TraverseClient:
         return on_message
 
     def spin(self) -> None:
-        """Take what arrived (one short wait, through ri.spin); shutdown.Interrupted when SIGINT / SIGTERM
+        """Take what arrived (one short wait, through node_runner.spin); shutdown.Interrupted when SIGINT / SIGTERM
         asked to stop (checked here, between two waits: never raised inside rclpy)."""
         passes = iter((False, True))
-        ri.spin(self.node, self.executor, until=lambda: next(passes), stoppable=False)
+        node_runner.spin(self.node, self.executor, until=lambda: next(passes), stoppable=False)
         if self.interruptible:
             shutdown.check()
 
     def check_alive(self) -> None:
-        """TraverseError when a process of the graph has exited (shutdown.Interrupted on a signal)."""
+        """TraverseError when a process of the graph has exited or another graph shares its domain
+        (shutdown.Interrupted on a signal)."""
         if self.interruptible:
             shutdown.check()
         for name, proc in self.processes:
             if proc.poll() is not None:
                 raise TraverseError(f"{name} exited with code {proc.returncode} (see its log in the run folder)")
+        self.check_alone()
+
+    def check_alone(self) -> None:
+        """TraverseError when the domain has a second node of one of this graph's names: another snake graph,
+        whose planner, simulator and plan topic would answer and overwrite this run's."""
+        names = Counter(name for name, namespace in self.node.get_node_names_and_namespaces()
+                        if namespace == "/" + graph_names.NAMESPACE and name in GRAPH_NODES)
+        twice = sorted(name for name, count in names.items() if count > 1)
+        if twice:
+            raise TraverseError(f"another snake graph runs on ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')} "
+                                f"({', '.join(twice)} twice): its results would be taken for this run's; stop it "
+                                "or run on another domain (--domain-id)")
 
     def call(self, client: Any, what: str, wait: float = 120.0) -> Any:
         """A Trigger call once the service is there, answered within `wait` s (TraverseError otherwise)."""
@@ -141,6 +159,7 @@ class TraverseClient:
         answer = self.call(self.plan_client, "the planner service planner/plan")
         if not answer.success:
             raise TraverseError(f"planner/plan refused: {answer.message}")
+        self.plan_started = True
 
     def _wait_for_plan_state(self, state: str, wait: float) -> None:
         """Up to `wait` s for a plan payload in `state` (the last plan message may trail the status)."""
@@ -178,8 +197,10 @@ class TraverseClient:
         return self.ended("cancelled", "interrupted (Ctrl-C)")
 
     def ended(self, state: str, reason: str) -> dict[str, Any]:
-        """The latest plan payload (what was executed so far), ended in `state` with `reason`."""
-        plan = dict(self.latest["plan"] or {"executed": [], "actions": []})
+        """The latest plan payload (what was executed so far), ended in `state` with `reason`; nothing executed
+        when no plan of this run was started (a latched payload then is another run's)."""
+        own = self.latest["plan"] if self.plan_started else None
+        plan = dict(own or {"executed": [], "actions": []})
         plan["state"], plan["reason"] = state, reason
         return plan
 

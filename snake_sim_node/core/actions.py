@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from snake_sim_node.core.config import ConfigError, check_config, config_file, load_yaml
+from snake_config.loader import ConfigError, check_config, config_file, load_yaml
 from snake_sim_node.core.robot import AXES
 
 KINDS = ("delta", "shift", "relax", "gait")

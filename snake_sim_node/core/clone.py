@@ -90,3 +90,22 @@ def world_from_snapshot(data: dict[str, Any]) -> World:
     world.steps = int(state["steps"])
     world.apply_targets()
     return world
+
+
+def predict_from_snapshot(data: dict[str, Any], actions: list[int]) -> tuple[dict[str, Any], np.ndarray]:
+    """What the snapshot's model predicts after `actions`: (the snapshot of its world after them, its body
+    positions) - a round's predicted end, against which the robot's measured end is compared."""
+    world = world_from_snapshot(data)
+    try:
+        world.run_sequence([int(a) for a in actions])
+        return snapshot(world), world.body_positions()
+    finally:
+        world.close()
+
+
+def snapshot_positions(data: dict[str, Any]) -> np.ndarray:
+    """The body positions (n, 3) a snapshot was taken at (a twin's: its fit of the measured bodies)."""
+    try:
+        return np.asarray(data["observed"]["body_positions"], dtype=float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SnapshotError(f"malformed snapshot: {exc}") from exc

@@ -5,7 +5,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from snake_sim_node.core.config import ConfigError, check_config, config_file, load_yaml
+from snake_config.loader import ConfigError, check_config, config_file, load_yaml
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from snake_sim_node.core.config import check_config, config_file, load_yaml
+from snake_config.loader import check_config, config_file, load_yaml
 from snake_sim_node.core.limits import infeasible_pairs
 from snake_sim_node.core.robot import RobotModel
 

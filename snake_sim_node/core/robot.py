@@ -8,7 +8,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from snake_sim_node.core.config import ConfigError, check_config, config_file, load_yaml
+from snake_config.loader import ConfigError, check_config, config_file, load_yaml
 
 AXES = ("pitch", "yaw")
 

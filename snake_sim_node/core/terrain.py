@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from snake_sim_node.core.config import ConfigError, config_file, load_config
+from snake_config.loader import ConfigError, config_file, load_config
 
 MAX_SEED = 2**32 - 1
 
@@ -111,13 +111,13 @@ class TerrainLibrary:
         elif kind == "rocks":
             rocks = tuple(Rock(**{k: float(v) for k, v in r.items()}) for r in spec["rocks"])
         elif kind == "rubble":
-            rocks = _rubble(spec, seed)
+            rocks = _rubble(spec, seed, name)
         else:
             raise ConfigError(f"terrain {name!r}: unknown kind {kind!r} (flat, step, rocks, rubble)")
         return Terrain(name=name, seed=seed, rocks=rocks)
 
 
-def _rubble(spec: dict[str, Any], seed: int) -> tuple[Rock, ...]:
+def _rubble(spec: dict[str, Any], seed: int, name: str = "rubble") -> tuple[Rock, ...]:
     """Rejection-sampled rocks; numpy's PCG64 gives the same stream on every machine for a seed."""
     rng = np.random.Generator(np.random.PCG64(seed))
     (x0, x1), (y0, y1) = spec["x_range"], spec["y_range"]
@@ -133,4 +133,8 @@ def _rubble(spec: dict[str, Any], seed: int) -> tuple[Rock, ...]:
         if all((x - r.x) ** 2 + (y - r.y) ** 2 >= spacing ** 2 for r in rocks):
             rocks.append(Rock(round(x, 6), round(y, 6), round(size_x, 6), round(size_y, 6),
                               round(height, 6), round(yaw, 6)))
+    if len(rocks) < int(spec["count"]):   # never a field of fewer rocks than asked for, silently
+        raise ConfigError(f"terrain {name!r}: only {len(rocks)} of count {int(spec['count'])} rocks fit within max_tries "
+                          f"{int(spec['max_tries'])} draws at min_spacing {spacing:g} m (seed {seed}): lower count "
+                          f"or min_spacing, or raise max_tries")
     return tuple(rocks)

@@ -44,8 +44,11 @@ class Trajectory:
 
 def validate(joint_names: Sequence[str], times: Sequence[float], positions: Sequence[Sequence[float]],
              velocities: Sequence[Sequence[float]], robot: RobotModel, start: float | None = None,
-             tolerance: float = 1e-6) -> Trajectory:
-    """Check a received trajectory and return it in index form; TrajectoryError names the first problem."""
+             tolerance: float = 1e-6, accelerations: Sequence[Sequence[float]] = (),
+             efforts: Sequence[Sequence[float]] = ()) -> Trajectory:
+    """Check a received trajectory and return it in index form; TrajectoryError names the first problem.
+    Velocities, accelerations and efforts (the simulator follows positions only) must each be empty or one per
+    joint at every point, and finite, as trajectory_msgs/JointTrajectoryPoint says."""
     names = list(joint_names)
     known = {n: i for i, n in enumerate(robot.joint_names)}
     unknown = [n for n in names if n not in known]
@@ -66,9 +69,13 @@ def validate(joint_names: Sequence[str], times: Sequence[float], positions: Sequ
             raise TrajectoryError(f"point {k}: {len(row)} positions for {len(names)} joints")
         if len(vel) not in (0, len(names)):
             raise TrajectoryError(f"point {k}: {len(vel)} velocities for {len(names)} joints")
+    for what, rows in (("accelerations", accelerations), ("efforts", efforts)):
+        for k, row in enumerate(rows):
+            if len(row) not in (0, len(names)):
+                raise TrajectoryError(f"point {k}: {len(row)} {what} for {len(names)} joints")
     q = np.asarray(positions, dtype=float).reshape(len(positions), len(names))
     t = np.asarray(times, dtype=float)
-    vel_values = np.asarray([v for vel in velocities for v in vel], dtype=float)
+    vel_values = np.asarray([v for rows in (velocities, accelerations, efforts) for row in rows for v in row], dtype=float)
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(t)) and np.all(np.isfinite(vel_values))):
         raise TrajectoryError("non-finite number (NaN or infinity) in the trajectory")
     if start is not None and not np.isfinite(start):

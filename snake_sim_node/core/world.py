@@ -7,7 +7,6 @@ and re-sends them after every restore; sleeping is off because it breaks restore
 from __future__ import annotations
 
 import functools
-import hashlib
 import os
 import tempfile
 import time
@@ -24,6 +23,7 @@ with quiet_stdout():
     from pybullet_utils.bullet_client import BulletClient
 
 from snake_sim_node.core.expansion import expand
+from snake_sim_node.core.readback import check_applied
 from snake_sim_node.core.reward import Metrics, measure, prune_reason
 from snake_sim_node.core.spec import WorldSpec
 from snake_sim_node.core.terrain import Terrain
@@ -51,15 +51,13 @@ class SavedState:
         self._world = None
 
 
-def _urdf_file(urdf: str) -> str:
-    """Write the URDF once per content and process (loadURDF needs a file)."""
-    digest = hashlib.sha256(urdf.encode()).hexdigest()[:16]
-    path = Path(tempfile.gettempdir()) / f"snake_atomic_{os.getpid()}_{digest}.urdf"
-    if not path.exists():
-        tmp = path.with_suffix(f".tmp{time.monotonic_ns()}")
-        tmp.write_text(urdf)
-        tmp.replace(path)
-    return str(path)
+def _load_urdf(client: "BulletClient", urdf: str, **kwargs) -> int:
+    """loadURDF of a URDF text: PyBullet reads a file, so it is written to a temporary one, removed once loaded
+    (a file kept per process once stayed behind in the temp folder after every sim_node and worker)."""
+    with tempfile.TemporaryDirectory(prefix="snake_atomic_urdf_") as folder:
+        path = Path(folder) / "snake.urdf"
+        path.write_text(urdf)
+        return client.loadURDF(str(path), **kwargs)
 
 
 class World:
@@ -86,13 +84,14 @@ class World:
                                     enableFileCaching=0)
         c.setGravity(0, 0, physics.gravity)
         self._build_terrain(spec.terrain)
-        self.snake = c.loadURDF(_urdf_file(robot.to_urdf()), basePosition=robot.start_positions()[0].tolist(),
+        self.snake = _load_urdf(c, robot.to_urdf(), basePosition=robot.start_positions()[0].tolist(),
                                 flags=pb.URDF_USE_SELF_COLLISION | pb.URDF_USE_INERTIA_FROM_FILE)
         names = {c.getJointInfo(self.snake, j)[1].decode(): j for j in range(c.getNumJoints(self.snake))}
         self.joint_ids = [names[n] for n in robot.joint_names]
         # Body links: body_0 is the base (-1); body_i is the child link of joint_i_yaw.
         self.body_links = [-1] + [names[f"joint_{i}_yaw"] for i in range(1, robot.body_count)]
         self._configure_dynamics()
+        check_applied(self)   # what PyBullet runs is what the config says, or the world is not built
         self._max_step = robot.max_velocity / physics.control_rate  # servo speed limit per control tick
         self._forces = [robot.max_torque] * robot.joint_count
         self._kp = [robot.position_gain] * robot.joint_count
@@ -126,12 +125,16 @@ class World:
     def _configure_dynamics(self) -> None:
         c, robot = self.client, self.spec.robot
         activation = pb.ACTIVATION_STATE_DISABLE_SLEEPING if self.spec.physics.disable_sleeping else pb.ACTIVATION_STATE_ENABLE_SLEEPING
+        # Body-wide settings in a call of their own, on the base: PyBullet's activationState and
+        # linearDamping / angularDamping setters take no link index and reset the call's link to the base,
+        # so in one call with the contact settings every child link silently kept PyBullet's defaults
+        # (lateral friction 0.5, no friction anchor) - issue 31. check_applied() reads every value back.
+        c.changeDynamics(self.snake, -1, activationState=activation, linearDamping=0.0, angularDamping=0.0)
         for link in [-1] + list(range(c.getNumJoints(self.snake))):
             c.changeDynamics(self.snake, link, lateralFriction=robot.lateral_friction,
                              rollingFriction=robot.rolling_friction, spinningFriction=robot.spinning_friction,
                              restitution=robot.restitution, anisotropicFriction=list(robot.anisotropic_friction),
-                             frictionAnchor=int(robot.friction_anchor),
-                             activationState=activation, linearDamping=0.0, angularDamping=0.0)
+                             frictionAnchor=int(robot.friction_anchor))
         # Neighbouring bodies overlap at their joint by construction: never collide them.
         for a, b in zip(self.body_links, self.body_links[1:]):
             c.setCollisionFilterPair(self.snake, self.snake, a, b, 0)

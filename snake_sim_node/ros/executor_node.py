@@ -10,7 +10,6 @@ import collections
 import sys
 import time
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from diagnostic_msgs.msg import DiagnosticArray
@@ -19,9 +18,11 @@ from std_srvs.srv import Trigger
 
 import snake_msgs_json
 
-from snake_sim_node.ros import ros_interface as ri
+from snake_ros import graph_names, messages, node_runner, parameters
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 from snake_sim_node.core.actions import ActionSet
-from snake_sim_node.core.config import ConfigError
+from snake_config.loader import ConfigError
 from snake_sim_node.core.executor import MODES, ActionExecutor, Command, SequenceGaps
 from snake_sim_node.core.physics import PhysicsSettings
 from snake_sim_node.core.robot import RobotModel
@@ -31,8 +32,8 @@ class ExecutorNode(Node):
     """The action executor as a ROS 2 node."""
 
     def __init__(self, **kwargs) -> None:
-        super().__init__("executor_node", namespace=ri.NAMESPACE, **kwargs)
-        ri.declare_parameters(self, "executor_node")   # config/snake_params.yaml and its schema (the one source)
+        super().__init__("executor_node", namespace=graph_names.NAMESPACE, **kwargs)
+        parameters.declare_parameters(self, "executor_node")   # config/snake_params.yaml and its schema (the one source)
         p = self.get_parameter
         config_dir = p("config_dir").value or None
         mode = p("mode").value
@@ -48,14 +49,14 @@ class ExecutorNode(Node):
         self.angles = None
         self.last_state_wall: float | None = None
 
-        self.command_pub = self.create_publisher(ri.JointTrajectory, "joint_commands", ri.QOS["joint_commands"])
-        self.status_pub = self.create_publisher(String, "action_status", ri.QOS["action_status"])
-        self.action_sub = self.create_subscription(Int32, "atomic_action", self.on_action, ri.QOS["atomic_action"])
+        self.command_pub = self.create_publisher(JointTrajectory, "joint_commands", graph_names.QOS["joint_commands"])
+        self.status_pub = self.create_publisher(String, "action_status", graph_names.QOS["action_status"])
+        self.action_sub = self.create_subscription(Int32, "atomic_action", self.on_action, graph_names.QOS["atomic_action"])
         self.gaps = SequenceGaps()
         self.refused: collections.Counter[str] = collections.Counter()   # rejected / dropped / lost since the last log line
         self.next_refusal_log = 0.0
-        self.create_subscription(ri.JointState, "joint_states", self.on_state, ri.QOS["joint_states"])
-        self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, ri.QOS["/diagnostics"])
+        self.create_subscription(JointState, "joint_states", self.on_state, graph_names.QOS["joint_states"])
+        self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, graph_names.QOS["/diagnostics"])
         self.create_service(Trigger, "executor/stop", self.on_stop)
         # Wall clock on purpose: when the simulator dies, its /clock stops too.
         self.create_timer(min(0.1, self.timeout / 2), self.watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -95,7 +96,7 @@ class ExecutorNode(Node):
     def send(self, command: Command | None) -> None:
         """Publish a joint command (nothing for None)."""
         if command is not None:
-            self.command_pub.publish(ri.joint_trajectory(self.names, command.positions, command.times, command.start))
+            self.command_pub.publish(messages.joint_trajectory(self.names, command.positions, command.times, command.start))
 
     # --- callbacks ----------------------------------------------------------------------------------
     def on_action(self, msg: Int32, info: dict) -> None:
@@ -135,15 +136,15 @@ class ExecutorNode(Node):
                 out.append((msg.data, info.get("publication_sequence_number")))
         return out
 
-    def on_state(self, msg: ri.JointState) -> None:
+    def on_state(self, msg: JointState) -> None:
         """A joint state: feed the executor and send the command and events it returns (bad states logged, ignored)."""
-        angles = ri.joint_state_positions(msg, self.names)
+        angles = messages.joint_state_positions(msg, self.names)
         if angles is None:
             self.get_logger().warning("joint_states ignored: a joint is missing or not finite", throttle_duration_sec=5.0)
             return
         self.angles = angles
         self.last_state_wall = time.monotonic()
-        command, events = self.core.on_state(angles, ri.from_time(msg.header.stamp))
+        command, events = self.core.on_state(angles, messages.from_time(msg.header.stamp))
         self.send(command)   # the command first: a listener reacting to `started` finds it already sent
         self.publish_events(events)
 
@@ -151,7 +152,7 @@ class ExecutorNode(Node):
         """A simulator reset ends the running and queued actions as dropped (the state they ran on is gone);
         no hold is sent: the simulator already holds its reset pose."""
         for status in msg.status:
-            if status.name == ri.SIM_DIAGNOSTIC_NAME and any(kv.key == "event" and kv.value == "reset" for kv in status.values):
+            if status.name == graph_names.SIM_DIAGNOSTIC_NAME and any(kv.key == "event" and kv.value == "reset" for kv in status.values):
                 events = self.core.stop(self.stamp(), f"interrupted: the simulator reported {status.message}")
                 self.core.last_target = None   # a later hold must not pull the robot back to the old episode
                 self.publish_events(events)
@@ -174,16 +175,12 @@ class ExecutorNode(Node):
             self.send(self.core.hold(self.angles))
             self.publish_events(events)
 
+    def report_fates(self) -> None:
+        """The closing line: every id's counted fate and the late set-points (stderr: /rosout may be gone
+        after a signal)."""
+        sys.stderr.write(f"executor_node: {self.core.fates()}; {self.gaps.summary()}\n")
+
 
 def main(args: list[str] | None = None) -> int:
     """Run executor_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
-    node = ri.start_node(ExecutorNode, "executor_node", args)
-    if isinstance(node, int):   # it could not start: the exit code
-        return node
-    try:
-        ri.spin(node)   # until SIGINT / SIGTERM (the stop flag)
-    finally:
-        sys.stderr.write(f"executor_node: {node.core.fates()}; {node.gaps.summary()}\n")   # (stderr: /rosout may be gone after a signal)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node_runner.run_node(ExecutorNode, "executor_node", args, wind_down=ExecutorNode.report_fates)

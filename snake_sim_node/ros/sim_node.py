@@ -3,7 +3,7 @@ free-running; owns /clock; publishes joint states, body poses, body markers, the
 latched) and the robot description; follows joint_commands like ros2_control's joint_trajectory_controller;
 serves the simulator-clone snapshot.
 
-Topics, services and QoS: snake_sim_node/ros/ros_interface.py and docs/ros_graph.md."""
+Topics, services and QoS: snake_ros/graph_names.py and docs/ros_graph.md."""
 from __future__ import annotations
 
 import json
@@ -21,8 +21,11 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from snake_sim_node.ros import ros_interface as ri
-from snake_sim_node.ros import shutdown
+from snake_ros import graph_names, messages, node_runner, parameters
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+from geometry_msgs.msg import PoseArray
+from snake_ros import shutdown
 from snake_sim_node.core.clone import snapshot
 from snake_sim_node.core.limits import make_feasible
 from snake_sim_node.core.spec import WorldSpec
@@ -34,9 +37,9 @@ class SimNode(Node):
     """The simulator as a ROS 2 node."""
 
     def __init__(self, **kwargs) -> None:
-        super().__init__("sim_node", namespace=ri.NAMESPACE, **kwargs)
+        super().__init__("sim_node", namespace=graph_names.NAMESPACE, **kwargs)
         # Defaults, ranges, read-only flags: config/snake_params.yaml and its schema (the one source).
-        ri.declare_parameters(self, "sim_node")
+        parameters.declare_parameters(self, "sim_node")
         p = self.get_parameter
         terrain, seed = p("terrain").value, p("seed").value
         self.spec = WorldSpec.load(terrain, seed, p("config_dir").value or None)   # ConfigError: reported by main()
@@ -59,22 +62,22 @@ class SimNode(Node):
         self.ticks = 0
         self.resetting = False
         self.blowups = 0
-        self._poses_msg: ri.PoseArray | None = None     # re-used messages (constructors are slow)
-        self._markers_msg: ri.MarkerArray | None = None
-        self._js_msg: ri.JointState | None = None
+        self._poses_msg: PoseArray | None = None     # re-used messages (constructors are slow)
+        self._markers_msg: MarkerArray | None = None
+        self._js_msg: JointState | None = None
         self._clock_msg = Clock()
         self.lock = threading.Lock()   # the world: ticks on the main thread, callbacks on the spinner
 
-        self.clock_pub = self.create_publisher(Clock, "/clock", ri.QOS["/clock"])
-        self.js_pub = self.create_publisher(ri.JointState, "joint_states", ri.QOS["joint_states"])
-        self.pose_pub = self.create_publisher(ri.PoseArray, "body_poses", ri.QOS["body_poses"])
-        self.marker_pub = self.create_publisher(ri.MarkerArray, "markers", ri.QOS["markers"])
-        self.terrain_pub = self.create_publisher(ri.MarkerArray, "terrain_markers", ri.QOS["terrain_markers"])
-        self.description_pub = self.create_publisher(String, "robot_description", ri.QOS["robot_description"])
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", ri.QOS["/diagnostics"])
+        self.clock_pub = self.create_publisher(Clock, "/clock", graph_names.QOS["/clock"])
+        self.js_pub = self.create_publisher(JointState, "joint_states", graph_names.QOS["joint_states"])
+        self.pose_pub = self.create_publisher(PoseArray, "body_poses", graph_names.QOS["body_poses"])
+        self.marker_pub = self.create_publisher(MarkerArray, "markers", graph_names.QOS["markers"])
+        self.terrain_pub = self.create_publisher(MarkerArray, "terrain_markers", graph_names.QOS["terrain_markers"])
+        self.description_pub = self.create_publisher(String, "robot_description", graph_names.QOS["robot_description"])
+        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", graph_names.QOS["/diagnostics"])
         # Raw: the size is checked before rclpy builds a Python object per point (1,000,000 points cost ~50 s
         # and 1 GB, stalling the loop through the GIL); a command is deserialised only when it can be valid.
-        self.create_subscription(JointTrajectory, "joint_commands", self.on_command_bytes, ri.QOS["joint_commands"],
+        self.create_subscription(JointTrajectory, "joint_commands", self.on_command_bytes, graph_names.QOS["joint_commands"],
                                  raw=True)
         self.create_service(Trigger, "sim/snapshot", self.on_snapshot)
         self.create_service(Trigger, "sim/reset", self.on_reset)
@@ -82,7 +85,7 @@ class SimNode(Node):
         self.paused = False
 
         self.description_pub.publish(String(data=self.robot.to_urdf()))
-        self.terrain_pub.publish(ri.terrain_markers(self.spec.terrain, 0.0))
+        self.terrain_pub.publish(messages.terrain_markers(self.spec.terrain, 0.0))
         self.publish_state(force=True)
         self.get_logger().info(f"terrain {terrain} (seed {seed}), {self.control_rate:g} Hz control, "
                                f"real_time_factor {self.rtf:g}")
@@ -96,9 +99,9 @@ class SimNode(Node):
     # --- callbacks ----------------------------------------------------------------------------------
     def on_command_bytes(self, data: bytes) -> None:
         """Raw joint_commands: refuse an oversized message before decoding, else on_command."""
-        if len(data) > ri.MAX_COMMAND_BYTES:
+        if len(data) > graph_names.MAX_COMMAND_BYTES:
             self.get_logger().warning(f"joint_commands rejected before decoding, keeping the previous command: "
-                                      f"{len(data)} bytes exceed the limit of {ri.MAX_COMMAND_BYTES} bytes",
+                                      f"{len(data)} bytes exceed the limit of {graph_names.MAX_COMMAND_BYTES} bytes",
                                       throttle_duration_sec=1.0)
             return
         self.on_command(deserialize_message(data, JointTrajectory))
@@ -109,9 +112,11 @@ class SimNode(Node):
             self.get_logger().warning(f"joint_commands rejected, keeping the previous command: {len(msg.points)} "
                                       f"points exceed the limit of {MAX_POINTS}")
             return
-        names, times, positions, velocities, start = ri.trajectory_fields(msg)
+        names, times, positions, velocities, start = messages.trajectory_fields(msg)
         try:
-            trajectory = validate(names, times, positions, velocities, self.robot, start)
+            trajectory = validate(names, times, positions, velocities, self.robot, start,
+                                  accelerations=[p.accelerations for p in msg.points],
+                                  efforts=[p.effort for p in msg.points])
         except TrajectoryError as exc:
             self.get_logger().warning(f"joint_commands rejected, keeping the previous command: {exc}")
             return
@@ -190,8 +195,8 @@ class SimNode(Node):
     def publish_diagnostic(self, level: bytes, message: str, **values: str) -> None:
         """Publish one status of the simulator on /diagnostics (extra key-values from `values`)."""
         diag = DiagnosticArray()
-        diag.header.stamp = ri.to_time(self.now)
-        diag.status = [DiagnosticStatus(level=level, name=ri.SIM_DIAGNOSTIC_NAME, message=message, hardware_id="pybullet",
+        diag.header.stamp = messages.to_time(self.now)
+        diag.status = [DiagnosticStatus(level=level, name=graph_names.SIM_DIAGNOSTIC_NAME, message=message, hardware_id="pybullet",
                                         values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])]
         self.diag_pub.publish(diag)
 
@@ -200,7 +205,7 @@ class SimNode(Node):
         self.blowups += 1
         self.get_logger().error(f"physics blow-up ({reason}): resetting the world")
         diag = DiagnosticArray()
-        diag.header.stamp = ri.to_time(self.now)
+        diag.header.stamp = messages.to_time(self.now)
         diag.status = [DiagnosticStatus(level=DiagnosticStatus.ERROR, name="snake/sim_node", message=f"physics blow-up: {reason}; world reset",
                                         hardware_id="pybullet", values=[KeyValue(key="blowups", value=str(self.blowups))])]
         self.diag_pub.publish(diag)
@@ -210,7 +215,7 @@ class SimNode(Node):
         """/clock, and what is due this tick (or everything, `force`); `poses`: the body poses of this state
         if already read (check_health's), so that a tick reads the simulator once."""
         stamp = self.now
-        self._clock_msg.clock = ri.to_time(stamp)
+        self._clock_msg.clock = messages.to_time(stamp)
         self.clock_pub.publish(self._clock_msg)
         n = self.ticks
         if force or (self.js_every and n % self.js_every == 0):
@@ -218,26 +223,28 @@ class SimNode(Node):
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):   # never publish NaN
                 self.on_blowup("non-finite joint state")
                 return
-            self._js_msg = ri.joint_state(self.names, q, v, stamp, self._js_msg)
+            self._js_msg = messages.joint_state(self.names, q, v, stamp, self._js_msg)
             self.js_pub.publish(self._js_msg)
         want_pose = force or (self.pose_every and n % self.pose_every == 0)
         want_markers = force or (self.marker_every and n % self.marker_every == 0)
         if want_pose or want_markers:
             positions, quats = self.world.body_poses() if poses is None else poses   # finite: check_health passed
             if want_pose:
-                self._poses_msg = ri.pose_array(positions, quats, stamp, self._poses_msg)
+                self._poses_msg = messages.pose_array(positions, quats, stamp, self._poses_msg)
                 self.pose_pub.publish(self._poses_msg)
             if want_markers:
-                self._markers_msg = ri.body_markers(positions, quats, self.robot.body_length,
+                self._markers_msg = messages.body_markers(positions, quats, self.robot.body_length,
                                                     self.robot.body_half_width, stamp, self._markers_msg,
                                                     self.robot.body_shape)
                 self.marker_pub.publish(self._markers_msg)
 
-    def run(self, executor: SingleThreadedExecutor) -> None:
+    def run(self) -> None:
         """Step until shutdown: paced (sleep to each tick's wall time) or free-running (no waiting). Callbacks
         are served by a second thread blocked in rcl's wait (no cost while idle), under the world lock:
         a spin_once(timeout 0) between ticks cost as much as the physics (bench/graph.py)."""
         stop = threading.Event()
+        executor = SingleThreadedExecutor()
+        executor.add_node(self)
 
         def spin() -> None:
             while not stop.is_set() and rclpy.ok():
@@ -276,6 +283,7 @@ class SimNode(Node):
         finally:
             stop.set()
             spinner.join(timeout=2.0)
+            executor.shutdown(timeout_sec=0)
 
     def destroy_node(self) -> None:
         """Close the PyBullet world, then destroy the node."""
@@ -285,15 +293,4 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run sim_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
-    node = ri.start_node(SimNode, "sim_node", args)
-    if isinstance(node, int):   # it could not start: the exit code
-        return node
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        node.run(executor)
-    finally:
-        executor.shutdown(timeout_sec=0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node_runner.run_node(SimNode, "sim_node", args, run=SimNode.run)

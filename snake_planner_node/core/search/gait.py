@@ -6,6 +6,8 @@ as joint targets at the control rate through `World.tick` (so the same servo rat
 simulated time of `depth` atomic actions. Metrics are reported after each action-length segment."""
 from __future__ import annotations
 
+import dataclasses
+import threading
 import time
 from typing import Any, Callable
 
@@ -16,7 +18,7 @@ from snake_sim_node.core.expansion import gait_angles
 from snake_sim_node.core.limits import make_feasible
 
 from snake_planner_node.core.search.result import PRUNE_REASONS, SearchResult
-from snake_planner_node.core.search.root import SearchRoot
+from snake_planner_node.core.search.root import SearchRoot, search_root
 from snake_planner_node.core.search.settings import SearchSettings, load_planner_config
 
 
@@ -60,3 +62,19 @@ def run_gait(root: SearchRoot, settings: SearchSettings, progress: Callable[[flo
                         "spatial_frequency": gait.spatial_frequency, "temporal_frequency": gait.temporal_frequency,
                         "phase_offset": gait.phase_offset, "direction": direction,
                         "pitch_offset": gait.pitch_offset, "yaw_offset": gait.yaw_offset}})
+
+
+def best_direction_gait(root: SearchRoot | Any, depth: int,
+                        cancel: threading.Event | None = None) -> tuple[int, dict[int, SearchResult]] | None:
+    """The gait baseline as every comparison runs it: from `root` (a SearchRoot, a WorldSpec or a snapshot) for
+    the simulated time of `depth` actions in both directions (-1, +1); (the direction of the larger y_min,
+    the result of each direction), or None when `cancel` is set before both ran."""
+    root = search_root(root)
+    base = SearchSettings.from_config(search="gait", depth=depth, n_actions=root.n_actions)
+    runs: dict[int, SearchResult] = {}
+    for direction in (-1, 1):
+        if cancel is not None and cancel.is_set():
+            return None
+        extra = {**base.extra, "gait_baseline": {**base.extra["gait_baseline"], "direction": direction}}
+        runs[direction] = run_gait(root, dataclasses.replace(base, extra=extra))
+    return max(runs, key=lambda d: runs[d].y_min), runs

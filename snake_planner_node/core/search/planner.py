@@ -29,13 +29,14 @@ import time
 from typing import Any, Callable
 
 from snake_planner_node.core.rankers import CategoryRanker, ExploringRanker, Ranker, RankerError, make_ranker
-from snake_planner_node.core.search.backends import Backend, Cancelled, make_backend
+from snake_planner_node.core.search.backend import Backend, Cancelled
+from snake_planner_node.core.search.backends import make_backend
 from snake_planner_node.core.search.gait import run_gait
 from snake_planner_node.core.search.result import PRUNE_REASONS, SearchResult
 from snake_planner_node.core.search.root import SearchRoot, search_root
 from snake_planner_node.core.search.settings import SearchError, SearchSettings, load_planner_config
-from snake_planner_node.core.search.tree import (BranchTask, GotoTask, Job, NodeTask, RankTask, SubtreeTask,
-                                                TaskResult, columnar, split_tier)
+from snake_planner_node.core.search.tasks import (BranchTask, GotoTask, Job, NodeTask, RankTask, SubtreeTask,
+                                                 TaskResult, columnar, split_tier)
 
 Progress = Callable[[float, int, int], None]   # (fraction done, tier index, evaluations so far)
 
@@ -44,6 +45,54 @@ def tree_size(n: int, depth: int, tier: int, beam: int | None = None) -> int:
     """Simulations of a search without pruning: (depth / tier) * (K + K^2 + ... + K^tier), K = beam or n."""
     k = n if beam is None else beam
     return (depth // tier) * sum(k ** i for i in range(1, tier + 1))
+
+
+BOUND_CAP = 10 ** 18   # simulation_bound saturates here: a bound this large only ever meets a refusal
+
+
+def simulation_bound(n: int, depth: int, tier: int, beam: int | None = None, first: int | None = None,
+                     ranker_simulates: bool = False, cap: int = BOUND_CAP) -> int:
+    """A true upper bound on a search's simulations (`evaluations`, plus the ranker's own when it simulates:
+    the oracle), whatever is pruned: n candidates, K = beam (n: no reduction), `first` the most first-level
+    actions a tier keeps (root_beam, or a stalled tier's stall_root_beam; default K).
+
+    Every expanded node simulates its children in ranked order until K survived, so a node may simulate all
+    n of them (each pruned child replaced by the next-ranked one); a tier's first level likewise simulates at
+    most n, of which at most `first` survive (a widened stalled tier included). Level L + 1 of a tier thus
+    has at most S_L * n simulations, S_1 = first, S_(L+1) = S_L * K survivors, and a simulating ranker at
+    most n per ranked node (each expanded node and the tier root). Without reduction (K = first = n) this is
+    tree_size() exactly. Computed without big integers: any value above `cap` is `cap` (depth 10^30 is
+    answered at once)."""
+    k = n if beam is None else max(1, min(beam, n))
+    w = k if first is None else max(1, min(first, n))
+    tiers = depth // tier
+    levels = tier - 1                      # levels below the first
+    if k == 1:
+        expanded = min(cap, levels * w)    # survivors per level stay w: closed form, no loop over levels
+        sims = min(cap, n + expanded * n)
+    else:
+        sims, survivors, expanded = n, w, 0
+        for _ in range(levels):
+            if sims >= cap:
+                break
+            expanded += survivors
+            sims += survivors * n
+            survivors = min(cap, survivors * k)
+        sims, expanded = min(sims, cap), min(expanded, cap)
+    if ranker_simulates:
+        sims = min(cap, sims + n * (1 + expanded))
+    return cap if tiers and sims > cap // tiers else min(cap, tiers * sims)
+
+
+def settings_bound(settings: SearchSettings, cap: int = BOUND_CAP) -> int:
+    """simulation_bound() of resolved search settings (0 for the gait baseline, which searches nothing)."""
+    if settings.search == "gait":
+        return 0
+    n = len(settings.candidates)
+    width = settings.root_beam or settings.beam
+    first = max(width, _stall_width(settings, width) or 0) if settings.reduced else n
+    return simulation_bound(n, settings.depth, settings.tier, settings.beam, first,
+                            ranker_simulates=settings.reduced and settings.ranker == "oracle", cap=cap)
 
 
 class Planner:
@@ -85,13 +134,15 @@ class Planner:
             return run_gait(root, settings, progress)
         ranker = _ranker(settings)
         job = Job(root=root, ranker=ranker, settings=settings, featurizer=featurizer, terrain=terrain)
-        self.backend.setup(job)
-        setup_time = time.perf_counter() - start
         total = TaskResult()
         prefix: tuple[int, ...] = ()
         steps: list[tuple[float, float, float]] = []
         tiers, cancelled, stopped, done = settings.tiers, False, None, 0
+        setup_time = 0.0
         try:
+            # (a world that takes long to build - a tiny time step - is cancelled here too)
+            self.backend.setup(job, cancel)
+            setup_time = time.perf_counter() - start
             for index in range(tiers):   # (tier: the depth of each; index: which one)
                 width = settings.root_beam or settings.beam   # the tier root's first level (a wide beam: more)
                 tier_search = self._beam_tier if split_below_first_level(settings) else self._subtree_tier

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from snake_planner_node.core.search.settings import SearchSettings
-from snake_planner_node.core.search.tree import BLOWUP
+from snake_planner_node.core.search.tasks import BLOWUP
 
 RESULT_SCHEMA = "snake_atomic/search_result@1"
 PRUNE_REASONS = ("backtrack", "coiled", "infeasible", BLOWUP)

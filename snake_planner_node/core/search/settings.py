@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from snake_sim_node.core.actions import ActionSet
-from snake_sim_node.core.config import config_file, load_config
+from snake_config.loader import config_file, load_config
 
 from snake_planner_node.core.names import BACKENDS, RANKER_NAMES, REMOTE_BACKENDS, SEARCHES, TREE_SEARCHES
 
@@ -47,6 +47,22 @@ def _count(value: Any, name: str, low: int, what: str = "") -> None:
     """`value` is an int >= low (bools are not counts), else SearchError naming `name`."""
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
         raise SearchError(f"{name} must be an integer >= {low}{what}, got {value!r}")
+
+
+WORKERS_PER_CORE = 4   # the most worker processes per core a search on this machine may start
+
+
+def check_workers(workers: int, backend: str = "local", ray_address: str | None = None) -> None:
+    """SearchError unless `workers` worker processes fit this machine: at most WORKERS_PER_CORE per core for
+    the processes started here (the local pool, a local Ray instance); a remote Ray cluster is not capped."""
+    if backend == "inline" or (backend == "ray" and ray_address):
+        return
+    cores = max(1, os.cpu_count() or 1)
+    cap = WORKERS_PER_CORE * cores
+    if isinstance(workers, int) and workers > cap:
+        raise SearchError(f"workers {workers} is more than this machine can run: at most {cap} ({WORKERS_PER_CORE} "
+                          f"per core, {cores} core(s)); each worker is a process simulating full time; "
+                          f"use 0 (one per core) or 1..{cap}")
 
 
 @dataclass(frozen=True)
@@ -138,6 +154,7 @@ class SearchSettings:
         _count(self.explore_pool, "explore_pool", 0, " (0: every candidate)")
         _count(self.ranker_seed, "ranker_seed", 0)
         _count(self.workers, "workers", 0, " (0 = one per core)")
+        check_workers(self.workers, self.backend, self.ray_address)
         n = self.n_actions
         if self.root_beam is not None and (isinstance(self.root_beam, bool) or not isinstance(self.root_beam, int)
                                            or not 1 <= self.root_beam <= n):

@@ -3,7 +3,7 @@
 A node's parameters, their default values and their descriptors come from two files of config/:
 `snake_params.yaml` (the values, in the ros__parameters format that `--params-file` takes) and its JSON
 Schema `schemas/snake_params.schema.json` (per parameter: type, description, minimum/maximum, enum,
-readOnly). The nodes declare exactly what `node_parameters()` returns (snake_sim_node.ros.ros_interface
+readOnly). The nodes declare exactly what `node_parameters()` returns (snake_ros
 `declare_parameters`), and the CLI takes its defaults from the same values, so no default or range is
 written in code. Pure Python: the ROS shell turns a `ParamSpec` into a ParameterDescriptor.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from snake_sim_node.core.config import ConfigError, config_schema, ros_parameters
+from snake_config.loader import ConfigError, config_schema, ros_parameters
 
 NAMESPACE = "snake"
 PARAMS_FILE = "snake_params.yaml"

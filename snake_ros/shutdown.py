@@ -1,10 +1,11 @@
-"""How every process of snake_atomic stops on SIGINT and SIGTERM: the signal sets a flag, it never raises.
+"""How every process of snake_atomic stops on SIGINT, SIGTERM and SIGHUP (a closed terminal: the same stop as
+a Ctrl-C, so a recorder finishes its bag): the signal sets a flag, it never raises.
 
 rclpy's default handler shuts the context down from its signal thread at any moment (a timer, a thread or
 the sim's run loop then publishes on an invalid context), and a handler that raises KeyboardInterrupt in the
 main thread lands wherever that thread is, inside rclpy too (once in rclpy's Task.__init__: a half-built
 Future whose __del__ failed at exit; once in its C++ take: pybind11's "Unable to convert call argument").
-So a signal only sets `requested()`; ros_interface.spin, the sim's run loop, the planner's wind-down and the
+So a signal only sets `requested()`; snake_ros.node_runner.spin, the sim's run loop, the planner's wind-down and the
 traverse client look at it between two short waits and stop in order, the context valid until the end.
 
 Standard library only: `snake_cli.main` installs it before its own imports (0.2 s; rclpy's take longer), so
@@ -18,7 +19,7 @@ import sys
 import threading
 import time
 
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)   # SIGHUP: the terminal was closed (issue 28)
 # s: a signalled node still running this long is stuck in a library call (a DDS entity's destruction, a
 # server's stop) and exits anyway (exit_within); a node whose own wind-down may take longer says so
 STOP_BOUND_S = 10.0
@@ -37,7 +38,7 @@ def _on_signal(signum: int, frame: object) -> None:
 
 
 def install() -> None:
-    """SIGINT and SIGTERM set the stop flag from now on (idempotent; an earlier signal stays recorded), and
+    """SIGINT, SIGTERM and SIGHUP set the stop flag from now on (idempotent; an earlier signal stays recorded), and
     are unblocked: a launcher starts its nodes with them blocked (snake_cli.node_commands.child_options), so
     that one sent during Python's own start-up waits for this handler."""
     for s in SIGNALS:
@@ -55,6 +56,7 @@ def restore() -> None:
     that are not long-running nodes; the stop flag is cleared)."""
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
     clear()
 
 
@@ -85,7 +87,12 @@ def clear() -> None:
     _received.clear()
 
 
-def exit_within(seconds: float, name: str, code: int = 0) -> threading.Thread:
+# The exit code of a process its stop bound forced out (as coreutils' timeout): not 0, so that `snake launch`
+# and `snake traverse` name the node that did not stop by itself.
+FORCED_EXIT_CODE = 124
+
+
+def exit_within(seconds: float, name: str, code: int = FORCED_EXIT_CODE) -> threading.Thread:
     """From the first SIGINT / SIGTERM on, give the process `seconds` to stop by itself, then end it: a library
     call that never returns (a DDS entity's destruction, a server's stop) must not keep a stopped node alive
     (issue 15: foxglove_node once outlived a SIGTERM by 30 s under load; a recorder_node once outlived its

@@ -25,7 +25,7 @@ def share_dirs() -> list[Path]:
     candidates: list[Path] = []
     if os.environ.get("SNAKE_ATOMIC_SHARE"):
         candidates.append(Path(os.environ["SNAKE_ATOMIC_SHARE"]))
-    candidates.append(Path(__file__).resolve().parents[2])
+    candidates.append(Path(__file__).resolve().parents[1])   # snake_config/loader.py -> the checkout
     candidates.append(Path(sys.prefix) / "share" / PACKAGE)
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         if prefix:
@@ -103,6 +103,26 @@ def check_config(data: Any, name: str, where: str) -> dict[str, Any]:
         path, message = error
         raise ConfigError(f"{where}: {path + ': ' if path else ''}{message}")
     return data
+
+
+def check_ros_parameters(file: str, node: str, values: dict[str, Any]) -> None:
+    """ConfigError "parameter <name>: <what was expected>" unless a node's parameters as set (`values`: from
+    --params-file and -p overrides) are valid under config/<file>'s schema, as the file's own values are
+    (one rule for every node: a bad value stops it at start-up, exit 2). Keys the schema does not describe
+    for `node` (string arrays the node adds) are not checked here."""
+    name = Path(file).stem
+    data = load_config(config_file(file), name)
+    try:
+        described = config_schema(name)["properties"][node]["properties"]["ros__parameters"]["properties"]
+        params = dict(data[node]["ros__parameters"])
+    except KeyError:
+        raise ConfigError(f"config/{file}: missing {node}.ros__parameters") from None
+    params.update({k: v for k, v in values.items() if k in described})
+    error = snake_msgs_json.schema_error(_config_validator(name), {**data, node: {"ros__parameters": params}})
+    if error is not None:
+        path, message = error
+        key = path.removeprefix(f"{node}.ros__parameters").lstrip(".")
+        raise ConfigError(f"parameter {key}: {message}" if key else f"parameters: {message}")
 
 
 def ros_parameters(file: str, node: str) -> dict[str, Any]:

@@ -1,30 +1,40 @@
-"""The README's "Results against the paper" table, rebuilt from the benchmarks' data (never retyped).
+"""The goals tables ("Results against the paper"), rebuilt from the benchmarks' data (never retyped).
 
 Every benchmark section (bench/_report.write_section) leaves its raw numbers in bench/results/<name>.json and
-its markdown between <!-- bench:<name> --> markers in docs/. Each row of ROWS below names the section, the JSON
-keys it reads, the paper's figure or the goal, and the command; the "measured" cell is formatted from the
-JSON, the record cell links to the section (with its "Measured on" date and commit). A row whose JSON or key is
-missing says "not measured in this checkout" instead of keeping an old number. The table is written between
-<!-- results:begin --> and <!-- results:end --> in README.md.
+its markdown between <!-- bench:<name> --> markers in docs/ (a superseded section moved to docs/history/ keeps
+them as <!-- history:bench:<name> -->). Each row of ROWS below names the section, the JSON keys it reads, the
+paper's figure or the goal, and the command; the "measured" cell is formatted from the JSON, the record cell
+links to the section (with its "Measured on" date and commit). A row whose JSON or key is missing says "not
+measured in this checkout" instead of keeping an old number. The rows are written, by their `table`, between
+<!-- results:begin --> and <!-- results:end --> of docs/results.md (today's learning goals) and of
+docs/performance.md (the speed goals), and the earlier rows between <!-- results-earlier:begin --> and
+<!-- results-earlier:end --> of docs/results.md (TABLES).
 
-    snake docs            # (make docs) rewrite the generated files, this table of README.md among them
-    snake docs --check    # exit 1 if one is not what its data gives (the README: which row differs)
+    python -m tools.docs            # (make docs) rewrite the generated files, these tables among them
+    python -m tools.docs --check    # exit 1 if one is not what its data gives (which row differs)
 """
 from __future__ import annotations
 
 import json
+import os
 import re
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from .common import CommandError
+
+class DocsError(Exception):
+    """A generated block cannot be written: its markers are missing, or it is out of date."""
+
 
 REPO = Path(__file__).resolve().parent.parent   # the checkout: bench/results/ is not installed
 RESULTS = REPO / "bench" / "results"
-README = REPO / "README.md"
 MARKER = "results"
+# where each table of rows is written: (doc, block) -> the rows' `table` value
+TABLES = {("docs/results.md", "results"): "goals", ("docs/results.md", "results-earlier"): "earlier",
+          ("docs/performance.md", "results"): "performance"}
+DOCS = tuple(dict.fromkeys(doc for doc, _ in TABLES))    # the docs holding generated tables
 # Sections measured before this time ran on the capsule model (the physics issue, commit 6d3f3d7): their
 # distances contain the capsule's free sideways drift (docs/performance.md says the same).
 CAPSULE_UNTIL = "2026-12-15 14:51"
@@ -109,6 +119,11 @@ class Row:
     command: str | None = None    # None: the command in the section's heading
     met: Callable[[dict], bool] | None = None   # the goal met? (appended to the goal cell)
     reward: bool = False          # its figures depend on the reward (distances a search reached, labels)
+    table: str = ""               # the table it is written in (TABLES); "": "performance" for PERF rows, else "goals"
+
+    @property
+    def where(self) -> str:
+        return self.table or ("performance" if self.doc == PERF else "goals")
 
 
 def plan_walls(data: dict) -> str:
@@ -159,7 +174,9 @@ def recording_overhead(data: dict) -> str:
 
 
 PERF, RES = "docs/performance.md", "docs/results.md"
-# the README shows issue 13's runs on an idle machine (22 Dec); the side-by-side old/new runs stay in "speed", "graph_speed"
+# superseded sections, moved with their session (docs/history/)
+H21, H22, H16 = "docs/history/2026-12-21-results.md", "docs/history/2026-12-22-results.md", "docs/history/2026-12-16-results.md"
+# the performance goals table shows issue 13's runs on an idle machine (22 Dec); the side-by-side old/new runs stay in "speed", "graph_speed"
 SPEED, GRAPH_SPEED = "speed_idle", "graph_speed_idle"
 # every scoreboard section (bench/learning.py) reads the same way: each row label's mean y_min, and its ratio to random
 def scoreboard_cell(data: dict, base: str = "beam-random") -> str:
@@ -186,15 +203,49 @@ def scoreboard_cell(data: dict, base: str = "beam-random") -> str:
 SCOREBOARD_CELL = scoreboard_cell
 
 
+def _scoreboard_means(data: dict) -> dict[str, float]:
+    rows = get(data, "rows")
+    return {label: mean([v["y_min"] for v in entry.values() if isinstance(v, dict) and "y_min" in v])
+            for label, entry in rows.items()}
+
+
+def scoreboard_met(data: dict, label: str) -> bool:
+    """The scoreboard goal: `label`'s mean y_min ≥ 2 × beam-random's and ≥ 1.5 × the best gait direction's."""
+    means = _scoreboard_means(data)
+    try:
+        ours, random, gait = means[label], means["beam-random"], means["gait (best direction)"]
+    except KeyError as exc:
+        raise Missing(f"rows/{exc.args[0]}") from None
+    return ours >= 2 * random and ours >= 1.5 * gait
+
+
+def rank_met(data: dict, label: str, prior: str) -> bool:
+    """The rank goal: `label`'s top 5 ≥ 0.80 and ≥ the state-blind prior's + 0.05."""
+    rows = get(data, "rows")        # (labels hold "/": not key paths)
+    try:
+        ours, base = rows[label]["top_5"], rows[prior]["top_5"]
+    except (KeyError, TypeError):
+        raise Missing(f"rows/{label}|{prior}: top_5") from None
+    return ours >= 0.80 and ours >= base + 0.05
+
+
 def validation_row(label: str, section: str) -> Row:
-    """A README row of a validation scoreboard (for choosing a model or a search rule, not for the report)."""
-    return Row(label, section, RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True)
+    """A row of a validation scoreboard (for choosing a model or a search rule, not for the report)."""
+    return Row(label, section, H22 if section == "scoreboard_validation_stall" else H21, SCOREBOARD_CELL,
+               "for choosing, not for the report", reward=True, table="earlier")
 
 
 ROWS: list[Row] = [
-    Row("beam search on held-out fields: mean y_min per ranker / baseline (the scoreboard)", "scoreboard", RES,
-        SCOREBOARD_CELL,
-        "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True),
+    Row("beam search on held-out fields, the physics as configured (issue 31): mean y_min per ranker / baseline",
+        "scoreboard_physics_fixed", RES, SCOREBOARD_CELL,
+        "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True,
+        met=lambda d: scoreboard_met(d, "beam-SVM (models/default.npz)")),
+    Row("the same fields and rankers on the physics as it ran before issue 31 (9 of 10 bodies at PyBullet's "
+        "default friction, no anchors; the code of 5289a55)", "scoreboard_physics_old", RES, SCOREBOARD_CELL,
+        "side by side with the first row of today's goals", reward=True, table="earlier"),
+    Row("beam search on held-out fields before issue 31 (the scoreboard of 22 Dec: 9 of 10 bodies at PyBullet's "
+        "default friction)", "scoreboard", H22, SCOREBOARD_CELL,
+        "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True, table="earlier"),
     validation_row("validation fields (training seeds no data round used): the choice of the data rounds",
                    "scoreboard_validation_h1"),
     validation_row("the same choice on six more validation fields", "scoreboard_validation_more"),
@@ -203,18 +254,20 @@ ROWS: list[Row] = [
     Row("best action in the learned top 5, held-out nodes (tier value), the shipped model beside the prior",
         "rank", RES,
         per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
-        "goal ≥ 0.80 and ≥ the state-blind prior + 5 points", reward=True),
+        "goal ≥ 0.80 and ≥ the state-blind prior + 5 points", reward=True,
+        met=lambda d: rank_met(d, "beam-SVM model shipped now, rounds 0+1 (models/default.npz)", "state-blind prior (models/prior.npz)")),
     Row("the same, at held-out states the shipped beam visits (its own d = 60 paths, every 10th state expanded)",
         "rank_planner", RES,
         per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
         "(the goal's nodes are the rank row's)", reward=True),
     Row("offline ablation (hinge reward): top 5 of each change alone and together, held-out nodes", "ablation_hinge",
-        RES, per_label("rows", lambda e: e.get("tier_value", {}).get("top_5"), "{:.2f}", top=2,
+        H21, per_label("rows", lambda e: e.get("tier_value", {}).get("top_5"), "{:.2f}", top=2,
                        keep=("prior", "paper")),
-        "which of the changes helped", command="python bench/ablation.py ... --section ablation_hinge", reward=True),
-    Row("ablation: beam plans per model, mean y_min over the ablation's beam fields", "ablation", RES,
+        "which of the changes helped", command="python bench/ablation.py ... --section ablation_hinge", reward=True,
+        table="earlier"),
+    Row("ablation: beam plans per model, mean y_min over the ablation's beam fields", "ablation", H16,
         per_label("rows", mean_beam_y_min, "{:.3f} m", ratio_to="random ranker (beam only)"),
-        "goal: 2 × random", command="python bench/ablation.py ...", reward=True),
+        "goal: 2 × random", command="python bench/ablation.py ...", reward=True, table="earlier"),
     Row("raw `stepSimulation`, one snake; a whole atomic action through `World.run_action`", "physics", PERF,
         fmt("{t0} / {t1}: {r0:,.0f} / {r1:,.0f} steps/s; an atomic action ({n} steps) {a0:.1f} / {a1:.1f} ms",
             t0="worlds/0/terrain", t1="worlds/1/terrain", r0="worlds/0/raw_steps_per_s",
@@ -297,9 +350,9 @@ def find_section(doc_text: str, name: str) -> Section | None:
             anchor = github_anchor(text, seen)
             if inside and found is None:
                 found = Section(text, anchor, None)
-        elif line.strip() == f"<!-- bench:{name} -->":
+        elif line.strip() in (f"<!-- bench:{name} -->", f"<!-- history:bench:{name} -->"):
             inside = True
-        elif line.strip() == f"<!-- /bench:{name} -->":
+        elif line.strip() in (f"<!-- /bench:{name} -->", f"<!-- /history:bench:{name} -->"):
             break
         elif inside and found and (m := re.search(r"(\d{4}-\d\d-\d\d \d\d:\d\d) UTC, commit (\w+)", line)):
             found = Section(found.heading, found.anchor, f"{m.group(1)} UTC, commit {m.group(2)}")
@@ -317,14 +370,17 @@ def cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
-def render(results: Path = RESULTS, repo: Path = REPO) -> str:
-    """The results table as the data in `results` (bench/results) and the docs under `repo` give it."""
-    lines = ["| what | measured | paper / goal | command | record |", "|---|---|---|---|---|"]
+def render(results: Path = RESULTS, repo: Path = REPO, table: str | None = None, at: str = "docs/results.md") -> str:
+    """The results table as the data in `results` (bench/results) and the docs under `repo` give it: the rows
+    of `table` (None: every row), its links relative to the file `at` (a path in the checkout) it is written in."""
+    lines = ["| what | measured | paper / goal | met? | command | record |", "|---|---|---|---|---|---|"]
     for row in ROWS:
+        if table is not None and row.where != table:
+            continue
         doc_path = repo / row.doc
         section = find_section(doc_path.read_text(), row.section) if doc_path.exists() else None
         path = results / f"{row.section}.json"
-        goal = row.goal
+        goal, met = row.goal, "—"
         if not path.exists():
             measured = f"{NOT_MEASURED} (no bench/results/{row.section}.json)"
         else:
@@ -332,7 +388,7 @@ def render(results: Path = RESULTS, repo: Path = REPO) -> str:
             try:
                 measured = row.measured(data)
                 if row.met is not None:
-                    goal += " (met)" if row.met(data) else " (not met)"
+                    met = "yes" if row.met(data) else "**no**"
             except Missing as missing:
                 measured = f"{NOT_MEASURED} (no `{missing}` in bench/results/{row.section}.json)"
         what = row.what
@@ -341,12 +397,14 @@ def render(results: Path = RESULTS, repo: Path = REPO) -> str:
         elif row.reward and section and section.measured_on and section.measured_on < PAPER_REWARD_UNTIL:
             what += " *(paper reward)*"
         command = row.command or (heading_command(section.heading) if section else None)
+        link = os.path.relpath(row.doc, os.path.dirname(at) or ".")
         if section:
             stamp = f" ({section.measured_on})" if section.measured_on else ""
-            record = f"[{row.doc} § {section.heading.split(' (')[0]}]({row.doc}#{section.anchor}){stamp}"
+            record = f"[{row.doc} § {section.heading.split(' (')[0]}]({link}#{section.anchor}){stamp}"
         else:
-            record = f"[{row.doc}]({row.doc}) (no `{row.section}` section yet)"
-        lines.append("| " + " | ".join(cell(c) for c in (what, measured, goal, f"`{command}`" if command else "—", record)) + " |")
+            record = f"[{row.doc}]({link}) (no `{row.section}` section yet)"
+        lines.append("| " + " | ".join(cell(c) for c in (what, measured, goal, met, f"`{command}`" if command else "—",
+                                                           record)) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -354,30 +412,39 @@ def replace_block(text: str, name: str, block: str) -> str:
     """Replace what stands between <!-- name:begin --> and <!-- name:end --> in text."""
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     if begin not in text or end not in text:
-        raise CommandError(f"markers {begin} ... {end} not found")
+        raise DocsError(f"markers {begin} ... {end} not found")
     head, rest = text.split(begin, 1)
     return head + begin + "\n" + block.rstrip() + "\n" + end + rest.split(end, 1)[1]
 
 
-def rebuilt(readme: str, results: Path = RESULTS, repo: Path = REPO) -> str:
-    """`readme` with its results block replaced by the table the data gives."""
-    return replace_block(readme, MARKER, render(results, repo))
+def rebuilt(text: str, doc: str, results: Path = RESULTS, repo: Path = REPO) -> str:
+    """`text` (the doc `doc`, e.g. "docs/results.md") with each of its results blocks (TABLES) replaced by the
+    table the data gives."""
+    for (where, block), table in TABLES.items():
+        if where == doc:
+            text = replace_block(text, block, render(results, repo, table, at=doc))
+    return text
 
 
 def difference(old: str, new: str) -> str | None:
-    """A one-line summary of how two READMEs' results tables differ (None: they do not)."""
+    """A one-line summary of how two versions of a doc's results tables differ (None: they do not)."""
     if old == new:
         return None
-    pick = lambda text: text.split(f"<!-- {MARKER}:begin -->", 1)[-1].split(f"<!-- {MARKER}:end -->", 1)[0]
-    a, b = pick(old).strip().splitlines(), pick(new).strip().splitlines()
+    blocks = [name for name in dict.fromkeys(block for _, block in TABLES) if f"<!-- {name}:begin -->" in new]
+    pick = lambda text, name: text.split(f"<!-- {name}:begin -->", 1)[-1].split(f"<!-- {name}:end -->", 1)[0]
+    a = b = []
+    for name in blocks:
+        a, b = pick(old, name).strip().splitlines(), pick(new, name).strip().splitlines()
+        if a != b:
+            break
     changed = [i for i in range(max(len(a), len(b))) if a[i:i + 1] != b[i:i + 1]]
     if not changed:
-        return "README.md differs outside the results table"
+        return "the doc differs outside its results tables"
     i = changed[0]
     if i >= len(a) or i >= len(b):
-        return f"{len(changed)} row(s) differ: the README has {len(a)} lines, the data gives {len(b)}"
+        return f"{len(changed)} row(s) differ: the doc has {len(a)} lines, the data gives {len(b)}"
     old_cells, new_cells = a[i].split(" | "), b[i].split(" | ")
     j = next((j for j, (x, y) in enumerate(zip(old_cells, new_cells)) if x != y), 0)
     short = lambda t: t if len(t) <= 80 else t[:77] + "..."
-    return (f"{len(changed)} row(s) differ; row {old_cells[0].lstrip('| ')[:50]!r}: README has "
+    return (f"{len(changed)} row(s) differ; row {old_cells[0].lstrip('| ')[:50]!r}: the doc has "
             f"{short(old_cells[j])!r}, the data gives {short(new_cells[j])!r}")

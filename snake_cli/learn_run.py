@@ -1,0 +1,121 @@
+"""`snake train` and `snake evaluate`, run once their arguments are parsed (learn_commands registers them):
+scikit-learn, scipy and matplotlib are imported only by a command that gets this far, so a bad argument
+is refused before the seconds those imports take (issue 28)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from snake_planner_node.core.dataset import Dataset, DataError, code_version, concatenate, data_reward, load_dataset
+from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
+from snake_planner_node.core.training import TrainSettings, fit_dataset
+
+from .common import CommandError, default_model, emit_json, progress
+from .learn_commands import _config
+
+
+def train_settings(config: dict[str, Any], args: argparse.Namespace) -> TrainSettings:
+    """learning.yaml's `train` section with the command line's overrides."""
+    values = dict(config["train"])
+    overrides = {"kind": args.kind, "target": args.target, "features": args.features,
+                 "target_scaling": args.target_scaling, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
+                 "fp_penalty": args.fp_penalty, "fn_penalty": args.fn_penalty,
+                 "basis_components": args.basis_components, "basis_gamma": args.basis_gamma}
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    if args.no_normalise:
+        values["normalise"] = False
+    try:
+        return TrainSettings.from_dict(values)
+    except (TypeError, ValueError) as exc:
+        raise CommandError(f"train settings: {exc}") from None
+
+
+def load_data(folders: list[str]) -> Any:
+    """One Dataset from one or more data folders (provenance: the list of them)."""
+    try:
+        parts = [load_dataset(f) for f in folders]
+    except DataError as exc:
+        raise CommandError(str(exc)) from None
+    seeds = [s for p in parts for s in p.field_seeds]
+    if len(seeds) != len(set(seeds)):
+        raise CommandError("the data folders share field seeds (the same field twice)")
+    rewards = {json.dumps(data_reward(p.provenance), sort_keys=True) for p in parts}
+    if len(rewards) > 1:
+        raise CommandError(f"the data folders were labelled with different rewards ({', '.join(sorted(rewards))}): "
+                           f"their labels do not mix")
+    provenance = {"folders": [str(Path(f).resolve()) for f in folders], "parts": [p.provenance for p in parts]}
+    data = Dataset(concatenate(p.columns for p in parts), provenance)
+    if len(data) == 0 or not np.isfinite(data.columns["reward_after"]).all():
+        raise CommandError("the training data is empty or holds non-finite rewards")
+    return data
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """`snake train`: fit the per-action SVMs on the data folders and write the model file."""
+    config = _config(args.config)
+    settings = train_settings(config, args)
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise CommandError(f"--out must be an .npz file, got {args.out!r}")
+    data = load_data(args.data)
+    if args.field_seeds:
+        missing = sorted(set(args.field_seeds) - set(data.field_seeds))
+        if missing:
+            raise CommandError(f"--field-seeds {missing} are not in the data")
+        data = data.subset(np.isin(data.columns["field_seed"], args.field_seeds))
+    start = time.monotonic()
+    record = {"step": "data", "folders": data.provenance["folders"], "field_seeds": data.field_seeds,
+              "reward": data_reward(data.provenance["parts"][0]),
+              "rows": len(data), "collect_settings": [p.get("settings") for p in data.provenance["parts"]],
+              "code_version": [p.get("code_version") for p in data.provenance["parts"]],
+              "collect_wall_time_s": round(sum(float(p.get("wall_time_s", 0.0)) for p in data.provenance["parts"]), 3)}
+    models = fit_dataset(data, settings, provenance=[record])
+    elapsed = time.monotonic() - start
+    train_record = json.loads(models.provenance[-1])
+    train_record["wall_time_s"] = round(elapsed, 3)
+    train_record["code_version"] = code_version()
+    train_record["created"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    models.provenance[-1] = json.dumps(train_record, sort_keys=True)
+    models.save(out)
+    rows = train_record["rows"]
+    result = {"schema": "snake_atomic/train_result@1", "out": str(out), "kind": settings.kind,
+              "settings": settings.to_dict(), "rows": len(data), "field_seeds": data.field_seeds,
+              "rows_per_action_min": min(rows.values()), "rows_per_action_max": max(rows.values()),
+              "not_converged": [a for a, ok in train_record["converged"].items() if not ok],
+              "wall_time_s": round(elapsed, 3)}
+    if args.json:
+        emit_json(result)
+    else:
+        print(f"{out}: {len(models.action_ids)} per-action {settings.kind} SVMs from {len(data)} rows "
+              f"({result['rows_per_action_min']}..{result['rows_per_action_max']} per action) in {elapsed:.1f} s")
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    """`snake evaluate`: the paper's analyses of a model on held-out fields, written to --out."""
+    config = _config(args.config)
+    model = default_model(args.model, "svm")
+    if not Path(model).is_file():
+        raise CommandError(f"--model {model}: no such model file")
+    options = EvaluateOptions(
+        model=Path(model), out=Path(args.out), data=Path(args.data) if args.data else None,
+        data_fields=args.data_fields, data_seeds=tuple(args.data_seeds or ()), data_depth=args.data_depth,
+        train_data=tuple(args.train_data or ()), skip=frozenset(args.skip or ()),
+        field_seeds=tuple(args.field_seeds or ()), fields=args.fields, depth=args.depth, tier=args.tier,
+        beam=args.beam, workers=args.workers, command=("snake", *sys.argv[1:]))
+    try:
+        summary = evaluate(options, config, lambda items, total, label: progress(items, total, label, not args.json))
+    except EvaluationError as exc:
+        raise CommandError(str(exc)) from None
+    if args.json:
+        emit_json(summary)
+    else:
+        for line in summary.get("lines", []):
+            print(line)
+    return 0

@@ -1,0 +1,97 @@
+"""The pairwise ranking fit (issue 30, item 2): the 35 per-action linear scorers trained jointly on the order of
+the actions inside each node. On data whose order is linear in the state and whose nodes carry large shared
+offsets (what a beam never needs to know), it recovers the order a beam keeps from the pairs alone; the model
+is the same plain-array file and scores through the same ranker. (On such linear data per-action regression
+recovers it too - a shared offset cancels inside a node - so whether ranking helps is a question for the
+beam on real fields, not for this test.)"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from snake_planner_node.core.features import feature_names
+from snake_planner_node.core.models import ActionModels
+from snake_planner_node.core.training import TrainSettings, fit_ranking, ranking_pairs
+
+ACTIONS, FEATURES, TOP = 12, "paper", 3
+
+
+def nodes(count: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[np.ndarray], np.ndarray]:
+    """(X, actions, target, groups, true weights): every action tried at each node; target = u_a . x + a node
+    offset 20 times the spread of the order itself."""
+    rng = np.random.default_rng(seed)
+    width = len(feature_names(FEATURES))
+    u = np.random.default_rng(1).normal(size=(ACTIONS, width)) * (np.random.default_rng(2).random((ACTIONS, width)) < 0.1)
+    X, actions, target, groups = [], [], [], []
+    for n in range(count):
+        x = rng.normal(size=width)
+        offset = rng.normal() * 20 * np.std(u @ x)
+        groups.append(np.arange(n * ACTIONS, (n + 1) * ACTIONS))
+        for a in range(ACTIONS):
+            X.append(x)
+            actions.append(a)
+            target.append(u[a] @ x + offset)
+    return np.array(X), np.array(actions), np.array(target), groups, u
+
+
+def top_recall(models: ActionModels, X: np.ndarray, actions: np.ndarray, target: np.ndarray,
+               groups: list[np.ndarray]) -> float:
+    """The share of each node's true top-TOP actions that the model's top TOP holds."""
+    scores = models.decision_function(X, actions)
+    hits = [len(set(rows[np.argsort(-target[rows])[:TOP]]) & set(rows[np.argsort(-scores[rows])[:TOP]])) / TOP
+            for rows in groups]
+    return float(np.mean(hits))
+
+
+def test_ranking_pairs_pair_each_of_the_top_with_every_worse_row():
+    target = np.array([5.0, 1.0, 3.0, 3.0, 0.0])
+    better, worse = ranking_pairs(target, [np.arange(5)], top=2, per_node=0, rng=np.random.default_rng(0))
+    pairs = set(zip(better.tolist(), worse.tolist()))
+    # the top 2 are rows 0 (5.0) and 2 or 3 (3.0, a tie): each is paired with every strictly worse row
+    assert (0, 1) in pairs and (0, 4) in pairs and all(target[b] > target[w] for b, w in pairs)
+    assert not any(w == 0 for _, w in pairs)
+    few, _ = ranking_pairs(target, [np.arange(5)], top=2, per_node=3, rng=np.random.default_rng(0))
+    assert len(few) == 3
+
+
+def test_the_joint_ranking_fit_learns_the_order_a_beam_keeps(tmp_path):
+    X, actions, target, groups, _ = nodes(600, seed=0)
+    Xt, at, tt, gt, _ = nodes(100, seed=5)
+    settings = TrainSettings(kind="rank", features=FEATURES, C=10.0, rank_top=TOP, pairs_per_node=0)
+    ranked = fit_ranking(X, actions, target, groups, settings)
+    recall = top_recall(ranked, Xt, at, tt, gt)
+    assert recall >= 0.8, recall                      # chance: TOP / ACTIONS = 0.25
+    # the node offsets alone (every action's order scrambled within its node) leave nothing to learn
+    scrambled = target.copy()
+    for rows in groups:
+        scrambled[rows] = np.random.default_rng(int(rows[0])).permutation(target[rows])
+    blind = fit_ranking(X, actions, scrambled, groups, settings)
+    assert top_recall(blind, Xt, at, tt, gt) < 0.5
+    # the same plain-array file as every model, read back equal
+    path = tmp_path / "rank.npz"
+    ranked.save(path)
+    again = ActionModels.load(path)
+    assert again.kind == "rank"
+    record = json.loads(again.provenance[-1])   # what `snake train` reports from (per action, as the other kinds)
+    assert set(record["converged"]) == {str(a) for a in range(ACTIONS)} and record["pairs"] > 0
+    np.testing.assert_array_equal(again.decision_function(Xt, at), ranked.decision_function(Xt, at))
+
+
+def test_a_rank_model_scores_through_the_svm_ranker(tmp_path):
+    from snake_planner_node.core.svm_ranker import SvmRanker
+
+    X, actions, target, groups, u = nodes(600, seed=3)
+    models = fit_ranking(X, actions, target, groups, TrainSettings(kind="rank", features=FEATURES, C=10.0, rank_top=TOP))
+    models.save(tmp_path / "m.npz")
+    ranker = SvmRanker.from_file(tmp_path / "m.npz")
+    x = X[0]
+    order = ranker.order(x, list(range(ACTIONS)))
+    truth = list(np.argsort(-(u @ x)))
+    assert len(set(order[:TOP]) & set(truth[:TOP])) >= TOP - 1, (order[:TOP], truth[:TOP])
+
+
+def test_bad_rank_settings_are_refused():
+    with pytest.raises(ValueError, match="rank_top must be >= 1"):
+        TrainSettings(kind="rank", rank_top=0)
