@@ -17,6 +17,7 @@ from snake_sim_node.core.spec import WorldSpec
 
 from snake_planner_node.core.names import RANKER_NAMES, REMOTE_BACKENDS, SEARCHES
 from snake_planner_node.core.rankers import RankerError, make_ranker
+from snake_planner_node.core.receding import plan_simulation_bound
 from snake_planner_node.core.search import SearchError, SearchSettings, plan
 from snake_planner_node.core.search.planner import BOUND_CAP, settings_bound, simulation_bound
 from snake_planner_node.core.search.settings import load_planner_config
@@ -34,17 +35,21 @@ def cost_guard_config(path: str | None = None) -> dict[str, float]:
             "progress_interval_s": float(section.get("progress_interval_s", 10.0))}
 
 
-def search_cost(settings: Any, searches: int = 1, config: str | None = None) -> tuple[int, float]:
+def search_cost(settings: Any, searches: int = 1, config: str | None = None,
+                pipelined: bool = False) -> tuple[int, float]:
     """(a true upper bound on the simulations, estimated seconds) of `searches` searches of `settings`
-    (SearchSettings). The bound (planner.settings_bound) holds whatever is pruned: every pruned child
-    replaced by the next-ranked one, a stalled tier widened, the oracle ranker's own simulations. The
+    (SearchSettings); `pipelined`: the first is a receding-horizon plan that plans while moving, whose
+    rounds may be searched twice (receding.plan_simulation_bound). The bound (planner.settings_bound) holds
+    whatever is pruned: every pruned child replaced by the next-ranked one, a stalled tier widened, the
+    oracle ranker's own simulations. The
     estimate is of the tree without pruning (tree_size: what a search typically does, the bound's worst
     case is rare) at the configured simulations per second per worker, scaled down by the machine's load
     when it is above its core count (each worker then gets about cores / load of a core). Both computed
     without big integers (saturating at BOUND_CAP): a depth of 10^30 is answered at once."""
     if settings.search == "gait":
         return 0, 0.0
-    sims = min(BOUND_CAP, searches * settings_bound(settings))
+    first = plan_simulation_bound(settings, receding=True, pipelined=pipelined)
+    sims = min(BOUND_CAP, first + (searches - 1) * settings_bound(settings))
     rate = cost_guard_config(config)["simulations_per_second"] * settings.worker_count() * cpu_share()
     return sims, typical_cost(settings, searches) / rate
 
@@ -71,10 +76,10 @@ def cpu_share() -> float:
 
 
 def check_cost(command: str, settings: Any, force: bool, searches: int = 1,
-               config: str | None = None) -> tuple[int, float]:
+               config: str | None = None, pipelined: bool = False) -> tuple[int, float]:
     """Print the bound on the simulations and the estimated time on stderr before a search; refuse
     (CommandError, exit 2, before anything is written) above cost_guard.max_simulations unless `force`."""
-    sims, seconds = search_cost(settings, searches, config)
+    sims, seconds = search_cost(settings, searches, config, pipelined)
     if not sims:
         return sims, seconds
     check_simulations(command, f"{settings.search} search, depth {settings.depth}", sims,

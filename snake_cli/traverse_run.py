@@ -74,7 +74,9 @@ def run_traverse(args: argparse.Namespace) -> int:
     out = Path(args.out or Path("runs") / f"traverse_{args.terrain}_{args.seed}_{stamp}")
     if out.exists() and any(out.iterdir()):
         raise CommandError(f"run folder {out} exists and is not empty")
-    _, planning_s = check_cost("traverse", settings, args.force, searches=1 + len(set(args.compare)))
+    pipelined = bool(args.plan_while_moving) and not args.open_loop
+    _, planning_s = check_cost("traverse", settings, args.force, searches=1 + len(set(args.compare)),
+                               pipelined=pipelined)
     executing_s = settings.depth * _mean_duration(spec) / args.real_time_factor if args.real_time_factor else 0.0
     estimate_s = planning_s + (executing_s if not args.no_ros else 0.0) + (0.0 if args.no_ros else GRAPH_STARTUP_S)
     if args.domain_id is not None:

@@ -64,6 +64,34 @@ def test_cost_guard_uses_the_true_bound(tmp_path):
     assert result.stdout == ""
 
 
+@pytest.mark.reliability("search cost", "planning while moving: the printed bound of `snake traverse --plan-while-moving` "
+                                        "counts every round after the first twice (pre-planned, then replanned) and holds "
+                                        "on a real traverse that replanned")
+def test_the_traverse_bound_counts_the_rounds_planning_while_moving_searches_again(tmp_path):
+    from snake_planner_node.core.receding import plan_simulation_bound, searches_at_most
+    from snake_planner_node.core.search import SearchSettings
+    from snake_planner_node.core.search.planner import settings_bound
+    settings = SearchSettings.from_config(search="beam", depth=6, tier=2, beam=2, ranker="random")
+    per_round = settings_bound(settings.limited_to(2))
+    assert settings_bound(settings) == 3 * per_round
+    assert searches_at_most(settings, receding=False) == 1 and searches_at_most(settings, receding=True) == 3
+    assert plan_simulation_bound(settings, True) == settings_bound(settings)
+    assert plan_simulation_bound(settings, True, pipelined=True) == 5 * per_round     # rounds 2 and 3 twice
+    assert plan_simulation_bound(settings, False, pipelined=True) == settings_bound(settings)   # open loop: one search
+    # a real traverse whose robot is not its model (every measurement beyond a 1 mm tolerance: each round replanned)
+    base = ["traverse", "--no-ros", "--terrain", "rubble", "--seed", "3", "--depth", "6", "--tier", "2",
+            "--search", "beam", "--beam", "2", "--ranker", "random", "--workers", "1", "--no-render",
+            "--gap", "friction_low", "--twin", "--json"]
+    plain = run_snake(*base, "--out", str(tmp_path / "plain"), timeout=600)
+    moving = run_snake(*base, "--plan-while-moving", "0.001", "--out", str(tmp_path / "moving"), timeout=600)
+    assert plain.returncode == 0 and moving.returncode == 0, (plain.stderr[-2000:], moving.stderr[-2000:])
+    summary = json.loads(moving.stdout)
+    assert summary["prediction"]["replanned"] == 2, summary["prediction"]
+    bound = _printed_bound(moving.stderr)
+    assert bound == _printed_bound(plain.stderr) * 5 // 3
+    assert summary["evaluations"] <= bound, f"{summary['evaluations']} simulations against a printed bound of {bound}"
+
+
 @pytest.mark.reliability("search cost", "the bound without reduction is the tree size; huge depths saturate at once")
 def test_simulation_bound_is_the_tree_without_reduction_and_saturates():
     for n, depth, tier in ((4, 3, 3), (5, 4, 1), (4, 6, 2), (35, 2, 2)):

@@ -18,6 +18,7 @@ from snake_sim_node.core.reward import Metrics
 
 from snake_planner_node.core.plan_record import Plan, Round
 from snake_planner_node.core.search import SearchResult, SearchSettings
+from snake_planner_node.core.search.planner import BOUND_CAP, settings_bound
 
 
 class PlanFailed(Exception):
@@ -60,6 +61,25 @@ def round_settings(settings: SearchSettings, receding: bool, executed: int,
     the whole depth; never more than the actions still to go (the tier shrinks with it)."""
     per_round = settings.tier if receding else settings.depth   # (settings.tier is the effective d_tier)
     return settings.limited_to(per_round).limited_to(settings.depth - executed).after(previous_action)
+
+
+def searches_at_most(settings: SearchSettings, receding: bool, pipelined: bool = False) -> int:
+    """The most searches a plan of `settings` runs: one (open loop), one per round (receding horizon), and
+    planning while moving one more for every round after the first (pre-planned from the predicted end of
+    the round before, then searched again when the measurement is beyond the tolerance)."""
+    if not receding:
+        return 1
+    per_round = round_settings(settings, True, 0, None).depth
+    rounds = -(-settings.depth // per_round)
+    return 2 * rounds - 1 if pipelined else rounds
+
+
+def plan_simulation_bound(settings: SearchSettings, receding: bool, pipelined: bool = False) -> int:
+    """A true upper bound on the simulations of a whole plan of `settings` (planner.settings_bound of each
+    round, times searches_at_most): a replanned round's second search included."""
+    per_round = settings_bound(round_settings(settings, receding, 0, None))
+    searches = searches_at_most(settings, receding, pipelined)
+    return BOUND_CAP if per_round and searches > BOUND_CAP // per_round else min(BOUND_CAP, per_round * searches)
 
 
 class PredictingWorld(RecedingWorld, Protocol):
