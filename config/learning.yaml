@@ -17,14 +17,17 @@ collect:
   epsilon: 0.3           # rollout mode only
   prune: true            # pruned nodes are recorded (label: no improvement) but never expanded
 train:
-  # classify: the sign of the reward improvement; regress: the reward change. The shipped ranker
-  # (models/default.npz) is a regressor of the tier value, ranked within each node, on the tier-aware
-  # extended features, trained on every row of two data rounds labelled with the hinge reward: tiered
-  # d 6 / d_tier 2 on fields 1000-1004, then the states the beam planner visits with the round-0 model
-  # (models/hinge_round0.npz) on fields 1005-1011 (dataset aggregation; docs/results.md "Current results").
+  # classify: the sign of the reward improvement; regress: the reward change; rank: the order of the actions
+  # within each node (a joint pairwise ranking SVM, still 35 weight vectors: each of a node's 5 best actions by
+  # the target against each worse one outside them, up to 60 such pairs per node). The shipped ranker (models/default.npz, 24 Dec)
+  # is a rank model of the tier value on the tier-aware extended features, trained on every row of one data
+  # round on the physics as configured (issue 31), labelled with the hinge reward: tiered d 6 / d_tier 2 on
+  # fields 1000-1005 (`snake collect --fields 6 --depth 6 --tier 2`, then `snake train --full`;
+  # docs/results.md "The model retrained on the physics as configured"). Until 24 Dec it was a regressor of
+  # two rounds on the old physics (models/regress_old_physics.npz).
   # Table I and the ROC of `snake evaluate` always use the paper's one-step target and 94 features, as the
   # paper defines them.
-  kind: regress
+  kind: rank
   # target one_step: the reward change after the action (the paper's); tier_value: the best reward in the
   # action's subtree within the rest of its tier minus the node's reward (needs tiered data).
   target: tier_value

@@ -235,11 +235,26 @@ def validation_row(label: str, section: str) -> Row:
                "for choosing, not for the report", reward=True, table="earlier")
 
 
+SHIPPED_RANK = "beam-SVM rank, configured physics (models/rank_configured.npz)"   # = models/default.npz since 24 Dec
+
 ROWS: list[Row] = [
-    Row("beam search on held-out fields, the physics as configured (issue 31): mean y_min per ranker / baseline",
-        "scoreboard_physics_fixed", RES, SCOREBOARD_CELL,
+    Row("beam search on held-out fields, the physics as configured, the model retrained on it (kind rank, shipped "
+        "as models/default.npz on 24 Dec) beside the model it replaced: mean y_min per ranker / baseline",
+        "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
         "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True,
-        met=lambda d: scoreboard_met(d, "beam-SVM (models/default.npz)")),
+        met=lambda d: scoreboard_met(d, SHIPPED_RANK)),
+    Row("the same on the board where the state matters (rubble_long: rocks all the way, issue 30)",
+        "scoreboard_rank_configured_long", RES, SCOREBOARD_CELL,
+        "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True,
+        met=lambda d: scoreboard_met(d, SHIPPED_RANK)),
+    Row("validation fields (training seeds no data round used): the choice of the retrained model, rubble",
+        "scoreboard_validation_configured", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+    Row("the same choice on rubble_long", "scoreboard_validation_configured_long", RES, SCOREBOARD_CELL,
+        "for choosing, not for the report", reward=True),
+    Row("beam search on held-out fields, the physics as configured (issue 31), the model trained on the old physics "
+        "(models/default.npz until 24 Dec, now models/regress_old_physics.npz)",
+        "scoreboard_physics_fixed", RES, SCOREBOARD_CELL,
+        "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True, table="earlier"),
     Row("the same fields and rankers on the physics as it ran before issue 31 (9 of 10 bodies at PyBullet's "
         "default friction, no anchors; the code of 5289a55)", "scoreboard_physics_old", RES, SCOREBOARD_CELL,
         "side by side with the first row of today's goals", reward=True, table="earlier"),
@@ -251,15 +266,18 @@ ROWS: list[Row] = [
     validation_row("the same choice on six more validation fields", "scoreboard_validation_more"),
     validation_row("validation fields: the beam with and without the widening of a stalled tier (stall_root_beam)",
                    "scoreboard_validation_stall"),
-    Row("best action in the learned top 5, held-out nodes (tier value), the shipped model beside the prior",
+    Row("best action in the learned top 5, held-out nodes (tier value), the model shipped until 23 Dec (now "
+        "models/regress_old_physics.npz; the old physics) beside the prior; not measured for the retrained model",
         "rank", RES,
         per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
         "goal ≥ 0.80 and ≥ the state-blind prior + 5 points", reward=True,
-        met=lambda d: rank_met(d, "beam-SVM model shipped now, rounds 0+1 (models/default.npz)", "state-blind prior (models/prior.npz)")),
-    Row("the same, at held-out states the shipped beam visits (its own d = 60 paths, every 10th state expanded)",
+        met=lambda d: rank_met(d, "beam-SVM model shipped now, rounds 0+1 (models/default.npz)", "state-blind prior (models/prior.npz)"),
+        table="earlier"),
+    Row("the same, at held-out states the beam of the model shipped until 23 Dec visits (its own d = 60 paths, "
+        "every 10th state expanded)",
         "rank_planner", RES,
         per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
-        "(the goal's nodes are the rank row's)", reward=True),
+        "(the goal's nodes are the rank row's)", reward=True, table="earlier"),
     Row("offline ablation (hinge reward): top 5 of each change alone and together, held-out nodes", "ablation_hinge",
         H21, per_label("rows", lambda e: e.get("tier_value", {}).get("top_5"), "{:.2f}", top=2,
                        keep=("prior", "paper")),
