@@ -74,23 +74,25 @@ def beam60(model: str, depth: int, seed: int, workers: int) -> dict:
 
 
 SCOREBOARD_FIELDS = list(range(9090, 9100))
-# (label, ranker, model, explore, by_category, explore_pool): SearchSettings' beam options (None: the config's)
-RANKED = [("beam-SVM (new default)", "svm", "models/default.npz", None, None, None),
-          ("beam-SVM (shipped before: round 0)", "svm", "models/hinge_round0.npz", 0, False, 0),
-          ("beam-random", "random", None, 0, False, 0),
-          ("beam-prior (state-blind)", "svm", "models/prior.npz", 0, False, 0)]
+# (label, ranker, model, explore, by_category, explore_pool, beam): SearchSettings' beam options (None: the
+# config's; beam None: 5, the paper's)
+RANKED = [("beam-SVM (new default)", "svm", "models/default.npz", None, None, None, None),
+          ("beam-SVM (shipped before: round 0)", "svm", "models/hinge_round0.npz", 0, False, 0, None),
+          ("beam-random", "random", None, 0, False, 0, None),
+          ("beam-prior (state-blind)", "svm", "models/prior.npz", 0, False, 0, None)]
 
 
-def parse_row(text: str) -> tuple[str, str, str | None, int, bool, int]:
-    """--row 'LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]]', e.g. 'x=svm:runs/m.npz+explore=2/15'."""
+def parse_row(text: str) -> tuple[str, str, str | None, int, bool, int, int | None]:
+    """--row 'LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]][+beam=K]', e.g. 'x=svm:runs/m.npz+beam=3'."""
     label, _, spec = text.partition("=")
     if not label or not spec:
-        raise SystemExit(f"--row {text!r}: expected LABEL=RANKER[:MODEL][+explore=N]")
+        raise SystemExit(f"--row {text!r}: expected LABEL=RANKER[:MODEL][+explore=N][+beam=K]")
+    spec, _, beam = spec.partition("+beam=")
     by_category = "+categories" in spec
     spec, _, explore = spec.replace("+categories", "").partition("+explore=")
     explore, _, pool = explore.partition("/")
     ranker, _, model = spec.partition(":")
-    return label, ranker, model or None, int(explore or 0), by_category, int(pool or 0)
+    return label, ranker, model or None, int(explore or 0), by_category, int(pool or 0), int(beam) if beam else None
 
 
 def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
@@ -115,8 +117,8 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
     with Planner("local", workers) as planner:
         for k, seed in enumerate(fields):
             spec = WorldSpec.load(terrain, seed)
-            for label, ranker, model, explore, by_category, pool in ranked:
-                settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=5, ranker=ranker,
+            for label, ranker, model, explore, by_category, pool, beam in ranked:
+                settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=beam or 5, ranker=ranker,
                                                       model=model, explore=explore, by_category=by_category,
                                                       explore_pool=pool, ranker_seed=seed + seed_offset, workers=workers)
                 r = planner.plan(spec, settings)
@@ -266,15 +268,15 @@ def main() -> None:
             (f" --field-seeds {args.field_seeds}" if args.field_seeds else "") + \
             f" --tiered-fields {args.tiered_fields}" + ("" if args.depth == 60 else f" --depth {args.depth}") + \
             "".join(f" --row '{label}={ranker}{':' + model if model else ''}{'+categories' if c else ''}"
-                    f"{f'+explore={e}' if e else ''}{f'/{pool}' if pool else ''}'"
-                    for label, ranker, model, e, c, pool in args.row) + (" --no-gait" if args.no_gait else "") + \
+                    f"{f'+explore={e}' if e else ''}{f'/{pool}' if pool else ''}{f'+beam={k}' if k else ''}'"
+                    for label, ranker, model, e, c, pool, k in args.row) + (" --no-gait" if args.no_gait else "") + \
             (f" --section {args.section}" if args.section else "") + \
             ("" if args.terrain == "rubble" else f" --terrain {args.terrain}") + \
             (f" --ranker-seed-offset {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
         md = [f"### Scoreboard (`{command}`)", "",
               ("Validation fields (training seeds no data round used: for choosing a model, not for the report)"
                if args.validation else f"Held-out {args.terrain} fields")
-              + f", d = {args.depth}, d_tier = 3, beam 5, {args.workers} workers; y_min after the "
+              + f", d = {args.depth}, d_tier = 3, beam 5 unless a row says, {args.workers} workers; y_min after the "
               "plan, per field and mean"
               + (f"; rankers seeded with the field seed + {args.ranker_seed_offset}" if args.ranker_seed_offset else "")
               + "."
