@@ -4,7 +4,11 @@ from pathlib import Path
 from setuptools import find_packages, setup
 
 PACKAGE = "snake_atomic"
-NODES = ["sim_node", "executor_node", "planner_node", "twin_node", "recorder_node", "replay_node", "foxglove_node"]
+# Each node's console script calls its module's main (snake_cli.main.NODES has the same table: tests/test_install.py).
+NODES = {"sim_node": "snake_sim_node.ros.sim_node", "executor_node": "snake_sim_node.ros.executor_node",
+         "planner_node": "snake_planner_node.ros.planner_node", "twin_node": "snake_sim_node.ros.twin_node",
+         "recorder_node": "snake_bag.ros.recorder_node", "replay_node": "snake_bag.ros.replay_node",
+         "foxglove_node": "snake_bag.ros.foxglove_node"}
 HERE = Path(__file__).parent
 
 
@@ -61,7 +65,7 @@ setup(
     },
     entry_points={
         "console_scripts": ["snake = snake_cli.main:main"]
-        + [f"{node} = snake_cli.main:{node}" for node in NODES],
+        + [f"{node} = {module}:main" for node, module in NODES.items()],
     },
     zip_safe=False,
 )

@@ -15,8 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
-import signal
 import subprocess
 import sys
 import tempfile
@@ -30,6 +28,8 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from bench._report import table, write_section  # noqa: E402
+from snake_cli.common import isolated_ros_env  # noqa: E402
+from snake_cli.graph_processes import child_options, stop_process  # noqa: E402
 
 CONTROL_TOPICS = ["/rosout", "/parameter_events"]
 
@@ -72,29 +72,17 @@ except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
 """
 
 
-def ros_env() -> dict[str, str]:
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(random.Random(os.getpid() + time.time_ns()).randint(101, 200)),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", RMW_IMPLEMENTATION="rmw_fastrtps_cpp", PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
-
-
 def snake(*args: str, log: Path) -> subprocess.Popen:
+    """`snake ARGS` from the source tree, as the launcher starts a graph's process (own session, SIGTERM when
+    this one dies), its output into `log`."""
     handle = log.open("w")
     return subprocess.Popen([sys.executable, "-m", "snake_cli.main", *args], cwd=REPO, stdout=handle,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True, **child_options(hold_signals=False))
 
 
 def stop(proc: subprocess.Popen, timeout: float = 15.0) -> int:
-    if proc.poll() is None:
-        os.kill(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5)
-    return proc.returncode
+    """SIGINT, then SIGKILL to its group after `timeout` s (snake_cli.graph_processes.stop_process)."""
+    return stop_process(proc, timeout)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -322,7 +310,7 @@ def main() -> int:
         results = json.loads((REPO / "bench" / "results" / "bag.json").read_text())
         write_section("bag", report(results), results)
         return 0
-    os.environ.update(ros_env())
+    os.environ.update(isolated_ros_env())   # its own DDS domain, localhost only
     rounds, window, paced_s = (2, 3.0, 4.0) if args.quick else (4, 8.0, 15.0)
     probe = Probe()
     with tempfile.TemporaryDirectory(prefix="bench_bag_") as tmp:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -31,29 +30,23 @@ sys.path[:0] = [str(REPO), str(REPO / "bench")]
 
 from _report import table, write_section  # noqa: E402
 from snake_cli.common import isolated_ros_env as fresh_ros_env  # noqa: E402  (own DDS domain, localhost only)
+from snake_cli.graph_processes import GraphProcesses  # noqa: E402
 
 
-class Graph:
-    """Node processes of one benchmark step, stopped by pid; `src`: the source tree they run from."""
+class Graph(GraphProcesses):
+    """Node processes of one benchmark step, started as the launcher starts them and stopped by pid; `src`:
+    the source tree they run from (another tree's nodes may not unblock held signals: they are not held)."""
 
     def __init__(self, env: dict[str, str], src: Path = REPO):
-        self.env, self.procs, self.src = env, [], src
+        super().__init__(env, who="bench/graph.py", hold_signals=False)
+        self.src = src
 
     def snake(self, *args: str) -> subprocess.Popen:
-        proc = subprocess.Popen([sys.executable, "-m", "snake_cli.main", *args], cwd=self.src, env=self.env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        self.procs.append(proc)
-        return proc
+        return self.start(args[0], [sys.executable, "-m", "snake_cli.main", *args], cwd=self.src,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     def close(self) -> None:
-        for proc in reversed(self.procs):
-            if proc.poll() is None:
-                os.kill(proc.pid, signal.SIGINT)
-                try:
-                    proc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
+        self.stop_all()
 
 
 def wait(predicate, timeout: float, what: str):

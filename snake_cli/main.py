@@ -1,4 +1,5 @@
-"""Entry point of the `snake` command (and of the per-node console scripts)."""
+"""Entry point of the `snake` command. `snake NODE ARGS` runs the node's own main (its console script's, and
+what `ros2 run snake_atomic NODE` starts) with ARGS."""
 from __future__ import annotations
 
 import os
@@ -10,9 +11,16 @@ from snake_ros import shutdown
 
 # The long-running nodes keep the flag (they stop on it, and exit 0 before they start when it is set already);
 # every other command gets Python's own handling back once it is parsed (a KeyboardInterrupt: exit 130).
-NODE_COMMANDS = ("sim_node", "executor_node", "planner_node", "twin_node", "recorder_node", "replay_node", "foxglove_node")
-if __name__ == "__main__" or os.path.basename(sys.argv[0]) in ("snake", *NODE_COMMANDS):
+if __name__ == "__main__" or os.path.basename(sys.argv[0]) == "snake":
     shutdown.install()
+
+# The ROS 2 nodes, each with its module's main(argv): the target of its console script (setup.py), of
+# `ros2 run` (resource/lib/NODE: `python -m MODULE`) and of `snake NODE`.
+NODES = {"sim_node": "snake_sim_node.ros.sim_node", "executor_node": "snake_sim_node.ros.executor_node",
+         "planner_node": "snake_planner_node.ros.planner_node", "twin_node": "snake_sim_node.ros.twin_node",
+         "recorder_node": "snake_bag.ros.recorder_node", "replay_node": "snake_bag.ros.replay_node",
+         "foxglove_node": "snake_bag.ros.foxglove_node"}
+NODE_COMMANDS = tuple(NODES)
 
 import importlib  # noqa: E402
 
@@ -51,13 +59,15 @@ def build_parser(command: str | None = None) -> Parser:
 def main(argv: list[str] | None = None) -> int:
     """Run `snake ARGV...`; the exit code (2 with one line for a usage or command error, 130 on Ctrl-C)."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in NODES:   # the node's own command line: `snake sim_node --ros-args ...`
+        return int(importlib.import_module(NODES[argv[0]]).main(argv) or 0)
     try:
         parser = build_parser(argv[0] if argv else None)
     except ConfigError as exc:   # a config file some options take their defaults from (snake_params.yaml) is bad
         sys.stderr.write(f"snake: error: {exc}\n")
         return USAGE_ERROR
     args = parser.parse_args(argv)
-    if args.command not in NODE_COMMANDS and shutdown.installed():
+    if shutdown.installed():
         if shutdown.requested():   # Ctrl-C / SIGTERM while the command was loading: nothing has started
             sys.stderr.write(f"snake {args.command}: interrupted\n")
             return 130
@@ -91,19 +101,6 @@ def _closed_pipe() -> int:
     except (OSError, ValueError):
         pass
     return CLOSED_PIPE
-
-
-def _console_script(name: str):
-    """The `name` console script: `snake name` with the script's arguments."""
-    def run() -> int:
-        return main([name, *sys.argv[1:]])
-    run.__name__ = run.__qualname__ = name
-    run.__doc__ = f"The `{name}` console script: `snake {name}` with the script's arguments."
-    return run
-
-
-# the console scripts of setup.py's entry points, one per node
-sim_node, executor_node, planner_node, twin_node, recorder_node, replay_node, foxglove_node = map(_console_script, NODE_COMMANDS)
 
 
 if __name__ == "__main__":

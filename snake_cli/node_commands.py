@@ -1,13 +1,11 @@
-"""`snake sim_node | executor_node | planner_node` (the ROS 2 nodes, same code as `ros2 run snake_atomic
-<node>`) and `snake launch` (the whole graph as separate processes with one parameter file)."""
+"""`snake launch` (the whole graph as separate processes with one parameter file), and the entries of
+`snake sim_node | executor_node | planner_node | twin_node` in `snake --help` (snake_cli.main runs a node's own
+main, the same as its console script and `ros2 run snake_atomic <node>`)."""
 from __future__ import annotations
 
 import argparse
-import ctypes
-import importlib
 import os
 import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -20,15 +18,17 @@ import snake_msgs_json
 from snake_bag.ros.foxglove_node import FoxgloveError, import_foxglove
 from snake_bag.ros.recorder_node import IO_NODE
 from snake_config.loader import data_path
-from snake_ros import shutdown
+from snake_ros import node_runner, shutdown
 
 from .common import CommandError
+from .graph_processes import GraphProcesses
+from .main import NODES as NODE_MODULES
 
 NODES = {
-    "sim_node": ("snake_sim_node.ros.sim_node", "the simulator: physics, /clock, joint states, body poses, markers, sim/snapshot"),
-    "executor_node": ("snake_sim_node.ros.executor_node", "the action executor: atomic_action ids -> joint_commands, action_status"),
-    "planner_node": ("snake_planner_node.ros.planner_node", "the planner: snapshot, search, plan, execute (planner/plan, planner/cancel)"),
-    "twin_node": ("snake_sim_node.ros.twin_node", "the twin: the planner's model at the robot's measured state (joint_states, body_poses -> twin/snapshot)"),
+    "sim_node": "the simulator: physics, /clock, joint states, body poses, markers, sim/snapshot",
+    "executor_node": "the action executor: atomic_action ids -> joint_commands, action_status",
+    "planner_node": "the planner: snapshot, search, plan, execute (planner/plan, planner/cancel)",
+    "twin_node": "the twin: the planner's model at the robot's measured state (joint_states, body_poses -> twin/snapshot)",
 }
 # `snake launch` stops the graph in this order (the recorder last, so it records the end).
 LAUNCH_ORDER = ["sim_node", "executor_node", "planner_node"]
@@ -39,33 +39,16 @@ def default_params() -> str:
     return str(data_path("config", "snake_params.yaml"))
 
 
-def ros_argv(node: str, params: str | None, ros_args: list[str]) -> list[str]:
-    """rclpy's argv: the parameter file first, so that the user's --ros-args override it."""
-    params = params or default_params()
-    if not Path(params).is_file():
-        raise CommandError(f"no such parameter file: {params}")
-    rest = [a for a in ros_args if a != "--ros-args"]
-    return [node, "--ros-args", "--params-file", params, *rest]
-
-
-def _add_ros_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="ROS 2 parameter file (ros__parameters format; default: the package's config/snake_params.yaml)")
-    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
-                   help="everything after it goes to ROS (e.g. --ros-args -p real_time_factor:=0.0 -r __ns:=/snake2)")
-
-
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add `snake sim_node|executor_node|planner_node` and `snake launch` to the `snake` subcommands."""
-    for name, (module, help_text) in NODES.items():
-        p = sub.add_parser(name, help=help_text, description=f"{help_text}. The same node as `ros2 run snake_atomic {name}`.")
-        _add_ros_options(p)
-        p.set_defaults(run=lambda args, module=module, name=name: _run_node(module, name, args))
+    """Add `snake sim_node|executor_node|planner_node|twin_node` (their entries in `snake --help`: the node's
+    own main reads its arguments) and `snake launch` to the `snake` subcommands."""
+    for name, help_text in NODES.items():
+        sub.add_parser(name, help=help_text + f" (`{name} --help`)", add_help=False)
 
     p = sub.add_parser("launch", help="start the whole graph (sim, executor, planner, recorder) as processes; Ctrl-C stops all",
                        description="Start sim_node, executor_node, planner_node (and recorder_node unless --no-record) as "
                                    "separate processes with one parameter file; Ctrl-C stops them all cleanly.")
-    _add_ros_options(p)
+    node_runner.add_node_options(p)
     p.add_argument("--bag", metavar="DIR", default=None, help="bag folder of the recorder (default: a new folder under runs/)")
     p.add_argument("--no-record", action="store_true", help="do not start the recorder")
     p.add_argument("--nodes", default=",".join(LAUNCH_ORDER),
@@ -102,12 +85,6 @@ def add_foxglove_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--foxglove", action="store_true",
                    help="also start foxglove_node: watch live in Foxglove on ws://127.0.0.1:PORT (through the graph; the foxglove extra)")
     p.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT", help="port of foxglove_node (default 8765)")
-
-
-def _run_node(module: str, name: str, args: argparse.Namespace) -> int:
-    argv = ros_argv(name, args.params, args.ros_args)
-    check_param_files(argv)
-    return int(importlib.import_module(module).main(argv) or 0)
 
 
 def check_param_files(argv: list[str]) -> None:
@@ -151,7 +128,8 @@ def launch_commands(args: argparse.Namespace, scratch: Path | None = None) -> li
     unknown = [n for n in wanted if n not in NODES]
     if unknown:
         raise CommandError(f"unknown node(s) {unknown}: choose from {', '.join(NODES)}")
-    base = [sys.executable, "-m", "snake_cli.main"]
+    def node(name: str) -> list[str]:   # as `ros2 run snake_atomic NAME` starts it: the node module's main
+        return [sys.executable, "-m", NODE_MODULES[name]]
     ros_args = list(args.ros_args or [])
     if any(a in ("-p", "--param") for a in ros_args):
         if scratch is None:
@@ -162,14 +140,14 @@ def launch_commands(args: argparse.Namespace, scratch: Path | None = None) -> li
     if not args.no_record:
         bag = args.bag or str(Path("runs") / datetime.now(timezone.utc).strftime("launch_%Y%m%d_%H%M%S"))
         # The recorder takes ROS arguments only; its own section may be added to the same parameter file.
-        commands.append(("recorder_node", base + ["recorder_node", "--ros-args", "--params-file", params, "-p", f"bag:={bag}"]))
+        commands.append(("recorder_node", node("recorder_node") + ["--ros-args", "--params-file", params, "-p", f"bag:={bag}"]))
     if getattr(args, "foxglove", False):
         try:
             import_foxglove()   # a missing extra is one line now, not a node that dies after the graph started
         except FoxgloveError as exc:
             raise CommandError(str(exc)) from None
         # Started after the recorder and stopped just before it; a foxglove_node section of the file applies.
-        commands.append(("foxglove_node", base + ["foxglove_node", "--ros-args", "--params-file", params,
+        commands.append(("foxglove_node", node("foxglove_node") + ["--ros-args", "--params-file", params,
                                                   "-p", f"port:={int(getattr(args, 'foxglove_port', 8765))}"]))
     for n in wanted:
         node_extra = extra
@@ -177,55 +155,8 @@ def launch_commands(args: argparse.Namespace, scratch: Path | None = None) -> li
             # "Everything is logged": a plan waits until the recorder subscribes to the planner's topics (the
             # user's --ros-args come after, so -p wait_for_node:='' turns it off).
             node_extra = ["--ros-args", "-p", f"wait_for_node:={IO_NODE}", *ros_args]
-        commands.append((n, base + [n, "--params", params, *node_extra]))
+        commands.append((n, node(n) + ["--params", params, *node_extra]))
     return commands
-
-
-def child_options() -> dict:
-    """Popen options of a graph node: its own session (a terminal's Ctrl-C reaches only the launcher, which
-    stops the nodes in order); SIGINT and SIGTERM blocked until the node's own handler is in (its first
-    statement, snake_ros.shutdown.install, unblocks them: a signal in Python's own start-up is then
-    held, not a KeyboardInterrupt traceback from `site`); and SIGTERM when the launcher dies (SIGKILL, the
-    OOM killer, a closed terminal): the nodes stop as on Ctrl-C (the recorder closes its bag) instead of
-    living on as orphans (Linux only: prctl PR_SET_PDEATHSIG)."""
-    prctl = None
-    if sys.platform.startswith("linux"):
-        try:
-            prctl = ctypes.CDLL(None, use_errno=True).prctl
-        except (OSError, AttributeError):
-            prctl = None
-    parent = os.getpid()
-
-    def in_child() -> None:   # runs in the child between fork and exec (the signal mask survives the exec)
-        signal.pthread_sigmask(signal.SIG_BLOCK, shutdown.SIGNALS)
-        if prctl is None:
-            return
-        prctl(1, int(signal.SIGTERM), 0, 0, 0)   # PR_SET_PDEATHSIG
-        if os.getppid() != parent:          # the launcher died before prctl: we are already orphaned
-            os.kill(os.getpid(), signal.SIGTERM)   # (held until the node's handler is in)
-    return {"start_new_session": True, "preexec_fn": in_child}
-
-
-def stop_processes(procs: list[tuple[str, subprocess.Popen]], timeout: float, who: str = "snake launch") -> dict[str, int]:
-    """SIGINT each process by pid (planner first, recorder last), wait, then SIGKILL; their exit codes.
-    `who` starts the line that names a process that had to be killed."""
-    for _, proc in reversed(procs):
-        if proc.poll() is None:
-            try:
-                os.kill(proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
-    deadline = time.monotonic() + timeout
-    codes = {}
-    for name, proc in procs:
-        try:
-            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            sys.stderr.write(f"{who}: {name} (pid {proc.pid}) did not stop in {timeout:g} s: killing it\n")
-            proc.kill()
-            proc.wait(timeout=5)
-        codes[name] = proc.returncode
-    return codes
 
 
 def run_launch(args: argparse.Namespace) -> int:
@@ -240,7 +171,7 @@ def _launch(commands: list[tuple[str, list[str]]], args: argparse.Namespace) -> 
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)   # inherited by every node started below
     sys.stderr.write(f"snake launch: ROS domain {os.environ.get('ROS_DOMAIN_ID', '0')}, discovery "
                      f"{os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET (the default)')}\n")
-    procs: list[tuple[str, subprocess.Popen]] = []
+    graph = GraphProcesses()
     interrupted = False
 
     def on_signal(signum: int, frame: object) -> None:
@@ -250,19 +181,19 @@ def _launch(commands: list[tuple[str, list[str]]], args: argparse.Namespace) -> 
     previous = {s: signal.signal(s, on_signal) for s in shutdown.SIGNALS}   # SIGHUP too: a closed terminal
     try:
         for name, argv in commands:
-            # Own process group: a terminal's Ctrl-C reaches only us, and we stop the nodes in order;
-            # they get SIGTERM if we die without stopping them (child_options).
-            procs.append((name, subprocess.Popen(argv, **child_options())))
-            sys.stderr.write(f"snake launch: started {name} (pid {procs[-1][1].pid})\n")
+            # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order; they get
+            # SIGTERM if we die without stopping them (graph_processes.child_options).
+            proc = graph.start(name, argv)
+            sys.stderr.write(f"snake launch: started {name} (pid {proc.pid})\n")
         failed = None
         while not interrupted and failed is None:
             time.sleep(0.1)
-            failed = next((n for n, p in procs if p.poll() is not None), None)
+            failed = graph.exited()
         if failed:
-            code = dict(procs)[failed].returncode
+            code = dict(graph.procs)[failed].returncode
             sys.stderr.write(f"snake launch: {failed} exited with code {code}: stopping the graph\n")
     finally:
-        codes = stop_processes(procs, args.stop_timeout)
+        codes = graph.stop_all(args.stop_timeout)
         for s, handler in previous.items():
             signal.signal(s, handler)
     # Every node handles SIGINT and exits 0: one that died of it (-2) printed a KeyboardInterrupt traceback.

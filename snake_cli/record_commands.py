@@ -1,5 +1,5 @@
-"""`snake recorder_node`, `record`, `replay_node`, `replay`: record the graph's topics into a bag and play a
-bag back (each starts a ROS node: snake_bag.ros.recorder_node / replay_node)."""
+"""`snake record`, `replay` (and the entries of `recorder_node`, `replay_node` in `snake --help`): record the
+graph's topics into a bag and play a bag back (each starts a ROS node: snake_bag.ros.recorder_node / replay_node)."""
 from __future__ import annotations
 
 import argparse
@@ -14,9 +14,9 @@ from .common import CommandError, emit_json, non_negative_float, non_negative_in
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add `snake recorder_node`, `record`, `replay_node` and `replay` to the `snake` subcommands."""
-    p = sub.add_parser("recorder_node", help="the recorder node (same as `ros2 run snake_atomic recorder_node`)")
-    _add_ros_args(p, "bag:=DIR -p topics:=[/a,/b]")
-    p.set_defaults(run=run_recorder_node)
+    # (snake_cli.main runs the node's own main: these are the entries of `snake --help`)
+    sub.add_parser("recorder_node", help="the recorder node (same as `ros2 run snake_atomic recorder_node`; "
+                   "`recorder_node --help`)", add_help=False)
 
     p = sub.add_parser("record", help="record the graph's topics into a rosbag2/MCAP bag until Ctrl-C")
     p.add_argument("topics", nargs="*", help="topics to record (default: all, discovered as they appear)")
@@ -29,9 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-bag-duration", type=non_negative_float, default=None, help="split the .mcap file after this many seconds")
     p.set_defaults(run=run_record)
 
-    p = sub.add_parser("replay_node", help="the player node (same as `ros2 run snake_atomic replay_node`)")
-    _add_ros_args(p, "bag:=DIR -p rate:=2.0")
-    p.set_defaults(run=run_replay_node)
+    sub.add_parser("replay_node", help="the player node (same as `ros2 run snake_atomic replay_node`; "
+                   "`replay_node --help`)", add_help=False)
 
     p = sub.add_parser("replay", help="play a bag back with its recorded timing and QoS")
     p.add_argument("bag", help="bag folder (or .mcap file)")
@@ -49,23 +48,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run_replay)
 
 
-def _add_ros_args(p: argparse.ArgumentParser, example: str) -> None:
-    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None,
-                   help=f"everything after it goes to ROS, e.g. --ros-args -p {example} (defaults: config/bag.yaml)")
-
-
-def _ros_args(extra: list[str] | None) -> list[str]:
-    return ["snake"] + (["--ros-args", *extra] if extra else [])
-
-
-def run_recorder_node(args: argparse.Namespace) -> int:
-    """`snake recorder_node`: the recorder node with the user's --ros-args."""
-    try:
-        return recorder_node.main(_ros_args(args.ros_args))
-    except BagError as exc:
-        raise CommandError(str(exc)) from None
-
-
 def run_record(args: argparse.Namespace) -> int:
     """`snake record`: the recorder node with the command's options as parameter overrides."""
     overrides = [Parameter("bag", value=args.output), Parameter("regex", value=args.regex),
@@ -80,18 +62,9 @@ def run_record(args: argparse.Namespace) -> int:
     if args.max_bag_duration is not None:
         overrides.append(Parameter("max_bag_duration", value=args.max_bag_duration))
     try:
-        return recorder_node.main(["snake"], overrides)
+        return recorder_node.record(["snake"], overrides)
     except BagError as exc:
         raise CommandError(str(exc)) from None
-
-
-def run_replay_node(args: argparse.Namespace) -> int:
-    """`snake replay_node`: the player node with the user's --ros-args."""
-    try:
-        replay_node.main(_ros_args(args.ros_args))
-    except BagError as exc:
-        raise CommandError(str(exc)) from None
-    return 0
 
 
 def run_replay(args: argparse.Namespace) -> int:
@@ -107,7 +80,7 @@ def run_replay(args: argparse.Namespace) -> int:
     if args.exclude:
         overrides.append(Parameter("exclude", value=list(args.exclude)))
     try:
-        summary = replay_node.main(["snake"], overrides)
+        summary = replay_node.play(["snake"], overrides)
     except BagError as exc:
         raise CommandError(str(exc)) from None
     if args.json:

@@ -19,7 +19,8 @@ from snake_planner_node.ros.traverse_client import TraverseClient, TraverseError
 from snake_sim_node.core.gaps import write_robot_config
 from snake_ros import shutdown
 
-from .node_commands import child_options, default_params, launch_commands, stop_processes
+from .graph_processes import GraphProcesses
+from .node_commands import default_params, launch_commands
 from .traverse_progress import INTERRUPTED, Outcome, ProgressLine
 
 
@@ -68,7 +69,7 @@ def _through_graph(args: argparse.Namespace, settings: SearchSettings, out: Path
     launch = argparse.Namespace(params=str(params), ros_args=[], bag=str(outcome.bag), no_record=False,
                                 nodes="sim_node,executor_node,planner_node" + twin,
                                 foxglove=getattr(args, "foxglove", False), foxglove_port=getattr(args, "foxglove_port", 8765))
-    procs: list[tuple[str, subprocess.Popen]] = []
+    graph = GraphProcesses(who="snake traverse")
     logs = []
     outcome.plan = {"state": "failed", "reason": "the graph did not start", "executed": [], "actions": []}
     shutdown.install()   # Ctrl-C / SIGTERM: the stop flag, seen between two steps; a clean stop and a partial summary
@@ -77,18 +78,18 @@ def _through_graph(args: argparse.Namespace, settings: SearchSettings, out: Path
             shutdown.check()
             log = open(out / f"{name}.log", "w")
             logs.append(log)
-            procs.append((name, subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, **child_options())))
+            graph.start(name, argv, stdout=log, stderr=subprocess.STDOUT)
             if name == "foxglove_node":
                 sys.stderr.write(f"snake traverse: live view on ws://127.0.0.1:{launch.foxglove_port} "
                                  "(Foxglove: Open connection > Foxglove WebSocket; layout docs/foxglove_layout.json)\n")
-        _drive(procs, args.timeout, line, outcome)
+        _drive(graph.procs, args.timeout, line, outcome)
     except shutdown.Interrupted:
         sys.stderr.write("\nsnake traverse: interrupted while the graph started: stopping it\n")
         outcome.plan = {"state": "cancelled", "reason": f"{INTERRUPTED} before the plan started", "executed": [],
                         "actions": []}
         outcome.interrupted = "start-up"
     finally:
-        outcome.nodes = stop_processes(procs, 15.0, who="snake traverse")
+        outcome.nodes = graph.stop_all(15.0)
         for log in logs:
             log.close()
     line.close()   # the live line ends before anything else is written on stderr

@@ -9,8 +9,10 @@ and the run loops look at it between two short waits, and run_node() winds the n
 until the end. A node that its stop bound forces out exits non-zero (shutdown.FORCED_EXIT_CODE)."""
 from __future__ import annotations
 
+import argparse
 import faulthandler
 import sys
+from pathlib import Path
 from typing import Any, Callable
 
 import rclpy
@@ -18,7 +20,7 @@ import yaml
 from rclpy.exceptions import ParameterException
 from rclpy.signals import SignalHandlerOptions
 
-from snake_config.loader import ConfigError
+from snake_config.loader import ConfigError, data_path
 from snake_msgs_json import PayloadError, read_yaml_file
 from snake_ros import shutdown
 
@@ -60,6 +62,36 @@ def check_params_files(args: list[str] | None) -> None:
 
 
 
+def add_node_options(parser: argparse.ArgumentParser, params: bool = True) -> None:
+    """A node's own options: --params FILE (when the node starts from the package's parameter file) and
+    --ros-args (everything after it goes to rclpy)."""
+    if params:
+        parser.add_argument("--params", metavar="FILE", default=None,
+                            help="ROS 2 parameter file (ros__parameters format; default: the package's config/snake_params.yaml)")
+    parser.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
+                        help="everything after it goes to ROS (e.g. --ros-args -p real_time_factor:=0.0 -r __ns:=/snake2)")
+
+
+def command_line(name: str, args: list[str] | None, params: bool = True,
+                 parser: argparse.ArgumentParser | None = None) -> list[str]:
+    """rclpy's argv from node `name`'s command line `[program] [--params FILE] [--ros-args ...]` (None:
+    sys.argv; `parser`: one with more options, made with add_node_options). With `params`, the parameter file
+    comes first (default: the package's config/snake_params.yaml), so that the user's --ros-args override it.
+    A usage error exits 2 (argparse); a missing parameter file is a StartupError."""
+    if parser is None:
+        parser = argparse.ArgumentParser(prog=name, description=f"{name} of snake_atomic (a ROS 2 node)")
+        add_node_options(parser, params)
+    argv = sys.argv if args is None else list(args)
+    options = parser.parse_args(argv[1:])
+    rest = [a for a in options.ros_args if a != "--ros-args"]
+    if not params:
+        return [name, "--ros-args", *rest] if rest else [name]
+    path = options.params or str(data_path("config", "snake_params.yaml"))
+    if not Path(path).is_file():
+        raise StartupError(f"no such parameter file: {path}")
+    return [name, "--ros-args", "--params-file", path, *rest]
+
+
 def spin(node, executor=None, until=None, stoppable: bool = True) -> None:
     """Spin in short waits until the context shuts down, until() is true or (when `stoppable`) SIGINT /
     SIGTERM asked to stop (shutdown.requested(): at most 0.1 s later). `stoppable` False serves the
@@ -90,8 +122,10 @@ def startup_error(name: str, exc: Exception) -> int:
 
 
 def start_node(make_node: Callable[[], Any], name: str, args: list[str] | None,
-               stop_bound: float = shutdown.STOP_BOUND_S, reraise: tuple[type[Exception], ...] = ()) -> Any:
-    """The first half of a node's main(): rclpy started (`init`) and the node made. When it cannot start,
+               stop_bound: float = shutdown.STOP_BOUND_S, reraise: tuple[type[Exception], ...] = (),
+               params: bool = True) -> Any:
+    """The first half of a node's main(): its command line `args` read (`command_line`, with `params`), rclpy
+    started (`init`) and the node made. When it cannot start,
     rclpy is shut down and the exit code comes back instead of a node: 2 with one line on stderr for a bad
     parameter or config, 0 for a Ctrl-C / SIGTERM before the node was to be made; an error of `reraise` (one
     the caller reports itself) is raised. From a signal on, the process has `stop_bound` s to stop
@@ -99,7 +133,7 @@ def start_node(make_node: Callable[[], Any], name: str, args: list[str] | None,
     shutdown.exit_within(stop_bound, name)
     faulthandler.enable(all_threads=True)   # a crash inside a C library (SIGSEGV) leaves every thread's stack in the log
     try:
-        init(args)   # SIGINT / SIGTERM from here (or since snake_cli.main's start): the stop flag
+        init(command_line(name, args, params))   # SIGINT / SIGTERM from here (or since the module's top): the stop flag
         if shutdown.requested():   # during the imports or rclpy's start: the node is not made
             rclpy.try_shutdown()
             return 0
@@ -113,11 +147,12 @@ def start_node(make_node: Callable[[], Any], name: str, args: list[str] | None,
 
 def run_node(make_node: Callable[[], Any], name: str, args: list[str] | None, *,
              stop_bound: float = shutdown.STOP_BOUND_S, run: Callable[[Any], None] = spin,
-             wind_down: Callable[[Any], None] | None = None, reraise: tuple[type[Exception], ...] = ()) -> int:
+             wind_down: Callable[[Any], None] | None = None, reraise: tuple[type[Exception], ...] = (),
+             params: bool = True) -> int:
     """A node's whole main(): started (start_node), run until Ctrl-C / SIGTERM (`run`, by default spin),
     wound down while rclpy still runs (`wind_down`: a bag finished, a plan cancelled, a closing line),
     destroyed, and rclpy shut down - in this order, however `run` ends. The exit code: 0, or start_node's."""
-    node = start_node(make_node, name, args, stop_bound, reraise)
+    node = start_node(make_node, name, args, stop_bound, reraise, params)
     if isinstance(node, int):   # it could not start
         return node
     try:

@@ -8,8 +8,9 @@ Future whose __del__ failed at exit; once in its C++ take: pybind11's "Unable to
 So a signal only sets `requested()`; snake_ros.node_runner.spin, the sim's run loop, the planner's wind-down and the
 traverse client look at it between two short waits and stop in order, the context valid until the end.
 
-Standard library only: `snake_cli.main` installs it before its own imports (0.2 s; rclpy's take longer), so
-that a Ctrl-C during a node's start-up is recorded too and the node exits 0 before it starts (issue 15, R5)."""
+Standard library only: a node's module installs it before its own imports (`install_if_entry`; rclpy's take
+seconds), and so does `snake_cli.main`, so that a Ctrl-C during a node's start-up is recorded too and the node
+exits 0 before it starts (issue 15, R5)."""
 from __future__ import annotations
 
 import faulthandler
@@ -39,11 +40,19 @@ def _on_signal(signum: int, frame: object) -> None:
 
 def install() -> None:
     """SIGINT, SIGTERM and SIGHUP set the stop flag from now on (idempotent; an earlier signal stays recorded), and
-    are unblocked: a launcher starts its nodes with them blocked (snake_cli.node_commands.child_options), so
+    are unblocked: a launcher starts its nodes with them blocked (snake_cli.graph_processes.child_options), so
     that one sent during Python's own start-up waits for this handler."""
     for s in SIGNALS:
         signal.signal(s, _on_signal)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
+
+
+def install_if_entry(module_name: str, program: str) -> None:
+    """install() when this process runs node `program` itself - its console script (`sim_node`) or its module
+    with `python -m` (what `ros2 run snake_atomic sim_node` starts) - and not when the module is imported as a
+    library (a test, `snake record`). Called at the top of the node's module, before its imports."""
+    if module_name == "__main__" or os.path.basename(sys.argv[0]) == program:
+        install()
 
 
 def installed() -> bool:

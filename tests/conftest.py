@@ -41,11 +41,11 @@ def run_snake(*args: str, timeout: float = 120, env: dict | None = None) -> subp
 # runs (or two tests) on one machine never see each other; every process it starts is stopped by its id.
 
 import json
-import signal
 import time
 from typing import Iterator
 
 from snake_cli.common import isolated_ros_env
+from snake_cli.graph_processes import GraphProcesses, stop_process
 
 _used_domains: set[int] = set()
 
@@ -56,49 +56,36 @@ def fresh_ros_env() -> dict[str, str]:
     return isolated_ros_env(_used_domains)
 
 
-class Processes:
-    """Processes started by one test; all are stopped (SIGINT, then SIGKILL) by their pid at teardown."""
+class Processes(GraphProcesses):
+    """Processes started by one test (snake_cli.graph_processes, as `snake launch` starts its nodes, without
+    holding their signals: as by hand); all are stopped by their pid at teardown."""
 
     def __init__(self, env: dict[str, str]):
-        self.env = env
-        self.started: list[subprocess.Popen] = []
+        super().__init__(env, who="test teardown", hold_signals=False)
+
+    @property
+    def started(self) -> list[subprocess.Popen]:
+        return [proc for _, proc in self.procs]
 
     def start(self, *args: str, cwd: Path = REPO, **kwargs) -> subprocess.Popen:
-        kwargs.setdefault("start_new_session", True)
-        proc = subprocess.Popen(list(args), cwd=cwd, env=kwargs.pop("env", self.env), stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, **kwargs)
-        self.started.append(proc)
-        return proc
+        kwargs.setdefault("stdout", subprocess.PIPE)
+        kwargs.setdefault("stderr", subprocess.PIPE)
+        return super().start(" ".join(map(str, args))[:120], list(args), cwd=cwd, text=True, **kwargs)
 
     def snake(self, *args: str, **kwargs) -> subprocess.Popen:
         """Start `snake ARGS` (from the source tree, same interpreter)."""
         return self.start(sys.executable, "-m", "snake_cli.main", *args, **kwargs)
 
-    @staticmethod
-    def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
-        """Ctrl-C (SIGINT) by pid, then SIGKILL if it does not exit in time; returns the exit code."""
-        if proc.poll() is None:
-            try:
-                os.kill(proc.pid, signal.SIGINT)
-                proc.wait(timeout=timeout)
-            except (ProcessLookupError, subprocess.TimeoutExpired):
-                try:
-                    os.killpg(proc.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                proc.wait(timeout=timeout)
-        return proc.returncode
+    stop = staticmethod(stop_process)   # one process: SIGINT, then SIGKILL to its group; its exit code
 
     def stop_all(self) -> None:
-        for proc in reversed(self.started):
-            self.stop(proc)
-            try:   # children of the process group, if any survived
-                os.killpg(proc.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-            for stream in (proc.stdout, proc.stderr):
-                if stream:
-                    stream.close()
+        try:
+            super().stop_all()
+        finally:
+            for proc in self.started:
+                for stream in (proc.stdout, proc.stderr):
+                    if stream:
+                        stream.close()
 
 
 @pytest.fixture
@@ -175,6 +162,18 @@ def plan_end(probe, after: int, timeout: float) -> dict:
     """The first plan payload after the `after`-th that has ended (done / failed / cancelled)."""
     return wait_for(lambda: next((p for p in plans(probe)[after:] if p["state"] in PLAN_ENDS), None), timeout,
                     message="the plan's end")
+
+
+def plan_once(probe, timeout: float = 60.0, start: float = 60.0) -> dict:
+    """Ask planner/plan until it is accepted (a failed plan may still be winding down: "already planning"),
+    then the plan's end (plan_end)."""
+    from std_srvs.srv import Trigger
+    n = len(plans(probe))
+    answer = wait_for(lambda: (a := probe.call("planner/plan", Trigger, timeout=start)).success
+                      or "already planning" not in a.message and a, 10, interval=0.2,
+                      message="planner/plan (a failed plan winds down)")
+    assert answer is True or answer.success, answer.message
+    return plan_end(probe, n, timeout)
 
 
 def _process_table() -> dict[int, tuple[int, str]]:

@@ -16,7 +16,6 @@ from conftest import run_snake
 from snake_bag import BagError
 from snake_bag.core import qos as qos_io
 from snake_bag.core.reader import BagReader
-from snake_bag.core.recover import recover
 from snake_bag.core.writer import BagWriter
 
 rclpy_serialization = pytest.importorskip("rclpy.serialization")

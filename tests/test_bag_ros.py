@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import run_snake, wait_for
+from conftest import run_snake
 
 from snake_bag.core import qos as qos_io
 from snake_bag.core.reader import BagReader
@@ -272,7 +272,6 @@ def test_replay_is_indistinguishable_to_a_subscriber(scripts, processes):
     _bag_for_replay(bag)
     with BagReader(bag) as reader:
         recorded = [m for m in reader.messages() if m.topic != "/latched"]
-        duration = reader.duration_ns / 1e9
     sub = processes.start(sys.executable, str(scripts / "subscriber.py"), str(scripts / "early.json"), "1.5", "60",
                           "/chatter,/late,/snake/body_poses")
     # A second subscriber joins /latched late: after 10 /chatter messages of the replay arrived.

@@ -1,4 +1,7 @@
 """The `snake` command as a user types it: output, --json, and one-line errors with exit code 2."""
+
+from __future__ import annotations
+
 import argparse
 import json
 import shutil
@@ -70,9 +73,6 @@ def test_generated_docs_match_the_config():
     assert out.returncode == 0, out.stderr
 
 
-# --- the goals tables of docs/results.md and docs/performance.md (once the README's results table): generated
-# from bench/results/*.json by tools/readme_results.py (make docs) --
-
 @pytest.fixture
 def readme_results():
     from tools import readme_results
@@ -128,3 +128,74 @@ def test_results_rows_follow_the_json(readme_results, tmp_path):
     empty = readme_results.render(tmp_path / "none")
     rows = [line for line in empty.splitlines()[2:]]
     assert len(rows) == len(readme_results.ROWS) and all(readme_results.NOT_MEASURED in row for row in rows)
+
+
+pytestmark = pytest.mark.timeout(900)
+
+
+@pytest.mark.reliability("CLI arguments", "`snake actions | head` (a reader that closed the pipe): exit 141 quietly, "
+                                          "no BrokenPipeError traceback")
+@pytest.mark.parametrize("args", [["actions"], ["terrains"], ["actions", "--json"]])
+def test_a_closed_pipe_ends_a_command_quietly(args):
+    import subprocess
+    import sys
+
+    from conftest import REPO
+    proc = subprocess.Popen([sys.executable, "-m", "snake_cli.main", *args], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()            # the reader is gone before the command writes a byte (as `head` after its lines)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 141, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err and err == "", err
+
+
+@pytest.mark.reliability("CLI arguments", "an argument error of collect / train / evaluate / render comes before the "
+                                          "heavy imports (scikit-learn, scipy, matplotlib: 2-4 s), exit 2")
+@pytest.mark.parametrize("command, args", [("collect", ["--depth", "x"]), ("train", ["--kind", "x"]),
+                                           ("evaluate", ["--bogus"]), ("render", ["bag", "--fps", "abc"])])
+def test_argument_errors_come_before_the_heavy_imports(command, args):
+    import subprocess
+    import sys
+
+    from conftest import REPO
+    probe = ("import sys\nfrom snake_cli.main import main\n"
+             "try:\n"
+             f"    main({[command, *args]!r})\n"
+             "except SystemExit as exc:\n"
+             "    code = exc.code\n"
+             "heavy = sorted(m for m in ('sklearn', 'scipy', 'matplotlib') if m in sys.modules)\n"
+             "print(code, ','.join(heavy) or '-')\n")
+    result = subprocess.run([sys.executable, "-c", probe], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.stdout.split() == ["2", "-"], (result.stdout, result.stderr[-2000:])
+    assert "error:" in result.stderr
+
+
+START = 90.0
+
+
+# --- snake render arguments (item 8) ----------------------------------------------------------------------
+@pytest.mark.reliability("CLI arguments", "render --fps 1e-5 / 1e9 / nan, -o into a missing folder: one-line error, exit 2, "
+                                          "no file written, no folder created")
+@pytest.mark.parametrize("extra, fragment", [(["--fps", "1e-5"], "--fps must be between"),
+                                              (["--fps", "1e9"], "--fps must be between"),
+                                              (["--fps", "nan"], "expected a positive number"),
+                                              (["-o", "{missing}/deeper/f.gif"], "does not exist"),
+                                              (["--plot", "{missing}/plot.png"], "does not exist")])
+def test_render_bad_arguments_write_nothing(tmp_path, extra, fragment):
+    from test_bag_files import simulated_bag
+
+    bag = tmp_path / "sim"
+    simulated_bag(bag, [15])
+    before = sorted(p.name for p in bag.iterdir())
+    missing = tmp_path / "missing"
+    extra = [e.replace("{missing}", str(missing)) for e in extra]
+    result = run_snake("render", str(bag), *extra, timeout=300)
+    assert result.returncode == 2, result.stderr
+    assert fragment in result.stderr and "Traceback" not in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert sorted(p.name for p in bag.iterdir()) == before, "nothing written beside the bag"
+    assert not missing.exists()

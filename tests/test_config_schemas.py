@@ -1,17 +1,28 @@
 """Every config file has a JSON Schema (config/schemas/), the users' reference (docs/config.md) and what every
 loader checks: a bad value is refused with the file, the key path and what was expected."""
+
+from __future__ import annotations
+
 import json
 import re
-from pathlib import Path
+import shutil
+import time
 
 import pytest
 import yaml
 
-from conftest import REPO
-from snake_config.loader import ConfigError, check_config, config_schema, load_config, ros_parameters
+rclpy = pytest.importorskip("rclpy")
+
+from conftest import REPO, run_snake  # noqa: E402
+from snake_config.loader import ConfigError, check_config, config_schema, load_config, ros_parameters  # noqa: E402
+
 
 CONFIG = REPO / "config"
+
+
 NAMES = sorted(p.name[: -len(".yaml")] for p in CONFIG.glob("*.yaml"))
+
+
 ROS_FILES = {"snake_params": "/snake/sim_node", "bag": "recorder_node", "foxglove": "foxglove_node"}
 
 
@@ -220,3 +231,48 @@ def test_docs_config_md_is_the_generated_reference():
     for name in NAMES:   # every file and every key of it
         assert f"## `config/{name}.yaml`" in text
     assert "| **`bodies.count`** | integer | ≥ 2, ≤ 50 | `10` |" in text
+
+
+pytestmark = pytest.mark.timeout(300)
+
+
+def _config_copy(tmp_path, name: str, edit) -> str:
+    folder = tmp_path / "config"
+    shutil.copytree(REPO / "config", folder)
+    path = folder / f"{name}.yaml"
+    path.write_text(edit(path.read_text()))
+    return str(folder)
+
+
+@pytest.mark.reliability("config: sizes", "a robot of 1,000 bodies, a rubble count of 10^8 (or more rocks than fit): "
+                                          "refused at once naming the key, nothing simulated")
+@pytest.mark.parametrize("case", ["bodies_1000", "rubble_1e8", "rubble_does_not_fit"])
+def test_huge_robot_and_rubble_configs_are_refused_at_once(tmp_path, case):
+    if case == "bodies_1000":
+        folder = _config_copy(tmp_path, "robot", lambda t: re.sub(r"pairs: 9\b", "pairs: 999",
+                                                                   re.sub(r"count: 10\b", "count: 1000", t)))
+        terrain, expected = "flat", "robot.yaml: "
+    elif case == "rubble_1e8":
+        folder = _config_copy(tmp_path, "terrains", lambda t: t.replace("count: 40 ", "count: 100000000 "))
+        terrain, expected = "rubble", "terrains.rubble.count: 100000000 is greater than the maximum of 1000"
+    else:
+        folder = _config_copy(tmp_path, "terrains", lambda t: t.replace("count: 40 ", "count: 1000 "))
+        terrain, expected = "rubble", "terrain 'rubble': only "
+    start = time.monotonic()
+    result = run_snake("simulate", "--terrain", terrain, "--actions", "15", "--config-dir", folder, "--json", timeout=60)
+    assert result.returncode == 2 and result.stdout == "", result.stderr[-2000:]
+    assert expected in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr[-2000:]
+    assert time.monotonic() - start < 30
+    if case == "bodies_1000":   # (the schema names one of the two keys over their bound)
+        assert ("bodies.count: 1000 is greater than the maximum of 50" in result.stderr
+                or "joints.pairs: 999 is greater than the maximum of 49" in result.stderr), result.stderr
+    if case == "rubble_does_not_fit":
+        assert "of count 1000 rocks fit within max_tries 2000 draws" in result.stderr
+
+
+def test_the_shipped_rubble_fields_are_whole():
+    """The refusal above never hits the shipped field: every seed in use places all its rocks."""
+    from snake_sim_node.core.terrain import TerrainLibrary
+    library = TerrainLibrary.load()
+    for seed in list(range(0, 50)) + list(range(1000, 1200)) + list(range(9000, 9100)) + [4242]:   # the README's, the learning fields
+        assert len(library.make("rubble", seed).rocks) == 40

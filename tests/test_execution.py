@@ -1,19 +1,21 @@
 """The execution protocol (snake_planner_node.core.execution) without DDS: an executor thread fed by `send`
 answers started / done (or a rejection) the way executor_node does, and publishes the joint state and body
 poses stamped at each done; results are measured with the core's reward at exactly that stamp."""
+
 from __future__ import annotations
 
-import queue
 import threading
 import time
 
 import numpy as np
 import pytest
 
+import queue
 from snake_planner_node.core.execution import ExecutionMonitor
 from snake_planner_node.core.receding import PlanCancelled, PlanFailed
 from snake_sim_node.core.reward import measure
 from snake_sim_node.core.spec import WorldSpec
+
 
 START = np.zeros((3, 3))
 
@@ -137,3 +139,60 @@ def test_a_done_without_its_stamped_state_fails_after_the_timeout(reward_setting
         monitor.measured_at(2.0, time.monotonic() + 0.2)
     monitor.add_poses(2.0, START)
     assert monitor.measured_at(2.0, time.monotonic() + 0.2) == measure(START, START, np.zeros(4), reward_settings)
+
+
+pytestmark = pytest.mark.timeout(300)
+
+
+# --- the executor's status events and its count of lost ids (item 14), in the core -----------------------
+@pytest.mark.reliability("load: executor queue", "ids overwritten before the executor took them are counted from "
+                                                 "the publisher's sequence numbers (one publisher), not guessed with "
+                                                 "several; what cannot be counted (numbers before a publisher's first "
+                                                 "id taken, ids taken while several publishers were matched) is counted "
+                                                 "apart and said; every event kind the core emits is a valid action_status")
+def test_sequence_gaps_count_lost_ids_and_every_event_is_valid():
+    import numpy as np
+
+    import snake_msgs_json
+    from snake_sim_node.core.actions import ActionSet
+    from snake_sim_node.core.executor import ActionExecutor, SequenceGaps
+    from snake_sim_node.core.robot import RobotModel
+
+    gaps = SequenceGaps()
+    assert [gaps.gap(s, 1) for s in (1, 2, 3, 10, 11, 50)] == [0, 0, 0, 6, 0, 38] and gaps.total == 44
+    assert gaps.gap(1, 1) == 0 and gaps.gap(5, 1) == 3          # a new publisher (numbers start again)
+    assert gaps.before_first == 0 and gaps.note == ""
+    assert gaps.gap(5, 1) == 0 and gaps.gap(8, 1) == 2          # another, whose first id taken is its 5th:
+    assert gaps.before_first == 4                                # 1..4 not taken here, counted apart, said
+    gaps.gap(3, 1)
+    assert "its number 3: its 2 earlier id(s) were not taken here" in gaps.note and gaps.before_first == 6
+    assert not gaps.uncounted
+    assert gaps.gap(9, 2) == 0 and "2 publishers" in gaps.note   # two publishers: not attributed, said once
+    assert gaps.gap(20, 2) == 0 and gaps.note == "" and gaps.uncounted and gaps.unattributed == 2
+    assert gaps.gap(30, 1) == 0 and gaps.gap(32, 1) == 1         # one again: counting restarts from its next id
+    assert gaps.gap(40, 0) == 7                                  # the publisher left: its last ids still count
+    assert gaps.gap(None, 1) == 0
+    assert (gaps.total, gaps.before_first, gaps.unattributed) == (57, 6, 2)
+    assert gaps.summary() == ("not counted: 6 numbered before the first id taken from a publisher, 2 taken while "
+                              "several publishers were matched")
+    late = SequenceGaps()   # the first id taken is a publisher's 22nd: the 21 before it may have gone to an
+    assert late.gap(22, 1) == 0 and late.gap(24, 1) == 1   # executor that ran before this one: not lost, said apart
+    assert (late.total, late.before_first) == (1, 21)
+
+    robot = RobotModel.load(None)
+    ex = ActionExecutor(robot, ActionSet.load(None, robot.pair_count), 60.0, queue_size=1)
+    events = ex.submit(3, 0.0) + ex.submit(4, 0.0) + ex.submit(99, 0.0) + ex.lost(7, 0.0, "7 id(s) overwritten")
+    q = np.zeros(robot.joint_count)
+    _, started = ex.on_state(q, 0.0)
+    _, finished = ex.on_state(q, 100.0)
+    events += started + finished + ex.submit(5, 100.0) + ex.lost_states(101.0, 1.5)
+    _, resumed = ex.on_state(q, 102.0)
+    events += resumed
+    kinds = [e["event"] for e in events]
+    assert set(kinds) == {"queued", "dropped", "rejected", "lost", "started", "done", "halted", "resumed"}, kinds
+    for event in events:   # the executor node publishes them without validating each again (its hot path)
+        snake_msgs_json.validate(event, "action_status")
+        assert snake_msgs_json.decode(snake_msgs_json.encode(event, "action_status", validate_first=False),
+                                      "action_status") == event
+    assert ex.lost(0, 0.0, "none") == []
+    assert ex.totals["lost"] == 7 and "7 lost before they were taken" in ex.fates()

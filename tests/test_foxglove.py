@@ -171,7 +171,7 @@ def test_missing_extra_is_one_clear_line(tmp_path):
     result = run_snake("foxglove_node", env=env, timeout=60)
     assert result.returncode == 2, result
     lines = result.stderr.strip().splitlines()
-    assert lines == ["snake foxglove_node: error: the Foxglove live view needs the foxglove extra: "
+    assert lines == ["foxglove_node: error: the Foxglove live view needs the foxglove extra: "
                      "pip install 'snake_atomic[foxglove]' (the foxglove-sdk package)"], result.stderr
 
 
@@ -192,7 +192,7 @@ def test_port_in_use_is_one_line(ros_env):
         result = run_snake("foxglove_node", "--port", str(port), env=ros_env, timeout=90)
     assert result.returncode == 2, result
     lines = [line for line in result.stderr.strip().splitlines() if not line.startswith("[")]   # rclpy's own log lines
-    assert len(lines) == 1 and lines[0].startswith(f"snake foxglove_node: error: cannot serve on 127.0.0.1:{port}"), result.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"foxglove_node: error: cannot serve on 127.0.0.1:{port}"), result.stderr
     assert "Traceback" not in result.stderr
 
 
@@ -230,4 +230,4 @@ def test_ros2_run_launcher_starts_foxglove_node():
     assert exe.is_file() and os.access(exe, os.X_OK), exe
     out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert "usage: snake foxglove_node" in out.stdout and "--port" in out.stdout
+    assert "usage: foxglove_node" in out.stdout and "--port" in out.stdout

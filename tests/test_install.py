@@ -58,12 +58,28 @@ def test_colcon_workspace_build(tmp_path, repo):
         assert os.access(install / "lib" / "snake_atomic" / node, os.X_OK), node
 
 
-def test_ros2_run_launcher_starts_the_node_command():
-    """`ros2 run snake_atomic sim_node` runs <prefix>/lib/snake_atomic/sim_node: it must reach `snake sim_node`."""
+def test_ros2_run_launcher_starts_the_node_itself():
+    """`ros2 run snake_atomic sim_node` runs <prefix>/lib/snake_atomic/sim_node: it must reach the node's main."""
     out = subprocess.run([str(PREFIX / "lib" / "snake_atomic" / "sim_node"), "--help"], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    assert "usage: snake sim_node" in out.stdout and "--ros-args" in out.stdout
+    assert "usage: sim_node" in out.stdout and "--params FILE" in out.stdout and "--ros-args" in out.stdout
+
+
+def test_every_node_entry_calls_its_modules_main_directly():
+    """Each node's console script, its `ros2 run` launcher and `snake NODE` run the node module's own main
+    (not the snake CLI's parser): the one table snake_cli.main.NODES, and setup.py's entry points agree."""
+    from importlib.metadata import distribution
+
+    from snake_cli.main import NODES
+    scripts = {ep.name: ep.value for ep in distribution("snake_atomic").entry_points if ep.group == "console_scripts"}
+    assert {name: scripts.get(name) for name in NODES} == {name: f"{module}:main" for name, module in NODES.items()}
+    assert scripts["snake"] == "snake_cli.main:main" and set(scripts) == {"snake", *NODES}
+    for name, module in NODES.items():
+        assert f'exec "$py" -m {module} "$@"' in (PREFIX / "lib" / "snake_atomic" / name).read_text(), name
+    out = subprocess.run([str(PREFIX / "bin" / "twin_node"), "--params", "/no/such/file.yaml"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2 and out.stderr.strip() == "twin_node: error: no such parameter file: /no/such/file.yaml", out.stderr
 
 
 def test_every_python_package_of_the_source_tree_is_installed(repo):

@@ -1,13 +1,10 @@
 """The ROS 2 graph across real processes over real DDS (a fresh domain, localhost-only discovery per test):
 sim_node, executor_node, planner_node and `snake launch`, observed by a probe node in the test process."""
+
 from __future__ import annotations
 
 import json
-import os
-import re
-import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -21,23 +18,18 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import Int32, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
-
-from snake_ros import graph_names, messages
-from sensor_msgs.msg import JointState
-from visualization_msgs.msg import MarkerArray
+from snake_ros import graph_names, messages  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from snake_sim_node.core.clone import world_from_snapshot  # noqa: E402
 from snake_sim_node.core.expansion import expand  # noqa: E402
 
+
 pytestmark = pytest.mark.timeout(180)
+
+
 START = 60.0   # s: bound on a node process coming up on a busy 2-core machine
-
-
-@pytest.fixture
-def probe(ros_env):
-    p = Probe(ros_env)
-    yield p
-    p.close()
 
 
 def snapshot(probe: Probe) -> dict:
@@ -200,154 +192,6 @@ def test_malformed_trajectories_are_rejected_and_the_sim_keeps_its_command(proce
     err = stop_ok(sim)
     for reason in ("unknown joint name", "non-finite", "1 positions for 2 joints", "beyond the joint limit", "strictly increasing"):
         assert reason in err, reason
-
-
-def planner_args(*extra: str) -> list[str]:
-    return ["planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=local", "-p", "workers:=1",
-            "-p", "snapshot_timeout:=5.0", *extra]
-
-
-def plan_payloads(probe: Probe) -> list[dict]:
-    return [json.loads(m.data) for m in probe.received("plan")]
-
-
-def final_plan(probe: Probe, timeout: float) -> dict:
-    return wait_for(lambda: next((p for p in reversed(plan_payloads(probe)) if p["state"] in ("done", "failed", "cancelled")), None),
-                    timeout, message="the plan's end")
-
-
-def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(processes, probe):
-    # Quarter real time: 67 ms per tick for each command to reach the sim, on a busy 2-core machine (at half real
-    # time, beside a CI run, late set-points cost a four-quarter gait up to 11 cm of its 16).
-    processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.25")
-    processes.snake("executor_node")
-    # Tiered, one tier of 4 over the four sidewinding quarters (48 simulations, about 0.16 m): on the hinge
-    # reward and the physics as configured (issue 31) a shallower tier over these and the head turns settles on
-    # head turns (y_min 0.0), and a greedy step never starts a gait (the first quarter-period lowers y_min).
-    planner = processes.snake(*planner_args("-p", "search:=tiered", "-p", "depth:=4", "-p", "tier:=4",
-                                            "-p", "candidates:=[15,16,17,18]"))
-    probe.subscribe("plan", String, graph_names.QOS["plan"])
-    probe.subscribe("planner_status", String, graph_names.QOS["planner_status"])
-    first = probe.call("planner/plan", Trigger, timeout=START)
-    assert first.success, first.message
-    again = probe.call("planner/plan", Trigger)
-    assert not again.success and "already planning" in again.message
-    plan = final_plan(probe, 120)
-    assert plan["state"] == "done", plan["reason"]
-    assert len(plan["actions"]) == len(plan["executed"]) == 4 and set(plan["actions"]) <= {15, 16, 17, 18}
-    predicted, executed = plan["predicted"][-1], plan["executed"][-1]
-    assert executed["y_min"] > 0.1                                   # it moved toward +y
-    # The sim is paused from the snapshot to the first action and the actions run back to back: the
-    # executed run is the searched one, exactly, unless a command reached the sim a tick late (a loaded
-    # machine): then sidewinding amplifies the one-tick difference to a few centimetres (four gait quarters beside
-    # a CI run: 2.1 cm, 8 %).
-    assert executed["y_min"] == pytest.approx(predicted["y_min"], abs=0.05)
-    assert plan["final"]["relative_error"] < 0.25
-    assert plan["final"]["executed_reward"] == executed["reward"] and plan["final"]["predicted_reward"] == predicted["reward"]
-    states = {json.loads(m.data)["state"] for m in probe.received("planner_status")}
-    assert {"snapshot", "searching", "executing", "done"} <= states
-
-    # Receding horizon, set at run time: one search per tier (of 1: per action) from a fresh snapshot, from where
-    # it got.
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-    request = SetParameters.Request(parameters=[
-        Parameter(name="receding_horizon", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True)),
-        # (tier first: each parameter is checked with the others as they are, and a depth below the tier is refused)
-        Parameter(name="tier", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=1)),
-        Parameter(name="depth", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2))])
-    answer = probe.call("planner_node/set_parameters", SetParameters, request=request)
-    assert all(r.successful for r in answer.results)
-    n = len(plan_payloads(probe))
-    assert probe.call("planner/plan", Trigger).success
-    second = wait_for(lambda: next((p for p in plan_payloads(probe)[n:] if p["state"] in ("done", "failed")), None), 60,
-                      message="the receding-horizon plan")
-    assert second["state"] == "done" and second["replans"] == 1 and len(second["executed"]) == 2
-    assert second["executed"][0]["y_min"] > executed["y_min"] - 0.05   # it started where the first plan ended
-    assert second["final"]["relative_error"] < 0.1
-    stop_ok(planner)
-
-
-@pytest.mark.reliability("services: planner", "cancel within 1 s; plan while planning refused; clear errors")
-def test_cancel_stops_the_search_within_a_second_and_errors_are_clear(processes, probe):
-    probe.subscribe("plan", String, graph_names.QOS["plan"])
-    probe.subscribe("planner_status", String, graph_names.QOS["planner_status"])
-    # snapshot_timeout 3 s: a quick failure without a simulator, and room for each sim/pause attempt of plan 2 on a
-    # loaded machine (with 1 s, run 2 of 5 beside a validation run never reached `searching` in 60 s)
-    planner = processes.snake(*planner_args("-p", "search:=exhaustive", "-p", "depth:=3", "-p", "snapshot_timeout:=3.0"))
-    # No simulator: a clear failure, and the node stays up.
-    assert probe.call("planner/plan", Trigger, timeout=START).success
-    failed = final_plan(probe, 30)
-    # the first service the plan needs (sim/pause, then sim/snapshot) is named, with what to check
-    assert failed["state"] == "failed" and "sim/pause" in failed["reason"] and "is sim_node running?" in failed["reason"], failed["reason"]
-    wait_for(lambda: "nothing to cancel" in probe.call("planner/cancel", Trigger).message, 5, message="planner idle")
-
-    processes.snake("sim_node")
-    snapshot(probe)
-    n = len(plan_payloads(probe))
-    assert probe.call("planner/plan", Trigger).success          # exhaustive depth 3: 44,135 simulations
-    def plan_2(state):
-        return [p for p in (json.loads(m.data) for m in probe.received("planner_status"))
-                if p["state"] == state and p["plan_id"] == 2]
-    wait_for(lambda: plan_2("searching") or plan_2("failed"), 60, message="plan 2 searching")
-    assert not plan_2("failed"), plan_2("failed")[0]["reason"]   # (the reason, when the plan could not start)
-    time.sleep(1.0)   # well into the tree
-    # The goal is 1 s (met on a quiet machine). A running work unit stops at its next node, up to 35 simulations
-    # away: on a loaded machine (run 2 of 5, beside a CPU burner: no `cancelled` in 5 s) the bound is 1.5 x that
-    # node's time at the search's own pace in this run, measured from its progress (1 s at least).
-    searching = [(t, p["progress"]["evaluations"]) for t, p in ((t, json.loads(m.data)) for t, m in probe.timed("planner_status"))
-                 if p["state"] == "searching" and p["plan_id"] == 2 and "progress" in p]
-    (t_a, e_a), (t_b, e_b) = searching[0], searching[-1]
-    per_simulation = (t_b - t_a) / max(e_b - e_a, 1)
-    bound = max(1.0, 1.5 * 35 * per_simulation)
-    t0 = time.monotonic()
-    assert probe.call("planner/cancel", Trigger).success
-    cancelled = wait_for(lambda: next((p for p in plan_payloads(probe)[n:] if p["state"] == "cancelled"), None),
-                         max(5.0, 2 * bound), message="cancelled")
-    elapsed = time.monotonic() - t0
-    assert elapsed < bound and cancelled["executed"] == [], (elapsed, bound, per_simulation, e_b - e_a)
-    stop_ok(planner)
-
-
-@pytest.mark.reliability("shutdown", "`snake launch`, then Ctrl-C: every node exits 0 with no traceback, and launch exits 0 "
-                         "(a node with any other exit code, a death by SIGINT included, is named and launch exits 1); its temporary "
-                         "parameter file is removed")
-def test_snake_launch_starts_the_graph_and_ctrl_c_stops_every_node_with_exit_code_0(ros_env, probe, tmp_path):
-    params = tmp_path / "params.yaml"
-    params.write_text((REPO / "config" / "snake_params.yaml").read_text().replace("ranker: svm", "ranker: all"))
-    scratch = tmp_path / "tmp"   # the launcher's temp folder: its shared parameter file (the -p below) goes here
-    scratch.mkdir()
-    launch = subprocess.Popen([sys.executable, "-m", "snake_cli.main", "launch", "--params", str(params),
-                               "--bag", str(tmp_path / "bag"), "--ros-args", "-p", "real_time_factor:=1.0"], cwd=REPO,
-                              env={**ros_env, "TMPDIR": str(scratch)}, stderr=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        probe.subscribe("joint_states", JointState, graph_names.QOS["joint_states"])
-        wait_for(lambda: probe.received("joint_states"), START, message="joint states from the launched sim")
-        for service in ("executor/stop", "planner/cancel"):
-            assert probe.call(service, Trigger, timeout=START).success
-        time.sleep(1.0)   # let the recorder discover the topics
-        os.kill(launch.pid, signal.SIGINT)
-        assert launch.wait(timeout=30) == 0
-        err = launch.stderr.read()
-        launch.stderr.close()
-        for node in ("sim_node", "executor_node", "planner_node"):
-            assert f"{node} (0)" in err, err[-3000:]
-        assert "Traceback" not in err and "did not exit 0" not in err, err[-3000:]
-        if "recorder_node" in err:
-            assert "recorder_node (0)" in err and (tmp_path / "bag" / "metadata.yaml").exists()
-        assert list(scratch.iterdir()) == [], "snake launch left its shared parameter file behind"
-    finally:
-        Processes.stop(launch)
-        # The nodes run in their own sessions: if the launcher itself failed, stop them by their pids.
-        text = launch.stderr.read() if not launch.stderr.closed else ""
-        for pid in re.findall(r"started \w+ \(pid (\d+)\)", text):
-            try:
-                os.kill(int(pid), signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        for stream in (launch.stdout, launch.stderr):
-            stream.close()
 
 
 @pytest.mark.reliability("fault: physics blow-up", "forced blow-up: error log, /diagnostics ERROR, reset, no NaN published")

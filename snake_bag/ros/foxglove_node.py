@@ -25,6 +25,13 @@ overwrote before the node took it (the node itself behind) is counted per topic 
 sequence numbers and logged with the other counts."""
 from __future__ import annotations
 
+from snake_ros import shutdown
+
+# First, before the imports below (rclpy, PyBullet: seconds): run as the node itself (its console script,
+# `ros2 run`), a Ctrl-C or SIGTERM during them sets the stop flag, and the node exits 0 before it starts.
+shutdown.install_if_entry(__name__, "foxglove_node")
+
+import argparse
 import collections
 import queue
 import sys
@@ -38,6 +45,7 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
+from snake_bag import BagError
 from snake_bag.core import qos as qos_io
 from snake_bag.core.msgdefs import full_definition
 from snake_bag.core.select import TopicFilter
@@ -291,7 +299,7 @@ class FoxgloveNode(Node):
         sys.stderr.write(f"{NAME}: {self.summary()}\n")
 
 
-def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
+def serve(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
     """Run the node until Ctrl-C / SIGTERM; FoxgloveError (missing extra, port in use, a bad parameter or ROS
     argument) in one line, the extra checked before any ROS work. Its own process: a signal ends it within
     shutdown.STOP_BOUND_S whatever the SDK or DDS does (shutdown.exit_within)."""
@@ -302,7 +310,37 @@ def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | N
             return FoxgloveNode(foxglove, parameter_overrides)
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             raise FoxgloveError(f"bad parameter: {exc}") from None
-    return node_runner.run_node(make, NAME, args, wind_down=FoxgloveNode.close, reraise=(FoxgloveError,))
+    return node_runner.run_node(make, NAME, args, wind_down=FoxgloveNode.close, reraise=(FoxgloveError,), params=False)
 
 
-__all__ = ["FoxgloveNode", "FoxgloveError", "main", "import_foxglove"]
+def command_parser() -> argparse.ArgumentParser:
+    """foxglove_node's command line: --host, --port and --ros-args."""
+    parser = argparse.ArgumentParser(prog=NAME, description="serve the graph's topics to Foxglove on ws://HOST:PORT "
+                                     "(the foxglove extra; defaults in config/foxglove.yaml)")
+    parser.add_argument("--host", default=None, help="interface to listen on (default 127.0.0.1: this machine only)")
+    parser.add_argument("--port", type=int, default=None, help="TCP port (default 8765; 0 = any free port, logged)")
+    node_runner.add_node_options(parser, params=False)
+    return parser
+
+
+def main(args: list[str] | None = None) -> int:
+    """`foxglove_node [--host H] [--port P] [--ros-args ...]` (its console script, `ros2 run`): serve until
+    Ctrl-C; a bad --port, the missing extra or a busy port in one line (exit 2). --host and --port are
+    parameters after the user's --ros-args (they win)."""
+    options = command_parser().parse_args((sys.argv if args is None else list(args))[1:])
+    extra = [a for a in options.ros_args if a != "--ros-args"]
+    extra += [word for key in ("host", "port") if getattr(options, key) is not None
+              for word in ("-p", f"{key}:={getattr(options, key)}")]
+    try:
+        if options.port is not None and not 0 <= options.port <= 65535:
+            raise FoxgloveError(f"--port {options.port}: expected 0..65535")
+        return serve([NAME] + (["--ros-args", *extra] if extra else []))
+    except (FoxgloveError, BagError) as exc:
+        return node_runner.startup_error(NAME, exc)
+
+
+__all__ = ["FoxgloveNode", "FoxgloveError", "main", "serve", "import_foxglove"]
+
+
+if __name__ == "__main__":   # `python -m snake_bag.ros.foxglove_node`: what `ros2 run snake_atomic foxglove_node` starts
+    sys.exit(main())

@@ -8,6 +8,12 @@ batches (rclpy's take), which costs far less CPU per message than one executor c
 the recorder's load on the simulator small."""
 from __future__ import annotations
 
+from snake_ros import shutdown
+
+# First, before the imports below (rclpy, PyBullet: seconds): run as the node itself (its console script,
+# `ros2 run`), a Ctrl-C or SIGTERM during them sets the stop flag, and the node exits 0 before it starts.
+shutdown.install_if_entry(__name__, "recorder_node")
+
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
@@ -87,8 +93,21 @@ class RecorderNode(Node):
                          f"{len(self.writer.topics)} topics\n")
 
 
-def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
-    """Record until Ctrl-C / SIGTERM (both finish the bag); 2 with one line when ROS refuses the arguments.
-    A signal ends it within shutdown.STOP_BOUND_S whatever DDS does (a bag left open: `snake bag recover`)."""
+def record(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> int:
+    """Record until Ctrl-C / SIGTERM (both finish the bag); 2 with one line when ROS refuses the arguments, a
+    BagError for a bag that cannot be written. A signal ends it within shutdown.STOP_BOUND_S whatever DDS does
+    (a bag left open: `snake bag recover`)."""
     return node_runner.run_node(lambda: RecorderNode(parameter_overrides), NAME, args, wind_down=RecorderNode.close,
-                                reraise=(BagError,))
+                                reraise=(BagError,), params=False)
+
+
+def main(args: list[str] | None = None) -> int:
+    """`recorder_node [--ros-args ...]` (its console script, `ros2 run`): record; 2 with one line when it cannot."""
+    try:
+        return record(args)
+    except BagError as exc:
+        return node_runner.startup_error(NAME, exc)
+
+
+if __name__ == "__main__":   # `python -m snake_bag.ros.recorder_node`: what `ros2 run snake_atomic recorder_node` starts
+    sys.exit(main())

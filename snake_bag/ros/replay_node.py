@@ -5,6 +5,14 @@ A recorded /clock is played like any topic, so nodes with use_sim_time follow th
 publishes /clock from the bag time instead when the bag has none."""
 from __future__ import annotations
 
+import sys
+
+from snake_ros import shutdown
+
+# First, before the imports below (rclpy, PyBullet: seconds): run as the node itself (its console script,
+# `ros2 run`), a Ctrl-C or SIGTERM during them sets the stop flag, and the node exits 0 before it starts.
+shutdown.install_if_entry(__name__, "replay_node")
+
 import threading
 import time
 
@@ -22,7 +30,6 @@ from snake_bag.core.reader import BagReader
 from snake_bag.core.select import TopicFilter
 from snake_bag.ros.ros_types import declare_parameters, message_class, replay_profile
 from snake_ros import node_runner
-from snake_ros import shutdown
 
 NAME = "replay_node"
 _ARRAYS = {"topics": "play only these topics; empty = all", "exclude": "topics not to play"}
@@ -105,10 +112,10 @@ class ReplayNode(Node):
         self.reader.close()
 
 
-def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> dict:
-    """Play the bag until its end (or Ctrl-C, SIGTERM); returns the playback summary."""
+def play(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> dict:
+    """Play the bag until its end (or Ctrl-C, SIGTERM); returns the playback summary (BagError: why it could not)."""
     try:
-        node_runner.init(args)   # the context stays valid until the report below is logged
+        node_runner.init(node_runner.command_line(NAME, args, params=False))   # valid until the report is logged
     except node_runner.StartupError as exc:
         raise BagError(str(exc)) from None
     node = None
@@ -130,3 +137,17 @@ def main(args: list[str] | None = None, parameter_overrides: list[Parameter] | N
     if node is not None and error:
         raise BagError(error)
     return summary
+
+
+def main(args: list[str] | None = None) -> int:
+    """`replay_node [--ros-args -p bag:=DIR ...]` (its console script, `ros2 run`): play the bag; 2 with one
+    line when it cannot."""
+    try:
+        play(args)
+    except BagError as exc:
+        return node_runner.startup_error(NAME, exc)
+    return 0
+
+
+if __name__ == "__main__":   # `python -m snake_bag.ros.replay_node`: what `ros2 run snake_atomic replay_node` starts
+    sys.exit(main())

@@ -13,6 +13,14 @@ services are ros.sim_client's, the executor's topics ros.executor_link's, the dr
 ros.graph_robot's and a plan's thread ros.plan_run's."""
 from __future__ import annotations
 
+import sys
+
+from snake_ros import shutdown
+
+# First, before the imports below (rclpy, PyBullet: seconds): run as the node itself (its console script,
+# `ros2 run`), a Ctrl-C or SIGTERM during them sets the stop flag, and the node exits 0 before it starts.
+shutdown.install_if_entry(__name__, "planner_node")
+
 import threading
 import time
 from pathlib import Path
@@ -26,7 +34,7 @@ from std_srvs.srv import Trigger
 
 import snake_msgs_json
 from snake_config.loader import ConfigError, data_path
-from snake_ros import graph_names, node_runner, parameters, shutdown
+from snake_ros import graph_names, node_runner, parameters
 from snake_sim_node.core.actions import ActionSet
 
 from snake_planner_node.core.plan_lifecycle import PlanLifecycle
@@ -202,3 +210,7 @@ def main(args: list[str] | None = None) -> int:
     # the plan thread's service calls are answered by the spin, until SIGINT / SIGTERM
     return node_runner.run_node(PlannerNode, "planner_node", args, wind_down=PlannerNode.wind_down,
                                 stop_bound=PlannerNode.WIND_DOWN_S + shutdown.STOP_BOUND_S)
+
+
+if __name__ == "__main__":   # `python -m snake_planner_node.ros.planner_node`: what `ros2 run snake_atomic planner_node` starts
+    sys.exit(main())

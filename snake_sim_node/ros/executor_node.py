@@ -6,6 +6,12 @@ Its time is the clock of the joint states it receives (sim time under use_sim_ti
 stops and holds when they stop arriving."""
 from __future__ import annotations
 
+from snake_ros import shutdown
+
+# First, before the imports below (rclpy, PyBullet: seconds): run as the node itself (its console script,
+# `ros2 run`), a Ctrl-C or SIGTERM during them sets the stop flag, and the node exits 0 before it starts.
+shutdown.install_if_entry(__name__, "executor_node")
+
 import collections
 import sys
 import time
@@ -70,7 +76,7 @@ class ExecutorNode(Node):
         """Publish the executor's events on action_status and log halts and refusals."""
         for event in events:
             # Built in one place (ActionExecutor.event), every kind validated against the schema by the tests
-            # (test_reliability_hardening); validating each again costs ~0.1 ms, most of an id's cost in a flood.
+            # (tests/test_node_inputs.py); validating each again costs ~0.1 ms, most of an id's cost in a flood.
             self.status_pub.publish(String(data=snake_msgs_json.encode(event, "action_status", validate_first=False)))
             if event["event"] == "halted":
                 self.get_logger().warning(f"halted: {event['reason']}")
@@ -184,3 +190,7 @@ class ExecutorNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run executor_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
     return node_runner.run_node(ExecutorNode, "executor_node", args, wind_down=ExecutorNode.report_fates)
+
+
+if __name__ == "__main__":   # `python -m snake_sim_node.ros.executor_node`: what `ros2 run snake_atomic executor_node` starts
+    sys.exit(main())

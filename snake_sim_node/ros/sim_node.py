@@ -6,6 +6,14 @@ serves the simulator-clone snapshot.
 Topics, services and QoS: snake_ros/graph_names.py and docs/ros_graph.md."""
 from __future__ import annotations
 
+import sys
+
+from snake_ros import shutdown
+
+# First, before the imports below (rclpy, PyBullet: seconds): run as the node itself (its console script,
+# `ros2 run`), a Ctrl-C or SIGTERM during them sets the stop flag, and the node exits 0 before it starts.
+shutdown.install_if_entry(__name__, "sim_node")
+
 import json
 import threading
 import time
@@ -25,7 +33,6 @@ from snake_ros import graph_names, messages, node_runner, parameters
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 from geometry_msgs.msg import PoseArray
-from snake_ros import shutdown
 from snake_sim_node.core.clone import snapshot
 from snake_sim_node.core.limits import make_feasible
 from snake_sim_node.core.spec import WorldSpec
@@ -294,3 +301,7 @@ class SimNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run sim_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
     return node_runner.run_node(SimNode, "sim_node", args, run=SimNode.run)
+
+
+if __name__ == "__main__":   # `python -m snake_sim_node.ros.sim_node`: what `ros2 run snake_atomic sim_node` starts
+    sys.exit(main())

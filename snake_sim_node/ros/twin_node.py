@@ -7,6 +7,14 @@ makes the latest measurement the episode start (y_min is measured from it; until
 Topics, services and QoS: snake_ros/graph_names.py and docs/ros_graph.md."""
 from __future__ import annotations
 
+import sys
+
+from snake_ros import shutdown
+
+# First, before the imports below (rclpy, PyBullet: seconds): run as the node itself (its console script,
+# `ros2 run`), a Ctrl-C or SIGTERM during them sets the stop flag, and the node exits 0 before it starts.
+shutdown.install_if_entry(__name__, "twin_node")
+
 import json
 import threading
 
@@ -122,3 +130,7 @@ class TwinNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run twin_node until Ctrl-C / SIGTERM (exit 0), 2 with one line when it cannot start."""
     return node_runner.run_node(TwinNode, "twin_node", args)
+
+
+if __name__ == "__main__":   # `python -m snake_sim_node.ros.twin_node`: what `ros2 run snake_atomic twin_node` starts
+    sys.exit(main())

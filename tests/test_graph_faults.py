@@ -1,15 +1,11 @@
-"""Reliability of the ROS 2 graph (issue 8): kill -9 of each node during a plan, a pause whose client died,
-10,000 ids/s at the executor, 100 plans in a row, and two graphs on two domains. Real processes, real DDS,
-each test on its own domain with localhost-only discovery; every wait bounded, every process stopped by pid.
+"""The running graph under faults and load: a node killed with -9 mid-plan, a flood of action ids, many plans
+in a row (workers and memory), each answered clearly, the rest of the graph going on."""
 
-Figures (printed with -s, and written to docs/reliability_figures.md by hand from a full run): the flood's
-length is SNAKE_FLOOD_SECONDS (CI: 3 s; the issue's 10 s for the figures), the plans SNAKE_PLANS (CI: 30)."""
 from __future__ import annotations
 
 import json
 import os
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -19,26 +15,23 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from conftest import Processes, descendants, fresh_ros_env, plan_end, plans, wait_for  # noqa: E402
+from conftest import Processes, descendants, plan_end, plans, wait_for  # noqa: E402
 from tools.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-from std_msgs.msg import Int32, String  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
-
-from snake_ros import graph_names, messages
-from sensor_msgs.msg import JointState
+from snake_ros import graph_names, messages  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 from geometry_msgs.msg import PoseArray  # noqa: E402
 
+
 pytestmark = pytest.mark.timeout(240)
+
+
 START = 60.0   # s: bound on a node process coming up on a busy 2-core machine
+
+
 FIGURES: dict[str, object] = {}
-
-
-@pytest.fixture
-def probe(ros_env):
-    p = Probe(ros_env)
-    yield p
-    p.close()
 
 
 # --- helpers --------------------------------------------------------------------------------------------
@@ -140,110 +133,9 @@ def record(name: str, value) -> None:
         Path(path).write_text(json.dumps(data, indent=1))
 
 
-# --- faults ---------------------------------------------------------------------------------------------
-@pytest.mark.reliability("fault: kill -9 planner while the sim is paused",
-                         "the pause is a lease: renewed while the planner searches, expires when it dies; the sim runs "
-                         "on, the executor stays up; a restarted planner plans and executes")
-def test_kill_9_planner_while_the_sim_is_paused_the_lease_expires(processes, probe):
-    sim = processes.snake("sim_node", "--ros-args", "-p", "pause_lease:=2.0")
-    executor = processes.snake("executor_node")
-    watch(probe)
-    first = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
-                            "-p", "search:=exhaustive", "-p", "depth:=3")   # 44,135 simulations: minutes
-    wait_for(lambda: clock(probe) > 0.5, START, message="the sim running")
-    assert probe.call("planner/plan", Trigger, timeout=START).success
-    wait_for(lambda: any(json.loads(m.data)["state"] == "searching" for m in probe.received("planner_status")), START,
-             message="searching")
-    frozen = clock(probe)
-    time.sleep(5.0)   # 2.5 leases: the planner renews it
-    assert clock(probe) == frozen, "the sim ran while the planner searched"
-    killed = kill9(first)
-    wait_for(lambda: clock(probe) > frozen, 2.0 + 3.0, interval=0.02, message="the sim resuming after the lease")
-    resumed_after = time.monotonic() - killed
-    assert alive(sim, executor)
-    record("pause_lease_resume_after_planner_kill_s", round(resumed_after, 3))
-
-    restarted = processes.snake(*planner_args_small())
-    wait_for(lambda: restarted.poll() is not None or try_call(probe, "planner/cancel"), START, interval=0.2,
-             message="the restarted planner")
-    assert restarted.poll() is None, restarted.stderr.read()[-3000:]
-    plan = plan_ok(probe)
-    assert plan["state"] == "done" and len(plan["executed"]) == 1, plan["reason"]
-    record("planner_kill_messages_checked", assert_sane(probe))
-    assert alive(sim, executor)
-
-
 def planner_args_small() -> list[str]:
     return ["planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "search:=greedy",
             "-p", "depth:=1", "-p", "candidates:=[3,4]", "-p", "snapshot_timeout:=2.0"]
-
-
-@pytest.mark.reliability("fault: kill -9 sim during a plan",
-                         "executor `halted` within its 1 s timeout, the plan fails naming the lost sim (joint_states lost, or its "
-                         "sim/pause unanswered), a new plan fails "
-                         "with '... (is sim_node running?)'; a restarted sim: `resumed`, a new plan runs")
-def test_kill_9_sim_during_a_plan_executor_halts_planner_fails_clearly_and_both_rejoin(processes, probe):
-    sim = processes.snake("sim_node")
-    executor = processes.snake("executor_node")
-    plan_node = planner(processes, "-p", "depth:=6", "-p", "action_timeout:=5.0")
-    watch(probe)
-    n = len(plans(probe))
-    assert probe.call("planner/plan", Trigger, timeout=START).success
-    wait_for(lambda: statuses(probe, "started"), START, message="the first action started")
-    killed = kill9(sim)
-    halted = wait_for(lambda: statuses(probe, "halted"), 5, interval=0.01, message="halted")[0]
-    halted_after = time.monotonic() - killed
-    assert "no joint_states" in halted["reason"]
-    failed = plan_end(probe, n, 15)
-    # Whichever the planner meets first names the lost sim: the executor's halt, or (when the kill came just as
-    # the first action started) the resume of the paused sim that no longer answers.
-    assert failed["state"] == "failed" and ("joint_states lost" in failed["reason"] or
-                                            "sim/pause did not answer" in failed["reason"]), failed["reason"]
-    assert alive(executor, plan_node)
-    record("sim_kill_executor_halted_after_s", round(halted_after, 3))
-
-    n = len(plans(probe))
-    wait_for(lambda: try_call(probe, "planner/plan"), 10, message="a new plan accepted")   # (the failed one winds down)
-    no_sim = plan_end(probe, n, 15)
-    # (a killed node's services stay discovered until its DDS lease ends: "did not answer", then "not available")
-    assert no_sim["state"] == "failed" and "(is sim_node running?)" in no_sim["reason"], no_sim["reason"]
-
-    processes.snake("sim_node")
-    wait_for(lambda: statuses(probe, "resumed"), START, message="the executor resumed")
-    plan = plan_ok(probe)
-    assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
-    assert alive(executor, plan_node)
-    record("sim_kill_messages_checked", assert_sane(probe))
-
-
-@pytest.mark.reliability("fault: kill -9 executor during a plan",
-                         "the sim runs on (holding its last command); the plan fails after action_timeout naming the "
-                         "executor; a restarted executor rejoins and a new plan runs")
-def test_kill_9_executor_during_a_plan_the_sim_runs_on_and_a_restarted_executor_rejoins(processes, probe):
-    sim = processes.snake("sim_node")
-    executor = processes.snake("executor_node")
-    plan_node = planner(processes, "-p", "depth:=6", "-p", "action_timeout:=3.0")
-    watch(probe)
-    n = len(plans(probe))
-    assert probe.call("planner/plan", Trigger, timeout=START).success
-    wait_for(lambda: statuses(probe, "started"), START, message="the first action started")
-    killed = kill9(executor)
-    failed = plan_end(probe, n, 20)
-    failed_after = time.monotonic() - killed
-    assert failed["state"] == "failed" and "executor_node" in failed["reason"], failed["reason"]
-    before = clock(probe)
-    wait_for(lambda: clock(probe) > before + 0.5, 5, message="the sim running on")
-    assert alive(sim, plan_node)
-    record("executor_kill_plan_failed_after_s", round(failed_after, 3))
-
-    restarted = processes.snake("executor_node")
-    # The dead executor's subscription stays discovered until its DDS lease ends: wait for the new one to answer.
-    wait_for(lambda: restarted.poll() is not None or try_call(probe, "executor/stop"), START, interval=0.2,
-             message="the restarted executor")
-    assert restarted.poll() is None, restarted.stderr.read()[-3000:]
-    plan = plan_ok(probe)
-    assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
-    record("executor_kill_messages_checked", assert_sane(probe))
 
 
 # --- load -----------------------------------------------------------------------------------------------
@@ -337,6 +229,117 @@ def _read_line(proc, text: str, timeout: float) -> None:
     raise AssertionError(f"no {text!r} in {timeout} s")
 
 
+def _fates(stderr: str) -> dict[str, int]:
+    """The executor's last 'ids: N done, N dropped, N rejected, N lost ..., N waiting or running ...; not
+    counted: N numbered before the first id taken from a publisher, N taken while several ...' line."""
+    import re
+    m = re.findall(r"ids: (\d+) done, (\d+) dropped, (\d+) rejected, (\d+) lost before they were taken, (\d+) waiting"
+                   r".*; not counted: (\d+) numbered before the first id taken from a publisher, (\d+) taken while", stderr)
+    assert m, stderr[-2000:]
+    return dict(zip(["done", "dropped", "rejected", "lost", "waiting", "before_first", "unattributed"], map(int, m[-1])))
+
+
+# --- faults ---------------------------------------------------------------------------------------------
+@pytest.mark.reliability("fault: kill -9 planner while the sim is paused",
+                         "the pause is a lease: renewed while the planner searches, expires when it dies; the sim runs "
+                         "on, the executor stays up; a restarted planner plans and executes")
+def test_kill_9_planner_while_the_sim_is_paused_the_lease_expires(processes, probe):
+    sim = processes.snake("sim_node", "--ros-args", "-p", "pause_lease:=2.0")
+    executor = processes.snake("executor_node")
+    watch(probe)
+    first = processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline",
+                            "-p", "search:=exhaustive", "-p", "depth:=3")   # 44,135 simulations: minutes
+    wait_for(lambda: clock(probe) > 0.5, START, message="the sim running")
+    assert probe.call("planner/plan", Trigger, timeout=START).success
+    wait_for(lambda: any(json.loads(m.data)["state"] == "searching" for m in probe.received("planner_status")), START,
+             message="searching")
+    frozen = clock(probe)
+    time.sleep(5.0)   # 2.5 leases: the planner renews it
+    assert clock(probe) == frozen, "the sim ran while the planner searched"
+    killed = kill9(first)
+    wait_for(lambda: clock(probe) > frozen, 2.0 + 3.0, interval=0.02, message="the sim resuming after the lease")
+    resumed_after = time.monotonic() - killed
+    assert alive(sim, executor)
+    record("pause_lease_resume_after_planner_kill_s", round(resumed_after, 3))
+
+    restarted = processes.snake(*planner_args_small())
+    wait_for(lambda: restarted.poll() is not None or try_call(probe, "planner/cancel"), START, interval=0.2,
+             message="the restarted planner")
+    assert restarted.poll() is None, restarted.stderr.read()[-3000:]
+    plan = plan_ok(probe)
+    assert plan["state"] == "done" and len(plan["executed"]) == 1, plan["reason"]
+    record("planner_kill_messages_checked", assert_sane(probe))
+    assert alive(sim, executor)
+
+
+@pytest.mark.reliability("fault: kill -9 sim during a plan",
+                         "executor `halted` within its 1 s timeout, the plan fails naming the lost sim (joint_states lost, or its "
+                         "sim/pause unanswered), a new plan fails "
+                         "with '... (is sim_node running?)'; a restarted sim: `resumed`, a new plan runs")
+def test_kill_9_sim_during_a_plan_executor_halts_planner_fails_clearly_and_both_rejoin(processes, probe):
+    sim = processes.snake("sim_node")
+    executor = processes.snake("executor_node")
+    plan_node = planner(processes, "-p", "depth:=6", "-p", "action_timeout:=5.0")
+    watch(probe)
+    n = len(plans(probe))
+    assert probe.call("planner/plan", Trigger, timeout=START).success
+    wait_for(lambda: statuses(probe, "started"), START, message="the first action started")
+    killed = kill9(sim)
+    halted = wait_for(lambda: statuses(probe, "halted"), 5, interval=0.01, message="halted")[0]
+    halted_after = time.monotonic() - killed
+    assert "no joint_states" in halted["reason"]
+    failed = plan_end(probe, n, 15)
+    # Whichever the planner meets first names the lost sim: the executor's halt, or (when the kill came just as
+    # the first action started) the resume of the paused sim that no longer answers.
+    assert failed["state"] == "failed" and ("joint_states lost" in failed["reason"] or
+                                            "sim/pause did not answer" in failed["reason"]), failed["reason"]
+    assert alive(executor, plan_node)
+    record("sim_kill_executor_halted_after_s", round(halted_after, 3))
+
+    n = len(plans(probe))
+    wait_for(lambda: try_call(probe, "planner/plan"), 10, message="a new plan accepted")   # (the failed one winds down)
+    no_sim = plan_end(probe, n, 15)
+    # (a killed node's services stay discovered until its DDS lease ends: "did not answer", then "not available")
+    assert no_sim["state"] == "failed" and "(is sim_node running?)" in no_sim["reason"], no_sim["reason"]
+
+    processes.snake("sim_node")
+    wait_for(lambda: statuses(probe, "resumed"), START, message="the executor resumed")
+    plan = plan_ok(probe)
+    assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
+    assert alive(executor, plan_node)
+    record("sim_kill_messages_checked", assert_sane(probe))
+
+
+@pytest.mark.reliability("fault: kill -9 executor during a plan",
+                         "the sim runs on (holding its last command); the plan fails after action_timeout naming the "
+                         "executor; a restarted executor rejoins and a new plan runs")
+def test_kill_9_executor_during_a_plan_the_sim_runs_on_and_a_restarted_executor_rejoins(processes, probe):
+    sim = processes.snake("sim_node")
+    executor = processes.snake("executor_node")
+    plan_node = planner(processes, "-p", "depth:=6", "-p", "action_timeout:=3.0")
+    watch(probe)
+    n = len(plans(probe))
+    assert probe.call("planner/plan", Trigger, timeout=START).success
+    wait_for(lambda: statuses(probe, "started"), START, message="the first action started")
+    killed = kill9(executor)
+    failed = plan_end(probe, n, 20)
+    failed_after = time.monotonic() - killed
+    assert failed["state"] == "failed" and "executor_node" in failed["reason"], failed["reason"]
+    before = clock(probe)
+    wait_for(lambda: clock(probe) > before + 0.5, 5, message="the sim running on")
+    assert alive(sim, plan_node)
+    record("executor_kill_plan_failed_after_s", round(failed_after, 3))
+
+    restarted = processes.snake("executor_node")
+    # The dead executor's subscription stays discovered until its DDS lease ends: wait for the new one to answer.
+    wait_for(lambda: restarted.poll() is not None or try_call(probe, "executor/stop"), START, interval=0.2,
+             message="the restarted executor")
+    assert restarted.poll() is None, restarted.stderr.read()[-3000:]
+    plan = plan_ok(probe)
+    assert plan["state"] == "done" and len(plan["executed"]) == 6, plan["reason"]
+    record("executor_kill_messages_checked", assert_sane(probe))
+
+
 @pytest.mark.reliability("load: 10,000 ids/s at the executor",
                          "every id sent has one counted fate: sent = done + dropped + rejected + lost (ids overwritten "
                          "in DDS, counted from the publisher's sequence numbers, on action_status) + the numbers before "
@@ -413,16 +416,6 @@ def test_flood_of_ids_keeps_the_executor_bounded_and_responsive(processes, probe
     assert float(np.percentile(latencies, 90)) < bound and max(latencies) < max(1.0, 10 * idle_p90), (slowest, figures)
 
 
-def _fates(stderr: str) -> dict[str, int]:
-    """The executor's last 'ids: N done, N dropped, N rejected, N lost ..., N waiting or running ...; not
-    counted: N numbered before the first id taken from a publisher, N taken while several ...' line."""
-    import re
-    m = re.findall(r"ids: (\d+) done, (\d+) dropped, (\d+) rejected, (\d+) lost before they were taken, (\d+) waiting"
-                   r".*; not counted: (\d+) numbered before the first id taken from a publisher, (\d+) taken while", stderr)
-    assert m, stderr[-2000:]
-    return dict(zip(["done", "dropped", "rejected", "lost", "waiting", "before_first", "unattributed"], map(int, m[-1])))
-
-
 @pytest.mark.reliability("load: plans in a row",
                          "SNAKE_PLANS plans (CI 30, figures 100) each done; no worker process or memory leak")
 def test_many_plans_in_a_row_leak_no_workers_and_no_memory(processes, probe):
@@ -448,57 +441,3 @@ def test_many_plans_in_a_row_leak_no_workers_and_no_memory(processes, probe):
     record("plans_in_a_row", figures)
     assert max(workers) == workers[0] == workers[-1], workers
     assert rss[-1] - rss[warm] < 20.0, figures
-
-
-# --- containment ----------------------------------------------------------------------------------------
-@pytest.mark.reliability("containment: ROS graph isolation",
-                         "two graphs on two domains (localhost-only) never see each other's nodes, topics or ids")
-def test_two_graphs_on_two_domains_do_not_cross(processes):
-    env_a, env_b = processes.env, fresh_ros_env()
-    processes.snake("sim_node", "--ros-args", "-p", "terrain:=flat")
-    processes.start(sys.executable, "-m", "snake_cli.main", "sim_node", "--ros-args", "-p", "terrain:=rubble", env=env_b)
-    processes.start(sys.executable, "-m", "snake_cli.main", "executor_node", env=env_b)
-    a, b = Probe(env_a, "probe_a"), Probe(env_b, "probe_b")
-    try:
-        snap_a = json.loads(a.call("sim/snapshot", Trigger, timeout=START).message)
-        snap_b = json.loads(b.call("sim/snapshot", Trigger, timeout=START).message)
-        assert snap_a["spec"]["terrain"]["name"] == "flat" and snap_b["spec"]["terrain"]["name"] == "rubble"
-        wait_for(lambda: ("executor_node", "/snake") in b.node.get_node_names_and_namespaces(), 30, message="B's executor")
-        time.sleep(2.0)   # discovery had time to cross, if it could
-        names_a = a.node.get_node_names_and_namespaces()
-        assert sorted(n for n, ns in names_a if ns == "/snake" and not n.startswith("probe")) == ["sim_node"], names_a
-        a.publish("atomic_action", Int32(data=3), graph_names.QOS["atomic_action"])
-        assert a._publishers["atomic_action"].get_subscription_count() == 0   # B's executor is not A's
-    finally:
-        a.close()
-        b.close()
-
-
-@pytest.mark.reliability("containment: ROS graph isolation",
-                         "snake traverse on a domain where another snake graph runs: fails naming it, reports "
-                         "nothing of the other graph's (no executed action, no picture)")
-def test_traverse_on_a_domain_with_another_graph_fails_and_reports_nothing_of_it(processes, tmp_path):
-    """A second `make demo` on a busy domain was refused a plan, yet printed the other graph's plan as its
-    own and drew the other graph's snake."""
-    processes.snake("sim_node", "--ros-args", "-p", "terrain:=flat")
-    processes.snake("planner_node")
-    probe = Probe(processes.env, "probe_other")
-    try:
-        probe.call("sim/snapshot", Trigger, timeout=START)   # the other graph is up
-    finally:
-        probe.close()
-    out = tmp_path / "run"
-    run = processes.snake("traverse", "--terrain", "flat", "--seed", "0", "--depth", "2", "--tier", "1",
-                          "--beam", "1", "--workers", "1", "--out", str(out), "--timeout", "120")
-    try:
-        code = run.wait(timeout=240)
-    except subprocess.TimeoutExpired:
-        processes.stop(run)
-        raise
-    stderr = run.stderr.read()
-    assert code == 1, stderr[-3000:]
-    assert "another snake graph runs on ROS domain" in stderr, stderr[-3000:]
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["state"] == "failed" and "another snake graph" in summary["reason"]
-    assert summary["actions_executed"] == 0
-    assert not (out / "frames.png").exists()

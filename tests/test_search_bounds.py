@@ -1,7 +1,6 @@
-"""What the CLI promises before a search (issue 28): the printed "at most N simulations" and the cost guard
-are true upper bounds on real searches (pruned children replaced, stalled tiers widened, the oracle's
-own simulations), a size guard that refuses huge depths at once, a worker count capped, small CLI promises
-(argument errors before the heavy imports, a closed pipe, where `--plot` writes, what `snake collect` costs)."""
+"""The search's printed simulation bound and the cost guards (snake_planner_node.core.search.planner,
+receding): true upper bounds on real searches, saturating, checked before anything runs."""
+
 from __future__ import annotations
 
 import json
@@ -11,8 +10,8 @@ import time
 import pytest
 
 from conftest import run_snake
-
 from snake_planner_node.core.search.planner import BOUND_CAP, simulation_bound, tree_size
+
 
 pytestmark = pytest.mark.timeout(900)
 
@@ -137,26 +136,6 @@ def test_workers_are_capped_with_a_clear_message(tmp_path, command):
         assert time.monotonic() - start < 30 and not (tmp_path / "run").exists()
 
 
-@pytest.mark.reliability("CLI arguments", "`snake actions | head` (a reader that closed the pipe): exit 141 quietly, "
-                                          "no BrokenPipeError traceback")
-@pytest.mark.parametrize("args", [["actions"], ["terrains"], ["actions", "--json"]])
-def test_a_closed_pipe_ends_a_command_quietly(args):
-    import subprocess
-    import sys
-
-    from conftest import REPO
-    proc = subprocess.Popen([sys.executable, "-m", "snake_cli.main", *args], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    proc.stdout.close()            # the reader is gone before the command writes a byte (as `head` after its lines)
-    try:
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 141, err
-    assert "Traceback" not in err and "BrokenPipeError" not in err and err == "", err
-
-
 @pytest.mark.reliability("search cost", "`snake collect` prints its size and estimate first, and its guard refuses "
                                         "docs/usage.md's --depth 6 --tier 3 over 4 fields (353,080) or a depth of 10^30 at once")
 def test_collect_prints_its_cost_and_refuses_above_the_guard(tmp_path):
@@ -174,24 +153,3 @@ def test_collect_prints_its_cost_and_refuses_above_the_guard(tmp_path):
     first = result.stderr.strip().splitlines()[0]
     assert first.startswith("snake collect: 1 field(s) of rollout mode, depth 2: at most 72 simulations, estimated")
     assert json.loads(result.stdout)["evaluations"] <= 72
-
-
-@pytest.mark.reliability("CLI arguments", "an argument error of collect / train / evaluate / render comes before the "
-                                          "heavy imports (scikit-learn, scipy, matplotlib: 2-4 s), exit 2")
-@pytest.mark.parametrize("command, args", [("collect", ["--depth", "x"]), ("train", ["--kind", "x"]),
-                                           ("evaluate", ["--bogus"]), ("render", ["bag", "--fps", "abc"])])
-def test_argument_errors_come_before_the_heavy_imports(command, args):
-    import subprocess
-    import sys
-
-    from conftest import REPO
-    probe = ("import sys\nfrom snake_cli.main import main\n"
-             "try:\n"
-             f"    main({[command, *args]!r})\n"
-             "except SystemExit as exc:\n"
-             "    code = exc.code\n"
-             "heavy = sorted(m for m in ('sklearn', 'scipy', 'matplotlib') if m in sys.modules)\n"
-             "print(code, ','.join(heavy) or '-')\n")
-    result = subprocess.run([sys.executable, "-c", probe], cwd=REPO, capture_output=True, text=True, timeout=120)
-    assert result.stdout.split() == ["2", "-"], (result.stdout, result.stderr[-2000:])
-    assert "error:" in result.stderr

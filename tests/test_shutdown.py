@@ -1,7 +1,6 @@
-"""Shutdown (issue 15, items 1-3b): every node exits 0 with no traceback on SIGINT and on SIGTERM, idle and
-busy, whether the signal reaches the node alone (by pid) or its whole process group (a terminal's Ctrl-C
-reaches the planner's search workers too). Real processes on the test's own DDS domain; every wait bounded,
-every process stopped by its pid."""
+"""How every node and command stops on SIGINT, SIGTERM and SIGHUP (snake_ros.shutdown, node_runner): exit 0,
+no traceback, within its bound, also during the imports and when stuck in C."""
+
 from __future__ import annotations
 
 import json
@@ -12,7 +11,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
@@ -23,12 +21,15 @@ from tools.probe import Probe  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
+from snake_ros import graph_names, shutdown  # noqa: E402
 
-from snake_ros import graph_names  # noqa: E402
-from snake_ros import shutdown  # noqa: E402
 
 pytestmark = pytest.mark.timeout(300)
+
+
 START = 90.0    # s: a node coming up on a busy 2-core machine
+
+
 STOP = 30.0     # s: a node stopping after the signal
 
 
@@ -77,6 +78,86 @@ def _finish(name: str, proc) -> tuple[int | None, str]:
         proc.wait(timeout=10)
     out = (proc.stdout.read() if proc.stdout else "") + (proc.stderr.read() if proc.stderr else "")
     return code, out
+
+
+def _connect(port: int):
+    """A Foxglove client of foxglove_node on `port`, or None while the server is not up."""
+    try:
+        return FoxgloveClient(f"ws://127.0.0.1:{port}", connect_timeout=10)
+    except Exception:   # noqa: BLE001 - not listening yet
+        return None
+
+
+POOL_UNDER_SIGINT = """
+import os, signal, sys, time
+from snake_planner_node.core.search.local_pool import LocalPool
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, lambda *a: None)    # the owner handles its own Ctrl-C (as the planner node does)
+    pool = LocalPool(2)
+    for _ in range(40):                              # Ctrl-C to the whole group while the workers import
+        os.killpg(os.getpgrp(), signal.SIGINT)
+        time.sleep(0.05)
+    time.sleep(2.0)
+    print("alive", [p.is_alive() for p in pool._procs], flush=True)
+    pool.close()
+"""
+
+
+# (how started, seconds after the start): as `snake launch` / `snake traverse` start a node (`python -m MODULE`,
+# SIGINT and SIGTERM blocked until its handler is in: child_options), from the very start; by hand - its
+# console script, and `snake NODE` - after Python's own start-up (its `site`, with the ROS wheels' .pth, takes
+# 0.05-0.15 s on this machine before any code of ours runs).
+EARLY = [("launcher", 0.0), ("launcher", 0.1), ("launcher", 0.2), ("launcher", 0.3), ("launcher", 0.8),
+         ("console script", 0.3), ("console script", 0.8), ("snake NODE", 0.3)]
+
+
+STUCK_IN_C = """
+import ctypes, sys
+from snake_ros import shutdown
+shutdown.install()
+shutdown.exit_within(1.0, "stuck_in_c")
+libc = ctypes.CDLL(None)
+mutex = ctypes.create_string_buffer(64)      # zeroed: PTHREAD_MUTEX_INITIALIZER (glibc), a default mutex
+libc.pthread_mutex_lock(mutex)
+print("ready", flush=True)
+libc.pthread_mutex_lock(mutex)   # locked again: the main thread never comes back to run the signal's handler
+"""
+
+
+def _exits_within_its_bound(tmp_path: Path, script: str, name: str) -> None:
+    """Run `script` (it prints "ready" when stuck as it means to be), SIGTERM it: it is forced out in its 1 s
+    bound with exit code 124 (not 0: it did not stop by itself), saying so with the stack of the file it was
+    stuck in, no traceback."""
+    path = tmp_path / f"{name}.py"
+    path.write_text(script)
+    proc = subprocess.Popen([sys.executable, str(path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        os.kill(proc.pid, signal.SIGTERM)
+        start = time.monotonic()
+        code = proc.wait(timeout=STOP)
+        took = time.monotonic() - start
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    err = proc.stderr.read()
+    assert code == shutdown.FORCED_EXIT_CODE == 124 and 1.0 <= took < STOP, (code, took, err[-2000:])
+    assert f"{name}: still stopping 1 s after SIGTERM: exiting with code 124" in err, err[-2000:]
+    assert f"{name}.py" in err and "Traceback" not in err, err[-2000:]   # the stack says where it was stuck
+
+
+STUCK_AFTER_SIGTERM = """
+import os, signal, sys, threading, time
+from snake_ros import shutdown
+shutdown.install()
+shutdown.exit_within(1.0, "stuck_node")
+print("ready", flush=True)
+while not shutdown.requested():
+    time.sleep(0.01)
+threading.Event().wait()     # a library call that never returns (the main thread never gets out)
+"""
 
 
 @pytest.mark.reliability("shutdown", "SIGINT / SIGTERM / SIGHUP (a closed terminal) to each node (sim, executor, planner with a search worker, "
@@ -133,29 +214,6 @@ def test_every_node_exits_0_without_traceback_on_signal(processes, ros_env, tmp_
         assert reader.topics, "the recorder closed its bag"
 
 
-def _connect(port: int):
-    """A Foxglove client of foxglove_node on `port`, or None while the server is not up."""
-    try:
-        return FoxgloveClient(f"ws://127.0.0.1:{port}", connect_timeout=10)
-    except Exception:   # noqa: BLE001 - not listening yet
-        return None
-
-
-POOL_UNDER_SIGINT = """
-import os, signal, sys, time
-from snake_planner_node.core.search.local_pool import LocalPool
-if __name__ == "__main__":
-    signal.signal(signal.SIGINT, lambda *a: None)    # the owner handles its own Ctrl-C (as the planner node does)
-    pool = LocalPool(2)
-    for _ in range(40):                              # Ctrl-C to the whole group while the workers import
-        os.killpg(os.getpgrp(), signal.SIGINT)
-        time.sleep(0.05)
-    time.sleep(2.0)
-    print("alive", [p.is_alive() for p in pool._procs], flush=True)
-    pool.close()
-"""
-
-
 @pytest.mark.reliability("shutdown", "Ctrl-C to the process group while a search pool's workers start (still importing): "
                          "no KeyboardInterrupt in a worker, no traceback, both workers alive (the owner stops them)")
 def test_search_workers_starting_ignore_a_ctrl_c_to_their_group(tmp_path: Path) -> None:
@@ -177,19 +235,13 @@ def test_search_workers_starting_ignore_a_ctrl_c_to_their_group(tmp_path: Path) 
     assert proc.returncode == 0, out[-3000:]
 
 
-# (how started, seconds after the start): as `snake launch` / `snake traverse` start a node (SIGINT and SIGTERM
-# blocked until its handler is in: child_options), from the very start; by hand, after Python's own start-up
-# (its `site`, with the ROS wheels' .pth, takes 0.05-0.15 s on this machine before any code of ours runs).
-EARLY = [("launcher", 0.0), ("launcher", 0.1), ("launcher", 0.2), ("launcher", 0.3), ("launcher", 0.8),
-         ("by hand", 0.3), ("by hand", 0.8)]
-
-
 @pytest.mark.reliability("shutdown", "SIGINT / SIGTERM during a node's imports, before it could handle a signal (0-0.3 s "
                                      "after a launcher started it, 0.3 s after a start by hand) and during its start-up "
                                      "(0.8 s): exit 0, no traceback, for each node")
 @pytest.mark.parametrize("name", ["sim_node", "executor_node", "planner_node", "recorder_node", "replay_node"])
 def test_a_signal_during_the_imports_exits_0_without_traceback(processes, tmp_path, name):
-    from snake_cli.node_commands import child_options
+    from snake_cli.main import NODES
+    from snake_cli.graph_processes import child_options
 
     bag = tmp_path / "replay_bag"
     if name == "replay_node":
@@ -200,7 +252,12 @@ def test_a_signal_during_the_imports_exits_0_without_traceback(processes, tmp_pa
                  "replay_node": ["--ros-args", "-p", f"bag:={bag}"],
                  "planner_node": ["--ros-args", "-p", "workers:=1", "-p", "backend:=local"]}.get(name, [])
         signum = (signal.SIGINT, signal.SIGTERM)[k % 2]
-        proc = processes.snake(name, *extra, **(child_options() if how == "launcher" else {}))
+        if how == "launcher":
+            proc = processes.start(sys.executable, "-m", NODES[name], *extra, **child_options())
+        elif how == "console script":
+            proc = processes.start(str(Path(sys.executable).parent / name), *extra)
+        else:
+            proc = processes.snake(name, *extra)
         time.sleep(delay)
         _signal(proc, signum, group=True)   # (its own group: a terminal's Ctrl-C)
         code, out = _finish(name, proc)
@@ -242,61 +299,10 @@ def test_signals_only_set_the_stop_flag():
     assert not shutdown.requested()
 
 
-
-
-STUCK_IN_C = """
-import ctypes, sys
-from snake_ros import shutdown
-shutdown.install()
-shutdown.exit_within(1.0, "stuck_in_c")
-libc = ctypes.CDLL(None)
-mutex = ctypes.create_string_buffer(64)      # zeroed: PTHREAD_MUTEX_INITIALIZER (glibc), a default mutex
-libc.pthread_mutex_lock(mutex)
-print("ready", flush=True)
-libc.pthread_mutex_lock(mutex)   # locked again: the main thread never comes back to run the signal's handler
-"""
-
-
-def _exits_within_its_bound(tmp_path: Path, script: str, name: str) -> None:
-    """Run `script` (it prints "ready" when stuck as it means to be), SIGTERM it: it is forced out in its 1 s
-    bound with exit code 124 (not 0: it did not stop by itself), saying so with the stack of the file it was
-    stuck in, no traceback."""
-    path = tmp_path / f"{name}.py"
-    path.write_text(script)
-    proc = subprocess.Popen([sys.executable, str(path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
-    try:
-        assert proc.stdout.readline().strip() == "ready"
-        os.kill(proc.pid, signal.SIGTERM)
-        start = time.monotonic()
-        code = proc.wait(timeout=STOP)
-        took = time.monotonic() - start
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
-    err = proc.stderr.read()
-    assert code == shutdown.FORCED_EXIT_CODE == 124 and 1.0 <= took < STOP, (code, took, err[-2000:])
-    assert f"{name}: still stopping 1 s after SIGTERM: exiting with code 124" in err, err[-2000:]
-    assert f"{name}.py" in err and "Traceback" not in err, err[-2000:]   # the stack says where it was stuck
-
-
 @pytest.mark.reliability("shutdown", "a node whose main thread is stuck in C when its SIGTERM comes (a recorder_node once "
                                      "outlived its SIGKILLed traverse by 30 s so): the bound still holds, exit 124 (forced)")
 def test_a_node_stuck_in_c_when_its_signal_comes_still_exits_within_its_bound(tmp_path: Path) -> None:
     _exits_within_its_bound(tmp_path, STUCK_IN_C, "stuck_in_c")
-
-
-STUCK_AFTER_SIGTERM = """
-import os, signal, sys, threading, time
-from snake_ros import shutdown
-shutdown.install()
-shutdown.exit_within(1.0, "stuck_node")
-print("ready", flush=True)
-while not shutdown.requested():
-    time.sleep(0.01)
-threading.Event().wait()     # a library call that never returns (the main thread never gets out)
-"""
 
 
 @pytest.mark.reliability("shutdown", "a node stuck in a library call after SIGTERM (foxglove_node once was, 30 s under "

@@ -1,9 +1,8 @@
-"""Issue 15's residuals in `snake traverse` and its planner (R2, R3, R4, R7 of the audit): every Ctrl-C writes
-what is done, the traversal's client spins through the nodes' guarded helper, the nodes' exit codes count, and
-a plan never searches against a sim it could not pause. Every process is stopped by its pid."""
+"""`snake traverse` interrupted, faulted and loaded: SIGINT / SIGTERM / SIGKILL mid-run, a node that dies, a
+simulator that will not pause, bad options, a busy machine - a partial summary, every node stopped, the bag readable."""
+
 from __future__ import annotations
 
-import ast
 import json
 import os
 import re
@@ -11,14 +10,114 @@ import signal
 import subprocess
 import sys
 import time
+import ast
 from pathlib import Path
 
 import pytest
 
-from conftest import REPO, Processes, children, plan_end, process_gone, still_running, wait_for
+from conftest import REPO, process_gone, run_snake, still_running, wait_for, Processes, children, plan_end
 
-pytestmark = pytest.mark.timeout(400)
-START = 90.0   # s: bound on a node process or a traverse's start on a busy 2-core machine
+
+pytestmark = pytest.mark.timeout(300)
+
+
+START = 90.0
+
+
+# --- snake traverse options (item 10) ---------------------------------------------------------------------
+@pytest.mark.reliability("CLI arguments", "traverse --real-time-factor nan / -1 / 1e9, --timeout -1 / 0 / nan: "
+                                          "one-line error, exit 2, nothing started or written")
+@pytest.mark.parametrize("args", [["--real-time-factor", "nan"], ["--real-time-factor", "-1"],
+                                  ["--real-time-factor", "1e9"], ["--timeout", "-1"], ["--timeout", "0"],
+                                  ["--timeout", "nan"]])
+def test_traverse_options_checked_before_anything_starts(tmp_path, args):
+    out = tmp_path / "run"
+    result = run_snake("traverse", "--seed", "1", "--out", str(out), *args)
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert not out.exists()
+
+
+# --- Ctrl-C on snake traverse, foreign messages on its topics (items 3a, 5) --------------------------------
+@pytest.mark.reliability("shutdown", "SIGINT to a running `snake traverse` (its process group) while foreign payloads "
+                                     "arrive on /snake/planner_status and /snake/plan: no traceback, a partial "
+                                     "summary.json (cancelled), every node log free of tracebacks and context errors")
+def test_sigint_to_a_running_traverse_leaves_a_partial_summary(tmp_path, ros_env):
+    from tools.probe import Probe
+    from std_msgs.msg import String
+
+    from snake_ros import graph_names
+
+    out = tmp_path / "run"
+    err_path = tmp_path / "traverse.err"
+    with open(err_path, "w") as err, open(tmp_path / "traverse.out", "w") as stdout:
+        proc = subprocess.Popen([sys.executable, "-m", "snake_cli.main", "traverse", "--terrain", "rubble", "--seed", "11",
+                                 "--depth", "30", "--tier", "3", "--beam", "3", "--ranker", "random", "--workers", "1",
+                                 "--no-render", "--out", str(out)],
+                                cwd=REPO, env=ros_env, stdout=stdout, stderr=err, start_new_session=True)
+    probe = Probe(ros_env)
+    try:
+        # Running, with half the plan still to come: the payloads (2 s) and the signal land mid-run. (Waiting
+        # for an "[executing]" line instead raced the end: the line comes every 10 s, and under load its first
+        # "[executing]" was the last tier's, so the signal arrived during the baselines.)
+        def mid_run() -> bool:
+            done = [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
+            return bool(done) and done[-1] <= 15
+        wait_for(lambda: proc.poll() is not None or mid_run(), 240, interval=0.2, message="the traverse running")
+        assert proc.poll() is None, err_path.read_text()[-3000:]
+        for _ in range(5):   # a client must log and ignore what it cannot parse
+            probe.publish("planner_status", String(data='{"schema": "someone/else@1"}'), graph_names.QOS["planner_status"])
+            probe.publish("plan", String(data="[" * 10_000), graph_names.QOS["plan"])
+            time.sleep(0.2)
+        time.sleep(1.0)
+        assert proc.poll() is None, err_path.read_text()[-3000:]
+        os.killpg(proc.pid, signal.SIGINT)
+        code = proc.wait(timeout=90)
+    finally:
+        probe.close()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+    err = err_path.read_text()
+    assert "Traceback" not in err and "ExternalShutdownException" not in err, err[-3000:]
+    assert code == 1, err[-3000:]   # not done: interrupted
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["state"] == "cancelled" and "interrupted" in summary["reason"]
+    for log in out.glob("*.log"):
+        text = log.read_text()
+        assert "Traceback" not in text and "context is invalid" not in text, f"{log.name}:\n{text[-3000:]}"
+    assert "graph stopped (sim_node 0, executor_node 0, planner_node 0, recorder_node 0)" in err \
+        or all(f"{n} 0" in err for n in ("sim_node", "executor_node", "planner_node", "recorder_node")), err[-2000:]
+
+
+# --- the recorder sees the start of a run (item 16) -------------------------------------------------------
+@pytest.mark.reliability("load", "snake traverse beside a CPU-burning process: the bag holds every id sent, from the "
+                                 "first (traverse waits for the recorder's subscriptions before the plan starts); "
+                                 "every node exits 0 at the end, no traceback in their logs")
+def test_traverse_under_cpu_load_records_every_id(tmp_path, ros_env):
+    burner = subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+    try:
+        out = tmp_path / "run"
+        result = run_snake("traverse", "--terrain", "rubble", "--seed", "11", "--depth", "6", "--tier", "3",
+                           "--beam", "3", "--ranker", "random", "--workers", "1", "--no-render", "--out", str(out),
+                           "--json", timeout=600, env=ros_env)
+    finally:
+        os.kill(burner.pid, signal.SIGKILL)
+        burner.wait(timeout=10)
+    assert result.returncode == 0, result.stderr[-3000:]
+    # every node exits 0 at the end of a normal run (item 3b: the executor crashed there), no traceback in any log
+    assert "graph stopped (recorder_node 0, sim_node 0, executor_node 0, planner_node 0)" in result.stderr, result.stderr[-2000:]
+    for log in out.glob("*.log"):
+        assert "Traceback" not in log.read_text(), log.name
+    summary = json.loads(result.stdout)
+    from rosbags.highlevel import AnyReader
+    with AnyReader([out / "bag"]) as reader:
+        sent = [reader.deserialize(raw, c.msgtype).data
+                for c, _, raw in reader.messages([c for c in reader.connections if c.topic == "/snake/atomic_action"])]
+        statuses = [json.loads(reader.deserialize(raw, c.msgtype).data)
+                    for c, _, raw in reader.messages([c for c in reader.connections if c.topic == "/snake/action_status"])]
+    assert sent == summary["actions"] and len(sent) == 6
+    assert [s["id"] for s in statuses if s["event"] == "queued"] == summary["actions"]
 
 
 def _start_traverse(tmp_path: Path, env: dict[str, str] | None, *args: str) -> tuple[subprocess.Popen, Path]:
@@ -55,6 +154,45 @@ def _ended_in_one_line(tmp_path: Path, err_path: Path, code: int) -> tuple[str, 
     assert "Traceback" not in err, err[-3000:]
     assert code == 1, err[-3000:]
     return err, json.loads((tmp_path / "run" / "summary.json").read_text())
+
+
+# --- R4: the nodes' exit codes ------------------------------------------------------------------------------------
+def _children(pid: int) -> dict[str, int]:
+    """{node name: pid} of the traverse's child processes (from /proc, by parent pid)."""
+    out = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[1]) != pid:
+                continue
+            argv = (stat.parent / "cmdline").read_bytes().split(b"\0")
+        except (OSError, IndexError, ValueError):
+            continue
+        names = [a.decode().rsplit(".", 1)[-1] for a in argv if a.decode().endswith("_node")]   # `-m snake_sim_node.ros.sim_node`
+        if names:
+            out[names[0]] = int(stat.parent.name)
+    return out
+
+
+# --- SIGTERM to a running traverse (systemd, Docker, a CI runner's cancel) ------------------------------------
+# A 30-action traverse whose plan runs long enough to be signalled while it executes.
+MID_RUN_TRAVERSE = ("--terrain", "rubble", "--seed", "11", "--depth", "30", "--tier", "3", "--beam", "3",
+                    "--ranker", "random", "--workers", "1", "--no-render")
+
+
+def _actions_done(err_path: Path) -> list[int]:
+    """The traverse's progress lines so far: actions executed of 30."""
+    return [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
+
+
+def _executing(proc: subprocess.Popen, err_path: Path) -> dict[str, int]:
+    """Wait until the traverse of MID_RUN_TRAVERSE is executing (1-15 actions done); its four nodes' pids."""
+    wait_for(lambda: proc.poll() is not None or (done := _actions_done(err_path)) and 1 <= done[-1] <= 15,
+             START * 3, interval=0.2, message="the traverse executing")
+    assert proc.poll() is None, err_path.read_text()[-3000:]
+    nodes = _children(proc.pid)
+    assert set(nodes) == {"sim_node", "executor_node", "planner_node", "recorder_node"}, nodes
+    return nodes
 
 
 # --- R2: Ctrl-C after the plan, and in process ----------------------------------------------------------------
@@ -103,24 +241,6 @@ def test_no_module_spins_around_the_guarded_helper():
             if isinstance(node, ast.ImportFrom) and node.module == "rclpy" and any(a.name.startswith("spin") for a in node.names):
                 found.append(f"{path.relative_to(REPO)}:{node.lineno} from rclpy import spin...")
     assert not found, "\n".join(found)
-
-
-# --- R4: the nodes' exit codes ------------------------------------------------------------------------------------
-def _children(pid: int) -> dict[str, int]:
-    """{node name: pid} of the traverse's child processes (from /proc, by parent pid)."""
-    out = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-            if int(fields[1]) != pid:
-                continue
-            argv = (stat.parent / "cmdline").read_bytes().split(b"\0")
-        except (OSError, IndexError, ValueError):
-            continue
-        names = [a.decode() for a in argv if a.decode().endswith("_node")]
-        if names:
-            out[names[0]] = int(stat.parent.name)
-    return out
 
 
 @pytest.mark.reliability("fault: a node dies during `snake traverse`",
@@ -215,27 +335,6 @@ def test_a_plan_waits_for_sim_pause_and_fails_clearly_without_it(ros_env):
     finally:
         probe.close()
         processes.stop_all()
-
-
-# --- SIGTERM to a running traverse (systemd, Docker, a CI runner's cancel) ------------------------------------
-# A 30-action traverse whose plan runs long enough to be signalled while it executes.
-MID_RUN_TRAVERSE = ("--terrain", "rubble", "--seed", "11", "--depth", "30", "--tier", "3", "--beam", "3",
-                    "--ranker", "random", "--workers", "1", "--no-render")
-
-
-def _actions_done(err_path: Path) -> list[int]:
-    """The traverse's progress lines so far: actions executed of 30."""
-    return [int(n) for n in re.findall(r"\] tier \d+/\d+  actions (\d+)/30", err_path.read_text())]
-
-
-def _executing(proc: subprocess.Popen, err_path: Path) -> dict[str, int]:
-    """Wait until the traverse of MID_RUN_TRAVERSE is executing (1-15 actions done); its four nodes' pids."""
-    wait_for(lambda: proc.poll() is not None or (done := _actions_done(err_path)) and 1 <= done[-1] <= 15,
-             START * 3, interval=0.2, message="the traverse executing")
-    assert proc.poll() is None, err_path.read_text()[-3000:]
-    nodes = _children(proc.pid)
-    assert set(nodes) == {"sim_node", "executor_node", "planner_node", "recorder_node"}, nodes
-    return nodes
 
 
 @pytest.mark.reliability("shutdown", "SIGTERM to a running `snake traverse` mid-plan, to its process or its process "
