@@ -12,6 +12,12 @@
     body_pose_rate: 60.0     # Hz of sim time
     marker_rate: 10.0        # Hz of sim time, snake body markers (the terrain is published once, latched)
     pause_lease: 5.0         # s of wall time a sim/pause(true) lasts unless renewed (a dead planner cannot freeze it)
+    # A robot that is not the model (config/reality_gaps.yaml; `snake traverse --gap` sets them): what the robot's
+    # commands and measurements go through. The planner's sim/snapshot stays exact; a twin sees the measurements.
+    command_latency_ticks: [0, 0]  # each trajectory reaches the robot this many control ticks late, drawn in [low, high]
+    joint_state_noise: 0.0   # rad, sigma of Gaussian noise on the published joint angles
+    body_pose_noise: 0.0     # m, sigma of Gaussian noise on the published body positions
+    gap_seed: 0              # seed of the latency draws and the noise
 /snake/executor_node:
   ros__parameters:
     use_sim_time: true       # follow the simulator's /clock

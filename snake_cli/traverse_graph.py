@@ -40,6 +40,9 @@ def _params_file(args: argparse.Namespace, settings: SearchSettings, out: Path, 
         sim["config_dir"] = str(write_robot_config(setup.gap, out / "robot_config", setup.config_dir).resolve())
     elif setup.config_dir:
         sim["config_dir"] = str(Path(setup.config_dir).resolve())
+    if setup.gap.has_latency or setup.gap.has_noise:   # what the robot's commands and measurements go through
+        sim.update(command_latency_ticks=list(setup.gap.latency_ticks), joint_state_noise=float(setup.gap.joint_noise),
+                   body_pose_noise=float(setup.gap.pose_noise), gap_seed=int(setup.gap.seed))
     params["/snake/twin_node"]["ros__parameters"].update(terrain=args.terrain, seed=args.seed)
     if setup.twin is not None:
         params["/snake/planner_node"]["ros__parameters"]["snapshot_service"] = "twin/snapshot"

@@ -54,8 +54,6 @@ def robot_setup(args: argparse.Namespace, spec: WorldSpec) -> RobotSetup:
             WorldSpec.load(spec.terrain.name, spec.terrain.seed, args.robot_config_dir)   # its files are checked now
     except ConfigError as exc:
         raise CommandError(str(exc)) from None
-    if not args.no_ros and (gap.has_latency or gap.has_noise):
-        raise CommandError(f"--gap {gap.name}: command latency and measurement noise run in process only (add --no-ros)")
     return RobotSetup(gap=gap, config_dir=args.robot_config_dir, twin=TwinSettings() if args.twin else None)
 
 

@@ -220,3 +220,37 @@ def test_a_physics_blow_up_is_reported_reset_and_the_sim_goes_on(processes, prob
     state = snapshot(probe)
     assert not any(state["state"]["targets"])          # back at the episode start, the command dropped
     assert "physics blow-up" in stop_ok(sim)
+
+
+@pytest.mark.reliability("reality gap", "sim_node as a robot that is not the model: each command reaches it 3 control ticks "
+                                        "late (its first set-points missed, logged as late), its published joint angles "
+                                        "and body positions noisy with the configured sigma, its state exact")
+def test_sim_node_runs_a_reality_gap_late_commands_and_noisy_measurements(processes, probe):
+    sim = processes.snake("sim_node", "--ros-args", "-p", "command_latency_ticks:=[3, 3]", "-p", "joint_state_noise:=0.01",
+                          "-p", "body_pose_noise:=0.005", "-p", "gap_seed:=7")
+    probe.subscribe("joint_states", JointState, graph_names.QOS["joint_states"])
+    probe.subscribe("body_poses", PoseArray, graph_names.QOS["body_poses"])
+    wait_for(lambda: len(probe.received("joint_states")) > 90 and len(probe.received("body_poses")) > 90, START,
+             message="joint states and body poses")
+    exact = snapshot(probe)["observed"]
+    # At rest on flat ground (a relaxed snake lies still: 0.3 mm): the spread of the measurements is the noise.
+    q = np.array([m.position for m in probe.received("joint_states")[-90:]])
+    xyz = np.array([[[p.position.x, p.position.y, p.position.z] for p in m.poses] for m in probe.received("body_poses")[-90:]])
+    assert 0.008 < float(np.std(q - q.mean(axis=0))) < 0.012
+    assert 0.004 < float(np.std(xyz - xyz.mean(axis=0))) < 0.006
+    assert np.abs(q.mean(axis=0) - np.array(exact["joint_angles"])).max() < 0.005   # the state itself is exact
+    # Latency: paused, a trajectory stamped at the frozen clock; once running it reaches the robot 3 ticks late.
+    from std_srvs.srv import SetBool
+    assert probe.call("sim/pause", SetBool, request=SetBool.Request(data=True)).success
+    time.sleep(0.3)
+    frozen = messages.from_time(probe.received("joint_states")[-1].header.stamp)
+    command = messages.joint_trajectory(["joint_1_pitch"], np.array([[0.2]]), np.array([0.5]), frozen)
+    probe.publish("joint_commands", command, graph_names.QOS["joint_commands"])   # (makes the publisher)
+    probe.wait_for_subscriber("joint_commands")
+    probe.publish("joint_commands", command, graph_names.QOS["joint_commands"])
+    time.sleep(0.5)
+    assert probe.call("sim/pause", SetBool, request=SetBool.Request(data=False)).success
+    wait_for(lambda: snapshot(probe)["state"]["targets"][0] > 0.1, 10, message="the late command followed")
+    err = stop_ok(sim)
+    assert "reality gap: commands 3-3 control ticks late, measurement noise 0.01 rad, 0.005 m (seed 7)" in err, err[-2000:]
+    assert "joint_commands arrived 0.0500 s (3 control tick(s)) after their start stamp" in err, err[-2000:]

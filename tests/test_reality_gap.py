@@ -66,7 +66,6 @@ def test_a_bad_gaps_file_is_refused_with_the_key(tmp_path):
 
 @pytest.mark.parametrize("args, fragment", [
     (["--gap", "ice"], "no reality gap 'ice'"),
-    (["--gap", "latency"], "--gap latency: command latency and measurement noise run in process only"),
     (["--robot-config-dir", "/nonexistent/dir"], "--robot-config-dir /nonexistent/dir: no such folder"),
 ])
 def test_bad_robot_options_are_one_line_errors(args, fragment, tmp_path):
@@ -109,20 +108,28 @@ def test_percent_never_reads_zero_for_an_error():
 
 
 def test_traverse_through_the_graph_with_a_gap_and_the_twin(tmp_path, ros_env):
-    """sim_node runs the gap's robot (its own config folder in the run folder), twin_node and planner_node the
-    package's model: the plan completes from measured state and every round's prediction error is > 0."""
+    """sim_node runs the gap's robot - every gap at once: its own config folder in the run folder (friction, mass,
+    motors, rocks), its commands late and its measurements noisy (sim_node's parameters) - twin_node and
+    planner_node the package's model: the plan completes from measured state and every round's prediction
+    error is > 0."""
     out = tmp_path / "run"
     result = run_snake("traverse", "--terrain", "rubble", "--seed", "3", "--depth", "4", "--tier", "2",
                        "--search", "beam", "--beam", "2", "--ranker", "svm", "--workers", "1", "--no-render",
-                       "--gap", "friction_low", "--twin", "--plan-while-moving", "0.05", "--out", str(out), "--json",
+                       "--gap", "combined", "--twin", "--plan-while-moving", "0.05", "--out", str(out), "--json",
                        timeout=600, env=ros_env)
     assert result.returncode == 0, result.stderr[-3000:]
     summary = json.loads(result.stdout)
     assert summary["mode"] == "ros2-graph" and summary["state"] == "done" and summary["actions_executed"] == 4
     assert summary["nodes"] == {name: 0 for name in ("recorder_node", "sim_node", "executor_node", "planner_node", "twin_node")}
-    assert summary["robot"]["model"].endswith("gap friction_low") and summary["robot"]["snapshots"].startswith("measured")
+    assert summary["robot"]["model"].endswith("gap combined") and summary["robot"]["snapshots"].startswith("measured")
     params = yaml.safe_load((out / "params.yaml").read_text())
-    assert params["/snake/sim_node"]["ros__parameters"]["config_dir"] == str((out / "robot_config").resolve())
+    sim = params["/snake/sim_node"]["ros__parameters"]
+    assert sim["config_dir"] == str((out / "robot_config").resolve())
+    gap = gap_named("combined")
+    assert sim["command_latency_ticks"] == list(gap.latency_ticks) and gap.has_latency
+    assert (sim["joint_state_noise"], sim["body_pose_noise"]) == (gap.joint_noise, gap.pose_noise) and gap.has_noise
+    sim_log = (out / "sim_node.log").read_text()
+    assert f"reality gap: commands {gap.latency_ticks[0]}-{gap.latency_ticks[1]} control ticks late" in sim_log, sim_log[-2000:]
     assert params["/snake/planner_node"]["ros__parameters"]["snapshot_service"] == "twin/snapshot"
     assert params["/snake/twin_node"]["ros__parameters"]["config_dir"] == ""          # the package's model
     robot = WorldSpec.load("rubble", 3, out / "robot_config").robot

@@ -36,7 +36,8 @@ from geometry_msgs.msg import PoseArray
 from snake_sim_node.core.clone import snapshot
 from snake_sim_node.core.limits import make_feasible
 from snake_sim_node.core.spec import WorldSpec
-from snake_sim_node.core.trajectory import MAX_POINTS, TrajectoryError, TrajectoryFollower, validate
+from snake_sim_node.core.gaps import GapNoise, RealityGap
+from snake_sim_node.core.trajectory import MAX_POINTS, Trajectory, TrajectoryError, TrajectoryFollower, validate
 from snake_sim_node.core.world import PhysicsBlowup, World
 
 
@@ -59,6 +60,13 @@ class SimNode(Node):
         self.rtf = float(p("real_time_factor").value)
         self.pause_lease = float(p("pause_lease").value)
         self.pause_until = 0.0       # monotonic time the current pause expires
+        # A robot that is not the model (`snake traverse --gap`, config/reality_gaps.yaml): each trajectory
+        # reaches the robot late, the published measurements are noisy; the state (sim/snapshot) stays exact.
+        self.gap = GapNoise(RealityGap("sim_node", latency_ticks=tuple(int(v) for v in p("command_latency_ticks").value),
+                                       joint_noise=float(p("joint_state_noise").value),
+                                       pose_noise=float(p("body_pose_noise").value), seed=int(p("gap_seed").value)))
+        self.delayed: list[tuple[int, Trajectory]] = []   # (the tick it arrives, trajectory): the command latency
+        self.delayed_commands = 0
 
         def every(rate: float) -> int:   # publish every n ticks (0 = never)
             return 0 if rate <= 0 else max(1, int(round(self.control_rate / rate)))
@@ -95,7 +103,14 @@ class SimNode(Node):
         self.terrain_pub.publish(messages.terrain_markers(self.spec.terrain, 0.0))
         self.publish_state(force=True)
         self.get_logger().info(f"terrain {terrain} (seed {seed}), {self.control_rate:g} Hz control, "
-                               f"real_time_factor {self.rtf:g}")
+                               f"real_time_factor {self.rtf:g}" + self.gap_text())
+
+    def gap_text(self) -> str:
+        """The reality gap this robot runs, for the log ('' when none)."""
+        gap = self.gap.gap
+        parts = ([f"commands {gap.latency_ticks[0]}-{gap.latency_ticks[1]} control ticks late"] if gap.has_latency else []) + \
+                ([f"measurement noise {gap.joint_noise:g} rad, {gap.pose_noise:g} m"] if gap.has_noise else [])
+        return f"; reality gap: {', '.join(parts)} (seed {gap.seed})" if parts else ""
 
     # --- time ---------------------------------------------------------------------------------------
     @property
@@ -127,9 +142,19 @@ class SimNode(Node):
         except TrajectoryError as exc:
             self.get_logger().warning(f"joint_commands rejected, keeping the previous command: {exc}")
             return
+        delay = self.gap.latency()
         with self.lock:
-            self.follower.replace(trajectory, self.world.targets, self.now)
-            late = self.now - trajectory.start if trajectory.start is not None else 0.0
+            if delay or self.delayed:   # the robot gets it `delay` ticks from now (tick() applies it), in order
+                self.delayed.append((max(self.ticks + delay, self.delayed[-1][0] if self.delayed else 0), trajectory))
+                self.delayed_commands += 1
+                return
+            self.follow(trajectory)
+
+    def follow(self, trajectory: Trajectory) -> None:
+        """The robot follows `trajectory` from now (the world lock held); one that arrived after its start stamp
+        skips the set-points before now, holding the previous target (a late command, counted and logged)."""
+        self.follower.replace(trajectory, self.world.targets, self.now)
+        late = self.now - trajectory.start if trajectory.start is not None else 0.0
         if late > 0.5 * self.dt:   # stamped in the past: the ticks since its start held the previous target
             self.late_commands += 1
             self.get_logger().warning(f"joint_commands arrived {late:.4f} s ({late * self.control_rate:.0f} control "
@@ -179,6 +204,7 @@ class SimNode(Node):
             # One tick later than the last state: a stamp names one state, and the clock never goes back.
             self.clock_base += self.world.sim_time + self.dt
             self.follower.cancel()
+            self.delayed.clear()   # commands still on their way belonged to the old episode
             self.world.reset()
             self.publish_state(force=True)
         finally:
@@ -188,6 +214,8 @@ class SimNode(Node):
     # --- stepping -----------------------------------------------------------------------------------
     def tick(self) -> None:
         """One control tick: the command for the tick's end time, the physics, health, then publish."""
+        while self.delayed and self.delayed[0][0] <= self.ticks:   # commands whose latency is over, in order
+            self.follow(self.delayed.pop(0)[1])
         end = self.now + self.dt
         targets = make_feasible(self.follower.targets(self.world.targets, end), self.robot)   # the final guard
         self.world.tick(targets)
@@ -230,14 +258,14 @@ class SimNode(Node):
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):   # never publish NaN
                 self.on_blowup("non-finite joint state")
                 return
-            self._js_msg = messages.joint_state(self.names, q, v, stamp, self._js_msg)
+            self._js_msg = messages.joint_state(self.names, self.gap.joint_angles(q), v, stamp, self._js_msg)
             self.js_pub.publish(self._js_msg)
         want_pose = force or (self.pose_every and n % self.pose_every == 0)
         want_markers = force or (self.marker_every and n % self.marker_every == 0)
         if want_pose or want_markers:
             positions, quats = self.world.body_poses() if poses is None else poses   # finite: check_health passed
             if want_pose:
-                self._poses_msg = messages.pose_array(positions, quats, stamp, self._poses_msg)
+                self._poses_msg = messages.pose_array(self.gap.positions(positions), quats, stamp, self._poses_msg)
                 self.pose_pub.publish(self._poses_msg)
             if want_markers:
                 self._markers_msg = messages.body_markers(positions, quats, self.robot.body_length,
