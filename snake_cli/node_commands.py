@@ -15,7 +15,7 @@ from pathlib import Path
 import yaml
 
 import snake_msgs_json
-from snake_bag.ros.foxglove_node import FoxgloveError, import_foxglove
+from snake_bag.ros.foxglove_clients import FoxgloveError, import_foxglove
 from snake_bag.ros.recorder_node import IO_NODE
 from snake_config.loader import data_path
 from snake_ros import node_runner, shutdown

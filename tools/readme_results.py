@@ -229,6 +229,37 @@ def rank_met(data: dict, label: str, prior: str) -> bool:
     return ours >= 0.80 and ours >= base + 0.05
 
 
+TIERED = "tiered d_tier 2, unranked"
+
+
+def per_simulation(data: dict) -> dict[str, tuple[float, float]]:
+    """Each search row's (mean y_min, mean simulations) on the fields the unranked tiered search ran."""
+    rows = get(data, "rows")
+    if TIERED not in rows:
+        raise Missing(f"rows/{TIERED}")
+    fields = list(rows[TIERED])
+    return {label: (mean([entry[f]["y_min"] for f in fields]), mean([entry[f]["evaluations"] for f in fields]))
+            for label, entry in rows.items() if all(f in entry for f in fields) and not label.startswith("gait")}
+
+
+def per_simulation_cell(data: dict) -> str:
+    """Every beam row beside the unranked tiered search: its share of the tiered distance, and how many times
+    fewer simulations it used."""
+    means = per_simulation(data)
+    y_t, n_t = means[TIERED]
+    parts = [f"{TIERED}: {y_t:.3f} m, {n_t:,.0f} simulations"]
+    parts += [f"{label}: {y:.3f} m = {y / y_t:.0%} of it with {n_t / n:.1f} × fewer simulations ({n:,.0f})"
+              for label, (y, n) in means.items() if label != TIERED]
+    return fmt("fields {f}, d = {d}: ", f="fields", d="depth")(data) + "; ".join(parts)
+
+
+def per_simulation_met(data: dict, label: str) -> bool:
+    """The goal: `label` ≥ 95 % of the unranked tiered (d_tier 2) distance with ≥ 10 × fewer simulations."""
+    means = per_simulation(data)
+    (y, n), (y_t, n_t) = means[label], means[TIERED]
+    return y >= 0.95 * y_t and n_t >= 10 * n
+
+
 def validation_row(label: str, section: str) -> Row:
     """A row of a validation scoreboard (for choosing a model or a search rule, not for the report)."""
     return Row(label, section, H22 if section == "scoreboard_validation_stall" else H21, SCOREBOARD_CELL,
@@ -236,6 +267,7 @@ def validation_row(label: str, section: str) -> Row:
 
 
 SHIPPED_RANK = "beam-SVM rank, configured physics (models/rank_configured.npz)"   # = models/default.npz since 24 Dec
+BEAM5 = "beam-SVM, beam 5 (models/default.npz)"
 
 ROWS: list[Row] = [
     Row("beam search on held-out fields, the physics as configured, the model retrained on it (kind rank, shipped "
@@ -247,6 +279,14 @@ ROWS: list[Row] = [
         "scoreboard_rank_configured_long", RES, SCOREBOARD_CELL,
         "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True,
         met=lambda d: scoreboard_met(d, SHIPPED_RANK)),
+    Row("distance per simulation, rubble_long (rocks all the way): the shipped model's beam (beam 5, and a cheaper "
+        "beam 3) beside the unranked tiered search, d = 60, held-out fields",
+        "scoreboard_per_simulation_rubble_long", RES, per_simulation_cell,
+        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        met=lambda d: per_simulation_met(d, BEAM5)),
+    Row("the same on rubble", "scoreboard_per_simulation_rubble", RES, per_simulation_cell,
+        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        met=lambda d: per_simulation_met(d, BEAM5)),
     Row("validation fields (training seeds no data round used): the choice of the retrained model, rubble",
         "scoreboard_validation_configured", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
     Row("the same choice on rubble_long", "scoreboard_validation_configured_long", RES, SCOREBOARD_CELL,

@@ -1,7 +1,7 @@
 """The Foxglove clients of foxglove_node: which client subscribed to which channel (the SDK's listener
 callbacks), each client's TCP address (matched to its SDK client id from the SDK's own subscribe log
 record) and how many bytes its TCP send queue holds (Linux /proc/net/tcp), which tells a client that
-stopped reading."""
+stopped reading; and the SDK itself (import_foxglove: the optional extra, or one line saying how to install it)."""
 from __future__ import annotations
 
 import collections
@@ -126,3 +126,21 @@ class _Listener:
     def name(self, client_id: int) -> str:
         with self.lock:
             return self.address.get(client_id, f"client {client_id}")
+
+
+EXTRA_HINT = "pip install 'snake_atomic[foxglove]' (the foxglove-sdk package)"
+
+
+class FoxgloveError(RuntimeError):
+    """The extra is missing, or the server cannot start (address in use, bad host): one line says which."""
+
+
+def import_foxglove():
+    """The foxglove-sdk module, or FoxgloveError with the install line (another PyPI `foxglove` is no substitute)."""
+    try:
+        import foxglove
+    except ImportError:
+        raise FoxgloveError(f"the Foxglove live view needs the foxglove extra: {EXTRA_HINT}") from None
+    if not hasattr(foxglove, "start_server") or not hasattr(foxglove, "Schema"):
+        raise FoxgloveError(f"the installed `foxglove` module is not foxglove-sdk: {EXTRA_HINT}")
+    return foxglove

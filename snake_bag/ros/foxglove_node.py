@@ -53,7 +53,7 @@ from snake_bag.ros.raw_topics import RawTopic, RawTopics, take_all
 from snake_bag.ros.ros_types import check_parameters, parameter_values
 from snake_config.loader import ros_parameters
 from snake_ros import node_runner
-from snake_bag.ros.foxglove_clients import _ClientAddresses, _Listener, unsent_bytes
+from snake_bag.ros.foxglove_clients import FoxgloveError, _ClientAddresses, _Listener, import_foxglove, unsent_bytes
 
 
 NAME = "foxglove_node"
@@ -61,26 +61,10 @@ CLOCK = "/clock"
 STALL_CHECK_S = 1.0     # s between looks at the clients' TCP send queues
 STALL_BYTES = 32768     # a send queue at least this full and not shrinking: the client stopped reading
 REPLAY_WINDOW_S = 3.0   # how long a late client's extra reader of a latched topic waits for the retained messages
-EXTRA_HINT = "pip install 'snake_atomic[foxglove]' (the foxglove-sdk package)"
 # Ranges of the numeric parameters (their defaults and descriptions are in config/foxglove.yaml).
 _INT_RANGES = {"port": (0, 65535), "subscription_depth": (1, 10000), "message_backlog_size": (1, 1_000_000)}
 _FLOAT_RANGES = {"discovery_period": (0.05, 60.0), "drain_period": (0.001, 1.0), "stats_period": (0.0, 3600.0)}
 _ARRAYS = {"topics": "serve only these topics (plus regex matches); empty = all"}
-
-
-class FoxgloveError(RuntimeError):
-    """The extra is missing, or the server cannot start (address in use, bad host): one line says which."""
-
-
-def import_foxglove():
-    """The foxglove-sdk module, or FoxgloveError with the install line (another PyPI `foxglove` is no substitute)."""
-    try:
-        import foxglove
-    except ImportError:
-        raise FoxgloveError(f"the Foxglove live view needs the foxglove extra: {EXTRA_HINT}") from None
-    if not hasattr(foxglove, "start_server") or not hasattr(foxglove, "Schema"):
-        raise FoxgloveError(f"the installed `foxglove` module is not foxglove-sdk: {EXTRA_HINT}")
-    return foxglove
 
 
 def node_defaults() -> dict[str, Any]:
