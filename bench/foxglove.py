@@ -28,7 +28,8 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(REPO), str(REPO / "bench")]
 
 from _report import table, write_section  # noqa: E402
-from bag import Probe, cpu_seconds, ros_env, snake, stop  # noqa: E402  (the recorder benchmark's helpers)
+from bag import Probe, cpu_seconds, snake, stop  # noqa: E402  (the recorder benchmark's helpers)
+from snake_cli.common import isolated_ros_env  # noqa: E402  (its own DDS domain, localhost only)
 from tools.foxglove_client import FoxgloveClient, free_port  # noqa: E402  (shared with the tests)
 
 NO_CLIENT, STALLED, READING = "no client", "one client stalled", "one client reading"
@@ -165,7 +166,7 @@ def main() -> None:
 
     conditions = [NO_CLIENT, STALLED] + ([READING] if args.reading else [])
     control_rate = WorldSpec.load("rubble", 1).physics.control_rate
-    os.environ.update(ros_env())
+    os.environ.update(isolated_ros_env())
     work = Path(tempfile.mkdtemp(prefix="bench_foxglove_"))
     runs = [measure(float(rtf), conditions, args.rounds, args.window, control_rate, work)
             for rtf in args.real_time_factors.split(",")]
