@@ -20,7 +20,6 @@ NODES = {"sim_node": "snake_sim_node.ros.sim_node", "executor_node": "snake_sim_
          "planner_node": "snake_planner_node.ros.planner_node", "twin_node": "snake_sim_node.ros.twin_node",
          "recorder_node": "snake_bag.ros.recorder_node", "replay_node": "snake_bag.ros.replay_node",
          "foxglove_node": "snake_bag.ros.foxglove_node"}
-NODE_COMMANDS = tuple(NODES)
 
 import importlib  # noqa: E402
 

@@ -17,7 +17,7 @@ import yaml
 import snake_msgs_json
 from snake_bag.ros.foxglove_clients import FoxgloveError, import_foxglove
 from snake_bag.ros.recorder_node import IO_NODE
-from snake_config.loader import data_path
+from snake_config.node_params import params_file
 from snake_ros import node_runner, shutdown
 
 from .common import CommandError
@@ -32,11 +32,6 @@ NODES = {
 }
 # `snake launch` stops the graph in this order (the recorder last, so it records the end).
 LAUNCH_ORDER = ["sim_node", "executor_node", "planner_node"]
-
-
-def default_params() -> str:
-    """The package's config/snake_params.yaml: the parameter file a node starts with unless --params says."""
-    return str(data_path("config", "snake_params.yaml"))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -120,7 +115,7 @@ def shared_parameters(ros_args: list[str], folder: Path) -> list[str]:
 def launch_commands(args: argparse.Namespace, scratch: Path | None = None) -> list[tuple[str, list[str]]]:
     """(name, argv) of every process `snake launch` starts, in start order; `scratch`: the folder of the
     shared parameter file when --ros-args has a -p (required then)."""
-    params = args.params or default_params()
+    params = args.params or str(params_file())
     if not Path(params).is_file():
         raise CommandError(f"no such parameter file: {params}")
     check_param_files(["--params-file", params])   # one line now, not every node failing after the start

@@ -13,6 +13,7 @@ import yaml
 from snake_bag import BagError
 from snake_bag.core.reader import BagReader
 from snake_bag.core.recover import recover
+from snake_config.node_params import params_file
 from snake_planner_node.core.search import SearchSettings
 from snake_planner_node.core.traverse import RobotSetup
 from snake_planner_node.ros.traverse_client import TraverseClient, TraverseError
@@ -20,7 +21,7 @@ from snake_sim_node.core.gaps import write_robot_config
 from snake_ros import shutdown
 
 from .graph_processes import GraphProcesses
-from .node_commands import default_params, launch_commands
+from .node_commands import launch_commands
 from .traverse_progress import INTERRUPTED, Outcome, ProgressLine
 
 
@@ -33,7 +34,7 @@ def _params_file(args: argparse.Namespace, settings: SearchSettings, out: Path, 
     that is not the model gets its own config folder (sim_node's config_dir) and, with --twin, the planner
     plans from twin_node's snapshot (which keeps the package's model)."""
     setup = setup or RobotSetup()
-    params = yaml.safe_load(Path(default_params()).read_text())
+    params = yaml.safe_load(params_file().read_text())
     sim = params["/snake/sim_node"]["ros__parameters"]
     sim.update(terrain=args.terrain, seed=args.seed, real_time_factor=float(args.real_time_factor))
     if setup.gap.changes_spec:

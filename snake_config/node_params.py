@@ -10,9 +10,10 @@ written in code. Pure Python: the ROS shell turns a `ParamSpec` into a Parameter
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
-from snake_config.loader import ConfigError, config_schema, ros_parameters
+from snake_config.loader import ConfigError, config_file, config_schema, ros_parameters
 
 NAMESPACE = "snake"
 PARAMS_FILE = "snake_params.yaml"
@@ -54,6 +55,11 @@ def _enum_type(choices: Any, where: str) -> str:
 def params_schema() -> dict[str, Any]:
     """config/schemas/snake_params.schema.json as a dict."""
     return config_schema("snake_params")
+
+
+def params_file() -> Path:
+    """The package's config/snake_params.yaml: the parameter file a node starts with unless --params says."""
+    return config_file(PARAMS_FILE)
 
 
 def parameter_values(node: str) -> dict[str, Any]:

@@ -20,7 +20,8 @@ import yaml
 from rclpy.exceptions import ParameterException
 from rclpy.signals import SignalHandlerOptions
 
-from snake_config.loader import ConfigError, data_path
+from snake_config.loader import ConfigError
+from snake_config.node_params import params_file
 from snake_msgs_json import PayloadError, read_yaml_file
 from snake_ros import shutdown
 
@@ -86,7 +87,7 @@ def command_line(name: str, args: list[str] | None, params: bool = True,
     rest = [a for a in options.ros_args if a != "--ros-args"]
     if not params:
         return [name, "--ros-args", *rest] if rest else [name]
-    path = options.params or str(data_path("config", "snake_params.yaml"))
+    path = options.params or str(params_file())
     if not Path(path).is_file():
         raise StartupError(f"no such parameter file: {path}")
     return [name, "--ros-args", "--params-file", path, *rest]
