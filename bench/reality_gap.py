@@ -18,8 +18,10 @@ writes the section `reality_gap` of docs/results.md and bench/results/reality_ga
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +91,64 @@ def mean(values: list[float]) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
+def field_settings(spec: WorldSpec, args: argparse.Namespace) -> SearchSettings:
+    model = str(data_path("models", "default.npz")) if args.ranker == "svm" else None
+    return SearchSettings.from_config(n_actions=len(spec.actions), search="beam", depth=args.depth, tier=args.tier,
+                                      beam=args.beam, ranker=args.ranker, model=model, backend="inline", workers=1)
+
+
+def open_loop_job(args: argparse.Namespace, seed: int) -> list[int]:
+    """One field's open-loop plan (a job of the pool: its own process, its own inline planner)."""
+    spec = WorldSpec.load(args.terrain, seed)
+    log(f"field {seed}: the open-loop plan on the model")
+    with Planner("inline") as planner:
+        return open_loop_plan(spec, field_settings(spec, args), planner)
+
+
+def condition_job(args: argparse.Namespace, seed: int, name: str, actions: list[int]) -> dict:
+    """One field under one condition: the twin (and, for --idle-conditions, the twin planning after each round),
+    the open-loop replay of `actions`, the gait."""
+    spec = WorldSpec.load(args.terrain, seed)
+    setup = RobotSetup(gap=load_gaps()[name], twin=TwinSettings())
+    tolerance = args.tolerance if args.tolerance > 0 else None
+    idle_conditions = {g.strip() for g in args.idle_conditions.split(",") if g.strip()}
+    log(f"field {seed}, {name}: twin (plan while moving {tolerance}), open loop, gait")
+    with Planner("inline") as planner:
+        settings = field_settings(spec, args)
+        row = {"twin": twin_run(spec, settings, planner, setup, tolerance, args.real_time_factor),
+               "open_loop": replay(spec, setup, actions), "gait": gait(spec, setup, args.depth)}
+        if name in idle_conditions and tolerance is not None:
+            row["twin_sequential"] = twin_run(spec, settings, planner, setup, None, args.real_time_factor)
+    t = row["twin"]
+    log(f"field {seed}, {name}: twin y_min {t['y_min']:+.3f} ({t['state']}), open loop "
+        f"{row['open_loop']['y_min']:+.3f}, gait {row['gait']['y_min']:+.3f}; error worst {t['worst_error_m']}, "
+        f"idle {t['idle_s']:.1f} s of {t['motion_s']:.1f} s motion")
+    return row
+
+
+def run_jobs(args: argparse.Namespace, seeds: list[int], names: list[str]) -> dict:
+    """Every field's open-loop plan, then every (field, condition) run, on `args.jobs` processes (1: this one).
+    The jobs are independent: each builds its own worlds and planner, so the pool changes no number but the
+    wall times (a paced robot shares its core with at most one other job's search)."""
+    fields: dict = {str(seed): {"conditions": {}} for seed in seeds}
+    if args.jobs <= 1:
+        for seed in seeds:
+            fields[str(seed)]["open_loop_actions"] = open_loop_job(args, seed)
+            for name in names:
+                fields[str(seed)]["conditions"][name] = condition_job(args, seed, name, fields[str(seed)]["open_loop_actions"])
+        return fields
+    context = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
+        plans = {seed: pool.submit(open_loop_job, args, seed) for seed in seeds}
+        for seed, future in plans.items():
+            fields[str(seed)]["open_loop_actions"] = future.result()
+        rows = {(seed, name): pool.submit(condition_job, args, seed, name, fields[str(seed)]["open_loop_actions"])
+                for seed in seeds for name in names}
+        for (seed, name), future in rows.items():
+            fields[str(seed)]["conditions"][name] = future.result()
+    return fields
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--terrain", default="rubble")
@@ -101,6 +161,7 @@ def main() -> int:
     p.add_argument("--tolerance", type=float, default=0.02, help="m: plan-while-moving tolerance (0: off)")
     p.add_argument("--real-time-factor", type=float, default=1.0, help="the robot's pace (0: unpaced)")
     p.add_argument("--idle-conditions", default="none", help="conditions also run without planning while moving")
+    p.add_argument("--jobs", type=int, default=1, help="processes running (field, condition) jobs side by side")
     p.add_argument("--section", default="reality_gap")
     p.add_argument("--no-write", action="store_true")
     args = p.parse_args()
@@ -109,34 +170,11 @@ def main() -> int:
     unknown = [n for n in names if n not in gaps]
     if unknown:
         p.error(f"unknown condition(s) {unknown}: one of {', '.join(gaps)}")
+    if args.jobs < 1:
+        p.error(f"--jobs must be at least 1, got {args.jobs}")
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    idle_conditions = {g.strip() for g in args.idle_conditions.split(",") if g.strip()}
-    tolerance = args.tolerance if args.tolerance > 0 else None
-    model = str(data_path("models", "default.npz")) if args.ranker == "svm" else None
     started = time.monotonic()
-    runs: dict = {"settings": {k: v for k, v in vars(args).items()}, "fields": {}}
-    with Planner("inline") as planner:
-        for seed in seeds:
-            spec = WorldSpec.load(args.terrain, seed)
-            settings = SearchSettings.from_config(n_actions=len(spec.actions), search="beam", depth=args.depth,
-                                                  tier=args.tier, beam=args.beam, ranker=args.ranker, model=model,
-                                                  backend="inline", workers=1)
-            log(f"field {seed}: the open-loop plan on the model")
-            actions = open_loop_plan(spec, settings, planner)
-            field_runs = {"open_loop_actions": actions, "conditions": {}}
-            for name in names:
-                setup = RobotSetup(gap=gaps[name], twin=TwinSettings())
-                log(f"field {seed}, {name}: twin (plan while moving {tolerance}), open loop, gait")
-                row = {"twin": twin_run(spec, settings, planner, setup, tolerance, args.real_time_factor),
-                       "open_loop": replay(spec, setup, actions), "gait": gait(spec, setup, args.depth)}
-                if name in idle_conditions and tolerance is not None:
-                    row["twin_sequential"] = twin_run(spec, settings, planner, setup, None, args.real_time_factor)
-                field_runs["conditions"][name] = row
-                t = row["twin"]
-                log(f"  twin y_min {t['y_min']:+.3f} ({t['state']}), open loop {row['open_loop']['y_min']:+.3f}, "
-                    f"gait {row['gait']['y_min']:+.3f}; error worst {t['worst_error_m']}, idle {t['idle_s']:.1f} s "
-                    f"of {t['motion_s']:.1f} s motion")
-            runs["fields"][str(seed)] = field_runs
+    runs: dict = {"settings": {k: v for k, v in vars(args).items()}, "fields": run_jobs(args, seeds, names)}
     runs["wall_s"] = time.monotonic() - started
     markdown = report(runs, names, seeds, args)
     print(markdown)
@@ -179,13 +217,17 @@ def report(runs: dict, names: list[str], seeds: list[int], args: argparse.Namesp
                               f"{moving_motion:.1f} s ({100 * moving / moving_motion:.0f} %) planning while moving "
                               f"(goal <= 20 % at d = 60: {'met' if moving <= 0.2 * moving_motion else 'not met'} at d = {args.depth})")
     s = runs["settings"]
-    lines = [f"## A robot that is not the model (issue 27, `bench/reality_gap.py`)", "",
+    full = len(seeds) >= 5 and s["depth"] >= 60 and set(load_gaps()) <= set(names)
+    scope = ("The issue's matrix: 5 held-out fields x every condition x 3 methods at d = 60." if full else
+             "A reduced matrix (the issue's is 5 fields x 9 conditions x 3 methods at d = 60): these numbers say "
+             "nothing about d = 60 on 5 fields.")
+    matrix = "the issue's" if full else "this reduced"
+    lines = ["## A robot that is not the model (issue 27, `bench/reality_gap.py`)", "",
              f"What ran: {args.terrain} fields {', '.join(map(str, seeds))} (held out), beam search d = {s['depth']}, tier "
              f"{s['tier']}, beam {s['beam']}, ranker {s['ranker']}, inline backend (1 process); the robot paced at real-time "
              f"factor {s['real_time_factor']:g}; plan-while-moving tolerance {s['tolerance']} m; conditions: {', '.join(names)}. "
-             f"Wall time {runs['wall_s'] / 60:.1f} min on a shared 2-core machine. The issue's matrix (5 fields x 9 "
-             "conditions x 3 methods at d = 60) was not run: it is hours of CPU; these numbers are a reduced matrix and "
-             "say nothing about d = 60.", "",
+             f"Wall time {runs['wall_s'] / 60:.1f} min on a 2-core machine, {s.get('jobs', 1)} job(s) side by side. "
+             f"{scope}", "",
              "y_min: the paper's distance (m, the smallest lateral displacement of any body), mean over the fields. "
              "Twin: the receding plan from a twin of the measured state (the gap's noise on the measurements) on the "
              "package's model, planning while moving. Open loop: the whole depth searched once on the model, replayed "
@@ -195,7 +237,7 @@ def report(runs: dict, names: list[str], seeds: list[int], args: argparse.Namesp
              "against its motion time.", "",
              table(rows, ["condition", "twin y_min", "of no-gap", "open loop y_min", "twin / open loop", "gait y_min",
                           "prediction error mm (mean / worst)", "rounds reused / searched again", "idle / motion s"]),
-             "", "Goals (issue 27), on this reduced matrix:", ""] + (goals or ["- no no-gap condition ran: no ratio"]) + \
+             "", f"Goals (issue 27), on {matrix} matrix:", ""] + (goals or ["- no no-gap condition ran: no ratio"]) + \
             [""] + (idle_lines or ["- no run without planning while moving: no idle comparison"])
     return "\n".join(lines)
 
