@@ -18,13 +18,14 @@ from snake_planner_node.core.search import SearchSettings
 from snake_planner_node.core.traverse import RobotSetup
 from snake_planner_node.ros.traverse_client import TraverseClient, TraverseError
 from snake_sim_node.core.gaps import write_robot_config
-from snake_ros import shutdown
+from snake_ros import graph_names, shutdown
 
 from .graph_processes import GraphProcesses
 from .node_commands import launch_commands
 from .traverse_progress import INTERRUPTED, Outcome, ProgressLine
 
 
+DIAGNOSTICS = "/diagnostics"
 GRAPH_STARTUP_S = 30.0   # starting the four node processes and their discovery (loaded 2-core machine)
 
 
@@ -99,6 +100,25 @@ def _through_graph(args: argparse.Namespace, settings: SearchSettings, out: Path
     line.close()   # the live line ends before anything else is written on stderr
     sys.stderr.write("snake traverse: graph stopped (" + ", ".join(f"{n} {c}" for n, c in outcome.nodes.items()) + ")\n")
     _ensure_readable(outcome.bag)
+    outcome.late_commands = late_commands(outcome.bag)
+
+
+def late_commands(bag: Path) -> int | None:
+    """How many commands reached the robot late: the last count sim_node reported on /diagnostics, read from
+    the run's bag (0 when it reported none; None when the bag cannot say)."""
+    count = 0
+    try:
+        with BagReader(bag) as reader:
+            if DIAGNOSTICS not in reader.topics:
+                return 0
+            for _, array in reader.decoded([DIAGNOSTICS]):
+                for status in array.status:
+                    values = {kv.key: kv.value for kv in status.values}
+                    if status.name == graph_names.SIM_DIAGNOSTIC_NAME and values.get("event") == graph_names.SIM_LATE_EVENT:
+                        count = max(count, int(values.get("late_commands", 0)))
+    except (BagError, ValueError):
+        return None
+    return count
 
 
 def _ensure_readable(bag: Path) -> None:

@@ -26,3 +26,4 @@ def _in_process(spec: WorldSpec, settings: SearchSettings, receding: bool, line:
         outcome.interrupted = "plan"
     outcome.start_mean_y = float(np.mean(recording.positions[0][:, 1]))
     outcome.recording = recording
+    outcome.late_commands = recording.late_commands

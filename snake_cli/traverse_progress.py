@@ -37,6 +37,7 @@ class Outcome:
     baselines: dict[str, Any] = field(default_factory=dict)
     files: list[str] = field(default_factory=list)
     interrupted: str | None = None
+    late_commands: int | None = None   # commands that reached the robot late (the sim's count; None: unknown)
 
     def failed_nodes(self) -> dict[str, int]:
         """The graph's nodes that did not exit 0 (a traceback, an unhandled signal, killed after the stop)."""

@@ -18,7 +18,8 @@ def _summary(args: argparse.Namespace, outcome: Outcome, wall_time_s: float,
     plan had ended, where it was interrupted (the reason says so too)."""
     summary = summarize(outcome.plan, args.terrain, args.seed, outcome.start_mean_y, wall_time_s,
                         str(outcome.bag) if outcome.bag else None, outcome.files,
-                        "in-process" if args.no_ros else "ros2-graph", robot=setup)
+                        "in-process" if args.no_ros else "ros2-graph", robot=setup,
+                        late_commands=outcome.late_commands)
     summary["baselines"] = outcome.baselines
     summary["nodes"] = outcome.nodes
     summary["interrupted"] = outcome.interrupted
@@ -52,7 +53,9 @@ def print_summary(s: dict[str, Any], out: Path) -> None:
               f"{s['actions_executed']} actions)")
     robot = s.get("robot") or {}
     if robot:
-        print(f"robot: {robot['model']}; snapshots {robot['snapshots']}")
+        late = robot.get("late_commands")
+        print(f"robot: {robot['model']}; snapshots {robot['snapshots']}"
+              + ("" if late is None else f"; {late} command(s) reached it late (their first set-points missed)"))
     prediction = s.get("prediction")
     if prediction and prediction.get("worst_error_m") is not None:
         final = prediction["final_error_m"]

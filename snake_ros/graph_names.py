@@ -14,7 +14,7 @@
 | `action_status` | std_msgs/String | reliable, keep last 100 | every event counts (the planner waits for `done`) |
 | `plan` | std_msgs/String | reliable, keep last 1, transient local | a late subscriber gets the current plan |
 | `planner_status` | std_msgs/String | reliable, keep last 10 | progress |
-| `/diagnostics` | diagnostic_msgs/DiagnosticArray | reliable, keep last 10 | physics blow-ups and resets |
+| `/diagnostics` | diagnostic_msgs/DiagnosticArray | reliable, keep last 10 | physics blow-ups, resets, late commands |
 """
 from __future__ import annotations
 
@@ -25,6 +25,8 @@ NAMESPACE = "snake"
 
 
 SIM_DIAGNOSTIC_NAME = "snake/sim_node"   # its /diagnostics status: blow-ups, and every reset (values: event=reset)
+# ... and every command that reached the robot late (values: event=late_command, late_commands=<count so far>)
+SIM_LATE_EVENT = "late_command"
 
 
 

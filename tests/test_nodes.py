@@ -226,10 +226,12 @@ def test_a_physics_blow_up_is_reported_reset_and_the_sim_goes_on(processes, prob
                                         "late (its first set-points missed, logged as late), its published joint angles "
                                         "and body positions noisy with the configured sigma, its state exact")
 def test_sim_node_runs_a_reality_gap_late_commands_and_noisy_measurements(processes, probe):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     sim = processes.snake("sim_node", "--ros-args", "-p", "command_latency_ticks:=[3, 3]", "-p", "joint_state_noise:=0.01",
                           "-p", "body_pose_noise:=0.005", "-p", "gap_seed:=7")
     probe.subscribe("joint_states", JointState, graph_names.QOS["joint_states"])
     probe.subscribe("body_poses", PoseArray, graph_names.QOS["body_poses"])
+    probe.subscribe("/diagnostics", DiagnosticArray, graph_names.QOS["/diagnostics"])
     wait_for(lambda: len(probe.received("joint_states")) > 90 and len(probe.received("body_poses")) > 90, START,
              message="joint states and body poses")
     exact = snapshot(probe)["observed"]
@@ -251,6 +253,14 @@ def test_sim_node_runs_a_reality_gap_late_commands_and_noisy_measurements(proces
     time.sleep(0.5)
     assert probe.call("sim/pause", SetBool, request=SetBool.Request(data=False)).success
     wait_for(lambda: snapshot(probe)["state"]["targets"][0] > 0.1, 10, message="the late command followed")
+    # ... and counted on /diagnostics (what `snake traverse` reads back from the bag): each late command with the
+    # count so far (the command was published twice above, the first one maybe before the subscription matched)
+    late = wait_for(lambda: [s for m in probe.received("/diagnostics") for s in m.status
+                             if {kv.key: kv.value for kv in s.values}.get("event") == graph_names.SIM_LATE_EVENT],
+                    10, message="the late command's diagnostic")
+    assert len(late) in (1, 2) and all(s.name == graph_names.SIM_DIAGNOSTIC_NAME and s.level == DiagnosticStatus.WARN for s in late)
+    assert [{kv.key: kv.value for kv in s.values} for s in late] == [
+        {"event": "late_command", "late_commands": str(n + 1), "late_s": "0.0500"} for n in range(len(late))]
     err = stop_ok(sim)
     assert "reality gap: commands 3-3 control ticks late, measurement noise 0.01 rad, 0.005 m (seed 7)" in err, err[-2000:]
     assert "joint_commands arrived 0.0500 s (3 control tick(s)) after their start stamp" in err, err[-2000:]

@@ -86,6 +86,8 @@ def test_traverse_in_process_with_a_gap_and_the_twin_reports_every_rounds_predic
     robot = summary["robot"]
     assert robot["model"] == "the package's config/ + gap combined" and robot["gap"]["friction_scale"] == 0.75
     assert robot["snapshots"].startswith("measured") and robot["twin"]["velocities"] == "zero"
+    # the combined gap delays every command 1-2 control ticks: each of the 4 missed its first set-points, counted
+    assert robot["late_commands"] == 4 and "4 command(s) reached it late" in result.stdout
     prediction = summary["prediction"]
     assert prediction["pipelined"] and len(prediction["rounds"]) == 2
     assert all(r["error_m"] > 0 for r in prediction["rounds"])        # a robot that is not its model is mispredicted
@@ -130,6 +132,10 @@ def test_traverse_through_the_graph_with_a_gap_and_the_twin(tmp_path, ros_env):
     assert (sim["joint_state_noise"], sim["body_pose_noise"]) == (gap.joint_noise, gap.pose_noise) and gap.has_noise
     sim_log = (out / "sim_node.log").read_text()
     assert f"reality gap: commands {gap.latency_ticks[0]}-{gap.latency_ticks[1]} control ticks late" in sim_log, sim_log[-2000:]
+    # the late commands sim_node counted reach summary.json (its /diagnostics, read from the bag); its log is
+    # throttled, so it shows at most that many
+    logged = [int(n) for n in re.findall(r"\((\d+) late so far\)", sim_log)]
+    assert 1 <= summary["robot"]["late_commands"] <= 4 and max(logged, default=0) <= summary["robot"]["late_commands"]
     assert params["/snake/planner_node"]["ros__parameters"]["snapshot_service"] == "twin/snapshot"
     assert params["/snake/twin_node"]["ros__parameters"]["config_dir"] == ""          # the package's model
     robot = WorldSpec.load("rubble", 3, out / "robot_config").robot

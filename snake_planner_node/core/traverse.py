@@ -35,6 +35,7 @@ class Recording:
     times: list[float] = field(default_factory=list)
     positions: list[np.ndarray] = field(default_factory=list)
     joint_angles: list[np.ndarray] = field(default_factory=list)
+    late_commands: int = 0   # commands that reached the robot late (a gap's latency): their first set-points missed
 
     def sample(self, world: World) -> None:
         """Record the world's time, body positions and joint angles now."""
@@ -92,6 +93,7 @@ class InProcessRobot:
         self.real_time_factor = real_time_factor   # > 0: each control tick paced to wall time, as sim_node does
         self.setup = setup or RobotSetup()
         self.noise = GapNoise(self.setup.gap)
+        self.late_commands = 0   # as sim_node counts them: a command whose first set-points were missed
         # the twin's episode start: the first measurement (noisy, as a twin_node's would be)
         self.start = np.asarray(noisy_measurement(robot, self.noise).poses.positions) if self.setup.twin else None
 
@@ -139,6 +141,7 @@ class InProcessRobot:
             if cancel.is_set():
                 raise PlanCancelled()
             late = self.noise.latency()
+            self.late_commands += late > 0
             on_done(run_late(self.robot, action_id, late, on_tick) if late
                     else self.robot.run_action(action_id, on_tick))
 
@@ -173,17 +176,22 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
     setup = setup or RobotSetup()
     with World(setup.robot_spec(spec)) as robot:
         recording.sample(robot)
-        drive(plan, InProcessRobot(robot, spec, planner, on_tick, setup, real_time_factor), settings, receding,
-              cancel=cancel, progress=on_progress, cancel_reason=cancel_reason,
-              pipeline_tolerance_m=pipeline_tolerance_m)
+        driven = InProcessRobot(robot, spec, planner, on_tick, setup, real_time_factor)
+        try:
+            drive(plan, driven, settings, receding, cancel=cancel, progress=on_progress, cancel_reason=cancel_reason,
+                  pipeline_tolerance_m=pipeline_tolerance_m)
+        finally:
+            recording.late_commands = driven.late_commands
         recording.sample(robot)
     return plan, recording
 
 
 def summarize(plan: dict[str, Any], terrain: str, seed: int, start_mean_y: float, wall_time_s: float,
-              bag: str | None, files: list[str], mode: str, robot: RobotSetup | None = None) -> dict[str, Any]:
+              bag: str | None, files: list[str], mode: str, robot: RobotSetup | None = None,
+              late_commands: int | None = None) -> dict[str, Any]:
     """summary.json of a traversal (ROS 2 graph or in process) from its plan record; `robot`: which robot it
-    drove and where the planner's snapshots came from (default: the model itself, exact snapshots)."""
+    drove and where the planner's snapshots came from (default: the model itself, exact snapshots);
+    `late_commands`: how many commands reached the robot late (None: not known)."""
     executed = plan.get("executed", [])
     last = executed[-1] if executed else {"y_min": 0.0, "reward": 0.0, "c_pairwise": 0.0, "mean_y": 0.0}
     predicted = plan.get("predicted", [])[: len(executed)]
@@ -211,7 +219,7 @@ def summarize(plan: dict[str, Any], terrain: str, seed: int, start_mean_y: float
         "executed_reward": last["reward"] if executed else None,
         "fidelity": {"final_relative_error": errors[-1] if errors else None,
                      "max_relative_error": max(errors) if errors else None},
-        "robot": (robot or RobotSetup()).to_dict(),
+        "robot": {**(robot or RobotSetup()).to_dict(), "late_commands": late_commands},
         "prediction": prediction,
         "bag": bag, "files": files,
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

@@ -157,6 +157,9 @@ class SimNode(Node):
         late = self.now - trajectory.start if trajectory.start is not None else 0.0
         if late > 0.5 * self.dt:   # stamped in the past: the ticks since its start held the previous target
             self.late_commands += 1
+            self.publish_diagnostic(DiagnosticStatus.WARN, f"joint_commands arrived {late:.4f} s late",
+                                    event=graph_names.SIM_LATE_EVENT, late_commands=str(self.late_commands),
+                                    late_s=f"{late:.4f}")
             self.get_logger().warning(f"joint_commands arrived {late:.4f} s ({late * self.control_rate:.0f} control "
                                       f"tick(s)) after their start stamp: those set-points were skipped "
                                       f"({self.late_commands} late so far)", throttle_duration_sec=1.0)
