@@ -26,6 +26,7 @@ import re
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -74,29 +75,57 @@ def beam60(model: str, depth: int, seed: int, workers: int) -> dict:
 
 
 SCOREBOARD_FIELDS = list(range(9090, 9100))
-# (label, ranker, model, explore, by_category, explore_pool, beam): SearchSettings' beam options (None: the
-# config's; beam None: 5, the paper's)
-RANKED = [("beam-SVM (new default)", "svm", "models/default.npz", None, None, None, None),
-          ("beam-SVM (shipped before: round 0)", "svm", "models/hinge_round0.npz", 0, False, 0, None),
-          ("beam-random", "random", None, 0, False, 0, None),
-          ("beam-prior (state-blind)", "svm", "models/prior.npz", 0, False, 0, None)]
+@dataclass(frozen=True)
+class Row:
+    """A ranked row of the scoreboard: a ranker and SearchSettings' beam options (None: the config's; beam
+    None: 5, the paper's; lookahead: the oracle's, oracle_lookahead)."""
+
+    label: str
+    ranker: str
+    model: str | None = None
+    explore: int | None = None
+    by_category: bool | None = None
+    pool: int | None = None
+    beam: int | None = None
+    lookahead: int | None = None
+
+    FORMAT = "LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]][+beam=K][+lookahead=L]"
+
+    @classmethod
+    def parse(cls, text: str) -> "Row":
+        """--row 'LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]][+beam=K][+lookahead=L]', e.g.
+        'x=svm:runs/m.npz+beam=3' or 'tier values=oracle+lookahead=2'."""
+        label, _, spec = text.partition("=")
+        if not label or not spec:
+            raise SystemExit(f"--row {text!r}: expected {cls.FORMAT}")
+        spec, _, lookahead = spec.partition("+lookahead=")
+        spec, _, beam = spec.partition("+beam=")
+        by_category = "+categories" in spec
+        spec, _, explore = spec.replace("+categories", "").partition("+explore=")
+        explore, _, pool = explore.partition("/")
+        ranker, _, model = spec.partition(":")
+        try:
+            return cls(label, ranker, model or None, int(explore or 0), by_category, int(pool or 0),
+                       int(beam) if beam else None, int(lookahead) if lookahead else None)
+        except ValueError:
+            raise SystemExit(f"--row {text!r}: expected {cls.FORMAT} (N, POOL, K, L integers)") from None
+
+    def spec(self) -> str:
+        """The row as --row takes it (the command line a section names)."""
+        return (f"{self.label}={self.ranker}{':' + self.model if self.model else ''}"
+                f"{'+categories' if self.by_category else ''}{f'+explore={self.explore}' if self.explore else ''}"
+                f"{f'/{self.pool}' if self.pool else ''}{f'+beam={self.beam}' if self.beam else ''}"
+                f"{f'+lookahead={self.lookahead}' if self.lookahead else ''}")
 
 
-def parse_row(text: str) -> tuple[str, str, str | None, int, bool, int, int | None]:
-    """--row 'LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]][+beam=K]', e.g. 'x=svm:runs/m.npz+beam=3'."""
-    label, _, spec = text.partition("=")
-    if not label or not spec:
-        raise SystemExit(f"--row {text!r}: expected LABEL=RANKER[:MODEL][+explore=N][+beam=K]")
-    spec, _, beam = spec.partition("+beam=")
-    by_category = "+categories" in spec
-    spec, _, explore = spec.replace("+categories", "").partition("+explore=")
-    explore, _, pool = explore.partition("/")
-    ranker, _, model = spec.partition(":")
-    return label, ranker, model or None, int(explore or 0), by_category, int(pool or 0), int(beam) if beam else None
+RANKED = [Row("beam-SVM (new default)", "svm", "models/default.npz"),
+          Row("beam-SVM (shipped before: round 0)", "svm", "models/hinge_round0.npz", 0, False, 0),
+          Row("beam-random", "random", None, 0, False, 0),
+          Row("beam-prior (state-blind)", "svm", "models/prior.npz", 0, False, 0)]
 
 
 def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
-               ranked: list[tuple] = RANKED, gait_rows: bool = True,
+               ranked: list[Row] = RANKED, gait_rows: bool = True,
                validation: bool = False, seed_offset: int = 0, terrain: str = "rubble") -> dict:
     """Every row of the scoreboard on every field, in one run (see the module docstring). `validation`:
     fields may be training seeds no data round used (model selection there, the report on held-out ones).
@@ -117,15 +146,19 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
     with Planner("local", workers) as planner:
         for k, seed in enumerate(fields):
             spec = WorldSpec.load(terrain, seed)
-            for label, ranker, model, explore, by_category, pool, beam in ranked:
-                settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=beam or 5, ranker=ranker,
-                                                      model=model, explore=explore, by_category=by_category,
-                                                      explore_pool=pool, ranker_seed=seed + seed_offset, workers=workers)
+            for row in ranked:
+                settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=row.beam or 5,
+                                                      ranker=row.ranker, model=row.model, explore=row.explore,
+                                                      by_category=row.by_category, explore_pool=row.pool,
+                                                      oracle_lookahead=row.lookahead, ranker_seed=seed + seed_offset,
+                                                      workers=workers)
                 r = planner.plan(spec, settings)
-                rows.setdefault(label, {})[seed] = {"y_min": r.y_min, "evaluations": r.evaluations,
-                                                    "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped}
-                print(f"field {seed} {label}: y_min {r.y_min:+.3f} m, {r.evaluations} simulations, "
-                      f"{r.wall_time_s:.0f} s", file=sys.stderr)
+                # an oracle's own simulations are the price of its ranking: counted with the search's
+                rows.setdefault(row.label, {})[seed] = {"y_min": r.y_min, "evaluations": r.evaluations + r.ranker_evaluations,
+                                                        "ranker_evaluations": r.ranker_evaluations,
+                                                        "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped}
+                print(f"field {seed} {row.label}: y_min {r.y_min:+.3f} m, {r.evaluations + r.ranker_evaluations} "
+                      f"simulations, {r.wall_time_s:.0f} s", file=sys.stderr)
             if not gait_rows:
                 continue
             direction, runs = best_direction_gait(spec, depth)
@@ -217,9 +250,9 @@ def main() -> None:
     parser.add_argument("--model", default="models/default.npz")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--fields", type=int, default=None, help="pipeline fields (default 35; quick 2)")
-    parser.add_argument("--row", action="append", default=[], type=parse_row,
-                        help="scoreboard: a ranked row instead of the default ones, LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]] "
-                             "(repeat it)")
+    parser.add_argument("--row", action="append", default=[], type=Row.parse,
+                        help=f"scoreboard: a ranked row instead of the default ones, {Row.FORMAT} (repeat it; "
+                             "lookahead: the oracle ranker's, its own simulations counted with the search's)")
     parser.add_argument("--no-gait", action="store_true", help="scoreboard: without the gait rows")
     parser.add_argument("--section", default=None,
                         help="the docs/results.md section to write (default: scoreboard, or rank with --rank)")
@@ -267,9 +300,7 @@ def main() -> None:
             (f" --validation {args.validation}" if args.validation else "") + \
             (f" --field-seeds {args.field_seeds}" if args.field_seeds else "") + \
             f" --tiered-fields {args.tiered_fields}" + ("" if args.depth == 60 else f" --depth {args.depth}") + \
-            "".join(f" --row '{label}={ranker}{':' + model if model else ''}{'+categories' if c else ''}"
-                    f"{f'+explore={e}' if e else ''}{f'/{pool}' if pool else ''}{f'+beam={k}' if k else ''}'"
-                    for label, ranker, model, e, c, pool, k in args.row) + (" --no-gait" if args.no_gait else "") + \
+            "".join(f" --row '{row.spec()}'" for row in args.row) + (" --no-gait" if args.no_gait else "") + \
             (f" --section {args.section}" if args.section else "") + \
             ("" if args.terrain == "rubble" else f" --terrain {args.terrain}") + \
             (f" --ranker-seed-offset {args.ranker_seed_offset}" if args.ranker_seed_offset else "")

@@ -18,6 +18,8 @@ search:
   by_category: false    # beam: the ranker's best action of each action category first, then the second ...
   ranker: all           # all | random | oracle | svm
   ranker_seed: 0        # seed of the random ranker
+  oracle_lookahead: 0   # oracle ranker: a candidate's value is the best reward within this many more actions after
+                        # it (every continuation simulated, at most to the tier's end; 0: the reward after it)
   model: null           # SVM model file (ranker svm)
   workers: 0            # worker processes; 0 = one per core
   backend: local        # local (process pool) | ray

@@ -41,6 +41,7 @@
     by_category: false       # beam: the ranker's best of each action category first
     ranker: svm              # all | random | oracle | svm (svm: the model below)
     ranker_seed: 0           # seed of the random ranker and of the explore picks
+    oracle_lookahead: 0      # oracle ranker: actions looked at past each candidate (0: the reward after it)
     model: ""                # "" = the shipped models/default.npz
     workers: 0               # search worker processes, each with a clone of the simulator (0 = one per core)
     candidates: [-1]         # candidate action ids ([-1] = all 35)

@@ -160,7 +160,7 @@ def check_ranker(settings: SearchSettings) -> None:
     if settings.search == "gait":
         return
     try:
-        make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions)
+        make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions, settings.oracle_lookahead)
     except RankerError as exc:
         raise CommandError(str(exc)) from None
 

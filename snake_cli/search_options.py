@@ -1,6 +1,6 @@
 """The beam's finer settings as options, one name each for `snake plan`, `snake traverse` and the planner node
 (its parameters of the same names): --explore-pool, --root-beam, --stall-root-beam, --stall-gain,
---by-category, --ranker-seed. Their defaults: config/planner.yaml for `snake plan`, the planner node's
+--by-category, --ranker-seed, --oracle-lookahead. Their defaults: config/planner.yaml for `snake plan`, the planner node's
 parameters (config/snake_params.yaml) for `snake traverse`, which drives that node."""
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any, Mapping
 
 from .common import non_negative_float, non_negative_int
 
-NAMES = ("explore_pool", "root_beam", "stall_root_beam", "stall_gain", "by_category", "ranker_seed")
+NAMES = ("explore_pool", "root_beam", "stall_root_beam", "stall_gain", "by_category", "ranker_seed", "oracle_lookahead")
 
 
 # (name, argparse type or "flag", what it does): the help's default is added per command
@@ -20,6 +20,8 @@ OPTIONS = (
     ("stall_gain", non_negative_float, "a tier stalls when its best node's reward is less than this above its root's"),
     ("by_category", "flag", "beam: the ranker's best action of each action category first"),
     ("ranker_seed", non_negative_int, "seed of the random ranker and of the explore picks"),
+    ("oracle_lookahead", non_negative_int, "oracle ranker: a candidate's value is the best reward within N more "
+                                           "actions after it, every continuation simulated (0: the reward after it)"),
 )
 
 

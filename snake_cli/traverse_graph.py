@@ -57,7 +57,8 @@ def _params_file(args: argparse.Namespace, settings: SearchSettings, out: Path, 
                    ranker=settings.ranker, model=settings.model or "", explore=settings.explore,
                    explore_pool=settings.explore_pool, root_beam=settings.root_beam or 0,
                    stall_root_beam=settings.stall_root_beam or 0, stall_gain=settings.stall_gain,
-                   by_category=settings.by_category, ranker_seed=settings.ranker_seed, workers=settings.workers,
+                   by_category=settings.by_category, ranker_seed=settings.ranker_seed,
+                   oracle_lookahead=settings.oracle_lookahead, workers=settings.workers,
                    backend=settings.backend, receding_horizon=not args.open_loop)
     path = out / "params.yaml"
     path.write_text(yaml.safe_dump(params, sort_keys=False))

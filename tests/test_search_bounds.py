@@ -28,6 +28,8 @@ BEAM_CASES = [   # small real searches on which pruning replaces children and st
      "--candidates", "0,1,2,15,16,17,18,30"],
     ["--search", "beam", "--depth", "3", "--tier", "3", "--beam", "2", "--terrain", "step", "--ranker", "oracle",
      "--candidates", "0,15,16,17,18,19"],
+    ["--search", "beam", "--depth", "3", "--tier", "3", "--beam", "2", "--terrain", "rubble", "--seed", "4",
+     "--ranker", "oracle", "--oracle-lookahead", "2", "--candidates", "0,15,16,17"],   # exact tier values
     ["--search", "beam", "--depth", "2", "--tier", "2", "--beam", "3", "--stall-root-beam", "0", "--terrain", "rubble",
      "--seed", "3", "--candidates", "0,5,10,15,16,17,20,25"],
     ["--search", "tiered", "--depth", "2", "--tier", "1", "--terrain", "rubble", "--seed", "2",
@@ -37,7 +39,8 @@ BEAM_CASES = [   # small real searches on which pruning replaces children and st
 
 @pytest.mark.reliability("search cost", "the printed 'at most N simulations' holds on real beam searches (pruned "
                                         "children replaced, stalled tiers widened, oracle ranker): simulations <= N")
-@pytest.mark.parametrize("args", BEAM_CASES, ids=lambda a: " ".join(a[:8]))
+@pytest.mark.parametrize("args", BEAM_CASES, ids=lambda a: " ".join(a[:8] + a[a.index("--oracle-lookahead"):][:2]
+                                                                    if "--oracle-lookahead" in a else a[:8]))
 def test_printed_simulation_bound_holds_on_real_searches(args):
     result = run_snake("plan", *args, "--workers", "2", "--json", timeout=800)
     assert result.returncode == 0, result.stderr

@@ -72,6 +72,41 @@ def test_oracle_beam_keeps_the_best_single_action_and_counts_its_own_simulations
     assert oracle.evaluations == 1 and oracle.ranker_evaluations == len(SMALL)
 
 
+def test_the_oracle_with_lookahead_ranks_by_the_best_reward_within_it_and_stops_at_the_tiers_end():
+    """oracle_lookahead 1: a candidate's value is the best reward of it and of its one-action continuations,
+    every one simulated (n + n^2); at the tier's last action (remaining 1) it is the reward after it (n)."""
+    from snake_planner_node.core.rankers import make_ranker
+    spec = WorldSpec.load("rubble", 5)
+    ids = [0, 15, 16, 29]
+    with World(spec) as world:
+        world.run_action(16)
+        start = world.save()
+        values = {}
+        for c in ids:   # by hand: the best of the reward after c and after each c, c2
+            world.restore(start)
+            first = world.run_action(c).reward
+            after_c = world.save()
+            seconds = []
+            for c2 in ids:
+                world.restore(after_c)
+                seconds.append(world.run_action(c2).reward)
+            after_c.release()
+            values[c] = max(first, *seconds)
+        world.restore(start)
+        oracle = make_ranker("oracle", oracle_lookahead=1)
+        order = oracle.rank(world, 16, ids, remaining=3)
+        assert order == sorted(ids, key=lambda c: (-values[c], c)) and oracle.evaluations == len(ids) + len(ids) ** 2
+        world.restore(start)
+        last_oracle = make_ranker("oracle", oracle_lookahead=1)
+        last = last_oracle.rank(world, 16, ids, remaining=1)
+        rewards = {}
+        for c in ids:
+            world.restore(start)
+            rewards[c] = world.run_action(c).reward
+        assert last == sorted(ids, key=lambda c: (-rewards[c], c)) and last_oracle.evaluations == len(ids)
+        start.release()
+
+
 def coiled_root() -> dict:
     """A snapshot of a curled-up snake, with a coil distance that makes the curl count as coiled."""
     spec = WorldSpec.load("flat", 0)

@@ -128,40 +128,63 @@ class CategoryRanker(_Reordering):
 
 
 class OracleRanker:
-    """For analysis: simulate each candidate from the current state (save/restore) and rank by the true
-    reward after it. Its simulations are counted in `evaluations` (reported as ranker_evaluations)."""
+    """For analysis: simulate each candidate from the current state (save/restore) and rank by its true value:
+    the reward after it or, with `lookahead` a > 0, the best reward of it and of every continuation of up to a
+    more candidates (all simulated, never past the tier's end: at most remaining - 1). With a = the tier's
+    remaining actions - 1 that is the candidate's exact tier value, the best any ranking can know (pruning
+    aside). Its simulations are counted in `evaluations` (reported as ranker_evaluations)."""
 
     name = "oracle"
 
-    def __init__(self) -> None:
+    def __init__(self, lookahead: int = 0) -> None:
+        if isinstance(lookahead, bool) or not isinstance(lookahead, int) or lookahead < 0:
+            raise RankerError(f"oracle lookahead must be an integer >= 0, got {lookahead!r}")
+        self.lookahead = lookahead
         self.evaluations = 0
 
     def rank(self, world: "World", previous_action: int | None, candidates: Sequence[int],
              remaining: int | None = None) -> list[int]:
-        """Ranker protocol: the candidates by the simulated reward after each, best first."""
+        """Ranker protocol: the candidates by their simulated value, best first (ties by id)."""
+        ids = sorted(int(c) for c in candidates)
+        deeper = self.lookahead if remaining is None else max(0, min(self.lookahead, remaining - 1))
         saved = world.save()
         try:
             scored = []
-            for c in sorted(int(c) for c in candidates):
+            for c in ids:
                 world.restore(saved)
-                scored.append((-world.run_action(c).reward, c))
-                self.evaluations += 1
+                scored.append((-self._value(world, c, ids, deeper), c))
             world.restore(saved)
         finally:
             saved.release()
         return [c for _, c in sorted(scored)]
 
+    def _value(self, world: "World", action: int, ids: list[int], deeper: int) -> float:
+        """The best reward of `action` from the world's state and of its continuations `deeper` more actions deep."""
+        best = world.run_action(action).reward
+        self.evaluations += 1
+        if deeper == 0:
+            return best
+        saved = world.save()
+        try:
+            for c in ids:
+                world.restore(saved)
+                best = max(best, self._value(world, c, ids, deeper - 1))
+        finally:
+            saved.release()
+        return best
+
 
 def make_ranker(name: str, model_path: str | Path | None = None, seed: int = 0,
-                n_actions: int | None = None) -> Ranker:
-    """A ranker by name: all, random (seeded), oracle, svm (needs a model file).
-    `n_actions`: the action set's size (ids 0..n-1); an SVM model with ids outside it is refused."""
+                n_actions: int | None = None, oracle_lookahead: int = 0) -> Ranker:
+    """A ranker by name: all, random (seeded), oracle (looking `oracle_lookahead` actions past each candidate),
+    svm (needs a model file). `n_actions`: the action set's size (ids 0..n-1); an SVM model with ids outside it
+    is refused."""
     if name == "all":
         return AllRanker()
     if name == "random":
         return RandomRanker(seed)
     if name == "oracle":
-        return OracleRanker()
+        return OracleRanker(oracle_lookahead)
     if name == "svm":
         if model_path is None:
             raise RankerError("ranker 'svm' needs a model file (--model PATH)")

@@ -150,7 +150,7 @@ class PlannerNode(Node):
             beam=int(p("beam")), explore=int(p("explore")), explore_pool=int(p("explore_pool")),
             root_beam=int(p("root_beam")) or None, stall_root_beam=int(p("stall_root_beam")),
             stall_gain=float(p("stall_gain")), by_category=bool(p("by_category")), ranker=p("ranker"),
-            ranker_seed=int(p("ranker_seed")), model=model, workers=int(p("workers")), backend=p("backend"),
+            ranker_seed=int(p("ranker_seed")), oracle_lookahead=int(p("oracle_lookahead")), model=model, workers=int(p("workers")), backend=p("backend"),
             prune=bool(p("prune")), candidates=None if candidates == [-1] else candidates)
         return settings, bool(p("receding_horizon"))
 

@@ -51,7 +51,7 @@ BOUND_CAP = 10 ** 18   # simulation_bound saturates here: a bound this large onl
 
 
 def simulation_bound(n: int, depth: int, tier: int, beam: int | None = None, first: int | None = None,
-                     ranker_simulates: bool = False, cap: int = BOUND_CAP) -> int:
+                     ranker_simulates: bool = False, cap: int = BOUND_CAP, ranker_lookahead: int = 0) -> int:
     """A true upper bound on a search's simulations (`evaluations`, plus the ranker's own when it simulates:
     the oracle), whatever is pruned: n candidates, K = beam (n: no reduction), `first` the most first-level
     actions a tier keeps (root_beam, or a stalled tier's stall_root_beam; default K).
@@ -60,7 +60,8 @@ def simulation_bound(n: int, depth: int, tier: int, beam: int | None = None, fir
     n of them (each pruned child replaced by the next-ranked one); a tier's first level likewise simulates at
     most n, of which at most `first` survive (a widened stalled tier included). Level L + 1 of a tier thus
     has at most S_L * n simulations, S_1 = first, S_(L+1) = S_L * K survivors, and a simulating ranker at
-    most n per ranked node (each expanded node and the tier root). Without reduction (K = first = n) this is
+    most n + n^2 + ... + n^(1 + a) per ranked node (each expanded node and the tier root; a = its lookahead,
+    at most tier - 1: it never looks past the tier's end). Without reduction (K = first = n) this is
     tree_size() exactly. Computed without big integers: any value above `cap` is `cap` (depth 10^30 is
     answered at once)."""
     k = n if beam is None else max(1, min(beam, n))
@@ -80,7 +81,10 @@ def simulation_bound(n: int, depth: int, tier: int, beam: int | None = None, fir
             survivors = min(cap, survivors * k)
         sims, expanded = min(sims, cap), min(expanded, cap)
     if ranker_simulates:
-        sims = min(cap, sims + n * (1 + expanded))
+        per_node = 0
+        for i in range(1, min(ranker_lookahead, tier - 1) + 2):   # n + n^2 + ... + n^(1 + lookahead)
+            per_node = min(cap, per_node + n ** i)
+        sims = min(cap, sims + min(cap, per_node * (1 + expanded)))
     return cap if tiers and sims > cap // tiers else min(cap, tiers * sims)
 
 
@@ -92,7 +96,8 @@ def settings_bound(settings: SearchSettings, cap: int = BOUND_CAP) -> int:
     width = settings.root_beam or settings.beam
     first = max(width, _stall_width(settings, width) or 0) if settings.reduced else n
     return simulation_bound(n, settings.depth, settings.tier, settings.beam, first,
-                            ranker_simulates=settings.reduced and settings.ranker == "oracle", cap=cap)
+                            ranker_simulates=settings.reduced and settings.ranker == "oracle", cap=cap,
+                            ranker_lookahead=settings.oracle_lookahead)
 
 
 class Planner:
@@ -303,7 +308,8 @@ def _ranker(settings: SearchSettings) -> Ranker:
     """The ranker the settings name, wrapped as they say; a ranker's refusal (a missing model, a model for
     another action set) is the caller's input error like bad settings: a SearchError with its message."""
     try:
-        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions)
+        ranker = make_ranker(settings.ranker, settings.model, settings.ranker_seed, settings.n_actions,
+                             settings.oracle_lookahead)
         if settings.reduced and settings.ranker not in ("all", "random"):
             if settings.by_category:
                 ranker = CategoryRanker(ranker)

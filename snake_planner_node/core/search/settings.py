@@ -81,6 +81,7 @@ class SearchSettings:
     by_category: bool              # beam: the ranker's best action of each category first, then the second ...
     ranker: str
     ranker_seed: int
+    oracle_lookahead: int          # oracle ranker: actions looked at past each candidate (0: the reward after it)
     model: str | None
     workers: int                   # worker processes; 0 = one per core
     backend: str
@@ -95,7 +96,7 @@ class SearchSettings:
 
     # Options that planner.yaml's `search` section may set (the others are per call).
     CONFIG_KEYS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "stall_root_beam",
-                   "stall_gain", "by_category", "ranker", "ranker_seed", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
+                   "stall_gain", "by_category", "ranker", "ranker_seed", "oracle_lookahead", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
 
     @classmethod
     def from_config(cls, path: str | Path | None = None, *, n_actions: int | None = None,
@@ -153,6 +154,7 @@ class SearchSettings:
         _count(self.explore, "explore", 0)
         _count(self.explore_pool, "explore_pool", 0, " (0: every candidate)")
         _count(self.ranker_seed, "ranker_seed", 0)
+        _count(self.oracle_lookahead, "oracle_lookahead", 0, " (0: the reward after the candidate)")
         _count(self.workers, "workers", 0, " (0 = one per core)")
         check_workers(self.workers, self.backend, self.ray_address)
         n = self.n_actions
