@@ -78,7 +78,7 @@ SCOREBOARD_FIELDS = list(range(9090, 9100))
 @dataclass(frozen=True)
 class Row:
     """A ranked row of the scoreboard: a ranker and SearchSettings' beam options (None: the config's; beam
-    None: 5, the paper's; lookahead: the oracle's, oracle_lookahead)."""
+    None: 5, the paper's; leaf: leaf_beam; lookahead: the oracle's, oracle_lookahead)."""
 
     label: str
     ranker: str
@@ -87,35 +87,43 @@ class Row:
     by_category: bool | None = None
     pool: int | None = None
     beam: int | None = None
+    leaf: int | None = None
     lookahead: int | None = None
 
-    FORMAT = "LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]][+beam=K][+lookahead=L]"
+    FORMAT = "LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]][+beam=K][+leaf=K][+lookahead=L]"
 
     @classmethod
     def parse(cls, text: str) -> "Row":
-        """--row 'LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]][+beam=K][+lookahead=L]', e.g.
+        """--row 'LABEL=RANKER[:MODEL][+categories][+explore=N[/POOL]][+beam=K][+leaf=K][+lookahead=L]', e.g.
         'x=svm:runs/m.npz+beam=3' or 'tier values=oracle+lookahead=2'."""
         label, _, spec = text.partition("=")
         if not label or not spec:
             raise SystemExit(f"--row {text!r}: expected {cls.FORMAT}")
-        spec, _, lookahead = spec.partition("+lookahead=")
-        spec, _, beam = spec.partition("+beam=")
-        by_category = "+categories" in spec
-        spec, _, explore = spec.replace("+categories", "").partition("+explore=")
-        explore, _, pool = explore.partition("/")
-        ranker, _, model = spec.partition(":")
+        head, *options = spec.split("+")
+        ranker, _, model = head.partition(":")
+        values: dict = {"explore": 0, "by_category": False, "pool": 0}
         try:
-            return cls(label, ranker, model or None, int(explore or 0), by_category, int(pool or 0),
-                       int(beam) if beam else None, int(lookahead) if lookahead else None)
+            for option in options:
+                key, _, value = option.partition("=")
+                if key == "categories" and not value:
+                    values["by_category"] = True
+                elif key == "explore":
+                    explore, _, pool = value.partition("/")
+                    values.update(explore=int(explore), pool=int(pool or 0))
+                elif key in ("beam", "leaf", "lookahead"):
+                    values[key] = int(value)
+                else:
+                    raise ValueError(option)
         except ValueError:
             raise SystemExit(f"--row {text!r}: expected {cls.FORMAT} (N, POOL, K, L integers)") from None
+        return cls(label, ranker, model or None, **values)
 
     def spec(self) -> str:
         """The row as --row takes it (the command line a section names)."""
         return (f"{self.label}={self.ranker}{':' + self.model if self.model else ''}"
                 f"{'+categories' if self.by_category else ''}{f'+explore={self.explore}' if self.explore else ''}"
                 f"{f'/{self.pool}' if self.pool else ''}{f'+beam={self.beam}' if self.beam else ''}"
-                f"{f'+lookahead={self.lookahead}' if self.lookahead else ''}")
+                f"{f'+leaf={self.leaf}' if self.leaf else ''}{f'+lookahead={self.lookahead}' if self.lookahead else ''}")
 
 
 RANKED = [Row("beam-SVM (new default)", "svm", "models/default.npz"),
@@ -150,7 +158,7 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                 settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=row.beam or 5,
                                                       ranker=row.ranker, model=row.model, explore=row.explore,
                                                       by_category=row.by_category, explore_pool=row.pool,
-                                                      oracle_lookahead=row.lookahead, ranker_seed=seed + seed_offset,
+                                                      leaf_beam=row.leaf, oracle_lookahead=row.lookahead, ranker_seed=seed + seed_offset,
                                                       workers=workers)
                 r = planner.plan(spec, settings)
                 # an oracle's own simulations are the price of its ranking: counted with the search's

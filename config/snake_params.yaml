@@ -36,6 +36,7 @@
     explore: 0               # beam slots per node given to seeded random picks (as config/planner.yaml's search)
     explore_pool: 0          # beam: the explore picks come from the ranker's top explore_pool (0: all candidates)
     root_beam: 0             # beam: actions kept at each tier root's first level (0: beam)
+    leaf_beam: 0             # beam: children kept per node at a tier's last level below its first (0: beam)
     stall_root_beam: 35      # beam: a tier that stalls widens its first level to this many actions (0: never)
     stall_gain: 0.01         # a tier stalls when its best node's reward is less than this above its root's
     by_category: false       # beam: the ranker's best of each action category first

@@ -1,5 +1,5 @@
 """The beam's finer settings as options, one name each for `snake plan`, `snake traverse` and the planner node
-(its parameters of the same names): --explore-pool, --root-beam, --stall-root-beam, --stall-gain,
+(its parameters of the same names): --explore-pool, --root-beam, --leaf-beam, --stall-root-beam, --stall-gain,
 --by-category, --ranker-seed, --oracle-lookahead. Their defaults: config/planner.yaml for `snake plan`, the planner node's
 parameters (config/snake_params.yaml) for `snake traverse`, which drives that node."""
 from __future__ import annotations
@@ -9,13 +9,14 @@ from typing import Any, Mapping
 
 from .common import non_negative_float, non_negative_int
 
-NAMES = ("explore_pool", "root_beam", "stall_root_beam", "stall_gain", "by_category", "ranker_seed", "oracle_lookahead")
+NAMES = ("explore_pool", "root_beam", "leaf_beam", "stall_root_beam", "stall_gain", "by_category", "ranker_seed", "oracle_lookahead")
 
 
 # (name, argparse type or "flag", what it does): the help's default is added per command
 OPTIONS = (
     ("explore_pool", non_negative_int, "beam: the explore picks come from the ranker's top N (0: from all candidates)"),
     ("root_beam", non_negative_int, "beam: actions kept at each tier root's first level (0: --beam)"),
+    ("leaf_beam", non_negative_int, "beam: children kept per node at a tier's last level below its first (0: --beam)"),
     ("stall_root_beam", non_negative_int, "beam: first-level actions a stalled tier goes on to (0: never)"),
     ("stall_gain", non_negative_float, "a tier stalls when its best node's reward is less than this above its root's"),
     ("by_category", "flag", "beam: the ranker's best action of each action category first"),
@@ -42,6 +43,7 @@ def add_beam_options(p: argparse.ArgumentParser, defaults: Mapping[str, Any] | N
 def beam_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The options' values as SearchSettings keywords (None: the config's; root_beam 0: the beam)."""
     values = {name: getattr(args, name, None) for name in NAMES}
-    if values["root_beam"] == 0:
-        values["root_beam"] = None
+    for name in ("root_beam", "leaf_beam"):   # 0: the beam
+        if values[name] == 0:
+            values[name] = None
     return values

@@ -24,3 +24,18 @@ def test_bench_script_starts(script: str):
                          cwd=REPO, capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "usage:" in out.stdout and "Traceback" not in out.stderr, out.stdout[-500:] + out.stderr[-500:]
+
+
+def test_a_scoreboard_row_reads_back_as_the_command_line_it_came_from():
+    """bench/learning.py --row: every option parsed, written back the same (a section names its command);
+    an unknown option or a non-integer is refused with the format."""
+    sys.path.insert(0, str(REPO))
+    from bench.learning import Row
+    text = "x=svm:models/m.npz+categories+explore=2/7+beam=4+leaf=2+lookahead=1"
+    row = Row.parse(text)
+    assert (row.ranker, row.model, row.by_category, row.explore, row.pool, row.beam, row.leaf, row.lookahead) == \
+        ("svm", "models/m.npz", True, 2, 7, 4, 2, 1)
+    assert row.spec() == text and Row.parse("r=random").spec() == "r=random"
+    for bad in ("x=svm+leaf=two", "x=svm+width=3", "nolabel"):
+        with pytest.raises(SystemExit, match="expected LABEL=RANKER"):
+            Row.parse(bad)

@@ -460,6 +460,33 @@ def test_a_wide_beam_tries_every_action_at_the_tier_root_and_k_below(monkeypatch
         SearchSettings.from_config(n_actions=35, search="beam", depth=3, tier=3, beam=5, root_beam=36)
 
 
+@pytest.mark.parametrize("tier", [2, 3])
+@pytest.mark.parametrize("split", [True, False], ids=["node and branch tasks", "whole subtrees"])
+def test_a_narrow_leaf_level_keeps_leaf_beam_children_per_node_at_the_tiers_end(monkeypatch, tier, split):
+    """leaf_beam: at a tier's last level (below its first) each node keeps the ranker's top leaf_beam children,
+    every level above it K; the two ways a tier is searched (node and branch tasks, whole subtrees) agree."""
+    n, k, leaf = 6, 3, 1
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: ModRanker(n))
+    monkeypatch.setattr("snake_planner_node.core.search.planner.split_below_first_level", lambda settings: split)
+    root = FakeRoot(n)
+    result = run(root, search="beam", depth=2 * tier, tier=tier, beam=k, leaf_beam=leaf, ranker="svm", prune=False)
+    per_tier = k + (k * k if tier == 3 else 0) + k ** (tier - 1) * leaf   # first level, middle, leaves
+    assert result.evaluations == 2 * per_tier
+    first_tier = [p for p in set(root.log) if len(p) == tier]
+    by_parent: dict = {}
+    for path in first_tier:
+        by_parent.setdefault(path[:-1], set()).add(path[-1])
+    assert len(by_parent) == k ** (tier - 1) and all(len(c) == leaf for c in by_parent.values())
+    # the leaf kept is the ranker's best at its parent's state
+    for parent, children in by_parent.items():
+        s = sum(parent)
+        assert children == {min(range(n), key=lambda a: ((a + 3 * s) % n, a))}
+    wide = run(FakeRoot(n), search="beam", depth=2 * tier, tier=tier, beam=k, ranker="svm", prune=False)
+    assert wide.evaluations == 2 * tree_size(k, tier, tier) and result.evaluations < wide.evaluations
+    with pytest.raises(SearchError, match="leaf_beam must be an integer 1..35"):
+        SearchSettings.from_config(n_actions=35, search="beam", depth=3, tier=3, beam=5, leaf_beam=0)
+
+
 class IdRanker:
     """A test ranker that ranks by id, whatever the state."""
 

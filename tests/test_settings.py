@@ -192,7 +192,7 @@ def test_what_a_node_reads_once_at_start_up_is_read_only():
     assert not planner["search"][1].read_only and not planner["depth"][1].read_only   # set per plan
 
 
-SEARCH_SETTINGS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "stall_root_beam",
+SEARCH_SETTINGS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "leaf_beam", "stall_root_beam",
                    "stall_gain", "by_category", "ranker", "ranker_seed", "oracle_lookahead", "model", "workers", "backend")
 
 
@@ -217,9 +217,9 @@ def test_the_planner_nodes_beam_parameters_reach_its_search_settings():
     from snake_planner_node.ros.planner_node import PlannerNode
 
     values = {name: spec.default for name, spec in node_parameters("planner_node").items()}
-    values.update(search="beam", ranker="random", explore=1, explore_pool=7, root_beam=0, stall_root_beam=9,
+    values.update(search="beam", ranker="random", explore=1, explore_pool=7, root_beam=0, leaf_beam=2, stall_root_beam=9,
                   stall_gain=0.25, by_category=True, ranker_seed=42, oracle_lookahead=2, backend="inline")
     stand_in = type("Node", (), {"n_actions": 35, "get_parameter": lambda self, name: type("P", (), {"value": values[name]})()})()
     settings, _ = PlannerNode.settings(stand_in)
-    assert (settings.explore_pool, settings.root_beam, settings.stall_root_beam, settings.stall_gain,
-            settings.by_category, settings.ranker_seed, settings.oracle_lookahead) == (7, None, 9, 0.25, True, 42, 2)
+    assert (settings.explore_pool, settings.root_beam, settings.leaf_beam, settings.stall_root_beam, settings.stall_gain,
+            settings.by_category, settings.ranker_seed, settings.oracle_lookahead) == (7, None, 2, 9, 0.25, True, 42, 2)

@@ -219,7 +219,7 @@ class Planner:
         subtree a BranchTask, handed out as the results before them arrive. A node's children are simulated
         in ranked order until `beam` survived, as in the whole-subtree tasks: a pruned child's result brings
         in the next-ranked one. The same nodes as the whole-subtree path, hence the same result."""
-        tier, beam = settings.tier, settings.beam
+        tier, beam = settings.tier, settings.kept_below(settings.tier - 1)   # a first-level node's children
         first = {"order": list(settings.candidates), "next": 0}
         nodes: dict[int, dict[str, Any]] = {}   # first-level action -> its ranking and next child to hand out
 

@@ -76,6 +76,7 @@ class SearchSettings:
     explore: int                   # beam slots per node given to seeded random picks (the ranker's best keeps one)
     explore_pool: int              # explore picks come from the ranker's top explore_pool (0: from all candidates)
     root_beam: int | None          # beam: actions kept at each tier root's first level (None: beam)
+    leaf_beam: int | None          # beam: children kept at a tier's last level below its first (None: beam)
     stall_root_beam: int | None    # beam: a stalled tier's first level goes on to this many actions (at most all; 0 or None: never)
     stall_gain: float              # a tier stalls when its best node's reward exceeds its root's by less than this
     by_category: bool              # beam: the ranker's best action of each category first, then the second ...
@@ -95,8 +96,8 @@ class SearchSettings:
     extra: dict[str, Any] = field(default_factory=dict, compare=False)   # ray / gait_baseline sections
 
     # Options that planner.yaml's `search` section may set (the others are per call).
-    CONFIG_KEYS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "stall_root_beam",
-                   "stall_gain", "by_category", "ranker", "ranker_seed", "oracle_lookahead", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
+    CONFIG_KEYS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "leaf_beam",
+                   "stall_root_beam", "stall_gain", "by_category", "ranker", "ranker_seed", "oracle_lookahead", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
 
     @classmethod
     def from_config(cls, path: str | Path | None = None, *, n_actions: int | None = None,
@@ -161,6 +162,9 @@ class SearchSettings:
         if self.root_beam is not None and (isinstance(self.root_beam, bool) or not isinstance(self.root_beam, int)
                                            or not 1 <= self.root_beam <= n):
             raise SearchError(f"root_beam must be an integer 1..{n} or null, got {self.root_beam!r}")
+        if self.leaf_beam is not None and (isinstance(self.leaf_beam, bool) or not isinstance(self.leaf_beam, int)
+                                           or not 1 <= self.leaf_beam <= n):
+            raise SearchError(f"leaf_beam must be an integer 1..{n} or null, got {self.leaf_beam!r}")
         if self.stall_root_beam is not None:
             _count(self.stall_root_beam, "stall_root_beam", 0, " or null")
         if (isinstance(self.stall_gain, bool) or not isinstance(self.stall_gain, (int, float))
@@ -189,6 +193,11 @@ class SearchSettings:
     def tiers(self) -> int:
         """Tiers of the search (depth / d_tier)."""
         return self.depth // self.tier
+
+    def kept_below(self, depth_left: int) -> int:
+        """Children a beam keeps at an expanded node `depth_left` levels above its tier's end (1: the
+        children are the tier's last level, where leaf_beam applies)."""
+        return self.leaf_beam if depth_left == 1 and self.leaf_beam is not None and self.reduced else self.beam
 
     @property
     def reduced(self) -> bool:

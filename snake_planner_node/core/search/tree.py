@@ -273,7 +273,7 @@ class WorkerCore:
                     if below is not None:
                         kept += 1
                         best = max(best, below)
-                        if kept == job.settings.beam:
+                        if kept == job.settings.kept_below(depth_left):
                             break
             finally:
                 saved.release()
