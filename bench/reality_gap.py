@@ -44,11 +44,11 @@ def log(message: str) -> None:
 
 
 def twin_run(spec: WorldSpec, settings: SearchSettings, planner: Planner, setup: RobotSetup, tolerance: float | None,
-             rtf: float) -> dict:
+             rtf: float, commit_actions: int | None = None) -> dict:
     """The twin-driven receding plan on the gap robot: distance, prediction errors, replans, idle time."""
     start = time.monotonic()
     plan, recording = traverse_in_process(spec, settings, planner, True, setup=setup, pipeline_tolerance_m=tolerance,
-                                          real_time_factor=rtf)
+                                          real_time_factor=rtf, commit_actions=commit_actions)
     data = plan.to_dict()
     prediction = data.get("prediction") or {}
     sim_motion = float(recording.times[-1] - recording.times[0]) if recording.times else 0.0
@@ -115,10 +115,11 @@ def condition_job(args: argparse.Namespace, seed: int, name: str, actions: list[
     log(f"field {seed}, {name}: twin (plan while moving {tolerance}), open loop, gait")
     with Planner("inline") as planner:
         settings = field_settings(spec, args)
-        row = {"twin": twin_run(spec, settings, planner, setup, tolerance, args.real_time_factor),
+        commit = args.commit_actions or None
+        row = {"twin": twin_run(spec, settings, planner, setup, tolerance, args.real_time_factor, commit),
                "open_loop": replay(spec, setup, actions), "gait": gait(spec, setup, args.depth)}
         if name in idle_conditions and tolerance is not None:
-            row["twin_sequential"] = twin_run(spec, settings, planner, setup, None, args.real_time_factor)
+            row["twin_sequential"] = twin_run(spec, settings, planner, setup, None, args.real_time_factor, commit)
     t = row["twin"]
     log(f"field {seed}, {name}: twin y_min {t['y_min']:+.3f} ({t['state']}), open loop "
         f"{row['open_loop']['y_min']:+.3f}, gait {row['gait']['y_min']:+.3f}; error worst {t['worst_error_m']}, "
@@ -161,6 +162,8 @@ def main() -> int:
     p.add_argument("--tolerance", type=float, default=0.02, help="m: plan-while-moving tolerance (0: off)")
     p.add_argument("--real-time-factor", type=float, default=1.0, help="the robot's pace (0: unpaced)")
     p.add_argument("--idle-conditions", default="none", help="conditions also run without planning while moving")
+    p.add_argument("--commit-actions", type=int, default=0,
+                   help="the twin runs only the first K actions of each round's search (0: the whole round)")
     p.add_argument("--jobs", type=int, default=1, help="processes running (field, condition) jobs side by side")
     p.add_argument("--section", default="reality_gap")
     p.add_argument("--no-write", action="store_true")
@@ -225,7 +228,9 @@ def report(runs: dict, names: list[str], seeds: list[int], args: argparse.Namesp
     lines = ["## A robot that is not the model (issue 27, `bench/reality_gap.py`)", "",
              f"What ran: {args.terrain} fields {', '.join(map(str, seeds))} (held out), beam search d = {s['depth']}, tier "
              f"{s['tier']}, beam {s['beam']}, ranker {s['ranker']}, inline backend (1 process); the robot paced at real-time "
-             f"factor {s['real_time_factor']:g}; plan-while-moving tolerance {s['tolerance']} m; conditions: {', '.join(names)}. "
+             f"factor {s['real_time_factor']:g}; plan-while-moving tolerance {s['tolerance']} m; "
+             + (f"the twin runs {s['commit_actions']} action(s) of each round's search; " if s.get("commit_actions") else "")
+             + f"conditions: {', '.join(names)}. "
              f"Wall time {runs['wall_s'] / 60:.1f} min on a 2-core machine, {s.get('jobs', 1)} job(s) side by side. "
              f"{scope}", "",
              "y_min: the paper's distance (m, the smallest lateral displacement of any body), mean over the fields. "

@@ -56,6 +56,7 @@
                              # or twin/snapshot (twin_node: the package's model at the robot's measured state)
     plan_while_moving: 0.0   # m; > 0 (receding horizon): search round k+1 from round k's predicted end while round k
                              # runs, run it when the measured bodies end within this of the prediction (0 = off)
+    commit_actions: 0        # receding horizon: run only the first K actions of each round's search (0 = all of it)
     action_timeout: 30.0     # s of wall time to wait for an action's `done`
     wait_for_node: ""        # a node that must subscribe to the planner's topics before a plan starts ("" = none;
                              # snake launch / traverse set recorder_node_io: the bag holds every id from the first)

@@ -36,10 +36,10 @@ def cost_guard_config(path: str | None = None) -> dict[str, float]:
 
 
 def search_cost(settings: Any, searches: int = 1, config: str | None = None,
-                pipelined: bool = False) -> tuple[int, float]:
+                pipelined: bool = False, commit_actions: int | None = None) -> tuple[int, float]:
     """(a true upper bound on the simulations, estimated seconds) of `searches` searches of `settings`
     (SearchSettings); `pipelined`: the first is a receding-horizon plan that plans while moving, whose
-    rounds may be searched twice (receding.plan_simulation_bound). The bound (planner.settings_bound) holds
+    rounds may be searched twice, and `commit_actions` k runs k actions a round (more rounds: receding.plan_simulation_bound). The bound (planner.settings_bound) holds
     whatever is pruned: every pruned child replaced by the next-ranked one, a stalled tier widened, the
     oracle ranker's own simulations. The
     estimate is of the tree without pruning (tree_size: what a search typically does, the bound's worst
@@ -48,7 +48,7 @@ def search_cost(settings: Any, searches: int = 1, config: str | None = None,
     without big integers (saturating at BOUND_CAP): a depth of 10^30 is answered at once."""
     if settings.search == "gait":
         return 0, 0.0
-    first = plan_simulation_bound(settings, receding=True, pipelined=pipelined)
+    first = plan_simulation_bound(settings, receding=True, pipelined=pipelined, commit_actions=commit_actions)
     sims = min(BOUND_CAP, first + (searches - 1) * settings_bound(settings))
     rate = cost_guard_config(config)["simulations_per_second"] * settings.worker_count() * cpu_share()
     return sims, typical_cost(settings, searches) / rate
@@ -76,10 +76,11 @@ def cpu_share() -> float:
 
 
 def check_cost(command: str, settings: Any, force: bool, searches: int = 1,
-               config: str | None = None, pipelined: bool = False) -> tuple[int, float]:
+               config: str | None = None, pipelined: bool = False,
+               commit_actions: int | None = None) -> tuple[int, float]:
     """Print the bound on the simulations and the estimated time on stderr before a search; refuse
     (CommandError, exit 2, before anything is written) above cost_guard.max_simulations unless `force`."""
-    sims, seconds = search_cost(settings, searches, config, pipelined)
+    sims, seconds = search_cost(settings, searches, config, pipelined, commit_actions)
     if not sims:
         return sims, seconds
     check_simulations(command, f"{settings.search} search, depth {settings.depth}", sims,

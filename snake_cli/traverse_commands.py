@@ -83,6 +83,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     robot.add_argument("--plan-while-moving", type=positive_float, default=None, metavar="M",
                        help="search round k+1 from round k's predicted end while round k runs; run it when the "
                             "measured bodies end within M metres of the prediction, else search again")
+    robot.add_argument("--commit-actions", type=positive_int, default=None, metavar="K",
+                       help="receding horizon: run only the first K actions of each round's search, then search "
+                            "again from the measurement (shorter rounds for a robot the model mispredicts)")
     add_domain_option(p)
     add_foxglove_options(p)
     p.set_defaults(run=run_traverse)

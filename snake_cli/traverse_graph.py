@@ -50,6 +50,8 @@ def _params_file(args: argparse.Namespace, settings: SearchSettings, out: Path, 
         params["/snake/planner_node"]["ros__parameters"]["snapshot_service"] = "twin/snapshot"
     if getattr(args, "plan_while_moving", None):
         params["/snake/planner_node"]["ros__parameters"]["plan_while_moving"] = float(args.plan_while_moving)
+    if getattr(args, "commit_actions", None):
+        params["/snake/planner_node"]["ros__parameters"]["commit_actions"] = int(args.commit_actions)
     planner = params["/snake/planner_node"]["ros__parameters"]
     # The node's parameters are options (the node resolves them itself): the tier and beam asked for, not the
     # resolved ones (an exhaustive search's tier is its depth, out of the tier parameter's range).

@@ -74,7 +74,7 @@ def run_traverse(args: argparse.Namespace) -> int:
         raise CommandError(f"run folder {out} exists and is not empty")
     pipelined = bool(args.plan_while_moving) and not args.open_loop
     _, planning_s = check_cost("traverse", settings, args.force, searches=1 + len(set(args.compare)),
-                               pipelined=pipelined)
+                               pipelined=pipelined, commit_actions=None if args.open_loop else args.commit_actions)
     executing_s = settings.depth * _mean_duration(spec) / args.real_time_factor if args.real_time_factor else 0.0
     estimate_s = planning_s + (executing_s if not args.no_ros else 0.0) + (0.0 if args.no_ros else GRAPH_STARTUP_S)
     if args.domain_id is not None:
@@ -94,7 +94,7 @@ def _run(args: argparse.Namespace, spec: WorldSpec, setup: RobotSetup, settings:
     line = ProgressLine(settings.depth, settings.tier, start, estimate_s)
     outcome = Outcome()
     if args.no_ros:
-        _in_process(spec, settings, not args.open_loop, line, outcome, setup, args.plan_while_moving)
+        _in_process(spec, settings, not args.open_loop, line, outcome, setup, args.plan_while_moving, args.commit_actions)
     else:
         _through_graph(args, settings, out, line, outcome, setup)
     line.close()

@@ -447,6 +447,21 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     assert second["state"] == "done" and second["replans"] == 1 and len(second["executed"]) == 2
     assert second["executed"][0]["y_min"] > executed["y_min"] - 0.05   # it started where the first plan ended
     assert second["final"]["relative_error"] < 0.1
+
+    # commit_actions 1: a tier of 2 searched (4 + 16 simulations), only its first action run, then the last
+    # action searched alone (4) from the new snapshot
+    request = SetParameters.Request(parameters=[
+        Parameter(name="commit_actions", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=1)),
+        Parameter(name="tier", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2))])
+    answer = probe.call("planner_node/set_parameters", SetParameters, request=request)
+    assert all(r.successful for r in answer.results)
+    n = len(plans(probe))
+    assert probe.call("planner/plan", Trigger).success
+    third = wait_for(lambda: next((p for p in plans(probe)[n:] if p["state"] in ("done", "failed")), None), 60,
+                     message="the plan committing one action a round")
+    # (without commit_actions a tier of 2 at depth 2 is one round: replans 0)
+    assert third["state"] == "done" and third["replans"] == 1 and len(third["executed"]) == 2, third
+    assert 4 + 4 <= third["evaluations"] <= 4 + 16 + 4, third   # (pruned nodes are not expanded)
     stop_ok(planner)
 
 

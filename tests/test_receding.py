@@ -72,12 +72,12 @@ def search_settings(n_actions: int, **overrides) -> SearchSettings:
 
 
 def run_driver(robot: FakeRobot, receding: bool = True, cancel=None, progress=None, pipeline_tolerance_m=None,
-               **overrides) -> Plan:
+               commit_actions=None, **overrides) -> Plan:
     settings = search_settings(robot.n_actions, **overrides)
     plan = Plan.new(7, settings, receding)
     with robot.planner:
         return drive(plan, robot, settings, receding, cancel=cancel, progress=progress,
-                     pipeline_tolerance_m=pipeline_tolerance_m)
+                     pipeline_tolerance_m=pipeline_tolerance_m, commit_actions=commit_actions)
 
 
 def rounds(plan: Plan) -> list[tuple[int, int, int, int | None]]:
@@ -335,6 +335,38 @@ def test_planning_while_moving_overlaps_the_search_with_the_round_and_cuts_the_i
     ahead = [(b, e) for kind, b, e in robot.timeline if kind == "predicted"]
     for (ex_begin, ex_end), (search_begin, _) in zip(executes, ahead):
         assert ex_begin <= search_begin < ex_end   # round k+1's search started while round k ran
+
+
+def test_committing_fewer_actions_searches_a_whole_tier_each_round_and_runs_only_its_first_k():
+    """commit_actions k (model predictive control): each round searches a whole tier from the measured state
+    and runs its first k actions; the next round starts from where the robot got. The bound's count of searches
+    is the rounds there are, and open loop ignores it (one search of the whole depth)."""
+    from snake_planner_node.core.receding import plan_simulation_bound, searches_at_most
+    from snake_planner_node.core.search.planner import settings_bound
+    robot = FakeRobot()
+    plan = run_driver(robot, search="tiered", depth=6, tier=3, commit_actions=2)
+    assert plan.state == "done" and len(plan.executed) == 6
+    a = plan.actions
+    # rounds: from 0, 2 and 4; each searches a tier of 3 (the last shrinks to the 2 actions left), runs 2
+    assert rounds(plan) == [(0, 3, 3, None), (2, 3, 3, a[1]), (4, 2, 2, a[3])]
+    assert [root for root, _ in robot.searched] == [(), tuple(a[:2]), tuple(a[:4])]
+    assert [len(r.actions) for r in plan.rounds] == [2, 2, 2] and robot.robot.path == tuple(a)
+    for r, result in zip(plan.rounds, robot.results):   # the round's actions: the first k of its search's
+        assert list(r.actions) == result.actions[:2]
+    settings = search_settings(4, search="tiered", depth=6, tier=3)
+    assert searches_at_most(settings, True, commit_actions=1) == 6 and searches_at_most(settings, True) == 2
+    assert searches_at_most(settings, True, pipelined=True, commit_actions=2) == 5
+    assert searches_at_most(settings, False, commit_actions=1) == 1
+    assert plan_simulation_bound(settings, True, commit_actions=1) == 6 * settings_bound(settings.limited_to(3))
+    with pytest.raises(ValueError, match="commit_actions must be an integer >= 1"):
+        run_driver(FakeRobot(), search="tiered", depth=4, tier=2, commit_actions=0)
+
+
+def test_committing_one_action_while_moving_preplans_from_the_predicted_end_of_that_action():
+    robot = PredictingRobot([0.0, 0.5, 0.0, 0.0])
+    plan = run_driver(robot, search="tiered", depth=4, tier=2, pipeline_tolerance_m=0.01, commit_actions=1)
+    assert plan.state == "done" and [len(r.actions) for r in plan.rounds] == [1, 1, 1, 1]
+    assert plan.errors_m == pytest.approx([0.0, 0.5, 0.0, 0.0]) and plan.reused == 2 and plan.replanned == 1
 
 
 def test_a_world_that_cannot_predict_is_driven_as_before_even_when_asked_to_pipeline():

@@ -94,6 +94,26 @@ def test_the_traverse_bound_counts_the_rounds_planning_while_moving_searches_aga
     assert summary["evaluations"] <= bound, f"{summary['evaluations']} simulations against a printed bound of {bound}"
 
 
+@pytest.mark.reliability("search cost", "committing fewer actions a round: the printed bound of `snake traverse "
+                                        "--commit-actions K` counts every round's search and holds on a real traverse")
+def test_the_traverse_bound_counts_the_rounds_of_committing_fewer_actions(tmp_path):
+    base = ["traverse", "--no-ros", "--terrain", "rubble", "--seed", "3", "--depth", "4", "--tier", "2",
+            "--search", "beam", "--beam", "2", "--ranker", "random", "--workers", "1", "--no-render",
+            "--gap", "friction_low", "--twin", "--json"]
+    whole = run_snake(*base, "--out", str(tmp_path / "whole"), timeout=600)
+    one = run_snake(*base, "--commit-actions", "1", "--out", str(tmp_path / "one"), timeout=600)
+    assert whole.returncode == 0 and one.returncode == 0, (whole.stderr[-2000:], one.stderr[-2000:])
+    summary = json.loads(one.stdout)
+    plan = json.loads((tmp_path / "one" / "plan.json").read_text())
+    # 4 rounds of 1 action (the twin's root re-measured each time) against 2 of 2
+    assert summary["state"] == "done" and summary["actions_executed"] == 4 and summary["replans"] == 3
+    assert [len(r["actions"]) for r in plan["prediction"]["rounds"]] == [1, 1, 1, 1]
+    assert json.loads(whole.stdout)["replans"] == 1
+    bound = _printed_bound(one.stderr)
+    assert bound == _printed_bound(whole.stderr) * 2     # 4 searches of a tier of 2 (the last of 1: less) against 2
+    assert summary["evaluations"] <= bound, f"{summary['evaluations']} simulations against a printed bound of {bound}"
+
+
 @pytest.mark.reliability("search cost", "the bound without reduction is the tree size; huge depths saturate at once")
 def test_simulation_bound_is_the_tree_without_reduction_and_saturates():
     for n, depth, tier in ((4, 3, 3), (5, 4, 1), (4, 6, 2), (35, 2, 2)):

@@ -8,6 +8,7 @@ a round searches one tier (greedy: one action; exhaustive and gait: the whole de
 shrinks to the actions still to go, and each round's ranker is told the action that led to its root."""
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from typing import Any, Callable, Protocol, Sequence
@@ -63,22 +64,31 @@ def round_settings(settings: SearchSettings, receding: bool, executed: int,
     return settings.limited_to(per_round).limited_to(settings.depth - executed).after(previous_action)
 
 
-def searches_at_most(settings: SearchSettings, receding: bool, pipelined: bool = False) -> int:
-    """The most searches a plan of `settings` runs: one (open loop), one per round (receding horizon), and
-    planning while moving one more for every round after the first (pre-planned from the predicted end of
-    the round before, then searched again when the measurement is beyond the tolerance)."""
+def executed_per_round(settings: SearchSettings, receding: bool, commit_actions: int | None = None) -> int:
+    """The actions a round runs before the next search: its whole search (one tier; open loop: the depth), or
+    with `commit_actions` k only the first k of it (receding horizon: a tier searched, k of it run)."""
+    searched = round_settings(settings, receding, 0, None).depth
+    return min(searched, commit_actions) if receding and commit_actions else searched
+
+
+def searches_at_most(settings: SearchSettings, receding: bool, pipelined: bool = False,
+                     commit_actions: int | None = None) -> int:
+    """The most searches a plan of `settings` runs: one (open loop), one per round (receding horizon: a round
+    runs executed_per_round actions), and planning while moving one more for every round after the first
+    (pre-planned from the predicted end of the round before, then searched again when the measurement is
+    beyond the tolerance)."""
     if not receding:
         return 1
-    per_round = round_settings(settings, True, 0, None).depth
-    rounds = -(-settings.depth // per_round)
+    rounds = -(-settings.depth // executed_per_round(settings, True, commit_actions))
     return 2 * rounds - 1 if pipelined else rounds
 
 
-def plan_simulation_bound(settings: SearchSettings, receding: bool, pipelined: bool = False) -> int:
+def plan_simulation_bound(settings: SearchSettings, receding: bool, pipelined: bool = False,
+                          commit_actions: int | None = None) -> int:
     """A true upper bound on the simulations of a whole plan of `settings` (planner.settings_bound of each
     round, times searches_at_most): a replanned round's second search included."""
     per_round = settings_bound(round_settings(settings, receding, 0, None))
-    searches = searches_at_most(settings, receding, pipelined)
+    searches = searches_at_most(settings, receding, pipelined, commit_actions)
     return BOUND_CAP if per_round and searches > BOUND_CAP // per_round else min(BOUND_CAP, per_round * searches)
 
 
@@ -100,7 +110,8 @@ def prediction_error(measured: np.ndarray, predicted: np.ndarray) -> float:
 
 def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: bool,
           cancel: threading.Event | None = None, progress: Progress | None = None,
-          cancel_reason: str = "cancelled", pipeline_tolerance_m: float | None = None) -> Plan:
+          cancel_reason: str = "cancelled", pipeline_tolerance_m: float | None = None,
+          commit_actions: int | None = None) -> Plan:
     """Plan and execute `settings.depth` actions on `world` into `plan` (changed in place and returned, with
     state done, cancelled or failed and the reason). `progress(plan, event)` is called after each round's
     search (ROUND), before its actions run (EXECUTING) and after each executed action (EXECUTED). Only
@@ -111,7 +122,12 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
     robot's idle time between rounds (plan.idle_s). `pipeline_tolerance_m` (receding horizon, such a world):
     plan while moving - round k+1 is searched from the predicted end of round k while round k runs; at its
     end, a measurement within the tolerance (m, of any body) runs the pre-planned round at once (reused),
-    one beyond it has the round searched again from the measurement (replanned)."""
+    one beyond it has the round searched again from the measurement (replanned). `commit_actions` k
+    (receding horizon): a round runs only the first k actions of its search (the rest is searched again from
+    the measurement after them: model predictive control, shorter rounds for a robot the model mispredicts)."""
+    if commit_actions is not None and (isinstance(commit_actions, bool) or not isinstance(commit_actions, int)
+                                       or commit_actions < 1):
+        raise ValueError(f"commit_actions must be an integer >= 1 or None, got {commit_actions!r}")
     cancel = cancel if cancel is not None else threading.Event()
     total = settings.depth
     notify = progress or (lambda plan, event: None)
@@ -122,7 +138,8 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
         if cancel.is_set():
             raise PlanCancelled()
         root = world.take_snapshot()
-        result, this = _search(world, settings, receding, root, cancel, 0, None)
+        commit = commit_actions if receding else None
+        result, this = _search(world, settings, receding, root, cancel, 0, None, commit)
         ended_at: float | None = None   # time.monotonic() the robot finished the round before
         while True:
             start = len(plan.executed)
@@ -147,7 +164,7 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
                 notify(plan, EXECUTED)
             ahead = None
             if pipelined and more:
-                ahead = _search_while(world, settings, predicted[0], result.actions, after, on_done, cancel)  # type: ignore[index]
+                ahead = _search_while(world, settings, predicted[0], result.actions, after, on_done, cancel, commit)  # type: ignore[index]
             else:
                 world.execute(result.actions, on_done, cancel)
             ended_at = time.monotonic()
@@ -167,7 +184,7 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
             else:
                 if ahead is not None:
                     plan.replanned += 1
-                result, this = _search(world, settings, receding, root, cancel, after, plan.last_executed_action)
+                result, this = _search(world, settings, receding, root, cancel, after, plan.last_executed_action, commit)
         plan.end("done", plan.reason or ("" if len(plan.executed) >= total
                                          else "the search ended early (deeper branches pruned)"))
     except PlanCancelled:
@@ -178,18 +195,21 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
 
 
 def _search(world: RecedingWorld, settings: SearchSettings, receding: bool, root: Any, cancel: threading.Event,
-            start: int, previous: int | None) -> tuple[SearchResult, SearchSettings]:
-    """The search of the round that starts from `root` after `start` actions, the last one `previous`."""
+            start: int, previous: int | None, commit: int | None = None) -> tuple[SearchResult, SearchSettings]:
+    """The search of the round that starts from `root` after `start` actions, the last one `previous`; with
+    `commit` k, the result keeps the first k of the actions it found (the round runs those)."""
     this = round_settings(settings, receding, start, previous)
     result = world.search(root, this, start, cancel)
     if result.cancelled or cancel.is_set():
         raise PlanCancelled()
+    if commit is not None and len(result.actions) > commit:
+        result = dataclasses.replace(result, actions=result.actions[:commit], steps=result.steps[:commit])
     return result, this
 
 
 def _search_while(world: RecedingWorld, settings: SearchSettings, predicted_root: Any, actions: Sequence[int],
                   after: int, on_done: Callable[[Metrics], None],
-                  cancel: threading.Event) -> tuple[SearchResult, SearchSettings]:
+                  cancel: threading.Event, commit: int | None = None) -> tuple[SearchResult, SearchSettings]:
     """Run `actions` on the robot in a thread while the next round is searched here from `predicted_root`;
     the search's (result, settings) once both are over (the execution's PlanFailed / PlanCancelled first)."""
     failure: list[BaseException] = []
@@ -202,7 +222,7 @@ def _search_while(world: RecedingWorld, settings: SearchSettings, predicted_root
     runner = threading.Thread(target=run, name="receding_execute", daemon=True)
     runner.start()
     try:
-        ahead = _search(world, settings, True, predicted_root, cancel, after, int(actions[-1]))
+        ahead = _search(world, settings, True, predicted_root, cancel, after, int(actions[-1]), commit)
     finally:
         runner.join()
     if failure:

@@ -151,13 +151,13 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
                         record_every: int = 6, cancel_reason: str = "cancelled",
                         setup: RobotSetup | None = None,
                         pipeline_tolerance_m: float | None = None,
-                        real_time_factor: float = 0.0) -> tuple[Plan, Recording]:
+                        real_time_factor: float = 0.0, commit_actions: int | None = None) -> tuple[Plan, Recording]:
     """Plan and execute `settings.depth` actions on a world of `spec` (the receding-horizon driver);
     returns (plan record, recording). `progress` gets the plan's JSON after each executed action; a set
     `cancel` ends the plan `cancelled` with `cancel_reason`. `setup`: a robot that is not the model
     (RobotSetup: a gap, another config folder, a twin as the planner's roots). Every round's prediction
     error is measured (the robot predicts: receding.PredictingWorld); `pipeline_tolerance_m` plans while
-    moving (receding.drive). `real_time_factor` > 0 paces the robot's control ticks to wall time (the
+    moving and `commit_actions` runs only that many of each round's actions (receding.drive). `real_time_factor` > 0 paces the robot's control ticks to wall time (the
     robot's idle time between rounds then compares with its motion time as on a real robot)."""
     plan = Plan.new(1, settings, receding)
     recording = Recording()
@@ -179,7 +179,7 @@ def traverse_in_process(spec: WorldSpec, settings: SearchSettings, planner: Plan
         driven = InProcessRobot(robot, spec, planner, on_tick, setup, real_time_factor)
         try:
             drive(plan, driven, settings, receding, cancel=cancel, progress=on_progress, cancel_reason=cancel_reason,
-                  pipeline_tolerance_m=pipeline_tolerance_m)
+                  pipeline_tolerance_m=pipeline_tolerance_m, commit_actions=commit_actions)
         finally:
             recording.late_commands = driven.late_commands
         recording.sample(robot)

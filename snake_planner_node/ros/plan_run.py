@@ -33,13 +33,14 @@ class RunParams:
     wait_for_node: str
     wait_for_node_timeout: float
     plan_while_moving: float
+    commit_actions: int = 0   # 0: a round runs its whole search
 
     @classmethod
     def read(cls, value: Callable[[str], Any]) -> "RunParams":
         """The parameters, `value(name)` giving each one's value."""
         return cls(float(value("snapshot_timeout")), float(value("action_timeout")), bool(value("lookahead")),
                    bool(value("pause_sim")), str(value("wait_for_node")), float(value("wait_for_node_timeout")),
-                   float(value("plan_while_moving")))
+                   float(value("plan_while_moving")), int(value("commit_actions")))
 
 
 def run_plan(plan_id: int, settings: SearchSettings, receding: bool, params: RunParams, robot: GraphRobot,
@@ -70,7 +71,7 @@ def run_plan(plan_id: int, settings: SearchSettings, receding: bool, params: Run
             plan.end("failed", str(exc))
         else:
             drive(plan, robot, settings, receding, cancel=cancel, progress=progress, cancel_reason=CANCEL_REASON,
-                  pipeline_tolerance_m=params.plan_while_moving or None)
+                  pipeline_tolerance_m=params.plan_while_moving or None, commit_actions=params.commit_actions or None)
         out.publish_plan(plan)
         final = plan.final()
         if plan.state == "done":
