@@ -12,7 +12,7 @@ search:
   explore_pool: 0       # beam: explore picks come from the ranker's top explore_pool (0: from all candidates)
   root_beam: null       # beam: actions kept at each tier root's first level (null: beam)
   leaf_beam: null       # beam: children kept per node at a tier's last level below its first (null: beam); the
-                        # last level is most of a tier's simulations (25 of 5 x 5 nodes for beam 5, tier 3)
+                        # last level is most of a tier's simulations (125 of beam 5's 5 + 25 + 125 at tier 3)
   stall_root_beam: 35   # beam: the first level of a tier that stalls (below) goes on to this many actions, in
                         # the ranker's order (at most all; 0 or null: never): a way out of a trap against a rock
                         # (held-out field 9093: 0.41 m without, 5.03 m with; docs/results.md)
