@@ -167,13 +167,12 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                                                         "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped}
                 print(f"field {seed} {row.label}: y_min {r.y_min:+.3f} m, {r.evaluations + r.ranker_evaluations} "
                       f"simulations, {r.wall_time_s:.0f} s", file=sys.stderr)
-            if not gait_rows:
-                continue
-            direction, runs = best_direction_gait(spec, depth)
-            rows.setdefault("gait (best direction)", {})[seed] = {
-                "y_min": runs[direction].y_min, "evaluations": 0, "wall_time_s": round(runs[direction].wall_time_s, 2),
-                "direction": direction}
-            if k < tiered_fields:
+            if gait_rows:
+                direction, runs = best_direction_gait(spec, depth)
+                rows.setdefault("gait (best direction)", {})[seed] = {
+                    "y_min": runs[direction].y_min, "evaluations": 0, "wall_time_s": round(runs[direction].wall_time_s, 2),
+                    "direction": direction}
+            if k < tiered_fields:   # (with --no-gait too: it once skipped these)
                 settings = SearchSettings.from_config(search="tiered", depth=depth, tier=2, workers=workers)
                 r = planner.plan(spec, settings)
                 rows.setdefault("tiered d_tier 2, unranked", {})[seed] = {
