@@ -229,6 +229,15 @@ def rank_met(data: dict, label: str, prior: str) -> bool:
     return ours >= 0.80 and ours >= base + 0.05
 
 
+def own_states_rank_met(data: dict, label: str) -> bool:
+    """Issue 30's goal: the best action in `label`'s top 5 at >= 65 % of the states its own beam visits."""
+    try:
+        return get(data, "rows")[label]["top_5"] >= 0.65
+    except (KeyError, TypeError):
+        raise Missing(f"rows/{label}: top_5") from None
+
+
+SHIPPED_RANK_MODEL = "beam-SVM shipped, rank, configured physics (models/default.npz)"
 TIERED = "tiered d_tier 2, unranked"
 
 
@@ -287,6 +296,10 @@ ROWS: list[Row] = [
     Row("the same on rubble", "scoreboard_per_simulation_rubble", RES, per_simulation_cell,
         "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
         met=lambda d: per_simulation_met(d, BEAM5)),
+    Row("best action in the learned top 5 at the states the shipped model's own beam visits (held-out fields 9005, "
+        "9006, d = 60 paths, every 6th state and its children expanded, tier value of d_tier 2)",
+        "rank_planner_configured", RES, per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
+        "goal: ≥ 0.65 (issue 30)", reward=True, met=lambda d: own_states_rank_met(d, SHIPPED_RANK_MODEL)),
     Row("validation fields (training seeds no data round used): the choice of the retrained model, rubble",
         "scoreboard_validation_configured", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
     Row("the same choice on rubble_long", "scoreboard_validation_configured_long", RES, SCOREBOARD_CELL,
@@ -307,7 +320,8 @@ ROWS: list[Row] = [
     validation_row("validation fields: the beam with and without the widening of a stalled tier (stall_root_beam)",
                    "scoreboard_validation_stall"),
     Row("best action in the learned top 5, held-out nodes (tier value), the model shipped until 23 Dec (now "
-        "models/regress_old_physics.npz; the old physics) beside the prior; not measured for the retrained model",
+        "models/regress_old_physics.npz; the old physics) beside the prior; the retrained model: at its own beam's "
+        "states, in today's goals",
         "rank", RES,
         per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
         "goal ≥ 0.80 and ≥ the state-blind prior + 5 points", reward=True,
