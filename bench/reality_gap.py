@@ -220,12 +220,18 @@ def report(runs: dict, names: list[str], seeds: list[int], args: argparse.Namesp
                               f"{moving_motion:.1f} s ({100 * moving / moving_motion:.0f} %) planning while moving "
                               f"(goal <= 20 % at d = 60: {'met' if moving <= 0.2 * moving_motion else 'not met'} at d = {args.depth})")
     s = runs["settings"]
-    full = len(seeds) >= 5 and s["depth"] >= 60 and set(load_gaps()) <= set(names)
+    issue_scale = len(seeds) >= 5 and s["depth"] >= 60
+    full = issue_scale and set(load_gaps()) <= set(names)
     scope = ("The issue's matrix: 5 held-out fields x every condition x 3 methods at d = 60." if full else
+             f"The issue's 5 fields at d = {s['depth']}, {len(names)} of its {len(load_gaps())} conditions."
+             if issue_scale else
              "A reduced matrix (the issue's is 5 fields x 9 conditions x 3 methods at d = 60): these numbers say "
              "nothing about d = 60 on 5 fields.")
-    matrix = "the issue's" if full else "this reduced"
-    lines = ["## A robot that is not the model (issue 27, `bench/reality_gap.py`)", "",
+    matrix = "the issue's" if full else "these fields'" if issue_scale else "this reduced"
+    commit = s.get("commit_actions") or 0
+    heading = (f"### The twin committing {commit} action(s) a round (`bench/reality_gap.py --commit-actions {commit}`)"
+               if commit else "## A robot that is not the model (issue 27, `bench/reality_gap.py`)")
+    lines = [heading, "",
              f"What ran: {args.terrain} fields {', '.join(map(str, seeds))} (held out), beam search d = {s['depth']}, tier "
              f"{s['tier']}, beam {s['beam']}, ranker {s['ranker']}, inline backend (1 process); the robot paced at real-time "
              f"factor {s['real_time_factor']:g}; plan-while-moving tolerance {s['tolerance']} m; "
