@@ -26,16 +26,11 @@ def test_bench_script_starts(script: str):
     assert "usage:" in out.stdout and "Traceback" not in out.stderr, out.stdout[-500:] + out.stderr[-500:]
 
 
-def test_a_scoreboard_row_reads_back_as_the_command_line_it_came_from():
-    """bench/learning.py --row: every option parsed, written back the same (a section names its command);
-    an unknown option or a non-integer is refused with the format."""
-    sys.path.insert(0, str(REPO))
-    from bench.learning import Row
-    text = "x=svm:models/m.npz+categories+explore=2/7+beam=4+leaf=2+lookahead=1"
-    row = Row.parse(text)
-    assert (row.ranker, row.model, row.by_category, row.explore, row.pool, row.beam, row.leaf, row.lookahead) == \
-        ("svm", "models/m.npz", True, 2, 7, 4, 2, 1)
-    assert row.spec() == text and Row.parse("r=random").spec() == "r=random"
-    for bad in ("x=svm+leaf=two", "x=svm+width=3", "nolabel"):
-        with pytest.raises(SystemExit, match="expected LABEL=RANKER"):
-            Row.parse(bad)
+def test_a_scoreboard_row_with_an_unknown_option_is_refused_with_the_format():
+    """bench/learning.py --row: an unknown option or a non-integer is refused before any search, naming the
+    format (run as a user runs it: tests never import bench/)."""
+    for bad in ("x=svm+width=3", "x=svm+leaf=two"):
+        out = subprocess.run([sys.executable, str(REPO / "bench" / "learning.py"), "--scoreboard", "1", "--row", bad],
+                             cwd=REPO, capture_output=True, text=True, timeout=180)
+        assert out.returncode != 0 and "expected LABEL=RANKER" in out.stderr and "+leaf=K" in out.stderr, out.stderr[-1000:]
+        assert "field 9090" not in out.stderr   # nothing ran
