@@ -57,13 +57,20 @@ def test_twin_from_a_running_sim_nodes_topics_is_within_5_mm_and_the_planner_pla
         probe.publish("atomic_action", Int32(data=action_id), graph_names.QOS["atomic_action"])
     wait_for(lambda: len([s for s in probe.statuses() if s["event"] == "done"]) >= 2, 60, message="two actions done")
     assert probe.call("sim/pause", SetBool, request=SetBool.Request(data=True)).success
-    time.sleep(0.5)   # the frozen state's heartbeat (10 Hz) reaches the twin
     ok, text = _answer(probe, "sim/snapshot")
     assert ok, text
     exact = json.loads(text)
-    ok, text = _answer(probe, "twin/snapshot")
-    assert ok, text
-    measured = json.loads(text)
+    # the frozen state's heartbeat (10 Hz) reaches the twin: on a busy machine that can take longer than any
+    # fixed sleep, and a twin still holding a measurement from before the pause is rightly an action behind
+    frozen = exact["state"]["sim_time"]   # this graph never resets, so its clock is the world's time
+
+    def twin_of_the_frozen_state() -> dict | None:
+        ok, text = _answer(probe, "twin/snapshot")
+        assert ok, text
+        data = json.loads(text)
+        stamps = (data["twin"]["joint_stamp"], data["twin"]["pose_stamp"])
+        return data if min(stamps) >= frozen - 1e-6 else None
+    measured = wait_for(twin_of_the_frozen_state, 20, interval=0.2, message="the twin holding the frozen state")
     assert measured["twin"]["source"] == "measured" and "twin" not in exact
     assert measured["spec"] == exact["spec"]           # the same (package) model, here
     with world_from_snapshot(measured) as twin_world:
