@@ -445,19 +445,8 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
 
     # Receding horizon, set at run time: one search per tier (of 1: per action) from a fresh snapshot, from where
     # it got.
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-    request = SetParameters.Request(parameters=[
-        Parameter(name="receding_horizon", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True)),
-        # (tier first: each parameter is checked with the others as they are, and a depth below the tier is refused)
-        Parameter(name="tier", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=1)),
-        Parameter(name="depth", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2))])
-    answer = probe.call("planner_node/set_parameters", SetParameters, request=request)
-    assert all(r.successful for r in answer.results)
-    n = len(plans(probe))
-    assert probe.call("planner/plan", Trigger).success
-    second = wait_for(lambda: next((p for p in plans(probe)[n:] if p["state"] in ("done", "failed")), None), 60,
-                      message="the receding-horizon plan")
+    # (tier first: each parameter is checked with the others as they are, and a depth below the tier is refused)
+    second = _set_and_plan(probe, "the receding-horizon plan", receding_horizon=True, tier=1, depth=2)
     assert second["state"] == "done" and second["replans"] == 1 and len(second["executed"]) == 2
     if late_commands() == late_first:   # (no command of this plan late: see the first plan)
         assert second["executed"][0]["y_min"] > executed["y_min"] - 0.05   # it started where the first plan ended
@@ -465,19 +454,30 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
 
     # commit_actions 1: a tier of 2 searched (4 + 16 simulations), only its first action run, then the last
     # action searched alone (4) from the new snapshot
-    request = SetParameters.Request(parameters=[
-        Parameter(name="commit_actions", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=1)),
-        Parameter(name="tier", value=ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=2))])
-    answer = probe.call("planner_node/set_parameters", SetParameters, request=request)
-    assert all(r.successful for r in answer.results)
-    n = len(plans(probe))
-    assert probe.call("planner/plan", Trigger).success
-    third = wait_for(lambda: next((p for p in plans(probe)[n:] if p["state"] in ("done", "failed")), None), 60,
-                     message="the plan committing one action a round")
+    third = _set_and_plan(probe, "the plan committing one action a round", commit_actions=1, tier=2)
     # (without commit_actions a tier of 2 at depth 2 is one round: replans 0)
     assert third["state"] == "done" and third["replans"] == 1 and len(third["executed"]) == 2, third
     assert 4 + 4 <= third["evaluations"] <= 4 + 16 + 4, third   # (pruned nodes are not expanded)
     stop_ok(planner)
+
+
+def _set_and_plan(probe, message: str, **values: bool | int) -> dict:
+    """Set planner_node's parameters at run time (in the order given; bools and integers), then one plan: its
+    final record (done or failed)."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    def value(v: bool | int) -> ParameterValue:
+        if isinstance(v, bool):
+            return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=v)
+    request = SetParameters.Request(parameters=[Parameter(name=k, value=value(v)) for k, v in values.items()])
+    answer = probe.call("planner_node/set_parameters", SetParameters, request=request)
+    assert all(r.successful for r in answer.results), [r.reason for r in answer.results]
+    n = len(plans(probe))
+    assert probe.call("planner/plan", Trigger).success
+    return wait_for(lambda: next((p for p in plans(probe)[n:] if p["state"] in ("done", "failed")), None), 60,
+                    message=message)
 
 
 @pytest.mark.reliability("services: planner", "cancel within 1 s; plan while planning refused; clear errors")

@@ -115,14 +115,26 @@ def test_greedy_receding_replans_after_every_action_and_open_loop_searches_once(
     assert rounds(plan) == [(0, 4, 2, None)] and plan.state == "done" and len(plan.executed) == 4
 
 
-def test_a_short_round_makes_the_next_rounds_shrink_to_what_is_left():
-    # Round 0's third level is pruned: it returns 2 actions; round 1 searches a whole tier (3) from step 2,
-    # and the last round is 1 action deep, with a tier of 1 (depth 6 is no multiple of 3 any more).
+def test_a_short_round_counts_as_a_whole_round_so_the_plan_has_the_rounds_its_bound_counts():
+    # Round 0's third level is pruned: it returns 2 actions. As a short tier in the search's own tier loop it
+    # still counts as its 3 steps: round 1 searches the last tier (3) from step 2, and there is no third round
+    # (the printed bound counts depth / tier = 2 searches; the plan has 5 actions, and says why).
+    from snake_planner_node.core.receding import plan_simulation_bound, searches_at_most
     robot = FakeRobot(prunes={0: lambda rel: "backtrack" if len(rel) == 3 else None})
     plan = run_driver(robot, search="beam", depth=6, tier=3, beam=2, prune=True)
-    assert plan.state == "done" and len(plan.executed) == 6
-    assert [r[:3] for r in rounds(plan)] == [(0, 3, 3), (2, 3, 3), (5, 1, 1)]
+    assert plan.state == "done" and len(plan.executed) == 5
+    assert "ended early" in plan.reason and "5 of 6 actions" in plan.reason
+    assert [r[:3] for r in rounds(plan)] == [(0, 3, 3), (2, 3, 3)]
     assert plan.rounds[0].stopped and len(plan.rounds[0].actions) == 2
+    settings = search_settings(4, search="beam", depth=6, tier=3, beam=2, prune=True)
+    assert len(robot.searched) == searches_at_most(settings, True) == 2
+    assert sum(r.evaluations for r in robot.results) <= plan_simulation_bound(settings, True)
+    # committing 2 a round: a round whose search found 1 action still counts as 2 (rounds from 0, 1, 3, 5 would
+    # be 4 searches; the bound counts 3)
+    robot = FakeRobot(prunes={0: lambda rel: "backtrack" if len(rel) == 2 else None})
+    plan = run_driver(robot, search="beam", depth=6, tier=3, beam=2, prune=True, commit_actions=2)
+    assert [r[0] for r in rounds(plan)] == [0, 1, 3] and len(plan.executed) == 5
+    assert len(robot.searched) == searches_at_most(settings, True, commit_actions=2) == 3
     # open loop: the short search is the whole plan, said so
     robot = FakeRobot(prunes={0: lambda rel: "backtrack" if len(rel) == 3 else None})
     plan = run_driver(robot, receding=False, search="beam", depth=6, tier=3, beam=2, prune=True)

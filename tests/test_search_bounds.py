@@ -66,6 +66,18 @@ def test_cost_guard_uses_the_true_bound(tmp_path):
     assert result.stdout == ""
 
 
+def _twin_traverses(tmp_path, depth: int, options: list[str]):
+    """Two in-process traverses of one field with the twin under a friction gap (beam 2, d_tier 2): as they
+    are, into tmp_path/plain, and with `options`, into tmp_path/other. Both exited 0."""
+    base = ["traverse", "--no-ros", "--terrain", "rubble", "--seed", "3", "--depth", str(depth), "--tier", "2",
+            "--search", "beam", "--beam", "2", "--ranker", "random", "--workers", "1", "--no-render",
+            "--gap", "friction_low", "--twin", "--json"]
+    plain = run_snake(*base, "--out", str(tmp_path / "plain"), timeout=600)
+    other = run_snake(*base, *options, "--out", str(tmp_path / "other"), timeout=600)
+    assert plain.returncode == 0 and other.returncode == 0, (plain.stderr[-2000:], other.stderr[-2000:])
+    return plain, other
+
+
 @pytest.mark.reliability("search cost", "planning while moving: the printed bound of `snake traverse --plan-while-moving` "
                                         "counts every round after the first twice (pre-planned, then replanned) and holds "
                                         "on a real traverse that replanned")
@@ -81,12 +93,7 @@ def test_the_traverse_bound_counts_the_rounds_planning_while_moving_searches_aga
     assert plan_simulation_bound(settings, True, pipelined=True) == 5 * per_round     # rounds 2 and 3 twice
     assert plan_simulation_bound(settings, False, pipelined=True) == settings_bound(settings)   # open loop: one search
     # a real traverse whose robot is not its model (every measurement beyond a 1 mm tolerance: each round replanned)
-    base = ["traverse", "--no-ros", "--terrain", "rubble", "--seed", "3", "--depth", "6", "--tier", "2",
-            "--search", "beam", "--beam", "2", "--ranker", "random", "--workers", "1", "--no-render",
-            "--gap", "friction_low", "--twin", "--json"]
-    plain = run_snake(*base, "--out", str(tmp_path / "plain"), timeout=600)
-    moving = run_snake(*base, "--plan-while-moving", "0.001", "--out", str(tmp_path / "moving"), timeout=600)
-    assert plain.returncode == 0 and moving.returncode == 0, (plain.stderr[-2000:], moving.stderr[-2000:])
+    plain, moving = _twin_traverses(tmp_path, 6, ["--plan-while-moving", "0.001"])
     summary = json.loads(moving.stdout)
     assert summary["prediction"]["replanned"] == 2, summary["prediction"]
     bound = _printed_bound(moving.stderr)
@@ -97,14 +104,9 @@ def test_the_traverse_bound_counts_the_rounds_planning_while_moving_searches_aga
 @pytest.mark.reliability("search cost", "committing fewer actions a round: the printed bound of `snake traverse "
                                         "--commit-actions K` counts every round's search and holds on a real traverse")
 def test_the_traverse_bound_counts_the_rounds_of_committing_fewer_actions(tmp_path):
-    base = ["traverse", "--no-ros", "--terrain", "rubble", "--seed", "3", "--depth", "4", "--tier", "2",
-            "--search", "beam", "--beam", "2", "--ranker", "random", "--workers", "1", "--no-render",
-            "--gap", "friction_low", "--twin", "--json"]
-    whole = run_snake(*base, "--out", str(tmp_path / "whole"), timeout=600)
-    one = run_snake(*base, "--commit-actions", "1", "--out", str(tmp_path / "one"), timeout=600)
-    assert whole.returncode == 0 and one.returncode == 0, (whole.stderr[-2000:], one.stderr[-2000:])
+    whole, one = _twin_traverses(tmp_path, 4, ["--commit-actions", "1"])
     summary = json.loads(one.stdout)
-    plan = json.loads((tmp_path / "one" / "plan.json").read_text())
+    plan = json.loads((tmp_path / "other" / "plan.json").read_text())
     # 4 rounds of 1 action (the twin's root re-measured each time) against 2 of 2
     assert summary["state"] == "done" and summary["actions_executed"] == 4 and summary["replans"] == 3
     assert [len(r["actions"]) for r in plan["prediction"]["rounds"]] == [1, 1, 1, 1]

@@ -74,9 +74,9 @@ def executed_per_round(settings: SearchSettings, receding: bool, commit_actions:
 def searches_at_most(settings: SearchSettings, receding: bool, pipelined: bool = False,
                      commit_actions: int | None = None) -> int:
     """The most searches a plan of `settings` runs: one (open loop), one per round (receding horizon: a round
-    runs executed_per_round actions), and planning while moving one more for every round after the first
-    (pre-planned from the predicted end of the round before, then searched again when the measurement is
-    beyond the tolerance)."""
+    runs executed_per_round actions, and one cut short by pruning counts as that many: drive), and planning
+    while moving one more for every round after the first (pre-planned from the predicted end of the round
+    before, then searched again when the measurement is beyond the tolerance)."""
     if not receding:
         return 1
     rounds = -(-settings.depth // executed_per_round(settings, True, commit_actions))
@@ -139,7 +139,12 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
             raise PlanCancelled()
         root = world.take_snapshot()
         commit = commit_actions if receding else None
-        result, this = _search(world, settings, receding, root, cancel, 0, None, commit)
+        # The plan's steps counted in whole rounds: a round cut short by pruning (fewer actions than it searched
+        # for) still counts its full length, as a short tier does in the search's own tier loop. So a plan has
+        # at most searches_at_most() rounds, and the printed bound holds (its last actions may be missing,
+        # said so in the reason).
+        nominal = 0
+        result, this = _search(world, settings, receding, root, cancel, 0, None, commit, nominal)
         ended_at: float | None = None   # time.monotonic() the robot finished the round before
         while True:
             start = len(plan.executed)
@@ -153,7 +158,8 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
                 break
             predicted = world.predict(root, result.actions) if predicting else None   # type: ignore[attr-defined]
             after = start + len(result.actions)
-            more = receding and after < total
+            nominal += min(this.depth, commit) if commit else this.depth
+            more = receding and nominal < total
             notify(plan, EXECUTING)
             if ended_at is not None and predicting:
                 plan.idle_s.append(time.monotonic() - ended_at)
@@ -164,7 +170,8 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
                 notify(plan, EXECUTED)
             ahead = None
             if pipelined and more:
-                ahead = _search_while(world, settings, predicted[0], result.actions, after, on_done, cancel, commit)  # type: ignore[index]
+                ahead = _search_while(world, settings, predicted[0], result.actions, after, nominal, on_done, cancel,  # type: ignore[index]
+                                      commit)
             else:
                 world.execute(result.actions, on_done, cancel)
             ended_at = time.monotonic()
@@ -184,9 +191,11 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
             else:
                 if ahead is not None:
                     plan.replanned += 1
-                result, this = _search(world, settings, receding, root, cancel, after, plan.last_executed_action, commit)
+                result, this = _search(world, settings, receding, root, cancel, after, plan.last_executed_action, commit,
+                                       nominal)
         plan.end("done", plan.reason or ("" if len(plan.executed) >= total
-                                         else "the search ended early (deeper branches pruned)"))
+                                         else "the search ended early (deeper branches pruned: "
+                                              f"{len(plan.executed)} of {total} actions)"))
     except PlanCancelled:
         plan.end("cancelled", cancel_reason)
     except PlanFailed as exc:
@@ -195,10 +204,12 @@ def drive(plan: Plan, world: RecedingWorld, settings: SearchSettings, receding: 
 
 
 def _search(world: RecedingWorld, settings: SearchSettings, receding: bool, root: Any, cancel: threading.Event,
-            start: int, previous: int | None, commit: int | None = None) -> tuple[SearchResult, SearchSettings]:
-    """The search of the round that starts from `root` after `start` actions, the last one `previous`; with
-    `commit` k, the result keeps the first k of the actions it found (the round runs those)."""
-    this = round_settings(settings, receding, start, previous)
+            start: int, previous: int | None, commit: int | None = None,
+            nominal: int | None = None) -> tuple[SearchResult, SearchSettings]:
+    """The search of the round that starts from `root` after `start` actions, the last one `previous`, its depth
+    what is left after `nominal` steps (the plan's whole rounds so far; default `start`); with `commit` k, the
+    result keeps the first k of the actions it found (the round runs those)."""
+    this = round_settings(settings, receding, start if nominal is None else nominal, previous)
     result = world.search(root, this, start, cancel)
     if result.cancelled or cancel.is_set():
         raise PlanCancelled()
@@ -208,7 +219,7 @@ def _search(world: RecedingWorld, settings: SearchSettings, receding: bool, root
 
 
 def _search_while(world: RecedingWorld, settings: SearchSettings, predicted_root: Any, actions: Sequence[int],
-                  after: int, on_done: Callable[[Metrics], None],
+                  after: int, nominal: int, on_done: Callable[[Metrics], None],
                   cancel: threading.Event, commit: int | None = None) -> tuple[SearchResult, SearchSettings]:
     """Run `actions` on the robot in a thread while the next round is searched here from `predicted_root`;
     the search's (result, settings) once both are over (the execution's PlanFailed / PlanCancelled first)."""
@@ -222,7 +233,7 @@ def _search_while(world: RecedingWorld, settings: SearchSettings, predicted_root
     runner = threading.Thread(target=run, name="receding_execute", daemon=True)
     runner.start()
     try:
-        ahead = _search(world, settings, True, predicted_root, cancel, after, int(actions[-1]), commit)
+        ahead = _search(world, settings, True, predicted_root, cancel, after, int(actions[-1]), commit, nominal)
     finally:
         runner.join()
     if failure:
