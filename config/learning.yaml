@@ -19,12 +19,15 @@ collect:
 train:
   # classify: the sign of the reward improvement; regress: the reward change; rank: the order of the actions
   # within each node (a joint pairwise ranking SVM, still 35 weight vectors: each of a node's 5 best actions by
-  # the target against each worse one outside them, up to 60 such pairs per node). The shipped ranker (models/default.npz, 24 Dec)
-  # is a rank model of the tier value on the tier-aware extended features, trained on every row of one data
-  # round on the physics as configured (issue 31), labelled with the hinge reward: tiered d 6 / d_tier 2 on
-  # fields 1000-1005 (`snake collect --fields 6 --depth 6 --tier 2`, then `snake train --full`;
-  # docs/results.md "The model retrained on the physics as configured"). Until 24 Dec it was a regressor of
-  # two rounds on the old physics (models/regress_old_physics.npz).
+  # the target against each worse one outside them, up to 60 such pairs per node). The shipped ranker
+  # (models/default.npz = models/rank_round1.npz, 24 Dec) is a rank model of the tier value on the tier-aware
+  # extended features, trained on every row of two data rounds on the physics as configured (issue 31), labelled
+  # with the hinge reward: round 0, tiered d 6 / d_tier 2 on rubble fields 1000-1005 (`snake collect --fields 6
+  # --depth 6 --tier 2`); round 1, the states the round-0 model's own beam visits on d = 60 paths, every 6th one
+  # labelled by a full d_tier 2 expansion, on rubble fields 1006-1008 and rubble_long fields 1009-1011 (`snake
+  # collect --mode planner --depth 60 --tier 2 --label-every 6 --model models/rank_configured.npz`), then `snake
+  # train --full` on all three folders; chosen on validation beams (docs/results.md "Aggregation round 1"). The
+  # round-0 model alone is models/rank_configured.npz; the regressor of the old physics, models/regress_old_physics.npz.
   # Table I and the ROC of `snake evaluate` always use the paper's one-step target and 94 features, as the
   # paper defines them.
   kind: rank

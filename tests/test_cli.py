@@ -130,6 +130,32 @@ def test_results_rows_follow_the_json(readme_results, tmp_path):
     assert len(rows) == len(readme_results.ROWS) and all(readme_results.NOT_MEASURED in row for row in rows)
 
 
+def test_beams_beside_another_sections_tiered_search_and_cheaper_beams_read_their_shares(readme_results):
+    tiered = readme_results.TIERED
+    other = {"rows": {tiered: {"1": {"y_min": 4.0, "evaluations": 40_000}, "2": {"y_min": 6.0, "evaluations": 20_000}}}}
+    rows = {"a": {"1": {"y_min": 3.8, "evaluations": 3_000}, "2": {"y_min": 6.0, "evaluations": 3_000},
+                  "3": {"y_min": 1.0, "evaluations": 9_999}},       # a field the tiered run has not: left out
+            "cheap": {"1": {"y_min": 2.0, "evaluations": 500}, "2": {"y_min": 2.0, "evaluations": 500},
+                      "3": {"y_min": 1.0, "evaluations": 500}}}
+    data = {"fields": [1, 2, 3], "depth": 60, "rows": rows, "also": other}
+    cell, met = readme_results.against_tiered(("a", "cheap"))
+    text = cell(data)
+    assert f"{tiered} (its own run): 5.000 m, 30,000 simulations" in text
+    assert "a: 4.900 m = 98% of it with 10.0 × fewer simulations (3,000)" in text and met(data)   # 98 %, 10 x
+    rows["a"]["2"]["evaluations"] = 3_200
+    assert not met(data)                                           # 9.4 x fewer: not met
+    del rows["cheap"]["2"]
+    with pytest.raises(readme_results.Missing, match="cheap"):    # a beam row missing a tiered field
+        cell(data)
+    rows["cheap"]["2"] = {"y_min": 6.0, "evaluations": 1_000}
+    cell, met = readme_results.cheaper_beams("a", ("cheap",))
+    # on a's 3 fields: a 3.600 m with 5,400 simulations, cheap 3.000 m (83 %) with 667 (12 %)
+    text = cell(data)
+    assert "a: 3.600 m, 5,400 simulations; cheap: 3.000 m (83%) with 667 (12%)" in text and not met(data)
+    rows["cheap"]["1"]["y_min"] = 3.8 + 1.0
+    assert met(data)                                               # 3.933 m >= 3.600 m with 12 % of its simulations
+
+
 pytestmark = pytest.mark.timeout(900)
 
 

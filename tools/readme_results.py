@@ -119,6 +119,7 @@ class Row:
     command: str | None = None    # None: the command in the section's heading
     met: Callable[[dict], bool] | None = None   # the goal met? (appended to the goal cell)
     reward: bool = False          # its figures depend on the reward (distances a search reached, labels)
+    also: str | None = None       # a second section whose JSON the cell reads too, as data["also"]
     table: str = ""               # the table it is written in (TABLES); "": "performance" for PERF rows, else "goals"
 
     @property
@@ -269,41 +270,154 @@ def per_simulation_met(data: dict, label: str) -> bool:
     return y >= 0.95 * y_t and n_t >= 10 * n
 
 
+def against_tiered(labels: tuple[str, ...]) -> tuple[Measure, Callable[[dict], bool]]:
+    """(cell, met) of beam rows beside the unranked tiered search of another section on the same fields
+    (data["also"]: the tiered search is deterministic, so its distance there is its distance here): each
+    label's share of the tiered distance and how many times fewer simulations it used, on the tiered fields.
+    met: the first label ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations."""
+    def means(data: dict) -> dict[str, tuple[float, float]]:
+        tiered = get(data, "also/rows")
+        if TIERED not in tiered:
+            raise Missing(f"also/rows/{TIERED}")
+        fields = list(tiered[TIERED])
+        rows = {**{lb: e for lb, e in get(data, "rows").items() if lb in labels}, TIERED: tiered[TIERED]}
+        missing = [lb for lb in labels if lb not in rows or not all(f in rows[lb] for f in fields)]
+        if missing:
+            raise Missing(f"rows/{missing[0]} on fields {', '.join(fields)}")
+        return {lb: (mean([e[f]["y_min"] for f in fields]), mean([e[f]["evaluations"] for f in fields]))
+                for lb, e in rows.items()}
+
+    def measure(data: dict) -> str:
+        m = means(data)
+        y_t, n_t = m[TIERED]
+        parts = [f"{TIERED} (its own run): {y_t:.3f} m, {n_t:,.0f} simulations"]
+        parts += [f"{lb}: {m[lb][0]:.3f} m = {m[lb][0] / y_t:.0%} of it with {n_t / m[lb][1]:.1f} × fewer simulations "
+                  f"({m[lb][1]:,.0f})" for lb in labels]
+        return f"fields {', '.join(get(data, 'also/rows')[TIERED])}, d = {get(data, 'depth')}: " + "; ".join(parts)
+
+    def met(data: dict) -> bool:
+        m = means(data)
+        (y, n), (y_t, n_t) = m[labels[0]], m[TIERED]
+        return y >= 0.95 * y_t and n_t >= 10 * n
+    return measure, met
+
+
+def cheaper_beams(base: str, cheaper: tuple[str, ...]) -> tuple[Measure, Callable[[dict], bool]]:
+    """(cell, met) of cheaper beams beside `base` on the same fields: each one's share of base's mean distance and
+    of its mean simulations. met: one reaches base's distance with at most half its simulations."""
+    def means(data: dict) -> dict[str, tuple[float, float]]:
+        rows = get(data, "rows")
+        missing = [lb for lb in (base, *cheaper) if lb not in rows]
+        if missing:
+            raise Missing(f"rows/{missing[0]}")
+        fields = [f for f in rows[base] if isinstance(rows[base][f], dict)]
+        return {lb: (mean([rows[lb][f]["y_min"] for f in fields]), mean([rows[lb][f]["evaluations"] for f in fields]))
+                for lb in (base, *cheaper)}
+
+    def measure(data: dict) -> str:
+        m = means(data)
+        y0, n0 = m[base]
+        return fmt("fields {f}, d = {d}: ", f="fields", d="depth")(data) + f"{base}: {y0:.3f} m, {n0:,.0f} simulations; " + \
+            "; ".join(f"{lb}: {m[lb][0]:.3f} m ({m[lb][0] / y0:.0%}) with {m[lb][1]:,.0f} ({m[lb][1] / n0:.0%})" for lb in cheaper)
+
+    def met(data: dict) -> bool:
+        m = means(data)
+        y0, n0 = m[base]
+        return any(m[lb][0] >= y0 and m[lb][1] <= 0.5 * n0 for lb in cheaper)
+    return measure, met
+
+
 def validation_row(label: str, section: str) -> Row:
     """A row of a validation scoreboard (for choosing a model or a search rule, not for the report)."""
     return Row(label, section, H22 if section == "scoreboard_validation_stall" else H21, SCOREBOARD_CELL,
                "for choosing, not for the report", reward=True, table="earlier")
 
 
-SHIPPED_RANK = "beam-SVM rank, configured physics (models/rank_configured.npz)"   # = models/default.npz since 24 Dec
-BEAM5 = "beam-SVM, beam 5 (models/default.npz)"
+SHIPPED_RANK = "beam-SVM rank, configured physics (models/rank_configured.npz)"   # round 0: models/default.npz on 24 Dec until round 1
+BEAM5 = "beam-SVM, beam 5 (models/default.npz)"   # (round 0 when it was measured)
+# the model of aggregation round 1 (issue 30): models/default.npz since 24 Dec, and the beams cheaper than its beam 5
+ROUND1 = "beam-SVM rank, rounds 0+1 (models/rank_round1.npz)"
+ROUND1_CHEAPER = ("beam-SVM rank, rounds 0+1, leaf 2 (models/rank_round1.npz)",
+                  "beam-SVM rank, rounds 0+1, beam 3 (models/rank_round1.npz)")
+ROUND0 = "beam-SVM rank, round 0 (models/rank_configured.npz, shipped until 24 Dec)"
+ROUND1_OWN = "rounds 0+1 (models/rank_round1.npz, shipped as models/default.npz)"
+ISSUE30_GOAL = "issue 30: beam-SVM ≥ 1.6 × beam-random and ≥ 1.5 × the best gait direction (the paper's figure: 2 ×)"
+
+
+def random_ratio_met(data: dict, label: str, ratio: float = 1.6) -> bool:
+    """Issue 30's scoreboard goal: `label`'s mean y_min ≥ `ratio` × beam-random's and ≥ 1.5 × the best gait's."""
+    means = _scoreboard_means(data)
+    try:
+        ours, random, gait = means[label], means["beam-random"], means["gait (best direction)"]
+    except KeyError as exc:
+        raise Missing(f"rows/{exc.args[0]}") from None
+    return ours >= ratio * random and ours >= 1.5 * gait
+
+
+ROUND1_TIERED = against_tiered((ROUND1, *ROUND1_CHEAPER))
+ROUND1_CHEAPER_CELL = cheaper_beams(ROUND0, ROUND1_CHEAPER)
 
 ROWS: list[Row] = [
-    Row("beam search on held-out fields, the physics as configured, the model retrained on it (kind rank, shipped "
-        "as models/default.npz on 24 Dec) beside the model it replaced: mean y_min per ranker / baseline",
+    Row("beam search on held-out fields, the model of aggregation round 1 (kind rank, its data rounds 0 + 1: the "
+        "round-0 model's own beam on 6 training fields of both boards; shipped as models/default.npz on 24 Dec) "
+        "beside cheaper beams of it, the round-0 model it replaced and the random ranker: mean y_min",
+        "scoreboard_round1", RES, SCOREBOARD_CELL, ISSUE30_GOAL, reward=True,
+        met=lambda d: random_ratio_met(d, ROUND1)),
+    Row("the same on the board where the state matters (rubble_long: rocks all the way, issue 30)",
+        "scoreboard_round1_long", RES, SCOREBOARD_CELL, ISSUE30_GOAL, reward=True,
+        met=lambda d: random_ratio_met(d, ROUND1)),
+    Row("distance per simulation, rubble: the round-1 model's beams beside the unranked tiered search (d_tier 2) on "
+        "the same held-out fields, the tiered search from its own run (deterministic)",
+        "scoreboard_round1", RES, ROUND1_TIERED[0],
+        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        met=ROUND1_TIERED[1], also="scoreboard_per_simulation_rubble"),
+    Row("the same on rubble_long", "scoreboard_round1_long", RES, ROUND1_TIERED[0],
+        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        met=ROUND1_TIERED[1], also="scoreboard_per_simulation_rubble_long"),
+    Row("a cheaper learned beam (the round-1 model at leaf 2, or beam 3) beside the beam 5 shipped until round 1 "
+        "(the round-0 model), rubble: distance and simulations as shares of it",
+        "scoreboard_round1", RES, ROUND1_CHEAPER_CELL[0],
+        "goal: the shipped beam's distance with ≤ 50 % of its simulations", reward=True, met=ROUND1_CHEAPER_CELL[1]),
+    Row("the same on rubble_long", "scoreboard_round1_long", RES, ROUND1_CHEAPER_CELL[0],
+        "goal: the shipped beam's distance with ≤ 50 % of its simulations", reward=True, met=ROUND1_CHEAPER_CELL[1]),
+    Row("best action in the learned top 5 at the states the round-1 model's own beam visits (held-out fields 9005, "
+        "9006, d = 60 paths, every 6th state and its children expanded, tier value of d_tier 2)",
+        "rank_round1", RES, per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
+        "goal: ≥ 0.65 (issue 30)", reward=True, met=lambda d: own_states_rank_met(d, ROUND1_OWN)),
+    Row("validation fields (training seeds no data round used): the choice of aggregation round 1, rubble",
+        "scoreboard_validation_round1", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+    Row("the same choice on rubble_long", "scoreboard_validation_round1_long", RES, SCOREBOARD_CELL,
+        "for choosing, not for the report", reward=True),
+    Row("validation fields: round 1 with and without d_tier 3 labels (2 more fields' beam states, every 3rd one "
+        "labelled by a wide beam 3 deep: every action, the model's 5 below), rubble", "scoreboard_validation_round1_t3",
+        RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+    Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
+        "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
         "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True,
-        met=lambda d: scoreboard_met(d, SHIPPED_RANK)),
+        met=lambda d: scoreboard_met(d, SHIPPED_RANK), table="earlier"),
     Row("the same on the board where the state matters (rubble_long: rocks all the way, issue 30)",
         "scoreboard_rank_configured_long", RES, SCOREBOARD_CELL,
         "goal: beam-SVM ≥ 2 × beam-random and ≥ 1.5 × the best gait direction", reward=True,
-        met=lambda d: scoreboard_met(d, SHIPPED_RANK)),
-    Row("distance per simulation, rubble_long (rocks all the way): the shipped model's beam (beam 5, and a cheaper "
-        "beam 3) beside the unranked tiered search, d = 60, held-out fields",
+        met=lambda d: scoreboard_met(d, SHIPPED_RANK), table="earlier"),
+    Row("distance per simulation, rubble_long (rocks all the way): the round-0 model's beam (beam 5, and a cheaper "
+        "beam 3; models/default.npz when measured) beside the unranked tiered search, d = 60, held-out fields",
         "scoreboard_per_simulation_rubble_long", RES, per_simulation_cell,
         "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
-        met=lambda d: per_simulation_met(d, BEAM5)),
+        met=lambda d: per_simulation_met(d, BEAM5), table="earlier"),
     Row("the same on rubble", "scoreboard_per_simulation_rubble", RES, per_simulation_cell,
         "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
-        met=lambda d: per_simulation_met(d, BEAM5)),
-    Row("best action in the learned top 5 at the states the shipped model's own beam visits (held-out fields 9005, "
+        met=lambda d: per_simulation_met(d, BEAM5), table="earlier"),
+    Row("best action in the learned top 5 at the states the round-0 model's own beam visits (held-out fields 9005, "
         "9006, d = 60 paths, every 6th state and its children expanded, tier value of d_tier 2)",
         "rank_planner_configured", RES, per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
-        "goal: ≥ 0.65 (issue 30)", reward=True, met=lambda d: own_states_rank_met(d, SHIPPED_RANK_MODEL)),
-    Row("validation fields (training seeds no data round used): the choice of the retrained model, rubble",
-        "scoreboard_validation_configured", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+        "goal: ≥ 0.65 (issue 30)", reward=True, met=lambda d: own_states_rank_met(d, SHIPPED_RANK_MODEL),
+        table="earlier"),
+    Row("validation fields (training seeds no data round used): the choice of the round-0 model, rubble",
+        "scoreboard_validation_configured", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True,
+        table="earlier"),
     Row("the same choice on rubble_long", "scoreboard_validation_configured_long", RES, SCOREBOARD_CELL,
-        "for choosing, not for the report", reward=True),
+        "for choosing, not for the report", reward=True, table="earlier"),
     Row("beam search on held-out fields, the physics as configured (issue 31), the model trained on the old physics "
         "(models/default.npz until 24 Dec, now models/regress_old_physics.npz)",
         "scoreboard_physics_fixed", RES, SCOREBOARD_CELL,
@@ -458,6 +572,11 @@ def render(results: Path = RESULTS, repo: Path = REPO, table: str | None = None,
         else:
             data = json.loads(path.read_text())
             try:
+                if row.also is not None:
+                    other = results / f"{row.also}.json"
+                    if not other.exists():
+                        raise Missing(f"bench/results/{row.also}.json")
+                    data = {**data, "also": json.loads(other.read_text())}
                 measured = row.measured(data)
                 if row.met is not None:
                     met = "yes" if row.met(data) else "**no**"
