@@ -279,13 +279,12 @@ def against_tiered(labels: tuple[str, ...]) -> tuple[Measure, Callable[[dict], b
         tiered = get(data, "also/rows")
         if TIERED not in tiered:
             raise Missing(f"also/rows/{TIERED}")
-        fields = list(tiered[TIERED])
         rows = {**{lb: e for lb, e in get(data, "rows").items() if lb in labels}, TIERED: tiered[TIERED]}
-        missing = [lb for lb in labels if lb not in rows or not all(f in rows[lb] for f in fields)]
+        found = per_simulation({"rows": rows})   # (it leaves out a row that misses a tiered field)
+        missing = [lb for lb in labels if lb not in found]
         if missing:
-            raise Missing(f"rows/{missing[0]} on fields {', '.join(fields)}")
-        return {lb: (mean([e[f]["y_min"] for f in fields]), mean([e[f]["evaluations"] for f in fields]))
-                for lb, e in rows.items()}
+            raise Missing(f"rows/{missing[0]} on fields {', '.join(tiered[TIERED])}")
+        return found
 
     def measure(data: dict) -> str:
         m = means(data)
