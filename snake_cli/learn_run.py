@@ -42,9 +42,11 @@ def load_data(folders: list[str]) -> Any:
         parts = [load_dataset(f) for f in folders]
     except DataError as exc:
         raise CommandError(str(exc)) from None
-    seeds = [s for p in parts for s in p.field_seeds]
-    if len(seeds) != len(set(seeds)):
-        raise CommandError("the data folders share field seeds (the same field twice)")
+    fields = [f for p in parts for f in p.fields]
+    twice = sorted({f for f in fields if fields.count(f) > 1})
+    if twice:
+        raise CommandError("the data folders share fields (the same field twice): "
+                           + ", ".join(f"{terrain} {seed}" for terrain, seed in twice))
     rewards = {json.dumps(data_reward(p.provenance), sort_keys=True) for p in parts}
     if len(rewards) > 1:
         raise CommandError(f"the data folders were labelled with different rewards ({', '.join(sorted(rewards))}): "

@@ -86,6 +86,39 @@ def test_shards_from_before_the_remaining_column_get_it_from_the_collection_sett
         data.feature_matrix("extended_terrain")
 
 
+def test_a_field_is_its_terrain_and_seed_so_two_boards_with_the_same_seeds_train_together(tmp_path):
+    """Every terrain numbers its fields from the same seeds: folders of two terrains that share seeds train as
+    distinct fields (a node groups only its own field's rows), while the same field twice is refused by name."""
+    from snake_planner_node.core.dataset import write_json
+    from snake_cli.learn_run import load_data
+    from snake_cli.common import CommandError
+
+    def folder(name: str, terrain: str | None, stored: bool) -> Path:
+        columns = synthetic_columns(70, seed=len(name))
+        if stored:
+            columns["terrain"][:] = terrain
+        (tmp_path / name).mkdir()
+        save_shard(tmp_path / name / "field_42.npz", columns)
+        settings = {"mode": "tiered", "tier": 2} | ({"terrain": terrain} if terrain else {})
+        write_json(tmp_path / name / "provenance.json", {"schema": "snake_atomic/training_data@1",
+                                                        "fields_done": [42], "settings": settings})
+        return tmp_path / name
+
+    rubble = folder("rubble", "rubble", stored=True)
+    old = folder("old", None, stored=False)                  # before the column: the collection's terrain, rubble
+    long = folder("long", "rubble_long", stored=False)       # before the column, another terrain
+    assert load_dataset(old).fields == [("rubble", 42)] and load_dataset(long).fields == [("rubble_long", 42)]
+    data = load_data([str(rubble), str(long)])
+    assert data.fields == [("rubble", 42), ("rubble_long", 42)] and data.field_seeds == [42]
+    groups = data.node_groups()
+    assert len(groups) == 2 * 10                             # 10 nodes of 7 rows in each field, never merged
+    for rows in groups:
+        assert len(rows) == 7 and len(set(data.columns["terrain"][rows].tolist())) == 1
+        assert len(set(data.columns["node"][rows].tolist())) == 1
+    with pytest.raises(CommandError, match="share fields .*: rubble 42"):
+        load_data([str(rubble), str(old)])
+
+
 def test_collect_resumes_after_interruption(tmp_path):
     """Interrupted after the first field, a rerun collects only the rest; the data equals one uninterrupted run."""
     settings = CollectSettings(mode="rollout", depth=1, epsilon=0.5)

@@ -76,6 +76,7 @@ def rollout_field(field_seed: int, settings: CollectSettings) -> tuple[dict[str,
         columns["tier_best"][i] = columns["reward_after"][i]
     columns["remaining"][:] = 1            # one action deep: every row is its own tier's last action
     columns["field_seed"][:] = field_seed
+    columns["terrain"][:] = settings.terrain
     info = {"rows": len(rows), "nodes": len(path) + (1 if stop != "depth reached" else 0), "evaluations": evaluations,
             "blowups": blowups, "path": path, "final_y_min": final.y_min, "stop": stop,
             "wall_time_s": round(time.monotonic() - start, 3)}
@@ -121,6 +122,7 @@ def tiered_field(field_seed: int, settings: CollectSettings, workers: int = 1, b
     n = len(columns["action"])
     columns["node"][:] = node_ids(columns["features"], columns["previous_action"])
     columns["field_seed"][:] = field_seed
+    columns["terrain"][:] = settings.terrain
     info = {"rows": n, "nodes": int(columns["node"].max() + 1) if n else 0, "evaluations": result.evaluations,
             "replay_evaluations": result.replay_evaluations, "pruned": dict(result.pruned), "path": list(result.actions),
             "final_y_min": result.y_min, "stop": result.stopped or "depth reached",
@@ -190,6 +192,7 @@ def _label_path(planner: Planner, spec: WorldSpec, field_seed: int, settings: Co
     columns = check_columns(concatenate(parts), f"planner samples of field {field_seed}")
     columns["node"][:] = node_ids(columns["features"], columns["previous_action"])
     columns["field_seed"][:] = field_seed
+    columns["terrain"][:] = settings.terrain
     n = len(columns["action"])
     info = {"rows": n, "nodes": int(columns["node"].max() + 1) if n else 0, "evaluations": evaluations,
             "planner_evaluations": planned.evaluations, "labelled_states": len(parts), "path": path,

@@ -39,6 +39,10 @@ COLUMNS: dict[str, tuple[str, tuple[int, ...]]] = {
     "node": ("int64", ()),                 # index of the expanded node within its field
     "depth": ("int16", ()),                # depth of the action's result below the search root (tiered: the tier root)
     "field_seed": ("int64", ()),
+    # the terrain of the row's field: a field is (terrain, field_seed), since every terrain numbers its fields
+    # from the same seeds; '' in shards written before the column existed, filled in by load_dataset from the
+    # collection's settings
+    "terrain": ("<U32", ()),
     # best reward in the row's subtree within the rest of its tier (tiered search); a rollout row, one
     # action deep, has its reward_after. tier_best - node_reward is the tier-value label.
     "tier_best": ("float64", ()),
@@ -90,7 +94,7 @@ def check_columns(columns: dict[str, np.ndarray], where: str = "samples") -> dic
             if name == "tier_best":      # one action deep: the row's own result
                 out[name] = np.asarray(columns["reward_after"], dtype=dtype)
                 continue
-            default = -1 if name in ("node", "field_seed") else np.nan if name == "terrain_ahead" else 0
+            default = -1 if name in ("node", "field_seed") else np.nan if name == "terrain_ahead" else "" if name == "terrain" else 0
             out[name] = np.full((n, *shape), default, dtype=dtype)
             continue
         array = np.asarray(columns[name])
@@ -163,6 +167,12 @@ class Dataset:
         """The field seeds the rows come from, sorted."""
         return sorted(int(s) for s in np.unique(self.columns["field_seed"]))
 
+    @property
+    def fields(self) -> list[tuple[str, int]]:
+        """The fields the rows come from, as (terrain, field seed), sorted."""
+        pairs = zip(self.columns["terrain"].tolist(), self.columns["field_seed"].tolist())
+        return sorted({(str(t), int(s)) for t, s in pairs})
+
     def feature_matrix(self, feature_set: str) -> np.ndarray:
         """The rows' features in a named feature set (features.FEATURE_SETS)."""
         c = self.columns
@@ -182,11 +192,16 @@ class Dataset:
         return self.columns["reward_after"] - self.columns["node_reward"]
 
     def node_groups(self) -> list[np.ndarray]:
-        """Row indices of each expanded node (same field, same node index): the actions tried from one state."""
-        keys = self.columns["field_seed"].astype(np.int64) * 1_000_000 + self.columns["node"].astype(np.int64)
-        order = np.argsort(keys, kind="stable")
-        _, starts = np.unique(keys[order], return_index=True)
-        return np.split(order, starts[1:]) if len(order) else []
+        """Row indices of each expanded node (same terrain, same field seed, same node index): the actions tried
+        from one state."""
+        c = self.columns
+        _, terrain = np.unique(c["terrain"], return_inverse=True)
+        order = np.lexsort((c["node"], c["field_seed"], terrain))
+        keys = np.stack([terrain[order], c["field_seed"][order], c["node"][order]], axis=1)
+        if not len(order):
+            return []
+        starts = np.flatnonzero(np.any(keys[1:] != keys[:-1], axis=1)) + 1
+        return np.split(order, starts)
 
     def subset(self, mask: np.ndarray) -> "Dataset":
         """The rows where `mask` is true, with the same provenance."""
@@ -228,7 +243,7 @@ def load_dataset(folder: str | Path) -> Dataset:
         path = shard_path(folder, seed)
         if not path.exists():
             raise DataError(f"{folder}: provenance lists field {seed} but {path.name} is missing")
-        parts.append(_fill_remaining(load_shard(path), provenance))
+        parts.append(_fill_terrain(_fill_remaining(load_shard(path), provenance), provenance))
     return Dataset(concatenate(parts), provenance)
 
 
@@ -240,4 +255,13 @@ def _fill_remaining(columns: dict[str, np.ndarray], provenance: dict[str, Any]) 
         tier = int(settings.get("tier", 1)) if settings.get("mode", "tiered") != "rollout" else 1
         derived = np.maximum(tier - columns["depth"].astype(np.int64) + 1, 1)
         columns["remaining"] = np.where(unknown, derived, columns["remaining"]).astype(np.int16)
+    return columns
+
+
+def _fill_terrain(columns: dict[str, np.ndarray], provenance: dict[str, Any]) -> dict[str, np.ndarray]:
+    """A shard from before the `terrain` column: its rows are of the collection's terrain (one per folder)."""
+    unknown = columns["terrain"] == ""
+    if unknown.any():
+        terrain = str(provenance.get("settings", {}).get("terrain", "rubble"))   # CollectSettings' default
+        columns["terrain"] = np.where(unknown, terrain, columns["terrain"]).astype(COLUMNS["terrain"][0])
     return columns
