@@ -130,6 +130,20 @@ def test_results_rows_follow_the_json(readme_results, tmp_path):
     assert len(rows) == len(readme_results.ROWS) and all(readme_results.NOT_MEASURED in row for row in rows)
 
 
+def test_rows_measured_on_an_older_model_of_the_world_are_marked(readme_results):
+    """A row measured before the box bodies, the hinge reward or issue 31's friction says so in the table."""
+    mark = readme_results.physics_mark
+    assert mark("2026-12-14 10:00 UTC", reward=True) == " *(capsule)*"
+    assert mark("2026-12-20 10:00 UTC", reward=True) == " *(paper reward, default friction)*"
+    assert mark("2026-12-20 10:00 UTC", reward=False) == " *(default friction)*"
+    assert mark("2026-12-23 16:56 UTC", reward=True) == " *(default friction)*"
+    assert mark(readme_results.DEFAULT_FRICTION_UNTIL + " UTC", reward=True) == ""   # the first run on today's
+    assert mark("2026-12-24 10:57 UTC", reward=True) == "" and mark(None, reward=True) == ""
+    table = (readme_results.REPO / "docs/performance.md").read_text()
+    physics = next(line for line in table.splitlines() if line.startswith("| raw `stepSimulation`"))
+    assert "default friction" not in physics                 # re-measured on 24 Dec
+
+
 def test_beams_beside_another_sections_tiered_search_and_cheaper_beams_read_their_shares(readme_results):
     tiered = readme_results.TIERED
     other = {"rows": {tiered: {"1": {"y_min": 4.0, "evaluations": 40_000}, "2": {"y_min": 6.0, "evaluations": 20_000}}}}

@@ -41,7 +41,23 @@ CAPSULE_UNTIL = "2026-12-15 14:51"
 # Sections measured before this time searched with the paper's form of the reward (config/reward.yaml `form`,
 # commit ed55843), under which every tier ends in a relax: their distances and rewards are not today's.
 PAPER_REWARD_UNTIL = "2026-12-21 17:40"
+# Sections measured before this time ran nine of the ten bodies on PyBullet's default friction, not
+# config/robot.yaml's (issue 31): their distances are not today's physics. The time is that of the first
+# section measured with the fix (scoreboard_physics_fixed, commit 4168708 of the sessions recovered as 1d3d936);
+# the one section measured later on the old physics on purpose (scoreboard_physics_old) says so in its rows.
+DEFAULT_FRICTION_UNTIL = "2026-12-23 16:57"
 NOT_MEASURED = "*not measured in this checkout*"
+
+
+def physics_mark(measured_on: str | None, reward: bool) -> str:
+    """The mark of a row measured on a model of the world that is no longer today's ('' for today's)."""
+    if not measured_on:
+        return ""
+    if measured_on < CAPSULE_UNTIL:
+        return " *(capsule)*"
+    marks = (["paper reward"] if reward and measured_on < PAPER_REWARD_UNTIL else []) + \
+        (["default friction"] if measured_on < DEFAULT_FRICTION_UNTIL else [])
+    return f" *({', '.join(marks)})*" if marks else ""
 
 
 class Missing(Exception):
@@ -582,10 +598,7 @@ def render(results: Path = RESULTS, repo: Path = REPO, table: str | None = None,
             except Missing as missing:
                 measured = f"{NOT_MEASURED} (no `{missing}` in bench/results/{row.section}.json)"
         what = row.what
-        if section and section.measured_on and section.measured_on < CAPSULE_UNTIL:
-            what += " *(capsule)*"
-        elif row.reward and section and section.measured_on and section.measured_on < PAPER_REWARD_UNTIL:
-            what += " *(paper reward)*"
+        what += physics_mark(section.measured_on if section else None, row.reward)
         command = row.command or (heading_command(section.heading) if section else None)
         link = os.path.relpath(row.doc, os.path.dirname(at) or ".")
         if section:
