@@ -27,7 +27,8 @@ train:
   # labelled by a full d_tier 2 expansion, on rubble fields 1006-1008 and rubble_long fields 1009-1011 (`snake
   # collect --mode planner --depth 60 --tier 2 --label-every 6 --model models/rank_configured.npz`), then `snake
   # train --full` on all three folders; chosen on validation beams (docs/results.md "Aggregation round 1"). The
-  # round-0 model alone is models/rank_configured.npz; the regressor of the old physics, models/regress_old_physics.npz.
+  # round-0 model alone is models/rank_configured.npz; the regressor of the old physics, models/regress_old_physics.npz;
+  # a third round on the round-1 beam (not shipped: a tie on validation), models/rank_round2.npz.
   # Table I and the ROC of `snake evaluate` always use the paper's one-step target and 94 features, as the
   # paper defines them.
   kind: rank

@@ -170,6 +170,25 @@ def test_beams_beside_another_sections_tiered_search_and_cheaper_beams_read_thei
     assert met(data)                                               # 3.933 m >= 3.600 m with 12 % of its simulations
 
 
+def test_a_new_models_rows_are_read_beside_an_earlier_runs_baselines_on_the_same_fields_only(readme_results):
+    """with_rows_of_also: a section holding only a new model's rows is read beside the named rows of another section,
+    and refused (Missing) when those rows are absent or ran on other fields."""
+    base = {"beam-random": {"1": {"y_min": 2.0}, "2": {"y_min": 2.0}}, "gait (best direction)": {"1": {"y_min": 1.0},
+                                                                                               "2": {"y_min": 1.0}}}
+    data = {"fields": [1, 2], "depth": 60, "rows": {"new": {"1": {"y_min": 3.0}, "2": {"y_min": 4.0}}},
+            "also": {"rows": base}}
+    labels = ("beam-random", "gait (best direction)")
+    cell = readme_results.with_rows_of_also(readme_results.SCOREBOARD_CELL, labels)(data)
+    assert "new: 3.500 m (1.75 × beam-random)" in cell and "beam-random: 2.000 m" in cell
+    met = readme_results.with_rows_of_also(lambda d: readme_results.random_ratio_met(d, "new"), labels)
+    assert met(data) and not met({**data, "rows": {"new": {"1": {"y_min": 3.0}, "2": {"y_min": 3.0}}}})   # 1.5 x
+    with pytest.raises(readme_results.Missing, match="also/rows/gait"):
+        readme_results.with_rows_of_also(readme_results.SCOREBOARD_CELL, labels)(
+            {**data, "also": {"rows": {"beam-random": base["beam-random"]}}})
+    with pytest.raises(readme_results.Missing, match="on the fields 1, 2, 3"):    # the earlier run had 2 fields
+        readme_results.with_rows_of_also(readme_results.SCOREBOARD_CELL, labels)({**data, "fields": [1, 2, 3]})
+
+
 pytestmark = pytest.mark.timeout(900)
 
 

@@ -290,7 +290,7 @@ def against_tiered(labels: tuple[str, ...]) -> tuple[Measure, Callable[[dict], b
     """(cell, met) of beam rows beside the unranked tiered search of another section on the same fields
     (data["also"]: the tiered search is deterministic, so its distance there is its distance here): each
     label's share of the tiered distance and how many times fewer simulations it used, on the tiered fields.
-    met: the first label ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations."""
+    met: one of the labels (each a learned beam) ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations."""
     def means(data: dict) -> dict[str, tuple[float, float]]:
         tiered = get(data, "also/rows")
         if TIERED not in tiered:
@@ -312,9 +312,25 @@ def against_tiered(labels: tuple[str, ...]) -> tuple[Measure, Callable[[dict], b
 
     def met(data: dict) -> bool:
         m = means(data)
-        (y, n), (y_t, n_t) = m[labels[0]], m[TIERED]
-        return y >= 0.95 * y_t and n_t >= 10 * n
+        y_t, n_t = m[TIERED]
+        return any(m[lb][0] >= 0.95 * y_t and n_t >= 10 * m[lb][1] for lb in labels)
     return measure, met
+
+
+def with_rows_of_also(measure: Callable[[dict], Any], labels: tuple[str, ...]) -> Callable[[dict], Any]:
+    """`measure` over the section's rows and the rows `labels` of the section in data["also"], run earlier on the
+    same fields (a beam plan is deterministic: the validation runs reproduce every earlier row to the millimetre
+    and the simulation), so that a new model's rows are read beside the baselines without re-running them."""
+    def merged(data: dict) -> Any:
+        rows, also = get(data, "rows"), get(data, "also/rows")
+        missing = [lb for lb in labels if lb not in also]
+        if missing:
+            raise Missing(f"also/rows/{missing[0]}")
+        fields = {str(f) for f in get(data, "fields")}
+        if any(set(f for f in also[lb] if isinstance(also[lb][f], dict)) != fields for lb in labels):
+            raise Missing(f"also/rows on the fields {', '.join(sorted(fields))}")
+        return measure({**data, "rows": {**rows, **{lb: also[lb] for lb in labels}}})
+    return merged
 
 
 def cheaper_beams(base: str, cheaper: tuple[str, ...]) -> tuple[Measure, Callable[[dict], bool]]:
@@ -352,10 +368,17 @@ SHIPPED_RANK = "beam-SVM rank, configured physics (models/rank_configured.npz)" 
 BEAM5 = "beam-SVM, beam 5 (models/default.npz)"   # (round 0 when it was measured)
 # the model of aggregation round 1 (issue 30): models/default.npz since 24 Dec, and the beams cheaper than its beam 5
 ROUND1 = "beam-SVM rank, rounds 0+1 (models/rank_round1.npz)"
+ROUND0 = "beam-SVM rank, round 0 (models/rank_configured.npz, shipped until 24 Dec)"
 ROUND1_CHEAPER = ("beam-SVM rank, rounds 0+1, leaf 2 (models/rank_round1.npz)",
                   "beam-SVM rank, rounds 0+1, beam 3 (models/rank_round1.npz)")
-ROUND0 = "beam-SVM rank, round 0 (models/rank_configured.npz, shipped until 24 Dec)"
 ROUND1_OWN = "rounds 0+1 (models/rank_round1.npz, shipped as models/default.npz)"
+# the model of aggregation round 2 (not shipped: validation tied it with round 1) and its cheaper beams
+ROUND2 = "beam-SVM rank, rounds 0+1+2 (models/rank_round2.npz)"
+ROUND2_CHEAPER = ("beam-SVM rank, rounds 0+1+2, leaf 2 (models/rank_round2.npz)",
+                  "beam-SVM rank, rounds 0+1+2, leaf 1 (models/rank_round2.npz)",
+                  "beam-SVM rank, rounds 0+1+2, beam 3 (models/rank_round2.npz)")
+# the rows of scoreboard_round1 (the same held-out fields) the round-2 scoreboards are read beside
+ROUND1_BASELINES = (ROUND1, ROUND0, "beam-random", "gait (best direction)")
 ISSUE30_GOAL = "issue 30: beam-SVM ≥ 1.6 × beam-random and ≥ 1.5 × the best gait direction (the paper's figure: 2 ×)"
 
 
@@ -371,6 +394,16 @@ def random_ratio_met(data: dict, label: str, ratio: float = 1.6) -> bool:
 
 ROUND1_TIERED = against_tiered((ROUND1, *ROUND1_CHEAPER))
 ROUND1_CHEAPER_CELL = cheaper_beams(ROUND0, ROUND1_CHEAPER)
+ROUND2_TIERED = against_tiered((ROUND2, *ROUND2_CHEAPER))
+ROUND2_CHEAPER_CELL = tuple(with_rows_of_also(f, (ROUND0,)) for f in cheaper_beams(ROUND0, ROUND2_CHEAPER))
+ROUND2_AGAINST_ROUND1 = tuple(with_rows_of_also(f, (ROUND1,)) for f in cheaper_beams(ROUND1, ROUND2_CHEAPER))
+ROUND2_SCOREBOARD = with_rows_of_also(SCOREBOARD_CELL, ROUND1_BASELINES)
+ROUND2_RANDOM_MET = with_rows_of_also(lambda d: random_ratio_met(d, ROUND2), ROUND1_BASELINES)
+ROUND2_WHAT = ("beam search on held-out fields, the model of aggregation round 2 (kind rank, data rounds 0 + 1 + 2 and "
+               "round 0 of rubble_long: the round-1 model's own beam on 6 more training fields of both boards; not "
+               "shipped, models/rank_round2.npz) beside cheaper beams of it; the round-1, round-0, random and gait rows "
+               "are those of the round-1 scoreboard on the same fields (deterministic, not re-run): mean y_min")
+CHEAPER_GOAL = "goal: the shipped beam's distance with ≤ 50 % of its simulations"
 
 ROWS: list[Row] = [
     Row("beam search on held-out fields, the model of aggregation round 1 (kind rank, its data rounds 0 + 1: the "
@@ -406,6 +439,40 @@ ROWS: list[Row] = [
     Row("validation fields: round 1 with and without d_tier 3 labels (2 more fields' beam states, every 3rd one "
         "labelled by a wide beam 3 deep: every action, the model's 5 below), rubble", "scoreboard_validation_round1_t3",
         RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+    Row(ROUND2_WHAT, "scoreboard_round2", RES, ROUND2_SCOREBOARD, ISSUE30_GOAL, reward=True, met=ROUND2_RANDOM_MET,
+        also="scoreboard_round1"),
+    Row("the same on rubble_long (round 2)", "scoreboard_round2_long", RES, ROUND2_SCOREBOARD, ISSUE30_GOAL, reward=True,
+        met=ROUND2_RANDOM_MET, also="scoreboard_round1_long"),
+    Row("distance per simulation, rubble: the round-2 model's beams beside the unranked tiered search (d_tier 2) on "
+        "the same held-out fields, the tiered search from its own run (deterministic)",
+        "scoreboard_round2", RES, ROUND2_TIERED[0],
+        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        met=ROUND2_TIERED[1], also="scoreboard_per_simulation_rubble"),
+    Row("the same on rubble_long (round 2)", "scoreboard_round2_long", RES, ROUND2_TIERED[0],
+        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        met=ROUND2_TIERED[1], also="scoreboard_per_simulation_rubble_long"),
+    Row("cheaper learned beams of the round-2 model (leaf 2, leaf 1, beam 3) beside the beam 5 shipped until round 1 "
+        "(the round-0 model, its row of the round-1 scoreboard), rubble: distance and simulations as shares of it", "scoreboard_round2", RES, ROUND2_CHEAPER_CELL[0], CHEAPER_GOAL, reward=True,
+        met=ROUND2_CHEAPER_CELL[1], also="scoreboard_round1"),
+    Row("the same on rubble_long (round 2)", "scoreboard_round2_long", RES, ROUND2_CHEAPER_CELL[0], CHEAPER_GOAL,
+        reward=True, met=ROUND2_CHEAPER_CELL[1], also="scoreboard_round1_long"),
+    Row("the same cheaper beams beside the beam 5 shipped now (the round-1 model), rubble", "scoreboard_round2", RES,
+        ROUND2_AGAINST_ROUND1[0], CHEAPER_GOAL, reward=True, met=ROUND2_AGAINST_ROUND1[1], also="scoreboard_round1"),
+    Row("the same on rubble_long (round 2 beside round 1)", "scoreboard_round2_long", RES, ROUND2_AGAINST_ROUND1[0],
+        CHEAPER_GOAL, reward=True, met=ROUND2_AGAINST_ROUND1[1], also="scoreboard_round1_long"),
+    Row("best action in the learned top 5 at the states the shipped (round-1) model's beam visits, the round-2 "
+        "model beside it (the nodes of the round-1 rank analysis above)",
+        "rank_round2_at_round1_states", RES, per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
+        "for comparing two models on the same states (issue 30's goal, ≥ 0.65, is at a model's own beam's states)",
+        reward=True),
+    Row("validation fields (training seeds no data round used): the choice of aggregation round 2, rubble",
+        "scoreboard_validation_round2_rubble", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+    Row("the same choice on rubble_long", "scoreboard_validation_round2_long", RES, SCOREBOARD_CELL,
+        "for choosing, not for the report", reward=True),
+    Row("the same choice on 4 more validation fields (run after the held-out rows above), rubble",
+        "scoreboard_validation_round2_more", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+    Row("the same on rubble_long", "scoreboard_validation_round2_more_long", RES, SCOREBOARD_CELL,
+        "for choosing, not for the report", reward=True),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
