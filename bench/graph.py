@@ -134,7 +134,9 @@ def paced(seconds: float) -> dict:
             graph.close()
 
 
-def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, timeout: float, pause: bool = True) -> dict:
+def fidelity(depth: int, receding: bool, workers: int, timeout: float, pause: bool = True) -> dict:
+    """A plan of the stack's own search (beam 5, tier 3, the SVM ranker with the shipped model) through the graph:
+    its predicted reward against the one executed on the simulator."""
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
     from tools.probe import Probe
@@ -143,10 +145,10 @@ def fidelity(depth: int, candidates: list[int], receding: bool, workers: int, ti
     env = fresh_ros_env()
     graph, probe = Graph(env), Probe(env, "bench_probe")
     try:
-        graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=1.0")
+        graph.snake("sim_node", "--ros-args", "-p", "real_time_factor:=1.0", "-p", "terrain:=rubble", "-p", "seed:=1")
         graph.snake("executor_node", "--ros-args", "-p", "mode:=trajectory")
-        graph.snake("planner_node", "--ros-args", "-p", "search:=greedy", "-p", f"depth:={depth}", "-p", "ranker:=all",
-                    "-p", f"candidates:=[{','.join(map(str, candidates))}]", "-p", "backend:=local",
+        graph.snake("planner_node", "--ros-args", "-p", "search:=beam", "-p", f"depth:={depth}", "-p", "tier:=3",
+                    "-p", "beam:=5", "-p", "ranker:=svm", "-p", "backend:=local",
                     "-p", f"workers:={workers}", "-p", f"receding_horizon:={'true' if receding else 'false'}",
                     "-p", f"pause_sim:={'true' if pause else 'false'}")
         probe.subscribe("plan", String, graph_names.QOS["plan"])
@@ -241,7 +243,7 @@ def speed(baseline: str | None, quick: bool, label: str | None = None) -> tuple[
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="short runs, a 12-action plan over 6 candidates")
+    parser.add_argument("--quick", action="store_true", help="short runs, a 12-action plan")
     parser.add_argument("--speed", action="store_true", help="only issue 13's sim node measurements (section graph_speed)")
     parser.add_argument("--section", default="graph_speed", help="with --speed: the docs/performance.md section to write")
     parser.add_argument("--baseline", default=None, help="with --speed: a source tree of the old code")
@@ -256,8 +258,9 @@ def main() -> None:
         return
     q = args.quick
     seconds = 4.0 if q else 15.0
-    # Head turns and sidewinding quarters (greedy with relax among the candidates stands still at R = 0).
-    depth, candidates = (12 if q else 60), [3, 4, 15, 16, 17, 18]
+    # The stack's own plan: until 24 Dec this was a greedy search over 6 head-turn and sidewinding actions, which
+    # on the physics as configured (issue 31) stands still (R ~ 1e-6 m), so its relative error measured nothing.
+    depth, workers = (12 if q else 60), 2
     results: dict = {"quick": q}
     for terrain, seed in (("flat", 0), ("rubble", 1)):
         core = core_rtf(terrain, seed, seconds)
@@ -268,7 +271,7 @@ def main() -> None:
     print(results["paced"], flush=True)
     runs = {"open_loop": (False, True), "receding_horizon": (True, True), "open_loop_no_pause": (False, False)}
     for key, (receding, pause) in runs.items():
-        results[key] = fidelity(depth, candidates, receding, workers=1, timeout=1800, pause=pause)
+        results[key] = fidelity(depth, receding, workers=workers, timeout=1800, pause=pause)
         print(key, results[key], flush=True)
 
     fr = [[t, f"{r['core_rtf']:.1f}x", f"{r['rtf']:.1f}x", f"{r['node_over_core']:.2f}",
@@ -290,8 +293,9 @@ def main() -> None:
         f"(sim/wall {p['sim_per_wall']:.3f}), inter-arrival jitter std {p['jitter_std_ms']:.2f} ms, "
         f"99th percentile |gap - 16.67 ms| {p['jitter_p99_ms']:.2f} ms, longest gap {p['max_gap_ms']:.1f} ms "
         f"({p['messages']} messages).",
-        f"**Predicted vs executed** (planner_node greedy, depth {depth}, candidates {candidates}, ranker all, "
-        "1 worker; executor trajectory mode; sim paced): the planner's predicted reward (the clone's) and the one "
+        f"**Predicted vs executed** (planner_node beam 5, depth {depth}, tier 3, the SVM ranker with "
+        f"models/default.npz, {workers} workers; executor trajectory mode; sim paced on rubble seed 1): the planner's "
+        "predicted reward (the clone's) and the one "
         "measured on the simulator at each `done` stamp:\n\n" + table(fid, ["mode", "actions", "predicted R",
                                                                             "executed R", "relative error",
                                                                             "max abs y_min error", "executed y_min",

@@ -170,6 +170,18 @@ def test_beams_beside_another_sections_tiered_search_and_cheaper_beams_read_thei
     assert met(data)                                               # 3.933 m >= 3.600 m with 12 % of its simulations
 
 
+def test_a_plan_that_stands_still_measures_no_fidelity(readme_results):
+    """The graph's predicted-vs-executed goal is met only by plans that moved the snake: a 0 % error of a plan that
+    went nowhere (the greedy plan of bench/graph.py before 24 Dec, R ~ 1e-6 m) is not a fidelity."""
+    def run(error: float, y: float) -> dict:
+        return {"relative_error": error, "final_y_min_m": y}
+    assert readme_results.fidelity_met({"open_loop": run(0.01, 5.2), "receding_horizon": run(0.0, 5.9)})
+    assert not readme_results.fidelity_met({"open_loop": run(0.0, 2e-6), "receding_horizon": run(0.0, 6e-6)})
+    assert not readme_results.fidelity_met({"open_loop": run(0.21, 5.2), "receding_horizon": run(0.0, 5.9)})
+    with pytest.raises(readme_results.Missing):
+        readme_results.fidelity_met({"open_loop": run(0.0, 5.2)})
+
+
 def test_a_new_models_rows_are_read_beside_an_earlier_runs_baselines_on_the_same_fields_only(readme_results):
     """with_rows_of_also: a section holding only a new model's rows is read beside the named rows of another section,
     and refused (Missing) when those rows are absent or ran on other fields."""

@@ -143,6 +143,16 @@ class Row:
         return self.table or ("performance" if self.doc == PERF else "goals")
 
 
+FIDELITY_MIN_Y = 0.5   # m: a plan that goes less far measures no fidelity (a relative error of almost nothing)
+
+
+def fidelity_met(data: dict) -> bool:
+    """Predicted vs executed reward within 5 % in both modes, of plans that moved the snake at least FIDELITY_MIN_Y."""
+    modes = ("open_loop", "receding_horizon")
+    return all(get(data, f"{m}/relative_error") <= 0.05 and get(data, f"{m}/final_y_min_m") >= FIDELITY_MIN_Y
+               for m in modes)
+
+
 def plan_walls(data: dict) -> str:
     """The speed section's d = 60 plans of this tree: search wall time per field, with the load it ran at."""
     plans = {k.removeprefix("new_"): v for k, v in get(data, "plans").items() if k.startswith("new_")}
@@ -473,6 +483,10 @@ ROWS: list[Row] = [
         "scoreboard_validation_round2_more", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
     Row("the same on rubble_long", "scoreboard_validation_round2_more_long", RES, SCOREBOARD_CELL,
         "for choosing, not for the report", reward=True),
+    Row("validation fields: round 1 and round 2 at leaf 2 (a tier's last level keeps 2 children a node), rubble",
+        "scoreboard_validation_round2_leaf2", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+    Row("the same on rubble_long", "scoreboard_validation_round2_leaf2_long", RES, SCOREBOARD_CELL,
+        "for choosing, not for the report", reward=True),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
@@ -559,10 +573,10 @@ ROWS: list[Row] = [
             rt="lateral/rubble_1/tiered/y_min", rg="lateral/rubble_1/gait/y_min"),
         "—", command="python bench/search.py", reward=True),
     Row("predicted vs executed reward, a d = 60 plan through the graph", "graph", PERF,
-        fmt("{ol:.2%} open loop, {rh:.2%} receding horizon", ol="open_loop/relative_error",
-            rh="receding_horizon/relative_error"),
-        "goal within 5 %", command="python bench/graph.py",
-        met=lambda d: max(get(d, "open_loop/relative_error"), get(d, "receding_horizon/relative_error")) <= 0.05),
+        fmt("{ol:.2%} open loop, {rh:.2%} receding horizon (executed y_min {oy:.3f} / {ry:.3f} m)",
+            ol="open_loop/relative_error", rh="receding_horizon/relative_error",
+            oy="open_loop/final_y_min_m", ry="receding_horizon/final_y_min_m"),
+        "goal within 5 %, of a plan that moves the snake", command="python bench/graph.py", met=fidelity_met),
     Row("sim node free-running with everything published (real-time factor)", "graph", PERF,
         fmt("flat {f:.1f}×, rubble {r:.1f}× (the bare core beside it: {cf:.1f}× / {cr:.1f}×)",
             f="free_running_flat/rtf", r="free_running_rubble/rtf",
