@@ -4,6 +4,7 @@ is refused before the seconds those imports take (issue 28)."""
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 import json
 import sys
 import time
@@ -42,8 +43,7 @@ def load_data(folders: list[str]) -> Any:
         parts = [load_dataset(f) for f in folders]
     except DataError as exc:
         raise CommandError(str(exc)) from None
-    fields = [f for p in parts for f in p.fields]
-    twice = sorted({f for f in fields if fields.count(f) > 1})
+    twice = sorted(f for f, n in Counter(f for p in parts for f in p.fields).items() if n > 1)
     if twice:
         raise CommandError("the data folders share fields (the same field twice): "
                            + ", ".join(f"{terrain} {seed}" for terrain, seed in twice))

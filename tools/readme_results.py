@@ -368,10 +368,15 @@ def cheaper_beams(base: str, cheaper: tuple[str, ...]) -> tuple[Measure, Callabl
     return measure, met
 
 
-def validation_row(label: str, section: str) -> Row:
-    """A row of a validation scoreboard (for choosing a model or a search rule, not for the report)."""
-    return Row(label, section, H22 if section == "scoreboard_validation_stall" else H21, SCOREBOARD_CELL,
-               "for choosing, not for the report", reward=True, table="earlier")
+TIERED_GOAL = "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations"
+CHEAPER_GOAL = "goal: the shipped beam's distance with ≤ 50 % of its simulations"
+
+
+def validation_row(label: str, section: str, doc: str | None = None, table: str = "earlier") -> Row:
+    """A row of a validation scoreboard (for choosing a model or a search rule, not for the report); `doc`: the
+    page its section is in (default: the history page of its session)."""
+    doc = doc or (H22 if section == "scoreboard_validation_stall" else H21)
+    return Row(label, section, doc, SCOREBOARD_CELL, "for choosing, not for the report", reward=True, table=table)
 
 
 SHIPPED_RANK = "beam-SVM rank, configured physics (models/rank_configured.npz)"   # round 0: models/default.npz on 24 Dec until round 1
@@ -413,7 +418,6 @@ ROUND2_WHAT = ("beam search on held-out fields, the model of aggregation round 2
                "round 0 of rubble_long: the round-1 model's own beam on 6 more training fields of both boards; not "
                "shipped, models/rank_round2.npz) beside cheaper beams of it; the round-1, round-0, random and gait rows "
                "are those of the round-1 scoreboard on the same fields (deterministic, not re-run): mean y_min")
-CHEAPER_GOAL = "goal: the shipped beam's distance with ≤ 50 % of its simulations"
 
 ROWS: list[Row] = [
     Row("beam search on held-out fields, the model of aggregation round 1 (kind rank, its data rounds 0 + 1: the "
@@ -426,43 +430,40 @@ ROWS: list[Row] = [
         met=lambda d: random_ratio_met(d, ROUND1)),
     Row("distance per simulation, rubble: the round-1 model's beams beside the unranked tiered search (d_tier 2) on "
         "the same held-out fields, the tiered search from its own run (deterministic)",
-        "scoreboard_round1", RES, ROUND1_TIERED[0],
-        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        "scoreboard_round1", RES, ROUND1_TIERED[0], TIERED_GOAL, reward=True,
         met=ROUND1_TIERED[1], also="scoreboard_per_simulation_rubble"),
-    Row("the same on rubble_long", "scoreboard_round1_long", RES, ROUND1_TIERED[0],
-        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+    Row("the same on rubble_long", "scoreboard_round1_long", RES, ROUND1_TIERED[0], TIERED_GOAL, reward=True,
         met=ROUND1_TIERED[1], also="scoreboard_per_simulation_rubble_long"),
     Row("a cheaper learned beam (the round-1 model at leaf 2, or beam 3) beside the beam 5 shipped until round 1 "
         "(the round-0 model), rubble: distance and simulations as shares of it",
         "scoreboard_round1", RES, ROUND1_CHEAPER_CELL[0],
-        "goal: the shipped beam's distance with ≤ 50 % of its simulations", reward=True, met=ROUND1_CHEAPER_CELL[1]),
+        CHEAPER_GOAL, reward=True, met=ROUND1_CHEAPER_CELL[1]),
     Row("the same on rubble_long", "scoreboard_round1_long", RES, ROUND1_CHEAPER_CELL[0],
-        "goal: the shipped beam's distance with ≤ 50 % of its simulations", reward=True, met=ROUND1_CHEAPER_CELL[1]),
+        CHEAPER_GOAL, reward=True, met=ROUND1_CHEAPER_CELL[1]),
     Row("best action in the learned top 5 at the states the round-1 model's own beam visits (held-out fields 9005, "
         "9006, d = 60 paths, every 6th state and its children expanded, tier value of d_tier 2)",
         "rank_round1", RES, per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
         "goal: ≥ 0.65 (issue 30)", reward=True, met=lambda d: own_states_rank_met(d, ROUND1_OWN)),
-    Row("validation fields (training seeds no data round used): the choice of aggregation round 1, rubble",
-        "scoreboard_validation_round1", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
-    Row("the same choice on rubble_long", "scoreboard_validation_round1_long", RES, SCOREBOARD_CELL,
-        "for choosing, not for the report", reward=True),
-    Row("validation fields: round 1 with and without d_tier 3 labels (2 more fields' beam states, every 3rd one "
-        "labelled by a wide beam 3 deep: every action, the model's 5 below), rubble", "scoreboard_validation_round1_t3",
-        RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
+    validation_row("validation fields (training seeds no data round used): the choice of aggregation round 1, "
+                   "rubble",
+                   "scoreboard_validation_round1", RES, table=""),
+    validation_row("the same choice on rubble_long", "scoreboard_validation_round1_long", RES, table=""),
+    validation_row("validation fields: round 1 with and without d_tier 3 labels (2 more fields' beam states, every 3rd "
+                   "one labelled by a wide beam 3 deep: every action, the model's 5 below), rubble",
+                   "scoreboard_validation_round1_t3", RES, table=""),
     Row(ROUND2_WHAT, "scoreboard_round2", RES, ROUND2_SCOREBOARD, ISSUE30_GOAL, reward=True, met=ROUND2_RANDOM_MET,
         also="scoreboard_round1"),
     Row("the same on rubble_long (round 2)", "scoreboard_round2_long", RES, ROUND2_SCOREBOARD, ISSUE30_GOAL, reward=True,
         met=ROUND2_RANDOM_MET, also="scoreboard_round1_long"),
     Row("distance per simulation, rubble: the round-2 model's beams beside the unranked tiered search (d_tier 2) on "
         "the same held-out fields, the tiered search from its own run (deterministic)",
-        "scoreboard_round2", RES, ROUND2_TIERED[0],
-        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        "scoreboard_round2", RES, ROUND2_TIERED[0], TIERED_GOAL, reward=True,
         met=ROUND2_TIERED[1], also="scoreboard_per_simulation_rubble"),
-    Row("the same on rubble_long (round 2)", "scoreboard_round2_long", RES, ROUND2_TIERED[0],
-        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+    Row("the same on rubble_long (round 2)", "scoreboard_round2_long", RES, ROUND2_TIERED[0], TIERED_GOAL, reward=True,
         met=ROUND2_TIERED[1], also="scoreboard_per_simulation_rubble_long"),
     Row("cheaper learned beams of the round-2 model (leaf 2, leaf 1, beam 3) beside the beam 5 shipped until round 1 "
-        "(the round-0 model, its row of the round-1 scoreboard), rubble: distance and simulations as shares of it", "scoreboard_round2", RES, ROUND2_CHEAPER_CELL[0], CHEAPER_GOAL, reward=True,
+        "(the round-0 model, its row of the round-1 scoreboard), rubble: distance and simulations as shares of it",
+        "scoreboard_round2", RES, ROUND2_CHEAPER_CELL[0], CHEAPER_GOAL, reward=True,
         met=ROUND2_CHEAPER_CELL[1], also="scoreboard_round1"),
     Row("the same on rubble_long (round 2)", "scoreboard_round2_long", RES, ROUND2_CHEAPER_CELL[0], CHEAPER_GOAL,
         reward=True, met=ROUND2_CHEAPER_CELL[1], also="scoreboard_round1_long"),
@@ -475,18 +476,17 @@ ROWS: list[Row] = [
         "rank_round2_at_round1_states", RES, per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
         "for comparing two models on the same states (issue 30's goal, ≥ 0.65, is at a model's own beam's states)",
         reward=True),
-    Row("validation fields (training seeds no data round used): the choice of aggregation round 2, rubble",
-        "scoreboard_validation_round2_rubble", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
-    Row("the same choice on rubble_long", "scoreboard_validation_round2_long", RES, SCOREBOARD_CELL,
-        "for choosing, not for the report", reward=True),
-    Row("the same choice on 4 more validation fields (run after the held-out rows above), rubble",
-        "scoreboard_validation_round2_more", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
-    Row("the same on rubble_long", "scoreboard_validation_round2_more_long", RES, SCOREBOARD_CELL,
-        "for choosing, not for the report", reward=True),
-    Row("validation fields: round 1 and round 2 at leaf 2 (a tier's last level keeps 2 children a node), rubble",
-        "scoreboard_validation_round2_leaf2", RES, SCOREBOARD_CELL, "for choosing, not for the report", reward=True),
-    Row("the same on rubble_long", "scoreboard_validation_round2_leaf2_long", RES, SCOREBOARD_CELL,
-        "for choosing, not for the report", reward=True),
+    validation_row("validation fields (training seeds no data round used): the choice of aggregation round 2, "
+                   "rubble",
+                   "scoreboard_validation_round2_rubble", RES, table=""),
+    validation_row("the same choice on rubble_long", "scoreboard_validation_round2_long", RES, table=""),
+    validation_row("the same choice on 4 more validation fields (run after the held-out rows above), rubble",
+                   "scoreboard_validation_round2_more", RES, table=""),
+    validation_row("the same on rubble_long", "scoreboard_validation_round2_more_long", RES, table=""),
+    validation_row("validation fields: round 1 and round 2 at leaf 2 (a tier's last level keeps 2 children a node), "
+                   "rubble",
+                   "scoreboard_validation_round2_leaf2", RES, table=""),
+    validation_row("the same on rubble_long", "scoreboard_validation_round2_leaf2_long", RES, table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
@@ -499,10 +499,10 @@ ROWS: list[Row] = [
     Row("distance per simulation, rubble_long (rocks all the way): the round-0 model's beam (beam 5, and a cheaper "
         "beam 3; models/default.npz when measured) beside the unranked tiered search, d = 60, held-out fields",
         "scoreboard_per_simulation_rubble_long", RES, per_simulation_cell,
-        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        TIERED_GOAL, reward=True,
         met=lambda d: per_simulation_met(d, BEAM5), table="earlier"),
     Row("the same on rubble", "scoreboard_per_simulation_rubble", RES, per_simulation_cell,
-        "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × fewer simulations", reward=True,
+        TIERED_GOAL, reward=True,
         met=lambda d: per_simulation_met(d, BEAM5), table="earlier"),
     Row("best action in the learned top 5 at the states the round-0 model's own beam visits (held-out fields 9005, "
         "9006, d = 60 paths, every 6th state and its children expanded, tier value of d_tier 2)",

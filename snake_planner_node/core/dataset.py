@@ -20,6 +20,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from snake_config.files import atomic_path, atomic_write
+from snake_planner_node.core.collect_settings import CollectSettings
 from snake_planner_node.core.features import FEATURE_COUNT, JOINT_COUNT, TERRAIN_AHEAD_COUNT, feature_matrix
 
 DATA_SCHEMA = "snake_atomic/training_data@1"
@@ -262,6 +263,6 @@ def _fill_terrain(columns: dict[str, np.ndarray], provenance: dict[str, Any]) ->
     """A shard from before the `terrain` column: its rows are of the collection's terrain (one per folder)."""
     unknown = columns["terrain"] == ""
     if unknown.any():
-        terrain = str(provenance.get("settings", {}).get("terrain", "rubble"))   # CollectSettings' default
+        terrain = str(provenance.get("settings", {}).get("terrain", CollectSettings.terrain))
         columns["terrain"] = np.where(unknown, terrain, columns["terrain"]).astype(COLUMNS["terrain"][0])
     return columns
