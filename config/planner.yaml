@@ -17,6 +17,10 @@ search:
                         # the ranker's order (at most all; 0 or null: never): a way out of a trap against a rock
                         # (held-out field 9093: 0.41 m without, 5.03 m with; docs/results.md)
   stall_gain: 0.01      # a tier stalls when its best node's reward is less than this above its root's
+  backtrack_fallback: true  # a tier whose every branch was pruned as backtracking (each first action slid the snake
+                        # back > pruning.backtrack_distance) is searched again without that rule, coil and
+                        # infeasible pruning kept: on validation field 1192 every one of the 35 actions slid back
+                        # 5-18 cm from a state two actions could leave (+3.9 cm), and the plan used to end there
   by_category: false    # beam: the ranker's best action of each action category first, then the second ...
   ranker: all           # all | random | oracle | svm
   ranker_seed: 0        # seed of the random ranker
@@ -49,6 +53,6 @@ gait_baseline:
 # max_simulations unless --force. When stderr is not a terminal the progress line is written every
 # progress_interval_s seconds (a terminal gets one line rewritten in place).
 cost_guard:
-  max_simulations: 300000          # the bound's worst case, about 2 h on 2 workers at 20/s: the README's beam d 60 with --compare random (295,400 at worst) runs; exhaustive d 4 (1.5 million) is refused
+  max_simulations: 300000          # the bound's worst case, about 2 h on 2 workers at 20/s: the README's beam d 60 with --compare random (296,800 at worst) runs; exhaustive d 4 (1.5 million) is refused
   simulations_per_second: 20.0     # per worker: the README demo planned 3,185 simulations in 84.7 s on 2 workers (loaded)
   progress_interval_s: 10.0

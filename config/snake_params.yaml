@@ -39,6 +39,7 @@
     leaf_beam: 0             # beam: children kept per node at a tier's last level below its first (0: beam)
     stall_root_beam: 35      # beam: a tier that stalls widens its first level to this many actions (0: never)
     stall_gain: 0.01         # a tier stalls when its best node's reward is less than this above its root's
+    backtrack_fallback: true # a tier whose every branch was pruned as backtracking is searched again without that rule
     by_category: false       # beam: the ranker's best of each action category first
     ranker: svm              # all | random | oracle | svm (svm: the model below)
     ranker_seed: 0           # seed of the random ranker and of the explore picks

@@ -253,6 +253,8 @@ def run_plan(args: argparse.Namespace) -> int:
           f"(summed over the {result.evaluations} simulations), wall time {result.wall_time_s:.2f} s")
     if result.widened_tiers:
         print(f"widened {result.widened_tiers} stalled tier(s) to {settings.stall_root_beam} first-level actions")
+    if result.fallback_tiers:
+        print(f"searched {result.fallback_tiers} tier(s) again without the backtrack rule (every branch was pruned)")
     if result.stopped:
         print(f"stopped early: {result.stopped}")
     return 0

@@ -1,6 +1,6 @@
 """The beam's finer settings as options, one name each for `snake plan`, `snake traverse` and the planner node
 (its parameters of the same names): --explore-pool, --root-beam, --leaf-beam, --stall-root-beam, --stall-gain,
---by-category, --ranker-seed, --oracle-lookahead. Their defaults: config/planner.yaml for `snake plan`, the planner node's
+--backtrack-fallback, --by-category, --ranker-seed, --oracle-lookahead. Their defaults: config/planner.yaml for `snake plan`, the planner node's
 parameters (config/snake_params.yaml) for `snake traverse`, which drives that node."""
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ from typing import Any, Mapping
 
 from .common import non_negative_float, non_negative_int
 
-NAMES = ("explore_pool", "root_beam", "leaf_beam", "stall_root_beam", "stall_gain", "by_category", "ranker_seed", "oracle_lookahead")
+NAMES = ("explore_pool", "root_beam", "leaf_beam", "stall_root_beam", "stall_gain", "backtrack_fallback", "by_category",
+         "ranker_seed", "oracle_lookahead")
 
 
 # (name, argparse type or "flag", what it does): the help's default is added per command
@@ -19,6 +20,8 @@ OPTIONS = (
     ("leaf_beam", non_negative_int, "beam: children kept per node at a tier's last level below its first (0: --beam)"),
     ("stall_root_beam", non_negative_int, "beam: first-level actions a stalled tier goes on to (0: never)"),
     ("stall_gain", non_negative_float, "a tier stalls when its best node's reward is less than this above its root's"),
+    ("backtrack_fallback", "flag", "a tier whose every branch was pruned as backtracking is searched again without "
+                                   "that rule instead of ending the plan"),
     ("by_category", "flag", "beam: the ranker's best action of each action category first"),
     ("ranker_seed", non_negative_int, "seed of the random ranker and of the explore picks"),
     ("oracle_lookahead", non_negative_int, "oracle ranker: a candidate's value is the best reward within N more "

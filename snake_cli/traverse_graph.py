@@ -60,6 +60,7 @@ def _params_file(args: argparse.Namespace, settings: SearchSettings, out: Path, 
                    explore_pool=settings.explore_pool, root_beam=settings.root_beam or 0,
                    leaf_beam=settings.leaf_beam or 0,
                    stall_root_beam=settings.stall_root_beam or 0, stall_gain=settings.stall_gain,
+                   backtrack_fallback=settings.backtrack_fallback,
                    by_category=settings.by_category, ranker_seed=settings.ranker_seed,
                    oracle_lookahead=settings.oracle_lookahead, workers=settings.workers,
                    backend=settings.backend, receding_horizon=not args.open_loop)

@@ -135,8 +135,9 @@ def test_a_short_round_counts_as_a_whole_round_so_the_plan_has_the_rounds_its_bo
     plan = run_driver(robot, search="beam", depth=6, tier=3, beam=2, prune=True, commit_actions=2)
     assert [r[0] for r in rounds(plan)] == [0, 1, 3] and len(plan.executed) == 5
     assert len(robot.searched) == searches_at_most(settings, True, commit_actions=2) == 3
-    # open loop: the short search is the whole plan, said so
-    robot = FakeRobot(prunes={0: lambda rel: "backtrack" if len(rel) == 3 else None})
+    # open loop: the short search is the whole plan, said so (its second tier, whose first level is pruned
+    # everywhere, ends it: coiled, a rule the backtrack fallback keeps)
+    robot = FakeRobot(prunes={0: lambda rel: "coiled" if len(rel) == 3 else None})
     plan = run_driver(robot, receding=False, search="beam", depth=6, tier=3, beam=2, prune=True)
     assert plan.state == "done" and len(plan.executed) == 2 and "ended early" in plan.reason
 
@@ -198,9 +199,10 @@ def test_a_failed_execution_ends_the_plan_failed_with_the_reason():
 
 
 def test_a_first_search_that_finds_nothing_fails_and_a_later_one_ends_the_plan():
-    plan = run_driver(FakeRobot(prunes={0: lambda rel: "backtrack"}), search="greedy", depth=3, prune=True)
+    # (coiled: a rule the backtrack fallback keeps; a search pruned everywhere as backtracking is searched again)
+    plan = run_driver(FakeRobot(prunes={0: lambda rel: "coiled"}), search="greedy", depth=3, prune=True)
     assert plan.state == "failed" and "found no action" in plan.reason and plan.executed == []
-    plan = run_driver(FakeRobot(prunes={1: lambda rel: "backtrack"}), search="greedy", depth=3, prune=True)
+    plan = run_driver(FakeRobot(prunes={1: lambda rel: "coiled"}), search="greedy", depth=3, prune=True)
     assert plan.state == "done" and len(plan.executed) == 1 and "from step 1 found no action" in plan.reason
 
 

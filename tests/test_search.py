@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
 import threading
 
 import numpy as np
@@ -64,7 +65,10 @@ class FakeWorld:
         self.path = saved.path
 
     def prune_reason(self, root_mean_y: float) -> str | None:
-        return self.prune_fn(self.path) if self.prune_fn else None
+        """prune_fn's reason; its "backtrack" stands for the real rule, which never fires below a line of
+        -inf (the tree's fallback search without it)."""
+        reason = self.prune_fn(self.path) if self.prune_fn else None
+        return None if reason == "backtrack" and root_mean_y == -math.inf else reason
 
     def check_health(self) -> None:
         pass
@@ -188,9 +192,40 @@ def test_a_beam_whose_top_k_are_pruned_falls_back_to_the_next_ranked_actions(mon
     result = run(root, search="beam", depth=2, tier=1, beam=k)
     assert result.actions and set(result.actions) <= {2, 3} and not result.stopped
     assert result.evaluations == 2 * 4
-    # and when every candidate is pruned the search still stops, saying why
-    result = run(FakeRoot(n, prune=lambda p: "backtrack"), search="beam", depth=2, tier=1, beam=k)
+    # and when every candidate is pruned (the backtrack fallback off) the search still stops, saying why
+    result = run(FakeRoot(n, prune=lambda p: "backtrack"), search="beam", depth=2, tier=1, beam=k,
+                 backtrack_fallback=False)
     assert result.actions == [] and "pruned" in result.stopped and result.evaluations == n
+
+
+def test_a_tier_pruned_everywhere_as_backtracking_is_searched_again_without_that_rule(monkeypatch):
+    """Every first action of tier 2 slides back (pruned as backtracking): the plan used to end there. With
+    backtrack_fallback the tier is searched again without the backtrack rule and the plan goes on; the
+    other rules still prune, and a tier pruned only by them still ends the plan."""
+    from snake_planner_node.core.search.planner import settings_bound
+    n, k = 6, 2
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: AllRanker())
+    slides = lambda p: "backtrack" if len(p) == 3 else None    # tier 2's first level, every action
+    result = run(FakeRoot(n, prune=slides), search="beam", depth=4, tier=2, beam=k)
+    assert len(result.actions) == 4 and result.stopped is None and result.fallback_tiers == 1
+    tier = k + k * k                                           # a beam-2 tier of depth 2 without pruning
+    assert result.evaluations == tier + n + tier               # tier 1, tier 2's pruned first level, its search again
+    assert result.pruned["backtrack"] == n                     # the second search prunes nothing
+    assert result.to_dict()["fallback_tiers"] == 1
+    off = run(FakeRoot(n, prune=slides), search="beam", depth=4, tier=2, beam=k, backtrack_fallback=False)
+    assert len(off.actions) == 2 and off.stopped == "every branch of tier 2 was pruned" and off.fallback_tiers == 0
+    assert off.evaluations == tier + n
+    coiled = run(FakeRoot(n, prune=lambda p: "coiled" if len(p) == 3 else None), search="beam", depth=4, tier=2, beam=k)
+    assert len(coiled.actions) == 2 and coiled.fallback_tiers == 0 and coiled.evaluations == tier + n
+    # A tier that falls back on a mixed first level: it tries all n twice (the second time, whatever the
+    # other rules prune is replaced by the next-ranked action): the printed bound counts that search too.
+    mixed = lambda p: ("coiled" if p[-1] < n - 1 else "backtrack") if len(p) == 1 else ("coiled" if p[-1] < n - 1 else None)
+    worst = run(FakeRoot(n, prune=mixed), search="beam", depth=2, tier=2, beam=1)
+    assert worst.actions == [n - 1, n - 1] and worst.fallback_tiers == 1
+    settings = settings_for(FakeRoot(n), search="beam", depth=2, tier=2, beam=1)
+    assert worst.evaluations == n + (n + n) == settings_bound(settings)   # the bound is met exactly
+    import dataclasses
+    assert settings_bound(dataclasses.replace(settings, backtrack_fallback=False)) == n + n < worst.evaluations
 
 
 def test_ties_are_broken_by_the_lower_action_id():
@@ -226,10 +261,14 @@ def test_pruned_nodes_are_counted_by_reason_and_not_expanded():
 
 
 def test_a_tier_with_every_branch_pruned_stops_the_search():
-    result = run(FakeRoot(3, prune=lambda p: "backtrack" if len(p) >= 2 else None), search="tiered", depth=4, tier=2)
+    result = run(FakeRoot(3, prune=lambda p: "coiled" if len(p) >= 2 else None), search="tiered", depth=4, tier=2)
     assert result.stopped and result.actions and len(result.actions) == 1
-    result = run(FakeRoot(3, prune=lambda p: "backtrack"), search="greedy", depth=3)
+    result = run(FakeRoot(3, prune=lambda p: "backtrack"), search="greedy", depth=3, backtrack_fallback=False)
     assert result.actions == [] and result.evaluations == 3 and "pruned" in result.stopped
+    # with the fallback (the default), the tiers pruned as backtracking are searched once more and the plan goes on
+    result = run(FakeRoot(3, prune=lambda p: "backtrack" if len(p) >= 2 else None), search="greedy", depth=3)
+    assert len(result.actions) == 3 and result.fallback_tiers == 2 and result.stopped is None
+    assert result.evaluations == 3 + 2 * (3 + 3)
 
 
 def test_record_samples_gives_one_row_per_evaluated_action_of_an_expanded_node():

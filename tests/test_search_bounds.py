@@ -59,10 +59,12 @@ def test_cost_guard_uses_the_true_bound(tmp_path):
     from snake_planner_node.core.search.settings import load_planner_config
     import yaml
     data = load_planner_config()
-    data["cost_guard"]["max_simulations"] = 100    # the old count of this search: 6; its true bound: 210
+    # the old count of this search: 6; its true bound: 420 (its tree 210 with every pruned child replaced, and
+    # 35 a tier for a first level all pruned as backtracking before the tier is searched again without that rule)
+    data["cost_guard"]["max_simulations"] = 100
     config.write_text(yaml.safe_dump(data))
     result = run_snake("plan", *BEAM_CASES[0], "--planner-config", str(config), timeout=120)
-    assert result.returncode == 2 and "refused" in result.stderr and "at most 210 simulations" in result.stderr
+    assert result.returncode == 2 and "refused" in result.stderr and "at most 420 simulations" in result.stderr
     assert result.stdout == ""
 
 

@@ -120,6 +120,37 @@ def coiled_root() -> dict:
         return snapshot(world)
 
 
+# Validation field 1192 after the first 12 actions of the round-1 model's plan at leaf 2 (24 Dec): every one of
+# the 35 actions slides the snake back 5-18 cm (pruned as backtracking), and that plan ended there.
+SLIDING_FIELD, SLIDING_PREFIX = 1192, (32, 24, 20, 15, 8, 15, 9, 20, 8, 21, 20, 8)
+
+
+def test_a_tier_that_slides_back_everywhere_is_searched_again_without_the_backtrack_rule_and_leaves():
+    """The backtrack fallback on the real simulator: from the state where every single action slides back, the
+    plan used to end; with the fallback its tier is searched again without that rule, and that plan's model's
+    beam finds 3 actions that leave the trap (y_min and the mean y above the root's, replayed from the start)."""
+    from snake_config.loader import data_path
+    from snake_planner_node.core.search.planner import settings_bound
+    spec = WorldSpec.load("rubble", SLIDING_FIELD)
+    with World(spec) as world:
+        for action in SLIDING_PREFIX:
+            world.run_action(action)
+        root, state = world.metrics(), snapshot(world)
+    settings = SearchSettings.from_config(search="beam", depth=3, tier=3, beam=5, leaf_beam=2, ranker="svm",
+                                          model=str(data_path("models", "rank_round1.npz")), stall_root_beam=0, backend="inline", workers=1)
+    off = plan(state, dataclasses.replace(settings, backtrack_fallback=False))
+    assert off.actions == [] and off.stopped == "every branch of tier 1 was pruned"
+    assert off.evaluations == 35 and off.pruned["backtrack"] == 35
+    result = plan(state, settings)
+    assert len(result.actions) == 3 and result.stopped is None and result.fallback_tiers == 1
+    assert result.pruned["backtrack"] == 35 and result.evaluations <= settings_bound(settings)
+    with World(spec) as world:
+        for action in SLIDING_PREFIX + tuple(result.actions):
+            after = world.run_action(action)
+        assert after.y_min == pytest.approx(result.y_min, abs=1e-9)
+        assert after.y_min > root.y_min and world.metrics().mean_y > root.mean_y
+
+
 def test_pruning_matches_the_rules_evaluated_independently():
     root = coiled_root()
     result = plan(root, SearchSettings.from_config(search="greedy", depth=1, backend="local", workers=2))

@@ -125,8 +125,8 @@ def test_snake_plan_defaults_are_planner_yaml():
     assert all(getattr(args, k) is None for k in ("search", "depth", "tier", "beam", "ranker", "explore", "stall_root_beam",
                                                   "workers", "backend"))
     s = SearchSettings.from_config()
-    for key in ("search", "depth", "tier", "explore", "stall_root_beam", "stall_gain", "ranker", "workers", "backend",
-                "prune", "leaf_batch"):
+    for key in ("search", "depth", "tier", "explore", "stall_root_beam", "stall_gain", "backtrack_fallback", "ranker",
+                "workers", "backend", "prune", "leaf_batch"):
         assert getattr(s, key) == PLANNER_YAML[key], key
 
 
@@ -193,7 +193,8 @@ def test_what_a_node_reads_once_at_start_up_is_read_only():
 
 
 SEARCH_SETTINGS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "leaf_beam", "stall_root_beam",
-                   "stall_gain", "by_category", "ranker", "ranker_seed", "oracle_lookahead", "model", "workers", "backend")
+                   "stall_gain", "backtrack_fallback", "by_category", "ranker", "ranker_seed", "oracle_lookahead", "model",
+                   "workers", "backend")
 
 
 def test_every_search_setting_has_one_name_in_snake_plan_snake_traverse_and_the_planner_node():
@@ -218,8 +219,10 @@ def test_the_planner_nodes_beam_parameters_reach_its_search_settings():
 
     values = {name: spec.default for name, spec in node_parameters("planner_node").items()}
     values.update(search="beam", ranker="random", explore=1, explore_pool=7, root_beam=0, leaf_beam=2, stall_root_beam=9,
-                  stall_gain=0.25, by_category=True, ranker_seed=42, oracle_lookahead=2, backend="inline")
+                  stall_gain=0.25, backtrack_fallback=False, by_category=True, ranker_seed=42, oracle_lookahead=2,
+                  backend="inline")
     stand_in = type("Node", (), {"n_actions": 35, "get_parameter": lambda self, name: type("P", (), {"value": values[name]})()})()
     settings, _ = PlannerNode.settings(stand_in)
     assert (settings.explore_pool, settings.root_beam, settings.leaf_beam, settings.stall_root_beam, settings.stall_gain,
-            settings.by_category, settings.ranker_seed, settings.oracle_lookahead) == (7, None, 2, 9, 0.25, True, 42, 2)
+            settings.backtrack_fallback, settings.by_category, settings.ranker_seed, settings.oracle_lookahead) == \
+        (7, None, 2, 9, 0.25, False, True, 42, 2)

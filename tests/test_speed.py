@@ -204,8 +204,8 @@ def _whole_subtrees(monkeypatch) -> None:
 
 def _same(a, b) -> None:
     assert a.actions == b.actions and a.steps == b.steps
-    assert (a.evaluations, a.pruned, a.ranker_evaluations, a.tiers_done, a.stopped, a.widened_tiers) == \
-        (b.evaluations, b.pruned, b.ranker_evaluations, b.tiers_done, b.stopped, b.widened_tiers)
+    assert (a.evaluations, a.pruned, a.ranker_evaluations, a.tiers_done, a.stopped, a.widened_tiers, a.fallback_tiers) == \
+        (b.evaluations, b.pruned, b.ranker_evaluations, b.tiers_done, b.stopped, b.widened_tiers, b.fallback_tiers)
 
 
 @pytest.mark.parametrize("case", [
@@ -216,6 +216,7 @@ def _same(a, b) -> None:
     dict(n=6, depth=6, tier=3, beam=3, explore=1, prune_mod=5),           # explore picks (seeded, state-pure)
     dict(n=5, depth=3, tier=3, beam=2, prune_all_at=2),                   # every second-level node pruned
     dict(n=6, depth=9, tier=3, beam=2, stall_root_beam=6, stall_gain=0.3, prune_mod=4),   # stalled tiers widened
+    dict(n=6, depth=9, tier=3, beam=2, slide_at=4, prune_mod=5),          # tier 2 searched again without backtrack
 ])
 def test_a_split_beam_tier_simulates_the_same_nodes_as_whole_subtrees(monkeypatch, case):
     """Fake worlds that log every simulation: the split tier simulates exactly the nodes of the
@@ -228,8 +229,11 @@ def test_a_split_beam_tier_simulates_the_same_nodes_as_whole_subtrees(monkeypatc
     case = dict(case)
     n = case.pop("n")
     prune_ids, prune_mod, prune_all_at = case.pop("prune_ids", ()), case.pop("prune_mod", 0), case.pop("prune_all_at", 0)
+    slide_at = case.pop("slide_at", 0)
 
     def rules(path):
+        if len(path) == slide_at:
+            return "backtrack"                 # every first action of a tier: its fallback search
         if path[-1] in prune_ids or (prune_mod and sum(path) % prune_mod == 0 and len(path) > 1):
             return "backtrack"
         return "coiled" if prune_all_at and len(path) == prune_all_at else None
@@ -255,6 +259,7 @@ def test_a_split_beam_tier_simulates_the_same_nodes_as_whole_subtrees(monkeypatc
     assert split.replay_evaluations == whole.replay_evaluations and split_log == whole_log
     assert split.evaluations > 0
     assert split.widened_tiers > 0 or not case.get("stall_root_beam"), "the case meant to widen a tier did not"
+    assert split.fallback_tiers > 0 or not slide_at, "the case meant to fall back did not"
 
 
 def test_the_schedule_keeps_branches_on_the_worker_that_holds_their_parent():

@@ -156,7 +156,8 @@ def planner_field(field_seed: int, settings: CollectSettings, workers: int = 1, 
                                       ranker="svm" if settings.model else "random", model=settings.model,
                                       explore=settings.explore, ranker_seed=int(field_seed), prune=settings.prune,
                                       # the data rounds of models/default.npz followed the beam without stall widening
-                                      stall_root_beam=0,
+                                      # and without the fallback of a tier pruned as backtracking
+                                      stall_root_beam=0, backtrack_fallback=False,
                                       workers=workers, backend=backend, ray_address=ray_address,
                                       n_actions=len(spec.actions))
     # one pool for the field: the plan and every label's search (a pool per search spawned its workers 12 times)

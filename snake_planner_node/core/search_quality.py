@@ -21,10 +21,10 @@ def search_quality(model_path: Path, seeds: Sequence[int], depth: int, tier: int
             spec = WorldSpec.load(terrain, int(seed))
             row: dict[str, Any] = {"seed": int(seed)}
             for name, extra in runs.items():
-                # (stall_root_beam 0: the paper's beam, searched once per tier; the planner's widening of a
-                # stalled tier is measured by bench/learning.py's scoreboard)
+                # (stall_root_beam 0 and no backtrack fallback: the paper's beam, searched once per tier; the
+                # planner's widening of a stalled tier is measured by bench/learning.py's scoreboard)
                 settings = SearchSettings.from_config(n_actions=len(spec.actions), depth=depth, tier=tier, beam=beam, workers=workers,
-                                                      backend="local", stall_root_beam=0, **extra)
+                                                      backend="local", stall_root_beam=0, backtrack_fallback=False, **extra)
                 if name == "gait":
                     result = plan(spec, settings)
                 else:

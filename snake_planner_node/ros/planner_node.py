@@ -149,7 +149,8 @@ class PlannerNode(Node):
             n_actions=self.n_actions, search=p("search"), depth=int(p("depth")), tier=int(p("tier")),
             beam=int(p("beam")), explore=int(p("explore")), explore_pool=int(p("explore_pool")),
             root_beam=int(p("root_beam")) or None, leaf_beam=int(p("leaf_beam")) or None, stall_root_beam=int(p("stall_root_beam")),
-            stall_gain=float(p("stall_gain")), by_category=bool(p("by_category")), ranker=p("ranker"),
+            stall_gain=float(p("stall_gain")), backtrack_fallback=bool(p("backtrack_fallback")),
+            by_category=bool(p("by_category")), ranker=p("ranker"),
             ranker_seed=int(p("ranker_seed")), oracle_lookahead=int(p("oracle_lookahead")), model=model, workers=int(p("workers")), backend=p("backend"),
             prune=bool(p("prune")), candidates=None if candidates == [-1] else candidates)
         return settings, bool(p("receding_horizon"))

@@ -8,7 +8,10 @@ Definitions (n = number of candidate actions, d = depth, d_tier = tier depth, K 
   (without pruning that is exactly the top K). The tier's result is
   its best node: the deepest one reached, then the highest reward R after it, ties by the lower action
   id sequence. The next tier starts from that node; pruned nodes are simulated and counted, never
-  expanded and never chosen. If every branch of a tier is pruned, the search stops there.
+  expanded and never chosen. If every branch of a tier is pruned, and some as backtracking, the tier is searched
+  again without the backtrack rule (`backtrack_fallback`; the coil and infeasible rules still prune): from a
+  state on a slope every single action may slide the snake back while two of them leave it. If that finds
+  nothing either (or the fallback is off), the search stops there.
 - **exhaustive**: one tier, d_tier = d, K = n: n + n^2 + ... + n^d simulations (44,135 for n = 35, d = 3).
 - **greedy** (best-first): d tiers of depth 1, K = n: n * d simulations.
 - **tiered** (the paper's modified greedy): d / d_tier tiers, K = n: (d / d_tier) * (n + ... + n^d_tier)
@@ -51,7 +54,8 @@ BOUND_CAP = 10 ** 18   # simulation_bound saturates here: a bound this large onl
 
 
 def simulation_bound(n: int, depth: int, tier: int, beam: int | None = None, first: int | None = None,
-                     ranker_simulates: bool = False, cap: int = BOUND_CAP, ranker_lookahead: int = 0) -> int:
+                     ranker_simulates: bool = False, cap: int = BOUND_CAP, ranker_lookahead: int = 0,
+                     fallback: bool = False) -> int:
     """A true upper bound on a search's simulations (`evaluations`, plus the ranker's own when it simulates:
     the oracle), whatever is pruned: n candidates, K = beam (n: no reduction), `first` the most first-level
     actions a tier keeps (root_beam, or a stalled tier's stall_root_beam; default K).
@@ -62,8 +66,11 @@ def simulation_bound(n: int, depth: int, tier: int, beam: int | None = None, fir
     has at most S_L * n simulations, S_1 = first, S_(L+1) = S_L * K survivors, and a simulating ranker at
     most n + n^2 + ... + n^(1 + a) per ranked node (each expanded node and the tier root; a = its lookahead,
     at most tier - 1: it never looks past the tier's end). Without reduction (K = first = n) this is
-    tree_size() exactly. Computed without big integers: any value above `cap` is `cap` (depth 10^30 is
-    answered at once)."""
+    tree_size() exactly. `fallback`: a tier may be searched a second time without the backtrack rule
+    (backtrack_fallback), which it is only when its first search found no node at all: that search was its
+    first level (at most n simulations, all pruned) and the root's ranking, so each tier adds n and, with a
+    simulating ranker, one ranked node. Computed without big integers: any value above `cap` is `cap`
+    (depth 10^30 is answered at once)."""
     k = n if beam is None else max(1, min(beam, n))
     w = k if first is None else max(1, min(first, n))
     tiers = depth // tier
@@ -85,6 +92,10 @@ def simulation_bound(n: int, depth: int, tier: int, beam: int | None = None, fir
         for i in range(1, min(ranker_lookahead, tier - 1) + 2):   # n + n^2 + ... + n^(1 + lookahead)
             per_node = min(cap, per_node + n ** i)
         sims = min(cap, sims + min(cap, per_node * (1 + expanded)))
+        if fallback:
+            sims = min(cap, sims + per_node)
+    if fallback:
+        sims = min(cap, sims + n)
     return cap if tiers and sims > cap // tiers else min(cap, tiers * sims)
 
 
@@ -97,7 +108,8 @@ def settings_bound(settings: SearchSettings, cap: int = BOUND_CAP) -> int:
     first = max(width, _stall_width(settings, width) or 0) if settings.reduced else n
     return simulation_bound(n, settings.depth, settings.tier, settings.beam, first,
                             ranker_simulates=settings.reduced and settings.ranker == "oracle", cap=cap,
-                            ranker_lookahead=settings.oracle_lookahead)
+                            ranker_lookahead=settings.oracle_lookahead,
+                            fallback=settings.prune and settings.backtrack_fallback)
 
 
 class Planner:
@@ -152,11 +164,21 @@ class Planner:
                 width = settings.root_beam or settings.beam   # the tier root's first level (a wide beam: more)
                 tier_search = self._beam_tier if split_below_first_level(settings) else self._subtree_tier
                 tier_total = tier_search(prefix, settings, width, index, total.evaluations, progress, cancel)
+                fell_back = False
+                if tier_total.best is None and settings.backtrack_fallback and tier_total.pruned.get("backtrack"):
+                    # every branch pruned, some as backtracking: the tier again without that rule (a first
+                    # level that all slid back cost at most one simulation per candidate)
+                    again = tier_search(prefix, settings, width, index, total.evaluations + tier_total.evaluations,
+                                        progress, cancel, backtrack=False)
+                    again.fallback_tiers += 1
+                    tier_total.merge(again)
+                    fell_back = True
                 best = tier_total.best
                 tier_total.best = None
                 total.merge(tier_total)
                 if best is None:
-                    stopped = f"every branch of tier {index + 1} was pruned"
+                    stopped = f"every branch of tier {index + 1} was pruned" + (
+                        " (also without the backtrack rule)" if fell_back else "")
                     break
                 prefix += best.path
                 steps += best.steps
@@ -173,12 +195,13 @@ class Planner:
             pruned={reason: total.pruned.get(reason, 0) for reason in PRUNE_REASONS},
             wall_time_s=time.perf_counter() - start, setup_time_s=setup_time, sim_time_s=total.sim_time,
             settings=settings, workers=self.workers, tiers_done=done, cancelled=cancelled, stopped=stopped,
-            widened_tiers=total.widened_tiers, samples=columnar(total.samples))
+            widened_tiers=total.widened_tiers, fallback_tiers=total.fallback_tiers, samples=columnar(total.samples))
 
     def _subtree_tier(self, prefix: tuple[int, ...], settings: SearchSettings, width: int, index: int,
-                      evaluations: int, progress: Progress | None, cancel: threading.Event | None) -> TaskResult:
+                      evaluations: int, progress: Progress | None, cancel: threading.Event | None,
+                      backtrack: bool = True) -> TaskResult:
         """One tier as whole-subtree tasks (a subtree per first-level action, or leaf batches), after the
-        tier root's ranking when the first level is reduced."""
+        tier root's ranking when the first level is reduced; `backtrack` False: without the backtrack rule."""
         tiers = settings.tiers
         tier_total = TaskResult()
         order: list[int] = list(settings.candidates)
@@ -193,7 +216,7 @@ class Planner:
             while offset < len(order) and tier_total.kept_first < width:
                 first = order[offset:offset + width - tier_total.kept_first]
                 offset += len(first)
-                tasks = [SubtreeTask(prefix, chunk, settings.tier)
+                tasks = [SubtreeTask(prefix, chunk, settings.tier, backtrack)
                          for chunk in split_tier(first, settings.tier, settings.leaf_batch)]
                 finished, running = 0, evaluations + tier_total.evaluations
 
@@ -213,12 +236,14 @@ class Planner:
             tier_total.widened_tiers += 1
 
     def _beam_tier(self, prefix: tuple[int, ...], settings: SearchSettings, width: int, index: int,
-                   evaluations: int, progress: Progress | None, cancel: threading.Event | None) -> TaskResult:
+                   evaluations: int, progress: Progress | None, cancel: threading.Event | None,
+                   backtrack: bool = True) -> TaskResult:
         """One beam tier split below its first level (split_below_first_level): the tier root ranked (the
         other workers move to the root meanwhile), each first-level node a NodeTask, each second-level
         subtree a BranchTask, handed out as the results before them arrive. A node's children are simulated
         in ranked order until `beam` survived, as in the whole-subtree tasks: a pruned child's result brings
-        in the next-ranked one. The same nodes as the whole-subtree path, hence the same result."""
+        in the next-ranked one. The same nodes as the whole-subtree path, hence the same result. `backtrack` False: without
+        the backtrack rule (a tier's fallback search)."""
         tier, beam = settings.tier, settings.kept_below(settings.tier - 1)   # a first-level node's children
         first = {"order": list(settings.candidates), "next": 0}
         nodes: dict[int, dict[str, Any]] = {}   # first-level action -> its ranking and next child to hand out
@@ -226,7 +251,7 @@ class Planner:
         def first_level(count: int) -> list[NodeTask]:
             start = first["next"]
             first["next"] = min(len(first["order"]), start + count)
-            return [NodeTask(prefix, a, tier) for a in first["order"][start:first["next"]]]
+            return [NodeTask(prefix, a, tier, backtrack) for a in first["order"][start:first["next"]]]
 
         def more(i: int, task: Any, result: TaskResult) -> list[Any]:
             if isinstance(task, RankTask):
@@ -237,12 +262,13 @@ class Planner:
                     return first_level(1)          # a pruned first-level node: the next-ranked one instead
                 ranking = list(result.ranking or [])
                 nodes[task.action] = {"ranking": ranking, "next": min(beam, len(ranking)), "step": result.step}
-                return [BranchTask(prefix, task.action, b, tier, result.step) for b in ranking[:beam]]
+                return [BranchTask(prefix, task.action, b, tier, result.step, backtrack) for b in ranking[:beam]]
             if isinstance(task, BranchTask) and not result.survived:
                 node = nodes[task.parent]
                 if node["next"] < len(node["ranking"]):
                     node["next"] += 1
-                    return [BranchTask(prefix, task.parent, node["ranking"][node["next"] - 1], tier, node["step"])]
+                    return [BranchTask(prefix, task.parent, node["ranking"][node["next"] - 1], tier, node["step"],
+                                       backtrack)]
             return []
 
         if width < len(settings.candidates):

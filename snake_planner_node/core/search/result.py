@@ -35,6 +35,7 @@ class SearchResult:
     cancelled: bool = False
     stopped: str | None = None             # why the search ended early, if it did
     widened_tiers: int = 0                 # tiers whose first level went on to stall_root_beam actions (they stalled)
+    fallback_tiers: int = 0                # tiers searched again without the backtrack rule (every branch was pruned)
     samples: dict[str, np.ndarray] | None = field(default=None, repr=False)
     extra: dict[str, Any] = field(default_factory=dict)   # e.g. the gait baseline's parameters
 
@@ -59,6 +60,7 @@ class SearchResult:
             "evaluations": self.evaluations, "ranker_evaluations": self.ranker_evaluations,
             "replay_evaluations": self.replay_evaluations, "pruned": dict(self.pruned),
             "wall_time_s": self.wall_time_s, "setup_time_s": self.setup_time_s, "sim_time_s": self.sim_time_s,
-            "tiers_done": self.tiers_done, "widened_tiers": self.widened_tiers, "cancelled": self.cancelled, "stopped": self.stopped,
+            "tiers_done": self.tiers_done, "widened_tiers": self.widened_tiers,
+            "fallback_tiers": self.fallback_tiers, "cancelled": self.cancelled, "stopped": self.stopped,
             "workers": self.workers, "settings": s.to_dict(), **self.extra,
         }

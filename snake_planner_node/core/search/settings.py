@@ -79,6 +79,7 @@ class SearchSettings:
     leaf_beam: int | None          # beam: children kept at a tier's last level below its first (None: beam)
     stall_root_beam: int | None    # beam: a stalled tier's first level goes on to this many actions (at most all; 0 or None: never)
     stall_gain: float              # a tier stalls when its best node's reward exceeds its root's by less than this
+    backtrack_fallback: bool       # a tier whose every branch was pruned as backtracking is searched again without that rule
     by_category: bool              # beam: the ranker's best action of each category first, then the second ...
     ranker: str
     ranker_seed: int
@@ -97,7 +98,7 @@ class SearchSettings:
 
     # Options that planner.yaml's `search` section may set (the others are per call).
     CONFIG_KEYS = ("search", "depth", "tier", "beam", "explore", "explore_pool", "root_beam", "leaf_beam",
-                   "stall_root_beam", "stall_gain", "by_category", "ranker", "ranker_seed", "oracle_lookahead", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
+                   "stall_root_beam", "stall_gain", "backtrack_fallback", "by_category", "ranker", "ranker_seed", "oracle_lookahead", "model", "workers", "backend", "ray_address", "prune", "leaf_batch")
 
     @classmethod
     def from_config(cls, path: str | Path | None = None, *, n_actions: int | None = None,
@@ -170,7 +171,7 @@ class SearchSettings:
         if (isinstance(self.stall_gain, bool) or not isinstance(self.stall_gain, (int, float))
                 or not math.isfinite(self.stall_gain) or self.stall_gain < 0):
             raise SearchError(f"stall_gain must be a finite number >= 0, got {self.stall_gain!r}")
-        for name in ("by_category", "prune", "record_samples"):
+        for name in ("backtrack_fallback", "by_category", "prune", "record_samples"):
             if not isinstance(getattr(self, name), bool):
                 raise SearchError(f"{name} must be true or false, got {getattr(self, name)!r}")
         c = self.candidates

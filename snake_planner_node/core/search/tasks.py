@@ -45,6 +45,7 @@ class SubtreeTask:
     prefix: tuple[int, ...]
     first: tuple[int, ...]
     depth: int
+    backtrack: bool = True          # the backtrack pruning rule applies (False: a tier's fallback search)
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,7 @@ class NodeTask:
     prefix: tuple[int, ...]
     action: int
     depth: int
+    backtrack: bool = True
 
     @property
     def provides(self) -> tuple[int, ...]:
@@ -81,6 +83,7 @@ class BranchTask:
     action: int
     depth: int
     parent_step: tuple[float, float, float]
+    backtrack: bool = True
 
     @property
     def needs(self) -> tuple[int, ...]:
@@ -131,6 +134,7 @@ class TaskResult:
     step: tuple[float, float, float] | None = None   # NodeTask: (reward, y_min, c_pairwise) after its node
     root_reward: float | None = None   # the reward at the task's tier root (a stalled tier is one that beats it by little)
     widened_tiers: int = 0         # coordinator: tiers whose first level went on because they stalled
+    fallback_tiers: int = 0        # coordinator: tiers searched again without the backtrack rule
     cancelled: bool = False
 
     def merge(self, other: "TaskResult") -> None:
@@ -140,6 +144,7 @@ class TaskResult:
         self.replay_evaluations += other.replay_evaluations
         self.kept_first += other.kept_first
         self.widened_tiers += other.widened_tiers
+        self.fallback_tiers += other.fallback_tiers
         self.sim_time += other.sim_time
         if self.root_reward is None:
             self.root_reward = other.root_reward

@@ -28,6 +28,7 @@ action sequence gives bit-identical floating point in any process.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -160,7 +161,7 @@ class WorkerCore:
         for action in task.first:
             world.restore(root_saved)
             result.kept_first += self._visit((action,), previous, root_metrics.reward, features, task.depth - 1,
-                                             root_metrics.mean_y, trail, result) is not None
+                                             self._backtrack_line(task), trail, result) is not None
 
     def _simulate(self, action: int, root_mean_y: float, result: TaskResult) -> tuple[Any, str | None]:
         """Run `action` from the current state: its metrics and why it is pruned (None: it survives); the
@@ -181,7 +182,7 @@ class WorkerCore:
             raise _Cancelled()
         world = self.world
         world.restore(self._root_saved)
-        metrics, reason = self._simulate(task.action, self._root_metrics.mean_y, result)
+        metrics, reason = self._simulate(task.action, self._backtrack_line(task), result)
         if reason is not None:
             result.pruned[reason] = result.pruned.get(reason, 0) + 1
             return
@@ -216,7 +217,7 @@ class WorkerCore:
         world.restore(saved)
         trail = [tuple(task.parent_step)]
         below = self._visit((task.parent, task.action), task.parent, task.parent_step[0], None, task.depth - 2,
-                            self._root_metrics.mean_y, trail, result)
+                            self._backtrack_line(task), trail, result)
         result.survived = below is not None
 
     def _visit(self, path: tuple[int, ...], previous: int, parent_reward: float, parent_features: Any,
@@ -282,6 +283,11 @@ class WorkerCore:
             return best
         finally:
             trail.pop()
+
+    def _backtrack_line(self, task: "SubtreeTask | NodeTask | BranchTask") -> float:
+        """The tier root's mean y, below which a node is pruned as backtracking (-inf: the rule is off, as in
+        a tier's fallback search)."""
+        return self._root_metrics.mean_y if task.backtrack else -math.inf
 
     def _node_state(self, world: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """What a sample records of an expanded node: its features, its joint angles and the terrain ahead."""
