@@ -164,7 +164,8 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                 # an oracle's own simulations are the price of its ranking: counted with the search's
                 rows.setdefault(row.label, {})[seed] = {"y_min": r.y_min, "evaluations": r.evaluations + r.ranker_evaluations,
                                                         "ranker_evaluations": r.ranker_evaluations,
-                                                        "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped}
+                                                        "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped,
+                                                        "widened_tiers": r.widened_tiers, "fallback_tiers": r.fallback_tiers}
                 print(f"field {seed} {row.label}: y_min {r.y_min:+.3f} m, {r.evaluations + r.ranker_evaluations} "
                       f"simulations, {r.wall_time_s:.0f} s", file=sys.stderr)
             if gait_rows:

@@ -487,6 +487,9 @@ ROWS: list[Row] = [
                    "rubble",
                    "scoreboard_validation_round2_leaf2", RES, table=""),
     validation_row("the same on rubble_long", "scoreboard_validation_round2_leaf2_long", RES, table=""),
+    validation_row("validation field 1192: round 1 at leaf 2 with the backtrack fallback (a tier pruned everywhere as "
+                   "backtracking searched again without that rule); its plan above had ended after 12 of 60 actions "
+                   "at 1.133 m", "scoreboard_backtrack_fallback_1192", RES, table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
