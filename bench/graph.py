@@ -288,7 +288,7 @@ def main() -> None:
         "10 Hz, /clock every tick, all subscribed) vs the bare core (`World.tick` in a loop, nothing published), "
         f"{seconds:g} s each, side by side:\n\n" + table(fr, ["terrain", "core RTF", "node RTF", "node / core",
                                                                "joint_states received / published per s"]),
-        f"Goal: node RTF >= 20x. The physics alone (the core's settings, config/physics.yaml) sets the ceiling.",
+        "Goal: node RTF >= 20x. The physics alone (the core's settings, config/physics.yaml) sets the ceiling.",
         f"**sim_node paced** (`real_time_factor:=1.0`, {seconds * 2:g} s): joint_states at {p['rate_hz']:.2f} Hz "
         f"(sim/wall {p['sim_per_wall']:.3f}), inter-arrival jitter std {p['jitter_std_ms']:.2f} ms, "
         f"99th percentile |gap - 16.67 ms| {p['jitter_p99_ms']:.2f} ms, longest gap {p['max_gap_ms']:.1f} ms "

@@ -240,7 +240,6 @@ def speed_markdown(out: dict, depth: int, seeds: list[int]) -> str:
              (f"Both trees planned {'the same' if same else 'DIFFERENT'} actions " if len(b) > 1 else "The plan: ") +
              f"({','.join(map(str, next(iter(b.values()))['actions']))}).",
              ]
-    g = b["new"]["granularity_bound_2"]
     bounds = ", ".join(f"{name} {r['granularity_bound_2']:.2f}x" for name, r in b.items())
     parts.append(f"Task granularity: with every simulation the same cost, the work units of this search (one list per "
                  f"tier, in order, handed to whichever worker is free first, dependencies ignored) allow at most "
