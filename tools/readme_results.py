@@ -490,6 +490,10 @@ ROWS: list[Row] = [
     validation_row("validation field 1192: round 1 at leaf 2 with the backtrack fallback (a tier pruned everywhere as "
                    "backtracking searched again without that rule); its plan above had ended after 12 of 60 actions "
                    "at 1.133 m", "scoreboard_backtrack_fallback_1192", RES, table=""),
+    validation_row("validation fields: rounds 0+1 with the terrain ahead (extended_terrain, the data collected again), "
+                   "rubble; round 1 went 6.495 m on these fields", "scoreboard_validation_terrain_round1", RES, table=""),
+    validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_terrain_round1_long", RES,
+                   table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
