@@ -107,11 +107,11 @@ def test_an_oversize_search_is_refused_without_force(tmp_path):
     result = run_snake("plan", "--search", "exhaustive", "--depth", "6", "--out", str(out))
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "1,892,332,260 simulations" in lines[0] and "--force" in lines[0], result.stderr
+    assert len(lines) == 1 and "1,892,332,295 simulations" in lines[0] and "--force" in lines[0], result.stderr
     assert "estimated" in lines[0] and not out.exists() and result.stdout == ""
     run = tmp_path / "run"
     result = run_snake("traverse", "--search", "tiered", "--ranker", "all", "--seed", "1", "--out", str(run))
-    assert result.returncode == 2 and "refused" in result.stderr and "882,700" in result.stderr
+    assert result.returncode == 2 and "refused" in result.stderr and "883,400" in result.stderr
     assert not run.exists()
 
 
@@ -123,7 +123,7 @@ def test_force_runs_a_search_above_the_bound(tmp_path):
     forced = run_snake(*args, "--force", timeout=300)
     assert forced.returncode == 0, forced.stderr
     assert json.loads(forced.stdout)["evaluations"] == 35
-    assert "at most 35 simulations" in forced.stderr
+    assert "at most 70 simulations" in forced.stderr   # 35, and 35 for the tier searched again without the backtrack rule
 
 
 def test_a_piped_plan_prints_progress_lines_at_a_low_rate_and_no_banner(tmp_path):
@@ -133,7 +133,7 @@ def test_a_piped_plan_prints_progress_lines_at_a_low_rate_and_no_banner(tmp_path
     assert result.returncode == 0, result.stderr
     json.loads(result.stdout)                     # stdout stays one JSON object
     lines = result.stderr.strip().splitlines()
-    assert lines[0].startswith("snake plan: greedy search, depth 4: at most 140 simulations")
+    assert lines[0].startswith("snake plan: greedy search, depth 4: at most 280 simulations")
     progress = [l for l in lines if l.startswith("[greedy]")]
     assert len(progress) >= 2, result.stderr      # at least one tick and the final state
     assert progress[-1].startswith("[greedy] 100 %") and "140 simulations" in progress[-1]
