@@ -164,7 +164,6 @@ class Planner:
                 width = settings.root_beam or settings.beam   # the tier root's first level (a wide beam: more)
                 tier_search = self._beam_tier if split_below_first_level(settings) else self._subtree_tier
                 tier_total = tier_search(prefix, settings, width, index, total.evaluations, progress, cancel)
-                fell_back = False
                 if tier_total.best is None and settings.backtrack_fallback and tier_total.pruned.get("backtrack"):
                     # every branch pruned, some as backtracking: the tier again without that rule (a first
                     # level that all slid back cost at most one simulation per candidate)
@@ -172,13 +171,12 @@ class Planner:
                                         progress, cancel, backtrack=False)
                     again.fallback_tiers += 1
                     tier_total.merge(again)
-                    fell_back = True
                 best = tier_total.best
                 tier_total.best = None
                 total.merge(tier_total)
                 if best is None:
                     stopped = f"every branch of tier {index + 1} was pruned" + (
-                        " (also without the backtrack rule)" if fell_back else "")
+                        " (also without the backtrack rule)" if tier_total.fallback_tiers else "")
                     break
                 prefix += best.path
                 steps += best.steps
@@ -242,8 +240,8 @@ class Planner:
         other workers move to the root meanwhile), each first-level node a NodeTask, each second-level
         subtree a BranchTask, handed out as the results before them arrive. A node's children are simulated
         in ranked order until `beam` survived, as in the whole-subtree tasks: a pruned child's result brings
-        in the next-ranked one. The same nodes as the whole-subtree path, hence the same result. `backtrack` False: without
-        the backtrack rule (a tier's fallback search)."""
+        in the next-ranked one. The same nodes as the whole-subtree path, hence the same result. `backtrack`
+        False: without the backtrack rule (a tier's fallback search)."""
         tier, beam = settings.tier, settings.kept_below(settings.tier - 1)   # a first-level node's children
         first = {"order": list(settings.candidates), "next": 0}
         nodes: dict[int, dict[str, Any]] = {}   # first-level action -> its ranking and next child to hand out
