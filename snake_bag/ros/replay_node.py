@@ -13,6 +13,7 @@ from snake_ros import shutdown
 # `ros2 run`), a Ctrl-C or SIGTERM during them sets the stop flag, and the node exits 0 before it starts.
 shutdown.install_if_entry(__name__, "replay_node")
 
+import faulthandler
 import threading
 import time
 
@@ -113,7 +114,10 @@ class ReplayNode(Node):
 
 
 def play(args: list[str] | None = None, parameter_overrides: list[Parameter] | None = None) -> dict:
-    """Play the bag until its end (or Ctrl-C, SIGTERM); returns the playback summary (BagError: why it could not)."""
+    """Play the bag until its end (or Ctrl-C, SIGTERM); returns the playback summary (BagError: why it could not).
+    A signal ends it within shutdown.STOP_BOUND_S whatever DDS does, as every other node (shutdown.exit_within)."""
+    shutdown.exit_within(shutdown.STOP_BOUND_S, NAME)
+    faulthandler.enable(all_threads=True)   # a crash inside a C library leaves every thread's stack in the log
     try:
         node_runner.init(node_runner.command_line(NAME, args, params=False))   # valid until the report is logged
     except node_runner.StartupError as exc:
