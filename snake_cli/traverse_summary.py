@@ -46,6 +46,10 @@ def print_summary(s: dict[str, Any], out: Path) -> None:
           f"c_pairwise {s['c_pairwise']:.2f} rad")
     print(f"{s['evaluations']:,} simulations evaluated, {s['replans']} replans; planning {s['planning_time_s']:.1f} s, "
           f"wall {s['wall_time_s']:.1f} s")
+    tiers = [f"{s[key]} {what}" for key, what in (("widened_tiers", "stalled tier(s) widened"),
+             ("fallback_tiers", "tier(s) searched again without the backtrack rule")) if s.get(key)]
+    if tiers:
+        print(f"search: {', '.join(tiers)}")
     if fidelity is not None:
         worst = s["fidelity"]["max_relative_error"]
         print(f"predicted vs executed reward {s['predicted_reward']:+.4f} / {s['executed_reward']:+.4f} "

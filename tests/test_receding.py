@@ -206,11 +206,29 @@ def test_a_first_search_that_finds_nothing_fails_and_a_later_one_ends_the_plan()
     assert plan.state == "done" and len(plan.executed) == 1 and "from step 1 found no action" in plan.reason
 
 
+def test_a_round_searched_again_without_the_backtrack_rule_is_in_the_plan_record_and_the_summary():
+    """A round whose every first action slides back: its search falls back, and the plan, its JSON and the
+    traversal's summary say so (they said nothing before: only `snake plan` did)."""
+    from snake_planner_node.core.traverse import summarize
+    plan = run_driver(FakeRobot(prunes={1: lambda rel: "backtrack" if len(rel) == 1 else None}),
+                      search="greedy", depth=3, prune=True)
+    assert plan.state == "done" and len(plan.executed) == 3
+    assert [r.fallback_tiers for r in plan.rounds] == [0, 1, 0] and plan.fallback_tiers == 1
+    data = snake_msgs_json.decode(snake_msgs_json.encode(plan.to_dict(), "plan"), "plan")
+    assert data["fallback_tiers"] == 1 and data["widened_tiers"] == 0
+    summary = summarize(data, "flat", 0, 0.0, 1.0, None, [], "in process")
+    assert summary["fallback_tiers"] == 1 and summary["widened_tiers"] == 0
+    off = run_driver(FakeRobot(prunes={1: lambda rel: "backtrack" if len(rel) == 1 else None}),
+                     search="greedy", depth=3, prune=True, backtrack_fallback=False)
+    assert len(off.executed) == 1 and off.fallback_tiers == 0 and "found no action" in off.reason
+
+
 def dict_record(plan_id, settings, receding, results, executed):
     """The plan record as planner_node built it before the typed record (new_plan / add_round /
     final_fidelity on a dict, copied from commit df27de7): the JSON contract to keep."""
     plan = {"schema": "snake_atomic/plan@1", "plan_id": plan_id, "state": "planned", "reason": "", "actions": [],
             "names": [], "predicted": [], "executed": [], "evaluations": 0, "pruned": {},
+            "widened_tiers": 0, "fallback_tiers": 0,   # (added since: the tiers widened or searched again)
             "search_wall_time_s": 0.0, "replans": 0, "settings": {**settings.to_dict(), "receding_horizon": receding}}
     for result in results:
         if plan["actions"]:
@@ -221,6 +239,8 @@ def dict_record(plan_id, settings, receding, results, executed):
         plan["evaluations"] += result.evaluations
         for reason, count in result.pruned.items():
             plan["pruned"][reason] = plan["pruned"].get(reason, 0) + count
+        plan["widened_tiers"] += result.widened_tiers
+        plan["fallback_tiers"] += result.fallback_tiers
         plan["search_wall_time_s"] += result.wall_time_s
     plan["executed"] = executed
     if executed:

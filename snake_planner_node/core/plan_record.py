@@ -30,6 +30,8 @@ class Round:
     pruned: dict[str, int]
     wall_time_s: float
     stopped: str | None = None                # why the search ended short, if it did
+    widened_tiers: int = 0                    # tiers that stalled and went on to stall_root_beam first-level actions
+    fallback_tiers: int = 0                   # tiers searched again without the backtrack rule (all pruned)
 
     @classmethod
     def from_result(cls, start: int, settings: SearchSettings, result: SearchResult, names: list[str]) -> "Round":
@@ -37,7 +39,8 @@ class Round:
         return cls(start=start, settings=settings, actions=tuple(int(a) for a in result.actions), names=tuple(names),
                    predicted=tuple({k: float(v) for k, v in step.items()} for step in result.steps),
                    evaluations=int(result.evaluations), pruned=dict(result.pruned),
-                   wall_time_s=float(result.wall_time_s), stopped=result.stopped)
+                   wall_time_s=float(result.wall_time_s), stopped=result.stopped,
+                   widened_tiers=int(result.widened_tiers), fallback_tiers=int(result.fallback_tiers))
 
 
 @dataclass(frozen=True)
@@ -111,6 +114,16 @@ class Plan:
         return sum(r.evaluations for r in self.rounds)
 
     @property
+    def widened_tiers(self) -> int:
+        """Tiers of all the plan's searches that stalled and were widened."""
+        return sum(r.widened_tiers for r in self.rounds)
+
+    @property
+    def fallback_tiers(self) -> int:
+        """Tiers of all the plan's searches searched again without the backtrack rule."""
+        return sum(r.fallback_tiers for r in self.rounds)
+
+    @property
     def search_wall_time_s(self) -> float:
         """Wall time of all the plan's searches (s)."""
         return sum((r.wall_time_s for r in self.rounds), 0.0)
@@ -145,6 +158,7 @@ class Plan:
             "actions": self.actions, "names": self.names, "predicted": self.predicted,
             "executed": [e.metrics.to_dict() for e in self.executed],
             "evaluations": self.evaluations, "pruned": self.pruned,
+            "widened_tiers": self.widened_tiers, "fallback_tiers": self.fallback_tiers,
             "search_wall_time_s": self.search_wall_time_s, "replans": self.replans,
             "settings": dict(self.settings)}
         final = self.final()

@@ -214,6 +214,7 @@ def summarize(plan: dict[str, Any], terrain: str, seed: int, start_mean_y: float
         "y_min": last["y_min"], "reward": last["reward"], "c_pairwise": last["c_pairwise"],
         "evaluations": plan.get("evaluations", 0), "pruned": plan.get("pruned", {}),
         "replans": plan.get("replans", 0),
+        "widened_tiers": plan.get("widened_tiers", 0), "fallback_tiers": plan.get("fallback_tiers", 0),
         "planning_time_s": plan.get("search_wall_time_s", 0.0), "wall_time_s": wall_time_s,
         "predicted_reward": predicted[-1]["reward"] if predicted else None,
         "executed_reward": last["reward"] if executed else None,
