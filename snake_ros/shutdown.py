@@ -13,6 +13,7 @@ seconds), and so does `snake_cli.main`, so that a Ctrl-C during a node's start-u
 exits 0 before it starts (issue 15, R5)."""
 from __future__ import annotations
 
+import atexit
 import faulthandler
 import os
 import signal
@@ -109,7 +110,7 @@ def exit_within(seconds: float, name: str, code: int = FORCED_EXIT_CODE) -> thre
     so on stderr, with every thread's stack for the bug report, and exits with `code`. A watcher thread
     (daemon) that only waits: on the signal's byte on the interpreter's wakeup fd (written by the C-level
     handler the moment the signal arrives, whatever the main thread is doing; main thread only), else on the
-    stop flag."""
+    stop flag. The interpreter's exit has the same bound (at_exit_within)."""
     wakeup = None
     if threading.current_thread() is threading.main_thread():
         wakeup, write_end = os.pipe()
@@ -137,4 +138,14 @@ def exit_within(seconds: float, name: str, code: int = FORCED_EXIT_CODE) -> thre
         os._exit(code)
     watcher = threading.Thread(target=watch, name=f"{name} exit-within", daemon=True)
     watcher.start()
+    atexit.register(at_exit_within, seconds)
     return watcher
+
+
+def at_exit_within(seconds: float) -> None:
+    """From here on (the last atexit handler: the interpreter is about to finalize) the process has `seconds`
+    to end, then faulthandler's watchdog ends it with every thread's stack on stderr and exit code 1. Once
+    the interpreter finalizes no daemon thread runs Python again, so exit_within's watcher cannot end a
+    destructor that never returns then (an rclpy handle's, DDS's, collected at the exit); this watchdog is a
+    thread of C that needs no interpreter."""
+    faulthandler.dump_traceback_later(seconds, exit=True, file=sys.stderr)

@@ -309,3 +309,47 @@ def test_a_node_stuck_in_c_when_its_signal_comes_still_exits_within_its_bound(tm
                                      "load): it is still forced out within its bound (exit 124), saying so with every thread's stack")
 def test_a_node_stuck_after_its_signal_still_exits_within_its_bound(tmp_path: Path) -> None:
     _exits_within_its_bound(tmp_path, STUCK_AFTER_SIGTERM, "stuck_node")
+
+
+STUCK_WHILE_FINALIZING = """
+import time
+from snake_ros import shutdown
+shutdown.install()
+shutdown.exit_within(1.0, "stuck_at_exit")
+
+
+class Handle:
+    def __del__(self):    # a destructor that never returns (an rclpy handle's, destroyed at the interpreter's exit)
+        time.sleep(600)
+
+
+handle = Handle()
+print("ready", flush=True)
+while not shutdown.requested():
+    time.sleep(0.01)
+"""
+
+
+@pytest.mark.reliability("shutdown", "a node stuck after its main() returned, in a destructor the interpreter's exit runs (a replay_node "
+                                     "once outlived its SIGINT by 30 s after its last log line): forced out within its bound (exit 1)")
+def test_a_node_stuck_while_the_interpreter_finalizes_still_exits_within_its_bound(tmp_path: Path) -> None:
+    """Once the interpreter finalizes no daemon thread runs Python again, so the bound's own watcher cannot end
+    the process: faulthandler's watchdog (C), armed by the last atexit handler, does, with the stack."""
+    path = tmp_path / "stuck_at_exit.py"
+    path.write_text(STUCK_WHILE_FINALIZING)
+    proc = subprocess.Popen([sys.executable, str(path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        os.kill(proc.pid, signal.SIGTERM)
+        start = time.monotonic()
+        code = proc.wait(timeout=STOP)
+        took = time.monotonic() - start
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+    err = proc.stderr.read()
+    assert code == 1 and 1.0 <= took < STOP, (code, took, err[-2000:])
+    assert "stuck_at_exit.py" in err and "__del__" in err and "Traceback" not in err, err[-2000:]
+
