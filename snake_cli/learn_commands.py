@@ -17,7 +17,7 @@ from snake_planner_node.core.collect_settings import MODES as COLLECT_MODES
 from snake_planner_node.core.collect_settings import CollectSettings, field_seeds, load_learning_config
 from snake_planner_node.core.dataset import DataError
 from snake_planner_node.core.features import FEATURE_SETS
-from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS
+from snake_planner_node.core.models import KINDS, RANK_LOSSES, TARGET_SCALINGS, TARGETS
 from snake_planner_node.core.names import REMOTE_BACKENDS
 from snake_planner_node.core.search.settings import SearchError, check_workers
 from snake_planner_node.core.search.planner import BOUND_CAP
@@ -82,6 +82,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "SVM; 0: none)")
     p.add_argument("--basis-gamma", type=positive_float, default=None,
                    help="the RBF kernel's gamma of --basis-components, on standardised features")
+    p.add_argument("--rank-loss", choices=list(RANK_LOSSES), default=None,
+                   help="kind rank: pairwise (a ranking SVM on pairs of a node's actions) or listwise (each node's "
+                        "softmax against its targets' softmax, ListNet)")
+    p.add_argument("--temperature", type=positive_float, default=None,
+                   help="kind rank, listwise: the temperature of each node's target distribution")
     p.add_argument("--config", default=None)
     p.add_argument("--json", action="store_true")
     p.set_defaults(run="snake_cli.learn_run:run_train")   # scikit-learn, scipy: imported once the arguments are good

@@ -27,7 +27,8 @@ def train_settings(config: dict[str, Any], args: argparse.Namespace) -> TrainSet
     overrides = {"kind": args.kind, "target": args.target, "features": args.features,
                  "target_scaling": args.target_scaling, "samples_per_action": 0 if args.full else args.samples_per_action, "C": args.C,
                  "fp_penalty": args.fp_penalty, "fn_penalty": args.fn_penalty,
-                 "basis_components": args.basis_components, "basis_gamma": args.basis_gamma}
+                 "basis_components": args.basis_components, "basis_gamma": args.basis_gamma,
+                 "rank_loss": args.rank_loss, "temperature": args.temperature}
     values.update({k: v for k, v in overrides.items() if v is not None})
     if args.no_normalise:
         values["normalise"] = False

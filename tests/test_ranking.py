@@ -1,4 +1,4 @@
-"""The pairwise ranking fit (issue 30, item 2): the 35 per-action linear scorers trained jointly on the order of
+"""The joint ranking fits, pairwise and listwise (issue 30, item 2): the 35 per-action linear scorers trained jointly on the order of
 the actions inside each node. On data whose order is linear in the state and whose nodes carry large shared
 offsets (what a beam never needs to know), it recovers the order a beam keeps from the pairs alone; the model
 is the same plain-array file and scores through the same ranker. (On such linear data per-action regression
@@ -13,7 +13,7 @@ import pytest
 
 from snake_planner_node.core.features import feature_names
 from snake_planner_node.core.models import ActionModels
-from snake_planner_node.core.training import TrainSettings, fit_ranking, ranking_pairs
+from snake_planner_node.core.training import TrainSettings, fit_ranking, listwise_targets, ranking_pairs
 
 ACTIONS, FEATURES, TOP = 12, "paper", 3
 
@@ -56,10 +56,11 @@ def test_ranking_pairs_pair_each_of_the_top_with_every_worse_row():
     assert len(few) == 3
 
 
-def test_the_joint_ranking_fit_learns_the_order_a_beam_keeps(tmp_path):
+@pytest.mark.parametrize("loss", ["pairwise", "listwise"])
+def test_the_joint_ranking_fit_learns_the_order_a_beam_keeps(tmp_path, loss):
     X, actions, target, groups, _ = nodes(600, seed=0)
     Xt, at, tt, gt, _ = nodes(100, seed=5)
-    settings = TrainSettings(kind="rank", features=FEATURES, C=10.0, rank_top=TOP, pairs_per_node=0)
+    settings = TrainSettings(kind="rank", features=FEATURES, C=10.0, rank_top=TOP, pairs_per_node=0, rank_loss=loss)
     ranked = fit_ranking(X, actions, target, groups, settings)
     recall = top_recall(ranked, Xt, at, tt, gt)
     assert recall >= 0.8, recall                      # chance: TOP / ACTIONS = 0.25
@@ -75,7 +76,9 @@ def test_the_joint_ranking_fit_learns_the_order_a_beam_keeps(tmp_path):
     again = ActionModels.load(path)
     assert again.kind == "rank"
     record = json.loads(again.provenance[-1])   # what `snake train` reports from (per action, as the other kinds)
-    assert set(record["converged"]) == {str(a) for a in range(ACTIONS)} and record["pairs"] > 0
+    assert set(record["converged"]) == {str(a) for a in range(ACTIONS)} and all(record["converged"].values())
+    assert record["settings"]["rank_loss"] == loss and (record["pairs"] > 0 if loss == "pairwise" else
+                                                        record["nodes"] == 600 and record["train_top_hit"] >= 0.8)
     np.testing.assert_array_equal(again.decision_function(Xt, at), ranked.decision_function(Xt, at))
 
 
@@ -92,6 +95,34 @@ def test_a_rank_model_scores_through_the_svm_ranker(tmp_path):
     assert len(set(order[:TOP]) & set(truth[:TOP])) >= TOP - 1, (order[:TOP], truth[:TOP])
 
 
+def test_listwise_targets_are_each_nodes_softmax_of_its_standardised_values():
+    target = np.array([3.0, 1.0, 2.0, 500.0, 100.0, 300.0, 7.0, 7.0])
+    groups = [np.arange(3), np.arange(3, 6), np.arange(6, 8)]
+    p = listwise_targets(target, groups, temperature=0.5)
+    for rows in groups:
+        assert p[rows].sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(p[:3], p[3:6])                  # the scale of a node's values drops out
+    assert p[0] > p[2] > p[1] and np.allclose(p[6:], 0.5)      # the order kept; a tie is uniform
+    sharper = listwise_targets(target, groups, temperature=0.1)
+    assert sharper[0] > p[0] > 1 / 3
+
+
+def test_a_listwise_fit_leaves_out_unknown_actions_and_single_row_nodes():
+    X, actions, target, groups, _ = nodes(200, seed=4)
+    known = list(range(ACTIONS - 2))                            # two actions outside the model's action set
+    lone = [np.array([len(X)])]                                 # a node of one row: nothing to order
+    Xl, al, tl = np.vstack([X, X[:1]]), np.append(actions, 0), np.append(target, 0.0)
+    models = fit_ranking(Xl, al, tl, groups + lone, TrainSettings(kind="rank", features=FEATURES, C=10.0,
+                                                                  rank_loss="listwise"), action_ids=known)
+    record = json.loads(models.provenance[-1])
+    assert list(models.action_ids) == known and record["nodes"] == 200 and all(record["converged"].values())
+
+
 def test_bad_rank_settings_are_refused():
     with pytest.raises(ValueError, match="rank_top must be >= 1"):
         TrainSettings(kind="rank", rank_top=0)
+    with pytest.raises(ValueError, match="rank_loss must be one of pairwise, listwise"):
+        TrainSettings(kind="rank", rank_loss="softmax")
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="temperature must be a positive number"):
+            TrainSettings(kind="rank", temperature=bad)

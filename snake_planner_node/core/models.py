@@ -7,8 +7,9 @@ kind "classify": LinearSVC on the sign of the reward improvement (reward_after -
   with separate class weights for false positives (negatives' weight) and false negatives (positives').
 kind "regress": LinearSVR on the reward change reward_after - node_reward (within one node this ranks the
   actions exactly as the predicted reward after would, since the node's reward is shared).
-kind "rank": the 35 scorers fit jointly as one pairwise ranking SVM on the order of the actions inside each
-  node (training.fit_ranking); a score is comparable only with the other actions' scores at the same state.
+kind "rank": the 35 scorers fit jointly on the order of the actions inside each node (training.fit_ranking),
+  as one pairwise ranking SVM or by a listwise loss (rank_loss); a score is comparable only with the other
+  actions' scores at the same state.
 
 target "one_step" (the paper's): the change after the action. target "tier_value": the best reward reached
   in the action's subtree within the rest of its tier, minus the node's reward (dataset column tier_best) -
@@ -46,6 +47,7 @@ MODEL_SCHEMA = "snake_atomic/svm_model"
 MODEL_VERSION = 3           # 3: the optional basis arrays; 2: the feature_set array (versions 1-2 still load)
 ACTION_ID_LIMIT = 1024      # an id beyond any action set: refused before it sizes an array (ids are 0..34)
 KINDS = ("classify", "regress", "rank")
+RANK_LOSSES = ("pairwise", "listwise")   # how kind "rank" is fit (training.fit_ranking)
 TARGETS = ("one_step", "tier_value")
 # How a regression target is put in one unit before the fit: "global" divides by its spread over all rows;
 # "node_z" standardises it among the actions tried from the same state (subtract the node's mean, divide by

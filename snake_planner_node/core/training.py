@@ -19,7 +19,7 @@ from sklearn.svm import LinearSVC, LinearSVR
 
 from snake_planner_node.core.basis import BasisError, FourierBasis
 from snake_planner_node.core.features import FEATURE_SETS, TIER_AWARE, feature_names
-from snake_planner_node.core.models import KINDS, TARGET_SCALINGS, TARGETS, ActionModels
+from snake_planner_node.core.models import KINDS, RANK_LOSSES, TARGET_SCALINGS, TARGETS, ActionModels
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,8 @@ class TrainSettings:
     basis_gamma: float = 0.002         # their RBF kernel's gamma, on standardised features
     rank_top: int = 5                  # kind rank: the node's best `rank_top` actions are paired with the rest
     pairs_per_node: int = 60           # kind rank: pairs sampled per node (0: every such pair)
+    rank_loss: str = "pairwise"        # kind rank: "pairwise" (a ranking SVM) or "listwise" (ListNet, per node)
+    temperature: float = 0.5           # kind rank, listwise: of the node's target distribution (smaller: sharper)
 
     def __post_init__(self) -> None:
         """The invariants every TrainSettings keeps (ValueError names the value that breaks one)."""
@@ -62,6 +64,10 @@ class TrainSettings:
             raise ValueError(f"basis_gamma must be a positive number, got {self.basis_gamma!r}")
         if self.rank_top < 1 or self.pairs_per_node < 0:
             raise ValueError(f"rank_top must be >= 1 and pairs_per_node >= 0, got {self.rank_top}, {self.pairs_per_node}")
+        if self.rank_loss not in RANK_LOSSES:
+            raise ValueError(f"rank_loss must be one of {', '.join(RANK_LOSSES)}, got {self.rank_loss!r}")
+        if not (np.isfinite(self.temperature) and self.temperature > 0):
+            raise ValueError(f"temperature must be a positive number, got {self.temperature!r}")
         if self.max_iter <= 0:
             raise ValueError(f"max_iter must be positive, got {self.max_iter}")
 
@@ -75,7 +81,7 @@ class TrainSettings:
         types = {"kind": str, "samples_per_action": int, "normalise": bool, "C": float, "fp_penalty": float,
                  "fn_penalty": float, "improvement_margin": float, "max_iter": int, "seed": int, "target": str,
                  "features": str, "target_scaling": str, "basis_components": int, "basis_gamma": float,
-                 "rank_top": int, "pairs_per_node": int}
+                 "rank_top": int, "pairs_per_node": int, "rank_loss": str, "temperature": float}
         return cls(**{k: types[k](v) for k, v in known.items()})
 
     def to_dict(self) -> dict[str, Any]:
@@ -273,14 +279,95 @@ def ranking_pairs(target: np.ndarray, groups: Sequence[np.ndarray], top: int, pe
     return np.concatenate(better).astype(int), np.concatenate(worse).astype(int)
 
 
+def listwise_targets(target: np.ndarray, groups: Sequence[np.ndarray], temperature: float) -> np.ndarray:
+    """Each row's probability in its node's target distribution (ListNet's top-one probabilities): a softmax
+    over the node's rows of their target standardised within the node, divided by `temperature` (a node whose
+    rows all tie: uniform). The scale of a node's values (metres at one state, centimetres at another) drops
+    out, as it does for the beam, which only orders them."""
+    p = np.zeros(len(target))
+    for rows in groups:
+        t = target[rows]
+        spread = t.std()
+        z = (t - t.mean()) / spread if spread > 1e-12 else np.zeros(len(t))
+        e = np.exp((z - z.max()) / temperature)
+        p[rows] = e / e.sum()
+    return p
+
+
+class _NodeSoftmax:
+    """The listwise objective of `fit_listwise` and its gradient, on rows ordered node by node."""
+
+    def __init__(self, Z: np.ndarray, block: np.ndarray, p: np.ndarray, sizes: np.ndarray, A: int, C: float):
+        self.A, self.F, self.C, self.p = A, Z.shape[1], C, p
+        self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+        self.node = np.repeat(np.arange(len(sizes)), sizes)
+        self.rows = [np.flatnonzero(block == a) for a in range(A)]   # each action's rows, and their features
+        self.Z = [Z[r] for r in self.rows]
+
+    def scores(self, W: np.ndarray) -> np.ndarray:
+        s = np.empty(len(self.p))
+        for a, rows in enumerate(self.rows):
+            s[rows] = self.Z[a] @ W[a]
+        return s
+
+    def softmax(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(each row's softmax within its node, each node's log-sum-exp)."""
+        top = np.maximum.reduceat(s, self.starts)
+        e = np.exp(s - top[self.node])
+        total = np.add.reduceat(e, self.starts)
+        return e / total[self.node], top + np.log(total)
+
+    def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        """C * (the nodes' cross-entropy of the model's softmax against p) + |w|^2 / 2 (biases free)."""
+        W = theta.reshape(self.A, self.F)
+        s = self.scores(W)
+        q, lse = self.softmax(s)
+        loss = self.C * float(lse.sum() - self.p @ s) + 0.5 * float(np.sum(W[:, :-1] ** 2))
+        g = self.C * (q - self.p)
+        grad = np.stack([self.Z[a].T @ g[rows] for a, rows in enumerate(self.rows)])
+        grad[:, :-1] += W[:, :-1]
+        return loss, grad.ravel()
+
+
+def fit_listwise(Z: np.ndarray, block: np.ndarray, target: np.ndarray, groups: Sequence[np.ndarray], A: int,
+                 settings: TrainSettings) -> tuple[np.ndarray, dict[str, Any]]:
+    """The joint scorers W (A x F, bias last) of the listwise loss (ListNet, Cao et al. 2007): at each node, the
+    cross-entropy between listwise_targets and the softmax of the node's scores, with an L2 penalty (C as the
+    SVM's: the loss's weight against |w|^2 / 2), by L-BFGS. Rows of unknown actions (block -1) are left out,
+    and nodes with fewer than two rows. The beam keeps a node's best few of 35: this loss weighs each node's
+    whole order by how far each action is from the best, where the pairs of ranking_pairs see only signs."""
+    from scipy.optimize import minimize
+
+    kept = [r[block[r] >= 0] for r in groups]
+    kept = [r for r in kept if len(r) >= 2]
+    F = Z.shape[1]
+    if not kept:
+        return np.zeros((A, F)), {"nodes": 0, "converged": True}
+    rows = np.concatenate(kept)
+    sizes = np.array([len(r) for r in kept])
+    local = np.split(np.arange(len(rows)), np.cumsum(sizes)[:-1])
+    p = listwise_targets(target[rows], local, settings.temperature)
+    objective = _NodeSoftmax(Z[rows], block[rows], p, sizes, A, settings.C)
+    result = minimize(objective, np.zeros(A * F), jac=True, method="L-BFGS-B",
+                      options={"maxiter": settings.max_iter, "maxfun": 2 * settings.max_iter})
+    W = result.x.reshape(A, F)
+    s = objective.scores(W)
+    # the share of nodes whose best row the fitted scores put in their top rank_top (on the training rows)
+    hits = [int(np.argmax(target[rows][r])) in set(np.argsort(-s[r], kind="stable")[:settings.rank_top].tolist())
+            for r in local]
+    return W, {"nodes": len(kept), "converged": bool(result.success), "iterations": int(result.nit),
+               "loss": float(result.fun), "train_top_hit": float(np.mean(hits))}
+
+
 def fit_ranking(X: np.ndarray, actions: np.ndarray, target: np.ndarray, groups: Sequence[np.ndarray],
                 settings: TrainSettings, action_ids: Sequence[int] | None = None,
                 provenance: Sequence[dict[str, Any]] = ()) -> ActionModels:
-    """The 35 per-action linear scorers fit jointly as one pairwise ranking SVM (Herbrich et al.; for search
-    guidance Garrett, Kaelbling & Lozano-Perez, IJCAI 2016): for each pair of ranking_pairs, action a's row
-    better than action b's, the hinge on w_a.z_i + b_a - (w_b.z_j + b_b) >= 1 - the order inside a node, which
-    is all a beam uses, and nothing of the node's shared offset. One scaler for all actions (so the scores are
-    comparable); the same file format as the per-action models (kind "rank": higher is better)."""
+    """The 35 per-action linear scorers fit jointly, on the order of the actions inside each node - all a beam
+    uses, and nothing of the node's shared offset. rank_loss "pairwise": one pairwise ranking SVM (Herbrich et
+    al.; for search guidance Garrett, Kaelbling & Lozano-Perez, IJCAI 2016): for each pair of ranking_pairs,
+    action a's row better than action b's, the hinge on w_a.z_i + b_a - (w_b.z_j + b_b) >= 1. "listwise":
+    fit_listwise. One scaler for all actions (so the scores are comparable); the same file format as the
+    per-action models (kind "rank": higher is better)."""
     X, actions, target, ids, basis = _inputs(X, actions, target.astype(float), settings, action_ids)
     width = X.shape[1]
     rng = np.random.Generator(np.random.PCG64(settings.seed))
@@ -292,6 +379,11 @@ def fit_ranking(X: np.ndarray, actions: np.ndarray, target: np.ndarray, groups: 
     Z = np.hstack([(X - mean) / scale, np.ones((len(X), 1))])   # the last column: each action's bias
     slot = {a: i for i, a in enumerate(ids)}
     block = np.array([slot.get(int(a), -1) for a in actions])
+    if settings.rank_loss == "listwise":
+        W, report = fit_listwise(Z, block, target, groups, len(ids), settings)
+        report = {**report, "rows": {a: int(np.count_nonzero(actions == a)) for a in ids},
+                  "converged": {a: report["converged"] for a in ids}}   # one joint fit, recorded per action
+        return _rank_models(W, width, mean, scale, ids, settings, basis, report, len(X), provenance)
     better, worse = ranking_pairs(target, groups, settings.rank_top, settings.pairs_per_node, rng)
     known = (block[better] >= 0) & (block[worse] >= 0)
     better, worse = better[known], worse[known]
@@ -318,9 +410,18 @@ def fit_ranking(X: np.ndarray, actions: np.ndarray, target: np.ndarray, groups: 
         converged = not any(issubclass(w.category, ConvergenceWarning) for w in caught)
         report["converged"] = {a: converged for a in ids}   # one joint fit, recorded per action as the other kinds
         report["pair_accuracy"] = float(np.mean((svm.decision_function(D) > 0) == (sign > 0)))
-    record = {"step": "train", "settings": settings.to_dict(), "rows_total": int(len(X)), **report}
+    return _rank_models(np.hstack([weights, bias[:, None]]), width, mean, scale, ids, settings, basis, report,
+                        len(X), provenance)
+
+
+def _rank_models(W: np.ndarray, width: int, mean: np.ndarray, scale: np.ndarray, ids: list[int],
+                 settings: TrainSettings, basis: FourierBasis | None, report: dict[str, Any], rows: int,
+                 provenance: Sequence[dict[str, Any]]) -> ActionModels:
+    """The kind-"rank" model file of joint scorers W (A x width + 1, bias last), with its training record."""
+    A = len(ids)
+    record = {"step": "train", "settings": settings.to_dict(), "rows_total": int(rows), **report}
     provenance = [json.dumps(p, sort_keys=True) for p in provenance] + [json.dumps(record, sort_keys=True)]
-    return ActionModels(kind="rank", weights=weights, bias=bias, mean=np.tile(mean, (A, 1)),
+    return ActionModels(kind="rank", weights=W[:, :width].copy(), bias=W[:, width].copy(), mean=np.tile(mean, (A, 1)),
                         scale=np.tile(scale, (A, 1)), action_ids=np.array(ids), normalised=settings.normalise,
                         provenance=provenance, feature_set=settings.features, basis=basis)
 
