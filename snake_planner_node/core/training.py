@@ -43,7 +43,7 @@ class TrainSettings:
     rank_top: int = 5                  # kind rank: the node's best `rank_top` actions are paired with the rest
     pairs_per_node: int = 60           # kind rank: pairs sampled per node (0: every such pair)
     rank_loss: str = "pairwise"        # kind rank: "pairwise" (a ranking SVM) or "listwise" (ListNet, per node)
-    temperature: float = 0.5           # kind rank, listwise: of the node's target distribution (smaller: sharper)
+    temperature: float = 0.05          # kind rank, listwise: of the node's target distribution (smaller: sharper)
 
     def __post_init__(self) -> None:
         """The invariants every TrainSettings keeps (ValueError names the value that breaks one)."""
