@@ -494,6 +494,11 @@ ROWS: list[Row] = [
                    "rubble; round 1 went 6.495 m on these fields", "scoreboard_validation_terrain_round1", RES, table=""),
     validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_terrain_round1_long", RES,
                    table=""),
+    validation_row("validation fields: rounds 0+1 fit by the listwise loss (ListNet per node, temperature 0.05, C 0.3) "
+                   "instead of the pairwise ranking SVM, rubble; round 1 went 6.495 m", "scoreboard_validation_listwise_round1",
+                   RES, table=""),
+    validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_listwise_round1_long", RES,
+                   table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
