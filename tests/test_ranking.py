@@ -60,7 +60,10 @@ def test_ranking_pairs_pair_each_of_the_top_with_every_worse_row():
 def test_the_joint_ranking_fit_learns_the_order_a_beam_keeps(tmp_path, loss):
     X, actions, target, groups, _ = nodes(600, seed=0)
     Xt, at, tt, gt, _ = nodes(100, seed=5)
-    settings = TrainSettings(kind="rank", features=FEATURES, C=10.0, rank_top=TOP, pairs_per_node=0, rank_loss=loss)
+    # (listwise at temperature 0.5: a target over the node's whole order, which is exact here; the default 0.05,
+    # chosen on real data, weighs the best action most and holds 0.77 of these top 3 sets)
+    settings = TrainSettings(kind="rank", features=FEATURES, C=10.0, rank_top=TOP, pairs_per_node=0, rank_loss=loss,
+                             temperature=0.5)
     ranked = fit_ranking(X, actions, target, groups, settings)
     recall = top_recall(ranked, Xt, at, tt, gt)
     assert recall >= 0.8, recall                      # chance: TOP / ACTIONS = 0.25

@@ -12,6 +12,7 @@ from typing import Any, Sequence
 
 import numpy as np
 from scipy import sparse
+from scipy.optimize import minimize
 from scipy.stats import rankdata
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.kernel_approximation import RBFSampler
@@ -336,8 +337,6 @@ def fit_listwise(Z: np.ndarray, block: np.ndarray, target: np.ndarray, groups: S
     SVM's: the loss's weight against |w|^2 / 2), by L-BFGS. Rows of unknown actions (block -1) are left out,
     and nodes with fewer than two rows. The beam keeps a node's best few of 35: this loss weighs each node's
     whole order by how far each action is from the best, where the pairs of ranking_pairs see only signs."""
-    from scipy.optimize import minimize
-
     kept = [r[block[r] >= 0] for r in groups]
     kept = [r for r in kept if len(r) >= 2]
     F = Z.shape[1]
