@@ -499,6 +499,13 @@ ROWS: list[Row] = [
                    RES, table=""),
     validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_listwise_round1_long", RES,
                    table=""),
+    validation_row("validation fields: aggregation round 3 (the round-2 beam's states on 6 more fields), all of rounds 0-3 "
+                   "fit pairwise as before, rubble; round 1 went 6.495 m", "scoreboard_validation_round3", RES, table=""),
+    validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_round3_long", RES, table=""),
+    validation_row("validation fields: rounds 0-3 fit by the listwise loss, rubble; round 1 went 6.495 m",
+                   "scoreboard_validation_listwise_round3", RES, table=""),
+    validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_listwise_round3_long", RES,
+                   table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
