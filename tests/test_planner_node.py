@@ -440,8 +440,10 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     else:
         print(f"{late_first} late command(s) counted: executed y_min {executed['y_min']:.3f} m of the predicted "
               f"{predicted['y_min']:.3f} m")
-    states = {json.loads(m.data)["state"] for m in probe.received("planner_status")}
-    assert {"snapshot", "searching", "executing", "done"} <= states
+    # (the status "done" follows the plan's last message on its own topic: under load it can come a little later)
+    wait_for(lambda: {"snapshot", "searching", "executing", "done"}
+             <= {json.loads(m.data)["state"] for m in probe.received("planner_status")}, 10,
+             message="the planner's status through snapshot, searching, executing and done")
 
     # Receding horizon, set at run time: one search per tier (of 1: per action) from a fresh snapshot, from where
     # it got.
