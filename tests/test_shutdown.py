@@ -124,10 +124,9 @@ libc.pthread_mutex_lock(mutex)   # locked again: the main thread never comes bac
 """
 
 
-def _exits_within_its_bound(tmp_path: Path, script: str, name: str) -> None:
-    """Run `script` (it prints "ready" when stuck as it means to be), SIGTERM it: it is forced out in its 1 s
-    bound with exit code 124 (not 0: it did not stop by itself), saying so with the stack of the file it was
-    stuck in, no traceback."""
+def _signalled_run(tmp_path: Path, script: str, name: str) -> tuple[int, float, str]:
+    """Run `script` (it prints "ready" when stuck as it means to be), SIGTERM it: (its exit code, the seconds
+    from the signal to its exit, its stderr); killed when still running STOP s later."""
     path = tmp_path / f"{name}.py"
     path.write_text(script)
     proc = subprocess.Popen([sys.executable, str(path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -142,7 +141,13 @@ def _exits_within_its_bound(tmp_path: Path, script: str, name: str) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=10)
-    err = proc.stderr.read()
+    return code, took, proc.stderr.read()
+
+
+def _exits_within_its_bound(tmp_path: Path, script: str, name: str) -> None:
+    """`script`, SIGTERMed (_signalled_run), is forced out in its 1 s bound with exit code 124 (not 0: it did not
+    stop by itself), saying so with the stack of the file it was stuck in, no traceback."""
+    code, took, err = _signalled_run(tmp_path, script, name)
     assert code == shutdown.FORCED_EXIT_CODE == 124 and 1.0 <= took < STOP, (code, took, err[-2000:])
     assert f"{name}: still stopping 1 s after SIGTERM: exiting with code 124" in err, err[-2000:]
     assert f"{name}.py" in err and "Traceback" not in err, err[-2000:]   # the stack says where it was stuck
@@ -335,21 +340,7 @@ while not shutdown.requested():
 def test_a_node_stuck_while_the_interpreter_finalizes_still_exits_within_its_bound(tmp_path: Path) -> None:
     """Once the interpreter finalizes no daemon thread runs Python again, so the bound's own watcher cannot end
     the process: faulthandler's watchdog (C), armed by the last atexit handler, does, with the stack."""
-    path = tmp_path / "stuck_at_exit.py"
-    path.write_text(STUCK_WHILE_FINALIZING)
-    proc = subprocess.Popen([sys.executable, str(path)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
-    try:
-        assert proc.stdout.readline().strip() == "ready"
-        os.kill(proc.pid, signal.SIGTERM)
-        start = time.monotonic()
-        code = proc.wait(timeout=STOP)
-        took = time.monotonic() - start
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
-    err = proc.stderr.read()
+    code, took, err = _signalled_run(tmp_path, STUCK_WHILE_FINALIZING, "stuck_at_exit")
     assert code == 1 and 1.0 <= took < STOP, (code, took, err[-2000:])
     assert "stuck_at_exit.py" in err and "__del__" in err and "Traceback" not in err, err[-2000:]
 
