@@ -97,6 +97,17 @@ def fraction(text: str) -> float:
     return value
 
 
+def share_list(text: str) -> list[float]:
+    """'0.5,0.5' -> [0.5, 0.5]: numbers >= 0, at least one of them positive (argparse type)."""
+    try:
+        values = [non_negative_float(part) for part in text.split(",")]
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers >= 0, got {text!r}") from None
+    if not any(v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected at least one positive share, got {text!r}")
+    return values
+
+
 def emit_json(payload: dict[str, Any]) -> None:
     """One JSON object on stdout."""
     sys.stdout.write(json.dumps(payload, allow_nan=False) + "\n")

@@ -1,4 +1,5 @@
-"""`snake collect`, `snake train`, `snake evaluate`: training data, per-action SVM models, held-out analyses."""
+"""`snake collect`, `snake train`, `snake blend`, `snake evaluate`: training data, per-action SVM models, held-out
+analyses."""
 from __future__ import annotations
 
 import argparse
@@ -23,12 +24,12 @@ from snake_planner_node.core.search.settings import SearchError, check_workers
 from snake_planner_node.core.search.planner import BOUND_CAP
 
 from .common import (CommandError, emit_json, fraction, id_list, non_negative_int, positive_float,
-                     positive_int, progress)
+                     positive_int, progress, share_list)
 from .search_commands import check_simulations
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add `collect`, `train` and `evaluate` to the CLI."""
+    """Add `collect`, `train`, `blend` and `evaluate` to the CLI."""
     p = sub.add_parser("collect", help="training data: searches on random rubble fields, every expansion recorded")
     p.add_argument("--fields", type=positive_int, required=True, help="number of rubble fields")
     p.add_argument("--depth", type=positive_int, default=None, help="search depth (tiered) or path length (rollout)")
@@ -90,6 +91,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", default=None)
     p.add_argument("--json", action="store_true")
     p.set_defaults(run="snake_cli.learn_run:run_train")   # scikit-learn, scipy: imported once the arguments are good
+
+    p = sub.add_parser("blend", help="one model from several of the same features: their scores, each in units of its "
+                                     "spread over a data set's nodes, summed by shares (still 35 linear scorers)")
+    p.add_argument("--model", action="append", required=True, help="model file (repeat it: two or more)")
+    p.add_argument("--shares", type=share_list, required=True,
+                   help="each model's share of the sum, in --model order, e.g. 0.5,0.5")
+    p.add_argument("--data", action="append", required=True,
+                   help="data folder(s) the score spreads are measured on (e.g. the models' training data)")
+    p.add_argument("--out", required=True, help="model file to write, e.g. models/NAME.npz")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(run="snake_cli.learn_run:run_blend")
 
     p = sub.add_parser("evaluate", help="the paper's analyses of a model on held-out fields")
     p.add_argument("--model", default=None, help="model file from `snake train` (default: the shipped models/default.npz)")

@@ -1,4 +1,4 @@
-"""`snake train` and `snake evaluate`, run once their arguments are parsed (learn_commands registers them):
+"""`snake train`, `snake blend` and `snake evaluate`, run once their arguments are parsed (learn_commands registers them):
 scikit-learn, scipy and matplotlib are imported only by a command that gets this far, so a bad argument
 is refused before the seconds those imports take (issue 28)."""
 from __future__ import annotations
@@ -14,7 +14,9 @@ from typing import Any
 import numpy as np
 
 from snake_planner_node.core.dataset import Dataset, DataError, code_version, concatenate, data_reward, load_dataset
+from snake_planner_node.core.ensemble import blend, score_spread
 from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
+from snake_planner_node.core.models import ActionModels, ModelError
 from snake_planner_node.core.training import TrainSettings, fit_dataset
 
 from .common import CommandError, default_model, emit_json, progress
@@ -121,4 +123,34 @@ def run_evaluate(args: argparse.Namespace) -> int:
     else:
         for line in summary.get("lines", []):
             print(line)
+    return 0
+
+
+def run_blend(args: argparse.Namespace) -> int:
+    """`snake blend`: one model from several (ensemble.blend), their score spreads measured on --data."""
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise CommandError(f"--out must be an .npz file, got {args.out!r}")
+    if len(args.model) < 2:
+        raise CommandError("--model: a blend needs two or more models")
+    if len(args.shares) != len(args.model):
+        raise CommandError(f"--shares has {len(args.shares)} values for {len(args.model)} models: one per --model")
+    try:
+        models = [ActionModels.load(path) for path in args.model]
+        data = load_data(args.data)
+        spreads = [score_spread(m, data) for m in models]
+        blended = blend(models, args.shares, spreads, provenance={
+            "models": [str(Path(p).resolve()) for p in args.model], "spread_data": data.provenance["folders"],
+            "code_version": code_version(), "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+    except ModelError as exc:
+        raise CommandError(str(exc)) from None
+    blended.save(out)
+    record = blended.provenance_records()[-1]
+    if args.json:
+        emit_json({"schema": "snake_atomic/blend_result@1", "out": str(out), "models": record["models"],
+                   "shares": record["shares"], "spreads": record["spreads"], "kind": blended.kind})
+    else:
+        print(f"{out}: a {blended.kind} model of {len(models)} blended ("
+              + ", ".join(f"{Path(p).name} share {s:.3g}, spread {d:.3g}"
+                          for p, s, d in zip(args.model, record["shares"], record["spreads"])) + ")")
     return 0

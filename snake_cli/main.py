@@ -33,7 +33,8 @@ from .common import CommandError, Parser, USAGE_ERROR  # noqa: E402
 COMMANDS = {
     "actions": "snake_cli.sim_commands", "terrains": "snake_cli.sim_commands", "simulate": "snake_cli.sim_commands",
     "plan": "snake_cli.search_commands",
-    "collect": "snake_cli.learn_commands", "train": "snake_cli.learn_commands", "evaluate": "snake_cli.learn_commands",
+    "collect": "snake_cli.learn_commands", "train": "snake_cli.learn_commands", "blend": "snake_cli.learn_commands",
+    "evaluate": "snake_cli.learn_commands",
     "sim_node": "snake_cli.node_commands", "executor_node": "snake_cli.node_commands",
     "planner_node": "snake_cli.node_commands", "twin_node": "snake_cli.node_commands",
     "launch": "snake_cli.node_commands",

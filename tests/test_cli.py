@@ -224,10 +224,11 @@ def test_a_closed_pipe_ends_a_command_quietly(args):
     assert "Traceback" not in err and "BrokenPipeError" not in err and err == "", err
 
 
-@pytest.mark.reliability("CLI arguments", "an argument error of collect / train / evaluate / render comes before the "
+@pytest.mark.reliability("CLI arguments", "an argument error of collect / train / blend / evaluate / render comes before the "
                                           "heavy imports (scikit-learn, scipy, matplotlib: 2-4 s), exit 2")
 @pytest.mark.parametrize("command, args", [("collect", ["--depth", "x"]), ("train", ["--kind", "x"]),
-                                           ("evaluate", ["--bogus"]), ("render", ["bag", "--fps", "abc"])])
+                                           ("blend", ["--shares", "x"]), ("evaluate", ["--bogus"]),
+                                           ("render", ["bag", "--fps", "abc"])])
 def test_argument_errors_come_before_the_heavy_imports(command, args):
     import subprocess
     import sys
