@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 import tempfile
@@ -151,9 +152,11 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
         raise SystemExit(f"scoreboard fields {outside} are not held-out seeds"
                          + (" or training seeds" if validation else ""))
     rows: dict[str, dict[int, dict]] = {}
+    rocks_end: dict[int, float] = {}
     with Planner("local", workers) as planner:
         for k, seed in enumerate(fields):
             spec = WorldSpec.load(terrain, seed)
+            rocks_end[seed] = rocks_end_y(spec.terrain)
             for row in ranked:
                 settings = SearchSettings.from_config(search="beam", depth=depth, tier=3, beam=row.beam or 5,
                                                       ranker=row.ranker, model=row.model, explore=row.explore,
@@ -165,14 +168,15 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                 rows.setdefault(row.label, {})[seed] = {"y_min": r.y_min, "evaluations": r.evaluations + r.ranker_evaluations,
                                                         "ranker_evaluations": r.ranker_evaluations,
                                                         "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped,
-                                                        "widened_tiers": r.widened_tiers, "fallback_tiers": r.fallback_tiers}
+                                                        "widened_tiers": r.widened_tiers, "fallback_tiers": r.fallback_tiers,
+                                                        "y_by_action": [round(float(step["y_min"]), 4) for step in r.steps]}
                 print(f"field {seed} {row.label}: y_min {r.y_min:+.3f} m, {r.evaluations + r.ranker_evaluations} "
                       f"simulations, {r.wall_time_s:.0f} s", file=sys.stderr)
             if gait_rows:
                 direction, runs = best_direction_gait(spec, depth)
                 rows.setdefault("gait (best direction)", {})[seed] = {
                     "y_min": runs[direction].y_min, "evaluations": 0, "wall_time_s": round(runs[direction].wall_time_s, 2),
-                    "direction": direction}
+                    "direction": direction, "y_by_action": [round(float(step["y_min"]), 4) for step in runs[direction].steps]}
             if k < tiered_fields:   # (with --no-gait too: it once skipped these)
                 settings = SearchSettings.from_config(search="tiered", depth=depth, tier=2, workers=workers)
                 r = planner.plan(spec, settings)
@@ -180,7 +184,48 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                     "y_min": r.y_min, "evaluations": r.evaluations, "wall_time_s": round(r.wall_time_s, 2)}
                 print(f"field {seed} tiered d_tier 2, unranked: y_min {r.y_min:+.3f} m, {r.evaluations} simulations, "
                       f"{r.wall_time_s:.0f} s", file=sys.stderr)
-    return {"fields": fields, "depth": depth, "workers": workers, "rows": rows, "terrain": terrain}
+    return {"fields": fields, "depth": depth, "workers": workers, "rows": rows, "terrain": terrain,
+            "rocks_end": rocks_end}
+
+
+def rocks_end_y(terrain) -> float:
+    """How far in y the field's rocks reach (each rock's centre plus half its footprint's diagonal; 0: no rocks):
+    a snake whose y_min is past it has every body beyond the last rock."""
+    return max((r.y + 0.5 * math.hypot(r.size_x, r.size_y) for r in terrain.rocks), default=0.0)
+
+
+def distance_split(board: dict) -> dict[str, dict]:
+    """Per row with the y_min after every action: where its distance was made, on the rocks (until the action
+    whose y_min first passes the field's rocks_end) or past them, summed over the fields (metres per action)."""
+    out = {}
+    for label, per in board["rows"].items():
+        runs = [(per[f]["y_by_action"], board["rocks_end"][f]) for f in board["fields"]
+                if f in per and per[f].get("y_by_action") and f in board.get("rocks_end", {})]
+        if not runs:
+            continue
+        on_m = on_n = past_m = past_n = 0.0
+        passed = []
+        for ys, end in runs:
+            k = next((i for i, y in enumerate(ys) if y >= end), None)
+            cut = len(ys) - 1 if k is None else k
+            on_m, on_n = on_m + ys[cut], on_n + cut + 1
+            past_m, past_n = past_m + ys[-1] - ys[cut], past_n + len(ys) - 1 - cut
+            if k is not None:
+                passed.append(k + 1)
+        out[label] = {"fields": len(runs), "fields_past_the_rocks": len(passed),
+                      "actions_to_pass": sum(passed) / len(passed) if passed else None,
+                      "m_per_action_on_rocks": on_m / on_n, "m_per_action_past": past_m / past_n if past_n else None}
+    return out
+
+
+def split_markdown(split: dict[str, dict]) -> str:
+    rows = [[label, f"{r['fields_past_the_rocks']} of {r['fields']}",
+             "-" if r["actions_to_pass"] is None else f"{r['actions_to_pass']:.1f}",
+             f"{1000 * r['m_per_action_on_rocks']:.1f}",
+             "-" if r["m_per_action_past"] is None else f"{1000 * r['m_per_action_past']:.1f}"]
+            for label, r in split.items()]
+    return table(rows, ["ranker / baseline", "fields where the whole snake passed the rocks", "actions to pass them (mean)",
+                        "mm per action on the rocks", "mm per action past them"])
 
 
 def gait_rows(fields: list[int], depth: int) -> dict[int, dict]:
@@ -323,6 +368,12 @@ def main() -> None:
                  f"early keeps every plan it finished): {len(board['fields'])} of {count} fields"
                  + ("; the gait rows recomputed (no search)." if not args.no_gait else ".") if args.from_log else ""),
               "", scoreboard_markdown(board)]
+        split = distance_split(board)
+        if split:
+            board["distance_split"] = split
+            md += ["", "Where the distance was made: on the rocks (every action until the one after which the snake's "
+                   "y_min, its rearmost body, is past the field's last rock) and past them, the metres summed over "
+                   "the fields and divided by the actions:", "", split_markdown(split)]
         write_section(args.section or "scoreboard", "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
         return
