@@ -506,6 +506,12 @@ ROWS: list[Row] = [
                    "scoreboard_validation_listwise_round3", RES, table=""),
     validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_listwise_round3_long", RES,
                    table=""),
+    validation_row("validation fields, rubble: round 1, the listwise fit of its data and their even blend side by side "
+                   "(the section splits each plan at the rocks' end: the two are ahead on the rocks, behind past them)",
+                   "scoreboard_validation_split", RES, table=""),
+    validation_row("validation fields: rounds 0+1 pairwise and listwise blended (`snake blend`, shares 0.5 / 0.5), "
+                   "rubble; round 1 went 6.495 m", "scoreboard_validation_blend50", RES, table=""),
+    validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_blend50_long", RES, table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
