@@ -30,6 +30,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench._report import REPO, table, write_section  # noqa: E402
@@ -283,13 +285,33 @@ def rank_board(heldout: str, models: list[tuple[str, str]]) -> dict:
     from snake_planner_node.core.models import ActionModels
 
     data = load_dataset(heldout)
+    past = past_the_rocks(data)
+    parts = {"on_rocks": ~past, "past_rocks": past} if past.any() and not past.all() else {}
     rows = {}
     for label, path in models:
-        r = rank_analysis(ActionModels.load(path), data, target="tier_value")
+        model = ActionModels.load(path)
+        r = rank_analysis(model, data, target="tier_value")
         rows[label] = {"model": path, **{k: r[k] for k in ("nodes", "top_1", "top_5", "top_10", "median_rank")}}
+        for part, mask in parts.items():
+            p = rank_analysis(model, data.subset(mask), target="tier_value")
+            rows[label][part] = {k: p[k] for k in ("nodes", "top_1", "top_5")}
         rows.setdefault("random ranker (expected)", {"model": None, "nodes": r["nodes"], **r["random_ranker"],
                                                      "median_rank": None})
     return {"heldout": heldout, "field_seeds": data.field_seeds, "rows": rows}
+
+
+def past_the_rocks(data) -> np.ndarray:
+    """Per row: whether its node's state has the whole snake past its field's last rock (the lowest y_min after
+    any of the node's actions beyond rocks_end_y)."""
+    from snake_sim_node.core.spec import WorldSpec
+
+    ends = {(t, s): rocks_end_y(WorldSpec.load(t, s).terrain) for t, s in data.fields}
+    past = np.zeros(len(data), dtype=bool)
+    c = data.columns
+    for rows in data.node_groups():
+        first = rows[0]
+        past[rows] = c["y_min_after"][rows].min() >= ends[(str(c["terrain"][first]), int(c["field_seed"][first]))]
+    return past
 
 
 def main() -> None:
@@ -329,13 +351,20 @@ def main() -> None:
         board = rank_board(args.rank, models)
         command = f"bench/learning.py --rank {args.rank}" + "".join(f" --rank-model '{m}'" for m in args.rank_model) + \
             (f" --section {args.section}" if args.section else "")
+        split = any("past_rocks" in r for r in board["rows"].values())
         lines = [[label, r["nodes"], f"{r['top_1']:.2f}", f"{r['top_5']:.2f}", f"{r['top_10']:.2f}",
-                  "-" if r["median_rank"] is None else f"{r['median_rank']:g}"] for label, r in board["rows"].items()]
+                  "-" if r["median_rank"] is None else f"{r['median_rank']:g}"]
+                 + ([f"{r[part]['top_5']:.2f} ({r[part]['nodes']})" if part in r else "-"
+                     for part in ("on_rocks", "past_rocks")] if split else [])
+                 for label, r in board["rows"].items()]
         md = [f"### Rank analysis (`{command}`)", "",
               f"Held-out nodes: every fully expanded node of `{args.rank}` (fields {', '.join(map(str, board['field_seeds']))}, "
               "never trained on). top-k: the share of nodes whose truly best action - the best reward within the rest "
-              "of its tier (tier value) - is among the ranker's first k.", "",
-              table(lines, ["ranker", "nodes", "top-1", "top-5", "top-10", "median rank of the best"])]
+              "of its tier (tier value) - is among the ranker's first k."
+              + (" The last two columns split the nodes: the snake on its field's rocks, or wholly past them (the "
+                 "lowest y_min after any of the node's actions beyond the last rock); nodes in brackets." if split else ""),
+              "", table(lines, ["ranker", "nodes", "top-1", "top-5", "top-10", "median rank of the best"]
+                        + (["top-5 on the rocks", "top-5 past them"] if split else []))]
         write_section(args.section or "rank", "\n".join(md), board, doc=RESULTS_DOC)
         print("\n".join(md))
         return
