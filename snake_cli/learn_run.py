@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from snake_planner_node.core.dataset import Dataset, DataError, code_version, concatenate, data_reward, load_dataset
-from snake_planner_node.core.ensemble import blend, score_spread
+from snake_planner_node.core.ensemble import blend, check_compatible, score_spread
 from snake_planner_node.core.evaluate import EvaluateOptions, EvaluationError, evaluate
 from snake_planner_node.core.models import ActionModels, ModelError
 from snake_planner_node.core.training import TrainSettings, fit_dataset
@@ -137,6 +137,7 @@ def run_blend(args: argparse.Namespace) -> int:
         raise CommandError(f"--shares has {len(args.shares)} values for {len(args.model)} models: one per --model")
     try:
         models = [ActionModels.load(path) for path in args.model]
+        check_compatible(models)   # before the data is read: a refusal costs no seconds
         data = load_data(args.data)
         spreads = [score_spread(m, data) for m in models]
         blended = blend(models, args.shares, spreads, provenance={

@@ -32,7 +32,8 @@ def score_spread(models: ActionModels, data: Dataset) -> float:
     return float(np.mean(np.std(models.scores(states), axis=1)))
 
 
-def _check_compatible(models: Sequence[ActionModels]) -> None:
+def check_compatible(models: Sequence[ActionModels]) -> None:
+    """ModelError unless the models can be summed: one kind, one feature set, no basis, the same actions."""
     first = models[0]
     for m in models[1:]:
         if m.kind != first.kind:
@@ -57,7 +58,7 @@ def blend(models: Sequence[ActionModels], shares: Sequence[float], spreads: Sequ
         raise ModelError(f"shares must be non-negative with a positive sum, got {list(shares)}")
     if any(not np.isfinite(s) or s <= 0 for s in spreads):
         raise ModelError(f"spreads must be positive, got {list(spreads)}")
-    _check_compatible(models)
+    check_compatible(models)
     first = models[0]
     rows = {int(a): i for i, a in enumerate(first.action_ids)}
     total = float(sum(shares))
