@@ -515,6 +515,10 @@ ROWS: list[Row] = [
     validation_row("validation fields: the blend nearer round 1 (shares 0.75 / 0.25), rubble; round 1 went 6.495 m",
                    "scoreboard_validation_blend25", RES, table=""),
     validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_blend25_long", RES, table=""),
+    validation_row("validation fields: round 1 with a narrower last level (leaf 4, leaf 3 of beam 5), rubble; round 1 "
+                   "went 6.495 m with 3,545 simulations a plan", "scoreboard_validation_round1_leaf43", RES, table=""),
+    validation_row("the same on rubble_long; round 1 went 5.386 m with 3,646", "scoreboard_validation_round1_leaf43_long",
+                   RES, table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
