@@ -228,6 +228,30 @@ def test_a_tier_pruned_everywhere_as_backtracking_is_searched_again_without_that
     assert settings_bound(dataclasses.replace(settings, backtrack_fallback=False)) == n + n < worst.evaluations
 
 
+@pytest.mark.parametrize("split", [True, False], ids=["node and branch tasks", "whole subtrees"])
+def test_progress_never_goes_back_when_a_tier_is_searched_again(monkeypatch, split):
+    """A tier searched again without the backtrack rule reports its work a second time: the fraction shown
+    stays where it was (a progress bar and its ETA never run back), each tier is reported done once, and the
+    last report is 1 with every simulation counted."""
+    n, k = 6, 2
+    monkeypatch.setattr("snake_planner_node.core.search.planner.make_ranker", lambda *a, **kw: AllRanker())
+    monkeypatch.setattr("snake_planner_node.core.search.planner.split_below_first_level", lambda settings: split)
+    root = FakeRoot(n, prune=lambda p: "backtrack" if len(p) == 3 else None)   # tier 2's first level slides back
+    seen = []
+    with Planner("inline") as planner:
+        result = planner.plan(root, settings_for(root, search="beam", depth=4, tier=2, beam=k, ranker="svm"),
+                              progress=lambda f, i, e: seen.append((f, i, e)))
+    assert result.fallback_tiers == 1 and len(result.actions) == 4
+    fractions = [f for f, _, _ in seen]
+    assert fractions == sorted(fractions) and fractions[-1] == pytest.approx(1.0)
+    assert [f for f in fractions if f == pytest.approx(0.5)] == [pytest.approx(0.5)]   # tier 1 done: once
+    # while tier 2 is searched again the fraction holds below 1 and the simulations go on being counted
+    held = [(e, e2) for (f, i, e), (f2, i2, e2) in zip(seen, seen[1:]) if i == i2 == 1 and f == f2 < 1]
+    assert held and any(e2 > e for e, e2 in held)
+    assert seen[-1][2] == result.evaluations
+    assert [e for _, _, e in seen] == sorted(e for _, _, e in seen)
+
+
 def test_ties_are_broken_by_the_lower_action_id():
     root = FakeRoot(5, reward=lambda p: float(p[-1] % 2) if p else 0.0)   # every odd last action ties
     result = run(root, search="exhaustive", depth=2, prune=False)

@@ -44,6 +44,20 @@ from snake_planner_node.core.search.tasks import (BranchTask, GotoTask, Job, Nod
 Progress = Callable[[float, int, int], None]   # (fraction done, tier index, evaluations so far)
 
 
+def monotone(progress: Progress | None) -> Progress | None:
+    """`progress` with a fraction that never goes back: a tier searched again (the backtrack fallback)
+    reports its fractions a second time, which a progress bar and its ETA would show as time running back."""
+    if progress is None:
+        return None
+    done = 0.0
+
+    def report(fraction: float, index: int, evaluations: int) -> None:
+        nonlocal done
+        done = max(done, fraction)
+        progress(done, index, evaluations)
+    return report
+
+
 def tree_size(n: int, depth: int, tier: int, beam: int | None = None) -> int:
     """Simulations of a search without pruning: (depth / tier) * (K + K^2 + ... + K^tier), K = beam or n."""
     k = n if beam is None else beam
@@ -150,6 +164,7 @@ class Planner:
         if settings.search == "gait":
             return run_gait(root, settings, progress)
         ranker = _ranker(settings)
+        progress = monotone(progress)
         job = Job(root=root, ranker=ranker, settings=settings, featurizer=featurizer, terrain=terrain)
         total = TaskResult()
         prefix: tuple[int, ...] = ()
@@ -171,6 +186,8 @@ class Planner:
                                         progress, cancel, backtrack=False)
                     again.fallback_tiers += 1
                     tier_total.merge(again)
+                if progress:   # the tier is done once, whether or not it was searched again
+                    progress((index + 1) / tiers, index, total.evaluations + tier_total.evaluations)
                 best = tier_total.best
                 tier_total.best = None
                 total.merge(tier_total)
@@ -222,8 +239,8 @@ class Planner:
                     nonlocal finished, running
                     finished += 1
                     running += result.evaluations
-                    if progress:
-                        progress((index + finished / len(tasks)) / tiers, index, running)
+                    if progress:   # (below 1: plan() reports the tier done, after a fallback search)
+                        progress((index + min(0.99, finished / len(tasks))) / tiers, index, running)
 
                 results = self.backend.run(tasks, cancel, report)
                 for result in results:          # task order: deterministic whatever the arrival order
@@ -294,8 +311,6 @@ class Planner:
                 expected += len(extra) * (1 + beam)
                 for result in self.backend.run(extra, cancel, report, more):
                     tier_total.merge(result)
-        if progress:
-            progress((index + 1) / settings.tiers, index, seen["evaluations"])
         return tier_total
 
 
