@@ -29,8 +29,20 @@ def machine() -> str:
                                 text=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = "unknown"
-    return (f"{os.cpu_count()} cores, {cpu}, Python {platform.python_version()}, "
+    return (f"{os.cpu_count()} cores, {cpu}, {numpy_simd()}, Python {platform.python_version()}, "
             f"{datetime.now(timezone.utc):%Y-%m-%d %H:%M} UTC, commit {commit}")
+
+
+def numpy_simd() -> str:
+    """The SIMD targets numpy's functions dispatch to here (numpy.lib.introspect). A plan is reproducible bit for
+    bit only where these match: numpy's AVX-512 kernels round some results differently from its AVX2 ones, and a
+    plan diverges from the first bit that differs (docs/results.md, "Reproducing a record")."""
+    try:
+        from numpy.lib.introspect import opt_func_info
+    except ImportError:          # numpy < 2.0
+        return "numpy SIMD unknown"
+    targets = {v["current"] for f in opt_func_info().values() for v in f.values()}
+    return "numpy SIMD " + "/".join(sorted(t for t in targets if not t.startswith("baseline")) or ["baseline"])
 
 
 def write_section(name: str, markdown: str, results: dict | None = None, doc: Path = PERFORMANCE) -> None:

@@ -516,9 +516,14 @@ ROWS: list[Row] = [
                    "scoreboard_validation_blend25", RES, table=""),
     validation_row("the same on rubble_long; round 1 went 5.386 m", "scoreboard_validation_blend25_long", RES, table=""),
     validation_row("validation fields: round 1 with a narrower last level (leaf 4, leaf 3 of beam 5), rubble; round 1 "
-                   "went 6.495 m with 3,545 simulations a plan", "scoreboard_validation_round1_leaf43", RES, table=""),
-    validation_row("the same on rubble_long; round 1 went 5.386 m with 3,646", "scoreboard_validation_round1_leaf43_long",
+                   "went 6.477 m with 3,598 simulations a plan on the same machine (the next rows)",
+                   "scoreboard_validation_round1_leaf43", RES, table=""),
+    validation_row("the same on rubble_long; round 1 went 5.443 m with 3,746", "scoreboard_validation_round1_leaf43_long",
                    RES, table=""),
+    validation_row("validation fields: round 1 (beam 5) on 25 Dec's machine (numpy's AVX-512 kernels), rubble; 6.495 m "
+                   "on 24 Dec's (AVX2)", "scoreboard_validation_round1_beam5_today", RES, table=""),
+    validation_row("the same on rubble_long; 5.386 m on 24 Dec's", "scoreboard_validation_round1_beam5_today_long", RES,
+                   table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
