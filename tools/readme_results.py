@@ -428,6 +428,10 @@ ROWS: list[Row] = [
     Row("the same on the board where the state matters (rubble_long: rocks all the way, issue 30)",
         "scoreboard_round1_long", RES, SCOREBOARD_CELL, ISSUE30_GOAL, reward=True,
         met=lambda d: random_ratio_met(d, ROUND1)),
+    Row("the same on rubble_long on 5 held-out fields like rubble's (run on 25 Dec's machine, whose numpy kernels "
+        "round differently: docs/results.md, Reproducing a record)",
+        "scoreboard_round1_long5", RES, SCOREBOARD_CELL, ISSUE30_GOAL, reward=True,
+        met=lambda d: random_ratio_met(d, ROUND1)),
     Row("distance per simulation, rubble: the round-1 model's beams beside the unranked tiered search (d_tier 2) on "
         "the same held-out fields, the tiered search from its own run (deterministic)",
         "scoreboard_round1", RES, ROUND1_TIERED[0], TIERED_GOAL, reward=True,
