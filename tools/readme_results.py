@@ -438,6 +438,10 @@ ROWS: list[Row] = [
         met=ROUND1_TIERED[1], also="scoreboard_per_simulation_rubble"),
     Row("the same on rubble_long", "scoreboard_round1_long", RES, ROUND1_TIERED[0], TIERED_GOAL, reward=True,
         met=ROUND1_TIERED[1], also="scoreboard_per_simulation_rubble_long"),
+    Row("the same on rubble_long on 5 held-out fields, the tiered search and the beam side by side (run on 25 Dec's "
+        "machine, whose numpy kernels round differently: docs/results.md, Reproducing a record)",
+        "scoreboard_round1_tiered_long5", RES, per_simulation_cell, TIERED_GOAL, reward=True,
+        met=lambda d: per_simulation_met(d, ROUND1)),
     Row("a cheaper learned beam (the round-1 model at leaf 2, or beam 3) beside the beam 5 shipped until round 1 "
         "(the round-0 model), rubble: distance and simulations as shares of it",
         "scoreboard_round1", RES, ROUND1_CHEAPER_CELL[0],
