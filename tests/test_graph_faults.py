@@ -47,6 +47,14 @@ def watch(probe: Probe) -> None:
         probe.subscribe(topic, kind, graph_names.QOS[topic])
 
 
+def matched_to_the_plan(probe: Probe) -> None:
+    """Until the probe's subscriptions are matched with the executor's and the planner's publishers: a 6-action
+    plan runs in seconds, and a probe that matches the executor later under load misses every `started` event
+    of it (the likely cause of a CI run beside a burner, 25 Dec, waiting 60 s for the first action's `started`)."""
+    for topic in ("action_status", "plan", "planner_status"):
+        probe.wait_for_publisher(topic, START)
+
+
 def clock(probe: Probe) -> float:
     msgs = probe.received("/clock")
     return messages.from_time(msgs[-1].clock) if msgs else -1.0
@@ -281,6 +289,7 @@ def test_kill_9_sim_during_a_plan_executor_halts_planner_fails_clearly_and_both_
     executor = processes.snake("executor_node")
     plan_node = planner(processes, "-p", "depth:=6", "-p", "action_timeout:=5.0")
     watch(probe)
+    matched_to_the_plan(probe)
     n = len(plans(probe))
     assert probe.call("planner/plan", Trigger, timeout=START).success
     wait_for(lambda: statuses(probe, "started"), START, message="the first action started")
@@ -318,6 +327,7 @@ def test_kill_9_executor_during_a_plan_the_sim_runs_on_and_a_restarted_executor_
     executor = processes.snake("executor_node")
     plan_node = planner(processes, "-p", "depth:=6", "-p", "action_timeout:=3.0")
     watch(probe)
+    matched_to_the_plan(probe)
     n = len(plans(probe))
     assert probe.call("planner/plan", Trigger, timeout=START).success
     wait_for(lambda: statuses(probe, "started"), START, message="the first action started")
