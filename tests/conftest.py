@@ -78,11 +78,19 @@ class Processes(GraphProcesses):
 
     stop = staticmethod(stop_process)   # one process: SIGINT, then SIGKILL to its group; its exit code
 
-    def stop_all(self) -> None:
+    def stop_all(self, show_logs: bool = False) -> None:
+        """Stop every process; with `show_logs` (a failed test), print the end of each one's stderr that the
+        test left unread, so that a failure on CI says what the nodes said."""
         try:
             super().stop_all()
         finally:
-            for proc in self.started:
+            for (name, proc) in self.procs:
+                if show_logs and proc.stderr and not proc.stderr.closed:
+                    try:
+                        tail = proc.stderr.read()[-LOG_TAIL_CHARS:]
+                    except (OSError, ValueError):   # read by the test already
+                        tail = ""
+                    print(f"--- {name} (pid {proc.pid}, exit {proc.returncode}): the end of its stderr ---\n{tail}")
                 for stream in (proc.stdout, proc.stderr):
                     if stream:
                         stream.close()
@@ -102,13 +110,25 @@ def probe(ros_env):
     p.close()
 
 
+LOG_TAIL_CHARS = 4000
+
+
+@pytest.hookimpl(wrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item, call):
+    """Keep each phase's report on the test item (the `processes` fixture shows the nodes' logs on a failure)."""
+    report = yield
+    setattr(item, f"report_{report.when}", report)
+    return report
+
+
 @pytest.fixture
-def processes(ros_env) -> Iterator[Processes]:
+def processes(ros_env, request) -> Iterator[Processes]:
     procs = Processes(ros_env)
     try:
         yield procs
     finally:
-        procs.stop_all()
+        report = getattr(request.node, "report_call", None)
+        procs.stop_all(show_logs=report is not None and report.failed)
 
 
 def process_gone(pid: int) -> bool:
