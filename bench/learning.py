@@ -171,14 +171,14 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                                                         "ranker_evaluations": r.ranker_evaluations,
                                                         "wall_time_s": round(r.wall_time_s, 2), "stopped": r.stopped,
                                                         "widened_tiers": r.widened_tiers, "fallback_tiers": r.fallback_tiers,
-                                                        "y_by_action": [round(float(step["y_min"]), 4) for step in r.steps]}
+                                                        "y_by_action": y_by_action(r.steps)}
                 print(f"field {seed} {row.label}: y_min {r.y_min:+.3f} m, {r.evaluations + r.ranker_evaluations} "
                       f"simulations, {r.wall_time_s:.0f} s", file=sys.stderr)
             if gait_rows:
                 direction, runs = best_direction_gait(spec, depth)
                 rows.setdefault("gait (best direction)", {})[seed] = {
                     "y_min": runs[direction].y_min, "evaluations": 0, "wall_time_s": round(runs[direction].wall_time_s, 2),
-                    "direction": direction, "y_by_action": [round(float(step["y_min"]), 4) for step in runs[direction].steps]}
+                    "direction": direction, "y_by_action": y_by_action(runs[direction].steps)}
             if k < tiered_fields:   # (with --no-gait too: it once skipped these)
                 settings = SearchSettings.from_config(search="tiered", depth=depth, tier=2, workers=workers)
                 r = planner.plan(spec, settings)
@@ -188,6 +188,11 @@ def scoreboard(fields: list[int], tiered_fields: int, depth: int, workers: int,
                       f"{r.wall_time_s:.0f} s", file=sys.stderr)
     return {"fields": fields, "depth": depth, "workers": workers, "rows": rows, "terrain": terrain,
             "rocks_end": rocks_end}
+
+
+def y_by_action(steps: list[dict]) -> list[float]:
+    """The y_min after every action of a plan or gait run (to the 0.1 mm the scoreboard keeps)."""
+    return [round(float(step["y_min"]), 4) for step in steps]
 
 
 def rocks_end_y(terrain) -> float:
