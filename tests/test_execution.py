@@ -131,6 +131,178 @@ def test_cancel_wakes_a_wait_at_once_and_a_silent_executor_times_out(reward_sett
         monitor.execute([3], executor.send, 0.3, True, lambda m: None)
 
 
+class CoreExecutor:
+    """The executor's own core (snake_sim_node.core.executor.ActionExecutor) behind a transport that delivers an
+    id `transit` s after it was sent, ticked by a simulator thread at `speed` x real time; while `paused`, the frozen
+    state is sent again and again with its stamp (as sim_node's heartbeat), so an action starts and never ends."""
+
+    DT = 1 / 60
+    speed = 10.0   # x real time
+
+    def __init__(self, monitor: ExecutionMonitor, transit: float = 0.0):
+        from snake_sim_node.core.actions import ActionSet
+        from snake_sim_node.core.executor import ActionExecutor
+        from snake_sim_node.core.robot import RobotModel
+
+        robot = RobotModel.load(None)
+        self.core = ActionExecutor(robot, ActionSet.load(None, robot.pair_count), 1 / self.DT)
+        self.monitor, self.transit = monitor, transit
+        self.q, self.x = np.zeros(robot.joint_count), np.zeros((robot.body_count, 3))
+        self.lock = threading.Lock()
+        self.stamp, self.paused, self.running = 0.0, False, True
+        self.stops = 0
+        self.thread = threading.Thread(target=self.tick, daemon=True)
+        self.thread.start()
+
+    def events(self, events: list[dict]) -> None:
+        for event in events:
+            self.monitor.add_event(event)
+
+    def tick(self) -> None:
+        while self.running:
+            time.sleep(self.DT / self.speed)
+            with self.lock:
+                if not self.paused:
+                    self.stamp += self.DT
+                self.monitor.add_joint_state(self.stamp, self.q)
+                self.monitor.add_poses(self.stamp, self.x)
+                self.events(self.core.on_state(self.q, self.stamp)[1])
+
+    def send(self, action_id: int) -> None:
+        def take() -> None:
+            with self.lock:
+                self.events(self.core.submit(action_id, self.stamp))
+        threading.Timer(self.transit, take).start()
+
+    def stop(self) -> None:
+        """executor/stop."""
+        with self.lock:
+            self.stops += 1
+            self.events(self.core.stop(self.stamp, "stopped on executor/stop"))
+
+    def close(self) -> None:
+        self.running = False
+        self.thread.join(timeout=5.0)
+
+
+@pytest.mark.reliability("services", "an id still in transit when a cancel's executor/stop reaches the executor "
+                                     "is stopped once the executor has taken it (the executor's own core, a 0.3 s "
+                                     "transport): the next plan runs on the simulator it paused; without the second "
+                                     "stop its first id waits behind the cancelled plan's")
+@pytest.mark.parametrize("stopped_after", [True, False])
+def test_an_id_in_transit_at_a_cancel_never_runs_after_the_plan(reward_settings, stopped_after):
+    """planner_node's cancel sends executor/stop at once; an id still on its way is queued after that stop.
+    The cancelled execution stops it once the executor has taken it; without that, the next plan's first id
+    waits behind it, on the simulator that plan paused for its search: until the action timeout (CI, 25 Dec),
+    now a failure at once that says so."""
+    monitor = ExecutionMonitor(threading.Event())
+    monitor.set_reference(np.zeros((10, 3)), reward_settings)
+    executor = CoreExecutor(monitor, transit=0.3)
+    try:
+        def send_then_cancel(action_id: int) -> None:
+            executor.send(action_id)
+            executor.stop()   # the cancel's executor/stop overtakes the id
+            monitor.cancel.set()
+            monitor.wake()
+        with pytest.raises(PlanCancelled):
+            monitor.execute([3, 7], send_then_cancel, 5.0, True, lambda m: None,
+                            stop=executor.stop if stopped_after else None)
+        if not stopped_after:   # what the planner did before: the id starts after the plan has ended
+            wait = time.monotonic() + 5.0
+            while executor.core.active is None and time.monotonic() < wait:
+                time.sleep(0.01)
+            assert executor.core.active is not None and executor.core.active.id == 3
+        else:
+            assert executor.stops == 2 and executor.core.active is None and not executor.core.queue
+        # the next plan: the simulator paused for its search, resumed when its first action starts
+        monitor.cancel.clear()
+        with executor.lock:
+            executor.paused = True
+        executor.transit = 0.0
+        done: list = []
+
+        def resume() -> None:
+            with executor.lock:
+                executor.paused = False
+        if stopped_after:
+            monitor.execute([5], executor.send, 5.0, True, done.append, on_started=resume, stop=executor.stop)
+            assert len(done) == 1 and executor.stops == 2
+        else:
+            with pytest.raises(PlanFailed, match=r"action 5 was queued behind action 3, which another client's id "
+                                                 r"started after the round's snapshot"):
+                monitor.execute([5], executor.send, 5.0, True, done.append, on_started=resume)
+    finally:
+        executor.close()
+
+
+@pytest.mark.reliability("services", "a round's snapshot waits until the executor is idle: another client's action "
+                                     "(the executor's own core) ends first; an executor busy past the wait fails it, "
+                                     "naming what runs; a silent one (killed, or its clock frozen) is not waited for")
+def test_a_round_waits_for_another_clients_action_to_end(reward_settings, monkeypatch):
+    from snake_planner_node.core import execution
+
+    monkeypatch.setattr(execution, "QUIET_S", 1.0)   # (5 s in the node; the test's waits scale with it)
+    monitor = ExecutionMonitor(threading.Event())
+    executor = CoreExecutor(monitor)
+    try:
+        monitor.wait_idle(0.1)   # nothing heard from the executor yet: idle
+        executor.send(3)         # another client's id
+        while executor.core.active is None:
+            time.sleep(0.01)
+        monitor.wait_idle(10.0)
+        assert executor.core.active is None and [e["event"] for _, e in monitor.events][-1] == "done"
+        executor.speed = 1.0     # real time: 12 actions of 0.5 s
+        for _ in range(12):
+            executor.send(4)
+        while executor.core.active is None:
+            time.sleep(0.01)
+        t0 = time.monotonic()
+        with pytest.raises(PlanFailed, match=r"the executor is still busy after 1.5 s \(action 4 running, \d+ queued"):
+            monitor.wait_idle(0.3)   # (at least QUIET_S + 0.5)
+        assert 1.5 <= time.monotonic() - t0 < 2.5
+        threading.Timer(0.2, lambda: (monitor.cancel.set(), monitor.wake())).start()
+        with pytest.raises(PlanCancelled):
+            monitor.wait_idle(30.0)
+        monitor.cancel.clear()
+        with executor.lock:
+            executor.paused = True   # an action that never ends, and no event
+        t0 = time.monotonic()
+        monitor.wait_idle(30.0)
+        assert executor.core.active is not None and time.monotonic() - t0 < 2.0
+        assert time.monotonic() - monitor.last_event_at >= 1.0   # waited for the silence since the last event
+    finally:
+        executor.close()
+
+
+def test_an_execution_that_ends_early_stops_only_what_it_left_running(reward_settings):
+    """Every id ended (a failure after the last done): no stop; an executor that never answers: the stop
+    comes after SETTLE_S, not never."""
+    from snake_planner_node.core import execution
+
+    monitor = ExecutionMonitor(threading.Event())
+    monitor.set_reference(np.zeros((10, 3)), reward_settings)
+    executor = CoreExecutor(monitor)
+    try:
+        def fail_after_done(metrics) -> None:
+            raise PlanFailed("the robot left the field")
+        with pytest.raises(PlanFailed, match="left the field"):
+            monitor.execute([3], executor.send, 5.0, True, fail_after_done, stop=executor.stop)
+        assert executor.stops == 0
+    finally:
+        executor.close()
+    silent = ExecutionMonitor(threading.Event())
+    stops: list[float] = []
+    t0 = time.monotonic()
+    with pytest.raises(PlanFailed, match=r"not started after the action timeout \(no action_status event since"):
+        silent.execute([3], lambda a: None, 0.2, True, lambda m: None, stop=lambda: stops.append(time.monotonic()))
+    assert len(stops) == 1 and execution.SETTLE_S <= stops[0] - t0 - 0.2 < execution.SETTLE_S + 1.0
+    heard = ExecutionMonitor(threading.Event())   # a timeout says what the executor said last
+    heard.add_event({"event": "started", "id": 8, "reason": "", "stamp": 0.0, "active": 8, "queue_length": 0})
+    with pytest.raises(PlanFailed, match=r"action 8 not done after the action timeout \(the executor's last event, "
+                                         r"started of 8, had action 8 running and 0 queued: is executor_node running\?\)"):
+        heard.wait_event(8, "done", 0, time.monotonic() + 0.1)
+
+
 def test_a_done_without_its_stamped_state_fails_after_the_timeout(reward_settings):
     monitor = monitor_for(reward_settings)
     monitor.add_joint_state(2.0, np.zeros(4))

@@ -222,6 +222,44 @@ def test_plan_accepted_right_after_cancel_and_logged(processes, ros_env):
     assert "Traceback" not in err
 
 
+@pytest.mark.reliability("services", "an id sent by hand, then planner/plan at once: the plan's snapshot waits until "
+                                     "that action has ended (paused for the search, the simulator froze it and the "
+                                     "plan's first id waited behind it until the action timeout) and the plan runs to "
+                                     "its end, its actions after it")
+def test_a_plan_waits_for_an_action_sent_by_hand(processes, ros_env):
+    from std_msgs.msg import Int32
+
+    processes.snake("sim_node")
+    processes.snake("executor_node")
+    processes.snake("planner_node", "--ros-args", "-p", "ranker:=all", "-p", "backend:=inline", "-p", "search:=greedy",
+                    "-p", "depth:=2", "-p", "action_timeout:=10.0")
+    probe = Probe(ros_env)
+    try:
+        probe.subscribe("action_status", String, graph_names.QOS["action_status"])
+        probe.subscribe("plan", String, graph_names.QOS["plan"])
+        probe.call("executor/stop", Trigger, timeout=START)
+        probe.call("planner/cancel", Trigger, timeout=START)
+        # the planner hears the executor's events (the graph shows its subscription; DDS matches just after)
+        wait_for(lambda: any(i.node_name == "planner_node"
+                             for i in probe.node.get_subscriptions_info_by_topic("/snake/action_status")), 30,
+                 message="the planner's action_status subscription")
+        probe.publish("atomic_action", Int32(data=-1), graph_names.QOS["atomic_action"])   # (rejected if it goes)
+        probe.wait_for_subscriber("atomic_action")
+        probe.wait_for_publisher("action_status")
+        time.sleep(1.0)
+        probe.publish("atomic_action", Int32(data=3), graph_names.QOS["atomic_action"])
+        events = lambda: [json.loads(m.data) for m in probe.received("action_status")]   # noqa: E731
+        wait_for(lambda: any(e["event"] == "started" for e in events()), 30, message="the action sent by hand started")
+        start_plan(probe, 1)
+        end = wait_for(lambda: next((p for p in plans(probe) if p["state"] in ("done", "failed", "cancelled")), None),
+                       120, message="the plan's end")
+        assert end["state"] == "done" and len(end["executed"]) == 2, end
+        runs = [(e["event"], e["id"]) for e in events() if e["event"] in ("started", "done")]
+        assert runs == [("started", 3), ("done", 3)] + [(kind, a) for a in end["actions"] for kind in ("started", "done")], runs
+    finally:
+        probe.close()
+
+
 @pytest.mark.reliability("services", "a plan that has published its end (failed) while its thread still resumes a slow "
                                      "simulator: planner/plan at once is accepted (not 'already planning') and starts "
                                      "after that resume; exit 0 on SIGINT, no traceback")

@@ -27,6 +27,8 @@ SUBSCRIBED = ("action_status", "joint_states", "body_poses")   # the topics this
 class ExecutorLink:
     """The executor's topics and service for the plan thread (its waits end on `cancel`)."""
 
+    STOP_S = 2.0   # s: what the plan thread waits for executor/stop's answer
+
     def __init__(self, node: Node, cancel: threading.Event) -> None:
         self.log, self.cancel = node.get_logger(), cancel
         # action_status events, joint states and poses, and the execution protocol's waits on them
@@ -77,12 +79,29 @@ class ExecutorLink:
                 raise PlanFailed(f"nobody subscribes to atomic_action after {timeout:g} s (is executor_node running?)")
             time.sleep(0.02)
         self.monitor.execute(actions, lambda action_id: self.action_pub.publish(Int32(data=action_id)), timeout,
-                             lookahead, on_done, on_started)
+                             lookahead, on_done, on_started, stop=self.stop_and_wait)
+
+    def wait_idle(self, timeout: float) -> None:
+        """Until the executor runs and holds no action (ExecutionMonitor.wait_idle)."""
+        self.monitor.wait_idle(timeout)
 
     def stop(self) -> None:
         """Have the executor drop what it was given (when its service is there; never waited for)."""
         if self.stop_client.service_is_ready():
             self.stop_client.call_async(Trigger.Request())
+
+    def stop_and_wait(self) -> None:
+        """executor/stop from the plan thread, answered within STOP_S (a warning when it is not)."""
+        if not self.stop_client.service_is_ready():
+            self.log.warning("executor/stop is not available: the ids this plan sent may still run")
+            return
+        future = self.stop_client.call_async(Trigger.Request())
+        deadline = time.monotonic() + self.STOP_S
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        if not future.done():
+            self.stop_client.remove_pending_request(future)
+            self.log.warning(f"executor/stop did not answer in {self.STOP_S:g} s: the ids this plan sent may still run")
 
     def wake(self) -> None:
         """Wake the execution waits at once (after the cancel event was set)."""

@@ -86,8 +86,10 @@ class GraphRobot:
         self.spec: Any = None
 
     def take_snapshot(self) -> dict[str, Any]:
-        """Pause the simulator (when asked) and take the round's root from the snapshot service."""
+        """Once the executor is idle, pause the simulator (when asked) and take the round's root from the
+        snapshot service."""
         self.out.publish_status("snapshot")
+        self.link.wait_idle(self.action_timeout)
         if self.pause:
             self.sim.pause(True, self.snapshot_timeout)
         root = self.sim.snapshot(self.snapshot_timeout)
