@@ -235,7 +235,9 @@ def test_bad_start_up_parameters_say_why_and_exit_2(tmp_path, node, args, match)
 def test_set_parameters_on_running_nodes_is_refused_with_a_reason(processes, probe):
     sim = processes.snake("sim_node")
     executor = processes.snake("executor_node")
-    planner = processes.snake(*planner_cmd())
+    # (snapshot_timeout 20 s, not the 2 s of planner_cmd: beside a collection the planner once had not yet
+    # discovered sim/pause 2 s into its plan)
+    planner = processes.snake(*planner_cmd("-p", "snapshot_timeout:=20.0"))
     probe.subscribe("plan", String, graph_names.QOS["plan"])
     cases = [("sim_node", "real_time_factor", 5.0, "read-only"), ("executor_node", "queue_size", 5, "read-only"),
              ("planner_node", "depth", 0, "out of range"), ("planner_node", "depth", "six", "type"),

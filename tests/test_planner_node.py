@@ -441,11 +441,14 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     # time, beside a CI run, late set-points cost a four-quarter gait up to 11 cm of its 16).
     processes.snake("sim_node", "--ros-args", "-p", "real_time_factor:=0.25")
     processes.snake("executor_node")
-    # Tiered, one tier of 4 over the four sidewinding quarters (48 simulations, about 0.16 m): on the hinge
-    # reward and the physics as configured (issue 31) a shallower tier over these and the head turns settles on
-    # head turns (y_min 0.0), and a greedy step never starts a gait (the first quarter-period lowers y_min).
+    # Tiered, one tier of 4 over the four sidewinding quarters: on the hinge reward and the physics as configured
+    # (issue 31) a shallower tier over these and the head turns settles on head turns (y_min 0.0), and a greedy
+    # step never starts a gait (the first quarter-period lowers y_min). Unpruned (340 simulations): from
+    # snapshots of the resting snake taken at six sim times it finds 0.26-0.28 m; pruned, 28-76 simulations and
+    # 0.02-0.29 m (the snake at rest differs by ~1e-12 m from one snapshot to the next, enough to change which
+    # branches are pruned: a run of this test beside a collection found -0.01 m).
     planner = processes.snake(*planner_args("-p", "search:=tiered", "-p", "depth:=4", "-p", "tier:=4",
-                                            "-p", "candidates:=[15,16,17,18]"))
+                                            "-p", "candidates:=[15,16,17,18]", "-p", "prune:=false"))
     probe.subscribe("plan", String, graph_names.QOS["plan"])
     probe.subscribe("planner_status", String, graph_names.QOS["planner_status"])
     from diagnostic_msgs.msg import DiagnosticArray
@@ -497,7 +500,7 @@ def test_planner_plans_from_a_snapshot_and_executes_with_the_predicted_reward(pr
     third = _set_and_plan(probe, "the plan committing one action a round", commit_actions=1, tier=2)
     # (without commit_actions a tier of 2 at depth 2 is one round: replans 0)
     assert third["state"] == "done" and third["replans"] == 1 and len(third["executed"]) == 2, third
-    assert 4 + 4 <= third["evaluations"] <= 4 + 16 + 4, third   # (pruned nodes are not expanded)
+    assert third["evaluations"] == 4 + 16 + 4, third   # (unpruned)
     stop_ok(planner)
 
 
