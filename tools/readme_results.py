@@ -532,6 +532,12 @@ ROWS: list[Row] = [
                    "on 24 Dec's (AVX2)", "scoreboard_validation_round1_beam5_today", RES, table=""),
     validation_row("the same on rubble_long; 5.386 m on 24 Dec's", "scoreboard_validation_round1_beam5_today_long", RES,
                    table=""),
+    validation_row("validation fields: rounds 0+1 collected again with labels six actions deep (round 1's beam on 10 "
+                   "more fields, each action at every 2nd state followed by round 1's greedy choice for 5 more), "
+                   "rubble; round 1 went 6.477 m on this machine", "scoreboard_validation_deep", RES, table=""),
+    validation_row("the same on rubble_long; round 1 went 5.443 m", "scoreboard_validation_deep_long", RES, table=""),
+    validation_row("validation fields: rounds 0+1 collected again, without the deep labels (the same data's "
+                   "baseline), rubble", "scoreboard_validation_r01_again", RES, table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
