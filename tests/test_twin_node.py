@@ -66,6 +66,8 @@ def test_twin_from_a_running_sim_nodes_topics_is_within_5_mm_and_the_planner_pla
 
     def twin_of_the_frozen_state() -> dict | None:
         ok, text = _answer(probe, "twin/snapshot")
+        if not ok and "received yet" in text:   # its subscriptions not matched yet (CI beside a burner: 1.7 s in)
+            return None
         assert ok, text
         data = json.loads(text)
         stamps = (data["twin"]["joint_stamp"], data["twin"]["pose_stamp"])
