@@ -179,10 +179,10 @@ class ExecutionMonitor:
                 self.stop_unfinished(first, sent, stop)
             raise
 
-    def stop_unfinished(self, since: int, sent: int, stop: Callable[[], None]) -> bool:
+    def stop_unfinished(self, since: int, sent: int, stop: Callable[[], None]) -> None:
         """After an execution that ended early: wait (SETTLE_S at most, whatever the cancel) until the executor
         has taken the `sent` ids sent after event `since` (queued or rejected), then call `stop` if any of them
-        has not ended; whether it was called. Why: an id still in transit when a cancel's executor/stop arrived
+        has not ended. Why: an id still in transit when a cancel's executor/stop arrived
         is queued after it and runs after the plan, and the next plan's first id waits behind it (for ever
         when that plan has paused the simulator for its search)."""
         deadline = time.monotonic() + SETTLE_S
@@ -192,7 +192,5 @@ class ExecutionMonitor:
                 if kinds["queued"] + kinds["rejected"] >= sent or time.monotonic() > deadline:
                     break
                 self.lock.wait(timeout=0.05)
-        unfinished = sent > kinds["done"] + kinds["dropped"] + kinds["rejected"]
-        if unfinished:
+        if sent > kinds["done"] + kinds["dropped"] + kinds["rejected"]:
             stop()
-        return unfinished
