@@ -299,7 +299,7 @@ def test_an_execution_that_ends_early_stops_only_what_it_left_running(reward_set
     heard = ExecutionMonitor(threading.Event())   # a timeout says what the executor said last
     heard.add_event({"event": "started", "id": 8, "reason": "", "stamp": 0.0, "active": 8, "queue_length": 0})
     with pytest.raises(PlanFailed, match=r"action 8 not done after the action timeout \(the executor's last event, "
-                                         r"started of 8, had action 8 running and 0 queued: is executor_node running\?\)"):
+                                         r"started of 8, had action 8 running, 0 queued: is executor_node running\?\)"):
         heard.wait_event(8, "done", 0, time.monotonic() + 0.1)
 
 

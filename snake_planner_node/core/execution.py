@@ -22,6 +22,11 @@ SETTLE_S = 2.0     # s: how long an execution that ended early waits for the exe
 QUIET_S = 5.0      # s: an executor silent this long says nothing of its queue (killed and restarted, say)
 
 
+def _queue_of(event: dict[str, Any]) -> str:
+    """The executor's queue as an action_status event reports it, for a reason."""
+    return f"action {event.get('active')} running, {event.get('queue_length')} queued"
+
+
 class ExecutionMonitor:
     """What a planner hears of the executor (numbered action_status events) and of the simulator (joint
     states and body poses by stamp), with the waits of the execution protocol on them. Thread-safe: the
@@ -112,8 +117,7 @@ class ExecutionMonitor:
         if not later:
             return "(no action_status event since: is executor_node running?)"
         last = later[-1]
-        return (f"(the executor's last event, {last['event']} of {last['id']}, had action {last.get('active')} running "
-                f"and {last.get('queue_length')} queued: is executor_node running?)")
+        return f"(the executor's last event, {last['event']} of {last['id']}, had {_queue_of(last)}: is executor_node running?)"
 
     def wait_idle(self, timeout: float) -> None:
         """Until the executor's latest event says no action runs or waits (none heard yet, or none for QUIET_S:
@@ -132,9 +136,8 @@ class ExecutionMonitor:
                 if self.cancel.is_set():
                     raise PlanCancelled()
                 if time.monotonic() > deadline:
-                    raise PlanFailed(f"the executor is still busy after {timeout:g} s (action {last.get('active')} "
-                                     f"running, {last.get('queue_length')} queued: another client's ids?); a round "
-                                     "starts on a robot at rest")
+                    raise PlanFailed(f"the executor is still busy after {timeout:g} s ({_queue_of(last)}: another "
+                                     "client's ids?); a round starts on a robot at rest")
                 self.lock.wait(timeout=0.1)
 
     def measured_at(self, stamp: float, deadline: float) -> Metrics:
