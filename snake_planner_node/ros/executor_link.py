@@ -20,6 +20,7 @@ from snake_sim_node.core.reward import Metrics
 
 from snake_planner_node.core.execution import ExecutionMonitor
 from snake_planner_node.core.receding import PlanCancelled, PlanFailed
+from snake_planner_node.ros.sim_client import answered
 
 SUBSCRIBED = ("action_status", "joint_states", "body_poses")   # the topics this link takes
 
@@ -97,10 +98,7 @@ class ExecutorLink:
             return
         future = self.stop_client.call_async(Trigger.Request())
         deadline = time.monotonic() + self.STOP_S
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.005)
-        if not future.done():
-            self.stop_client.remove_pending_request(future)
+        if not answered(self.stop_client, future, lambda: deadline):
             self.log.warning(f"executor/stop did not answer in {self.STOP_S:g} s: the ids this plan sent may still run")
 
     def wake(self) -> None:

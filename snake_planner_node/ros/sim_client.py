@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any
+from typing import Any, Callable
 
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import NameValidationException
@@ -15,6 +15,18 @@ from std_srvs.srv import SetBool, Trigger
 import snake_msgs_json
 
 from snake_planner_node.core.receding import PlanCancelled, PlanFailed
+
+
+def answered(client: Any, future: Any, deadline: Callable[[], float], stop: Callable[[], bool] = lambda: False) -> bool:
+    """Whether `client`'s call `future` (of call_async) is answered before time.monotonic() passes `deadline()`
+    and `stop()` turns true (both asked again every 5 ms); when it is not, its pending request is removed (an
+    answer that comes later is dropped)."""
+    while not future.done():
+        if stop() or time.monotonic() > deadline():
+            client.remove_pending_request(future)
+            return False
+        time.sleep(0.005)
+    return True
 
 
 class SimClient:
@@ -97,16 +109,11 @@ class SimClient:
                 break
             future = client.call_async(request)
             deadline = time.monotonic() + timeout
-            while not future.done():
-                if cancellable and self.cancel.is_set():
-                    client.remove_pending_request(future)
-                    raise PlanCancelled()
-                if time.monotonic() > self._closing_deadline(deadline):
-                    break
-                time.sleep(0.005)
-            if future.done():
+            if answered(client, future, lambda: self._closing_deadline(deadline),
+                        lambda: cancellable and self.cancel.is_set()):
                 return future.result()
-            client.remove_pending_request(future)
+            if cancellable and self.cancel.is_set():
+                raise PlanCancelled()
         waited = "before the node wound down" if self.closing else f"in {self.CALL_ATTEMPTS} x {timeout:g} s"
         raise PlanFailed(f"{name} did not answer {waited} (is sim_node running?)")
 
