@@ -13,7 +13,6 @@ writes the section `label_noise` of docs/results.md and bench/results/label_nois
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import sys
 import time
@@ -28,12 +27,12 @@ from bench._report import REPO, table, write_section  # noqa: E402
 from snake_planner_node.core.collect_field import _search_columns  # noqa: E402
 from snake_planner_node.core.dataset import Dataset  # noqa: E402
 from snake_planner_node.core.models import ActionModels  # noqa: E402
+from snake_planner_node.core.ranking_metrics import label_agreement  # noqa: E402
 from snake_planner_node.core.search import Planner, SearchSettings  # noqa: E402
 from snake_sim_node.core.clone import snapshot  # noqa: E402
 from snake_sim_node.core.spec import WorldSpec  # noqa: E402
 from snake_sim_node.core.world import World  # noqa: E402
 
-TOP = 5
 
 
 def _moved(eps: float | None) -> Callable[[World], None]:
@@ -74,36 +73,6 @@ def values(data: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return data.columns["action"][order], np.where(pruned, np.minimum(value, 0.0), value), ~pruned
 
 
-def best(value: np.ndarray, alive: np.ndarray) -> int:
-    """Index of the best unpruned action (ties: the lower id), as bench/learning.py --rank counts it."""
-    return int(np.argmax(np.where(alive, value, -np.inf)))
-
-
-def top(score: np.ndarray, k: int = TOP) -> set[int]:
-    """Indices of the k highest scores (ties: the lower id)."""
-    return set(np.argsort(-score, kind="stable")[:k].tolist())
-
-
-def state_metrics(draws: list[tuple[np.ndarray, np.ndarray]], model_scores: dict[str, np.ndarray]) -> dict[str, Any]:
-    """Agreement between the draws of one state's labels, and each model's hit rate against every draw."""
-    bests = [best(v, a) for v, a in draws]
-    pairs = list(itertools.permutations(range(len(draws)), 2))
-    ranks = np.array([np.argsort(np.argsort(-v, kind="stable")) for v, _ in draws])   # 0 = a draw's best
-    out: dict[str, Any] = {
-        "best_same": float(np.mean([bests[i] == bests[j] for i, j in pairs])),
-        "best_in_other_top5": float(np.mean([bests[j] in top(draws[i][0]) for i, j in pairs])),
-        # the 5 with the best mean rank over the other draws: a ranker of the state's label distribution
-        "best_in_pooled_top5": float(np.mean([bests[j] in top(-ranks[[i for i in range(len(draws)) if i != j]].mean(0))
-                                              for j in range(len(draws))])),
-        "loss_mm": float(np.mean([(draws[j][0][bests[j]] - draws[j][0][bests[i]]) * 1000 for i, j in pairs])),
-        "median_gap_mm": float(np.mean([(v[b] - np.median(v)) * 1000 for (v, _), b in zip(draws, bests)])),
-        "bests": bests,
-    }
-    for name, score in model_scores.items():
-        out[f"model:{name}"] = float(np.mean([b in top(score) for b in bests]))
-    return out
-
-
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", action="append", required=True, help="a `snake collect` folder (planner mode): its paths")
@@ -139,7 +108,7 @@ def main() -> int:
                                 X = data.feature_matrix(model.feature_set)[order]
                                 model_scores[m] = model.decision_function(X, actions)
                     metrics = {"terrain": terrain, "field": int(seed), "step": step, "simulations": simulations,
-                               **state_metrics(draws, model_scores)}
+                               **label_agreement(draws, model_scores)}
                     per_state.append(metrics)
                     print(json.dumps(metrics), file=sys.stderr)
     markdown = report(per_state, list(models), args, time.monotonic() - started)
@@ -171,7 +140,7 @@ def report(per_state: list[dict[str, Any]], models: list[str], args: argparse.Na
         f"values (d_tier 2, pruned, as `snake collect` labels) in {len(DRAWS)} draws: {', '.join(DRAWS)}. "
         "Pairs of draws are ordered pairs; 'pooled': the 5 best by mean rank over the other draws; the models' "
         f"columns: the share of draws whose best action is in the model's top 5. {simulations:,} simulations, "
-        f"{wall / 60:.0f} min on one core.",
+        f"{wall / 60:.0f} min wall (one process).",
         table(rows, header)])
 
 

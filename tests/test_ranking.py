@@ -129,3 +129,25 @@ def test_bad_rank_settings_are_refused():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="temperature must be a positive number"):
             TrainSettings(kind="rank", temperature=bad)
+
+
+def test_label_agreement_of_draws_bounds_a_ranker_of_the_state():
+    """bench/label_noise.py's measure: draws of one state's labels that agree give 1 and 0 mm; a draw whose best
+    action is another's 6th best is outside that draw's top 5 (and costs what separates the two); a model is
+    scored against every draw's best."""
+    from snake_planner_node.core.ranking_metrics import label_agreement
+
+    value = np.linspace(1.0, 0.0, 10)                    # action 0 best, then 1, 2, ...
+    alive = np.ones(10, bool)
+    same = label_agreement([(value, alive)] * 3, {"right": value, "wrong": -value})
+    assert (same["best_same"], same["best_in_other_top5"], same["best_in_pooled_top5"], same["loss_mm"]) == (1, 1, 1, 0)
+    assert same["model:right"] == 1.0 and same["model:wrong"] == 0.0 and same["bests"] == [0, 0, 0]
+    other = value.copy()
+    other[[0, 5]] = other[[5, 0]]                         # the second draw's best is the first's 6th
+    pair = label_agreement([(value, alive), (other, alive)], {})
+    assert pair["bests"] == [0, 5] and pair["best_same"] == 0.0 and pair["best_in_other_top5"] == 0.0
+    assert pair["loss_mm"] == pytest.approx((value[0] - value[5]) * 1000)
+    # a pruned action is never a draw's best, however high its value
+    pruned = alive.copy()
+    pruned[0] = False
+    assert label_agreement([(value, pruned)] * 2, {})["bests"] == [1, 1]

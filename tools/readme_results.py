@@ -372,6 +372,21 @@ TIERED_GOAL = "goal: beam-SVM ≥ 95 % of the tiered distance with ≥ 10 × few
 CHEAPER_GOAL = "goal: the shipped beam's distance with ≤ 50 % of its simulations"
 
 
+def label_noise_cell(data: dict) -> str:
+    """Per terrain (bench/label_noise.py): how often one draw's best action is in another draw's top 5, in the
+    top 5 of the other draws pooled, and in each model's top 5 at the same states."""
+    states = get(data, "states")
+    parts = []
+    for terrain in sorted({s["terrain"] for s in states}):
+        group = [s for s in states if s["terrain"] == terrain]
+        share = lambda key: mean([s[key] for s in group])  # noqa: E731
+        models = [k for k in group[0] if k.startswith("model:")]
+        parts.append(f"{terrain} ({len(group)} states): in another draw's top 5 {share('best_in_other_top5'):.2f}, "
+                     f"in the other draws' pooled top 5 {share('best_in_pooled_top5'):.2f} (the same best action "
+                     f"{share('best_same'):.2f}); " + ", ".join(f"{k[len('model:'):]} {share(k):.2f}" for k in models))
+    return "; ".join(parts)
+
+
 def validation_row(label: str, section: str, doc: str | None = None, table: str = "earlier") -> Row:
     """A row of a validation scoreboard (for choosing a model or a search rule, not for the report); `doc`: the
     page its section is in (default: the history page of its session)."""
@@ -483,6 +498,13 @@ ROWS: list[Row] = [
         "model beside it (the nodes of the round-1 rank analysis above)",
         "rank_round2_at_round1_states", RES, per_label("rows", lambda e: e.get("top_5"), "{:.2f}"),
         "for comparing two models on the same states (issue 30's goal, ≥ 0.65, is at a model's own beam's states)",
+        reward=True),
+    Row("the ceiling of that goal: the same state's 35 labels (tier values, d_tier 2) drawn again after a change "
+        "of almost nothing (reset to its own pose, the base moved by ±1 nm: features equal to 1e-9), at states of "
+        "round 1's own beam on training fields; how often one draw's best action is in another's top 5 bounds any "
+        "ranker of the state",
+        "label_noise", RES, label_noise_cell,
+        "issue 30's goal: ≥ 0.65 at the beam's states (this row: how far any ranker of the state can get)",
         reward=True),
     validation_row("validation fields (training seeds no data round used): the choice of aggregation round 2, "
                    "rubble",

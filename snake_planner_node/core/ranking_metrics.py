@@ -3,6 +3,7 @@
 it is compared with."""
 from __future__ import annotations
 
+import itertools
 import time
 from typing import Any
 
@@ -12,6 +13,8 @@ from snake_planner_node.core.dataset import Dataset
 from snake_planner_node.core.models import ActionModels
 from snake_planner_node.core.training import TrainSettings, fit_dataset, labels
 from snake_planner_node.core.svm_ranker import SvmRanker
+
+TOP = 5   # the beam's width: "in the top 5" of issue 30's goal
 
 
 def rates(predicted: np.ndarray, truth: np.ndarray) -> dict[str, float]:
@@ -72,6 +75,39 @@ def rank_analysis(models: ActionModels, data: Dataset, prior: np.ndarray | None 
                            "random_ranker": {f"top_{k}": k / len(ids) for k in (1, 5, 10)}}
     if prior is not None:
         out["prior_ranker"] = shares(np.array(prior_ranks))
+    return out
+
+
+def best_unpruned(value: np.ndarray, alive: np.ndarray) -> int:
+    """Index of the best unpruned value (ties: the first), as rank_analysis counts a node's best action."""
+    return int(np.argmax(np.where(alive, value, -np.inf)))
+
+
+def top_set(score: np.ndarray, k: int = TOP) -> set[int]:
+    """Indices of the k highest scores (ties: the first)."""
+    return set(np.argsort(-score, kind="stable")[:k].tolist())
+
+
+def label_agreement(draws: list[tuple[np.ndarray, np.ndarray]], model_scores: dict[str, np.ndarray]) -> dict[str, Any]:
+    """How far several draws of one state's labels agree (each draw: the actions' values and which are unpruned,
+    in one order of actions; bench/label_noise.py): over ordered pairs of draws, the same best action, one's best
+    in the other's top TOP, the value (mm) one's best loses in the other; the best of each draw in the top TOP by
+    mean rank over the other draws ("pooled"); each model's share of draws whose best is in its top TOP."""
+    bests = [best_unpruned(v, a) for v, a in draws]
+    pairs = list(itertools.permutations(range(len(draws)), 2))
+    ranks = np.array([np.argsort(np.argsort(-v, kind="stable")) for v, _ in draws])   # 0 = a draw's best
+    out: dict[str, Any] = {
+        "best_same": float(np.mean([bests[i] == bests[j] for i, j in pairs])),
+        "best_in_other_top5": float(np.mean([bests[j] in top_set(draws[i][0]) for i, j in pairs])),
+        # the 5 with the best mean rank over the other draws: a ranker of the state's label distribution
+        "best_in_pooled_top5": float(np.mean([bests[j] in top_set(-ranks[[i for i in range(len(draws)) if i != j]].mean(0))
+                                              for j in range(len(draws))])),
+        "loss_mm": float(np.mean([(draws[j][0][bests[j]] - draws[j][0][bests[i]]) * 1000 for i, j in pairs])),
+        "median_gap_mm": float(np.mean([(v[b] - np.median(v)) * 1000 for (v, _), b in zip(draws, bests)])),
+        "bests": bests,
+    }
+    for name, score in model_scores.items():
+        out[f"model:{name}"] = float(np.mean([b in top_set(score) for b in bests]))
     return out
 
 
