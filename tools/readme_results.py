@@ -560,6 +560,11 @@ ROWS: list[Row] = [
     validation_row("the same on rubble_long; round 1 went 5.443 m", "scoreboard_validation_deep_long", RES, table=""),
     validation_row("validation fields: rounds 0+1 collected again, without the deep labels (the same data's "
                    "baseline), rubble", "scoreboard_validation_r01_again", RES, table=""),
+    validation_row("validation fields: the recipe of round 1 (round 0's beam, d_tier 2 labels, 3 + 3 fields) collected on "
+                   "two more sets of training fields, two more models of the same size, rubble; round 1 went 6.477 m, "
+                   "its recipe collected again 6.087 m", "scoreboard_validation_r01_bc", RES, table=""),
+    validation_row("the same on rubble_long, beside round 1 collected again; round 1 went 5.443 m",
+                   "scoreboard_validation_r01_abc_long", RES, table=""),
     Row("beam search on held-out fields, the physics as configured, the model of data round 0 (kind rank, "
         "models/default.npz on 24 Dec until round 1, now models/rank_configured.npz) beside the model it replaced",
         "scoreboard_rank_configured", RES, SCOREBOARD_CELL,
