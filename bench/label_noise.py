@@ -24,15 +24,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench._report import REPO, table, write_section  # noqa: E402
-from snake_planner_node.core.collect_field import _search_columns  # noqa: E402
+from snake_planner_node.core.collect_field import search_columns  # noqa: E402
 from snake_planner_node.core.dataset import Dataset  # noqa: E402
 from snake_planner_node.core.models import ActionModels  # noqa: E402
 from snake_planner_node.core.ranking_metrics import label_agreement  # noqa: E402
 from snake_planner_node.core.search import Planner, SearchSettings  # noqa: E402
+from snake_planner_node.core.training import fitted_target  # noqa: E402
 from snake_sim_node.core.clone import snapshot  # noqa: E402
 from snake_sim_node.core.spec import WorldSpec  # noqa: E402
 from snake_sim_node.core.world import World  # noqa: E402
-
 
 
 def _moved(eps: float | None) -> Callable[[World], None]:
@@ -53,24 +53,17 @@ DRAWS = {"as run": _moved(None), "reset to its own pose": _moved(0.0), "base +1 
 
 def labels_at(planner: Planner, spec: WorldSpec, path: list[int], step: int, change: Callable[[World], None],
               settings: SearchSettings) -> tuple[Dataset, int]:
-    """The depth-1 rows (one per action) of a d_tier-2 labelling search at the state after path[:step], the
-    world changed by `change` first, and the search's simulations."""
+    """The depth-1 rows (one per action, by action id) of a d_tier-2 labelling search at the state after
+    path[:step], the world changed by `change` first, and the search's simulations."""
     with World(spec) as world:
         world.run_sequence(path[:step])
         change(world)
         result = planner.plan(snapshot(world), settings)
-    columns = _search_columns(result.samples)
-    columns["previous_action"][columns["depth"] == 1] = path[step - 1] if step else -1
-    first = columns["depth"] == 1
-    return Dataset({k: v[first] for k, v in columns.items()}, {}), result.evaluations
-
-
-def values(data: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(action ids, each action's tier value as a model is trained on it, alive: not pruned), by action id."""
-    order = np.argsort(data.columns["action"], kind="stable")
-    pruned = data.columns["pruned"][order]
-    value = data.target("tier_value")[order]
-    return data.columns["action"][order], np.where(pruned, np.minimum(value, 0.0), value), ~pruned
+    columns = search_columns(result.samples)
+    first = np.flatnonzero(columns["depth"] == 1)
+    columns["previous_action"][first] = path[step - 1] if step else -1
+    rows = first[np.argsort(columns["action"][first], kind="stable")]
+    return Dataset({k: v[rows] for k, v in columns.items()}, {}), result.evaluations
 
 
 def main() -> int:
@@ -100,13 +93,11 @@ def main() -> int:
                     for name, change in DRAWS.items():
                         data, n = labels_at(planner, spec, path, step, change, label)
                         simulations += n
-                        actions, value, alive = values(data)
-                        draws.append((value, alive))
+                        draws.append((fitted_target(data, "tier_value"), ~data.columns["pruned"]))
                         if name == "as run":   # the features are the same to 1e-9 in every draw
-                            order = np.argsort(data.columns["action"], kind="stable")
                             for m, model in models.items():
-                                X = data.feature_matrix(model.feature_set)[order]
-                                model_scores[m] = model.decision_function(X, actions)
+                                model_scores[m] = model.decision_function(data.feature_matrix(model.feature_set),
+                                                                          data.columns["action"])
                     metrics = {"terrain": terrain, "field": int(seed), "step": step, "simulations": simulations,
                                **label_agreement(draws, model_scores)}
                     per_state.append(metrics)

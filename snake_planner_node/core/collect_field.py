@@ -118,7 +118,7 @@ def tiered_field(field_seed: int, settings: CollectSettings, workers: int = 1, b
                                         workers=workers, backend=backend, ray_address=ray_address,
                                         record_samples=True)
     result = plan(spec, search)
-    columns = _search_columns(result.samples)
+    columns = search_columns(result.samples)
     n = len(columns["action"])
     columns["node"][:] = node_ids(columns["features"], columns["previous_action"])
     columns["field_seed"][:] = field_seed
@@ -130,7 +130,7 @@ def tiered_field(field_seed: int, settings: CollectSettings, workers: int = 1, b
     return check_columns(columns, f"tiered search samples of field {field_seed}"), info
 
 
-def _search_columns(samples: dict[str, np.ndarray] | None) -> dict[str, np.ndarray]:
+def search_columns(samples: dict[str, np.ndarray] | None) -> dict[str, np.ndarray]:
     """Dataset columns from a search's recorded samples (node, field_seed left to the caller)."""
     s = samples or {}
     n = len(s.get("action", []))
@@ -184,7 +184,7 @@ def _label_path(planner: Planner, spec: WorldSpec, field_seed: int, settings: Co
             done = step
             result = planner.plan(snapshot(world), label)
             evaluations += result.evaluations
-            columns = _search_columns(result.samples)
+            columns = search_columns(result.samples)
             # a clone's search starts without a previous action: its first level was reached by path[step - 1]
             columns["previous_action"][columns["depth"] == 1] = path[step - 1] if step else -1
             if settings.label_beam:   # below the state only the model's K were tried: not a node's full ranking

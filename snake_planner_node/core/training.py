@@ -218,12 +218,16 @@ def fit_prior(dataset: Any, settings: TrainSettings, action_ids: Sequence[int] |
                         provenance=[json.dumps(record, sort_keys=True)], feature_set=settings.features)
 
 
+def fitted_target(dataset: Any, name: str) -> np.ndarray:
+    """Each row's target `name` as the fits see it: a pruned row's clipped to <= 0 (it is never expanded:
+    worth nothing more than the worst)."""
+    value = dataset.target(name)
+    return np.where(dataset.columns["pruned"], np.minimum(value, 0.0), value)
+
+
 def _regression_target(dataset: Any, settings: TrainSettings) -> np.ndarray:
-    """The regression target of fit_dataset: the settings' target, pruned rows clipped to <= 0 (they are
-    never expanded: worth nothing more than the worst), then scaled as target_scaling says."""
-    c = dataset.columns
-    improvement = dataset.target(settings.target)
-    target = np.where(c["pruned"], np.minimum(improvement, 0.0), improvement)
+    """The regression target of fit_dataset: fitted_target, scaled as target_scaling says."""
+    target = fitted_target(dataset, settings.target)
     return node_relative(target, dataset.node_groups() if settings.target_scaling != "global" else [],
                          settings.target_scaling)
 
@@ -430,9 +434,8 @@ def fit_dataset(dataset: Any, settings: TrainSettings, action_ids: Sequence[int]
     """Fit on a dataset.Dataset with the target the settings name."""
     c = dataset.columns
     if settings.kind == "rank":   # the order inside each node: no scaling of the target needed
-        improvement = dataset.target(settings.target)
-        target = np.where(c["pruned"], np.minimum(improvement, 0.0), improvement)
-        return fit_ranking(dataset.feature_matrix(settings.features), c["action"], target, dataset.node_groups(),
+        return fit_ranking(dataset.feature_matrix(settings.features), c["action"], fitted_target(dataset, settings.target),
+                           dataset.node_groups(),
                            settings, action_ids, provenance)
     if settings.kind == "classify":
         target = labels(dataset.target(settings.target), c["pruned"], settings.improvement_margin)
